@@ -1,0 +1,304 @@
+//! One game from initial conditions to capture, target or time bound.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::{GameState, Outcome};
+use super::geometry::Vec2;
+use super::params::{Game, ParamError};
+use super::policy::EvaderPolicy;
+use super::pursuit::{pursuer_inputs, PursuitPolicy};
+use super::rng::{stream, EngineRng, Stream};
+
+/// Draws after which initial conditions are given up on (the arena is too small for the radii).
+pub const MAX_INITIAL_DRAWS: u32 = 10_000;
+
+/// Positions at stage 0.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialConditions {
+    pub evader: [f64; 2],
+    pub pursuers: Vec<[f64; 2]>,
+    pub target: [f64; 2],
+}
+
+impl InitialConditions {
+    /// Episode `index`'s initial conditions under `seed`: every player and the target uniform
+    /// in [0, grid]^2, redrawn while the game would start already decided. A function of
+    /// (seed, index) and the game alone, so every method plays the same games.
+    pub fn draw(game: &Game, seed: u64, index: u64) -> Self {
+        Self::draw_with(game, &mut stream(seed, index, Stream::InitialConditions))
+    }
+
+    /// Draw from a caller's stream (training draws its episodes from one sequential stream).
+    pub fn draw_with(game: &Game, rng: &mut EngineRng) -> Self {
+        let g = game.grid();
+        let point = |rng: &mut EngineRng| [rng.random::<f64>() * g, rng.random::<f64>() * g];
+        let mut last = None;
+        for _ in 0..MAX_INITIAL_DRAWS {
+            let evader = point(rng);
+            let target = point(rng);
+            let pursuers = (0..game.pursuers()).map(|_| point(rng)).collect();
+            let init = InitialConditions {
+                evader,
+                pursuers,
+                target,
+            };
+            if init.to_state().outcome(game).is_none() {
+                return init;
+            }
+            last = Some(init);
+        }
+        // Only reachable when the radii cover most of the arena; the episode then ends at once.
+        last.expect("MAX_INITIAL_DRAWS > 0")
+    }
+
+    /// Check these conditions fit `game` (pursuer count, finite coordinates).
+    pub fn validate(&self, game: &Game) -> Result<(), ParamError> {
+        if self.pursuers.len() != game.pursuers() {
+            return Err(ParamError::new(
+                "pursuers",
+                format!(
+                    "initial conditions place {} pursuers but the game has {}",
+                    self.pursuers.len(),
+                    game.pursuers()
+                ),
+            ));
+        }
+        let finite = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
+        if !finite(&self.evader) || !finite(&self.target) || !self.pursuers.iter().all(finite) {
+            return Err(ParamError::new(
+                "initial_conditions",
+                "every coordinate must be a finite number",
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn to_state(&self) -> GameState {
+        let v = |p: &[f64; 2]| Vec2::new(p[0], p[1]);
+        GameState {
+            evader: v(&self.evader),
+            pursuers: self.pursuers.iter().map(v).collect(),
+            target: v(&self.target),
+            stage: 0,
+        }
+    }
+}
+
+/// Positions of every player at every stage, and the evader's sampled actions.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    pub dt: f64,
+    pub target: [f64; 2],
+    /// Evader position at stages 0..=K.
+    pub evader: Vec<[f64; 2]>,
+    /// `pursuers[k][i]`: pursuer i at stage k.
+    pub pursuers: Vec<Vec<[f64; 2]>>,
+    /// Index of the evader's pure strategy at stages 0..K (column of the stage game).
+    pub actions: Vec<usize>,
+}
+
+impl Trajectory {
+    fn push(&mut self, state: &GameState) {
+        self.evader.push([state.evader.x, state.evader.y]);
+        self.pursuers
+            .push(state.pursuers.iter().map(|p| [p.x, p.y]).collect());
+    }
+}
+
+/// What one episode produced.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    pub outcome: Outcome,
+    /// Stages played K.
+    pub stages: u32,
+    /// K dt.
+    pub final_time: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<Trajectory>,
+}
+
+/// Reusable per-thread buffers for [`run_episode`].
+#[derive(Debug, Default)]
+pub struct EpisodeScratch {
+    inputs: Vec<Vec2>,
+}
+
+/// Play one episode: at every stage the evader's policy decides, the pursuers play `pursuit`,
+/// everybody moves, and the termination rule is applied.
+pub fn run_episode(
+    game: &Game,
+    init: &InitialConditions,
+    policy: &mut dyn EvaderPolicy,
+    pursuit: PursuitPolicy,
+    rng: &mut EngineRng,
+    record_trajectory: bool,
+    scratch: &mut EpisodeScratch,
+) -> EpisodeResult {
+    let mut state = init.to_state();
+    let mut trajectory = record_trajectory.then(|| Trajectory {
+        dt: game.dt(),
+        target: init.target,
+        ..Default::default()
+    });
+    if let Some(t) = trajectory.as_mut() {
+        t.push(&state);
+    }
+    let outcome = loop {
+        if let Some(outcome) = state.outcome(game) {
+            break outcome;
+        }
+        let decision = policy.decide(game, &state, rng);
+        pursuer_inputs(
+            game,
+            pursuit,
+            state.evader,
+            &state.pursuers,
+            &mut scratch.inputs,
+        );
+        state.step(game, decision.direction, &scratch.inputs);
+        if let Some(t) = trajectory.as_mut() {
+            t.actions.push(decision.action);
+            t.push(&state);
+        }
+    };
+    EpisodeResult {
+        outcome,
+        stages: state.stage,
+        final_time: state.time(game),
+        trajectory,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::params::GameSpec;
+    use crate::engine::policy::Method;
+
+    #[test]
+    fn draws_are_reproducible_inside_the_arena_and_undecided() {
+        let game = GameSpec::paper_table1().build().unwrap();
+        for i in 0..200 {
+            let a = InitialConditions::draw(&game, 7, i);
+            assert_eq!(a, InitialConditions::draw(&game, 7, i));
+            assert_eq!(a.pursuers.len(), 5);
+            for p in a.pursuers.iter().chain([&a.evader, &a.target]) {
+                assert!(p.iter().all(|&c| (0.0..10.0).contains(&c)));
+            }
+            assert_eq!(a.to_state().outcome(&game), None);
+        }
+        assert_ne!(
+            InitialConditions::draw(&game, 7, 0),
+            InitialConditions::draw(&game, 8, 0)
+        );
+    }
+
+    #[test]
+    fn episodes_end_and_trajectories_are_consistent() {
+        let game = GameSpec::paper_table1().build().unwrap();
+        for method in Method::ALL {
+            let mut policy = method.policy();
+            for i in 0..5 {
+                let init = InitialConditions::draw(&game, 3, i);
+                let mut rng = stream(3, i, Stream::Actions);
+                let r = run_episode(
+                    &game,
+                    &init,
+                    policy.as_mut(),
+                    PursuitPolicy::Relay,
+                    &mut rng,
+                    true,
+                    &mut EpisodeScratch::default(),
+                );
+                let t = r.trajectory.as_ref().unwrap();
+                assert_eq!(t.evader.len(), r.stages as usize + 1);
+                assert_eq!(t.pursuers.len(), r.stages as usize + 1);
+                assert_eq!(t.actions.len(), r.stages as usize);
+                assert!(r.stages <= game.max_stages());
+                let last = GameState {
+                    evader: Vec2::new(
+                        t.evader[r.stages as usize][0],
+                        t.evader[r.stages as usize][1],
+                    ),
+                    pursuers: t.pursuers[r.stages as usize]
+                        .iter()
+                        .map(|p| Vec2::new(p[0], p[1]))
+                        .collect(),
+                    target: Vec2::new(t.target[0], t.target[1]),
+                    stage: r.stages,
+                };
+                assert_eq!(last.outcome(&game), Some(r.outcome));
+                // Each step moves the evader by exactly ve dt.
+                for w in t.evader.windows(2) {
+                    let step = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+                    assert!((step - 0.9 * 0.01).abs() < 1e-12);
+                }
+                // Without recording, the same episode gives the same result.
+                let mut rng = stream(3, i, Stream::Actions);
+                let again = run_episode(
+                    &game,
+                    &init,
+                    policy.as_mut(),
+                    PursuitPolicy::Relay,
+                    &mut rng,
+                    false,
+                    &mut EpisodeScratch::default(),
+                );
+                assert_eq!((again.outcome, again.stages), (r.outcome, r.stages));
+            }
+        }
+    }
+
+    #[test]
+    fn a_decided_start_ends_at_stage_zero() {
+        let game = GameSpec {
+            pursuers: 1,
+            ..GameSpec::paper_training()
+        }
+        .build()
+        .unwrap();
+        let init = InitialConditions {
+            evader: [0.5, 0.5],
+            pursuers: vec![[0.5, 0.505]],
+            target: [0.9, 0.9],
+        };
+        let mut rng = stream(0, 0, Stream::Actions);
+        let r = run_episode(
+            &game,
+            &init,
+            Method::M3.policy().as_mut(),
+            PursuitPolicy::Relay,
+            &mut rng,
+            false,
+            &mut EpisodeScratch::default(),
+        );
+        assert_eq!((r.outcome, r.stages), (Outcome::Captured, 0));
+    }
+
+    #[test]
+    fn validation_names_the_problem() {
+        let game = GameSpec {
+            pursuers: 2,
+            ..GameSpec::paper_training()
+        }
+        .build()
+        .unwrap();
+        let init = InitialConditions {
+            evader: [0.5, 0.5],
+            pursuers: vec![[0.1, 0.1]],
+            target: [0.9, 0.9],
+        };
+        assert_eq!(init.validate(&game).unwrap_err().field, "pursuers");
+        let init = InitialConditions {
+            evader: [f64::NAN, 0.5],
+            pursuers: vec![[0.1, 0.1]; 2],
+            target: [0.9, 0.9],
+        };
+        assert_eq!(
+            init.validate(&game).unwrap_err().field,
+            "initial_conditions"
+        );
+    }
+}

@@ -1,0 +1,322 @@
+//! Evaluation of evader methods over many episodes on the rayon pool.
+//!
+//! Episode i's initial conditions and random stream depend on (seed, i) alone; batches are
+//! computed in parallel but folded into the statistics in index order, so results are
+//! bit-identical for any number of threads and for a run resumed at any batch boundary.
+
+use std::collections::BTreeMap;
+use std::ops::{ControlFlow, Range};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::Outcome;
+use super::episode::{run_episode, EpisodeResult, EpisodeScratch, InitialConditions};
+use super::params::{Game, GameSpec, ParamError};
+use super::policy::{EvaderPolicy, Method};
+use super::pursuit::PursuitPolicy;
+use super::rng::{stream, Stream};
+use super::stats::{MethodStats, StatsAccumulator};
+
+/// Most episodes one evaluation may ask for.
+pub const MAX_EPISODES: u64 = 100_000_000;
+/// Episodes per batch: the unit of parallel work, progress and (in the server) storage.
+pub const BATCH_EPISODES: u64 = 1_024;
+
+/// An evaluation as a user specifies it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationSpec {
+    pub game: GameSpec,
+    pub methods: Vec<Method>,
+    pub episodes: u64,
+    pub seed: u64,
+    /// The pursuers' strategy during evaluation; the paper uses relay pursuit throughout.
+    #[serde(default)]
+    pub pursuit: PursuitPolicy,
+}
+
+/// The outcome of one (episode, method).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    pub index: u64,
+    pub method: Method,
+    pub outcome: Outcome,
+    pub stages: u32,
+    pub final_time: f64,
+}
+
+/// Statistics per method, keyed by method name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationReport {
+    pub methods: BTreeMap<Method, MethodStats>,
+}
+
+/// A checked evaluation, ready to run any range of episodes.
+#[derive(Clone, Debug)]
+pub struct Evaluator {
+    game: Game,
+    methods: Vec<Method>,
+    episodes: u64,
+    seed: u64,
+    pursuit: PursuitPolicy,
+}
+
+impl Evaluator {
+    pub fn new(spec: &EvaluationSpec) -> Result<Self, ParamError> {
+        let game = spec.game.build()?;
+        if spec.methods.is_empty() {
+            return Err(ParamError::new("methods", "name at least one method"));
+        }
+        let mut methods = spec.methods.clone();
+        methods.sort();
+        methods.dedup();
+        if spec.episodes == 0 || spec.episodes > MAX_EPISODES {
+            return Err(ParamError::new(
+                "episodes",
+                format!(
+                    "must be between 1 and {MAX_EPISODES}, got {}",
+                    spec.episodes
+                ),
+            ));
+        }
+        Ok(Self {
+            game,
+            methods,
+            episodes: spec.episodes,
+            seed: spec.seed,
+            pursuit: spec.pursuit,
+        })
+    }
+
+    pub fn game(&self) -> &Game {
+        &self.game
+    }
+    pub fn methods(&self) -> &[Method] {
+        &self.methods
+    }
+    pub fn episodes(&self) -> u64 {
+        self.episodes
+    }
+
+    /// Initial conditions of episode `index`.
+    pub fn initial_conditions(&self, index: u64) -> InitialConditions {
+        InitialConditions::draw(&self.game, self.seed, index)
+    }
+
+    /// Replay episode `index` under `method`, optionally recording the trajectory.
+    pub fn play(&self, method: Method, index: u64, record_trajectory: bool) -> EpisodeResult {
+        let init = self.initial_conditions(index);
+        self.play_from(
+            method,
+            index,
+            &init,
+            method.policy().as_mut(),
+            record_trajectory,
+            &mut EpisodeScratch::default(),
+        )
+    }
+
+    fn play_from(
+        &self,
+        method: Method,
+        index: u64,
+        init: &InitialConditions,
+        policy: &mut dyn EvaderPolicy,
+        record_trajectory: bool,
+        scratch: &mut EpisodeScratch,
+    ) -> EpisodeResult {
+        debug_assert_eq!(policy.method(), method);
+        // Every method draws its actions from the same stream: common random numbers.
+        let mut rng = stream(self.seed, index, Stream::Actions);
+        run_episode(
+            &self.game,
+            init,
+            policy,
+            self.pursuit,
+            &mut rng,
+            record_trajectory,
+            scratch,
+        )
+    }
+
+    /// All methods on episodes `range`, in parallel; records ordered by (index, method).
+    pub fn run_batch(&self, range: Range<u64>) -> Vec<EpisodeRecord> {
+        let per_episode: Vec<Vec<EpisodeRecord>> = range
+            .into_par_iter()
+            .map_init(
+                || {
+                    (
+                        self.methods.iter().map(|m| m.policy()).collect::<Vec<_>>(),
+                        EpisodeScratch::default(),
+                    )
+                },
+                |(policies, scratch), index| {
+                    let init = self.initial_conditions(index);
+                    self.methods
+                        .iter()
+                        .zip(policies.iter_mut())
+                        .map(|(&method, policy)| {
+                            let r = self.play_from(
+                                method,
+                                index,
+                                &init,
+                                policy.as_mut(),
+                                false,
+                                scratch,
+                            );
+                            EpisodeRecord {
+                                index,
+                                method,
+                                outcome: r.outcome,
+                                stages: r.stages,
+                                final_time: r.final_time,
+                            }
+                        })
+                        .collect()
+                },
+            )
+            .collect();
+        per_episode.into_iter().flatten().collect()
+    }
+
+    /// Run episodes `start..episodes` batch by batch, folding them into `accumulators` and
+    /// handing every batch to `on_batch` (which may stop the run, e.g. on cancellation).
+    pub fn run_from(
+        &self,
+        start: u64,
+        accumulators: &mut BTreeMap<Method, StatsAccumulator>,
+        mut on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
+        let mut next = start;
+        while next < self.episodes {
+            let end = (next + BATCH_EPISODES).min(self.episodes);
+            let records = self.run_batch(next..end);
+            for r in &records {
+                accumulators
+                    .entry(r.method)
+                    .or_default()
+                    .add(r.outcome, r.stages, r.final_time);
+            }
+            on_batch(&records)?;
+            next = end;
+        }
+        ControlFlow::Continue(())
+    }
+
+    /// Run the whole evaluation.
+    pub fn run(
+        &self,
+        on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>,
+    ) -> EvaluationReport {
+        let mut accumulators: BTreeMap<Method, StatsAccumulator> = self
+            .methods
+            .iter()
+            .map(|&m| (m, StatsAccumulator::default()))
+            .collect();
+        let _ = self.run_from(0, &mut accumulators, on_batch);
+        report(&accumulators)
+    }
+}
+
+/// Statistics from accumulated totals.
+pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>) -> EvaluationReport {
+    EvaluationReport {
+        methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(episodes: u64) -> EvaluationSpec {
+        EvaluationSpec {
+            game: GameSpec {
+                pursuers: 3,
+                grid: 2.0,
+                ..GameSpec::paper_table1()
+            },
+            methods: vec![Method::M3, Method::M2],
+            episodes,
+            seed: 11,
+            pursuit: PursuitPolicy::Relay,
+        }
+    }
+
+    #[test]
+    fn bit_identical_for_one_and_two_threads() {
+        let evaluator = Evaluator::new(&spec(60)).unwrap();
+        let run = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut records = Vec::new();
+                let report = evaluator.run(|batch| {
+                    records.extend_from_slice(batch);
+                    ControlFlow::Continue(())
+                });
+                (report, records)
+            })
+        };
+        let (one, one_records) = run(1);
+        let (two, two_records) = run(2);
+        assert_eq!(one_records, two_records);
+        assert_eq!(
+            serde_json::to_string(&one).unwrap(),
+            serde_json::to_string(&two).unwrap()
+        );
+        assert_eq!(one.methods.len(), 2);
+        assert_eq!(one.methods[&Method::M2].episodes, 60);
+    }
+
+    #[test]
+    fn resuming_from_a_batch_boundary_gives_the_same_statistics() {
+        let evaluator = Evaluator::new(&spec(BATCH_EPISODES + 40)).unwrap();
+        let whole = evaluator.run(|_| ControlFlow::Continue(()));
+        let mut acc = BTreeMap::new();
+        let mut batches = 0;
+        let stopped = evaluator.run_from(0, &mut acc, |_| {
+            batches += 1;
+            ControlFlow::Break(())
+        });
+        assert!(stopped.is_break());
+        assert_eq!(batches, 1);
+        let _ = evaluator.run_from(BATCH_EPISODES, &mut acc, |_| ControlFlow::Continue(()));
+        assert_eq!(report(&acc), whole);
+    }
+
+    #[test]
+    fn replay_matches_the_batch_record() {
+        let evaluator = Evaluator::new(&spec(8)).unwrap();
+        let records = evaluator.run_batch(0..8);
+        for r in records {
+            let replay = evaluator.play(r.method, r.index, true);
+            assert_eq!(
+                (replay.outcome, replay.stages, replay.final_time),
+                (r.outcome, r.stages, r.final_time)
+            );
+        }
+    }
+
+    #[test]
+    fn checks_methods_and_episodes() {
+        assert_eq!(
+            Evaluator::new(&EvaluationSpec {
+                methods: vec![],
+                ..spec(1)
+            })
+            .unwrap_err()
+            .field,
+            "methods"
+        );
+        assert_eq!(Evaluator::new(&spec(0)).unwrap_err().field, "episodes");
+        let dup = Evaluator::new(&EvaluationSpec {
+            methods: vec![Method::M2, Method::M2],
+            ..spec(1)
+        })
+        .unwrap();
+        assert_eq!(dup.methods(), &[Method::M2]);
+    }
+}

@@ -1,0 +1,17 @@
+//! The pure core: dynamics, time metrics, actions, payoff matrices, the matrix-game solver,
+//! episodes and evaluation. No I/O, no async, no database: every result is a function of its
+//! inputs and a seed.
+
+pub mod actions;
+pub mod dynamics;
+pub mod episode;
+pub mod evaluation;
+pub mod geometry;
+pub mod learning_state;
+pub mod params;
+pub mod policy;
+pub mod pursuit;
+pub mod rng;
+pub mod solver;
+pub mod stats;
+pub mod time_metrics;

@@ -1,0 +1,363 @@
+//! Game parameters: the unchecked [`GameSpec`] people write, and the checked [`Game`] the
+//! engine runs. A `Game` can only be made by [`GameSpec::build`], so every engine function can
+//! rely on positive, finite speeds, radii and step.
+
+use serde::{Deserialize, Serialize};
+
+/// Most pursuers a game may have (a guard against accidental huge allocations).
+pub const MAX_PURSUERS: usize = 1_000;
+/// Most stages one episode may take (`max_time / dt`), so that a typo in `dt` cannot hang a job.
+pub const MAX_STAGES: u64 = 10_000_000;
+/// The default time bound is this many times the evader's time to cross the arena diagonal.
+pub const DEFAULT_TIME_BOUND_DIAGONALS: f64 = 2.0;
+
+/// A parameter that is out of its domain, named as the user wrote it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ParamError {
+    pub field: &'static str,
+    pub message: String,
+}
+
+impl ParamError {
+    pub fn new(field: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            field,
+            message: message.into(),
+        }
+    }
+}
+
+/// Check that `value` is finite and > 0.
+pub fn positive(field: &'static str, value: f64) -> Result<f64, ParamError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(ParamError::new(
+            field,
+            format!("must be a finite number > 0, got {value}"),
+        ))
+    }
+}
+
+/// Check that `value` lies in the closed unit interval.
+pub fn unit_interval(field: &'static str, value: f64) -> Result<f64, ParamError> {
+    if (0.0..=1.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(ParamError::new(
+            field,
+            format!("must be in [0, 1], got {value}"),
+        ))
+    }
+}
+
+/// The physical game as a user specifies it. Field names are the CLI flags in snake_case.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GameSpec {
+    /// Number of pursuers N.
+    pub pursuers: usize,
+    /// Speed of every pursuer (ignored where `pursuer_speeds` is given).
+    pub pursuer_speed: f64,
+    /// Per-pursuer speeds for heterogeneous teams; length must equal `pursuers`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pursuer_speeds: Option<Vec<f64>>,
+    pub evader_speed: f64,
+    /// Side of the square arena [0, grid]^2 where initial conditions are drawn.
+    pub grid: f64,
+    /// Sampling period.
+    pub dt: f64,
+    /// ell: capture when a pursuer is within this distance.
+    pub capture_radius: f64,
+    /// epsilon: the evader succeeds within this distance of the target.
+    pub target_radius: f64,
+    /// T_f: the time bound; `None` means [`DEFAULT_TIME_BOUND_DIAGONALS`] diagonal crossings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_time: Option<f64>,
+}
+
+impl GameSpec {
+    /// The paper's training setting: N = 3, all speeds 1, unit arena, dt = ell = eps = 0.01.
+    pub fn paper_training() -> Self {
+        Self {
+            pursuers: 3,
+            pursuer_speed: 1.0,
+            pursuer_speeds: None,
+            evader_speed: 1.0,
+            grid: 1.0,
+            dt: 0.01,
+            capture_radius: 0.01,
+            target_radius: 0.01,
+            max_time: None,
+        }
+    }
+
+    /// The paper's Table I evaluation setting: N = 5, evader speed 0.9, arena 10.
+    pub fn paper_table1() -> Self {
+        Self {
+            pursuers: 5,
+            evader_speed: 0.9,
+            grid: 10.0,
+            ..Self::paper_training()
+        }
+    }
+
+    /// The paper's Table II evaluation setting: N = 4, evader speed 1, arena 10.
+    pub fn paper_table2() -> Self {
+        Self {
+            pursuers: 4,
+            evader_speed: 1.0,
+            grid: 10.0,
+            ..Self::paper_training()
+        }
+    }
+
+    /// Check every field and resolve the defaults.
+    pub fn build(&self) -> Result<Game, ParamError> {
+        if self.pursuers == 0 || self.pursuers > MAX_PURSUERS {
+            return Err(ParamError::new(
+                "pursuers",
+                format!(
+                    "must be between 1 and {MAX_PURSUERS}, got {}",
+                    self.pursuers
+                ),
+            ));
+        }
+        let pursuer_speeds = match &self.pursuer_speeds {
+            Some(speeds) => {
+                if speeds.len() != self.pursuers {
+                    return Err(ParamError::new(
+                        "pursuer_speeds",
+                        format!(
+                            "has {} entries but there are {} pursuers",
+                            speeds.len(),
+                            self.pursuers
+                        ),
+                    ));
+                }
+                for &s in speeds {
+                    positive("pursuer_speeds", s)?;
+                }
+                speeds.clone()
+            }
+            None => vec![positive("pursuer_speed", self.pursuer_speed)?; self.pursuers],
+        };
+        let evader_speed = positive("evader_speed", self.evader_speed)?;
+        let grid = positive("grid", self.grid)?;
+        let dt = positive("dt", self.dt)?;
+        let capture_radius = positive("capture_radius", self.capture_radius)?;
+        let target_radius = positive("target_radius", self.target_radius)?;
+        let max_time = match self.max_time {
+            Some(t) => positive("max_time", t)?,
+            None => default_max_time(grid, evader_speed),
+        };
+        let stages = (max_time / dt).ceil();
+        if stages > MAX_STAGES as f64 {
+            return Err(ParamError::new(
+                "max_time",
+                format!("max_time / dt = {stages} stages exceeds the limit of {MAX_STAGES}; raise dt or lower max_time"),
+            ));
+        }
+        Ok(Game {
+            spec: GameSpec {
+                max_time: Some(max_time),
+                pursuer_speeds: self.pursuer_speeds.clone(),
+                ..self.clone()
+            },
+            pursuer_speeds,
+            evader_speed,
+            grid,
+            dt,
+            capture_radius,
+            target_radius,
+            max_time,
+            max_stages: stages.max(1.0) as u32,
+        })
+    }
+}
+
+/// The default T_f: [`DEFAULT_TIME_BOUND_DIAGONALS`] times the evader's diagonal crossing time.
+pub fn default_max_time(grid: f64, evader_speed: f64) -> f64 {
+    DEFAULT_TIME_BOUND_DIAGONALS * std::f64::consts::SQRT_2 * grid / evader_speed
+}
+
+/// A checked game: every quantity positive and finite, `max_time` resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Game {
+    spec: GameSpec,
+    pursuer_speeds: Vec<f64>,
+    evader_speed: f64,
+    grid: f64,
+    dt: f64,
+    capture_radius: f64,
+    target_radius: f64,
+    max_time: f64,
+    max_stages: u32,
+}
+
+impl Game {
+    /// The spec with defaults filled in (`max_time` resolved).
+    pub fn spec(&self) -> &GameSpec {
+        &self.spec
+    }
+    pub fn pursuers(&self) -> usize {
+        self.pursuer_speeds.len()
+    }
+    pub fn pursuer_speeds(&self) -> &[f64] {
+        &self.pursuer_speeds
+    }
+    pub fn evader_speed(&self) -> f64 {
+        self.evader_speed
+    }
+    pub fn grid(&self) -> f64 {
+        self.grid
+    }
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    pub fn capture_radius(&self) -> f64 {
+        self.capture_radius
+    }
+    pub fn target_radius(&self) -> f64 {
+        self.target_radius
+    }
+    /// T_f, the time bound; also the value of "no capture possible" in the payoffs.
+    pub fn max_time(&self) -> f64 {
+        self.max_time
+    }
+    /// K_bar = ceil(T_f / dt): the episode times out after this many stages.
+    pub fn max_stages(&self) -> u32 {
+        self.max_stages
+    }
+    /// The same game with a different number of pursuers (all at `pursuer_speed`).
+    pub fn with_pursuers(&self, pursuers: usize) -> Result<Game, ParamError> {
+        GameSpec {
+            pursuers,
+            pursuer_speeds: None,
+            ..self.spec.clone()
+        }
+        .build()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_defaults_build() {
+        let game = GameSpec::paper_table1().build().unwrap();
+        assert_eq!(game.pursuers(), 5);
+        assert_eq!(game.pursuer_speeds(), &[1.0; 5]);
+        let expected_tf = 2.0 * 2f64.sqrt() * 10.0 / 0.9;
+        assert!((game.max_time() - expected_tf).abs() < 1e-12);
+        assert_eq!(game.max_stages(), (expected_tf / 0.01).ceil() as u32);
+        assert_eq!(game.spec().max_time, Some(game.max_time()));
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let cases: Vec<(GameSpec, &str)> = vec![
+            (
+                GameSpec {
+                    pursuers: 0,
+                    ..GameSpec::paper_training()
+                },
+                "pursuers",
+            ),
+            (
+                GameSpec {
+                    evader_speed: 0.0,
+                    ..GameSpec::paper_training()
+                },
+                "evader_speed",
+            ),
+            (
+                GameSpec {
+                    pursuer_speed: -1.0,
+                    ..GameSpec::paper_training()
+                },
+                "pursuer_speed",
+            ),
+            (
+                GameSpec {
+                    dt: f64::NAN,
+                    ..GameSpec::paper_training()
+                },
+                "dt",
+            ),
+            (
+                GameSpec {
+                    grid: f64::INFINITY,
+                    ..GameSpec::paper_training()
+                },
+                "grid",
+            ),
+            (
+                GameSpec {
+                    capture_radius: 0.0,
+                    ..GameSpec::paper_training()
+                },
+                "capture_radius",
+            ),
+            (
+                GameSpec {
+                    target_radius: -0.1,
+                    ..GameSpec::paper_training()
+                },
+                "target_radius",
+            ),
+            (
+                GameSpec {
+                    max_time: Some(0.0),
+                    ..GameSpec::paper_training()
+                },
+                "max_time",
+            ),
+            (
+                GameSpec {
+                    max_time: Some(1e9),
+                    ..GameSpec::paper_training()
+                },
+                "max_time",
+            ),
+            (
+                GameSpec {
+                    pursuer_speeds: Some(vec![1.0]),
+                    ..GameSpec::paper_training()
+                },
+                "pursuer_speeds",
+            ),
+            (
+                GameSpec {
+                    pursuer_speeds: Some(vec![1.0, 1.0, 0.0]),
+                    ..GameSpec::paper_training()
+                },
+                "pursuer_speeds",
+            ),
+        ];
+        for (spec, field) in cases {
+            let err = spec.build().unwrap_err();
+            assert_eq!(err.field, field, "{err}");
+        }
+    }
+
+    #[test]
+    fn heterogeneous_speeds_are_kept() {
+        let spec = GameSpec {
+            pursuer_speeds: Some(vec![1.0, 1.2, 0.8]),
+            ..GameSpec::paper_training()
+        };
+        assert_eq!(spec.build().unwrap().pursuer_speeds(), &[1.0, 1.2, 0.8]);
+    }
+
+    #[test]
+    fn spec_round_trips_through_json_and_rejects_unknown_fields() {
+        let spec = GameSpec::paper_table2();
+        let json = serde_json::to_string(&spec).unwrap();
+        assert_eq!(serde_json::from_str::<GameSpec>(&json).unwrap(), spec);
+        let bad = json.replace("\"grid\"", "\"gird\"");
+        assert!(serde_json::from_str::<GameSpec>(&bad).is_err());
+    }
+}

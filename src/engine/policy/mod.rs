@@ -1,0 +1,103 @@
+//! Evader policies behind one interface: each method builds its stage game, solves it and
+//! samples the evader's action from its equilibrium strategy.
+
+pub mod m2;
+pub mod m3;
+
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::GameState;
+use super::geometry::Vec2;
+use super::params::Game;
+use super::rng::EngineRng;
+
+/// A named evader method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// N x (N+1) game of time to capture and target heading (Algorithm 1).
+    M2,
+    /// Fixed 2 x 4 game of heading reward plus the least next-state learning variable.
+    M3,
+}
+
+impl Method {
+    pub const ALL: [Method; 2] = [Method::M2, Method::M3];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::M2 => "m2",
+            Method::M3 => "m3",
+        }
+    }
+
+    /// The paper's label, "M-2" etc.
+    pub fn label(self) -> &'static str {
+        match self {
+            Method::M2 => "M-2",
+            Method::M3 => "M-3",
+        }
+    }
+
+    /// A fresh policy for this method (policies hold only scratch buffers, no game state).
+    pub fn policy(self) -> Box<dyn EvaderPolicy> {
+        match self {
+            Method::M2 => Box::new(m2::M2Policy::default()),
+            Method::M3 => Box::new(m3::M3Policy::default()),
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let lower = s.trim().to_ascii_lowercase().replace('-', "");
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == lower)
+            .ok_or_else(|| {
+                format!(
+                    "unknown method '{s}' (expected one of: {})",
+                    Method::ALL.map(Method::as_str).join(", ")
+                )
+            })
+    }
+}
+
+/// What an evader policy decided at one stage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Unit input of the evader.
+    pub direction: Vec2,
+    /// The pure strategy (column of the stage game) that was sampled.
+    pub action: usize,
+}
+
+/// An evader policy. Implementations keep scratch buffers between calls, so one instance is
+/// used by one thread at a time, but hold no state of the episode: the decision is a function
+/// of the game, the positions and the random stream.
+pub trait EvaderPolicy: Send {
+    fn method(&self) -> Method;
+
+    /// Decide the evader's input at `state` (which is not terminal).
+    fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Decision;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn methods_parse_in_either_spelling() {
+        assert_eq!("m2".parse::<Method>().unwrap(), Method::M2);
+        assert_eq!("M-3".parse::<Method>().unwrap(), Method::M3);
+        let err = "m9".parse::<Method>().unwrap_err();
+        assert!(err.contains("m9") && err.contains("m2"), "{err}");
+    }
+}

@@ -1,0 +1,6 @@
+//! pegq: multi-player pursuit-evasion games solved as sequences of zero-sum matrix games
+//! (Selvakumar and Bakolas, "Min-Max Q-Learning for Multi-Player Pursuit-Evasion Games").
+//!
+//! See ARCHITECTURE.md for the code map.
+
+pub mod engine;
