@@ -1,1 +1,76 @@
-fn main() {}
+//! Criterion benchmarks of the engine's hot paths: `cargo bench --bench engine`.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use pegq::engine::dynamics::GameState;
+use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
+use pegq::engine::geometry::Vec2;
+use pegq::engine::params::{Game, GameSpec};
+use pegq::engine::policy::Method;
+use pegq::engine::pursuit::PursuitPolicy;
+use pegq::engine::rng::{stream, Stream};
+use pegq::engine::solver::{exact, lp, PayoffMatrix};
+use pegq::engine::time_metrics::{phi_a, phi_c};
+
+/// Stage states sampled from real games (every 25th stage of a few M-3 episodes).
+fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
+    let spec = EvaluationSpec {
+        game: GameSpec { pursuers, ..GameSpec::paper_table1() },
+        methods: vec![Method::M3],
+        episodes: 16,
+        seed: 1,
+        pursuit: PursuitPolicy::Relay,
+    };
+    let evaluator = Evaluator::new(&spec).unwrap();
+    let mut states = Vec::new();
+    for index in 0..16 {
+        let t = evaluator.play(Method::M3, index, true).trajectory.unwrap();
+        for k in (0..t.actions.len()).step_by(25) {
+            states.push(GameState {
+                evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
+                pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
+                target: Vec2::new(t.target[0], t.target[1]),
+                stage: k as u32,
+            });
+        }
+    }
+    (evaluator.game().clone(), states)
+}
+
+fn time_metric(c: &mut Criterion) {
+    let e = Vec2::new(4.0, 4.0);
+    let p = Vec2::new(5.0, 4.3);
+    c.bench_function("phi_c", |b| b.iter(|| phi_c(black_box(e), black_box(p), 0.9, 1.0, 0.01)));
+    let u = Vec2::new(0.6, 0.8);
+    c.bench_function("phi_a", |b| b.iter(|| phi_a(black_box(e), black_box(p), black_box(u), 0.9, 1.0, 0.01)));
+}
+
+fn solvers(c: &mut Criterion) {
+    let m24 = [[0.3, 1.2, 0.9, -0.4], [1.1, 0.2, 0.5, 0.8]];
+    c.bench_function("solve 2x4 exact", |b| b.iter(|| exact::solve_2xn(black_box(&m24))));
+    let m = PayoffMatrix::new(2, 4, m24.concat()).unwrap();
+    c.bench_function("solve 2x4 clarabel", |b| b.iter(|| lp::solve_lp(black_box(&m)).unwrap()));
+    let mut rng = stream(5, 0, Stream::Actions);
+    let data: Vec<f64> = (0..30).map(|_| rand::Rng::random::<f64>(&mut rng)).collect();
+    let m65 = PayoffMatrix::new(6, 5, data).unwrap();
+    c.bench_function("solve 6x5 clarabel", |b| b.iter(|| lp::solve_lp(black_box(&m65)).unwrap()));
+}
+
+fn decisions(c: &mut Criterion) {
+    let (game, states) = real_states(5);
+    for method in [Method::M2, Method::M3] {
+        let mut policy = method.policy();
+        let mut rng = stream(9, 0, Stream::Actions);
+        let mut k = 0;
+        c.bench_function(&format!("{} decision N=5", method.label()), |b| {
+            b.iter(|| {
+                k = (k + 1) % states.len();
+                policy.decide(&game, black_box(&states[k]), &mut rng)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, time_metric, solvers, decisions);
+criterion_main!(benches);

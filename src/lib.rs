@@ -4,3 +4,4 @@
 //! See ARCHITECTURE.md for the code map.
 
 pub mod engine;
+pub mod report;

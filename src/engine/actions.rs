@@ -25,12 +25,8 @@ pub enum EvaderAction {
 }
 
 impl EvaderAction {
-    pub const ALL: [EvaderAction; 4] = [
-        EvaderAction::Flee,
-        EvaderAction::Gap,
-        EvaderAction::Seek,
-        EvaderAction::Sidestep,
-    ];
+    pub const ALL: [EvaderAction; 4] =
+        [EvaderAction::Flee, EvaderAction::Gap, EvaderAction::Seek, EvaderAction::Sidestep];
 
     pub fn index(self) -> usize {
         self as usize
@@ -64,11 +60,7 @@ pub fn gap_direction(evader: Vec2, pursuers: &[Vec2], scratch: &mut GapScratch) 
     let mut best_reach = f64::NEG_INFINITY;
     for k in 0..n {
         let (start, start_d2) = sights[k];
-        let (end, end_d2) = if k + 1 < n {
-            sights[k + 1]
-        } else {
-            (sights[0].0 + TAU, sights[0].1)
-        };
+        let (end, end_d2) = if k + 1 < n { sights[k + 1] } else { (sights[0].0 + TAU, sights[0].1) };
         let gap = end - start;
         let reach = start_d2.max(end_d2);
         let wider = gap > best_gap + GAP_TIE_TOLERANCE;
@@ -98,12 +90,7 @@ pub fn nearest_pursuer(evader: Vec2, pursuers: &[Vec2]) -> usize {
 }
 
 /// Unit directions of e1..e4 at one configuration, indexed by [`EvaderAction::index`].
-pub fn action_directions(
-    evader: Vec2,
-    pursuers: &[Vec2],
-    target: Vec2,
-    scratch: &mut GapScratch,
-) -> [Vec2; 4] {
+pub fn action_directions(evader: Vec2, pursuers: &[Vec2], target: Vec2, scratch: &mut GapScratch) -> [Vec2; 4] {
     let nearest = pursuers[nearest_pursuer(evader, pursuers)];
     let flee = unit_or_zero(evader - nearest);
     let gap = gap_direction(evader, pursuers, scratch);
@@ -111,11 +98,7 @@ pub fn action_directions(
     let seek = unit_or_zero(to_target);
     let left = Vec2::new(-flee.y, flee.x);
     // Ties (the target straight ahead or behind) go to the counter-clockwise normal.
-    let sidestep = if left.dot(&to_target) >= 0.0 {
-        left
-    } else {
-        -left
-    };
+    let sidestep = if left.dot(&to_target) >= 0.0 { left } else { -left };
     [flee, gap, seek, sidestep]
 }
 
@@ -131,11 +114,7 @@ mod tests {
     #[test]
     fn e2_points_west_when_all_pursuers_are_east() {
         let evader = Vec2::new(0.0, 0.0);
-        let pursuers = [
-            Vec2::new(1.0, 0.2),
-            Vec2::new(1.0, -0.2),
-            Vec2::new(2.0, 0.0),
-        ];
+        let pursuers = [Vec2::new(1.0, 0.2), Vec2::new(1.0, -0.2), Vec2::new(2.0, 0.0)];
         let u = gap_direction(evader, &pursuers, &mut GapScratch::default());
         assert!(close(u, Vec2::new(-1.0, 0.0)), "{u:?}");
     }
@@ -152,11 +131,7 @@ mod tests {
     fn e2_inside_the_hull_picks_the_widest_gap() {
         // Pursuers at 0, 90 and 180 degrees: the widest gap (180 degrees) is to the south.
         let evader = Vec2::zeros();
-        let pursuers = [
-            Vec2::new(1.0, 0.0),
-            Vec2::new(0.0, 1.0),
-            Vec2::new(-1.0, 0.0),
-        ];
+        let pursuers = [Vec2::new(1.0, 0.0), Vec2::new(0.0, 1.0), Vec2::new(-1.0, 0.0)];
         let u = gap_direction(evader, &pursuers, &mut GapScratch::default());
         assert!(close(u, Vec2::new(0.0, -1.0)), "{u:?}");
     }
@@ -166,23 +141,13 @@ mod tests {
         // Four pursuers at the compass points; the north one is far, so one of the two gaps
         // it bounds wins, and the first of those in angular order (east-north) is chosen.
         let evader = Vec2::zeros();
-        let pursuers = [
-            Vec2::new(1.0, 0.0),
-            Vec2::new(0.0, 3.0),
-            Vec2::new(-1.0, 0.0),
-            Vec2::new(0.0, -1.0),
-        ];
+        let pursuers = [Vec2::new(1.0, 0.0), Vec2::new(0.0, 3.0), Vec2::new(-1.0, 0.0), Vec2::new(0.0, -1.0)];
         let u = gap_direction(evader, &pursuers, &mut GapScratch::default());
         let expected = Vec2::new(1.0, 1.0).normalize();
         assert!(close(u, expected), "{u:?}");
         // Move the long sight to the south: the winning gap follows it (south-east comes first
         // in angular order from -pi).
-        let pursuers = [
-            Vec2::new(1.0, 0.0),
-            Vec2::new(0.0, 1.0),
-            Vec2::new(-1.0, 0.0),
-            Vec2::new(0.0, -3.0),
-        ];
+        let pursuers = [Vec2::new(1.0, 0.0), Vec2::new(0.0, 1.0), Vec2::new(-1.0, 0.0), Vec2::new(0.0, -3.0)];
         let u = gap_direction(evader, &pursuers, &mut GapScratch::default());
         let expected = Vec2::new(1.0, -1.0).normalize();
         assert!(close(u, expected), "{u:?}");
@@ -193,8 +158,7 @@ mod tests {
         let evader = Vec2::new(0.0, 0.0);
         let pursuers = [Vec2::new(5.0, 0.0), Vec2::new(1.0, 0.0)];
         let target = Vec2::new(0.0, -4.0);
-        let [flee, _gap, seek, sidestep] =
-            action_directions(evader, &pursuers, target, &mut GapScratch::default());
+        let [flee, _gap, seek, sidestep] = action_directions(evader, &pursuers, target, &mut GapScratch::default());
         assert!(close(flee, Vec2::new(-1.0, 0.0)));
         assert!(close(seek, Vec2::new(0.0, -1.0)));
         assert!(close(sidestep, Vec2::new(0.0, -1.0)), "{sidestep:?}");

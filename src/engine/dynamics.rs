@@ -64,9 +64,7 @@ impl GameState {
     /// Whether any pursuer is within the capture radius.
     pub fn is_captured(&self, game: &Game) -> bool {
         let ell2 = game.capture_radius() * game.capture_radius();
-        self.pursuers
-            .iter()
-            .any(|p| (p - self.evader).norm_squared() <= ell2)
+        self.pursuers.iter().any(|p| (p - self.evader).norm_squared() <= ell2)
     }
 
     /// Whether the evader is within the target radius.
@@ -92,12 +90,7 @@ impl GameState {
         debug_assert_eq!(pursuer_inputs.len(), self.pursuers.len());
         let dt = game.dt();
         self.evader += evader_input * (game.evader_speed() * dt);
-        for ((p, u), &speed) in self
-            .pursuers
-            .iter_mut()
-            .zip(pursuer_inputs)
-            .zip(game.pursuer_speeds())
-        {
+        for ((p, u), &speed) in self.pursuers.iter_mut().zip(pursuer_inputs).zip(game.pursuer_speeds()) {
             *p += u * (speed * dt);
         }
         self.stage += 1;
@@ -120,12 +113,7 @@ mod tests {
 
     #[test]
     fn capture_wins_a_tie_with_the_target() {
-        let game = GameSpec {
-            pursuers: 1,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 1, ..GameSpec::paper_training() }.build().unwrap();
         let s = state((0.5, 0.5), &[(0.505, 0.5)], (0.5, 0.505));
         assert_eq!(s.outcome(&game), Some(Outcome::Captured));
         let s = state((0.5, 0.5), &[(0.9, 0.5)], (0.5, 0.505));
@@ -136,12 +124,7 @@ mod tests {
 
     #[test]
     fn step_moves_by_speed_times_dt_and_times_out() {
-        let spec = GameSpec {
-            pursuers: 1,
-            evader_speed: 0.5,
-            max_time: Some(0.03),
-            ..GameSpec::paper_training()
-        };
+        let spec = GameSpec { pursuers: 1, evader_speed: 0.5, max_time: Some(0.03), ..GameSpec::paper_training() };
         let game = spec.build().unwrap();
         let mut s = state((0.0, 0.0), &[(1.0, 0.0)], (5.0, 5.0));
         for _ in 0..3 {

@@ -39,11 +39,7 @@ impl InitialConditions {
             let evader = point(rng);
             let target = point(rng);
             let pursuers = (0..game.pursuers()).map(|_| point(rng)).collect();
-            let init = InitialConditions {
-                evader,
-                pursuers,
-                target,
-            };
+            let init = InitialConditions { evader, pursuers, target };
             if init.to_state().outcome(game).is_none() {
                 return init;
             }
@@ -67,10 +63,7 @@ impl InitialConditions {
         }
         let finite = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
         if !finite(&self.evader) || !finite(&self.target) || !self.pursuers.iter().all(finite) {
-            return Err(ParamError::new(
-                "initial_conditions",
-                "every coordinate must be a finite number",
-            ));
+            return Err(ParamError::new("initial_conditions", "every coordinate must be a finite number"));
         }
         Ok(())
     }
@@ -102,8 +95,7 @@ pub struct Trajectory {
 impl Trajectory {
     fn push(&mut self, state: &GameState) {
         self.evader.push([state.evader.x, state.evader.y]);
-        self.pursuers
-            .push(state.pursuers.iter().map(|p| [p.x, p.y]).collect());
+        self.pursuers.push(state.pursuers.iter().map(|p| [p.x, p.y]).collect());
     }
 }
 
@@ -137,11 +129,8 @@ pub fn run_episode(
     scratch: &mut EpisodeScratch,
 ) -> EpisodeResult {
     let mut state = init.to_state();
-    let mut trajectory = record_trajectory.then(|| Trajectory {
-        dt: game.dt(),
-        target: init.target,
-        ..Default::default()
-    });
+    let mut trajectory =
+        record_trajectory.then(|| Trajectory { dt: game.dt(), target: init.target, ..Default::default() });
     if let Some(t) = trajectory.as_mut() {
         t.push(&state);
     }
@@ -150,25 +139,14 @@ pub fn run_episode(
             break outcome;
         }
         let decision = policy.decide(game, &state, rng);
-        pursuer_inputs(
-            game,
-            pursuit,
-            state.evader,
-            &state.pursuers,
-            &mut scratch.inputs,
-        );
+        pursuer_inputs(game, pursuit, state.evader, &state.pursuers, &mut scratch.inputs);
         state.step(game, decision.direction, &scratch.inputs);
         if let Some(t) = trajectory.as_mut() {
             t.actions.push(decision.action);
             t.push(&state);
         }
     };
-    EpisodeResult {
-        outcome,
-        stages: state.stage,
-        final_time: state.time(game),
-        trajectory,
-    }
+    EpisodeResult { outcome, stages: state.stage, final_time: state.time(game), trajectory }
 }
 
 #[cfg(test)]
@@ -189,10 +167,7 @@ mod tests {
             }
             assert_eq!(a.to_state().outcome(&game), None);
         }
-        assert_ne!(
-            InitialConditions::draw(&game, 7, 0),
-            InitialConditions::draw(&game, 8, 0)
-        );
+        assert_ne!(InitialConditions::draw(&game, 7, 0), InitialConditions::draw(&game, 8, 0));
     }
 
     #[test]
@@ -218,14 +193,8 @@ mod tests {
                 assert_eq!(t.actions.len(), r.stages as usize);
                 assert!(r.stages <= game.max_stages());
                 let last = GameState {
-                    evader: Vec2::new(
-                        t.evader[r.stages as usize][0],
-                        t.evader[r.stages as usize][1],
-                    ),
-                    pursuers: t.pursuers[r.stages as usize]
-                        .iter()
-                        .map(|p| Vec2::new(p[0], p[1]))
-                        .collect(),
+                    evader: Vec2::new(t.evader[r.stages as usize][0], t.evader[r.stages as usize][1]),
+                    pursuers: t.pursuers[r.stages as usize].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
                     target: Vec2::new(t.target[0], t.target[1]),
                     stage: r.stages,
                 };
@@ -253,17 +222,8 @@ mod tests {
 
     #[test]
     fn a_decided_start_ends_at_stage_zero() {
-        let game = GameSpec {
-            pursuers: 1,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
-        let init = InitialConditions {
-            evader: [0.5, 0.5],
-            pursuers: vec![[0.5, 0.505]],
-            target: [0.9, 0.9],
-        };
+        let game = GameSpec { pursuers: 1, ..GameSpec::paper_training() }.build().unwrap();
+        let init = InitialConditions { evader: [0.5, 0.5], pursuers: vec![[0.5, 0.505]], target: [0.9, 0.9] };
         let mut rng = stream(0, 0, Stream::Actions);
         let r = run_episode(
             &game,
@@ -279,26 +239,10 @@ mod tests {
 
     #[test]
     fn validation_names_the_problem() {
-        let game = GameSpec {
-            pursuers: 2,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
-        let init = InitialConditions {
-            evader: [0.5, 0.5],
-            pursuers: vec![[0.1, 0.1]],
-            target: [0.9, 0.9],
-        };
+        let game = GameSpec { pursuers: 2, ..GameSpec::paper_training() }.build().unwrap();
+        let init = InitialConditions { evader: [0.5, 0.5], pursuers: vec![[0.1, 0.1]], target: [0.9, 0.9] };
         assert_eq!(init.validate(&game).unwrap_err().field, "pursuers");
-        let init = InitialConditions {
-            evader: [f64::NAN, 0.5],
-            pursuers: vec![[0.1, 0.1]; 2],
-            target: [0.9, 0.9],
-        };
-        assert_eq!(
-            init.validate(&game).unwrap_err().field,
-            "initial_conditions"
-        );
+        let init = InitialConditions { evader: [f64::NAN, 0.5], pursuers: vec![[0.1, 0.1]; 2], target: [0.9, 0.9] };
+        assert_eq!(init.validate(&game).unwrap_err().field, "initial_conditions");
     }
 }

@@ -73,19 +73,10 @@ impl Evaluator {
         if spec.episodes == 0 || spec.episodes > MAX_EPISODES {
             return Err(ParamError::new(
                 "episodes",
-                format!(
-                    "must be between 1 and {MAX_EPISODES}, got {}",
-                    spec.episodes
-                ),
+                format!("must be between 1 and {MAX_EPISODES}, got {}", spec.episodes),
             ));
         }
-        Ok(Self {
-            game,
-            methods,
-            episodes: spec.episodes,
-            seed: spec.seed,
-            pursuit: spec.pursuit,
-        })
+        Ok(Self { game, methods, episodes: spec.episodes, seed: spec.seed, pursuit: spec.pursuit })
     }
 
     pub fn game(&self) -> &Game {
@@ -128,15 +119,7 @@ impl Evaluator {
         debug_assert_eq!(policy.method(), method);
         // Every method draws its actions from the same stream: common random numbers.
         let mut rng = stream(self.seed, index, Stream::Actions);
-        run_episode(
-            &self.game,
-            init,
-            policy,
-            self.pursuit,
-            &mut rng,
-            record_trajectory,
-            scratch,
-        )
+        run_episode(&self.game, init, policy, self.pursuit, &mut rng, record_trajectory, scratch)
     }
 
     /// All methods on episodes `range`, in parallel; records ordered by (index, method).
@@ -144,26 +127,14 @@ impl Evaluator {
         let per_episode: Vec<Vec<EpisodeRecord>> = range
             .into_par_iter()
             .map_init(
-                || {
-                    (
-                        self.methods.iter().map(|m| m.policy()).collect::<Vec<_>>(),
-                        EpisodeScratch::default(),
-                    )
-                },
+                || (self.methods.iter().map(|m| m.policy()).collect::<Vec<_>>(), EpisodeScratch::default()),
                 |(policies, scratch), index| {
                     let init = self.initial_conditions(index);
                     self.methods
                         .iter()
                         .zip(policies.iter_mut())
                         .map(|(&method, policy)| {
-                            let r = self.play_from(
-                                method,
-                                index,
-                                &init,
-                                policy.as_mut(),
-                                false,
-                                scratch,
-                            );
+                            let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
                             EpisodeRecord {
                                 index,
                                 method,
@@ -192,10 +163,7 @@ impl Evaluator {
             let end = (next + BATCH_EPISODES).min(self.episodes);
             let records = self.run_batch(next..end);
             for r in &records {
-                accumulators
-                    .entry(r.method)
-                    .or_default()
-                    .add(r.outcome, r.stages, r.final_time);
+                accumulators.entry(r.method).or_default().add(r.outcome, r.stages, r.final_time);
             }
             on_batch(&records)?;
             next = end;
@@ -204,15 +172,9 @@ impl Evaluator {
     }
 
     /// Run the whole evaluation.
-    pub fn run(
-        &self,
-        on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>,
-    ) -> EvaluationReport {
-        let mut accumulators: BTreeMap<Method, StatsAccumulator> = self
-            .methods
-            .iter()
-            .map(|&m| (m, StatsAccumulator::default()))
-            .collect();
+    pub fn run(&self, on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>) -> EvaluationReport {
+        let mut accumulators: BTreeMap<Method, StatsAccumulator> =
+            self.methods.iter().map(|&m| (m, StatsAccumulator::default())).collect();
         let _ = self.run_from(0, &mut accumulators, on_batch);
         report(&accumulators)
     }
@@ -220,9 +182,7 @@ impl Evaluator {
 
 /// Statistics from accumulated totals.
 pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>) -> EvaluationReport {
-    EvaluationReport {
-        methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect(),
-    }
+    EvaluationReport { methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect() }
 }
 
 #[cfg(test)]
@@ -231,11 +191,7 @@ mod tests {
 
     fn spec(episodes: u64) -> EvaluationSpec {
         EvaluationSpec {
-            game: GameSpec {
-                pursuers: 3,
-                grid: 2.0,
-                ..GameSpec::paper_table1()
-            },
+            game: GameSpec { pursuers: 3, grid: 2.0, ..GameSpec::paper_table1() },
             methods: vec![Method::M3, Method::M2],
             episodes,
             seed: 11,
@@ -247,10 +203,7 @@ mod tests {
     fn bit_identical_for_one_and_two_threads() {
         let evaluator = Evaluator::new(&spec(60)).unwrap();
         let run = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut records = Vec::new();
                 let report = evaluator.run(|batch| {
@@ -263,10 +216,7 @@ mod tests {
         let (one, one_records) = run(1);
         let (two, two_records) = run(2);
         assert_eq!(one_records, two_records);
-        assert_eq!(
-            serde_json::to_string(&one).unwrap(),
-            serde_json::to_string(&two).unwrap()
-        );
+        assert_eq!(serde_json::to_string(&one).unwrap(), serde_json::to_string(&two).unwrap());
         assert_eq!(one.methods.len(), 2);
         assert_eq!(one.methods[&Method::M2].episodes, 60);
     }
@@ -293,30 +243,15 @@ mod tests {
         let records = evaluator.run_batch(0..8);
         for r in records {
             let replay = evaluator.play(r.method, r.index, true);
-            assert_eq!(
-                (replay.outcome, replay.stages, replay.final_time),
-                (r.outcome, r.stages, r.final_time)
-            );
+            assert_eq!((replay.outcome, replay.stages, replay.final_time), (r.outcome, r.stages, r.final_time));
         }
     }
 
     #[test]
     fn checks_methods_and_episodes() {
-        assert_eq!(
-            Evaluator::new(&EvaluationSpec {
-                methods: vec![],
-                ..spec(1)
-            })
-            .unwrap_err()
-            .field,
-            "methods"
-        );
+        assert_eq!(Evaluator::new(&EvaluationSpec { methods: vec![], ..spec(1) }).unwrap_err().field, "methods");
         assert_eq!(Evaluator::new(&spec(0)).unwrap_err().field, "episodes");
-        let dup = Evaluator::new(&EvaluationSpec {
-            methods: vec![Method::M2, Method::M2],
-            ..spec(1)
-        })
-        .unwrap();
+        let dup = Evaluator::new(&EvaluationSpec { methods: vec![Method::M2, Method::M2], ..spec(1) }).unwrap();
         assert_eq!(dup.methods(), &[Method::M2]);
     }
 }

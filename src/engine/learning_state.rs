@@ -58,12 +58,7 @@ pub fn learning_state(
         psi_s = psi_s.min(phi_a(evader, p, seek, ve, vp, ell).clamped(tf));
     }
     let psi_t = phi_t(evader, target, ve);
-    [
-        ratio_feature(psi_c, psi_t),
-        ratio_feature(psi_a, psi_t),
-        ratio_feature(psi_s, psi_t),
-        psi_t,
-    ]
+    [ratio_feature(psi_c, psi_t), ratio_feature(psi_a, psi_t), ratio_feature(psi_s, psi_t), psi_t]
 }
 
 /// Everything M-1, M-3 and training need about one stage: the physical directions of e1..e4,
@@ -114,33 +109,19 @@ pub fn stage_features(
     let mut next = [[[0.0; 4]; 4]; 2];
     for (i, policy) in PursuitPolicy::ACTIONS.into_iter().enumerate() {
         scratch.moved.clear();
-        scratch
-            .moved
-            .extend(pursuers.iter().zip(game.pursuer_speeds()).enumerate().map(
-                |(k, (&p, &vp))| {
-                    let moves = policy == PursuitPolicy::AllPursue || k == active;
-                    if moves {
-                        p + heading_at(evader, p) * (vp * game.dt())
-                    } else {
-                        p
-                    }
-                },
-            ));
+        scratch.moved.extend(pursuers.iter().zip(game.pursuer_speeds()).enumerate().map(|(k, (&p, &vp))| {
+            let moves = policy == PursuitPolicy::AllPursue || k == active;
+            if moves {
+                p + heading_at(evader, p) * (vp * game.dt())
+            } else {
+                p
+            }
+        }));
         for (j, u) in directions.iter().enumerate() {
-            next[i][j] = learning_state(
-                game,
-                evader + u * evader_step,
-                &scratch.moved,
-                target,
-                &mut scratch.gap,
-            );
+            next[i][j] = learning_state(game, evader + u * evader_step, &scratch.moved, target, &mut scratch.gap);
         }
     }
-    StageFeatures {
-        directions,
-        heading,
-        next,
-    }
+    StageFeatures { directions, heading, next }
 }
 
 #[cfg(test)]
@@ -157,97 +138,42 @@ mod tests {
 
     #[test]
     fn features_are_in_range_and_capture_zeroes_them() {
-        let game = GameSpec {
-            pursuers: 2,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 2, ..GameSpec::paper_training() }.build().unwrap();
         let pursuers = [Vec2::new(0.2, 0.2), Vec2::new(0.8, 0.3)];
-        let psi = learning_state(
-            &game,
-            Vec2::new(0.5, 0.5),
-            &pursuers,
-            Vec2::new(0.9, 0.9),
-            &mut GapScratch::default(),
-        );
+        let psi =
+            learning_state(&game, Vec2::new(0.5, 0.5), &pursuers, Vec2::new(0.9, 0.9), &mut GapScratch::default());
         for v in &psi[..3] {
             assert!((0.0..=1.0).contains(v));
         }
         assert!((psi[3] - (0.4f64.hypot(0.4))).abs() < 1e-12);
-        let psi = learning_state(
-            &game,
-            Vec2::new(0.2, 0.205),
-            &pursuers,
-            Vec2::new(0.9, 0.9),
-            &mut GapScratch::default(),
-        );
+        let psi =
+            learning_state(&game, Vec2::new(0.2, 0.205), &pursuers, Vec2::new(0.9, 0.9), &mut GapScratch::default());
         assert_eq!(&psi[..3], &[0.0, 0.0, 0.0]);
     }
 
     #[test]
     fn stage_features_match_a_direct_simulation() {
-        let game = GameSpec {
-            pursuers: 3,
-            evader_speed: 0.9,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 3, evader_speed: 0.9, ..GameSpec::paper_training() }.build().unwrap();
         let evader = Vec2::new(0.5, 0.5);
-        let pursuers = [
-            Vec2::new(0.1, 0.2),
-            Vec2::new(0.7, 0.4),
-            Vec2::new(0.45, 0.9),
-        ];
+        let pursuers = [Vec2::new(0.1, 0.2), Vec2::new(0.7, 0.4), Vec2::new(0.45, 0.9)];
         let target = Vec2::new(0.9, 0.1);
-        let f = stage_features(
-            &game,
-            evader,
-            &pursuers,
-            target,
-            &mut FeatureScratch::default(),
-        );
+        let f = stage_features(&game, evader, &pursuers, target, &mut FeatureScratch::default());
         let mut gap = GapScratch::default();
         let active = active_pursuer(&game, evader, &pursuers);
         for (i, policy) in PursuitPolicy::ACTIONS.into_iter().enumerate() {
             for j in 0..4 {
-                let mut state = crate::engine::dynamics::GameState {
-                    evader,
-                    pursuers: pursuers.to_vec(),
-                    target,
-                    stage: 0,
-                };
+                let mut state =
+                    crate::engine::dynamics::GameState { evader, pursuers: pursuers.to_vec(), target, stage: 0 };
                 let mut inputs = Vec::new();
-                crate::engine::pursuit::pursuer_inputs(
-                    &game,
-                    policy,
-                    evader,
-                    &pursuers,
-                    &mut inputs,
-                );
-                assert_eq!(
-                    inputs.iter().filter(|u| u.norm() > 0.0).count(),
-                    if i == 0 { 1 } else { 3 }
-                );
+                crate::engine::pursuit::pursuer_inputs(&game, policy, evader, &pursuers, &mut inputs);
+                assert_eq!(inputs.iter().filter(|u| u.norm() > 0.0).count(), if i == 0 { 1 } else { 3 });
                 assert!(inputs[active].norm() > 0.0);
                 state.step(&game, f.directions[j], &inputs);
                 let direct = learning_state(&game, state.evader, &state.pursuers, target, &mut gap);
                 assert_eq!(f.next[i][j], direct);
             }
         }
-        assert!(
-            (f.heading[2] - 1.0).abs() < 1e-12,
-            "e3 heads straight at the target"
-        );
-        assert_eq!(
-            f.zeta(1, 2),
-            [
-                f.heading[2],
-                f.next[1][2][0],
-                f.next[1][2][1],
-                f.next[1][2][2]
-            ]
-        );
+        assert!((f.heading[2] - 1.0).abs() < 1e-12, "e3 heads straight at the target");
+        assert_eq!(f.zeta(1, 2), [f.heading[2], f.next[1][2][0], f.next[1][2][1], f.next[1][2][2]]);
     }
 }

@@ -21,10 +21,7 @@ pub struct ParamError {
 
 impl ParamError {
     pub fn new(field: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            field,
-            message: message.into(),
-        }
+        Self { field, message: message.into() }
     }
 }
 
@@ -33,10 +30,7 @@ pub fn positive(field: &'static str, value: f64) -> Result<f64, ParamError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(ParamError::new(
-            field,
-            format!("must be a finite number > 0, got {value}"),
-        ))
+        Err(ParamError::new(field, format!("must be a finite number > 0, got {value}")))
     }
 }
 
@@ -45,10 +39,7 @@ pub fn unit_interval(field: &'static str, value: f64) -> Result<f64, ParamError>
     if (0.0..=1.0).contains(&value) {
         Ok(value)
     } else {
-        Err(ParamError::new(
-            field,
-            format!("must be in [0, 1], got {value}"),
-        ))
+        Err(ParamError::new(field, format!("must be in [0, 1], got {value}")))
     }
 }
 
@@ -95,22 +86,12 @@ impl GameSpec {
 
     /// The paper's Table I evaluation setting: N = 5, evader speed 0.9, arena 10.
     pub fn paper_table1() -> Self {
-        Self {
-            pursuers: 5,
-            evader_speed: 0.9,
-            grid: 10.0,
-            ..Self::paper_training()
-        }
+        Self { pursuers: 5, evader_speed: 0.9, grid: 10.0, ..Self::paper_training() }
     }
 
     /// The paper's Table II evaluation setting: N = 4, evader speed 1, arena 10.
     pub fn paper_table2() -> Self {
-        Self {
-            pursuers: 4,
-            evader_speed: 1.0,
-            grid: 10.0,
-            ..Self::paper_training()
-        }
+        Self { pursuers: 4, evader_speed: 1.0, grid: 10.0, ..Self::paper_training() }
     }
 
     /// Check every field and resolve the defaults.
@@ -118,10 +99,7 @@ impl GameSpec {
         if self.pursuers == 0 || self.pursuers > MAX_PURSUERS {
             return Err(ParamError::new(
                 "pursuers",
-                format!(
-                    "must be between 1 and {MAX_PURSUERS}, got {}",
-                    self.pursuers
-                ),
+                format!("must be between 1 and {MAX_PURSUERS}, got {}", self.pursuers),
             ));
         }
         let pursuer_speeds = match &self.pursuer_speeds {
@@ -129,11 +107,7 @@ impl GameSpec {
                 if speeds.len() != self.pursuers {
                     return Err(ParamError::new(
                         "pursuer_speeds",
-                        format!(
-                            "has {} entries but there are {} pursuers",
-                            speeds.len(),
-                            self.pursuers
-                        ),
+                        format!("has {} entries but there are {} pursuers", speeds.len(), self.pursuers),
                     ));
                 }
                 for &s in speeds {
@@ -156,15 +130,13 @@ impl GameSpec {
         if stages > MAX_STAGES as f64 {
             return Err(ParamError::new(
                 "max_time",
-                format!("max_time / dt = {stages} stages exceeds the limit of {MAX_STAGES}; raise dt or lower max_time"),
+                format!(
+                    "max_time / dt = {stages} stages exceeds the limit of {MAX_STAGES}; raise dt or lower max_time"
+                ),
             ));
         }
         Ok(Game {
-            spec: GameSpec {
-                max_time: Some(max_time),
-                pursuer_speeds: self.pursuer_speeds.clone(),
-                ..self.clone()
-            },
+            spec: GameSpec { max_time: Some(max_time), pursuer_speeds: self.pursuer_speeds.clone(), ..self.clone() },
             pursuer_speeds,
             evader_speed,
             grid,
@@ -232,12 +204,7 @@ impl Game {
     }
     /// The same game with a different number of pursuers (all at `pursuer_speed`).
     pub fn with_pursuers(&self, pursuers: usize) -> Result<Game, ParamError> {
-        GameSpec {
-            pursuers,
-            pursuer_speeds: None,
-            ..self.spec.clone()
-        }
-        .build()
+        GameSpec { pursuers, pursuer_speeds: None, ..self.spec.clone() }.build()
     }
 }
 
@@ -259,83 +226,17 @@ mod tests {
     #[test]
     fn bad_values_name_their_field() {
         let cases: Vec<(GameSpec, &str)> = vec![
-            (
-                GameSpec {
-                    pursuers: 0,
-                    ..GameSpec::paper_training()
-                },
-                "pursuers",
-            ),
-            (
-                GameSpec {
-                    evader_speed: 0.0,
-                    ..GameSpec::paper_training()
-                },
-                "evader_speed",
-            ),
-            (
-                GameSpec {
-                    pursuer_speed: -1.0,
-                    ..GameSpec::paper_training()
-                },
-                "pursuer_speed",
-            ),
-            (
-                GameSpec {
-                    dt: f64::NAN,
-                    ..GameSpec::paper_training()
-                },
-                "dt",
-            ),
-            (
-                GameSpec {
-                    grid: f64::INFINITY,
-                    ..GameSpec::paper_training()
-                },
-                "grid",
-            ),
-            (
-                GameSpec {
-                    capture_radius: 0.0,
-                    ..GameSpec::paper_training()
-                },
-                "capture_radius",
-            ),
-            (
-                GameSpec {
-                    target_radius: -0.1,
-                    ..GameSpec::paper_training()
-                },
-                "target_radius",
-            ),
-            (
-                GameSpec {
-                    max_time: Some(0.0),
-                    ..GameSpec::paper_training()
-                },
-                "max_time",
-            ),
-            (
-                GameSpec {
-                    max_time: Some(1e9),
-                    ..GameSpec::paper_training()
-                },
-                "max_time",
-            ),
-            (
-                GameSpec {
-                    pursuer_speeds: Some(vec![1.0]),
-                    ..GameSpec::paper_training()
-                },
-                "pursuer_speeds",
-            ),
-            (
-                GameSpec {
-                    pursuer_speeds: Some(vec![1.0, 1.0, 0.0]),
-                    ..GameSpec::paper_training()
-                },
-                "pursuer_speeds",
-            ),
+            (GameSpec { pursuers: 0, ..GameSpec::paper_training() }, "pursuers"),
+            (GameSpec { evader_speed: 0.0, ..GameSpec::paper_training() }, "evader_speed"),
+            (GameSpec { pursuer_speed: -1.0, ..GameSpec::paper_training() }, "pursuer_speed"),
+            (GameSpec { dt: f64::NAN, ..GameSpec::paper_training() }, "dt"),
+            (GameSpec { grid: f64::INFINITY, ..GameSpec::paper_training() }, "grid"),
+            (GameSpec { capture_radius: 0.0, ..GameSpec::paper_training() }, "capture_radius"),
+            (GameSpec { target_radius: -0.1, ..GameSpec::paper_training() }, "target_radius"),
+            (GameSpec { max_time: Some(0.0), ..GameSpec::paper_training() }, "max_time"),
+            (GameSpec { max_time: Some(1e9), ..GameSpec::paper_training() }, "max_time"),
+            (GameSpec { pursuer_speeds: Some(vec![1.0]), ..GameSpec::paper_training() }, "pursuer_speeds"),
+            (GameSpec { pursuer_speeds: Some(vec![1.0, 1.0, 0.0]), ..GameSpec::paper_training() }, "pursuer_speeds"),
         ];
         for (spec, field) in cases {
             let err = spec.build().unwrap_err();
@@ -345,10 +246,7 @@ mod tests {
 
     #[test]
     fn heterogeneous_speeds_are_kept() {
-        let spec = GameSpec {
-            pursuer_speeds: Some(vec![1.0, 1.2, 0.8]),
-            ..GameSpec::paper_training()
-        };
+        let spec = GameSpec { pursuer_speeds: Some(vec![1.0, 1.2, 0.8]), ..GameSpec::paper_training() };
         assert_eq!(spec.build().unwrap().pursuer_speeds(), &[1.0, 1.2, 0.8]);
     }
 

@@ -36,9 +36,7 @@ impl std::str::FromStr for PursuitPolicy {
         match s {
             "relay" | "p1" => Ok(PursuitPolicy::Relay),
             "all_pursue" | "all-pursue" | "all" | "p2" => Ok(PursuitPolicy::AllPursue),
-            _ => Err(format!(
-                "unknown pursuit policy '{s}' (expected relay or all_pursue)"
-            )),
+            _ => Err(format!("unknown pursuit policy '{s}' (expected relay or all_pursue)")),
         }
     }
 }
@@ -50,8 +48,7 @@ pub fn active_pursuer(game: &Game, evader: Vec2, pursuers: &[Vec2]) -> usize {
     let mut best = 0;
     let mut best_key = (f64::INFINITY, f64::INFINITY);
     for (i, (&p, &speed)) in pursuers.iter().zip(game.pursuer_speeds()).enumerate() {
-        let t = phi_c(evader, p, game.evader_speed(), speed, game.capture_radius())
-            .clamped(game.max_time());
+        let t = phi_c(evader, p, game.evader_speed(), speed, game.capture_radius()).clamped(game.max_time());
         let key = (t, (evader - p).norm_squared());
         if key < best_key {
             best_key = key;
@@ -68,13 +65,7 @@ pub fn heading_at(evader: Vec2, pursuer: Vec2) -> Vec2 {
 }
 
 /// Fill `inputs` with every pursuer's input under `policy`.
-pub fn pursuer_inputs(
-    game: &Game,
-    policy: PursuitPolicy,
-    evader: Vec2,
-    pursuers: &[Vec2],
-    inputs: &mut Vec<Vec2>,
-) {
+pub fn pursuer_inputs(game: &Game, policy: PursuitPolicy, evader: Vec2, pursuers: &[Vec2], inputs: &mut Vec<Vec2>) {
     inputs.clear();
     match policy {
         PursuitPolicy::Relay => {
@@ -98,30 +89,15 @@ mod tests {
 
     #[test]
     fn relay_moves_only_the_quickest_pursuer() {
-        let game = GameSpec {
-            pursuers: 3,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 3, ..GameSpec::paper_training() }.build().unwrap();
         let evader = Vec2::new(0.5, 0.5);
-        let pursuers = [
-            Vec2::new(0.9, 0.5),
-            Vec2::new(0.5, 0.6),
-            Vec2::new(0.0, 0.0),
-        ];
+        let pursuers = [Vec2::new(0.9, 0.5), Vec2::new(0.5, 0.6), Vec2::new(0.0, 0.0)];
         let mut inputs = Vec::new();
         pursuer_inputs(&game, PursuitPolicy::Relay, evader, &pursuers, &mut inputs);
         assert_eq!(inputs[0], Vec2::zeros());
         assert!((inputs[1] - Vec2::new(0.0, -1.0)).norm() < 1e-15);
         assert_eq!(inputs[2], Vec2::zeros());
-        pursuer_inputs(
-            &game,
-            PursuitPolicy::AllPursue,
-            evader,
-            &pursuers,
-            &mut inputs,
-        );
+        pursuer_inputs(&game, PursuitPolicy::AllPursue, evader, &pursuers, &mut inputs);
         assert!(inputs.iter().all(|u| (u.norm() - 1.0).abs() < 1e-15));
         assert!((inputs[0] - Vec2::new(-1.0, 0.0)).norm() < 1e-15);
     }
@@ -129,11 +105,7 @@ mod tests {
     #[test]
     fn relay_accounts_for_speed() {
         // Equal-speed pursuers never catch a fleeing evader (phi_c = T_f); a faster one does.
-        let spec = GameSpec {
-            pursuers: 2,
-            pursuer_speeds: Some(vec![1.0, 2.0]),
-            ..GameSpec::paper_training()
-        };
+        let spec = GameSpec { pursuers: 2, pursuer_speeds: Some(vec![1.0, 2.0]), ..GameSpec::paper_training() };
         let game = spec.build().unwrap();
         let evader = Vec2::new(0.5, 0.5);
         let pursuers = [Vec2::new(0.6, 0.5), Vec2::new(0.0, 0.5)];
@@ -143,31 +115,16 @@ mod tests {
     #[test]
     fn relay_breaks_ties_at_the_time_bound_by_distance() {
         // Equal speeds: no pursuer can catch a fleeing evader, so phi_c ties at T_f for all.
-        let game = GameSpec {
-            pursuers: 3,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 3, ..GameSpec::paper_training() }.build().unwrap();
         let evader = Vec2::new(0.5, 0.5);
-        let pursuers = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(0.9, 0.9),
-            Vec2::new(0.5, 0.3),
-        ];
+        let pursuers = [Vec2::new(0.0, 0.0), Vec2::new(0.9, 0.9), Vec2::new(0.5, 0.3)];
         assert_eq!(active_pursuer(&game, evader, &pursuers), 2);
     }
 
     #[test]
     fn policy_names_parse() {
-        assert_eq!(
-            "relay".parse::<PursuitPolicy>().unwrap(),
-            PursuitPolicy::Relay
-        );
-        assert_eq!(
-            "all_pursue".parse::<PursuitPolicy>().unwrap(),
-            PursuitPolicy::AllPursue
-        );
+        assert_eq!("relay".parse::<PursuitPolicy>().unwrap(), PursuitPolicy::Relay);
+        assert_eq!("all_pursue".parse::<PursuitPolicy>().unwrap(), PursuitPolicy::AllPursue);
         assert!("swarm".parse::<PursuitPolicy>().is_err());
     }
 }

@@ -63,22 +63,10 @@ mod tests {
     #[test]
     fn streams_are_reproducible_and_distinct() {
         let draw = |seed, index, purpose| stream(seed, index, purpose).random::<u64>();
-        assert_eq!(
-            draw(7, 3, Stream::InitialConditions),
-            draw(7, 3, Stream::InitialConditions)
-        );
-        assert_ne!(
-            draw(7, 3, Stream::InitialConditions),
-            draw(7, 4, Stream::InitialConditions)
-        );
-        assert_ne!(
-            draw(7, 3, Stream::InitialConditions),
-            draw(8, 3, Stream::InitialConditions)
-        );
-        assert_ne!(
-            draw(7, 3, Stream::InitialConditions),
-            draw(7, 3, Stream::Actions)
-        );
+        assert_eq!(draw(7, 3, Stream::InitialConditions), draw(7, 3, Stream::InitialConditions));
+        assert_ne!(draw(7, 3, Stream::InitialConditions), draw(7, 4, Stream::InitialConditions));
+        assert_ne!(draw(7, 3, Stream::InitialConditions), draw(8, 3, Stream::InitialConditions));
+        assert_ne!(draw(7, 3, Stream::InitialConditions), draw(7, 3, Stream::Actions));
     }
 
     #[test]

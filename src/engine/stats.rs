@@ -19,16 +19,8 @@ pub fn wilson_interval(successes: u64, trials: u64, z: f64) -> [f64; 2] {
     let center = (p + z2 / (2.0 * n)) / denom;
     let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
     // The exact bounds at the extremes are 0 and 1; do not let round-off move them.
-    let lo = if successes == 0 {
-        0.0
-    } else {
-        (center - half).max(0.0)
-    };
-    let hi = if successes == trials {
-        1.0
-    } else {
-        (center + half).min(1.0)
-    };
+    let lo = if successes == 0 { 0.0 } else { (center - half).max(0.0) };
+    let hi = if successes == trials { 1.0 } else { (center + half).min(1.0) };
     [lo, hi]
 }
 
@@ -42,16 +34,8 @@ pub struct Rate {
 
 impl Rate {
     pub fn of(count: u64, trials: u64) -> Self {
-        let rate = if trials == 0 {
-            0.0
-        } else {
-            count as f64 / trials as f64
-        };
-        Self {
-            count,
-            rate,
-            ci95: wilson_interval(count, trials, Z_95),
-        }
+        let rate = if trials == 0 { 0.0 } else { count as f64 / trials as f64 };
+        Self { count, rate, ci95: wilson_interval(count, trials, Z_95) }
     }
 }
 
@@ -100,13 +84,8 @@ impl StatsAccumulator {
             captured: Rate::of(self.captured, n),
             reached: Rate::of(self.reached, n),
             timeout: Rate::of(self.timeout, n),
-            mean_stages: if n == 0 {
-                0.0
-            } else {
-                self.stage_sum as f64 / n as f64
-            },
-            mean_time_to_target: (self.reached > 0)
-                .then(|| self.success_time_sum / self.reached as f64),
+            mean_stages: if n == 0 { 0.0 } else { self.stage_sum as f64 / n as f64 },
+            mean_time_to_target: (self.reached > 0).then(|| self.success_time_sum / self.reached as f64),
         }
     }
 }
@@ -119,10 +98,7 @@ mod tests {
     fn wilson_matches_a_worked_example() {
         // 895 of 1000: centre (p + z^2/2n)/(1 + z^2/n), half-width as in Wilson (1927).
         let [lo, hi] = wilson_interval(895, 1000, Z_95);
-        assert!(
-            (lo - 0.8745).abs() < 5e-4 && (hi - 0.9125).abs() < 5e-4,
-            "{lo} {hi}"
-        );
+        assert!((lo - 0.8745).abs() < 5e-4 && (hi - 0.9125).abs() < 5e-4, "{lo} {hi}");
         // The interval stays inside [0, 1] and is not degenerate at the extremes.
         let [lo, hi] = wilson_interval(0, 50, Z_95);
         assert_eq!(lo, 0.0);
@@ -140,16 +116,10 @@ mod tests {
         acc.add(Outcome::Captured, 50, 0.5);
         acc.add(Outcome::Timeout, 1000, 10.0);
         let s = acc.stats();
-        assert_eq!(
-            (s.captured.count, s.reached.count, s.timeout.count),
-            (1, 2, 1)
-        );
+        assert_eq!((s.captured.count, s.reached.count, s.timeout.count), (1, 2, 1));
         assert_eq!(s.reached.rate, 0.5);
         assert_eq!(s.mean_stages, 362.5);
         assert_eq!(s.mean_time_to_target, Some(2.0));
-        assert_eq!(
-            StatsAccumulator::default().stats().mean_time_to_target,
-            None
-        );
+        assert_eq!(StatsAccumulator::default().stats().mean_time_to_target, None);
     }
 }

@@ -34,35 +34,37 @@ impl CaptureTime {
     }
 }
 
-/// `a*b - c*d` with one rounding error (Kahan's fused-multiply-add trick).
-///
-/// The discriminant `b^2 - a c` is small exactly when the evader grazes the capture circle;
-/// computing it naively there loses all significant digits.
-#[inline]
-fn diff_of_products(a: f64, b: f64, c: f64, d: f64) -> f64 {
-    let cd = c * d;
-    let err = c.mul_add(-d, cd);
-    a.mul_add(b, -cd) + err
-}
-
 /// Least positive root of the capture equation for relative position `r = x_e - x_i`, evader
-/// speed `ve` along the unit (or zero) direction `u_e`, pursuer speed `vp`, capture radius `ell`.
+/// speed `ve` along the unit direction `u_e` (or zero: standing still), pursuer speed `vp`,
+/// capture radius `ell`.
 #[inline]
-pub fn time_to_capture(
-    r: Vec2,
-    u_e: Vec2,
-    evader_speed: f64,
-    pursuer_speed: f64,
-    ell: f64,
-) -> CaptureTime {
-    let c = diff_of_products(r.x, r.x, -r.y, r.y) - ell * ell; // |r|^2 - ell^2
+pub fn time_to_capture(r: Vec2, u_e: Vec2, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
+    let c = r.norm_squared() - ell * ell;
     if c <= 0.0 {
         return CaptureTime::Captured;
     }
-    let a = diff_of_products(evader_speed, evader_speed, pursuer_speed, pursuer_speed);
+    if u_e.x == 0.0 && u_e.y == 0.0 {
+        // A zero input means the evader stands still: the pursuer runs the distance.
+        return CaptureTime::At((r.norm() - ell) / pursuer_speed);
+    }
+    let ve = evader_speed;
+    let vp = pursuer_speed;
+    let along = r.dot(&u_e);
+    let across = r.x * u_e.y - r.y * u_e.x;
+    // a = ve^2 - vp^2 as a product, exact in sign and accurate when the speeds are close.
+    let a = (ve - vp) * (ve + vp);
     // Half the linear coefficient.
-    let b = evader_speed * r.dot(&u_e) - ell * pursuer_speed;
-    let disc = diff_of_products(b, b, a, c);
+    let b = ve * along - ell * vp;
+    // The discriminant b^2 - a c, rewritten with |u_e| = 1 as (ve ell - vp <r,u>)^2 - a (r x u)^2:
+    // a sum of squares when the pursuer is at least as fast (a <= 0), and a factored
+    // difference of squares otherwise, so it never subtracts two large nearly equal numbers.
+    let x = ve * ell - vp * along;
+    let disc = if a <= 0.0 {
+        x * x - a * across * across
+    } else {
+        let y = a.sqrt() * across.abs();
+        (x.abs() - y) * (x.abs() + y)
+    };
     if disc < 0.0 {
         return CaptureTime::Never;
     }
@@ -91,28 +93,24 @@ pub fn time_to_capture(
 }
 
 /// phi_c: min-max time to capture, the evader fleeing straight away from the pursuer.
+///
+/// With u_e = r/|r| the capture equation factors: the least positive root is the tail chase
+/// (|r| - ell)/(vp - ve), and there is none unless the pursuer is faster.
 #[inline]
-pub fn phi_c(
-    evader: Vec2,
-    pursuer: Vec2,
-    evader_speed: f64,
-    pursuer_speed: f64,
-    ell: f64,
-) -> CaptureTime {
-    let r = evader - pursuer;
-    time_to_capture(r, unit_or_zero(r), evader_speed, pursuer_speed, ell)
+pub fn phi_c(evader: Vec2, pursuer: Vec2, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
+    let distance = (evader - pursuer).norm();
+    if distance <= ell {
+        CaptureTime::Captured
+    } else if pursuer_speed > evader_speed {
+        CaptureTime::At((distance - ell) / (pursuer_speed - evader_speed))
+    } else {
+        CaptureTime::Never
+    }
 }
 
 /// phi_a: time to capture when the evader holds the fixed heading `u_e`.
 #[inline]
-pub fn phi_a(
-    evader: Vec2,
-    pursuer: Vec2,
-    u_e: Vec2,
-    evader_speed: f64,
-    pursuer_speed: f64,
-    ell: f64,
-) -> CaptureTime {
+pub fn phi_a(evader: Vec2, pursuer: Vec2, u_e: Vec2, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
     time_to_capture(evader - pursuer, u_e, evader_speed, pursuer_speed, ell)
 }
 
@@ -126,14 +124,7 @@ pub fn phi_s(
     pursuer_speed: f64,
     ell: f64,
 ) -> CaptureTime {
-    phi_a(
-        evader,
-        pursuer,
-        unit_or_zero(target - evader),
-        evader_speed,
-        pursuer_speed,
-        ell,
-    )
+    phi_a(evader, pursuer, unit_or_zero(target - evader), evader_speed, pursuer_speed, ell)
 }
 
 /// phi_T: time for the evader to reach the target, ignoring the pursuers.
@@ -160,14 +151,7 @@ mod tests {
     fn equal_speeds_running_at_the_pursuer_meet_halfway() {
         // Evader at the origin, pursuer one unit east, evader runs east: closing speed 2,
         // the gap to close is 1 - ell, and the linear equation gives (1 - ell^2) / (2 (1 + ell)).
-        let t = at(phi_a(
-            Vec2::zeros(),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(1.0, 0.0),
-            1.0,
-            1.0,
-            ELL,
-        ));
+        let t = at(phi_a(Vec2::zeros(), Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 1.0, 1.0, ELL));
         assert!((t - 0.9999 / 2.02).abs() < 1e-15, "{t}");
     }
 
@@ -187,36 +171,26 @@ mod tests {
 
     #[test]
     fn faster_evader_escapes_when_fleeing() {
-        assert_eq!(
-            phi_c(Vec2::zeros(), Vec2::new(1.0, 0.0), 1.5, 1.0, ELL),
-            CaptureTime::Never
-        );
+        assert_eq!(phi_c(Vec2::zeros(), Vec2::new(1.0, 0.0), 1.5, 1.0, ELL), CaptureTime::Never);
     }
 
     #[test]
     fn faster_evader_running_at_the_pursuer_is_caught() {
         // |r| - ve t = ell + vp t => t = (|r| - ell)/(ve + vp).
-        let t = at(phi_a(
-            Vec2::zeros(),
-            Vec2::new(1.0, 0.0),
-            Vec2::new(1.0, 0.0),
-            1.5,
-            1.0,
-            ELL,
-        ));
+        let t = at(phi_a(Vec2::zeros(), Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 1.5, 1.0, ELL));
         assert!((t - 0.99 / 2.5).abs() < 1e-12, "{t}");
     }
 
     #[test]
     fn coincident_and_inside_radius_is_captured() {
-        assert_eq!(
-            phi_c(Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), 1.0, 1.0, ELL),
-            CaptureTime::Captured
-        );
-        assert_eq!(
-            phi_c(Vec2::new(1.0, 1.0), Vec2::new(1.005, 1.0), 1.0, 1.0, ELL),
-            CaptureTime::Captured
-        );
+        assert_eq!(phi_c(Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), 1.0, 1.0, ELL), CaptureTime::Captured);
+        assert_eq!(phi_c(Vec2::new(1.0, 1.0), Vec2::new(1.005, 1.0), 1.0, 1.0, ELL), CaptureTime::Captured);
+    }
+
+    #[test]
+    fn a_standing_evader_is_caught_at_distance_over_speed() {
+        let t = at(time_to_capture(Vec2::new(3.0, 4.0), Vec2::zeros(), 0.9, 1.0, ELL));
+        assert!((t - 4.99).abs() < 1e-12, "{t}");
     }
 
     #[test]
@@ -243,10 +217,7 @@ mod tests {
             if let CaptureTime::At(t) = t {
                 assert!(t.is_finite() && t > 0.0);
                 if let Some(prev) = last {
-                    assert!(
-                        t >= prev - 1e-12,
-                        "capture time should grow as the heading turns away"
-                    );
+                    assert!(t >= prev - 1e-12, "capture time should grow as the heading turns away");
                 }
                 last = Some(t);
             }
@@ -254,6 +225,19 @@ mod tests {
     }
 
     proptest! {
+        /// The closed form of phi_c is the least root of the general equation.
+        #[test]
+        fn phi_c_closed_form_matches_the_quadratic(
+            rx in -10.0f64..10.0, ry in -10.0f64..10.0, ve in 0.1f64..2.0, vp in 0.1f64..2.0,
+        ) {
+            let (e, p) = (Vec2::new(rx, ry), Vec2::zeros());
+            let general = time_to_capture(e - p, unit_or_zero(e - p), ve, vp, ELL);
+            match (phi_c(e, p, ve, vp, ELL), general) {
+                (CaptureTime::At(a), CaptureTime::At(b)) => prop_assert!((a - b).abs() <= 1e-9 * (1.0 + a), "{a} vs {b}"),
+                (a, b) => prop_assert_eq!(a, b),
+            }
+        }
+
         /// The returned time really is a root: the pursuer's reach equals the evader's distance.
         #[test]
         fn returned_time_solves_the_interception_geometry(

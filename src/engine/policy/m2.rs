@@ -12,20 +12,10 @@ use crate::engine::time_metrics::phi_a;
 
 /// Build the M-2 matrix (row-major, N rows, N+1 columns) and the evader direction of every
 /// column.
-pub fn m2_matrix(
-    game: &Game,
-    state: &GameState,
-    directions: &mut Vec<Vec2>,
-    entries: &mut Vec<f64>,
-) {
+pub fn m2_matrix(game: &Game, state: &GameState, directions: &mut Vec<Vec2>, entries: &mut Vec<f64>) {
     let n = state.pursuers.len();
     directions.clear();
-    directions.extend(
-        state
-            .pursuers
-            .iter()
-            .map(|&p| unit_or_zero(state.evader - p)),
-    );
+    directions.extend(state.pursuers.iter().map(|&p| unit_or_zero(state.evader - p)));
     directions.push(unit_or_zero(state.target - state.evader));
     let to_target = state.target - state.evader;
     let (ve, ell, tf) = (game.evader_speed(), game.capture_radius(), game.max_time());
@@ -71,10 +61,7 @@ impl EvaderPolicy for M2Policy {
             Err(_) => n,
         };
         self.entries = matrix.into_data();
-        Decision {
-            direction: self.directions[action],
-            action,
-        }
+        Decision { direction: self.directions[action], action }
     }
 }
 
@@ -85,13 +72,7 @@ mod tests {
 
     #[test]
     fn matrix_follows_algorithm_1() {
-        let game = GameSpec {
-            pursuers: 2,
-            evader_speed: 0.9,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 2, evader_speed: 0.9, ..GameSpec::paper_training() }.build().unwrap();
         let state = GameState {
             evader: Vec2::new(0.5, 0.5),
             pursuers: vec![Vec2::new(0.2, 0.5), Vec2::new(0.5, 0.9)],
@@ -114,8 +95,6 @@ mod tests {
         let largest = raw.iter().cloned().fold(0.0, f64::max);
         let expected = raw[3] / largest + 1.0;
         assert!((m[3] - expected).abs() < 1e-12, "{} vs {expected}", m[3]);
-        assert!(m
-            .iter()
-            .all(|v| v.is_finite() && *v <= 2.0 + 1e-12 && *v >= -1.0 - 1e-12));
+        assert!(m.iter().all(|v| v.is_finite() && *v <= 2.0 + 1e-12 && *v >= -1.0 - 1e-12));
     }
 }

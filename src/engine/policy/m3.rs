@@ -31,19 +31,10 @@ impl EvaderPolicy for M3Policy {
     }
 
     fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Decision {
-        let features = stage_features(
-            game,
-            state.evader,
-            &state.pursuers,
-            state.target,
-            &mut self.scratch,
-        );
+        let features = stage_features(game, state.evader, &state.pursuers, state.target, &mut self.scratch);
         let solution = solve_2xn(&m3_matrix(&features));
         let action = sample_index(&solution.col_strategy, rng);
-        Decision {
-            direction: features.directions[action],
-            action,
-        }
+        Decision { direction: features.directions[action], action }
     }
 }
 
@@ -58,12 +49,7 @@ mod tests {
     fn a_clear_path_to_the_target_is_taken() {
         // One pursuer straight behind the evader, the target straight ahead: fleeing, the gap
         // and seeking all point east, and the sidestep (north or south) is dominated.
-        let game = GameSpec {
-            pursuers: 1,
-            ..GameSpec::paper_training()
-        }
-        .build()
-        .unwrap();
+        let game = GameSpec { pursuers: 1, ..GameSpec::paper_training() }.build().unwrap();
         let state = GameState {
             evader: Vec2::new(0.5, 0.5),
             pursuers: vec![Vec2::new(0.0, 0.5)],

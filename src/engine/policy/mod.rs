@@ -3,6 +3,7 @@
 
 pub mod m2;
 pub mod m3;
+pub mod seek;
 
 use serde::{Deserialize, Serialize};
 
@@ -19,15 +20,18 @@ pub enum Method {
     M2,
     /// Fixed 2 x 4 game of heading reward plus the least next-state learning variable.
     M3,
+    /// Baseline: straight to the target, no game.
+    Seek,
 }
 
 impl Method {
-    pub const ALL: [Method; 2] = [Method::M2, Method::M3];
+    pub const ALL: [Method; 3] = [Method::M2, Method::M3, Method::Seek];
 
     pub fn as_str(self) -> &'static str {
         match self {
             Method::M2 => "m2",
             Method::M3 => "m3",
+            Method::Seek => "seek",
         }
     }
 
@@ -36,6 +40,7 @@ impl Method {
         match self {
             Method::M2 => "M-2",
             Method::M3 => "M-3",
+            Method::Seek => "Seek",
         }
     }
 
@@ -44,6 +49,7 @@ impl Method {
         match self {
             Method::M2 => Box::new(m2::M2Policy::default()),
             Method::M3 => Box::new(m3::M3Policy::default()),
+            Method::Seek => Box::new(seek::SeekPolicy),
         }
     }
 }
@@ -58,15 +64,9 @@ impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let lower = s.trim().to_ascii_lowercase().replace('-', "");
-        Method::ALL
-            .into_iter()
-            .find(|m| m.as_str() == lower)
-            .ok_or_else(|| {
-                format!(
-                    "unknown method '{s}' (expected one of: {})",
-                    Method::ALL.map(Method::as_str).join(", ")
-                )
-            })
+        Method::ALL.into_iter().find(|m| m.as_str() == lower).ok_or_else(|| {
+            format!("unknown method '{s}' (expected one of: {})", Method::ALL.map(Method::as_str).join(", "))
+        })
     }
 }
 

@@ -12,12 +12,7 @@ use super::{pure_strategy, PayoffMatrix, Solution};
 /// The row player's optimal p (weight of row 0) and the envelope value there.
 #[inline]
 fn row_optimum(row0: &[f64], row1: &[f64]) -> (f64, f64) {
-    let envelope = |p: f64| {
-        row0.iter()
-            .zip(row1)
-            .map(|(&a, &b)| b + p * (a - b))
-            .fold(f64::NEG_INFINITY, f64::max)
-    };
+    let envelope = |p: f64| row0.iter().zip(row1).map(|(&a, &b)| b + p * (a - b)).fold(f64::NEG_INFINITY, f64::max);
     let (mut best_p, mut best_v) = (0.0, envelope(0.0));
     let v1 = envelope(1.0);
     if v1 < best_v {
@@ -105,11 +100,7 @@ pub struct SmallSolution<const N: usize> {
 pub fn solve_2xn<const N: usize>(m: &[[f64; N]; 2]) -> SmallSolution<N> {
     let mut col_strategy = [0.0; N];
     let (value, p) = solve_two_rows(&m[0], &m[1], &mut col_strategy);
-    SmallSolution {
-        value,
-        row_strategy: [p, 1.0 - p],
-        col_strategy,
-    }
+    SmallSolution { value, row_strategy: [p, 1.0 - p], col_strategy }
 }
 
 /// Solve a game with one or two rows or columns exactly.
@@ -117,60 +108,36 @@ pub fn solve_small_side(m: &PayoffMatrix) -> Solution {
     let (rows, cols) = (m.rows(), m.cols());
     if rows == 1 {
         let (j, value) = argmax(m.row(0));
-        return Solution {
-            value,
-            row_strategy: vec![1.0],
-            col_strategy: pure_strategy(cols, j),
-        };
+        return Solution { value, row_strategy: vec![1.0], col_strategy: pure_strategy(cols, j) };
     }
     if cols == 1 {
         let column: Vec<f64> = (0..rows).map(|r| m.get(r, 0)).collect();
         let (i, value) = argmin(&column);
-        return Solution {
-            value,
-            row_strategy: pure_strategy(rows, i),
-            col_strategy: vec![1.0],
-        };
+        return Solution { value, row_strategy: pure_strategy(rows, i), col_strategy: vec![1.0] };
     }
     if rows == 2 {
         let mut y = vec![0.0; cols];
         let (value, p) = solve_two_rows(m.row(0), m.row(1), &mut y);
-        return Solution {
-            value,
-            row_strategy: vec![p, 1.0 - p],
-            col_strategy: y,
-        };
+        return Solution { value, row_strategy: vec![p, 1.0 - p], col_strategy: y };
     }
     debug_assert_eq!(cols, 2);
     let flipped = solve_small_side(&m.negated_transpose());
-    Solution {
-        value: -flipped.value,
-        row_strategy: flipped.col_strategy,
-        col_strategy: flipped.row_strategy,
-    }
+    Solution { value: -flipped.value, row_strategy: flipped.col_strategy, col_strategy: flipped.row_strategy }
 }
 
 fn argmax(values: &[f64]) -> (usize, f64) {
-    values
-        .iter()
-        .copied()
-        .enumerate()
-        .fold((0, f64::NEG_INFINITY), |best, (i, v)| {
+    values.iter().copied().enumerate().fold(
+        (0, f64::NEG_INFINITY),
+        |best, (i, v)| {
             if v > best.1 {
                 (i, v)
             } else {
                 best
             }
-        })
+        },
+    )
 }
 
 fn argmin(values: &[f64]) -> (usize, f64) {
-    values
-        .iter()
-        .copied()
-        .enumerate()
-        .fold(
-            (0, f64::INFINITY),
-            |best, (i, v)| if v < best.1 { (i, v) } else { best },
-        )
+    values.iter().copied().enumerate().fold((0, f64::INFINITY), |best, (i, v)| if v < best.1 { (i, v) } else { best })
 }

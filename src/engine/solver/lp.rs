@@ -9,9 +9,7 @@
 //! in v makes them sum to one), so one solve gives both strategies.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 use super::{pure_strategy, PayoffMatrix, Solution, SolveError};
 
@@ -24,17 +22,11 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     let (rows, cols) = (m.rows(), m.cols());
     let (lo, hi) = (0..rows)
         .flat_map(|r| m.row(r).iter().copied())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
     let range = hi - lo;
     if range == 0.0 {
         // Every strategy is optimal in a constant game.
-        return Ok(Solution {
-            value: lo,
-            row_strategy: pure_strategy(rows, 0),
-            col_strategy: pure_strategy(cols, 0),
-        });
+        return Ok(Solution { value: lo, row_strategy: pure_strategy(rows, 0), col_strategy: pure_strategy(cols, 0) });
     }
     // Affine scaling to [0, 1] keeps the interior-point method well conditioned; the value
     // scales back, the strategies are unchanged.
@@ -70,10 +62,7 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     q[rows] = 1.0;
     let mut b = vec![0.0; n_cons];
     b[0] = 1.0;
-    let cones = [
-        SupportedConeT::ZeroConeT(1),
-        SupportedConeT::NonnegativeConeT(cols + rows),
-    ];
+    let cones = [SupportedConeT::ZeroConeT(1), SupportedConeT::NonnegativeConeT(cols + rows)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .tol_gap_abs(LP_TOLERANCE)
@@ -89,19 +78,11 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     let solution = &solver.solution;
     match solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        status => {
-            return Err(SolveError::Lp(format!(
-                "clarabel stopped with status {status:?}"
-            )))
-        }
+        status => return Err(SolveError::Lp(format!("clarabel stopped with status {status:?}"))),
     }
     let row_strategy = normalised(&solution.x[..rows]);
     let col_strategy = normalised(&solution.z[1..1 + cols]);
-    Ok(Solution {
-        value: lo + range * solution.x[rows],
-        row_strategy,
-        col_strategy,
-    })
+    Ok(Solution { value: lo + range * solution.x[rows], row_strategy, col_strategy })
 }
 
 /// Clip the solver's tiny negative round-off and renormalise to a probability vector.

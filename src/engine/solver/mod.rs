@@ -19,11 +19,7 @@ pub enum SolveError {
     #[error("the payoff matrix is empty")]
     Empty,
     #[error("row {row} has {len} entries but row 0 has {expected} (the matrix is ragged)")]
-    Ragged {
-        row: usize,
-        len: usize,
-        expected: usize,
-    },
+    Ragged { row: usize, len: usize, expected: usize },
     #[error("entry ({row}, {col}) is not a finite number")]
     NonFinite { row: usize, col: usize },
     #[error("the linear program was not solved: {0}")]
@@ -44,16 +40,9 @@ impl PayoffMatrix {
         if rows == 0 || cols == 0 {
             return Err(SolveError::Empty);
         }
-        assert_eq!(
-            data.len(),
-            rows * cols,
-            "PayoffMatrix::new: data length must be rows * cols"
-        );
+        assert_eq!(data.len(), rows * cols, "PayoffMatrix::new: data length must be rows * cols");
         if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            return Err(SolveError::NonFinite {
-                row: k / cols,
-                col: k % cols,
-            });
+            return Err(SolveError::NonFinite { row: k / cols, col: k % cols });
         }
         Ok(Self { rows, cols, data })
     }
@@ -65,11 +54,7 @@ impl PayoffMatrix {
             return Err(SolveError::Empty);
         }
         if let Some((row, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != cols) {
-            return Err(SolveError::Ragged {
-                row,
-                len: r.len(),
-                expected: cols,
-            });
+            return Err(SolveError::Ragged { row, len: r.len(), expected: cols });
         }
         Self::new(rows.len(), cols, rows.concat())
     }
@@ -102,25 +87,17 @@ impl PayoffMatrix {
         for c in 0..self.cols {
             data.extend((0..self.rows).map(|r| -self.get(r, c)));
         }
-        Self {
-            rows: self.cols,
-            cols: self.rows,
-            data,
-        }
+        Self { rows: self.cols, cols: self.rows, data }
     }
 
     /// `x^T M`: the payoff of each column against the row mixture `x`.
     pub fn column_payoffs(&self, x: &[f64]) -> Vec<f64> {
-        (0..self.cols)
-            .map(|c| (0..self.rows).map(|r| x[r] * self.get(r, c)).sum())
-            .collect()
+        (0..self.cols).map(|c| (0..self.rows).map(|r| x[r] * self.get(r, c)).sum()).collect()
     }
 
     /// `M y`: the payoff of each row against the column mixture `y`.
     pub fn row_payoffs(&self, y: &[f64]) -> Vec<f64> {
-        (0..self.rows)
-            .map(|r| self.row(r).iter().zip(y).map(|(m, p)| m * p).sum())
-            .collect()
+        (0..self.rows).map(|r| self.row(r).iter().zip(y).map(|(m, p)| m * p).sum()).collect()
     }
 }
 
@@ -138,14 +115,8 @@ impl Solution {
     /// How much either player gains by a best response against the other's strategy, measured
     /// from the reported value (0 for an exact equilibrium).
     pub fn exploitability(&self, m: &PayoffMatrix) -> f64 {
-        let best_col = m
-            .column_payoffs(&self.row_strategy)
-            .into_iter()
-            .fold(f64::NEG_INFINITY, f64::max);
-        let best_row = m
-            .row_payoffs(&self.col_strategy)
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
+        let best_col = m.column_payoffs(&self.row_strategy).into_iter().fold(f64::NEG_INFINITY, f64::max);
+        let best_row = m.row_payoffs(&self.col_strategy).into_iter().fold(f64::INFINITY, f64::min);
         (best_col - self.value).max(self.value - best_row)
     }
 }
@@ -175,11 +146,7 @@ mod tests {
         assert_eq!(PayoffMatrix::from_rows(&[vec![]]), Err(SolveError::Empty));
         assert_eq!(
             PayoffMatrix::from_rows(&[vec![1.0, 2.0], vec![3.0]]),
-            Err(SolveError::Ragged {
-                row: 1,
-                len: 1,
-                expected: 2
-            })
+            Err(SolveError::Ragged { row: 1, len: 1, expected: 2 })
         );
         assert_eq!(
             PayoffMatrix::from_rows(&[vec![1.0, 2.0], vec![3.0, f64::NAN]]),
@@ -202,12 +169,7 @@ mod tests {
 
     #[test]
     fn rock_paper_scissors_is_uniform() {
-        let m = PayoffMatrix::from_rows(&[
-            vec![0.0, 1.0, -1.0],
-            vec![-1.0, 0.0, 1.0],
-            vec![1.0, -1.0, 0.0],
-        ])
-        .unwrap();
+        let m = PayoffMatrix::from_rows(&[vec![0.0, 1.0, -1.0], vec![-1.0, 0.0, 1.0], vec![1.0, -1.0, 0.0]]).unwrap();
         let sol = solve(&m).unwrap();
         assert!(sol.value.abs() < 1e-8);
         for p in sol.row_strategy.iter().chain(&sol.col_strategy) {
@@ -230,11 +192,7 @@ mod tests {
     #[test]
     fn exploitability_detects_a_non_equilibrium() {
         let m = PayoffMatrix::from_rows(&[vec![3.0, 1.0], vec![0.0, 2.0]]).unwrap();
-        let wrong = Solution {
-            value: 1.5,
-            row_strategy: vec![1.0, 0.0],
-            col_strategy: vec![0.25, 0.75],
-        };
+        let wrong = Solution { value: 1.5, row_strategy: vec![1.0, 0.0], col_strategy: vec![0.25, 0.75] };
         assert!((wrong.exploitability(&m) - 1.5).abs() < 1e-12);
     }
 

@@ -20,12 +20,7 @@ fn fine_entry() -> impl Strategy<Value = f64> {
 fn small_side_game() -> impl Strategy<Value = PayoffMatrix> {
     let shape = (1usize..=8, any::<bool>());
     let family = 0u8..6;
-    (
-        shape,
-        family,
-        proptest::collection::vec(fine_entry(), 16),
-        proptest::collection::vec(coarse_entry(), 16),
-    )
+    (shape, family, proptest::collection::vec(fine_entry(), 16), proptest::collection::vec(coarse_entry(), 16))
         .prop_map(|((other, two_rows), family, fine, coarse)| {
             let (rows, cols) = if two_rows { (2, other) } else { (other, 2) };
             let len = rows * cols;
@@ -65,19 +60,12 @@ fn small_side_game() -> impl Strategy<Value = PayoffMatrix> {
 }
 
 fn general_game() -> impl Strategy<Value = PayoffMatrix> {
-    (
-        3usize..=7,
-        3usize..=7,
-        proptest::collection::vec(fine_entry(), 49),
-        any::<bool>(),
-    )
-        .prop_map(|(rows, cols, fine, coarse)| {
-            let data = fine[..rows * cols]
-                .iter()
-                .map(|&v| if coarse { (v / 3.0).round() } else { v })
-                .collect();
+    (3usize..=7, 3usize..=7, proptest::collection::vec(fine_entry(), 49), any::<bool>()).prop_map(
+        |(rows, cols, fine, coarse)| {
+            let data = fine[..rows * cols].iter().map(|&v| if coarse { (v / 3.0).round() } else { v }).collect();
             PayoffMatrix::new(rows, cols, data).unwrap()
-        })
+        },
+    )
 }
 
 proptest! {
