@@ -21,6 +21,8 @@ fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
         episodes: 16,
         seed: 1,
         pursuit: PursuitPolicy::Relay,
+        weights: None,
+        initial_conditions: None,
     };
     let evaluator = Evaluator::new(&spec).unwrap();
     let mut states = Vec::new();
@@ -60,7 +62,7 @@ fn solvers(c: &mut Criterion) {
 fn decisions(c: &mut Criterion) {
     let (game, states) = real_states(5);
     for method in [Method::M2, Method::M3] {
-        let mut policy = method.policy();
+        let mut policy = method.policy(None).unwrap();
         let mut rng = stream(9, 0, Stream::Actions);
         let mut k = 0;
         c.bench_function(&format!("{} decision N=5", method.label()), |b| {

@@ -148,6 +148,8 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         episodes: args.episodes,
         seed: args.seed,
         pursuit: args.pursuit,
+        weights: None,
+        initial_conditions: None,
     };
     let evaluator = Evaluator::new(&spec)?;
     let pool = thread_pool(args.threads)?;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::Outcome;
 use super::episode::{run_episode, EpisodeResult, EpisodeScratch, InitialConditions};
 use super::params::{Game, GameSpec, ParamError};
-use super::policy::{EvaderPolicy, Method};
+use super::policy::{EvaderPolicy, Method, QWeights};
 use super::pursuit::PursuitPolicy;
 use super::rng::{stream, Stream};
 use super::stats::{MethodStats, StatsAccumulator};
@@ -33,6 +33,13 @@ pub struct EvaluationSpec {
     /// The pursuers' strategy during evaluation; the paper uses relay pursuit throughout.
     #[serde(default)]
     pub pursuit: PursuitPolicy,
+    /// M-1's learned weights (required when `methods` contains m1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<QWeights>,
+    /// Play every episode from these positions instead of random draws (the episodes then
+    /// differ only in the mixed strategies' random samples).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_conditions: Option<InitialConditions>,
 }
 
 /// The outcome of one (episode, method).
@@ -59,6 +66,8 @@ pub struct Evaluator {
     episodes: u64,
     seed: u64,
     pursuit: PursuitPolicy,
+    weights: Option<QWeights>,
+    initial_conditions: Option<InitialConditions>,
 }
 
 impl Evaluator {
@@ -76,7 +85,26 @@ impl Evaluator {
                 format!("must be between 1 and {MAX_EPISODES}, got {}", spec.episodes),
             ));
         }
-        Ok(Self { game, methods, episodes: spec.episodes, seed: spec.seed, pursuit: spec.pursuit })
+        for &method in &methods {
+            method.policy(spec.weights.as_ref())?;
+        }
+        if let Some(init) = &spec.initial_conditions {
+            init.validate(&game)?;
+        }
+        Ok(Self {
+            game,
+            methods,
+            episodes: spec.episodes,
+            seed: spec.seed,
+            pursuit: spec.pursuit,
+            weights: spec.weights,
+            initial_conditions: spec.initial_conditions.clone(),
+        })
+    }
+
+    /// A fresh policy of one of this evaluation's methods.
+    fn policy(&self, method: Method) -> Box<dyn EvaderPolicy> {
+        method.policy(self.weights.as_ref()).expect("policies were checked when the evaluator was made")
     }
 
     pub fn game(&self) -> &Game {
@@ -91,7 +119,10 @@ impl Evaluator {
 
     /// Initial conditions of episode `index`.
     pub fn initial_conditions(&self, index: u64) -> InitialConditions {
-        InitialConditions::draw(&self.game, self.seed, index)
+        match &self.initial_conditions {
+            Some(fixed) => fixed.clone(),
+            None => InitialConditions::draw(&self.game, self.seed, index),
+        }
     }
 
     /// Replay episode `index` under `method`, optionally recording the trajectory.
@@ -101,7 +132,7 @@ impl Evaluator {
             method,
             index,
             &init,
-            method.policy().as_mut(),
+            self.policy(method).as_mut(),
             record_trajectory,
             &mut EpisodeScratch::default(),
         )
@@ -127,7 +158,7 @@ impl Evaluator {
         let per_episode: Vec<Vec<EpisodeRecord>> = range
             .into_par_iter()
             .map_init(
-                || (self.methods.iter().map(|m| m.policy()).collect::<Vec<_>>(), EpisodeScratch::default()),
+                || (self.methods.iter().map(|&m| self.policy(m)).collect::<Vec<_>>(), EpisodeScratch::default()),
                 |(policies, scratch), index| {
                     let init = self.initial_conditions(index);
                     self.methods
@@ -196,6 +227,8 @@ mod tests {
             episodes,
             seed: 11,
             pursuit: PursuitPolicy::Relay,
+            weights: None,
+            initial_conditions: None,
         }
     }
 
@@ -251,6 +284,11 @@ mod tests {
     fn checks_methods_and_episodes() {
         assert_eq!(Evaluator::new(&EvaluationSpec { methods: vec![], ..spec(1) }).unwrap_err().field, "methods");
         assert_eq!(Evaluator::new(&spec(0)).unwrap_err().field, "episodes");
+        let m1 = EvaluationSpec { methods: vec![Method::M1], ..spec(1) };
+        assert_eq!(Evaluator::new(&m1).unwrap_err().field, "weights");
+        let nan = EvaluationSpec { weights: Some(QWeights([f64::NAN, 0.0, 0.0, 0.0])), ..m1.clone() };
+        assert_eq!(Evaluator::new(&nan).unwrap_err().field, "weights");
+        assert!(Evaluator::new(&EvaluationSpec { weights: Some(QWeights([1.0; 4])), ..m1 }).is_ok());
         let dup = Evaluator::new(&EvaluationSpec { methods: vec![Method::M2, Method::M2], ..spec(1) }).unwrap();
         assert_eq!(dup.methods(), &[Method::M2]);
     }

@@ -21,6 +21,8 @@ pub enum Stream {
     Weights = 3,
     /// Training: initial conditions of training episodes.
     TrainingEpisodes = 4,
+    /// Training: exploration and both players' action samples.
+    TrainingActions = 5,
 }
 
 /// SplitMix64's finaliser: a bijective mixer with good avalanche.

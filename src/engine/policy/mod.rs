@@ -1,6 +1,7 @@
 //! Evader policies behind one interface: each method builds its stage game, solves it and
 //! samples the evader's action from its equilibrium strategy.
 
+pub mod m1;
 pub mod m2;
 pub mod m3;
 pub mod seek;
@@ -9,13 +10,16 @@ use serde::{Deserialize, Serialize};
 
 use super::dynamics::GameState;
 use super::geometry::Vec2;
-use super::params::Game;
+use super::params::{Game, ParamError};
 use super::rng::EngineRng;
+pub use m1::QWeights;
 
 /// A named evader method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
+    /// Fixed 2 x 4 game of a learned Q-function (min-max Q-learning, Algorithm 2).
+    M1,
     /// N x (N+1) game of time to capture and target heading (Algorithm 1).
     M2,
     /// Fixed 2 x 4 game of heading reward plus the least next-state learning variable.
@@ -25,10 +29,11 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 3] = [Method::M2, Method::M3, Method::Seek];
+    pub const ALL: [Method; 4] = [Method::M1, Method::M2, Method::M3, Method::Seek];
 
     pub fn as_str(self) -> &'static str {
         match self {
+            Method::M1 => "m1",
             Method::M2 => "m2",
             Method::M3 => "m3",
             Method::Seek => "seek",
@@ -38,19 +43,30 @@ impl Method {
     /// The paper's label, "M-2" etc.
     pub fn label(self) -> &'static str {
         match self {
+            Method::M1 => "M-1",
             Method::M2 => "M-2",
             Method::M3 => "M-3",
             Method::Seek => "Seek",
         }
     }
 
+    /// Whether the method needs learned weights.
+    pub fn needs_weights(self) -> bool {
+        self == Method::M1
+    }
+
     /// A fresh policy for this method (policies hold only scratch buffers, no game state).
-    pub fn policy(self) -> Box<dyn EvaderPolicy> {
-        match self {
+    /// M-1 needs `weights`; the other methods ignore them.
+    pub fn policy(self, weights: Option<&QWeights>) -> Result<Box<dyn EvaderPolicy>, ParamError> {
+        Ok(match self {
+            Method::M1 => {
+                let w = weights.ok_or_else(|| ParamError::new("weights", "method m1 needs a trained weight vector"))?;
+                Box::new(m1::M1Policy::new(QWeights::checked(w.0)?))
+            }
             Method::M2 => Box::new(m2::M2Policy::default()),
             Method::M3 => Box::new(m3::M3Policy::default()),
             Method::Seek => Box::new(seek::SeekPolicy),
-        }
+        })
     }
 }
 

@@ -1,0 +1,116 @@
+//! M-1: the fixed 2 x 4 game whose entries are a learned Q-function,
+//! Q(psi, p_i, e_j) = w . zeta(psi, p_i, e_j), zeta = [H(e_j), psi'_1, psi'_2, psi'_3].
+
+use serde::{Deserialize, Serialize};
+
+use super::{Decision, EvaderPolicy, Method};
+use crate::engine::dynamics::GameState;
+use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
+use crate::engine::params::{Game, ParamError};
+use crate::engine::rng::{sample_index, EngineRng};
+use crate::engine::solver::exact::solve_2xn;
+
+/// Weights of the linear Q-function, in the order of zeta: heading, psi'_1, psi'_2, psi'_3.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct QWeights(pub [f64; 4]);
+
+impl QWeights {
+    /// Weights must be finite numbers (a diverged training run is not a policy).
+    pub fn checked(w: [f64; 4]) -> Result<Self, ParamError> {
+        if w.iter().all(|v| v.is_finite()) {
+            Ok(Self(w))
+        } else {
+            Err(ParamError::new("weights", format!("every weight must be a finite number, got {w:?}")))
+        }
+    }
+
+    /// Q = w . zeta.
+    #[inline]
+    pub fn q(&self, zeta: &[f64; 4]) -> f64 {
+        self.0[0] * zeta[0] + self.0[1] * zeta[1] + self.0[2] * zeta[2] + self.0[3] * zeta[3]
+    }
+}
+
+/// The M-1 payoff matrix M_k(i, j) = Q(psi(k), p_i, e_j).
+#[inline]
+pub fn q_matrix(weights: &QWeights, features: &StageFeatures) -> [[f64; 4]; 2] {
+    let mut m = [[0.0; 4]; 2];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, entry) in row.iter_mut().enumerate() {
+            *entry = weights.q(&features.zeta(i, j));
+        }
+    }
+    m
+}
+
+#[derive(Debug)]
+pub struct M1Policy {
+    weights: QWeights,
+    scratch: FeatureScratch,
+}
+
+impl M1Policy {
+    pub fn new(weights: QWeights) -> Self {
+        Self { weights, scratch: FeatureScratch::default() }
+    }
+}
+
+impl EvaderPolicy for M1Policy {
+    fn method(&self) -> Method {
+        Method::M1
+    }
+
+    fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Decision {
+        let features = stage_features(game, state.evader, &state.pursuers, state.target, &mut self.scratch);
+        let solution = solve_2xn(&q_matrix(&self.weights, &features));
+        let action = sample_index(&solution.col_strategy, rng);
+        Decision { direction: features.directions[action], action }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::geometry::Vec2;
+    use crate::engine::params::GameSpec;
+    use crate::engine::policy::m3::m3_matrix;
+    use crate::engine::rng::{stream, Stream};
+
+    #[test]
+    fn the_q_matrix_is_the_weighted_features() {
+        let game = GameSpec::paper_training().build().unwrap();
+        let pursuers = [Vec2::new(0.1, 0.2), Vec2::new(0.7, 0.4), Vec2::new(0.45, 0.9)];
+        let f = stage_features(&game, Vec2::new(0.5, 0.5), &pursuers, Vec2::new(0.9, 0.1), &mut FeatureScratch::default());
+        let w = QWeights([0.5, -1.0, 2.0, 0.25]);
+        let m = q_matrix(&w, &f);
+        let z = f.zeta(1, 3);
+        assert_eq!(m[1][3], 0.5 * z[0] - z[1] + 2.0 * z[2] + 0.25 * z[3]);
+        // Heading-only weights make every row the heading reward.
+        let heading_only = q_matrix(&QWeights([1.0, 0.0, 0.0, 0.0]), &f);
+        assert_eq!(heading_only[0], f.heading);
+        assert_eq!(heading_only[1], f.heading);
+        // The matrix is bounded by the weights: H in [-1, 1], psi' in [0, 1].
+        assert!(m3_matrix(&f).iter().flatten().all(|v| (-1.0..=2.0).contains(v)));
+    }
+
+    #[test]
+    fn heading_only_weights_seek_the_target() {
+        let game = GameSpec::paper_training().build().unwrap();
+        let state = GameState {
+            evader: Vec2::new(0.5, 0.5),
+            pursuers: vec![Vec2::new(0.1, 0.9), Vec2::new(0.2, 0.1), Vec2::new(0.95, 0.95)],
+            target: Vec2::new(0.9, 0.2),
+            stage: 0,
+        };
+        let mut policy = M1Policy::new(QWeights([1.0, 0.0, 0.0, 0.0]));
+        let d = policy.decide(&game, &state, &mut stream(0, 0, Stream::Actions));
+        assert_eq!(d.action, 2);
+    }
+
+    #[test]
+    fn non_finite_weights_are_rejected() {
+        assert!(QWeights::checked([1.0, f64::NAN, 0.0, 0.0]).is_err());
+        assert!(QWeights::checked([1.0, 2.0, 3.0, 4.0]).is_ok());
+    }
+}
