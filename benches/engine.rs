@@ -7,10 +7,11 @@ use pegq::engine::dynamics::GameState;
 use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::geometry::Vec2;
 use pegq::engine::params::{Game, GameSpec};
-use pegq::engine::policy::Method;
+use pegq::engine::policy::{Method, QWeights};
+use pegq::engine::training::{train, TrainingSpec};
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::rng::{stream, Stream};
-use pegq::engine::solver::{exact, lp, PayoffMatrix};
+use pegq::engine::solver::{exact, lp, GameSolver, PayoffMatrix};
 use pegq::engine::time_metrics::{phi_a, phi_c};
 
 /// Stage states sampled from real games (every 25th stage of a few M-3 episodes).
@@ -57,22 +58,39 @@ fn solvers(c: &mut Criterion) {
     let data: Vec<f64> = (0..30).map(|_| rand::Rng::random::<f64>(&mut rng)).collect();
     let m65 = PayoffMatrix::new(6, 5, data).unwrap();
     c.bench_function("solve 6x5 clarabel", |b| b.iter(|| lp::solve_lp(black_box(&m65)).unwrap()));
+    let mut solver = GameSolver::default();
+    c.bench_function("solve 6x5 simplex", |b| b.iter(|| solver.solve(black_box(&m65)).unwrap()));
 }
 
 fn decisions(c: &mut Criterion) {
-    let (game, states) = real_states(5);
-    for method in [Method::M2, Method::M3] {
-        let mut policy = method.policy(None).unwrap();
-        let mut rng = stream(9, 0, Stream::Actions);
-        let mut k = 0;
-        c.bench_function(&format!("{} decision N=5", method.label()), |b| {
-            b.iter(|| {
-                k = (k + 1) % states.len();
-                policy.decide(&game, black_box(&states[k]), &mut rng)
-            })
-        });
+    let weights = QWeights([1.05, 4.1, 3.25, 1.47]);
+    for pursuers in [1, 5, 20] {
+        let (game, states) = real_states(pursuers);
+        for method in [Method::M1, Method::M2, Method::M3] {
+            if method != Method::M1 && pursuers == 1 {
+                continue;
+            }
+            let mut policy = method.policy(Some(&weights)).unwrap();
+            let mut rng = stream(9, 0, Stream::Actions);
+            let mut k = 0;
+            c.bench_function(&format!("{} decision N={pursuers}", method.label()), |b| {
+                b.iter(|| {
+                    k = (k + 1) % states.len();
+                    policy.decide(&game, black_box(&states[k]), &mut rng)
+                })
+            });
+        }
     }
 }
 
-criterion_group!(benches, time_metric, solvers, decisions);
+fn training(c: &mut Criterion) {
+    let mut group = c.benchmark_group("training");
+    group.sample_size(10);
+    group.bench_function("paper 2000 episodes", |b| {
+        b.iter(|| train(black_box(&TrainingSpec { seed: 1, ..TrainingSpec::paper() }), |_| {}).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, time_metric, solvers, decisions, training);
 criterion_main!(benches);

@@ -4,4 +4,6 @@
 //! See ARCHITECTURE.md for the code map.
 
 pub mod engine;
+pub mod experiments;
+pub mod files;
 pub mod report;

@@ -2,14 +2,20 @@
 
 use std::io::{IsTerminal, Write};
 use std::ops::ControlFlow;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::params::{GameSpec, ParamError};
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::solver::{solve, PayoffMatrix};
+use pegq::engine::training::{train, TrainingSpec, TrainingSummary};
+use pegq::experiments::{paper_tables, reproduce_table, ReproduceSpec, Scenario};
+use pegq::files::{read_initial_conditions, read_weights, write_json, FileError};
+use pegq::report;
 
 #[derive(Parser)]
 #[command(name = "pegq", version, about = "Multi-player pursuit-evasion games solved as zero-sum matrix games")]
@@ -22,6 +28,10 @@ struct Cli {
 enum Command {
     /// Evaluate evader methods on the same random games and print their outcome rates.
     Eval(EvalArgs),
+    /// Learn M-1's weights by min-max Q-learning (Algorithm 2).
+    Train(TrainArgs),
+    /// Train M-1 and evaluate M-1, M-2 and M-3 in the settings of the paper's Tables I and II.
+    Reproduce(ReproduceArgs),
     /// Solve a zero-sum matrix game (rows minimize, columns maximize) and print JSON.
     SolveGame {
         /// The payoff matrix as JSON rows, e.g. '[[3,1],[0,2]]'.
@@ -30,72 +40,148 @@ enum Command {
     },
 }
 
-/// Flags of the physical game; defaults are the paper's Table I evaluation setting.
-#[derive(Args, Clone)]
+/// Flags of the physical game. Unset flags take the command's defaults (the paper's values).
+#[derive(Args, Clone, Default)]
 struct GameArgs {
-    /// Number of pursuers N.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 5)]
-    pursuers: usize,
-    /// Speed of every pursuer.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
-    pursuer_speed: f64,
+    /// Number of pursuers N [eval: 5, train: 3].
+    #[arg(long)]
+    pursuers: Option<usize>,
+    /// Speed of every pursuer [1].
+    #[arg(long, allow_negative_numbers = true)]
+    pursuer_speed: Option<f64>,
     /// Per-pursuer speeds (comma separated), overriding --pursuer-speed.
     #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pursuer_speeds: Option<Vec<f64>>,
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
-    evader_speed: f64,
-    /// Side of the square arena in which initial conditions are drawn.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 10.0)]
-    grid: f64,
-    /// Sampling period.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
-    dt: f64,
-    /// Capture radius ell.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
-    capture_radius: f64,
-    /// Target radius epsilon.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
-    target_radius: f64,
-    /// Time bound T_f [default: twice the evader's time to cross the arena diagonal].
+    /// Evader speed [eval: 0.9, train: 1].
+    #[arg(long, allow_negative_numbers = true)]
+    evader_speed: Option<f64>,
+    /// Side of the square arena in which initial conditions are drawn [eval: 10, train: 1].
+    #[arg(long, allow_negative_numbers = true)]
+    grid: Option<f64>,
+    /// Sampling period [0.01].
+    #[arg(long, allow_negative_numbers = true)]
+    dt: Option<f64>,
+    /// Capture radius ell [0.01].
+    #[arg(long, allow_negative_numbers = true)]
+    capture_radius: Option<f64>,
+    /// Target radius epsilon [0.01].
+    #[arg(long, allow_negative_numbers = true)]
+    target_radius: Option<f64>,
+    /// Time bound T_f [twice the evader's time to cross the arena diagonal].
     #[arg(long, allow_negative_numbers = true)]
     max_time: Option<f64>,
 }
 
 impl GameArgs {
-    fn spec(&self) -> GameSpec {
+    fn spec(&self, base: GameSpec) -> GameSpec {
         GameSpec {
-            pursuers: self.pursuers,
-            pursuer_speed: self.pursuer_speed,
-            pursuer_speeds: self.pursuer_speeds.clone(),
-            evader_speed: self.evader_speed,
-            grid: self.grid,
-            dt: self.dt,
-            capture_radius: self.capture_radius,
-            target_radius: self.target_radius,
-            max_time: self.max_time,
+            pursuers: self.pursuers.unwrap_or(base.pursuers),
+            pursuer_speed: self.pursuer_speed.unwrap_or(base.pursuer_speed),
+            pursuer_speeds: self.pursuer_speeds.clone().or(base.pursuer_speeds),
+            evader_speed: self.evader_speed.unwrap_or(base.evader_speed),
+            grid: self.grid.unwrap_or(base.grid),
+            dt: self.dt.unwrap_or(base.dt),
+            capture_radius: self.capture_radius.unwrap_or(base.capture_radius),
+            target_radius: self.target_radius.unwrap_or(base.target_radius),
+            max_time: self.max_time.or(base.max_time),
         }
     }
 }
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Methods to compare, comma separated.
+    /// Methods to compare, comma separated (m1, m2, m3, seek).
     #[arg(long, value_delimiter = ',', default_value = "m2,m3")]
     methods: Vec<Method>,
     #[command(flatten)]
     game: GameArgs,
-    #[arg(long, default_value_t = 1000)]
-    episodes: u64,
+    /// Episodes [1000; 1 with --scenario or --initial-conditions].
+    #[arg(long)]
+    episodes: Option<u64>,
     /// Episode i's initial conditions depend on (seed, i) only.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// The pursuers' strategy: relay (the paper's) or all_pursue.
     #[arg(long, default_value = "relay")]
     pursuit: PursuitPolicy,
-    /// Worker threads [default: all cores].
+    /// M-1's weights: a file written by `pegq train --out`.
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Play every episode from a named configuration of the paper (fig3).
+    #[arg(long, conflicts_with = "initial_conditions")]
+    scenario: Option<Scenario>,
+    /// Play every episode from the positions in this JSON file
+    /// ({"evader":[x,y],"pursuers":[[x,y],...],"target":[x,y]}).
+    #[arg(long)]
+    initial_conditions: Option<PathBuf>,
+    /// Write the trajectory of episode --trajectory-episode of every method to this JSON file.
+    #[arg(long)]
+    trajectory: Option<PathBuf>,
+    #[arg(long, default_value_t = 0, requires = "trajectory")]
+    trajectory_episode: u64,
+    /// Worker threads [all cores].
     #[arg(long)]
     threads: Option<usize>,
     /// Print the statistics as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    #[command(flatten)]
+    game: GameArgs,
+    /// Training episodes N_tr.
+    #[arg(long, default_value_t = 2000)]
+    episodes: u64,
+    /// Hard cap on episodes while |delta w| > tol [twice --episodes].
+    #[arg(long)]
+    max_episodes: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Discount factor.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
+    gamma: f64,
+    /// Initial learning rate.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.1)]
+    alpha: f64,
+    /// Learning-rate decay per episode.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
+    alpha_decay: f64,
+    /// Initial exploration probability.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
+    beta: f64,
+    /// Final exploration probability (reached linearly after --episodes).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
+    beta_final: f64,
+    /// Convergence tolerance on |delta w| per episode.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1e-6)]
+    tol: f64,
+    /// Write the weights, parameters and per-episode log to this JSON file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct ReproduceArgs {
+    /// Evaluation episodes per table.
+    #[arg(long, default_value_t = 1000)]
+    episodes: u64,
+    /// Evaluation seed; training run k uses seed + k.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Independent M-1 training runs per table (M-1 rates are reported as mean and spread).
+    #[arg(long, default_value_t = 1)]
+    train_seeds: u64,
+    /// Episodes per training run.
+    #[arg(long, default_value_t = 2000)]
+    training_episodes: u64,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the results as JSON.
     #[arg(long)]
     json: bool,
 }
@@ -112,10 +198,21 @@ impl From<ParamError> for Failure {
     }
 }
 
+impl From<FileError> for Failure {
+    fn from(e: FileError) -> Self {
+        match e {
+            FileError::Write { .. } => Failure::Runtime(e.to_string()),
+            _ => Failure::Usage(e.to_string()),
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Eval(args) => eval(args),
+        Command::Train(args) => train_command(args),
+        Command::Reproduce(args) => reproduce(args),
         Command::SolveGame { matrix } => solve_game(&matrix),
     };
     match result {
@@ -141,41 +238,165 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
         .map_err(|e| Failure::Runtime(format!("cannot start the worker pool: {e}")))
 }
 
+fn print_json(value: &impl serde::Serialize) -> Result<(), Failure> {
+    println!("{}", serde_json::to_string_pretty(value).map_err(|e| Failure::Runtime(e.to_string()))?);
+    Ok(())
+}
+
+/// Progress on a terminal's stderr, silent otherwise.
+struct Progress {
+    enabled: bool,
+}
+
+impl Progress {
+    fn new() -> Self {
+        Self { enabled: std::io::stderr().is_terminal() }
+    }
+    fn show(&self, line: std::fmt::Arguments) {
+        if self.enabled {
+            eprint!("\r\x1b[2K  {line}");
+            let _ = std::io::stderr().flush();
+        }
+    }
+    fn finish(&self) {
+        if self.enabled {
+            eprint!("\r\x1b[2K");
+        }
+    }
+}
+
 fn eval(args: EvalArgs) -> Result<(), Failure> {
+    let initial_conditions: Option<InitialConditions> = match (&args.scenario, &args.initial_conditions) {
+        (Some(scenario), _) => Some(scenario.initial_conditions()),
+        (None, Some(path)) => Some(read_initial_conditions(path)?),
+        (None, None) => None,
+    };
+    let mut game = args.game.spec(GameSpec::paper_table1());
+    if let Some(init) = &initial_conditions {
+        match args.game.pursuers {
+            Some(n) if n != init.pursuers.len() => {
+                return Err(Failure::Usage(format!(
+                    "--pursuers: {n} given but the initial conditions place {} pursuers",
+                    init.pursuers.len()
+                )))
+            }
+            _ => game.pursuers = init.pursuers.len(),
+        }
+    }
+    let weights = args.weights.as_deref().map(read_weights).transpose()?;
     let spec = EvaluationSpec {
-        game: args.game.spec(),
+        game,
         methods: args.methods,
-        episodes: args.episodes,
+        episodes: args.episodes.unwrap_or(if initial_conditions.is_some() { 1 } else { 1000 }),
         seed: args.seed,
         pursuit: args.pursuit,
-        weights: None,
-        initial_conditions: None,
+        weights,
+        initial_conditions,
     };
     let evaluator = Evaluator::new(&spec)?;
+    if args.trajectory.is_some() && args.trajectory_episode >= evaluator.episodes() {
+        return Err(Failure::Usage(format!(
+            "--trajectory-episode: {} is not among the {} episodes",
+            args.trajectory_episode,
+            evaluator.episodes()
+        )));
+    }
     let pool = thread_pool(args.threads)?;
-    let show_progress = std::io::stderr().is_terminal();
+    let progress = Progress::new();
     let per_episode = evaluator.methods().len() as u64;
     let mut done = 0u64;
     let report = pool.install(|| {
         evaluator.run(|batch| {
             done += batch.len() as u64 / per_episode;
-            if show_progress {
-                eprint!("\r  {done}/{} episodes", evaluator.episodes());
-                let _ = std::io::stderr().flush();
-            }
+            progress.show(format_args!("{done}/{} episodes", evaluator.episodes()));
             ControlFlow::Continue(())
         })
     });
-    if show_progress {
-        eprintln!();
+    progress.finish();
+    if let Some(path) = &args.trajectory {
+        let trajectories: std::collections::BTreeMap<Method, _> =
+            evaluator.methods().iter().map(|&m| (m, evaluator.play(m, args.trajectory_episode, true))).collect();
+        write_json(path, &trajectories)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Failure::Runtime(e.to_string()))?);
+        print_json(&report)
     } else {
         print!(
             "{}",
-            pegq::report::evaluation_table(evaluator.game(), evaluator.episodes(), spec.seed, spec.pursuit, &report)
+            report::evaluation_table(evaluator.game(), evaluator.episodes(), spec.seed, spec.pursuit, &report)
         );
+        Ok(())
+    }
+}
+
+fn train_command(args: TrainArgs) -> Result<(), Failure> {
+    let spec = TrainingSpec {
+        game: args.game.spec(GameSpec::paper_training()),
+        episodes: args.episodes,
+        max_episodes: args.max_episodes,
+        seed: args.seed,
+        gamma: args.gamma,
+        alpha: args.alpha,
+        alpha_decay: args.alpha_decay,
+        beta: args.beta,
+        beta_final: args.beta_final,
+        tol: args.tol,
+    };
+    let progress = Progress::new();
+    let result = train(&spec, |log| {
+        if log.episode % 50 == 0 {
+            progress.show(format_args!(
+                "episode {} of {}: |delta w| = {:.3e}",
+                log.episode + 1,
+                spec.episodes,
+                log.delta_w
+            ));
+        }
+    })?;
+    progress.finish();
+    if let Some(path) = &args.out {
+        write_json(path, &result)?;
+    }
+    let summary = TrainingSummary::of(&result.log);
+    if args.json {
+        print_json(&serde_json::json!({
+            "w": result.w,
+            "converged": result.converged,
+            "episodes": result.episodes,
+            "last_delta_w": result.last_delta_w,
+            "summary": summary,
+        }))
+    } else {
+        print!("{}", report::training_summary(&result, &summary));
+        if let Some(path) = &args.out {
+            println!("wrote {}", path.display());
+        }
+        Ok(())
+    }
+}
+
+fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
+    let spec = ReproduceSpec {
+        episodes: args.episodes,
+        seed: args.seed,
+        train_seeds: args.train_seeds,
+        training_episodes: args.training_episodes,
+    };
+    let pool = thread_pool(args.threads)?;
+    let progress = Progress::new();
+    let mut results = Vec::new();
+    for table in paper_tables() {
+        progress.show(format_args!("{}", table.name));
+        let result = pool.install(|| reproduce_table(&table, &spec))?;
+        if !args.json {
+            progress.finish();
+            println!("{}", report::reproduced_table(&result, &spec));
+        }
+        results.push(result);
+    }
+    progress.finish();
+    if args.json {
+        print_json(&results)?;
     }
     Ok(())
 }

@@ -53,3 +53,110 @@ pub fn evaluation_table(
     row("Mean time to target", &|s| s.mean_time_to_target.map_or("-".to_string(), |t| format!("{t:.3}")));
     out
 }
+
+/// The end-of-run summary of `pegq train`.
+pub fn training_summary(
+    result: &crate::engine::training::TrainingResult,
+    summary: &crate::engine::training::TrainingSummary,
+) -> String {
+    let w = result.w.0;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "weights w = [{:.6}, {:.6}, {:.6}, {:.6}]  (heading, psi'_1, psi'_2, psi'_3)",
+        w[0], w[1], w[2], w[3]
+    );
+    let _ = writeln!(
+        out,
+        "{} after {} episodes, last |delta w| = {:.3e} (tol {:.1e})",
+        if result.converged { "converged" } else { "NOT converged" },
+        result.episodes,
+        result.last_delta_w,
+        result.params.tol
+    );
+    let _ = writeln!(
+        out,
+        "training games: {} captured, {} reached, {} timeout; mean stages {:.1}; mean return {:.3} (last 100: {:.3})",
+        summary.captured,
+        summary.reached,
+        summary.timeout,
+        summary.mean_stages,
+        summary.mean_return,
+        summary.mean_return_last_100
+    );
+    out
+}
+
+/// A reproduced paper table: our rates with 95% intervals beside the paper's.
+pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::experiments::ReproduceSpec) -> String {
+    use crate::engine::policy::Method;
+    let table = &result.table;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} (arena {}, {} episodes, seed {}; M-1 trained {} time(s) for {} episodes at v_e = {})",
+        table.name,
+        table.evaluation.grid,
+        spec.episodes,
+        spec.seed,
+        spec.train_seeds,
+        spec.training_episodes,
+        table.training_evader_speed
+    );
+    const LABEL: usize = 18;
+    const COLUMN: usize = 26;
+    let _ = writeln!(
+        out,
+        "{:LABEL$}{:>COLUMN$}{:>COLUMN$}{:>COLUMN$}{:>10}{:>10}{:>10}",
+        "", "M-1", "M-2", "M-3", "paper M-1", "paper M-2", "paper M-3"
+    );
+    let paper = |m: Method, captured: bool| {
+        table
+            .paper
+            .iter()
+            .find(|p| p.0 == m)
+            .map_or("-".to_string(), |p| format!("{:.2}%", if captured { p.1 } else { p.2 }))
+    };
+    let m1 = |spread: &crate::experiments::Spread, rate: &dyn Fn(&crate::engine::stats::MethodStats) -> &Rate| {
+        if result.m1_runs.len() == 1 {
+            percent(rate(&result.m1_runs[0].stats))
+        } else {
+            format!(
+                "{:5.2}% sd {:4.2} [{:4.1}-{:4.1}]",
+                100.0 * spread.mean,
+                100.0 * spread.sd,
+                100.0 * spread.min,
+                100.0 * spread.max
+            )
+        }
+    };
+    let rows: [(&str, &crate::experiments::Spread, fn(&crate::engine::stats::MethodStats) -> &Rate, Option<bool>); 3] = [
+        ("Evader captured", &result.m1_captured, |s| &s.captured, Some(true)),
+        ("Target reached", &result.m1_reached, |s| &s.reached, Some(false)),
+        ("Timeout", &result.m1_timeout, |s| &s.timeout, None),
+    ];
+    for (label, spread, rate, paper_col) in rows {
+        let _ = write!(out, "{label:LABEL$}{:>COLUMN$}", m1(spread, &rate));
+        for m in [Method::M2, Method::M3] {
+            let _ = write!(out, "{:>COLUMN$}", percent(rate(&result.baselines[&m])));
+        }
+        for m in [Method::M1, Method::M2, Method::M3] {
+            let _ = write!(out, "{:>10}", paper_col.map_or("-".to_string(), |c| paper(m, c)));
+        }
+        out.push('\n');
+    }
+    for run in &result.m1_runs {
+        let _ = writeln!(
+            out,
+            "  M-1 training seed {}: w = [{:.4}, {:.4}, {:.4}, {:.4}], {} after {} episodes",
+            run.training_seed,
+            run.w[0],
+            run.w[1],
+            run.w[2],
+            run.w[3],
+            if run.converged { "converged" } else { "not converged" },
+            run.training_episodes
+        );
+    }
+    out
+}

@@ -113,3 +113,119 @@ fn eval_rejects_bad_values_naming_the_flag() {
         assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
     }
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("pegq-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn train_then_evaluate_m1_from_the_weights_file() {
+    let dir = temp_dir("train");
+    let weights = dir.join("weights.json");
+    let out = pegq(&[
+        "train",
+        "--evader-speed",
+        "0.9",
+        "--episodes",
+        "100",
+        "--seed",
+        "1",
+        "--out",
+        weights.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("weights w = ["), "{}", stdout(&out));
+    let file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&weights).unwrap()).unwrap();
+    assert_eq!(file["w"].as_array().unwrap().len(), 4);
+    assert_eq!(file["params"]["game"]["evader_speed"], 0.9);
+    assert_eq!(file["params"]["gamma"], 0.9);
+    assert_eq!(file["log"].as_array().unwrap().len() as u64, file["episodes"].as_u64().unwrap());
+    // Training is reproducible: the same seed writes the same weights.
+    let again = pegq(&["train", "--evader-speed", "0.9", "--episodes", "100", "--seed", "1", "--json"]);
+    let again: serde_json::Value = serde_json::from_str(&stdout(&again)).unwrap();
+    assert_eq!(again["w"], file["w"]);
+
+    let out = pegq(&[
+        "eval",
+        "--methods",
+        "m1,m2,m3",
+        "--weights",
+        weights.to_str().unwrap(),
+        "--grid",
+        "3",
+        "--episodes",
+        "10",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    for m in ["m1", "m2", "m3"] {
+        assert_eq!(v["methods"][m]["episodes"], 10);
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn m1_without_weights_and_bad_training_values_are_errors() {
+    let out = pegq(&["eval", "--methods", "m1", "--episodes", "1"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--weights"), "{}", stderr(&out));
+    let out = pegq(&["eval", "--methods", "m1", "--weights", "/nonexistent/w.json"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("/nonexistent/w.json"), "{}", stderr(&out));
+    for (flag, value) in [("--gamma", "1.5"), ("--alpha", "-0.1"), ("--beta-final", "0.95"), ("--episodes", "0")] {
+        let out = pegq(&["train", flag, value]);
+        assert!(!out.status.success(), "{flag} {value}");
+        assert!(stderr(&out).contains(flag), "{flag}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn fig3_scenario_writes_trajectories() {
+    let dir = temp_dir("fig3");
+    let path = dir.join("trajectory.json");
+    let out = pegq(&[
+        "eval",
+        "--scenario",
+        "fig3",
+        "--methods",
+        "m2,m3",
+        "--evader-speed",
+        "1",
+        "--trajectory",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("N = 4"), "{}", stdout(&out));
+    let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    for m in ["m2", "m3"] {
+        let evader = t[m]["trajectory"]["evader"].as_array().unwrap();
+        assert_eq!(evader[0], serde_json::json!([4.0, 4.0]));
+        assert_eq!(evader.len() as u64, t[m]["stages"].as_u64().unwrap() + 1);
+    }
+    // A scenario fixes the number of pursuers.
+    let out = pegq(&["eval", "--scenario", "fig3", "--pursuers", "3"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--pursuers"), "{}", stderr(&out));
+    // Initial conditions from a file.
+    let ic = dir.join("ic.json");
+    std::fs::write(&ic, r#"{"evader":[1,1],"pursuers":[[2,2],[0,3]],"target":[3,0]}"#).unwrap();
+    let out =
+        pegq(&["eval", "--initial-conditions", ic.to_str().unwrap(), "--methods", "m3", "--episodes", "3", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(v["methods"]["m3"]["episodes"], 3);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn reproduce_prints_both_tables_beside_the_paper() {
+    let out = pegq(&["reproduce", "--episodes", "20", "--training-episodes", "40", "--train-seeds", "2"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    for needle in ["Table I", "Table II", "89.51%", "87.51%", "Timeout", "training seed 1"] {
+        assert!(text.contains(needle), "{needle} missing from\n{text}");
+    }
+}

@@ -14,5 +14,5 @@ pub mod pursuit;
 pub mod rng;
 pub mod solver;
 pub mod stats;
-pub mod training;
 pub mod time_metrics;
+pub mod training;

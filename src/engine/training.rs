@@ -10,10 +10,10 @@ use std::ops::ControlFlow;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use super::actions::GapScratch;
 use super::dynamics::Outcome;
 use super::episode::InitialConditions;
 use super::learning_state::{learning_state, stage_features, FeatureScratch, StageFeatures};
-use super::actions::GapScratch;
 use super::params::{unit_interval, Game, GameSpec, ParamError};
 use super::policy::m1::q_matrix;
 use super::policy::QWeights;
@@ -339,7 +339,10 @@ impl Trainer {
     }
 
     /// Train until done, handing each episode to `on_episode` (which may stop the run).
-    pub fn run(&mut self, mut on_episode: impl FnMut(&EpisodeLog, &TrainerState) -> ControlFlow<()>) -> ControlFlow<()> {
+    pub fn run(
+        &mut self,
+        mut on_episode: impl FnMut(&EpisodeLog, &TrainerState) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
         while !self.is_done() {
             let log = self.train_episode();
             on_episode(&log, &self.state)?;

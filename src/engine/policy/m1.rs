@@ -81,7 +81,8 @@ mod tests {
     fn the_q_matrix_is_the_weighted_features() {
         let game = GameSpec::paper_training().build().unwrap();
         let pursuers = [Vec2::new(0.1, 0.2), Vec2::new(0.7, 0.4), Vec2::new(0.45, 0.9)];
-        let f = stage_features(&game, Vec2::new(0.5, 0.5), &pursuers, Vec2::new(0.9, 0.1), &mut FeatureScratch::default());
+        let f =
+            stage_features(&game, Vec2::new(0.5, 0.5), &pursuers, Vec2::new(0.9, 0.1), &mut FeatureScratch::default());
         let w = QWeights([0.5, -1.0, 2.0, 0.25]);
         let m = q_matrix(&w, &f);
         let z = f.zeta(1, 3);

@@ -7,7 +7,7 @@ use crate::engine::dynamics::GameState;
 use crate::engine::geometry::{cos_to, unit_or_zero, Vec2};
 use crate::engine::params::Game;
 use crate::engine::rng::{sample_index, EngineRng};
-use crate::engine::solver::{solve, PayoffMatrix};
+use crate::engine::solver::{GameSolver, PayoffMatrix, Solution};
 use crate::engine::time_metrics::phi_a;
 
 /// Build the M-2 matrix (row-major, N rows, N+1 columns) and the evader direction of every
@@ -38,10 +38,23 @@ pub fn m2_matrix(game: &Game, state: &GameState, directions: &mut Vec<Vec2>, ent
     }
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct M2Policy {
     directions: Vec<Vec2>,
     entries: Vec<f64>,
+    solver: GameSolver,
+    solution: Solution,
+}
+
+impl Default for M2Policy {
+    fn default() -> Self {
+        Self {
+            directions: Vec::new(),
+            entries: Vec::new(),
+            solver: GameSolver::default(),
+            solution: Solution { value: 0.0, row_strategy: Vec::new(), col_strategy: Vec::new() },
+        }
+    }
 }
 
 impl EvaderPolicy for M2Policy {
@@ -56,8 +69,8 @@ impl EvaderPolicy for M2Policy {
             .expect("M-2 entries are finite: clamped times and cosines");
         // The LP can only fail on pathological numerics; heading to the target is then the
         // natural fallback of a method whose last column is target seeking.
-        let action = match solve(&matrix) {
-            Ok(solution) => sample_index(&solution.col_strategy, rng),
+        let action = match self.solver.solve_into(&matrix, &mut self.solution) {
+            Ok(()) => sample_index(&self.solution.col_strategy, rng),
             Err(_) => n,
         };
         self.entries = matrix.into_data();

@@ -4,12 +4,15 @@
 //! entries are payoffs to the column player (the evader). The value v satisfies
 //! `min_x max_y x^T M y = v = max_y min_x x^T M y`.
 //!
-//! Two paths behind one entry point, [`solve`]: an exact, allocation-free method for games with
-//! two rows or two columns ([`exact`], the hot path of M-1 and M-3), and a linear program solved
-//! by clarabel for everything else ([`lp`]).
+//! Three paths behind one entry point, [`GameSolver`] (or [`solve`]): an exact,
+//! allocation-free method for games with two rows or two columns ([`exact`], the hot path of
+//! M-1 and M-3); a dense simplex for other small games ([`simplex`], M-2), whose answer is
+//! accepted only if it is verified to be an equilibrium; and the interior-point LP of clarabel
+//! ([`lp`]), the general, always-available path.
 
 pub mod exact;
 pub mod lp;
+pub mod simplex;
 
 use serde::{Deserialize, Serialize};
 
@@ -121,12 +124,58 @@ impl Solution {
     }
 }
 
-/// Solve any game: the exact path when a side has at most two strategies, the LP otherwise.
-pub fn solve(m: &PayoffMatrix) -> Result<Solution, SolveError> {
-    match (m.rows(), m.cols()) {
-        (1, _) | (_, 1) | (2, _) | (_, 2) => Ok(exact::solve_small_side(m)),
-        _ => lp::solve_lp(m),
+/// Games with at most this many entries try the dense simplex before clarabel.
+pub const SIMPLEX_MAX_ENTRIES: usize = 128 * 129;
+
+/// A simplex answer is accepted when neither player gains more than this (relative to the
+/// matrix's range) by deviating; otherwise clarabel solves the game.
+pub const SIMPLEX_ACCEPT_GAIN: f64 = 1e-9;
+
+/// Solves games, keeping scratch space between calls (one per thread).
+#[derive(Clone, Debug, Default)]
+pub struct GameSolver {
+    simplex: simplex::Simplex,
+}
+
+impl GameSolver {
+    /// Solve `m` into `out` (reusing its buffers).
+    pub fn solve_into(&mut self, m: &PayoffMatrix, out: &mut Solution) -> Result<(), SolveError> {
+        match (m.rows(), m.cols()) {
+            (1, _) | (_, 1) | (2, _) | (_, 2) => {
+                *out = exact::solve_small_side(m);
+                return Ok(());
+            }
+            (rows, cols) if rows * cols <= SIMPLEX_MAX_ENTRIES => {
+                if let Some(value) = self.simplex.solve(m, &mut out.row_strategy, &mut out.col_strategy) {
+                    out.value = value;
+                    let range = range_of(m).max(f64::MIN_POSITIVE);
+                    if out.exploitability(m) <= SIMPLEX_ACCEPT_GAIN * range {
+                        return Ok(());
+                    }
+                }
+            }
+            _ => {}
+        }
+        *out = lp::solve_lp(m)?;
+        Ok(())
     }
+
+    pub fn solve(&mut self, m: &PayoffMatrix) -> Result<Solution, SolveError> {
+        let mut out = Solution { value: 0.0, row_strategy: Vec::new(), col_strategy: Vec::new() };
+        self.solve_into(m, &mut out)?;
+        Ok(out)
+    }
+}
+
+fn range_of(m: &PayoffMatrix) -> f64 {
+    let (lo, hi) = m.data.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    hi - lo
+}
+
+/// Solve any game: exact with two rows or columns, simplex (verified) for other small games,
+/// clarabel otherwise.
+pub fn solve(m: &PayoffMatrix) -> Result<Solution, SolveError> {
+    GameSolver::default().solve(m)
 }
 
 /// The pure strategy `at` as a probability vector of length `len`.

@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 
-use super::{exact, lp, solve, PayoffMatrix};
+use super::{exact, lp, simplex::Simplex, solve, PayoffMatrix};
 
 const VALUE_AGREEMENT: f64 = 1e-7;
 const EQUILIBRIUM_GAIN: f64 = 1e-6;
@@ -103,5 +103,56 @@ proptest! {
         prop_assert_eq!(small.value, general.value);
         prop_assert_eq!(small.col_strategy.to_vec(), general.col_strategy);
         prop_assert_eq!(small.row_strategy.to_vec(), general.row_strategy);
+    }
+}
+
+/// Games up to 50 x 51, random or built to be degenerate.
+fn larger_game() -> impl Strategy<Value = PayoffMatrix> {
+    (3usize..=50, 3usize..=51, 0u8..4, proptest::collection::vec(fine_entry(), 50 * 51)).prop_map(
+        |(rows, cols, family, fine)| {
+            let mut data: Vec<f64> = fine[..rows * cols].to_vec();
+            match family {
+                // Coarse values: ties and multiple optima.
+                1 => data.iter_mut().for_each(|v| *v = (*v / 4.0).round()),
+                // Duplicate columns and rows.
+                2 => {
+                    for r in 0..rows {
+                        data[r * cols + cols - 1] = data[r * cols];
+                    }
+                    let first: Vec<f64> = data[..cols].to_vec();
+                    data[(rows - 1) * cols..].copy_from_slice(&first);
+                }
+                // A pure saddle point: row 0 is all low, column 0 all high, entry (0, 0) between.
+                3 => {
+                    for c in 0..cols {
+                        data[c] = -20.0 + data[c] * 0.1;
+                    }
+                    for r in 1..rows {
+                        data[r * cols] = 20.0 + data[r * cols] * 0.1;
+                    }
+                    data[0] = 0.0;
+                }
+                _ => {}
+            }
+            PayoffMatrix::new(rows, cols, data).unwrap()
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    #[test]
+    fn simplex_agrees_with_clarabel_up_to_50_by_51(m in larger_game()) {
+        let lp = lp::solve_lp(&m).unwrap();
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let value = Simplex::default().solve(&m, &mut x, &mut y).expect("the simplex solves small games");
+        let fast = super::Solution { value, row_strategy: x, col_strategy: y };
+        let scale = 1.0 + lp.value.abs();
+        prop_assert!((fast.value - lp.value).abs() <= VALUE_AGREEMENT * scale, "{} vs {}", fast.value, lp.value);
+        prop_assert!(fast.exploitability(&m) <= EQUILIBRIUM_GAIN * scale);
+        // And the entry point returns an equilibrium whichever path it took.
+        let sol = solve(&m).unwrap();
+        prop_assert!(sol.exploitability(&m) <= EQUILIBRIUM_GAIN * scale);
     }
 }

@@ -1,0 +1,243 @@
+//! The paper's experiments: named scenarios and the reproduction of Tables I and II.
+//!
+//! Pure computation over the engine (no I/O); the command line renders the results.
+
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::engine::episode::InitialConditions;
+use crate::engine::evaluation::{EvaluationSpec, Evaluator};
+use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::policy::Method;
+use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::stats::MethodStats;
+use crate::engine::training::{train, TrainingSpec};
+
+/// A named initial configuration from the paper.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scenario {
+    /// Fig. 3: the evader at (4, 4) inside the hull of four pursuers at (5, 4), (3, 4),
+    /// (4, 4.3), (4, 3.7). The paper does not give the target; we put it at (8, 8), beyond the
+    /// gap between the north and east pursuers.
+    Fig3,
+}
+
+impl Scenario {
+    pub fn initial_conditions(self) -> InitialConditions {
+        match self {
+            Scenario::Fig3 => InitialConditions {
+                evader: [4.0, 4.0],
+                pursuers: vec![[5.0, 4.0], [3.0, 4.0], [4.0, 4.3], [4.0, 3.7]],
+                target: [8.0, 8.0],
+            },
+        }
+    }
+}
+
+impl std::str::FromStr for Scenario {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "fig3" => Ok(Scenario::Fig3),
+            _ => Err(format!("unknown scenario '{s}' (expected fig3)")),
+        }
+    }
+}
+
+/// One of the paper's outcome tables.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PaperTable {
+    pub name: &'static str,
+    /// Evader speed used for training M-1 (the rest of training is the paper's default).
+    pub training_evader_speed: f64,
+    /// The evaluation game.
+    pub evaluation: GameSpec,
+    /// The paper's (captured %, reached %) per method.
+    pub paper: Vec<(Method, f64, f64)>,
+}
+
+/// Tables I and II of the paper.
+pub fn paper_tables() -> [PaperTable; 2] {
+    [
+        PaperTable {
+            name: "Table I: v_e = 0.9, N = 5",
+            training_evader_speed: 0.9,
+            evaluation: GameSpec::paper_table1(),
+            paper: vec![(Method::M1, 89.51, 10.49), (Method::M2, 89.84, 10.16), (Method::M3, 89.24, 10.76)],
+        },
+        PaperTable {
+            name: "Table II: v_e = 1, N = 4",
+            training_evader_speed: 1.0,
+            evaluation: GameSpec::paper_table2(),
+            paper: vec![(Method::M1, 2.92, 87.51), (Method::M2, 9.55, 90.45), (Method::M3, 7.36, 92.64)],
+        },
+    ]
+}
+
+/// How to reproduce a table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReproduceSpec {
+    /// Evaluation episodes per table.
+    pub episodes: u64,
+    /// Evaluation seed; training run k uses seed `seed + k`.
+    pub seed: u64,
+    /// Number of independent training runs for M-1.
+    pub train_seeds: u64,
+    /// Training episodes per run.
+    pub training_episodes: u64,
+}
+
+impl Default for ReproduceSpec {
+    fn default() -> Self {
+        Self { episodes: 1000, seed: 0, train_seeds: 1, training_episodes: 2000 }
+    }
+}
+
+/// Mean and spread of one rate across training seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    pub mean: f64,
+    /// Sample standard deviation (0 for one seed).
+    pub sd: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    pub fn of(values: &[f64]) -> Self {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var =
+            if values.len() > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+        Self {
+            mean,
+            sd: var.sqrt(),
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// M-1 trained with one seed and evaluated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct M1Run {
+    pub training_seed: u64,
+    pub w: [f64; 4],
+    pub converged: bool,
+    pub training_episodes: u64,
+    pub stats: MethodStats,
+}
+
+/// A reproduced table.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TableResult {
+    pub table: PaperTable,
+    /// M-2 and M-3 on the evaluation episodes.
+    pub baselines: BTreeMap<Method, MethodStats>,
+    /// M-1 once per training seed, on the same episodes.
+    pub m1_runs: Vec<M1Run>,
+    /// Spread over training seeds of M-1's captured / reached / timeout rates.
+    pub m1_captured: Spread,
+    pub m1_reached: Spread,
+    pub m1_timeout: Spread,
+}
+
+/// Train M-1 `train_seeds` times and evaluate M-1, M-2 and M-3 on the same episodes.
+pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<TableResult, ParamError> {
+    if spec.train_seeds == 0 {
+        return Err(ParamError::new("train_seeds", "must be at least 1"));
+    }
+    let training = |seed: u64| TrainingSpec {
+        game: GameSpec { evader_speed: table.training_evader_speed, ..GameSpec::paper_training() },
+        episodes: spec.training_episodes,
+        seed,
+        ..TrainingSpec::paper()
+    };
+    let evaluation = |methods: Vec<Method>, weights| EvaluationSpec {
+        game: table.evaluation.clone(),
+        methods,
+        episodes: spec.episodes,
+        seed: spec.seed,
+        pursuit: PursuitPolicy::Relay,
+        weights,
+        initial_conditions: None,
+    };
+    // Check everything before spending minutes on it.
+    training(spec.seed).checked()?;
+    let baselines = Evaluator::new(&evaluation(vec![Method::M2, Method::M3], None))?;
+
+    let trained = (0..spec.train_seeds)
+        .into_par_iter()
+        .map(|k| train(&training(spec.seed + k), |_| {}))
+        .collect::<Result<Vec<_>, _>>()?;
+    let m1_runs = trained
+        .into_iter()
+        .enumerate()
+        .map(|(k, result)| {
+            let evaluator = Evaluator::new(&evaluation(vec![Method::M1], Some(result.w)))?;
+            let report = evaluator.run(|_| ControlFlow::Continue(()));
+            Ok(M1Run {
+                training_seed: spec.seed + k as u64,
+                w: result.w.0,
+                converged: result.converged,
+                training_episodes: result.episodes,
+                stats: report.methods[&Method::M1].clone(),
+            })
+        })
+        .collect::<Result<Vec<_>, ParamError>>()?;
+    let baselines = baselines.run(|_| ControlFlow::Continue(())).methods;
+    let spread =
+        |pick: fn(&MethodStats) -> f64| Spread::of(&m1_runs.iter().map(|r| pick(&r.stats)).collect::<Vec<_>>());
+    Ok(TableResult {
+        table: table.clone(),
+        baselines,
+        m1_captured: spread(|s| s.captured.rate),
+        m1_reached: spread(|s| s.reached.rate),
+        m1_timeout: spread(|s| s.timeout.rate),
+        m1_runs,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_of_rates() {
+        let s = Spread::of(&[0.1, 0.2, 0.3]);
+        assert!((s.mean - 0.2).abs() < 1e-12);
+        assert!((s.sd - 0.1).abs() < 1e-12);
+        assert_eq!((s.min, s.max), (0.1, 0.3));
+        assert_eq!(Spread::of(&[0.4]).sd, 0.0);
+    }
+
+    #[test]
+    fn fig3_is_the_papers_configuration() {
+        let init = Scenario::Fig3.initial_conditions();
+        assert_eq!(init.evader, [4.0, 4.0]);
+        assert_eq!(init.pursuers.len(), 4);
+        let game = GameSpec { pursuers: 4, ..GameSpec::paper_table2() }.build().unwrap();
+        assert!(init.validate(&game).is_ok());
+        assert_eq!(init.to_state().outcome(&game), None);
+    }
+
+    #[test]
+    fn a_small_reproduction_runs_every_method_on_the_same_episodes() {
+        let mut table = paper_tables()[1].clone();
+        table.evaluation = GameSpec { grid: 2.0, ..table.evaluation };
+        let spec = ReproduceSpec { episodes: 12, seed: 5, train_seeds: 2, training_episodes: 30 };
+        let result = reproduce_table(&table, &spec).unwrap();
+        assert_eq!(result.m1_runs.len(), 2);
+        assert_ne!(result.m1_runs[0].w, result.m1_runs[1].w);
+        assert_eq!(result.baselines[&Method::M2].episodes, 12);
+        for run in &result.m1_runs {
+            assert_eq!(run.stats.episodes, 12);
+        }
+        assert!(result.m1_captured.min <= result.m1_captured.mean && result.m1_captured.mean <= result.m1_captured.max);
+        let zero = ReproduceSpec { train_seeds: 0, ..spec };
+        assert_eq!(reproduce_table(&table, &zero).unwrap_err().field, "train_seeds");
+    }
+}

@@ -1,0 +1,88 @@
+//! Reading and writing the JSON files of the command line: weight vectors and initial
+//! conditions.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::engine::episode::InitialConditions;
+use crate::engine::policy::QWeights;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not valid: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn read(path: &Path) -> Result<String, FileError> {
+    std::fs::read_to_string(path).map_err(|source| FileError::Read { path: path.to_owned(), source })
+}
+
+/// Read a weight vector: a training result (`{"w": [...], ...}`, as `pegq train --out` writes)
+/// or a bare array of four numbers.
+pub fn read_weights(path: &Path) -> Result<QWeights, FileError> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum WeightsFile {
+        Result { w: [f64; 4] },
+        Bare([f64; 4]),
+    }
+    let text = read(path)?;
+    let invalid = |message: String| FileError::Invalid { path: path.to_owned(), message };
+    let w = match serde_json::from_str::<WeightsFile>(&text) {
+        Ok(WeightsFile::Result { w } | WeightsFile::Bare(w)) => w,
+        Err(e) => return Err(invalid(format!("expected {{\"w\": [four numbers], ...}} or [four numbers] ({e})"))),
+    };
+    QWeights::checked(w).map_err(|e| invalid(e.to_string()))
+}
+
+/// Read initial conditions `{"evader": [x, y], "pursuers": [[x, y], ...], "target": [x, y]}`.
+pub fn read_initial_conditions(path: &Path) -> Result<InitialConditions, FileError> {
+    serde_json::from_str(&read(path)?).map_err(|e| FileError::Invalid { path: path.to_owned(), message: e.to_string() })
+}
+
+/// Write `value` as pretty JSON.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), FileError> {
+    let text = serde_json::to_string_pretty(value).expect("engine results serialize");
+    std::fs::write(path, text + "\n").map_err(|source| FileError::Write { path: path.to_owned(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_file(name: &str, contents: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pegq-files-{}-{name}", std::process::id()));
+        std::fs::write(&dir, contents).unwrap();
+        dir
+    }
+
+    #[test]
+    fn weights_in_both_shapes() {
+        let a = temp_file("a.json", r#"{"w":[1,2,3,4],"converged":true}"#);
+        assert_eq!(read_weights(&a).unwrap(), QWeights([1.0, 2.0, 3.0, 4.0]));
+        let b = temp_file("b.json", "[0.5, 0.25, 0, -1]");
+        assert_eq!(read_weights(&b).unwrap(), QWeights([0.5, 0.25, 0.0, -1.0]));
+        let c = temp_file("c.json", "[1, 2]");
+        assert!(matches!(read_weights(&c), Err(FileError::Invalid { .. })));
+        assert!(matches!(read_weights(Path::new("/nonexistent/w.json")), Err(FileError::Read { .. })));
+        for p in [a, b, c] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+
+    #[test]
+    fn initial_conditions_reject_unknown_fields() {
+        let ok = temp_file("ic.json", r#"{"evader":[4,4],"pursuers":[[5,4]],"target":[8,8]}"#);
+        assert_eq!(read_initial_conditions(&ok).unwrap().pursuers, vec![[5.0, 4.0]]);
+        let bad = temp_file("ic2.json", r#"{"evader":[4,4],"pursuer":[[5,4]],"target":[8,8]}"#);
+        assert!(read_initial_conditions(&bad).is_err());
+        for p in [ok, bad] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
