@@ -8,11 +8,11 @@ use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::geometry::Vec2;
 use pegq::engine::params::{Game, GameSpec};
 use pegq::engine::policy::{Method, QWeights};
-use pegq::engine::training::{train, TrainingSpec};
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::rng::{stream, Stream};
 use pegq::engine::solver::{exact, lp, GameSolver, PayoffMatrix};
 use pegq::engine::time_metrics::{phi_a, phi_c};
+use pegq::engine::training::{train, TrainingSpec};
 
 /// Stage states sampled from real games (every 25th stage of a few M-3 episodes).
 fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {

@@ -87,6 +87,9 @@ pub fn training_summary(
     out
 }
 
+/// Selects one of the outcome rates of a method's statistics.
+type RatePicker = fn(&crate::engine::stats::MethodStats) -> &Rate;
+
 /// A reproduced paper table: our rates with 95% intervals beside the paper's.
 pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::experiments::ReproduceSpec) -> String {
     use crate::engine::policy::Method;
@@ -130,7 +133,7 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
             )
         }
     };
-    let rows: [(&str, &crate::experiments::Spread, fn(&crate::engine::stats::MethodStats) -> &Rate, Option<bool>); 3] = [
+    let rows: [(&str, &crate::experiments::Spread, RatePicker, Option<bool>); 3] = [
         ("Evader captured", &result.m1_captured, |s| &s.captured, Some(true)),
         ("Target reached", &result.m1_reached, |s| &s.reached, Some(false)),
         ("Timeout", &result.m1_timeout, |s| &s.timeout, None),

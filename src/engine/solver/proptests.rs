@@ -124,8 +124,8 @@ fn larger_game() -> impl Strategy<Value = PayoffMatrix> {
                 }
                 // A pure saddle point: row 0 is all low, column 0 all high, entry (0, 0) between.
                 3 => {
-                    for c in 0..cols {
-                        data[c] = -20.0 + data[c] * 0.1;
+                    for v in &mut data[..cols] {
+                        *v = -20.0 + *v * 0.1;
                     }
                     for r in 1..rows {
                         data[r * cols] = 20.0 + data[r * cols] * 0.1;
