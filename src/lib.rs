@@ -6,4 +6,7 @@
 pub mod engine;
 pub mod experiments;
 pub mod files;
+pub mod jobs;
 pub mod report;
+pub mod server;
+pub mod store;

@@ -26,6 +26,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the HTTP experiment server.
+    Serve(ServeArgs),
     /// Evaluate evader methods on the same random games and print their outcome rates.
     Eval(EvalArgs),
     /// Learn M-1's weights by min-max Q-learning (Algorithm 2).
@@ -166,6 +168,25 @@ struct TrainArgs {
 }
 
 #[derive(Args)]
+struct ServeArgs {
+    /// Address to listen on (port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    addr: std::net::SocketAddr,
+    /// The SQLite database, created if missing.
+    #[arg(long, env = "DATABASE_URL", default_value = "sqlite://pegq.db")]
+    database: String,
+    /// Threads of the simulation pool [all cores].
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Jobs running at once; the others wait in the queue in order.
+    #[arg(long, default_value_t = 2)]
+    max_concurrent_jobs: usize,
+    /// Most episodes one job may request.
+    #[arg(long, default_value_t = 10_000_000)]
+    max_episodes: u64,
+}
+
+#[derive(Args)]
 struct ReproduceArgs {
     /// Evaluation episodes per table.
     #[arg(long, default_value_t = 1000)]
@@ -210,6 +231,7 @@ impl From<FileError> for Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Serve(args) => serve(args),
         Command::Eval(args) => eval(args),
         Command::Train(args) => train_command(args),
         Command::Reproduce(args) => reproduce(args),
@@ -226,6 +248,45 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+fn serve(args: ServeArgs) -> Result<(), Failure> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    if args.workers == Some(0) {
+        return Err(Failure::Usage("--workers: must be at least 1".into()));
+    }
+    if args.max_concurrent_jobs == 0 {
+        return Err(Failure::Usage("--max-concurrent-jobs: must be at least 1".into()));
+    }
+    let database_url = if args.database.contains("://") || args.database.starts_with("sqlite:") {
+        args.database
+    } else {
+        format!("sqlite://{}", args.database)
+    };
+    let config = pegq::server::ServerConfig {
+        addr: args.addr,
+        database_url,
+        workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        max_concurrent_jobs: args.max_concurrent_jobs,
+        max_episodes: args.max_episodes,
+        api_token: std::env::var("PEGQ_API_TOKEN").ok().filter(|t| !t.is_empty()),
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Failure::Runtime(format!("cannot start the async runtime: {e}")))?;
+    runtime.block_on(async {
+        let server = pegq::server::Server::start(&config).await.map_err(|e| Failure::Runtime(e.to_string()))?;
+        println!("pegq listening on http://{}", server.addr);
+        let _ = std::io::stdout().flush();
+        server.run(pegq::server::shutdown_signal()).await.map_err(|e| Failure::Runtime(e.to_string()))
+    })
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {

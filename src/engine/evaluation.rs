@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::ops::{ControlFlow, Range};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -155,44 +156,59 @@ impl Evaluator {
 
     /// All methods on episodes `range`, in parallel; records ordered by (index, method).
     pub fn run_batch(&self, range: Range<u64>) -> Vec<EpisodeRecord> {
-        let per_episode: Vec<Vec<EpisodeRecord>> = range
+        self.run_batch_unless(range, &AtomicBool::new(false)).expect("never stopped")
+    }
+
+    /// Like [`Evaluator::run_batch`], but gives up (returning `None`) once `stop` is set, so a
+    /// cancellation takes effect within one episode rather than one batch.
+    pub fn run_batch_unless(&self, range: Range<u64>, stop: &AtomicBool) -> Option<Vec<EpisodeRecord>> {
+        let per_episode: Option<Vec<Vec<EpisodeRecord>>> = range
             .into_par_iter()
             .map_init(
                 || (self.methods.iter().map(|&m| self.policy(m)).collect::<Vec<_>>(), EpisodeScratch::default()),
                 |(policies, scratch), index| {
+                    if stop.load(Ordering::Relaxed) {
+                        return None;
+                    }
                     let init = self.initial_conditions(index);
-                    self.methods
-                        .iter()
-                        .zip(policies.iter_mut())
-                        .map(|(&method, policy)| {
-                            let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
-                            EpisodeRecord {
-                                index,
-                                method,
-                                outcome: r.outcome,
-                                stages: r.stages,
-                                final_time: r.final_time,
-                            }
-                        })
-                        .collect()
+                    Some(
+                        self.methods
+                            .iter()
+                            .zip(policies.iter_mut())
+                            .map(|(&method, policy)| {
+                                let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
+                                EpisodeRecord {
+                                    index,
+                                    method,
+                                    outcome: r.outcome,
+                                    stages: r.stages,
+                                    final_time: r.final_time,
+                                }
+                            })
+                            .collect(),
+                    )
                 },
             )
             .collect();
-        per_episode.into_iter().flatten().collect()
+        Some(per_episode?.into_iter().flatten().collect())
     }
 
     /// Run episodes `start..episodes` batch by batch, folding them into `accumulators` and
-    /// handing every batch to `on_batch` (which may stop the run, e.g. on cancellation).
+    /// handing every batch to `on_batch` (which may stop the run). A batch interrupted by
+    /// `stop` is dropped whole, so what was handed on is always a prefix of whole batches.
     pub fn run_from(
         &self,
         start: u64,
         accumulators: &mut BTreeMap<Method, StatsAccumulator>,
+        stop: &AtomicBool,
         mut on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>,
     ) -> ControlFlow<()> {
         let mut next = start;
         while next < self.episodes {
             let end = (next + BATCH_EPISODES).min(self.episodes);
-            let records = self.run_batch(next..end);
+            let Some(records) = self.run_batch_unless(next..end, stop) else {
+                return ControlFlow::Break(());
+            };
             for r in &records {
                 accumulators.entry(r.method).or_default().add(r.outcome, r.stages, r.final_time);
             }
@@ -204,10 +220,14 @@ impl Evaluator {
 
     /// Run the whole evaluation.
     pub fn run(&self, on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>) -> EvaluationReport {
-        let mut accumulators: BTreeMap<Method, StatsAccumulator> =
-            self.methods.iter().map(|&m| (m, StatsAccumulator::default())).collect();
-        let _ = self.run_from(0, &mut accumulators, on_batch);
+        let mut accumulators = self.empty_accumulators();
+        let _ = self.run_from(0, &mut accumulators, &AtomicBool::new(false), on_batch);
         report(&accumulators)
+    }
+
+    /// One empty accumulator per method.
+    pub fn empty_accumulators(&self) -> BTreeMap<Method, StatsAccumulator> {
+        self.methods.iter().map(|&m| (m, StatsAccumulator::default())).collect()
     }
 }
 
@@ -260,14 +280,30 @@ mod tests {
         let whole = evaluator.run(|_| ControlFlow::Continue(()));
         let mut acc = BTreeMap::new();
         let mut batches = 0;
-        let stopped = evaluator.run_from(0, &mut acc, |_| {
+        let never = AtomicBool::new(false);
+        let stopped = evaluator.run_from(0, &mut acc, &never, |_| {
             batches += 1;
             ControlFlow::Break(())
         });
         assert!(stopped.is_break());
         assert_eq!(batches, 1);
-        let _ = evaluator.run_from(BATCH_EPISODES, &mut acc, |_| ControlFlow::Continue(()));
+        let _ = evaluator.run_from(BATCH_EPISODES, &mut acc, &never, |_| ControlFlow::Continue(()));
         assert_eq!(report(&acc), whole);
+    }
+
+    #[test]
+    fn a_set_stop_flag_drops_the_batch() {
+        let evaluator = Evaluator::new(&spec(10)).unwrap();
+        let stop = AtomicBool::new(true);
+        assert_eq!(evaluator.run_batch_unless(0..10, &stop), None);
+        let mut acc = evaluator.empty_accumulators();
+        let mut called = false;
+        let flow = evaluator.run_from(0, &mut acc, &stop, |_| {
+            called = true;
+            ControlFlow::Continue(())
+        });
+        assert!(flow.is_break() && !called);
+        assert_eq!(acc[&Method::M2].episodes, 0);
     }
 
     #[test]

@@ -124,8 +124,8 @@ pub struct TrainerState {
     pub alpha: f64,
     /// Episodes completed.
     pub episodes_done: u64,
-    /// |delta w| of the last completed episode (infinite before the first).
-    pub last_delta_w: f64,
+    /// |delta w| of the last completed episode (`None` before the first).
+    pub last_delta_w: Option<f64>,
 }
 
 /// The result of a finished run.
@@ -227,7 +227,7 @@ impl Trainer {
             }
         };
         let weights = [weight(), weight(), weight(), weight()];
-        let state = TrainerState { weights, alpha: spec.alpha, episodes_done: 0, last_delta_w: f64::INFINITY };
+        let state = TrainerState { weights, alpha: spec.alpha, episodes_done: 0, last_delta_w: None };
         Ok(Self::with_state(spec, game, state))
     }
 
@@ -254,7 +254,7 @@ impl Trainer {
 
     /// Whether |delta w| of the last episode met the tolerance.
     pub fn converged(&self) -> bool {
-        self.state.last_delta_w <= self.spec.tol
+        self.state.last_delta_w.is_some_and(|d| d <= self.spec.tol)
     }
 
     /// Whether the run is over: the configured episodes are done and the weights converged, or
@@ -334,7 +334,7 @@ impl Trainer {
         self.state.weights = w;
         self.state.alpha *= self.spec.alpha_decay;
         self.state.episodes_done += 1;
-        self.state.last_delta_w = delta_w;
+        self.state.last_delta_w = Some(delta_w);
         EpisodeLog { episode: n, outcome, stages: state.stage, episode_return, delta_w }
     }
 
@@ -365,7 +365,7 @@ pub fn train(spec: &TrainingSpec, mut on_episode: impl FnMut(&EpisodeLog)) -> Re
         params: trainer.spec.clone(),
         converged: trainer.converged(),
         episodes: trainer.state.episodes_done,
-        last_delta_w: trainer.state.last_delta_w,
+        last_delta_w: trainer.state.last_delta_w.unwrap_or(f64::INFINITY),
         log,
     })
 }

@@ -1,0 +1,312 @@
+//! Job parameters as the API takes and shows them: flat, named like the CLI flags in
+//! snake_case, every default resolved. Conversion to the engine's specs is lossless, so a
+//! stored job reruns exactly.
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::episode::InitialConditions;
+use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
+use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::policy::{Method, QWeights};
+use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::training::TrainingSpec;
+use crate::store::Id;
+
+/// Game fields shared by both kinds of job; `None` takes the kind's default.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GameInput {
+    pub pursuers: Option<usize>,
+    pub pursuer_speed: Option<f64>,
+    pub pursuer_speeds: Option<Vec<f64>>,
+    pub evader_speed: Option<f64>,
+    pub grid: Option<f64>,
+    pub dt: Option<f64>,
+    pub capture_radius: Option<f64>,
+    pub target_radius: Option<f64>,
+    pub max_time: Option<f64>,
+}
+
+pub const GAME_FIELDS: [&str; 9] = [
+    "pursuers",
+    "pursuer_speed",
+    "pursuer_speeds",
+    "evader_speed",
+    "grid",
+    "dt",
+    "capture_radius",
+    "target_radius",
+    "max_time",
+];
+
+impl GameInput {
+    fn over(&self, base: GameSpec) -> GameSpec {
+        GameSpec {
+            pursuers: self.pursuers.unwrap_or(base.pursuers),
+            pursuer_speed: self.pursuer_speed.unwrap_or(base.pursuer_speed),
+            pursuer_speeds: self.pursuer_speeds.clone().or(base.pursuer_speeds),
+            evader_speed: self.evader_speed.unwrap_or(base.evader_speed),
+            grid: self.grid.unwrap_or(base.grid),
+            dt: self.dt.unwrap_or(base.dt),
+            capture_radius: self.capture_radius.unwrap_or(base.capture_radius),
+            target_radius: self.target_radius.unwrap_or(base.target_radius),
+            max_time: self.max_time.or(base.max_time),
+        }
+    }
+}
+
+/// `POST /v1/jobs` params of a training job.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainInput {
+    pub pursuers: Option<usize>,
+    pub pursuer_speed: Option<f64>,
+    pub pursuer_speeds: Option<Vec<f64>>,
+    pub evader_speed: Option<f64>,
+    pub grid: Option<f64>,
+    pub dt: Option<f64>,
+    pub capture_radius: Option<f64>,
+    pub target_radius: Option<f64>,
+    pub max_time: Option<f64>,
+    pub episodes: Option<u64>,
+    pub max_episodes: Option<u64>,
+    pub seed: Option<u64>,
+    pub gamma: Option<f64>,
+    pub alpha: Option<f64>,
+    pub alpha_decay: Option<f64>,
+    pub beta: Option<f64>,
+    pub beta_final: Option<f64>,
+    pub tol: Option<f64>,
+}
+
+pub const TRAIN_FIELDS: [&str; 9] =
+    ["episodes", "max_episodes", "seed", "gamma", "alpha", "alpha_decay", "beta", "beta_final", "tol"];
+
+/// A training job's resolved parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainParams {
+    #[serde(flatten)]
+    pub game: GameSpec,
+    pub episodes: u64,
+    pub max_episodes: u64,
+    pub seed: u64,
+    pub gamma: f64,
+    pub alpha: f64,
+    pub alpha_decay: f64,
+    pub beta: f64,
+    pub beta_final: f64,
+    pub tol: f64,
+}
+
+impl TrainInput {
+    /// Fill the paper's defaults and check everything; `episode_cap` bounds the episodes.
+    pub fn resolve(&self, episode_cap: u64) -> Result<TrainParams, ParamError> {
+        let game = GameInput {
+            pursuers: self.pursuers,
+            pursuer_speed: self.pursuer_speed,
+            pursuer_speeds: self.pursuer_speeds.clone(),
+            evader_speed: self.evader_speed,
+            grid: self.grid,
+            dt: self.dt,
+            capture_radius: self.capture_radius,
+            target_radius: self.target_radius,
+            max_time: self.max_time,
+        }
+        .over(GameSpec::paper_training());
+        let paper = TrainingSpec::paper();
+        let spec = TrainingSpec {
+            game,
+            episodes: self.episodes.unwrap_or(paper.episodes),
+            max_episodes: self.max_episodes,
+            seed: self.seed.unwrap_or(0),
+            gamma: self.gamma.unwrap_or(paper.gamma),
+            alpha: self.alpha.unwrap_or(paper.alpha),
+            alpha_decay: self.alpha_decay.unwrap_or(paper.alpha_decay),
+            beta: self.beta.unwrap_or(paper.beta),
+            beta_final: self.beta_final.unwrap_or(paper.beta_final),
+            tol: self.tol.unwrap_or(paper.tol),
+        };
+        let (resolved, _) = spec.checked()?;
+        let max_episodes = resolved.max_episodes.expect("resolved");
+        if max_episodes > episode_cap {
+            let field = if self.max_episodes.is_some() { "max_episodes" } else { "episodes" };
+            return Err(ParamError::new(
+                field,
+                format!(
+                    "this server runs at most {episode_cap} training episodes per job (max_episodes = {max_episodes})"
+                ),
+            ));
+        }
+        Ok(TrainParams::from_spec(&resolved))
+    }
+}
+
+impl TrainParams {
+    fn from_spec(spec: &TrainingSpec) -> Self {
+        Self {
+            game: spec.game.clone(),
+            episodes: spec.episodes,
+            max_episodes: spec.max_episodes.expect("resolved"),
+            seed: spec.seed,
+            gamma: spec.gamma,
+            alpha: spec.alpha,
+            alpha_decay: spec.alpha_decay,
+            beta: spec.beta,
+            beta_final: spec.beta_final,
+            tol: spec.tol,
+        }
+    }
+
+    pub fn to_spec(&self) -> TrainingSpec {
+        TrainingSpec {
+            game: self.game.clone(),
+            episodes: self.episodes,
+            max_episodes: Some(self.max_episodes),
+            seed: self.seed,
+            gamma: self.gamma,
+            alpha: self.alpha,
+            alpha_decay: self.alpha_decay,
+            beta: self.beta,
+            beta_final: self.beta_final,
+            tol: self.tol,
+        }
+    }
+}
+
+/// `POST /v1/jobs` params of an evaluation job.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluateInput {
+    pub methods: Option<Vec<Method>>,
+    pub weights_id: Option<Id>,
+    pub pursuers: Option<usize>,
+    pub pursuer_speed: Option<f64>,
+    pub pursuer_speeds: Option<Vec<f64>>,
+    pub evader_speed: Option<f64>,
+    pub grid: Option<f64>,
+    pub dt: Option<f64>,
+    pub capture_radius: Option<f64>,
+    pub target_radius: Option<f64>,
+    pub max_time: Option<f64>,
+    pub episodes: Option<u64>,
+    pub seed: Option<u64>,
+    pub pursuit: Option<PursuitPolicy>,
+    pub initial_conditions: Option<InitialConditions>,
+}
+
+pub const EVALUATE_FIELDS: [&str; 6] = ["methods", "weights_id", "episodes", "seed", "pursuit", "initial_conditions"];
+
+/// An evaluation job's resolved parameters (with M-1's weights copied in, so the job is
+/// self-contained).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateParams {
+    pub methods: Vec<Method>,
+    pub weights_id: Option<Id>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub weights: Option<QWeights>,
+    #[serde(flatten)]
+    pub game: GameSpec,
+    pub episodes: u64,
+    pub seed: u64,
+    pub pursuit: PursuitPolicy,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub initial_conditions: Option<InitialConditions>,
+}
+
+impl EvaluateInput {
+    /// Fill the defaults (Table I's setting, methods m2 and m3, 1000 episodes) and check
+    /// everything. `weights` is the stored vector of `weights_id`, looked up by the caller.
+    pub fn resolve(&self, weights: Option<QWeights>, episode_cap: u64) -> Result<EvaluateParams, ParamError> {
+        let methods = self.methods.clone().unwrap_or_else(|| vec![Method::M2, Method::M3]);
+        let needs_weights = methods.iter().any(|m| m.needs_weights());
+        if needs_weights && self.weights_id.is_none() {
+            return Err(ParamError::new("weights_id", "required when methods include m1"));
+        }
+        let mut game = GameInput {
+            pursuers: self.pursuers,
+            pursuer_speed: self.pursuer_speed,
+            pursuer_speeds: self.pursuer_speeds.clone(),
+            evader_speed: self.evader_speed,
+            grid: self.grid,
+            dt: self.dt,
+            capture_radius: self.capture_radius,
+            target_radius: self.target_radius,
+            max_time: self.max_time,
+        }
+        .over(GameSpec::paper_table1());
+        if let (Some(init), None) = (&self.initial_conditions, self.pursuers) {
+            game.pursuers = init.pursuers.len();
+        }
+        let episodes = self.episodes.unwrap_or(1000);
+        let cap = episode_cap.min(MAX_EPISODES);
+        if episodes > cap {
+            return Err(ParamError::new("episodes", format!("this server runs at most {cap} episodes per evaluation")));
+        }
+        let spec = EvaluationSpec {
+            game,
+            methods,
+            episodes,
+            seed: self.seed.unwrap_or(0),
+            pursuit: self.pursuit.unwrap_or_default(),
+            weights: if needs_weights { weights } else { None },
+            initial_conditions: self.initial_conditions.clone(),
+        };
+        let evaluator = Evaluator::new(&spec)?;
+        Ok(EvaluateParams {
+            methods: evaluator.methods().to_vec(),
+            weights_id: if needs_weights { self.weights_id } else { None },
+            weights: spec.weights,
+            game: evaluator.game().spec().clone(),
+            episodes,
+            seed: spec.seed,
+            pursuit: spec.pursuit,
+            initial_conditions: spec.initial_conditions,
+        })
+    }
+}
+
+impl EvaluateParams {
+    pub fn to_spec(&self) -> EvaluationSpec {
+        EvaluationSpec {
+            game: self.game.clone(),
+            methods: self.methods.clone(),
+            episodes: self.episodes,
+            seed: self.seed,
+            pursuit: self.pursuit,
+            weights: self.weights,
+            initial_conditions: self.initial_conditions.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_training_params_are_the_papers() {
+        let p = TrainInput::default().resolve(u64::MAX).unwrap();
+        assert_eq!(p.game.pursuers, 3);
+        assert_eq!(p.episodes, 2000);
+        assert_eq!(p.max_episodes, 4000);
+        assert_eq!((p.gamma, p.alpha, p.alpha_decay, p.beta, p.beta_final), (0.9, 0.1, 0.9, 0.9, 0.01));
+        assert!(p.game.max_time.is_some());
+        // The flat JSON round-trips and names fields like the CLI flags.
+        let json = serde_json::to_value(&p).unwrap();
+        assert_eq!(json["evader_speed"], 1.0);
+        assert_eq!(serde_json::from_value::<TrainParams>(json).unwrap(), p);
+    }
+
+    #[test]
+    fn evaluation_params_resolve_and_check() {
+        let p = EvaluateInput::default().resolve(None, u64::MAX).unwrap();
+        assert_eq!(p.methods, vec![Method::M2, Method::M3]);
+        assert_eq!((p.game.pursuers, p.game.evader_speed, p.game.grid, p.episodes), (5, 0.9, 10.0, 1000));
+        let m1 = EvaluateInput { methods: Some(vec![Method::M1]), ..Default::default() };
+        assert_eq!(m1.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
+        let capped = EvaluateInput { episodes: Some(11), ..Default::default() };
+        assert_eq!(capped.resolve(None, 10).unwrap_err().field, "episodes");
+        let zero = EvaluateInput { pursuers: Some(0), ..Default::default() };
+        assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
+    }
+}
