@@ -357,3 +357,25 @@ async fn sigterm_checkpoints_and_a_restart_finishes_the_job() {
     let cli = cli_json(&["eval", "--methods", "m3", "--grid", "3", "--episodes", "30000", "--seed", "2", "--json"]);
     assert_eq!(e["methods"], cli["methods"]);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn concurrent_jobs_share_the_pool() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-concurrent-jobs", "2", "--workers", "2"], &[]);
+    let c = client();
+    let long =
+        |seed: u64| json!({"kind": "evaluate", "params": {"methods": ["m3"], "episodes": 5000000, "seed": seed}});
+    let (_, a) = post(&c, s.url("/v1/jobs"), &long(1)).await;
+    let (_, b) = post(&c, s.url("/v1/jobs"), &long(2)).await;
+    // A training job submitted after them also gets its turn.
+    let (_, t) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 200}})).await;
+    for job in [&a, &b] {
+        let id = job["id"].as_i64().unwrap();
+        wait_for(&c, &s, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 2048).await;
+    }
+    for job in [&a, &b] {
+        post(&c, s.url(&format!("/v1/jobs/{}/cancel", job["id"])), &json!({})).await;
+    }
+    let t = wait_finished(&c, &s, t["id"].as_i64().unwrap()).await;
+    assert_eq!(t["status"], "succeeded");
+}

@@ -209,9 +209,7 @@ impl Evaluator {
             let Some(records) = self.run_batch_unless(next..end, stop) else {
                 return ControlFlow::Break(());
             };
-            for r in &records {
-                accumulators.entry(r.method).or_default().add(r.outcome, r.stages, r.final_time);
-            }
+            fold(accumulators, &records);
             on_batch(&records)?;
             next = end;
         }
@@ -228,6 +226,13 @@ impl Evaluator {
     /// One empty accumulator per method.
     pub fn empty_accumulators(&self) -> BTreeMap<Method, StatsAccumulator> {
         self.methods.iter().map(|&m| (m, StatsAccumulator::default())).collect()
+    }
+}
+
+/// Add a batch's records, in order, to the per-method totals.
+pub fn fold(accumulators: &mut BTreeMap<Method, StatsAccumulator>, records: &[EpisodeRecord]) {
+    for r in records {
+        accumulators.entry(r.method).or_default().add(r.outcome, r.stages, r.final_time);
     }
 }
 

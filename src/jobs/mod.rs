@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::{mpsc, watch, Notify, OwnedSemaphorePermit, Semaphore};
 
-use crate::engine::evaluation::{report, EpisodeRecord, Evaluator, BATCH_EPISODES};
+use crate::engine::evaluation::{fold, report, EpisodeRecord, Evaluator, BATCH_EPISODES};
 use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSummary};
 use crate::store::{Id, Job, JobKind, JobStatus, Store, StoreError};
 use params::{EvaluateParams, TrainParams};
@@ -265,21 +265,28 @@ async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>
     }
     handles.progress.store(start, Ordering::Relaxed);
 
+    // One pool task per batch (not one per job), so that concurrent jobs take turns on the
+    // pool instead of the first one starving the others, and no pool thread ever waits on the
+    // channel.
     let (sender, mut receiver) = mpsc::channel::<Vec<EpisodeRecord>>(2);
     let engine = {
         let inner = inner.clone();
         let evaluator = evaluator.clone();
         let handles = handles.clone();
         tokio::task::spawn_blocking(move || {
-            inner.pool.install(|| {
-                let _ = evaluator.run_from(start, &mut accumulators, &handles.stop, |batch| {
-                    handles.progress.fetch_add(batch.len() as u64 / per_episode, Ordering::Relaxed);
-                    match sender.blocking_send(batch.to_vec()) {
-                        Ok(()) => std::ops::ControlFlow::Continue(()),
-                        Err(_) => std::ops::ControlFlow::Break(()),
-                    }
-                });
-            });
+            let mut next = start;
+            while next < evaluator.episodes() {
+                let end = (next + BATCH_EPISODES).min(evaluator.episodes());
+                let Some(records) = inner.pool.install(|| evaluator.run_batch_unless(next..end, &handles.stop)) else {
+                    break;
+                };
+                fold(&mut accumulators, &records);
+                handles.progress.fetch_add(end - next, Ordering::Relaxed);
+                if sender.blocking_send(records).is_err() {
+                    break;
+                }
+                next = end;
+            }
             accumulators
         })
     };
@@ -327,32 +334,35 @@ async fn run_training(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>) 
     .map_err(|e| JobError::Params(e.to_string()))?;
     handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
 
+    // Training is sequential: it runs on the pool a slice at a time (at most
+    // TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is stored
+    // with the trainer state after it, which is the checkpoint a resumed run starts from.
     let (sender, mut receiver) = mpsc::channel::<(Vec<EpisodeLog>, TrainerState)>(4);
     let engine = {
         let inner = inner.clone();
         let handles = handles.clone();
         tokio::task::spawn_blocking(move || {
-            inner.pool.install(|| {
-                let mut pending = Vec::new();
-                let mut last_flush = Instant::now();
-                let mut open = true;
-                let _ = trainer.run(|log, state| {
-                    pending.push(log.clone());
-                    handles.progress.store(state.episodes_done, Ordering::Relaxed);
-                    if pending.len() >= TRAINING_FLUSH_EPISODES || last_flush.elapsed() >= TRAINING_FLUSH_INTERVAL {
-                        open = sender.blocking_send((std::mem::take(&mut pending), state.clone())).is_ok();
-                        last_flush = Instant::now();
+            loop {
+                let logs = inner.pool.install(|| {
+                    let started = Instant::now();
+                    let mut logs = Vec::new();
+                    while !trainer.is_done()
+                        && !handles.stop.load(Ordering::Relaxed)
+                        && logs.len() < TRAINING_FLUSH_EPISODES
+                        && started.elapsed() < TRAINING_FLUSH_INTERVAL
+                    {
+                        logs.push(trainer.train_episode());
+                        handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
                     }
-                    if open && !handles.stop.load(Ordering::Relaxed) {
-                        std::ops::ControlFlow::Continue(())
-                    } else {
-                        std::ops::ControlFlow::Break(())
-                    }
+                    logs
                 });
-                if open && !pending.is_empty() {
-                    let _ = sender.blocking_send((pending, trainer.state().clone()));
+                if !logs.is_empty() && sender.blocking_send((logs, trainer.state().clone())).is_err() {
+                    break;
                 }
-            });
+                if trainer.is_done() || handles.stop.load(Ordering::Relaxed) {
+                    break;
+                }
+            }
             trainer
         })
     };

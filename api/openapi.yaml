@@ -1,0 +1,412 @@
+openapi: 3.1.0
+info:
+  title: pegq experiment server
+  version: "1"
+  description: |
+    Multi-player pursuit-evasion games solved as zero-sum matrix games (Selvakumar and
+    Bakolas, "Min-Max Q-Learning for Multi-Player Pursuit-Evasion Games"). Submit training
+    and evaluation jobs, fetch learned weight vectors, and query capture and success rates.
+
+    Every error is `{"error": {"code", "message", "field"}}`: 400 for malformed JSON, 401 for a
+    missing or wrong token (only when the server has PEGQ_API_TOKEN), 404 for unknown ids and
+    routes, 409 for cancelling a finished job, 413 for bodies over 1 MiB, 422 for invalid
+    parameters (with `field` naming the parameter).
+servers:
+  - url: http://127.0.0.1:8080
+security:
+  - {}
+  - bearer: []
+paths:
+  /v1/jobs:
+    post:
+      operationId: createJob
+      summary: Queue a training or evaluation job
+      description: Parameters default to the paper's values; the response shows them resolved.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/JobRequest" }
+            examples:
+              train: { value: { kind: train, params: { evader_speed: 0.9, episodes: 2000, seed: 1 } } }
+              evaluate: { value: { kind: evaluate, params: { methods: [m1, m2, m3], weights_id: 1, pursuers: 5, episodes: 1000 } } }
+      responses:
+        "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
+        "400": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "413": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+    get:
+      operationId: listJobs
+      summary: List jobs, newest first
+      parameters:
+        - { name: status, in: query, schema: { $ref: "#/components/schemas/JobStatus" } }
+        - { name: kind, in: query, schema: { type: string, enum: [train, evaluate] } }
+        - { $ref: "#/components/parameters/limit" }
+        - { $ref: "#/components/parameters/idCursor" }
+      responses:
+        "200":
+          description: A page of jobs
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [jobs, next_cursor]
+                properties:
+                  jobs: { type: array, items: { $ref: "#/components/schemas/Job" } }
+                  next_cursor: { type: [string, "null"] }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/jobs/{id}:
+    get:
+      operationId: getJob
+      summary: One job, with progress refreshed live while it runs
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: The job, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/jobs/{id}/cancel:
+    post:
+      operationId: cancelJob
+      summary: Cancel a queued or running job (what it stored is kept)
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "202": { description: Cancelled or cancelling, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "409": { $ref: "#/components/responses/Error" }
+  /v1/weights:
+    get:
+      operationId: listWeights
+      summary: Learned weight vectors, newest first
+      parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
+      responses:
+        "200":
+          description: A page of weight vectors
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [weights, next_cursor]
+                properties:
+                  weights: { type: array, items: { $ref: "#/components/schemas/Weights" } }
+                  next_cursor: { type: [string, "null"] }
+  /v1/weights/{id}:
+    get:
+      operationId: getWeights
+      summary: One weight vector with its training parameters and log summary
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: The weights, content: { application/json: { schema: { $ref: "#/components/schemas/Weights" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/weights/{id}/log:
+    get:
+      operationId: getTrainingLog
+      summary: The per-episode training log
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
+        - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
+      responses:
+        "200":
+          description: A page of the log
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [log, next_cursor]
+                properties:
+                  log: { type: array, items: { $ref: "#/components/schemas/TrainingEpisode" } }
+                  next_cursor: { type: [string, "null"] }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/evaluations:
+    get:
+      operationId: listEvaluations
+      summary: Evaluations, newest first, filtered by setting
+      parameters:
+        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
+        - { name: pursuers, in: query, schema: { type: integer } }
+        - { name: evader_speed, in: query, schema: { type: number } }
+        - { name: weights_id, in: query, schema: { type: integer } }
+        - { $ref: "#/components/parameters/limit" }
+        - { $ref: "#/components/parameters/idCursor" }
+      responses:
+        "200":
+          description: A page of evaluations
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [evaluations, next_cursor]
+                properties:
+                  evaluations: { type: array, items: { $ref: "#/components/schemas/Evaluation" } }
+                  next_cursor: { type: [string, "null"] }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}:
+    get:
+      operationId: getEvaluation
+      summary: An evaluation's parameters and per-method statistics
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: The evaluation, content: { application/json: { schema: { $ref: "#/components/schemas/Evaluation" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}/episodes:
+    get:
+      operationId: listEpisodes
+      summary: Stored per-episode outcomes in (index, method) order
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
+        - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
+        - { $ref: "#/components/parameters/limit" }
+        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string } }
+      responses:
+        "200":
+          description: A page of episodes
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [episodes, next_cursor]
+                properties:
+                  episodes: { type: array, items: { $ref: "#/components/schemas/Episode" } }
+                  next_cursor: { type: [string, "null"] }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}/episodes/{index}/trajectory:
+    get:
+      operationId: getTrajectory
+      summary: The full trajectory of one episode, recomputed exactly from the seed and index
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
+        - { name: method, in: query, description: Required when the evaluation ran several methods, schema: { $ref: "#/components/schemas/Method" } }
+      responses:
+        "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/games/solve:
+    post:
+      operationId: solveGame
+      summary: Value and equilibrium strategies of a zero-sum matrix game (rows minimize)
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [matrix]
+              additionalProperties: false
+              properties:
+                matrix: { type: array, items: { type: array, items: { type: number } } }
+            example: { matrix: [[3, 1], [0, 2]] }
+      responses:
+        "200": { description: The solution, content: { application/json: { schema: { $ref: "#/components/schemas/Solution" } } } }
+        "400": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /healthz:
+    get:
+      operationId: health
+      summary: Liveness and database reachability
+      responses:
+        "200": { description: Healthy, content: { application/json: { schema: { type: object, properties: { status: { const: ok } } } } } }
+        "503": { $ref: "#/components/responses/Error" }
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus metrics (jobs by status, episodes simulated, HTTP requests)
+      responses:
+        "200": { description: Prometheus text format, content: { text/plain: { schema: { type: string } } } }
+components:
+  securitySchemes:
+    bearer: { type: http, scheme: bearer, description: "Required on POST when the server has PEGQ_API_TOKEN" }
+  parameters:
+    id: { name: id, in: path, required: true, schema: { type: integer, minimum: 1 } }
+    limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
+    idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page", schema: { type: string } }
+  responses:
+    Error:
+      description: An error
+      content:
+        application/json:
+          schema:
+            type: object
+            required: [error]
+            properties:
+              error:
+                type: object
+                required: [code, message, field]
+                properties:
+                  code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unauthorized] }
+                  message: { type: string }
+                  field: { type: [string, "null"] }
+  schemas:
+    Method: { type: string, enum: [m1, m2, m3, seek] }
+    Outcome: { type: string, enum: [captured, reached, timeout] }
+    JobStatus: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
+    GameParams:
+      type: object
+      properties:
+        pursuers: { type: integer, minimum: 1, maximum: 1000, description: "N (train default 3, evaluate default 5)" }
+        pursuer_speed: { type: number, exclusiveMinimum: 0, default: 1 }
+        pursuer_speeds: { type: array, items: { type: number, exclusiveMinimum: 0 }, description: Per-pursuer speeds }
+        evader_speed: { type: number, exclusiveMinimum: 0, description: "train default 1, evaluate default 0.9" }
+        grid: { type: number, exclusiveMinimum: 0, description: "arena side (train default 1, evaluate default 10)" }
+        dt: { type: number, exclusiveMinimum: 0, default: 0.01 }
+        capture_radius: { type: number, exclusiveMinimum: 0, default: 0.01 }
+        target_radius: { type: number, exclusiveMinimum: 0, default: 0.01 }
+        max_time: { type: number, exclusiveMinimum: 0, description: "T_f; default twice the evader's time to cross the arena diagonal" }
+    TrainParams:
+      allOf:
+        - { $ref: "#/components/schemas/GameParams" }
+        - type: object
+          properties:
+            episodes: { type: integer, minimum: 1, default: 2000 }
+            max_episodes: { type: integer, description: "hard cap while |delta w| > tol (default 2 x episodes)" }
+            seed: { type: integer, minimum: 0, default: 0 }
+            gamma: { type: number, minimum: 0, maximum: 1, default: 0.9 }
+            alpha: { type: number, minimum: 0, maximum: 1, default: 0.1 }
+            alpha_decay: { type: number, minimum: 0, maximum: 1, default: 0.9 }
+            beta: { type: number, minimum: 0, maximum: 1, default: 0.9 }
+            beta_final: { type: number, minimum: 0, maximum: 1, default: 0.01 }
+            tol: { type: number, minimum: 0, default: 1.0e-6 }
+    EvaluateParams:
+      allOf:
+        - { $ref: "#/components/schemas/GameParams" }
+        - type: object
+          properties:
+            methods: { type: array, items: { $ref: "#/components/schemas/Method" }, default: [m2, m3] }
+            weights_id: { type: integer, description: Required when methods include m1 }
+            episodes: { type: integer, minimum: 1, default: 1000 }
+            seed: { type: integer, minimum: 0, default: 0 }
+            pursuit: { type: string, enum: [relay, all_pursue], default: relay }
+            initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
+    JobRequest:
+      oneOf:
+        - type: object
+          required: [kind]
+          additionalProperties: false
+          properties:
+            kind: { const: train }
+            params: { $ref: "#/components/schemas/TrainParams" }
+        - type: object
+          required: [kind]
+          additionalProperties: false
+          properties:
+            kind: { const: evaluate }
+            params: { $ref: "#/components/schemas/EvaluateParams" }
+    Job:
+      type: object
+      required: [id, kind, status, progress, params, error, created_at, started_at, finished_at, result]
+      properties:
+        id: { type: integer }
+        kind: { type: string, enum: [train, evaluate] }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        progress:
+          type: object
+          properties: { done: { type: integer }, total: { type: integer } }
+        params: { type: object, description: The parameters with every default resolved }
+        error: { type: [string, "null"] }
+        created_at: { type: string, format: date-time }
+        started_at: { type: [string, "null"], format: date-time }
+        finished_at: { type: [string, "null"], format: date-time }
+        result:
+          oneOf:
+            - { type: "null" }
+            - { type: object, properties: { weights_id: { type: integer } } }
+            - { type: object, properties: { evaluation_id: { type: integer } } }
+    Weights:
+      type: object
+      properties:
+        id: { type: integer }
+        job_id: { type: integer }
+        w: { type: array, items: { type: number }, minItems: 4, maxItems: 4, description: "weights of [heading, psi'_1, psi'_2, psi'_3]" }
+        params: { $ref: "#/components/schemas/TrainParams" }
+        converged: { type: boolean }
+        episodes: { type: integer }
+        last_delta_w: { type: number }
+        summary:
+          type: object
+          properties:
+            episodes: { type: integer }
+            captured: { type: integer }
+            reached: { type: integer }
+            timeout: { type: integer }
+            mean_stages: { type: number }
+            mean_return: { type: number }
+            mean_return_last_100: { type: number }
+        created_at: { type: string, format: date-time }
+    TrainingEpisode:
+      type: object
+      properties:
+        episode: { type: integer }
+        outcome: { $ref: "#/components/schemas/Outcome" }
+        stages: { type: integer }
+        return: { type: number }
+        delta_w: { type: number }
+    Rate:
+      type: object
+      properties:
+        count: { type: integer }
+        rate: { type: number, minimum: 0, maximum: 1 }
+        ci95: { type: array, items: { type: number }, minItems: 2, maxItems: 2, description: 95% Wilson interval }
+    MethodStats:
+      type: object
+      properties:
+        episodes: { type: integer }
+        captured: { $ref: "#/components/schemas/Rate" }
+        reached: { $ref: "#/components/schemas/Rate" }
+        timeout: { $ref: "#/components/schemas/Rate" }
+        mean_stages: { type: number }
+        mean_time_to_target: { type: [number, "null"], description: Mean final time of the episodes that reached the target }
+    Evaluation:
+      type: object
+      properties:
+        id: { type: integer }
+        job_id: { type: integer }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        params: { $ref: "#/components/schemas/EvaluateParams" }
+        weights_id: { type: [integer, "null"] }
+        methods: { type: object, additionalProperties: { $ref: "#/components/schemas/MethodStats" } }
+        partial: { type: boolean, description: "true while running (statistics of the episodes stored so far)" }
+        created_at: { type: string, format: date-time }
+    InitialConditions:
+      type: object
+      required: [evader, pursuers, target]
+      properties:
+        evader: { type: array, items: { type: number }, minItems: 2, maxItems: 2 }
+        pursuers: { type: array, items: { type: array, items: { type: number }, minItems: 2, maxItems: 2 } }
+        target: { type: array, items: { type: number }, minItems: 2, maxItems: 2 }
+    Episode:
+      type: object
+      properties:
+        index: { type: integer }
+        method: { $ref: "#/components/schemas/Method" }
+        outcome: { $ref: "#/components/schemas/Outcome" }
+        stages: { type: integer }
+        final_time: { type: number }
+        initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
+    TrajectoryResponse:
+      type: object
+      properties:
+        evaluation_id: { type: integer }
+        index: { type: integer }
+        method: { $ref: "#/components/schemas/Method" }
+        outcome: { $ref: "#/components/schemas/Outcome" }
+        stages: { type: integer }
+        final_time: { type: number }
+        initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
+        trajectory:
+          type: object
+          properties:
+            dt: { type: number }
+            target: { type: array, items: { type: number } }
+            evader: { type: array, items: { type: array, items: { type: number } }, description: Position at stages 0..K }
+            pursuers: { type: array, items: { type: array, items: { type: array, items: { type: number } } }, description: "pursuers[k][i]" }
+            actions: { type: array, items: { type: integer }, description: "Column of the stage game the evader sampled, stages 0..K-1" }
+    Solution:
+      type: object
+      properties:
+        value: { type: number }
+        row_strategy: { type: array, items: { type: number } }
+        col_strategy: { type: array, items: { type: number } }

@@ -1,0 +1,132 @@
+//! Load benchmark of the experiment server: `cargo bench --bench server_load`.
+//!
+//! Starts the real server (library entry point, real SQLite file) and measures
+//! 1. per-episode rows stored per second through the store's batched writes, and
+//! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy.
+
+use std::time::{Duration, Instant};
+
+use pegq::engine::dynamics::Outcome;
+use pegq::engine::evaluation::EpisodeRecord;
+use pegq::engine::policy::Method;
+use pegq::server::{Server, ServerConfig};
+use pegq::store::Store;
+use serde_json::{json, Value};
+
+const ROWS: u64 = 600_000;
+const BATCH_ROWS: u64 = 3 * 1024;
+const REQUESTS: usize = 4_000;
+
+fn percentile(sorted: &[Duration], p: f64) -> Duration {
+    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
+}
+
+async fn store_throughput(dir: &std::path::Path) -> f64 {
+    let store = Store::open(&format!("sqlite://{}", dir.join("rows.db").display())).await.unwrap();
+    let job = store
+        .insert_evaluation_job(&json!({}), ROWS / 3, &[Method::M1, Method::M2, Method::M3], 5, 0.9, None)
+        .await
+        .unwrap();
+    let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
+    let methods = [Method::M1, Method::M2, Method::M3];
+    let batches: Vec<Vec<EpisodeRecord>> = (0..ROWS / BATCH_ROWS)
+        .map(|b| {
+            (0..BATCH_ROWS)
+                .map(|k| {
+                    let row = b * BATCH_ROWS + k;
+                    EpisodeRecord {
+                        index: row / 3,
+                        method: methods[(row % 3) as usize],
+                        outcome: if row % 2 == 0 { Outcome::Captured } else { Outcome::Reached },
+                        stages: (row % 997) as u32,
+                        final_time: (row % 997) as f64 * 0.01,
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let start = Instant::now();
+    for (b, batch) in batches.iter().enumerate() {
+        store.store_episodes(job.id, evaluation, batch, (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
+    }
+    (ROWS / BATCH_ROWS * BATCH_ROWS) as f64 / start.elapsed().as_secs_f64()
+}
+
+async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
+    let config = ServerConfig {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        database_url: format!("sqlite://{}", dir.join("load.db").display()),
+        workers: 2,
+        max_concurrent_jobs: 2,
+        max_episodes: 100_000_000,
+        api_token: None,
+    };
+    let server = Server::start(&config).await.unwrap();
+    let base = format!("http://{}", server.addr);
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let serving = tokio::spawn(server.run(async {
+        let _ = stopped.await;
+    }));
+    let client = reqwest::Client::new();
+    let mut ids = Vec::new();
+    for seed in 0..2 {
+        let body =
+            json!({"kind": "evaluate", "params": {"methods": ["m2", "m3"], "episodes": 10_000_000, "seed": seed}});
+        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
+        ids.push(job["id"].as_i64().unwrap());
+    }
+    // Wait until both jobs run and have stored a batch.
+    loop {
+        let mut ready = 0;
+        for id in &ids {
+            let job: Value = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
+            if job["status"] == "running" && job["progress"]["done"].as_u64().unwrap() > 0 {
+                ready += 1;
+            }
+        }
+        if ready == ids.len() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    eprintln!("both jobs running; measuring");
+    let mut latencies = Vec::with_capacity(REQUESTS);
+    for k in 0..REQUESTS {
+        let id = ids[k % ids.len()];
+        let start = Instant::now();
+        let response = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap();
+        assert_eq!(response.status().as_u16(), 200);
+        let _ = response.bytes().await.unwrap();
+        latencies.push(start.elapsed());
+        // About 200 requests per second: a busy dashboard, not a flood.
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    for id in &ids {
+        client.post(format!("{base}/v1/jobs/{id}/cancel")).send().await.unwrap();
+    }
+    let _ = stop.send(());
+    serving.await.unwrap().unwrap();
+    latencies.sort();
+    latencies
+}
+
+fn main() {
+    // `cargo test --benches` runs bench targets with --bench absent; do nothing then.
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    runtime.block_on(async {
+        eprintln!("storing {ROWS} rows");
+        let rows_per_s = store_throughput(dir.path()).await;
+        println!("episode rows stored: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
+        let latencies = latency_under_load(dir.path()).await;
+        println!(
+            "GET /v1/jobs/{{id}} under load ({REQUESTS} requests, 2 evaluation jobs on 2 workers): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
+            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
+            latencies.last().unwrap().as_secs_f64() * 1e3,
+        );
+    });
+}
