@@ -368,6 +368,10 @@ components:
         params: { $ref: "#/components/schemas/EvaluateParams" }
         weights_id: { type: [integer, "null"] }
         methods: { type: object, additionalProperties: { $ref: "#/components/schemas/MethodStats" } }
+        decision_time_us:
+          type: object
+          additionalProperties: { type: number }
+          description: Measured mean time of one decision (build the stage game and solve it) per method, microseconds per stage
         partial: { type: boolean, description: "true while running (statistics of the episodes stored so far)" }
         created_at: { type: string, format: date-time }
     InitialConditions:
@@ -385,6 +389,7 @@ components:
         outcome: { $ref: "#/components/schemas/Outcome" }
         stages: { type: integer }
         final_time: { type: number }
+        decision_us_per_stage: { type: number, description: Measured mean decision time in this episode }
         initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
     TrajectoryResponse:
       type: object

@@ -40,6 +40,7 @@ async fn store_throughput(dir: &std::path::Path) -> f64 {
                         outcome: if row % 2 == 0 { Outcome::Captured } else { Outcome::Reached },
                         stages: (row % 997) as u32,
                         final_time: (row % 997) as f64 * 0.01,
+                        decision_ns: row % 1000,
                     }
                 })
                 .collect()

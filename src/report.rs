@@ -51,6 +51,12 @@ pub fn evaluation_table(
     row("Timeout", &|s| percent(&s.timeout));
     row("Mean stages", &|s| format!("{:.1}", s.mean_stages));
     row("Mean time to target", &|s| s.mean_time_to_target.map_or("-".to_string(), |t| format!("{t:.3}")));
+    let _ = write!(out, "{:LABEL$}", "Decision (us/stage)");
+    for method in report.methods.keys() {
+        let us = report.decision_time_us.get(method).copied().unwrap_or(0.0);
+        let _ = write!(out, "{:>COLUMN$}", format!("{us:.2}"));
+    }
+    out.push('\n');
     out
 }
 

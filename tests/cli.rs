@@ -80,7 +80,11 @@ fn eval_is_the_same_for_any_thread_count() {
     let one = pegq(&[&args[..], &["--threads", "1"]].concat());
     let two = pegq(&[&args[..], &["--threads", "2"]].concat());
     assert!(one.status.success() && two.status.success());
-    assert_eq!(stdout(&one), stdout(&two));
+    let parse = |o: &Output| serde_json::from_str::<serde_json::Value>(&stdout(o)).unwrap();
+    let (one, two) = (parse(&one), parse(&two));
+    // The statistics are deterministic; the measured decision time is not.
+    assert_eq!(one["methods"], two["methods"]);
+    assert!(one["decision_time_us"]["m3"].as_f64().unwrap() > 0.0);
 }
 
 #[test]
@@ -88,7 +92,8 @@ fn eval_table_lists_every_method() {
     let out = pegq(&["eval", "--methods", "m3,seek", "--episodes", "10", "--grid", "3"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let table = stdout(&out);
-    for needle in ["M-3", "Seek", "Evader captured", "Target reached", "Timeout", "Mean stages"] {
+    for needle in ["M-3", "Seek", "Evader captured", "Target reached", "Timeout", "Mean stages", "Decision (us/stage)"]
+    {
         assert!(table.contains(needle), "{table}");
     }
 }

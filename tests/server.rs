@@ -92,6 +92,9 @@ async fn readme_walkthrough() {
         "--json",
     ]);
     assert_eq!(cli["methods"], evaluation["methods"]);
+    for m in ["m1", "m2", "m3"] {
+        assert!(evaluation["decision_time_us"][m].as_f64().unwrap() > 0.0, "{evaluation}");
+    }
 
     // Query rates by filters.
     let (_, found) =

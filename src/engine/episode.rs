@@ -1,5 +1,7 @@
 //! One game from initial conditions to capture, target or time bound.
 
+use std::time::Instant;
+
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -107,6 +109,11 @@ pub struct EpisodeResult {
     pub stages: u32,
     /// K dt.
     pub final_time: f64,
+    /// Wall-clock nanoseconds spent in the evader's decisions (building and solving the stage
+    /// games). The one measured, non-deterministic output of the engine: it never feeds back
+    /// into the game.
+    #[serde(skip)]
+    pub decision_ns: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<Trajectory>,
 }
@@ -134,11 +141,14 @@ pub fn run_episode(
     if let Some(t) = trajectory.as_mut() {
         t.push(&state);
     }
+    let mut decision_ns = 0u64;
     let outcome = loop {
         if let Some(outcome) = state.outcome(game) {
             break outcome;
         }
+        let started = Instant::now();
         let decision = policy.decide(game, &state, rng);
+        decision_ns += started.elapsed().as_nanos() as u64;
         pursuer_inputs(game, pursuit, state.evader, &state.pursuers, &mut scratch.inputs);
         state.step(game, decision.direction, &scratch.inputs);
         if let Some(t) = trajectory.as_mut() {
@@ -146,7 +156,7 @@ pub fn run_episode(
             t.push(&state);
         }
     };
-    EpisodeResult { outcome, stages: state.stage, final_time: state.time(game), trajectory }
+    EpisodeResult { outcome, stages: state.stage, final_time: state.time(game), decision_ns, trajectory }
 }
 
 #[cfg(test)]

@@ -51,12 +51,18 @@ pub struct EpisodeRecord {
     pub outcome: Outcome,
     pub stages: u32,
     pub final_time: f64,
+    /// Time spent deciding, summed over the episode's stages (measured, not deterministic).
+    pub decision_ns: u64,
 }
 
 /// Statistics per method, keyed by method name.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvaluationReport {
+    /// Deterministic: bit-identical for any thread count and after a resume.
     pub methods: BTreeMap<Method, MethodStats>,
+    /// Measured mean time of one decision (build the stage game and solve it), in
+    /// microseconds per stage.
+    pub decision_time_us: BTreeMap<Method, f64>,
 }
 
 /// A checked evaluation, ready to run any range of episodes.
@@ -183,6 +189,7 @@ impl Evaluator {
                                     outcome: r.outcome,
                                     stages: r.stages,
                                     final_time: r.final_time,
+                                    decision_ns: r.decision_ns,
                                 }
                             })
                             .collect(),
@@ -232,13 +239,18 @@ impl Evaluator {
 /// Add a batch's records, in order, to the per-method totals.
 pub fn fold(accumulators: &mut BTreeMap<Method, StatsAccumulator>, records: &[EpisodeRecord]) {
     for r in records {
-        accumulators.entry(r.method).or_default().add(r.outcome, r.stages, r.final_time);
+        let acc = accumulators.entry(r.method).or_default();
+        acc.add(r.outcome, r.stages, r.final_time);
+        acc.add_decision_time(r.decision_ns);
     }
 }
 
 /// Statistics from accumulated totals.
 pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>) -> EvaluationReport {
-    EvaluationReport { methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect() }
+    EvaluationReport {
+        methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect(),
+        decision_time_us: accumulators.iter().map(|(&m, a)| (m, a.mean_decision_us())).collect(),
+    }
 }
 
 #[cfg(test)]
@@ -273,8 +285,12 @@ mod tests {
         };
         let (one, one_records) = run(1);
         let (two, two_records) = run(2);
-        assert_eq!(one_records, two_records);
-        assert_eq!(serde_json::to_string(&one).unwrap(), serde_json::to_string(&two).unwrap());
+        let strip = |records: &[EpisodeRecord]| -> Vec<EpisodeRecord> {
+            records.iter().map(|r| EpisodeRecord { decision_ns: 0, ..r.clone() }).collect()
+        };
+        assert_eq!(strip(&one_records), strip(&two_records));
+        assert_eq!(serde_json::to_string(&one.methods).unwrap(), serde_json::to_string(&two.methods).unwrap());
+        assert!(one.decision_time_us.values().all(|&t| t > 0.0));
         assert_eq!(one.methods.len(), 2);
         assert_eq!(one.methods[&Method::M2].episodes, 60);
     }
@@ -293,7 +309,7 @@ mod tests {
         assert!(stopped.is_break());
         assert_eq!(batches, 1);
         let _ = evaluator.run_from(BATCH_EPISODES, &mut acc, &never, |_| ControlFlow::Continue(()));
-        assert_eq!(report(&acc), whole);
+        assert_eq!(report(&acc).methods, whole.methods);
     }
 
     #[test]
@@ -318,6 +334,7 @@ mod tests {
         for r in records {
             let replay = evaluator.play(r.method, r.index, true);
             assert_eq!((replay.outcome, replay.stages, replay.final_time), (r.outcome, r.stages, r.final_time));
+            assert!(r.decision_ns > 0 || r.stages == 0);
         }
     }
 

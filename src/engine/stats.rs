@@ -61,9 +61,24 @@ pub struct StatsAccumulator {
     pub timeout: u64,
     pub stage_sum: u64,
     pub success_time_sum: f64,
+    /// Measured decision time; kept apart from the deterministic statistics.
+    pub decision_ns_sum: u64,
 }
 
 impl StatsAccumulator {
+    pub fn add_decision_time(&mut self, nanos: u64) {
+        self.decision_ns_sum += nanos;
+    }
+
+    /// Mean decision time per stage in microseconds (0 when no stage was played).
+    pub fn mean_decision_us(&self) -> f64 {
+        if self.stage_sum == 0 {
+            0.0
+        } else {
+            self.decision_ns_sum as f64 / self.stage_sum as f64 / 1e3
+        }
+    }
+
     pub fn add(&mut self, outcome: Outcome, stages: u32, final_time: f64) {
         self.episodes += 1;
         self.stage_sum += u64::from(stages);

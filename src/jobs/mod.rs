@@ -246,7 +246,9 @@ async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>
     loop {
         let page = inner.store.episodes_in_range(evaluation_id, start, start + RESUME_PAGE_EPISODES).await?;
         for e in &page {
-            accumulators.entry(e.method).or_default().add(e.outcome, e.stages, e.final_time);
+            let acc = accumulators.entry(e.method).or_default();
+            acc.add(e.outcome, e.stages, e.final_time);
+            acc.add_decision_time(e.decision_ns);
         }
         match page.last() {
             Some(last) if last.index + 1 == start + RESUME_PAGE_EPISODES => start += RESUME_PAGE_EPISODES,

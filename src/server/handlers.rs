@@ -246,14 +246,19 @@ pub async fn weights_log(
     Ok(page_json("log", items, next))
 }
 
-/// Statistics of an evaluation: final ones when it finished, otherwise aggregated from the
-/// episodes stored so far.
-async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool)> {
+/// Statistics of an evaluation (final ones when it finished, otherwise aggregated from the
+/// episodes stored so far), whether they are partial, and the mean decision time per method.
+async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool, Value)> {
+    let counts = state.store.outcome_counts(e.id).await?;
+    let mut decision = Map::new();
+    for c in &counts {
+        let us = if c.stage_sum == 0 { 0.0 } else { c.decision_ns_sum as f64 / c.stage_sum as f64 / 1e3 };
+        decision.insert(c.method.as_str().to_string(), json!(us));
+    }
     if let Some(stats) = &e.stats {
-        return Ok((stats.clone(), false));
+        return Ok((stats.clone(), false, Value::Object(decision)));
     }
     let mut methods = Map::new();
-    let counts = state.store.outcome_counts(e.id).await?;
     for &m in &e.methods {
         let acc = counts.iter().find(|c| c.method == m).map_or_else(StatsAccumulator::default, |c| StatsAccumulator {
             episodes: c.episodes,
@@ -262,14 +267,15 @@ async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(
             timeout: c.timeout,
             stage_sum: c.stage_sum,
             success_time_sum: c.success_time_sum,
+            decision_ns_sum: c.decision_ns_sum,
         });
         methods.insert(m.as_str().to_string(), serde_json::to_value(acc.stats()).expect("stats serialize"));
     }
-    Ok((Value::Object(methods), true))
+    Ok((Value::Object(methods), true, Value::Object(decision)))
 }
 
 async fn evaluation_json(state: &AppState, e: &EvaluationRecord) -> ApiResult<Value> {
-    let (methods, partial) = evaluation_stats(state, e).await?;
+    let (methods, partial, decision_time_us) = evaluation_stats(state, e).await?;
     Ok(json!({
         "id": e.id,
         "job_id": e.job_id,
@@ -277,6 +283,7 @@ async fn evaluation_json(state: &AppState, e: &EvaluationRecord) -> ApiResult<Va
         "params": e.params,
         "weights_id": e.weights_id,
         "methods": methods,
+        "decision_time_us": decision_time_us,
         "partial": partial,
         "created_at": e.created_at,
     }))
@@ -357,6 +364,7 @@ pub async fn list_episodes(
                 "outcome": r.outcome,
                 "stages": r.stages,
                 "final_time": r.final_time,
+                "decision_us_per_stage": if r.stages == 0 { 0.0 } else { r.decision_ns as f64 / f64::from(r.stages) / 1e3 },
                 "initial_conditions": evaluator.initial_conditions(r.index),
             })
         })

@@ -227,6 +227,7 @@ pub struct StoredEpisode {
     pub outcome: Outcome,
     pub stages: u32,
     pub final_time: f64,
+    pub decision_ns: u64,
 }
 
 fn episode_from_row(row: &SqliteRow) -> Result<StoredEpisode, StoreError> {
@@ -236,6 +237,7 @@ fn episode_from_row(row: &SqliteRow) -> Result<StoredEpisode, StoreError> {
         outcome: parse(row.try_get::<&str, _>("outcome")?)?,
         stages: row.try_get::<i64, _>("stages")? as u32,
         final_time: row.try_get("final_time")?,
+        decision_ns: row.try_get::<i64, _>("decision_ns")? as u64,
     })
 }
 
@@ -274,6 +276,7 @@ pub struct OutcomeCounts {
     pub timeout: u64,
     pub stage_sum: u64,
     pub success_time_sum: f64,
+    pub decision_ns_sum: u64,
 }
 
 #[derive(Clone, Debug)]
@@ -574,7 +577,7 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         for chunk in records.chunks(ROWS_PER_INSERT) {
             let mut q = QueryBuilder::<Sqlite>::new(
-                "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time) ",
+                "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns) ",
             );
             q.push_values(chunk, |mut b, r| {
                 b.push_bind(evaluation_id)
@@ -582,7 +585,8 @@ impl Store {
                     .push_bind(r.method.as_str())
                     .push_bind(r.outcome.as_str())
                     .push_bind(i64::from(r.stages))
-                    .push_bind(r.final_time);
+                    .push_bind(r.final_time)
+                    .push_bind(r.decision_ns as i64);
             });
             q.build().execute(&mut *tx).await?;
         }
@@ -603,7 +607,7 @@ impl Store {
         limit: u32,
     ) -> Result<Vec<StoredEpisode>, StoreError> {
         let mut q = QueryBuilder::<Sqlite>::new(
-            "SELECT idx, method, outcome, stages, final_time FROM episodes WHERE evaluation_id = ",
+            "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes WHERE evaluation_id = ",
         );
         q.push_bind(evaluation_id);
         if let Some(method) = filter.method {
@@ -628,7 +632,7 @@ impl Store {
         to: u64,
     ) -> Result<Vec<StoredEpisode>, StoreError> {
         let rows = sqlx::query(
-            "SELECT idx, method, outcome, stages, final_time FROM episodes \
+            "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes \
              WHERE evaluation_id = ? AND idx >= ? AND idx < ? ORDER BY idx, method",
         )
         .bind(evaluation_id)
@@ -645,7 +649,8 @@ impl Store {
             "SELECT method, COUNT(*) AS n, \
                     SUM(outcome = 'captured') AS captured, SUM(outcome = 'reached') AS reached, \
                     SUM(outcome = 'timeout') AS timeout, SUM(stages) AS stage_sum, \
-                    COALESCE(SUM(CASE WHEN outcome = 'reached' THEN final_time END), 0.0) AS success_time_sum \
+                    COALESCE(SUM(CASE WHEN outcome = 'reached' THEN final_time END), 0.0) AS success_time_sum, \
+                    SUM(decision_ns) AS decision_ns_sum \
              FROM episodes WHERE evaluation_id = ? GROUP BY method ORDER BY method",
         )
         .bind(evaluation_id)
@@ -661,6 +666,7 @@ impl Store {
                     timeout: r.try_get::<i64, _>("timeout")? as u64,
                     stage_sum: r.try_get::<i64, _>("stage_sum")? as u64,
                     success_time_sum: r.try_get("success_time_sum")?,
+                    decision_ns_sum: r.try_get::<i64, _>("decision_ns_sum")? as u64,
                 })
             })
             .collect()
