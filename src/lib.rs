@@ -3,6 +3,7 @@
 //!
 //! See ARCHITECTURE.md for the code map.
 
+pub mod bench;
 pub mod engine;
 pub mod experiments;
 pub mod files;

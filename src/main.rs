@@ -34,6 +34,9 @@ enum Command {
     Train(TrainArgs),
     /// Train M-1 and evaluate M-1, M-2 and M-3 in the settings of the paper's Tables I and II.
     Reproduce(ReproduceArgs),
+    /// Measure the per-stage decision cost of M-1, M-2 and M-3 for 1 to 50 pursuers, and
+    /// whole-episode throughput.
+    Bench(BenchArgs),
     /// Solve a zero-sum matrix game (rows minimize, columns maximize) and print JSON.
     SolveGame {
         /// The payoff matrix as JSON rows, e.g. '[[3,1],[0,2]]'.
@@ -168,6 +171,25 @@ struct TrainArgs {
 }
 
 #[derive(Args)]
+struct BenchArgs {
+    /// Decisions timed per method and number of pursuers.
+    #[arg(long, default_value_t = 2000)]
+    decisions: usize,
+    /// Episodes per throughput measurement.
+    #[arg(long, default_value_t = 200)]
+    episodes: u64,
+    /// Numbers of pursuers (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,5,10,20,50")]
+    pursuers: Vec<usize>,
+    /// M-1's weights [trained with the paper's defaults, seed 0].
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
 struct ServeArgs {
     /// Address to listen on (port 0 picks a free port).
     #[arg(long, default_value = "127.0.0.1:8080")]
@@ -235,6 +257,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval(args),
         Command::Train(args) => train_command(args),
         Command::Reproduce(args) => reproduce(args),
+        Command::Bench(args) => bench(args),
         Command::SolveGame { matrix } => solve_game(&matrix),
     };
     match result {
@@ -460,6 +483,29 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
         print_json(&results)?;
     }
     Ok(())
+}
+
+fn bench(args: BenchArgs) -> Result<(), Failure> {
+    if args.decisions == 0 || args.episodes == 0 {
+        return Err(Failure::Usage("--decisions and --episodes must be at least 1".into()));
+    }
+    let weights = match &args.weights {
+        Some(path) => read_weights(path)?,
+        None => train(&TrainingSpec::paper(), |_| {})?.w,
+    };
+    let spec = pegq::bench::BenchSpec {
+        pursuers: args.pursuers,
+        decisions: args.decisions,
+        episodes: args.episodes,
+        ..pegq::bench::BenchSpec::standard(weights)
+    };
+    let report = pegq::bench::run(&spec)?;
+    if args.json {
+        print_json(&report)
+    } else {
+        print!("{}", pegq::bench::render(&report));
+        Ok(())
+    }
 }
 
 fn solve_game(matrix: &str) -> Result<(), Failure> {

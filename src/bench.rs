@@ -1,0 +1,236 @@
+//! `pegq bench`: the per-stage cost study of the paper (Fig. "matcompare") and whole-episode
+//! throughput, measured on states drawn from real games.
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::dynamics::GameState;
+use crate::engine::evaluation::{EvaluationSpec, Evaluator};
+use crate::engine::geometry::Vec2;
+use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::policy::{Method, QWeights};
+use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::rng::{stream, Stream};
+
+/// What to measure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchSpec {
+    pub pursuers: Vec<usize>,
+    pub methods: Vec<Method>,
+    /// Decisions timed per (method, N).
+    pub decisions: usize,
+    /// Episodes per throughput run (N = 5).
+    pub episodes: u64,
+    pub weights: QWeights,
+    pub seed: u64,
+}
+
+impl BenchSpec {
+    pub fn standard(weights: QWeights) -> Self {
+        Self {
+            pursuers: vec![1, 2, 3, 5, 10, 20, 50],
+            methods: vec![Method::M1, Method::M2, Method::M3],
+            decisions: 2000,
+            episodes: 200,
+            weights,
+            seed: 1,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DecisionTiming {
+    pub method: Method,
+    pub pursuers: usize,
+    pub median_us: f64,
+    pub p90_us: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Throughput {
+    pub method: Method,
+    pub threads: usize,
+    pub stages_per_s: f64,
+    pub episodes_per_s: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub decision: Vec<DecisionTiming>,
+    pub throughput: Vec<Throughput>,
+}
+
+fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes: u64) -> EvaluationSpec {
+    EvaluationSpec {
+        game: GameSpec { pursuers, ..GameSpec::paper_table1() },
+        methods,
+        episodes,
+        seed: spec.seed,
+        pursuit: PursuitPolicy::Relay,
+        weights: Some(spec.weights),
+        initial_conditions: None,
+    }
+}
+
+/// Stage states of real M-3 games at N pursuers, spread over many episodes.
+fn real_states(pursuers: usize, spec: &BenchSpec) -> Result<(Evaluator, Vec<GameState>), ParamError> {
+    let evaluator = Evaluator::new(&evaluation(pursuers, spec, vec![Method::M3], u64::MAX >> 40))?;
+    let mut states = Vec::with_capacity(spec.decisions);
+    let mut index = 0;
+    while states.len() < spec.decisions {
+        let t = evaluator.play(Method::M3, index, true).trajectory.expect("recorded");
+        index += 1;
+        for k in (0..t.actions.len()).step_by(37) {
+            states.push(GameState {
+                evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
+                pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
+                target: Vec2::new(t.target[0], t.target[1]),
+                stage: k as u32,
+            });
+        }
+    }
+    states.truncate(spec.decisions);
+    Ok((evaluator, states))
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Time one decision of each method on every state, one core.
+pub fn decision_timings(spec: &BenchSpec) -> Result<Vec<DecisionTiming>, ParamError> {
+    let mut out = Vec::new();
+    for &n in &spec.pursuers {
+        let (evaluator, states) = real_states(n, spec)?;
+        for &method in &spec.methods {
+            let mut policy = method.policy(Some(&spec.weights))?;
+            let mut rng = stream(spec.seed, 0, Stream::Actions);
+            // Warm caches and branch predictors.
+            for s in states.iter().take(200) {
+                policy.decide(evaluator.game(), s, &mut rng);
+            }
+            let mut micros: Vec<f64> = states
+                .iter()
+                .map(|s| {
+                    let started = Instant::now();
+                    std::hint::black_box(policy.decide(evaluator.game(), std::hint::black_box(s), &mut rng));
+                    started.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            micros.sort_by(f64::total_cmp);
+            out.push(DecisionTiming {
+                method,
+                pursuers: n,
+                median_us: quantile(&micros, 0.5),
+                p90_us: quantile(&micros, 0.9),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Whole episodes per second at N = 5 on 1 thread and on all cores.
+pub fn throughput(spec: &BenchSpec) -> Result<Vec<Throughput>, ParamError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut thread_counts = vec![1];
+    if cores > 1 {
+        thread_counts.push(cores);
+    }
+    let mut out = Vec::new();
+    for &method in &spec.methods {
+        let evaluator = Evaluator::new(&evaluation(5, spec, vec![method], spec.episodes))?;
+        for &threads in &thread_counts {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+            let started = Instant::now();
+            let mut stages = 0u64;
+            pool.install(|| {
+                evaluator.run(|batch| {
+                    stages += batch.iter().map(|r| u64::from(r.stages)).sum::<u64>();
+                    ControlFlow::Continue(())
+                })
+            });
+            let seconds = started.elapsed().as_secs_f64();
+            out.push(Throughput {
+                method,
+                threads,
+                stages_per_s: stages as f64 / seconds,
+                episodes_per_s: spec.episodes as f64 / seconds,
+            });
+        }
+    }
+    Ok(out)
+}
+
+pub fn run(spec: &BenchSpec) -> Result<BenchReport, ParamError> {
+    Ok(BenchReport { decision: decision_timings(spec)?, throughput: throughput(spec)? })
+}
+
+/// The report as text tables.
+pub fn render(report: &BenchReport) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let methods: Vec<Method> = {
+        let mut m: Vec<Method> = report.decision.iter().map(|d| d.method).collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    let _ =
+        writeln!(out, "Decision time (build the payoff matrix + solve the game), microseconds, one core, arena 10:");
+    let _ = write!(out, "{:>5}", "N");
+    for m in &methods {
+        let _ = write!(out, "{:>14}{:>8}", format!("{} median", m.label()), "p90");
+    }
+    out.push('\n');
+    let mut ns: Vec<usize> = report.decision.iter().map(|d| d.pursuers).collect();
+    ns.dedup();
+    for n in ns {
+        let _ = write!(out, "{n:>5}");
+        for m in &methods {
+            match report.decision.iter().find(|d| d.pursuers == n && d.method == *m) {
+                Some(d) => {
+                    let _ = write!(out, "{:>14.2}{:>8.2}", d.median_us, d.p90_us);
+                }
+                None => {
+                    let _ = write!(out, "{:>14}{:>8}", "-", "-");
+                }
+            }
+        }
+        out.push('\n');
+    }
+    let _ = writeln!(out, "\nWhole episodes, N = 5, arena 10:");
+    let _ = writeln!(out, "{:>8}{:>9}{:>14}{:>14}", "method", "threads", "stages/s", "episodes/s");
+    for t in &report.throughput {
+        let _ =
+            writeln!(out, "{:>8}{:>9}{:>14.0}{:>14.1}", t.method.label(), t.threads, t.stages_per_s, t.episodes_per_s);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_small_bench_covers_every_method_and_size() {
+        let spec = BenchSpec {
+            pursuers: vec![1, 3],
+            methods: vec![Method::M1, Method::M2, Method::M3],
+            decisions: 50,
+            episodes: 4,
+            weights: QWeights([1.0, 1.0, 1.0, 1.0]),
+            seed: 0,
+        };
+        let report = run(&spec).unwrap();
+        assert_eq!(report.decision.len(), 6);
+        assert!(report.decision.iter().all(|d| d.median_us > 0.0 && d.p90_us >= d.median_us));
+        assert!(report.throughput.iter().all(|t| t.stages_per_s > 0.0 && t.episodes_per_s > 0.0));
+        let text = render(&report);
+        assert!(text.contains("M-2 median") && text.contains("stages/s"), "{text}");
+        let json = serde_json::to_value(&report).unwrap();
+        assert_eq!(json["decision"][0]["method"], "m1");
+        assert!(json["throughput"][0]["threads"].as_u64().unwrap() >= 1);
+    }
+}
