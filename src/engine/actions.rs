@@ -33,46 +33,137 @@ impl EvaderAction {
     }
 }
 
+/// One line of sight from the evader, as e2 and the learning state use it.
+#[derive(Clone, Copy, Debug)]
+pub struct Sight {
+    /// A key increasing with the polar angle over (-pi, pi] (a "diamond angle": no atan2).
+    key: f64,
+    unit: Vec2,
+    pub distance_squared: f64,
+    pub distance: f64,
+    /// Index of the pursuer.
+    pub pursuer: usize,
+}
+
 /// Reusable buffer for the angular sort of e2 (so that deciding allocates nothing per stage).
 #[derive(Clone, Debug, Default)]
 pub struct GapScratch {
-    sights: Vec<(f64, f64)>,
+    sights: Vec<Sight>,
+}
+
+impl GapScratch {
+    /// The lines of sight of the last [`gap_direction`] call, in angular order.
+    pub fn sights(&self) -> &[Sight] {
+        &self.sights
+    }
+}
+
+/// A key that increases with atan2(y, x) over (-pi, pi], from a division instead of an atan2.
+#[inline]
+fn angular_key(x: f64, y: f64) -> f64 {
+    if y.is_sign_negative() {
+        // (-pi, 0]: atan2(-0, x < 0) is -pi, the smallest angle.
+        if x < 0.0 {
+            2.0 - y / (-x - y) - 4.0
+        } else {
+            3.0 + x / (x - y) - 4.0
+        }
+    } else if x >= 0.0 {
+        y / (x + y)
+    } else {
+        1.0 - x / (-x + y)
+    }
 }
 
 /// e2: the unit bisector of the largest angular gap between the lines of sight from the
 /// evader to the pursuers (see docs/paper-notes.md for why this is the lines of sight
 /// x_i - x_e and not the paper's x_e - x_i). Equal gaps go to the one bounded by the longer
 /// line of sight; with one pursuer the gap is the full turn and e2 is pure evasion.
+///
+/// Gaps are compared by 1 - cos (below a half turn) or 3 + cos (above), which is monotone in
+/// the angle, so the common case needs no trigonometry; exact angles are computed only for the
+/// gaps that tie with the widest under that coarse key.
 pub fn gap_direction(evader: Vec2, pursuers: &[Vec2], scratch: &mut GapScratch) -> Vec2 {
     let sights = &mut scratch.sights;
     sights.clear();
-    sights.extend(pursuers.iter().map(|p| {
-        let d = p - evader;
-        (d.y.atan2(d.x), d.norm_squared())
+    sights.extend(pursuers.iter().enumerate().map(|(pursuer, p)| {
+        let v = p - evader;
+        let distance_squared = v.norm_squared();
+        let distance = distance_squared.sqrt();
+        // A coincident pursuer has no direction; atan2(0, 0) = 0 puts it due east.
+        let unit = if distance > 0.0 { v / distance } else { Vec2::new(1.0, 0.0) };
+        let key = if distance > 0.0 { angular_key(v.x, v.y) } else { 0.0 };
+        Sight { key, unit, distance_squared, distance, pursuer }
     }));
-    if sights.is_empty() {
-        return Vec2::zeros();
+    match sights.len() {
+        0 => return Vec2::zeros(),
+        1 => return -sights[0].unit,
+        _ => {}
     }
-    sights.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    sights.sort_unstable_by(|a, b| a.key.total_cmp(&b.key).then(a.distance_squared.total_cmp(&b.distance_squared)));
     let n = sights.len();
-    let mut best_start = 0.0;
-    let mut best_gap = f64::NEG_INFINITY;
-    let mut best_reach = f64::NEG_INFINITY;
+    let gap = |k: usize| {
+        let (a, b) = (&sights[k], &sights[(k + 1) % n]);
+        // Key distance: 2 is exactly a half turn (opposite directions differ by 2).
+        let spread = if k + 1 < n { b.key - a.key } else { b.key + 4.0 - a.key };
+        let cos = a.unit.dot(&b.unit);
+        let coarse = if spread <= 2.0 { 1.0 - cos } else { 3.0 + cos };
+        (coarse, spread, cos, a.unit.x * b.unit.y - a.unit.y * b.unit.x)
+    };
+    let (mut widest, mut widest_at, mut runner_up) = (f64::NEG_INFINITY, 0, f64::NEG_INFINITY);
     for k in 0..n {
-        let (start, start_d2) = sights[k];
-        let (end, end_d2) = if k + 1 < n { sights[k + 1] } else { (sights[0].0 + TAU, sights[0].1) };
-        let gap = end - start;
-        let reach = start_d2.max(end_d2);
-        let wider = gap > best_gap + GAP_TIE_TOLERANCE;
-        let tied = (gap - best_gap).abs() <= GAP_TIE_TOLERANCE;
-        if wider || (tied && reach > best_reach) {
-            best_gap = gap;
-            best_start = start;
-            best_reach = reach;
+        let coarse = gap(k).0;
+        if coarse > widest {
+            (runner_up, widest, widest_at) = (widest, coarse, k);
+        } else if coarse > runner_up {
+            runner_up = coarse;
         }
     }
-    let angle = best_start + 0.5 * best_gap;
-    Vec2::new(angle.cos(), angle.sin())
+    // The coarse key loses resolution near a half turn, so gaps within a generous margin of
+    // the widest are compared by exact angle (and then by reach); usually there is just one.
+    const COARSE_MARGIN: f64 = 1e-6;
+    let mut best: Option<(usize, f64, f64)> = None;
+    if runner_up < widest - COARSE_MARGIN {
+        let (_, spread, _, _) = gap(widest_at);
+        best = Some((widest_at, if spread <= 2.0 { 0.0 } else { TAU }, 0.0));
+    } else {
+        for k in 0..n {
+            let (coarse, spread, cos, sin) = gap(k);
+            if coarse < widest - COARSE_MARGIN {
+                continue;
+            }
+            let mut angle = sin.atan2(cos);
+            if angle < 0.0 || (angle == 0.0 && spread > 2.0) {
+                angle += TAU;
+            }
+            let reach = sights[k].distance_squared.max(sights[(k + 1) % n].distance_squared);
+            let better = match best {
+                None => true,
+                Some((_, best_angle, best_reach)) => {
+                    angle > best_angle + GAP_TIE_TOLERANCE
+                        || ((angle - best_angle).abs() <= GAP_TIE_TOLERANCE && reach > best_reach)
+                }
+            };
+            if better {
+                best = Some((k, angle, reach));
+            }
+        }
+    }
+    // `angle` is exact when candidates were compared, and otherwise only says which side of a
+    // half turn the gap is on, which is all the bisector below needs.
+    let (k, angle, _) = best.expect("the widest gap is a candidate");
+    let (a, b) = (sights[k].unit, sights[(k + 1) % n].unit);
+    // The bisector from whichever of a + b and a - b is better conditioned.
+    let sum = a + b;
+    let diff = b - a;
+    if diff.norm_squared() >= sum.norm_squared() {
+        // Rotating b - a clockwise by a right angle gives 2 sin(angle / 2) times the bisector.
+        Vec2::new(diff.y, -diff.x).normalize()
+    } else if angle < std::f64::consts::PI {
+        sum.normalize()
+    } else {
+        -sum.normalize()
+    }
 }
 
 /// Index of the pursuer nearest the evader (lowest index on ties).
@@ -109,6 +200,32 @@ mod tests {
 
     fn close(a: Vec2, b: Vec2) -> bool {
         (a - b).norm() < 1e-12
+    }
+
+    #[test]
+    fn e2_matches_the_polar_angle_reference() {
+        use crate::engine::reference;
+        let mut rng = crate::engine::rng::stream(3, 0, crate::engine::rng::Stream::Actions);
+        let mut scratch = GapScratch::default();
+        let mut coord = || rand::Rng::random::<f64>(&mut rng) * 10.0;
+        for trial in 0..20_000 {
+            let n = 1 + trial % 12;
+            let evader = Vec2::new(coord(), coord());
+            let mut pursuers: Vec<Vec2> = (0..n).map(|_| Vec2::new(coord(), coord())).collect();
+            if trial % 7 == 0 {
+                // Symmetric and collinear placements: exact ties and half turns.
+                let r = 0.5 + coord() / 10.0;
+                pursuers = (0..n)
+                    .map(|k| {
+                        let a = std::f64::consts::TAU * k as f64 / n as f64;
+                        evader + Vec2::new(a.cos(), a.sin()) * r * (1.0 + (k % 2) as f64)
+                    })
+                    .collect();
+            }
+            let fast = gap_direction(evader, &pursuers, &mut scratch);
+            let slow = reference::gap_direction(evader, &pursuers);
+            assert!((fast - slow).norm() < 1e-9, "{pursuers:?} from {evader:?}: {fast:?} vs {slow:?}");
+        }
     }
 
     #[test]

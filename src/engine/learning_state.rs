@@ -5,11 +5,11 @@
 //! the least (over pursuers) capture times with the evader fleeing, moving along e2, and heading
 //! to the target; every capture time is clamped to T_f.
 
-use super::actions::{action_directions, gap_direction, GapScratch};
+use super::actions::{action_directions, gap_direction, GapScratch, Sight};
 use super::geometry::{cos_to, Vec2};
 use super::params::Game;
 use super::pursuit::{active_pursuer, heading_at, PursuitPolicy};
-use super::time_metrics::{phi_a, phi_c, phi_t};
+use super::time_metrics::{capture_time_lower_bound, phi_c_at_distance, phi_t, time_to_capture};
 
 /// The squashing function S with S(0) = 0 and S -> 1 as the ratio grows: `tanh`.
 ///
@@ -18,7 +18,14 @@ use super::time_metrics::{phi_a, phi_c, phi_t};
 /// function would give 1/2 for an imminent capture). See docs/paper-notes.md.
 #[inline]
 pub fn squash(ratio: f64) -> f64 {
-    ratio.tanh()
+    // tanh(x) = (1 - e^-2x) / (1 + e^-2x): one exp, accurate to an ulp or two once 1 - e^-2x
+    // no longer cancels; near zero the library tanh (built on expm1) keeps full precision.
+    if ratio < 0.5 {
+        ratio.tanh()
+    } else {
+        let t = (-2.0 * ratio).exp();
+        (1.0 - t) / (1.0 + t)
+    }
 }
 
 /// S(time / psi_T), with an evader on the target (psi_T = 0) counted as perfectly safe unless
@@ -37,7 +44,15 @@ fn ratio_feature(time: f64, time_to_target: f64) -> f64 {
 /// The 4-dimensional learning state.
 pub type LearningState = [f64; 4];
 
+/// A pursuer whose capture-time lower bound is at least this fraction of the current least
+/// time cannot lower it; the margin absorbs rounding so that pruning never changes a bit.
+const PRUNE_MARGIN: f64 = 1.0 - 1e-12;
+
 /// psi at the given positions (with `pursuers` possibly hypothetical positions).
+///
+/// psi_a and psi_s need the general root of eq. (toc) per pursuer; a pursuer too far away to
+/// beat the least time found so far (by the bound (d - ell)/(ve + vp)) is skipped, nearest
+/// pursuer first, which leaves the minima unchanged.
 pub fn learning_state(
     game: &Game,
     evader: Vec2,
@@ -48,14 +63,37 @@ pub fn learning_state(
     let ve = game.evader_speed();
     let ell = game.capture_radius();
     let tf = game.max_time();
+    let speeds = game.pursuer_speeds();
     let gap = gap_direction(evader, pursuers, scratch);
-    let to_target = target - evader;
-    let seek = super::geometry::unit_or_zero(to_target);
-    let (mut psi_c, mut psi_a, mut psi_s) = (tf, tf, tf);
-    for (&p, &vp) in pursuers.iter().zip(game.pursuer_speeds()) {
-        psi_c = psi_c.min(phi_c(evader, p, ve, vp, ell).clamped(tf));
-        psi_a = psi_a.min(phi_a(evader, p, gap, ve, vp, ell).clamped(tf));
-        psi_s = psi_s.min(phi_a(evader, p, seek, ve, vp, ell).clamped(tf));
+    let seek = super::geometry::unit_or_zero(target - evader);
+    let sights = scratch.sights();
+    let mut psi_c = tf;
+    let mut nearest = 0;
+    for (k, s) in sights.iter().enumerate() {
+        psi_c = psi_c.min(phi_c_at_distance(s.distance, ve, speeds[s.pursuer], ell).clamped(tf));
+        if s.distance < sights[nearest].distance {
+            nearest = k;
+        }
+    }
+    let (mut psi_a, mut psi_s) = (tf, tf);
+    let mut visit = |s: &Sight| {
+        let vp = speeds[s.pursuer];
+        let bound = capture_time_lower_bound(s.distance, ve, vp, ell).min(tf) * PRUNE_MARGIN;
+        if bound < psi_a || bound < psi_s {
+            let r = evader - pursuers[s.pursuer];
+            if bound < psi_a {
+                psi_a = psi_a.min(time_to_capture(r, gap, ve, vp, ell).clamped(tf));
+            }
+            if bound < psi_s {
+                psi_s = psi_s.min(time_to_capture(r, seek, ve, vp, ell).clamped(tf));
+            }
+        }
+    };
+    visit(&sights[nearest]);
+    for (k, s) in sights.iter().enumerate() {
+        if k != nearest {
+            visit(s);
+        }
     }
     let psi_t = phi_t(evader, target, ve);
     [ratio_feature(psi_c, psi_t), ratio_feature(psi_a, psi_t), ratio_feature(psi_s, psi_t), psi_t]
@@ -130,6 +168,14 @@ mod tests {
     use crate::engine::params::GameSpec;
 
     #[test]
+    fn squash_is_tanh() {
+        for k in 0..10_000 {
+            let x = k as f64 * 1e-3;
+            assert!((squash(x) - x.tanh()).abs() <= 4.0 * f64::EPSILON, "{x}");
+        }
+    }
+
+    #[test]
     fn squash_is_zero_at_zero_and_saturates() {
         assert_eq!(squash(0.0), 0.0);
         assert!(squash(10.0) > 0.999_999);
@@ -149,6 +195,41 @@ mod tests {
         let psi =
             learning_state(&game, Vec2::new(0.2, 0.205), &pursuers, Vec2::new(0.9, 0.9), &mut GapScratch::default());
         assert_eq!(&psi[..3], &[0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn optimised_features_match_the_reference_on_real_and_random_states() {
+        use crate::engine::reference;
+        use rand::Rng;
+        let mut rng = crate::engine::rng::stream(8, 0, crate::engine::rng::Stream::Actions);
+        let mut scratch = FeatureScratch::default();
+        for trial in 0..3000 {
+            let n = 1 + trial % 9;
+            let spec = GameSpec {
+                pursuers: n,
+                evader_speed: [0.9, 1.0, 1.3][trial % 3],
+                pursuer_speeds: (trial % 4 == 0).then(|| (0..n).map(|k| 0.8 + 0.1 * k as f64).collect()),
+                grid: 10.0,
+                ..GameSpec::paper_training()
+            };
+            let game = spec.build().unwrap();
+            let mut point = || Vec2::new(rng.random::<f64>() * 10.0, rng.random::<f64>() * 10.0);
+            let evader = point();
+            let pursuers: Vec<Vec2> = (0..n).map(|_| point()).collect();
+            let target = point();
+            let fast = stage_features(&game, evader, &pursuers, target, &mut scratch);
+            let slow = reference::stage_features(&game, evader, &pursuers, target);
+            for j in 0..4 {
+                assert!((fast.directions[j] - slow.directions[j]).norm() < 1e-9);
+                assert!((fast.heading[j] - slow.heading[j]).abs() < 1e-9);
+                for i in 0..2 {
+                    for c in 0..4 {
+                        let (a, b) = (fast.next[i][j][c], slow.next[i][j][c]);
+                        assert!((a - b).abs() < 1e-9, "trial {trial}: ({i},{j})[{c}] {a} vs {b}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

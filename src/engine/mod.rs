@@ -11,6 +11,8 @@ pub mod learning_state;
 pub mod params;
 pub mod policy;
 pub mod pursuit;
+#[cfg(test)]
+pub(crate) mod reference;
 pub mod rng;
 pub mod solver;
 pub mod stats;

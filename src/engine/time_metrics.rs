@@ -98,7 +98,12 @@ pub fn time_to_capture(r: Vec2, u_e: Vec2, evader_speed: f64, pursuer_speed: f64
 /// (|r| - ell)/(vp - ve), and there is none unless the pursuer is faster.
 #[inline]
 pub fn phi_c(evader: Vec2, pursuer: Vec2, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
-    let distance = (evader - pursuer).norm();
+    phi_c_at_distance((evader - pursuer).norm(), evader_speed, pursuer_speed, ell)
+}
+
+/// phi_c of a pursuer at `distance` from the evader.
+#[inline]
+pub fn phi_c_at_distance(distance: f64, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
     if distance <= ell {
         CaptureTime::Captured
     } else if pursuer_speed > evader_speed {
@@ -112,6 +117,16 @@ pub fn phi_c(evader: Vec2, pursuer: Vec2, evader_speed: f64, pursuer_speed: f64,
 #[inline]
 pub fn phi_a(evader: Vec2, pursuer: Vec2, u_e: Vec2, evader_speed: f64, pursuer_speed: f64, ell: f64) -> CaptureTime {
     time_to_capture(evader - pursuer, u_e, evader_speed, pursuer_speed, ell)
+}
+
+/// A lower bound of every capture time at `distance`: the gap closes at most at ve + vp.
+#[inline]
+pub fn capture_time_lower_bound(distance: f64, evader_speed: f64, pursuer_speed: f64, ell: f64) -> f64 {
+    if distance <= ell {
+        0.0
+    } else {
+        (distance - ell) / (evader_speed + pursuer_speed)
+    }
 }
 
 /// phi_s: time to intercept when the evader heads straight for the target.

@@ -117,3 +117,61 @@ mod tests {
         assert!(err.contains("m9") && err.contains("m2"), "{err}");
     }
 }
+
+#[cfg(test)]
+mod reference_tests {
+    use super::*;
+    use crate::engine::evaluation::{EvaluationSpec, Evaluator};
+    use crate::engine::params::GameSpec;
+    use crate::engine::pursuit::PursuitPolicy;
+    use crate::engine::reference;
+    use crate::engine::rng::{sample_index, stream, Stream};
+    use crate::engine::solver::exact::solve_2xn;
+
+    /// The optimised M-1 and M-3 decisions pick the same actions as the reference features
+    /// fed through the same payoff, solver and random stream, on states of real games.
+    #[test]
+    fn m1_and_m3_decide_like_the_reference() {
+        let weights = QWeights([1.05, 4.1, 3.25, 1.47]);
+        for pursuers in [1, 3, 5, 12] {
+            let spec = EvaluationSpec {
+                game: GameSpec { pursuers, ..GameSpec::paper_table1() },
+                methods: vec![Method::M3],
+                episodes: 6,
+                seed: 21,
+                pursuit: PursuitPolicy::Relay,
+                weights: None,
+                initial_conditions: None,
+            };
+            let evaluator = Evaluator::new(&spec).unwrap();
+            let game = evaluator.game();
+            let mut checked = 0;
+            for index in 0..6 {
+                let t = evaluator.play(Method::M3, index, true).trajectory.unwrap();
+                for k in (0..t.actions.len()).step_by(3) {
+                    let state = GameState {
+                        evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
+                        pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
+                        target: Vec2::new(t.target[0], t.target[1]),
+                        stage: k as u32,
+                    };
+                    let f = reference::stage_features(game, state.evader, &state.pursuers, state.target);
+                    for method in [Method::M1, Method::M3] {
+                        let m = match method {
+                            Method::M1 => m1::q_matrix(&weights, &f),
+                            _ => m3::m3_matrix(&f),
+                        };
+                        let expected =
+                            sample_index(&solve_2xn(&m).col_strategy, &mut stream(5, k as u64, Stream::Actions));
+                        let mut policy = method.policy(Some(&weights)).unwrap();
+                        let got = policy.decide(game, &state, &mut stream(5, k as u64, Stream::Actions));
+                        assert_eq!(got.action, expected, "{method} at stage {k} of episode {index}, N = {pursuers}");
+                        assert!((got.direction - f.directions[expected]).norm() < 1e-9);
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(checked > 100);
+        }
+    }
+}
