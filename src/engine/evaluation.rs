@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::ops::{ControlFlow, Range};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -162,12 +162,18 @@ impl Evaluator {
 
     /// All methods on episodes `range`, in parallel; records ordered by (index, method).
     pub fn run_batch(&self, range: Range<u64>) -> Vec<EpisodeRecord> {
-        self.run_batch_unless(range, &AtomicBool::new(false)).expect("never stopped")
+        self.run_batch_unless(range, &AtomicBool::new(false), &AtomicU64::new(0)).expect("never stopped")
     }
 
     /// Like [`Evaluator::run_batch`], but gives up (returning `None`) once `stop` is set, so a
-    /// cancellation takes effect within one episode rather than one batch.
-    pub fn run_batch_unless(&self, range: Range<u64>, stop: &AtomicBool) -> Option<Vec<EpisodeRecord>> {
+    /// cancellation takes effect within one episode rather than one batch, and counts finished
+    /// episodes in `progress` as they complete (for live progress of long batches).
+    pub fn run_batch_unless(
+        &self,
+        range: Range<u64>,
+        stop: &AtomicBool,
+        progress: &AtomicU64,
+    ) -> Option<Vec<EpisodeRecord>> {
         let per_episode: Option<Vec<Vec<EpisodeRecord>>> = range
             .into_par_iter()
             .map_init(
@@ -177,7 +183,7 @@ impl Evaluator {
                         return None;
                     }
                     let init = self.initial_conditions(index);
-                    Some(
+                    let records = Some(
                         self.methods
                             .iter()
                             .zip(policies.iter_mut())
@@ -193,7 +199,9 @@ impl Evaluator {
                                 }
                             })
                             .collect(),
-                    )
+                    );
+                    progress.fetch_add(1, Ordering::Relaxed);
+                    records
                 },
             )
             .collect();
@@ -213,7 +221,7 @@ impl Evaluator {
         let mut next = start;
         while next < self.episodes {
             let end = (next + BATCH_EPISODES).min(self.episodes);
-            let Some(records) = self.run_batch_unless(next..end, stop) else {
+            let Some(records) = self.run_batch_unless(next..end, stop, &AtomicU64::new(0)) else {
                 return ControlFlow::Break(());
             };
             fold(accumulators, &records);
@@ -316,7 +324,10 @@ mod tests {
     fn a_set_stop_flag_drops_the_batch() {
         let evaluator = Evaluator::new(&spec(10)).unwrap();
         let stop = AtomicBool::new(true);
-        assert_eq!(evaluator.run_batch_unless(0..10, &stop), None);
+        assert_eq!(evaluator.run_batch_unless(0..10, &stop, &AtomicU64::new(0)), None);
+        let counted = AtomicU64::new(0);
+        let records = evaluator.run_batch_unless(0..10, &AtomicBool::new(false), &counted).unwrap();
+        assert_eq!((records.len(), counted.load(Ordering::Relaxed)), (20, 10));
         let mut acc = evaluator.empty_accumulators();
         let mut called = false;
         let flow = evaluator.run_from(0, &mut acc, &stop, |_| {

@@ -279,11 +279,12 @@ async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>
             let mut next = start;
             while next < evaluator.episodes() {
                 let end = (next + BATCH_EPISODES).min(evaluator.episodes());
-                let Some(records) = inner.pool.install(|| evaluator.run_batch_unless(next..end, &handles.stop)) else {
+                let Some(records) =
+                    inner.pool.install(|| evaluator.run_batch_unless(next..end, &handles.stop, &handles.progress))
+                else {
                     break;
                 };
                 fold(&mut accumulators, &records);
-                handles.progress.fetch_add(end - next, Ordering::Relaxed);
                 if sender.blocking_send(records).is_err() {
                     break;
                 }
