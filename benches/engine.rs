@@ -30,12 +30,7 @@ fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
     for index in 0..16 {
         let t = evaluator.play(Method::M3, index, true).trajectory.unwrap();
         for k in (0..t.actions.len()).step_by(25) {
-            states.push(GameState {
-                evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
-                pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
-                target: Vec2::new(t.target[0], t.target[1]),
-                stage: k as u32,
-            });
+            states.push(t.state_at(k));
         }
     }
     (evaluator.game().clone(), states)

@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::engine::dynamics::GameState;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator};
-use crate::engine::geometry::Vec2;
 use crate::engine::params::{GameSpec, ParamError};
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
@@ -83,12 +82,7 @@ fn real_states(pursuers: usize, spec: &BenchSpec) -> Result<(Evaluator, Vec<Game
         let t = evaluator.play(Method::M3, index, true).trajectory.expect("recorded");
         index += 1;
         for k in (0..t.actions.len()).step_by(37) {
-            states.push(GameState {
-                evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
-                pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
-                target: Vec2::new(t.target[0], t.target[1]),
-                stage: k as u32,
-            });
+            states.push(t.state_at(k));
         }
     }
     states.truncate(spec.decisions);

@@ -79,17 +79,18 @@ struct GameArgs {
 
 impl GameArgs {
     fn spec(&self, base: GameSpec) -> GameSpec {
-        GameSpec {
-            pursuers: self.pursuers.unwrap_or(base.pursuers),
-            pursuer_speed: self.pursuer_speed.unwrap_or(base.pursuer_speed),
-            pursuer_speeds: self.pursuer_speeds.clone().or(base.pursuer_speeds),
-            evader_speed: self.evader_speed.unwrap_or(base.evader_speed),
-            grid: self.grid.unwrap_or(base.grid),
-            dt: self.dt.unwrap_or(base.dt),
-            capture_radius: self.capture_radius.unwrap_or(base.capture_radius),
-            target_radius: self.target_radius.unwrap_or(base.target_radius),
-            max_time: self.max_time.or(base.max_time),
+        pegq::jobs::params::GameInput {
+            pursuers: self.pursuers,
+            pursuer_speed: self.pursuer_speed,
+            pursuer_speeds: self.pursuer_speeds.clone(),
+            evader_speed: self.evader_speed,
+            grid: self.grid,
+            dt: self.dt,
+            capture_radius: self.capture_radius,
+            target_radius: self.target_radius,
+            max_time: self.max_time,
         }
+        .over(base)
     }
 }
 

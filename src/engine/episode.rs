@@ -95,6 +95,17 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// The positions at stage `k` (0..=K).
+    pub fn state_at(&self, k: usize) -> GameState {
+        let v = |p: &[f64; 2]| Vec2::new(p[0], p[1]);
+        GameState {
+            evader: v(&self.evader[k]),
+            pursuers: self.pursuers[k].iter().map(v).collect(),
+            target: v(&self.target),
+            stage: k as u32,
+        }
+    }
+
     fn push(&mut self, state: &GameState) {
         self.evader.push([state.evader.x, state.evader.y]);
         self.pursuers.push(state.pursuers.iter().map(|p| [p.x, p.y]).collect());
@@ -202,12 +213,7 @@ mod tests {
                 assert_eq!(t.pursuers.len(), r.stages as usize + 1);
                 assert_eq!(t.actions.len(), r.stages as usize);
                 assert!(r.stages <= game.max_stages());
-                let last = GameState {
-                    evader: Vec2::new(t.evader[r.stages as usize][0], t.evader[r.stages as usize][1]),
-                    pursuers: t.pursuers[r.stages as usize].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
-                    target: Vec2::new(t.target[0], t.target[1]),
-                    stage: r.stages,
-                };
+                let last = t.state_at(r.stages as usize);
                 assert_eq!(last.outcome(&game), Some(r.outcome));
                 // Each step moves the evader by exactly ve dt.
                 for w in t.evader.windows(2) {

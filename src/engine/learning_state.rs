@@ -31,7 +31,7 @@ pub fn squash(ratio: f64) -> f64 {
 /// S(time / psi_T), with an evader on the target (psi_T = 0) counted as perfectly safe unless
 /// the time is zero (captured).
 #[inline]
-fn ratio_feature(time: f64, time_to_target: f64) -> f64 {
+pub(crate) fn ratio_feature(time: f64, time_to_target: f64) -> f64 {
     if time <= 0.0 {
         0.0
     } else if time_to_target <= 0.0 {

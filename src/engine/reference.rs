@@ -5,7 +5,7 @@ use std::f64::consts::TAU;
 
 use super::actions::{nearest_pursuer, GAP_TIE_TOLERANCE};
 use super::geometry::{cos_to, unit_or_zero, Vec2};
-use super::learning_state::{squash, LearningState, StageFeatures};
+use super::learning_state::{ratio_feature, LearningState, StageFeatures};
 use super::params::Game;
 use super::pursuit::{active_pursuer, heading_at, PursuitPolicy};
 use super::time_metrics::{phi_a, phi_c, phi_t};
@@ -35,16 +35,6 @@ pub fn gap_direction(evader: Vec2, pursuers: &[Vec2]) -> Vec2 {
     Vec2::new(angle.cos(), angle.sin())
 }
 
-fn ratio(time: f64, time_to_target: f64) -> f64 {
-    if time <= 0.0 {
-        0.0
-    } else if time_to_target <= 0.0 {
-        1.0
-    } else {
-        squash(time / time_to_target)
-    }
-}
-
 /// psi by the definitions, one metric at a time.
 pub fn learning_state(game: &Game, evader: Vec2, pursuers: &[Vec2], target: Vec2) -> LearningState {
     let (ve, ell, tf) = (game.evader_speed(), game.capture_radius(), game.max_time());
@@ -57,7 +47,7 @@ pub fn learning_state(game: &Game, evader: Vec2, pursuers: &[Vec2], target: Vec2
     let psi_a = min_over(&|p, vp| phi_a(evader, p, gap, ve, vp, ell).clamped(tf));
     let psi_s = min_over(&|p, vp| phi_a(evader, p, seek, ve, vp, ell).clamped(tf));
     let psi_t = phi_t(evader, target, ve);
-    [ratio(psi_c, psi_t), ratio(psi_a, psi_t), ratio(psi_s, psi_t), psi_t]
+    [ratio_feature(psi_c, psi_t), ratio_feature(psi_a, psi_t), ratio_feature(psi_s, psi_t), psi_t]
 }
 
 /// The features of all eight action pairs, each next state simulated from scratch.

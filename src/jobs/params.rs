@@ -39,8 +39,17 @@ pub const GAME_FIELDS: [&str; 9] = [
     "max_time",
 ];
 
+/// Split a params object into its game fields and the rest (serde cannot combine
+/// `flatten` with `deny_unknown_fields`, so the two parts are deserialized one by one).
+pub fn split_game_fields(
+    params: serde_json::Map<String, serde_json::Value>,
+) -> (serde_json::Map<String, serde_json::Value>, serde_json::Map<String, serde_json::Value>) {
+    params.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()))
+}
+
 impl GameInput {
-    fn over(&self, base: GameSpec) -> GameSpec {
+    /// The spec with every unset field taken from `base`.
+    pub fn over(&self, base: GameSpec) -> GameSpec {
         GameSpec {
             pursuers: self.pursuers.unwrap_or(base.pursuers),
             pursuer_speed: self.pursuer_speed.unwrap_or(base.pursuer_speed),
@@ -59,15 +68,9 @@ impl GameInput {
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainInput {
-    pub pursuers: Option<usize>,
-    pub pursuer_speed: Option<f64>,
-    pub pursuer_speeds: Option<Vec<f64>>,
-    pub evader_speed: Option<f64>,
-    pub grid: Option<f64>,
-    pub dt: Option<f64>,
-    pub capture_radius: Option<f64>,
-    pub target_radius: Option<f64>,
-    pub max_time: Option<f64>,
+    /// The game fields, deserialized separately (see [`split_game_fields`]).
+    #[serde(skip)]
+    pub game: GameInput,
     pub episodes: Option<u64>,
     pub max_episodes: Option<u64>,
     pub seed: Option<u64>,
@@ -101,18 +104,7 @@ pub struct TrainParams {
 impl TrainInput {
     /// Fill the paper's defaults and check everything; `episode_cap` bounds the episodes.
     pub fn resolve(&self, episode_cap: u64) -> Result<TrainParams, ParamError> {
-        let game = GameInput {
-            pursuers: self.pursuers,
-            pursuer_speed: self.pursuer_speed,
-            pursuer_speeds: self.pursuer_speeds.clone(),
-            evader_speed: self.evader_speed,
-            grid: self.grid,
-            dt: self.dt,
-            capture_radius: self.capture_radius,
-            target_radius: self.target_radius,
-            max_time: self.max_time,
-        }
-        .over(GameSpec::paper_training());
+        let game = self.game.over(GameSpec::paper_training());
         let paper = TrainingSpec::paper();
         let spec = TrainingSpec {
             game,
@@ -179,15 +171,9 @@ impl TrainParams {
 pub struct EvaluateInput {
     pub methods: Option<Vec<Method>>,
     pub weights_id: Option<Id>,
-    pub pursuers: Option<usize>,
-    pub pursuer_speed: Option<f64>,
-    pub pursuer_speeds: Option<Vec<f64>>,
-    pub evader_speed: Option<f64>,
-    pub grid: Option<f64>,
-    pub dt: Option<f64>,
-    pub capture_radius: Option<f64>,
-    pub target_radius: Option<f64>,
-    pub max_time: Option<f64>,
+    /// The game fields, deserialized separately (see [`split_game_fields`]).
+    #[serde(skip)]
+    pub game: GameInput,
     pub episodes: Option<u64>,
     pub seed: Option<u64>,
     pub pursuit: Option<PursuitPolicy>,
@@ -222,19 +208,8 @@ impl EvaluateInput {
         if needs_weights && self.weights_id.is_none() {
             return Err(ParamError::new("weights_id", "required when methods include m1"));
         }
-        let mut game = GameInput {
-            pursuers: self.pursuers,
-            pursuer_speed: self.pursuer_speed,
-            pursuer_speeds: self.pursuer_speeds.clone(),
-            evader_speed: self.evader_speed,
-            grid: self.grid,
-            dt: self.dt,
-            capture_radius: self.capture_radius,
-            target_radius: self.target_radius,
-            max_time: self.max_time,
-        }
-        .over(GameSpec::paper_table1());
-        if let (Some(init), None) = (&self.initial_conditions, self.pursuers) {
+        let mut game = self.game.over(GameSpec::paper_table1());
+        if let (Some(init), None) = (&self.initial_conditions, self.game.pursuers) {
             game.pursuers = init.pursuers.len();
         }
         let episodes = self.episodes.unwrap_or(1000);
@@ -306,7 +281,7 @@ mod tests {
         assert_eq!(m1.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
         let capped = EvaluateInput { episodes: Some(11), ..Default::default() };
         assert_eq!(capped.resolve(None, 10).unwrap_err().field, "episodes");
-        let zero = EvaluateInput { pursuers: Some(0), ..Default::default() };
+        let zero = EvaluateInput { game: GameInput { pursuers: Some(0), ..Default::default() }, ..Default::default() };
         assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
     }
 }

@@ -20,7 +20,9 @@ use crate::engine::evaluation::Evaluator;
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::solver::{solve, PayoffMatrix};
 use crate::engine::stats::StatsAccumulator;
-use crate::jobs::params::{EvaluateInput, EvaluateParams, TrainInput, EVALUATE_FIELDS, GAME_FIELDS, TRAIN_FIELDS};
+use crate::jobs::params::{
+    split_game_fields, EvaluateInput, EvaluateParams, TrainInput, EVALUATE_FIELDS, GAME_FIELDS, TRAIN_FIELDS,
+};
 use crate::store::{
     CancelOutcome, EpisodeFilter, EvaluationFilter, EvaluationRecord, Id, Job, JobFilter, JobKind, JobStatus,
     WeightsRecord,
@@ -113,14 +115,16 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
     let job = match kind {
         JobKind::Train => {
             reject_unknown_keys(&params, &[&GAME_FIELDS, &TRAIN_FIELDS])?;
-            let input: TrainInput = typed(Value::Object(params))?;
+            let (game, rest) = split_game_fields(params);
+            let input = TrainInput { game: typed(Value::Object(game))?, ..typed(Value::Object(rest))? };
             let resolved = input.resolve(state.max_episodes)?;
             let json = serde_json::to_value(&resolved).map_err(ApiError::internal)?;
             state.store.insert_training_job(&json, resolved.episodes).await?
         }
         JobKind::Evaluate => {
             reject_unknown_keys(&params, &[&GAME_FIELDS, &EVALUATE_FIELDS])?;
-            let input: EvaluateInput = typed(Value::Object(params))?;
+            let (game, rest) = split_game_fields(params);
+            let input = EvaluateInput { game: typed(Value::Object(game))?, ..typed(Value::Object(rest))? };
             let weights = match input.weights_id {
                 Some(id) if input.methods.as_ref().is_some_and(|m| m.iter().any(|m| m.needs_weights())) => {
                     let record = state

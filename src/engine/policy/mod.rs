@@ -149,12 +149,7 @@ mod reference_tests {
             for index in 0..6 {
                 let t = evaluator.play(Method::M3, index, true).trajectory.unwrap();
                 for k in (0..t.actions.len()).step_by(3) {
-                    let state = GameState {
-                        evader: Vec2::new(t.evader[k][0], t.evader[k][1]),
-                        pursuers: t.pursuers[k].iter().map(|p| Vec2::new(p[0], p[1])).collect(),
-                        target: Vec2::new(t.target[0], t.target[1]),
-                        stage: k as u32,
-                    };
+                    let state = t.state_at(k);
                     let f = reference::stage_features(game, state.evader, &state.pursuers, state.target);
                     for method in [Method::M1, Method::M3] {
                         let m = match method {

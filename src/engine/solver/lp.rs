@@ -20,9 +20,7 @@ const LP_TOLERANCE: f64 = 1e-10;
 /// Solve any game by linear program.
 pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     let (rows, cols) = (m.rows(), m.cols());
-    let (lo, hi) = (0..rows)
-        .flat_map(|r| m.row(r).iter().copied())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let (lo, hi) = m.bounds();
     let range = hi - lo;
     if range == 0.0 {
         // Every strategy is optimal in a constant game.

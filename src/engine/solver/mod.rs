@@ -75,6 +75,11 @@ impl PayoffMatrix {
     pub fn row(&self, row: usize) -> &[f64] {
         &self.data[row * self.cols..(row + 1) * self.cols]
     }
+    /// The least and the largest entry.
+    pub fn bounds(&self) -> (f64, f64) {
+        self.data.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+    }
+
     /// Give back the row-major buffer (to reuse its allocation).
     pub fn into_data(self) -> Vec<f64> {
         self.data
@@ -148,7 +153,8 @@ impl GameSolver {
             (rows, cols) if rows * cols <= SIMPLEX_MAX_ENTRIES => {
                 if let Some(value) = self.simplex.solve(m, &mut out.row_strategy, &mut out.col_strategy) {
                     out.value = value;
-                    let range = range_of(m).max(f64::MIN_POSITIVE);
+                    let (lo, hi) = m.bounds();
+                    let range = (hi - lo).max(f64::MIN_POSITIVE);
                     if out.exploitability(m) <= SIMPLEX_ACCEPT_GAIN * range {
                         return Ok(());
                     }
@@ -165,11 +171,6 @@ impl GameSolver {
         self.solve_into(m, &mut out)?;
         Ok(out)
     }
-}
-
-fn range_of(m: &PayoffMatrix) -> f64 {
-    let (lo, hi) = m.data.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-    hi - lo
 }
 
 /// Solve any game: exact with two rows or columns, simplex (verified) for other small games,

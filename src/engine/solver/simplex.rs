@@ -28,9 +28,7 @@ impl Simplex {
     /// Solve `m`; on success writes both strategies and returns the value.
     pub fn solve(&mut self, m: &PayoffMatrix, row_strategy: &mut Vec<f64>, col_strategy: &mut Vec<f64>) -> Option<f64> {
         let (rows, cols) = (m.rows(), m.cols());
-        let (lo, hi) = (0..rows)
-            .flat_map(|r| m.row(r).iter().copied())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        let (lo, hi) = m.bounds();
         let range = hi - lo;
         if range == 0.0 {
             fill_pure(row_strategy, rows);
