@@ -245,11 +245,7 @@ async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>
     let mut start = 0u64;
     loop {
         let page = inner.store.episodes_in_range(evaluation_id, start, start + RESUME_PAGE_EPISODES).await?;
-        for e in &page {
-            let acc = accumulators.entry(e.method).or_default();
-            acc.add(e.outcome, e.stages, e.final_time);
-            acc.add_decision_time(e.decision_ns);
-        }
+        fold(&mut accumulators, &page);
         match page.last() {
             Some(last) if last.index + 1 == start + RESUME_PAGE_EPISODES => start += RESUME_PAGE_EPISODES,
             Some(last) => {

@@ -256,23 +256,14 @@ async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(
     let counts = state.store.outcome_counts(e.id).await?;
     let mut decision = Map::new();
     for c in &counts {
-        let us = if c.stage_sum == 0 { 0.0 } else { c.decision_ns_sum as f64 / c.stage_sum as f64 / 1e3 };
-        decision.insert(c.method.as_str().to_string(), json!(us));
+        decision.insert(c.method.as_str().to_string(), json!(c.totals.mean_decision_us()));
     }
     if let Some(stats) = &e.stats {
         return Ok((stats.clone(), false, Value::Object(decision)));
     }
     let mut methods = Map::new();
     for &m in &e.methods {
-        let acc = counts.iter().find(|c| c.method == m).map_or_else(StatsAccumulator::default, |c| StatsAccumulator {
-            episodes: c.episodes,
-            captured: c.captured,
-            reached: c.reached,
-            timeout: c.timeout,
-            stage_sum: c.stage_sum,
-            success_time_sum: c.success_time_sum,
-            decision_ns_sum: c.decision_ns_sum,
-        });
+        let acc = counts.iter().find(|c| c.method == m).map_or_else(StatsAccumulator::default, |c| c.totals.clone());
         methods.insert(m.as_str().to_string(), serde_json::to_value(acc.stats()).expect("stats serialize"));
     }
     Ok((Value::Object(methods), true, Value::Object(decision)))

@@ -15,6 +15,7 @@ use sqlx::{QueryBuilder, Row, Sqlite, SqlitePool};
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::EpisodeRecord;
 use crate::engine::policy::Method;
+use crate::engine::stats::StatsAccumulator;
 use crate::engine::training::{EpisodeLog, TrainerState};
 
 pub type Id = i64;
@@ -219,19 +220,8 @@ fn evaluation_from_row(row: &SqliteRow) -> Result<EvaluationRecord, StoreError> 
     })
 }
 
-/// One stored episode outcome.
-#[derive(Clone, Debug, PartialEq)]
-pub struct StoredEpisode {
-    pub index: u64,
-    pub method: Method,
-    pub outcome: Outcome,
-    pub stages: u32,
-    pub final_time: f64,
-    pub decision_ns: u64,
-}
-
-fn episode_from_row(row: &SqliteRow) -> Result<StoredEpisode, StoreError> {
-    Ok(StoredEpisode {
+fn episode_from_row(row: &SqliteRow) -> Result<EpisodeRecord, StoreError> {
+    Ok(EpisodeRecord {
         index: row.try_get::<i64, _>("idx")? as u64,
         method: parse(row.try_get::<&str, _>("method")?)?,
         outcome: parse(row.try_get::<&str, _>("outcome")?)?,
@@ -266,17 +256,11 @@ pub struct EpisodeFilter {
     pub after: Option<(u64, Method)>,
 }
 
-/// Partial statistics of an evaluation, aggregated in SQL.
+/// Per-method totals of an evaluation's stored episodes, aggregated in SQL.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OutcomeCounts {
     pub method: Method,
-    pub episodes: u64,
-    pub captured: u64,
-    pub reached: u64,
-    pub timeout: u64,
-    pub stage_sum: u64,
-    pub success_time_sum: f64,
-    pub decision_ns_sum: u64,
+    pub totals: StatsAccumulator,
 }
 
 #[derive(Clone, Debug)]
@@ -605,7 +589,7 @@ impl Store {
         evaluation_id: Id,
         filter: &EpisodeFilter,
         limit: u32,
-    ) -> Result<Vec<StoredEpisode>, StoreError> {
+    ) -> Result<Vec<EpisodeRecord>, StoreError> {
         let mut q = QueryBuilder::<Sqlite>::new(
             "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes WHERE evaluation_id = ",
         );
@@ -630,7 +614,7 @@ impl Store {
         evaluation_id: Id,
         from: u64,
         to: u64,
-    ) -> Result<Vec<StoredEpisode>, StoreError> {
+    ) -> Result<Vec<EpisodeRecord>, StoreError> {
         let rows = sqlx::query(
             "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes \
              WHERE evaluation_id = ? AND idx >= ? AND idx < ? ORDER BY idx, method",
@@ -660,13 +644,15 @@ impl Store {
             .map(|r| {
                 Ok(OutcomeCounts {
                     method: parse(r.try_get::<&str, _>("method")?)?,
-                    episodes: r.try_get::<i64, _>("n")? as u64,
-                    captured: r.try_get::<i64, _>("captured")? as u64,
-                    reached: r.try_get::<i64, _>("reached")? as u64,
-                    timeout: r.try_get::<i64, _>("timeout")? as u64,
-                    stage_sum: r.try_get::<i64, _>("stage_sum")? as u64,
-                    success_time_sum: r.try_get("success_time_sum")?,
-                    decision_ns_sum: r.try_get::<i64, _>("decision_ns_sum")? as u64,
+                    totals: StatsAccumulator {
+                        episodes: r.try_get::<i64, _>("n")? as u64,
+                        captured: r.try_get::<i64, _>("captured")? as u64,
+                        reached: r.try_get::<i64, _>("reached")? as u64,
+                        timeout: r.try_get::<i64, _>("timeout")? as u64,
+                        stage_sum: r.try_get::<i64, _>("stage_sum")? as u64,
+                        success_time_sum: r.try_get("success_time_sum")?,
+                        decision_ns_sum: r.try_get::<i64, _>("decision_ns_sum")? as u64,
+                    },
                 })
             })
             .collect()
