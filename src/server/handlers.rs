@@ -29,6 +29,8 @@ use crate::store::{
 };
 
 const DEFAULT_PAGE: u32 = 50;
+/// Most positions (players x stages) one trajectory response may hold.
+const MAX_TRAJECTORY_POINTS: usize = 5_000_000;
 const MAX_PAGE: u32 = 1000;
 
 type ApiResult<T> = Result<T, ApiError>;
@@ -388,13 +390,24 @@ pub async fn trajectory(
         .filter(|&i| i < evaluator.episodes())
         .ok_or_else(|| ApiError::not_found(format!("evaluation {} has no episode '{index}'", e.id)))?;
     // One episode is milliseconds to seconds of simulation: keep it off the async runtime.
+    // Replay once without recording to learn its length, so that a pathological setting
+    // (a tiny dt with a huge time bound) cannot make the server build gigabytes of JSON.
     let result = tokio::task::spawn_blocking(move || {
-        let initial = evaluator.initial_conditions(index);
-        (initial, evaluator.play(method, index, true))
+        let stages = evaluator.play(method, index, false).stages as usize;
+        let points = (stages + 1) * (evaluator.game().pursuers() + 1);
+        if points > MAX_TRAJECTORY_POINTS {
+            return Err(stages);
+        }
+        Ok((evaluator.initial_conditions(index), evaluator.play(method, index, true)))
     })
     .await
     .map_err(ApiError::internal)?;
-    let (initial, episode) = result;
+    let (initial, episode) = result.map_err(|stages| {
+        ApiError::invalid(
+            "index",
+            format!("episode {index} has {stages} stages: its trajectory exceeds {MAX_TRAJECTORY_POINTS} positions"),
+        )
+    })?;
     Ok(Json(json!({
         "evaluation_id": e.id,
         "index": index,
