@@ -100,7 +100,10 @@ pub fn gap_direction(evader: Vec2, pursuers: &[Vec2], scratch: &mut GapScratch) 
         1 => return -sights[0].unit,
         _ => {}
     }
-    sights.sort_unstable_by(|a, b| a.key.total_cmp(&b.key).then(a.distance_squared.total_cmp(&b.distance_squared)));
+    // The pursuer index settles exact ties, so the order is fully determined.
+    sights.sort_unstable_by(|a, b| {
+        a.key.total_cmp(&b.key).then(a.distance_squared.total_cmp(&b.distance_squared)).then(a.pursuer.cmp(&b.pursuer))
+    });
     let n = sights.len();
     let gap = |k: usize| {
         let (a, b) = (&sights[k], &sights[(k + 1) % n]);
