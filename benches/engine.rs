@@ -4,35 +4,18 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pegq::engine::dynamics::GameState;
-use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::geometry::Vec2;
 use pegq::engine::params::{Game, GameSpec};
 use pegq::engine::policy::{Method, QWeights};
-use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::rng::{stream, Stream};
 use pegq::engine::solver::{exact, lp, GameSolver, PayoffMatrix};
 use pegq::engine::time_metrics::{phi_a, phi_c};
 use pegq::engine::training::{train, TrainingSpec};
 
-/// Stage states sampled from real games (every 25th stage of a few M-3 episodes).
+/// Stage states sampled from real games in arena 10.
 fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
-    let spec = EvaluationSpec {
-        game: GameSpec { pursuers, ..GameSpec::paper_table1() },
-        methods: vec![Method::M3],
-        episodes: 16,
-        seed: 1,
-        pursuit: PursuitPolicy::Relay,
-        weights: None,
-        initial_conditions: None,
-    };
-    let evaluator = Evaluator::new(&spec).unwrap();
-    let mut states = Vec::new();
-    for index in 0..16 {
-        let t = evaluator.play(Method::M3, index, true).trajectory.unwrap();
-        for k in (0..t.actions.len()).step_by(25) {
-            states.push(t.state_at(k));
-        }
-    }
+    let (evaluator, states) =
+        pegq::bench::real_states(GameSpec { pursuers, ..GameSpec::paper_table1() }, 400, 1).unwrap();
     (evaluator.game().clone(), states)
 }
 

@@ -73,19 +73,27 @@ fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes:
     }
 }
 
-/// Stage states of real M-3 games at N pursuers, spread over many episodes.
-fn real_states(pursuers: usize, spec: &BenchSpec) -> Result<(Evaluator, Vec<GameState>), ParamError> {
-    let evaluator = Evaluator::new(&evaluation(pursuers, spec, vec![Method::M3], u64::MAX >> 40))?;
-    let mut states = Vec::with_capacity(spec.decisions);
+/// `count` stage states of real M-3 games of `game` (every 37th stage, over as many episodes
+/// of `seed` as it takes), with the evaluator that played them.
+pub fn real_states(game: GameSpec, count: usize, seed: u64) -> Result<(Evaluator, Vec<GameState>), ParamError> {
+    let spec = EvaluationSpec {
+        game,
+        methods: vec![Method::M3],
+        episodes: u64::MAX >> 40,
+        seed,
+        pursuit: PursuitPolicy::Relay,
+        weights: None,
+        initial_conditions: None,
+    };
+    let evaluator = Evaluator::new(&spec)?;
+    let mut states = Vec::with_capacity(count);
     let mut index = 0;
-    while states.len() < spec.decisions {
+    while states.len() < count {
         let t = evaluator.play(Method::M3, index, true).trajectory.expect("recorded");
         index += 1;
-        for k in (0..t.actions.len()).step_by(37) {
-            states.push(t.state_at(k));
-        }
+        states.extend((0..t.actions.len()).step_by(37).map(|k| t.state_at(k)));
     }
-    states.truncate(spec.decisions);
+    states.truncate(count);
     Ok((evaluator, states))
 }
 
@@ -97,7 +105,8 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 pub fn decision_timings(spec: &BenchSpec) -> Result<Vec<DecisionTiming>, ParamError> {
     let mut out = Vec::new();
     for &n in &spec.pursuers {
-        let (evaluator, states) = real_states(n, spec)?;
+        let (evaluator, states) =
+            real_states(GameSpec { pursuers: n, ..GameSpec::paper_table1() }, spec.decisions, spec.seed)?;
         for &method in &spec.methods {
             let mut policy = method.policy(Some(&spec.weights))?;
             let mut rng = stream(spec.seed, 0, Stream::Actions);
