@@ -309,8 +309,10 @@ async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>
     if done < evaluator.episodes() {
         return Ok(end_of_interrupted_run(handles));
     }
-    let stats = serde_json::to_value(report(&accumulators).methods).map_err(StoreError::from)?;
-    inner.store.complete_evaluation(job.id, evaluation_id, &stats, done).await?;
+    let report = report(&accumulators);
+    let stats = serde_json::to_value(&report.methods).map_err(StoreError::from)?;
+    let decision_time = serde_json::to_value(&report.decision_time_us).map_err(StoreError::from)?;
+    inner.store.complete_evaluation(job.id, evaluation_id, &stats, &decision_time, done).await?;
     Ok(JobEnd::Completed)
 }
 

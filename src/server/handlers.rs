@@ -95,6 +95,15 @@ fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<
     Json(json!({ key: items, "next_cursor": next_cursor }))
 }
 
+/// The cursor of the page after `items`: a full page may have a successor, a short one has not.
+fn next_cursor<T>(items: &[T], limit: u32, cursor: impl Fn(&T) -> String) -> Option<String> {
+    if items.len() == limit as usize {
+        items.last().map(cursor)
+    } else {
+        None
+    }
+}
+
 fn cursor_id(params: &mut QueryParams) -> ApiResult<Option<Id>> {
     params.take::<Id>("cursor")
 }
@@ -168,7 +177,7 @@ pub async fn list_jobs(
     let before = cursor_id(&mut q)?;
     q.finish()?;
     let jobs = state.store.jobs(&filter, limit, before).await?;
-    let next = (jobs.len() == limit as usize).then(|| jobs.last().map(|j| j.id.to_string())).flatten();
+    let next = next_cursor(&jobs, limit, |j| j.id.to_string());
     let items = jobs.iter().map(|j| job_json(j, state.runner.live_progress(j.id))).collect();
     Ok(page_json("jobs", items, next))
 }
@@ -223,7 +232,7 @@ pub async fn list_weights(
     let before = cursor_id(&mut q)?;
     q.finish()?;
     let list = state.store.weights_list(limit, before).await?;
-    let next = (list.len() == limit as usize).then(|| list.last().map(|w| w.id.to_string())).flatten();
+    let next = next_cursor(&list, limit, |w| w.id.to_string());
     Ok(page_json("weights", list.iter().map(weights_json).collect(), next))
 }
 
@@ -247,7 +256,7 @@ pub async fn weights_log(
     let from = q.take::<u64>("cursor")?.unwrap_or(0);
     q.finish()?;
     let log = state.store.training_log(weights.job_id, from, limit).await?;
-    let next = (log.len() == limit as usize).then(|| log.last().map(|e| (e.episode + 1).to_string())).flatten();
+    let next = next_cursor(&log, limit, |e| (e.episode + 1).to_string());
     let items = log.iter().map(|e| serde_json::to_value(e).expect("log entries serialize")).collect();
     Ok(page_json("log", items, next))
 }
@@ -255,13 +264,13 @@ pub async fn weights_log(
 /// Statistics of an evaluation (final ones when it finished, otherwise aggregated from the
 /// episodes stored so far), whether they are partial, and the mean decision time per method.
 async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool, Value)> {
+    if let (Some(stats), Some(decision)) = (&e.stats, &e.decision_time) {
+        return Ok((stats.clone(), false, decision.clone()));
+    }
     let counts = state.store.outcome_counts(e.id).await?;
     let mut decision = Map::new();
     for c in &counts {
         decision.insert(c.method.as_str().to_string(), json!(c.totals.mean_decision_us()));
-    }
-    if let Some(stats) = &e.stats {
-        return Ok((stats.clone(), false, Value::Object(decision)));
     }
     let mut methods = Map::new();
     for &m in &e.methods {
@@ -301,7 +310,7 @@ pub async fn list_evaluations(
     let before = cursor_id(&mut q)?;
     q.finish()?;
     let list = state.store.evaluations(&filter, limit, before).await?;
-    let next = (list.len() == limit as usize).then(|| list.last().map(|e| e.id.to_string())).flatten();
+    let next = next_cursor(&list, limit, |e| e.id.to_string());
     let mut items = Vec::with_capacity(list.len());
     for e in &list {
         items.push(evaluation_json(&state, e).await?);
@@ -349,9 +358,7 @@ pub async fn list_episodes(
     q.finish()?;
     let evaluator = evaluator_of(&e)?;
     let episodes = state.store.episodes(e.id, &EpisodeFilter { method, outcome, after }, limit).await?;
-    let next = (episodes.len() == limit as usize)
-        .then(|| episodes.last().map(|r| format!("{}:{}", r.index, r.method)))
-        .flatten();
+    let next = next_cursor(&episodes, limit, |r| format!("{}:{}", r.index, r.method));
     let items = episodes
         .iter()
         .map(|r| {

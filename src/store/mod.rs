@@ -9,8 +9,9 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use sqlx::query_builder::Separated;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
-use sqlx::{QueryBuilder, Row, Sqlite, SqlitePool};
+use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, SqlitePool};
 
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::EpisodeRecord;
@@ -201,13 +202,17 @@ pub struct EvaluationRecord {
     pub methods: Vec<Method>,
     pub weights_id: Option<Id>,
     pub stats: Option<Value>,
+    /// Mean decision time per stage by method (JSON), set with `stats`.
+    pub decision_time: Option<Value>,
     pub created_at: String,
 }
 
-const EVALUATION_COLUMNS: &str = "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.stats, e.created_at";
+const EVALUATION_COLUMNS: &str =
+    "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.stats, e.decision_time, e.created_at";
 
 fn evaluation_from_row(row: &SqliteRow) -> Result<EvaluationRecord, StoreError> {
     let stats: Option<String> = row.try_get("stats")?;
+    let decision_time: Option<String> = row.try_get("decision_time")?;
     Ok(EvaluationRecord {
         id: row.try_get("id")?,
         job_id: row.try_get("job_id")?,
@@ -216,6 +221,7 @@ fn evaluation_from_row(row: &SqliteRow) -> Result<EvaluationRecord, StoreError> 
         methods: serde_json::from_str(row.try_get::<&str, _>("methods")?)?,
         weights_id: row.try_get("weights_id")?,
         stats: stats.map(|s| serde_json::from_str(&s)).transpose()?,
+        decision_time: decision_time.map(|s| serde_json::from_str(&s)).transpose()?,
         created_at: row.try_get("created_at")?,
     })
 }
@@ -261,6 +267,21 @@ pub struct EpisodeFilter {
 pub struct OutcomeCounts {
     pub method: Method,
     pub totals: StatsAccumulator,
+}
+
+/// Insert `rows` in multi-row statements of at most [`ROWS_PER_INSERT`] rows each.
+async fn insert_rows<T>(
+    conn: &mut SqliteConnection,
+    head: &'static str,
+    rows: &[T],
+    bind: impl Fn(&mut Separated<'_, '_, Sqlite, &'static str>, &T),
+) -> Result<(), StoreError> {
+    for chunk in rows.chunks(ROWS_PER_INSERT) {
+        let mut q = QueryBuilder::<Sqlite>::new(head);
+        q.push_values(chunk, |mut b, row| bind(&mut b, row));
+        q.build().execute(&mut *conn).await?;
+    }
+    Ok(())
 }
 
 #[derive(Clone, Debug)]
@@ -439,20 +460,20 @@ impl Store {
         state: &TrainerState,
     ) -> Result<(), StoreError> {
         let mut tx = self.pool.begin().await?;
-        for chunk in logs.chunks(ROWS_PER_INSERT) {
-            let mut q = QueryBuilder::<Sqlite>::new(
-                "INSERT INTO training_log (job_id, episode, outcome, stages, ret, delta_w) ",
-            );
-            q.push_values(chunk, |mut b, log| {
+        insert_rows(
+            &mut tx,
+            "INSERT INTO training_log (job_id, episode, outcome, stages, ret, delta_w) ",
+            logs,
+            |b, log| {
                 b.push_bind(job_id)
                     .push_bind(log.episode as i64)
                     .push_bind(log.outcome.as_str())
                     .push_bind(i64::from(log.stages))
                     .push_bind(log.episode_return)
                     .push_bind(log.delta_w);
-            });
-            q.build().execute(&mut *tx).await?;
-        }
+            },
+        )
+        .await?;
         // A run past its configured episodes (not yet converged) grows its total with it.
         sqlx::query("UPDATE jobs SET checkpoint = ?1, progress_done = ?2, progress_total = MAX(progress_total, ?2) WHERE id = ?3")
             .bind(serde_json::to_string(state)?)
@@ -559,21 +580,17 @@ impl Store {
         done: u64,
     ) -> Result<(), StoreError> {
         let mut tx = self.pool.begin().await?;
-        for chunk in records.chunks(ROWS_PER_INSERT) {
-            let mut q = QueryBuilder::<Sqlite>::new(
-                "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns) ",
-            );
-            q.push_values(chunk, |mut b, r| {
-                b.push_bind(evaluation_id)
-                    .push_bind(r.index as i64)
-                    .push_bind(r.method.as_str())
-                    .push_bind(r.outcome.as_str())
-                    .push_bind(i64::from(r.stages))
-                    .push_bind(r.final_time)
-                    .push_bind(r.decision_ns as i64);
-            });
-            q.build().execute(&mut *tx).await?;
-        }
+        let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns) ";
+        insert_rows(&mut tx, head, records, |b, r| {
+            b.push_bind(evaluation_id)
+                .push_bind(r.index as i64)
+                .push_bind(r.method.as_str())
+                .push_bind(r.outcome.as_str())
+                .push_bind(i64::from(r.stages))
+                .push_bind(r.final_time)
+                .push_bind(r.decision_ns as i64);
+        })
+        .await?;
         sqlx::query("UPDATE jobs SET progress_done = ? WHERE id = ?")
             .bind(done as i64)
             .bind(job_id)
@@ -658,17 +675,19 @@ impl Store {
             .collect()
     }
 
-    /// Store the final statistics and mark the job succeeded, atomically.
+    /// Store the final statistics and decision times and mark the job succeeded, atomically.
     pub async fn complete_evaluation(
         &self,
         job_id: Id,
         evaluation_id: Id,
         stats: &Value,
+        decision_time: &Value,
         done: u64,
     ) -> Result<(), StoreError> {
         let mut tx = self.pool.begin().await?;
-        sqlx::query("UPDATE evaluations SET stats = ? WHERE id = ?")
+        sqlx::query("UPDATE evaluations SET stats = ?, decision_time = ? WHERE id = ?")
             .bind(stats.to_string())
+            .bind(decision_time.to_string())
             .bind(evaluation_id)
             .execute(&mut *tx)
             .await?;
