@@ -284,6 +284,19 @@ async fn insert_rows<T>(
     Ok(())
 }
 
+/// Mark a job succeeded with `done` units of work, which is then also its total (a training
+/// run may end past its configured episodes).
+async fn mark_succeeded(conn: &mut SqliteConnection, job_id: Id, done: u64) -> Result<(), StoreError> {
+    sqlx::query(&format!(
+        "UPDATE jobs SET status = 'succeeded', progress_done = ?1, progress_total = ?1, finished_at = {NOW} WHERE id = ?2"
+    ))
+    .bind(done as i64)
+    .bind(job_id)
+    .execute(conn)
+    .await?;
+    Ok(())
+}
+
 #[derive(Clone, Debug)]
 pub struct Store {
     pool: SqlitePool,
@@ -521,13 +534,7 @@ impl Store {
         .bind(summary.to_string())
         .fetch_one(&mut *tx)
         .await?;
-        sqlx::query(&format!(
-            "UPDATE jobs SET status = 'succeeded', progress_done = ?1, progress_total = ?1, finished_at = {NOW} WHERE id = ?2"
-        ))
-        .bind(episodes as i64)
-        .bind(job_id)
-        .execute(&mut *tx)
-        .await?;
+        mark_succeeded(&mut tx, job_id, episodes).await?;
         tx.commit().await?;
         Ok(id)
     }
@@ -691,13 +698,7 @@ impl Store {
             .bind(evaluation_id)
             .execute(&mut *tx)
             .await?;
-        sqlx::query(&format!(
-            "UPDATE jobs SET status = 'succeeded', progress_done = ?, finished_at = {NOW} WHERE id = ?"
-        ))
-        .bind(done as i64)
-        .bind(job_id)
-        .execute(&mut *tx)
-        .await?;
+        mark_succeeded(&mut tx, job_id, done).await?;
         tx.commit().await?;
         Ok(())
     }
