@@ -20,8 +20,12 @@ paths:
   /v1/jobs:
     post:
       operationId: createJob
-      summary: Queue a training or evaluation job
-      description: Parameters default to the paper's values; the response shows them resolved.
+      summary: Queue a training, evaluation or study job
+      description: |
+        Parameters default to the paper's values; the response shows them resolved. A study
+        evaluates the cartesian product of its `vary` lists (at most 1000 cells), trains M-1 once
+        per training seed and evader speed of the cells (or uses `weights_ids`), plays every method
+        on the same games in every cell and stores each cell as evaluations.
       requestBody:
         required: true
         content:
@@ -30,6 +34,17 @@ paths:
             examples:
               train: { value: { kind: train, params: { evader_speed: 0.9, episodes: 2000, seed: 1 } } }
               evaluate: { value: { kind: evaluate, params: { methods: [m1, m2, m3], weights_id: 1, pursuers: 5, episodes: 1000 } } }
+              study:
+                value:
+                  kind: study
+                  params:
+                    name: readings
+                    episodes: 1000
+                    seed: 7
+                    methods: [m1, m2, m3, seek]
+                    game: { grid: 10 }
+                    vary: { pursuers: [4, 5], evader_speed: [0.9, 1.0], pursuit: [relay, relay_intercept] }
+                    train: { seeds: 5 }
       responses:
         "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "400": { $ref: "#/components/responses/Error" }
@@ -41,7 +56,7 @@ paths:
       summary: List jobs, newest first
       parameters:
         - { name: status, in: query, schema: { $ref: "#/components/schemas/JobStatus" } }
-        - { name: kind, in: query, schema: { type: string, enum: [train, evaluate] } }
+        - { name: kind, in: query, schema: { $ref: "#/components/schemas/JobKind" } }
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
@@ -184,6 +199,44 @@ paths:
         "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
+  /v1/studies:
+    get:
+      operationId: listStudies
+      summary: Studies, newest first
+      parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
+      responses:
+        "200":
+          description: A page of studies
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [studies, next_cursor]
+                properties:
+                  studies: { type: array, items: { $ref: "#/components/schemas/StudySummary" } }
+                  next_cursor: { type: [string, "null"] }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}:
+    get:
+      operationId: getStudy
+      summary: A study's cells with per-method statistics, the target-dominated share and paired tests
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: The study, content: { application/json: { schema: { $ref: "#/components/schemas/Study" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/cells.csv:
+    get:
+      operationId: getStudyCsv
+      summary: One CSV row per cell and method (and training seed for M-1)
+      description: |
+        Columns: cell, one column per varied parameter, method, train_seed, weights_id,
+        evaluation_id, episodes, then for captured, reached and timeout the count, rate and 95%
+        Wilson bounds (`captured`, `captured_rate`, `captured_ci_low`, `captured_ci_high`, ...),
+        mean_stages, mean_time_to_target, target_dominated_rate.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Error" }
   /v1/games/solve:
     post:
       operationId: solveGame
@@ -244,6 +297,15 @@ components:
     Method: { type: string, enum: [m1, m2, m3, seek] }
     Outcome: { type: string, enum: [captured, reached, timeout] }
     JobStatus: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
+    JobKind: { type: string, enum: [train, evaluate, study] }
+    Pursuit:
+      type: string
+      enum: [relay, all_pursue, relay_intercept, all_intercept]
+      description: |
+        relay: the pursuer with the least phi_c runs straight at the evader (the paper's);
+        all_pursue: every pursuer does; relay_intercept: the pursuer with the least capture time
+        for the evader's observed heading heads for the predicted capture point (plain relay when
+        none can capture); all_intercept: every pursuer heads for its own capture point.
     GameParams:
       type: object
       properties:
@@ -279,7 +341,7 @@ components:
             weights_id: { type: integer, description: Required when methods include m1 }
             episodes: { type: integer, minimum: 1, default: 1000 }
             seed: { type: integer, minimum: 0, default: 0 }
-            pursuit: { type: string, enum: [relay, all_pursue], default: relay }
+            pursuit: { $ref: "#/components/schemas/Pursuit" }
             initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
     JobRequest:
       oneOf:
@@ -295,12 +357,37 @@ components:
           properties:
             kind: { const: evaluate }
             params: { $ref: "#/components/schemas/EvaluateParams" }
+        - type: object
+          required: [kind]
+          additionalProperties: false
+          properties:
+            kind: { const: study }
+            params: { $ref: "#/components/schemas/StudyParams" }
+    StudyParams:
+      type: object
+      additionalProperties: false
+      properties:
+        name: { type: string, maxLength: 200, default: study }
+        episodes: { type: integer, minimum: 1, default: 1000, description: Episodes of every evaluation }
+        seed: { type: integer, minimum: 0, default: 0, description: "Episode i of every cell draws its games from (seed, i)" }
+        methods: { type: array, items: { $ref: "#/components/schemas/Method" }, default: [m1, m2, m3] }
+        game: { type: object, description: "Evaluation parameters shared by every cell (game fields and pursuit)" }
+        vary:
+          type: object
+          description: "Parameter name to a non-empty list of values: any game field or pursuit"
+          additionalProperties: { type: array, minItems: 1 }
+        train:
+          type: object
+          description: "Training parameters for M-1 (defaults: the paper's, N = 3, unit arena, 2000 episodes) and seeds: a count or a list"
+          properties:
+            seeds: { oneOf: [{ type: integer, minimum: 1 }, { type: array, items: { type: integer, minimum: 0 }, minItems: 1 }] }
+        weights_ids: { type: array, items: { type: integer }, description: Stored weights to use instead of training }
     Job:
       type: object
       required: [id, kind, status, progress, params, error, created_at, started_at, finished_at, result]
       properties:
         id: { type: integer }
-        kind: { type: string, enum: [train, evaluate] }
+        kind: { $ref: "#/components/schemas/JobKind" }
         status: { $ref: "#/components/schemas/JobStatus" }
         progress:
           type: object
@@ -313,8 +400,9 @@ components:
         result:
           oneOf:
             - { type: "null" }
-            - { type: object, properties: { weights_id: { type: integer } } }
-            - { type: object, properties: { evaluation_id: { type: integer } } }
+            - { type: object, required: [weights_id], additionalProperties: false, properties: { weights_id: { type: integer } } }
+            - { type: object, required: [evaluation_id], additionalProperties: false, properties: { evaluation_id: { type: integer } } }
+            - { type: object, required: [study_id], additionalProperties: false, properties: { study_id: { type: integer } } }
     Weights:
       type: object
       properties:
@@ -373,6 +461,15 @@ components:
           additionalProperties: { type: number }
           description: Measured mean time of one decision (build the stage game and solve it) per method, microseconds per stage
         partial: { type: boolean, description: "true while running (statistics of the episodes stored so far)" }
+        target_dominated:
+          oneOf:
+            - { type: "null" }
+            - { $ref: "#/components/schemas/Rate" }
+          description: "Games that start target-dominated (some pursuer reaches the target no later than the evader); set once the job starts"
+        study:
+          type: [object, "null"]
+          description: The study cell this evaluation belongs to
+          properties: { study_id: { type: integer }, cell: { type: integer } }
         created_at: { type: string, format: date-time }
     InitialConditions:
       type: object
@@ -415,3 +512,63 @@ components:
         value: { type: number }
         row_strategy: { type: array, items: { type: number } }
         col_strategy: { type: array, items: { type: number } }
+    StudySummary:
+      type: object
+      required: [id, job_id, name, status, cells, created_at]
+      properties:
+        id: { type: integer }
+        job_id: { type: integer }
+        name: { type: string }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        cells: { type: integer }
+        created_at: { type: string, format: date-time }
+    PairedTest:
+      type: object
+      required: [a, b, outcome, a_only, b_only, p_value]
+      description: Exact two-sided McNemar test on the same games; a_only counts games where a had the outcome and b did not
+      properties:
+        a: { $ref: "#/components/schemas/Method" }
+        b: { $ref: "#/components/schemas/Method" }
+        outcome: { type: string, enum: [captured, reached] }
+        a_only: { type: integer }
+        b_only: { type: integer }
+        p_value: { type: number, minimum: 0, maximum: 1 }
+        train_seed: { type: integer, description: The M-1 side's training seed }
+        weights_id: { type: integer, description: The M-1 side's weights }
+    Study:
+      type: object
+      required: [id, job_id, name, status, spec, cells, created_at]
+      properties:
+        id: { type: integer }
+        job_id: { type: integer }
+        name: { type: string }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        spec: { type: object, description: "The resolved study: name, episodes, seed, methods, game, vary, m1_runs, cells" }
+        created_at: { type: string, format: date-time }
+        cells:
+          type: array
+          items:
+            type: object
+            required: [index, setting, finished, evaluations, methods, target_dominated, paired]
+            properties:
+              index: { type: integer }
+              setting: { type: object, description: Varied parameter to its value }
+              finished: { type: boolean }
+              evaluations:
+                type: array
+                items:
+                  type: object
+                  properties:
+                    evaluation_id: { type: [integer, "null"] }
+                    methods: { type: array, items: { $ref: "#/components/schemas/Method" } }
+                    weights_id: { type: integer }
+                    train_seed: { type: integer }
+              methods:
+                type: object
+                description: "Statistics by method; m1 pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"
+                additionalProperties: { $ref: "#/components/schemas/MethodStats" }
+              target_dominated:
+                oneOf:
+                  - { type: "null" }
+                  - { $ref: "#/components/schemas/Rate" }
+              paired: { type: array, items: { $ref: "#/components/schemas/PairedTest" } }

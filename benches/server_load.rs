@@ -6,6 +6,8 @@
 
 use std::time::{Duration, Instant};
 
+use pegq::domain::params::EvaluateInput;
+use pegq::domain::JobSpec;
 use pegq::engine::dynamics::Outcome;
 use pegq::engine::evaluation::EpisodeRecord;
 use pegq::engine::policy::Method;
@@ -23,12 +25,14 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 
 async fn store_throughput(dir: &std::path::Path) -> f64 {
     let store = Store::open(&format!("sqlite://{}", dir.join("rows.db").display())).await.unwrap();
-    let job = store
-        .insert_evaluation_job(&json!({}), ROWS / 3, &[Method::M1, Method::M2, Method::M3], 5, 0.9, None)
-        .await
-        .unwrap();
+    let input = EvaluateInput {
+        methods: Some(vec![Method::M2, Method::M3, Method::Seek]),
+        episodes: Some(ROWS / 3),
+        ..Default::default()
+    };
+    let job = store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
     let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
-    let methods = [Method::M1, Method::M2, Method::M3];
+    let methods = [Method::M2, Method::M3, Method::Seek];
     let batches: Vec<Vec<EpisodeRecord>> = (0..ROWS / BATCH_ROWS)
         .map(|b| {
             (0..BATCH_ROWS)
@@ -48,7 +52,7 @@ async fn store_throughput(dir: &std::path::Path) -> f64 {
         .collect();
     let start = Instant::now();
     for (b, batch) in batches.iter().enumerate() {
-        store.store_episodes(job.id, evaluation, batch, (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
+        store.store_episodes(job.id, &[(evaluation, batch)], (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
     }
     (ROWS / BATCH_ROWS * BATCH_ROWS) as f64 / start.elapsed().as_secs_f64()
 }

@@ -5,15 +5,20 @@
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 
+use std::sync::atomic::{AtomicBool, AtomicU64};
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::domain::study::{cell_methods, paired_tests, CellEvaluation, CellResult, M1Run as StudyRun, StudyParams};
+use crate::domain::WeightsId;
 use crate::engine::episode::InitialConditions;
-use crate::engine::evaluation::{EvaluationSpec, Evaluator};
+use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
 use crate::engine::params::{GameSpec, ParamError};
-use crate::engine::policy::Method;
+use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
-use crate::engine::stats::MethodStats;
+use crate::engine::stats::{MethodStats, Spread};
+use crate::engine::study::CellRunner;
 use crate::engine::training::{train, TrainingSpec};
 
 /// A named initial configuration from the paper.
@@ -93,31 +98,6 @@ pub struct ReproduceSpec {
 impl Default for ReproduceSpec {
     fn default() -> Self {
         Self { episodes: 1000, seed: 0, train_seeds: 1, training_episodes: 2000 }
-    }
-}
-
-/// Mean and spread of one rate across training seeds.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Spread {
-    pub mean: f64,
-    /// Sample standard deviation (0 for one seed).
-    pub sd: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Spread {
-    pub fn of(values: &[f64]) -> Self {
-        let n = values.len() as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let var =
-            if values.len() > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-        Self {
-            mean,
-            sd: var.sqrt(),
-            min: values.iter().copied().fold(f64::INFINITY, f64::min),
-            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        }
     }
 }
 
@@ -201,18 +181,83 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
     })
 }
 
+/// Run a whole study in this process (the command line's `pegq study`): M-1's trainings in
+/// parallel, then every cell on the pool. The cells come out exactly as the server stores
+/// them. `on_progress(done, total)` is called after every training and batch.
+pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) -> Result<Vec<CellResult>, ParamError> {
+    let total = params.progress_total();
+    let weights: Vec<(Option<WeightsId>, QWeights)> = params
+        .m1_runs
+        .par_iter()
+        .map(|run| match run {
+            StudyRun::Trained { params, .. } => Ok((None, train(&params.to_spec(), |_| {})?.w)),
+            StudyRun::Stored { weights_id, w, .. } => Ok((Some(*weights_id), *w)),
+        })
+        .collect::<Result<_, ParamError>>()?;
+    let mut done: u64 = params
+        .m1_runs
+        .iter()
+        .map(|r| match r {
+            StudyRun::Trained { params, .. } => params.episodes,
+            StudyRun::Stored { .. } => 0,
+        })
+        .sum();
+    on_progress(done, total);
+    let mut cells = Vec::with_capacity(params.cells);
+    for index in 0..params.cells {
+        let plan = params.cell(index)?;
+        let mut planned = Vec::new();
+        if let Some(base) = &plan.base {
+            planned.push((None, base.clone()));
+        }
+        for &run in &plan.m1_runs {
+            let (id, w) = weights[run];
+            // Locally trained weights have no id; WeightsId(0) stands for "not stored".
+            planned.push((Some(run), plan.m1_params(id.unwrap_or(WeightsId(0)), w)?));
+        }
+        let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+        let mut runner = CellRunner::new(&specs)?;
+        let never = AtomicBool::new(false);
+        let counted = AtomicU64::new(0);
+        let mut next = 0;
+        while next < params.episodes {
+            let end = (next + BATCH_EPISODES).min(params.episodes);
+            let batch = runner.run_batch_unless(next..end, &never, &counted).expect("never stopped");
+            runner.fold(&batch);
+            done += (end - next) * planned.len() as u64;
+            on_progress(done, total);
+            next = end;
+        }
+        let dominated = runner.evaluators()[0].target_dominated();
+        let reports = runner.reports(&dominated);
+        let evaluations: Vec<CellEvaluation> = planned
+            .iter()
+            .zip(reports)
+            .map(|((m1_run, p), report)| CellEvaluation {
+                evaluation_id: None,
+                methods: p.methods.clone(),
+                weights_id: m1_run.and_then(|r| weights[r].0),
+                train_seed: m1_run.and_then(|r| params.m1_runs[r].train_seed()),
+                m1_run: *m1_run,
+                stats: report.methods,
+            })
+            .collect();
+        cells.push(CellResult {
+            index,
+            setting: plan.setting.clone(),
+            finished: true,
+            methods: cell_methods(&evaluations),
+            paired: paired_tests(runner.paired(), &evaluations),
+            evaluations,
+            target_dominated: Some(dominated),
+        });
+    }
+    Ok(cells)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn spread_of_rates() {
-        let s = Spread::of(&[0.1, 0.2, 0.3]);
-        assert!((s.mean - 0.2).abs() < 1e-12);
-        assert!((s.sd - 0.1).abs() < 1e-12);
-        assert_eq!((s.min, s.max), (0.1, 0.3));
-        assert_eq!(Spread::of(&[0.4]).sd, 0.0);
-    }
 
     #[test]
     fn fig3_is_the_papers_configuration() {

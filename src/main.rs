@@ -6,6 +6,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use pegq::domain::params::{GameInput, TrainInput};
+use pegq::domain::study::StudyInput;
 use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::params::{GameSpec, ParamError};
@@ -37,6 +39,9 @@ enum Command {
     /// Measure the per-stage decision cost of M-1, M-2 and M-3 for 1 to 50 pursuers, and
     /// whole-episode throughput.
     Bench(BenchArgs),
+    /// Run a study (a grid of settings, M-1 over training seeds, paired tests) from a JSON spec,
+    /// the same `params` that `POST /v1/jobs {"kind":"study"}` takes.
+    Study(StudyArgs),
     /// Solve a zero-sum matrix game (rows minimize, columns maximize) and print JSON.
     SolveGame {
         /// The payoff matrix as JSON rows, e.g. '[[3,1],[0,2]]'.
@@ -79,7 +84,11 @@ struct GameArgs {
 
 impl GameArgs {
     fn spec(&self, base: GameSpec) -> GameSpec {
-        pegq::jobs::params::GameInput {
+        self.input().over(base)
+    }
+
+    fn input(&self) -> GameInput {
+        GameInput {
             pursuers: self.pursuers,
             pursuer_speed: self.pursuer_speed,
             pursuer_speeds: self.pursuer_speeds.clone(),
@@ -90,7 +99,6 @@ impl GameArgs {
             target_radius: self.target_radius,
             max_time: self.max_time,
         }
-        .over(base)
     }
 }
 
@@ -107,7 +115,8 @@ struct EvalArgs {
     /// Episode i's initial conditions depend on (seed, i) only.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// The pursuers' strategy: relay (the paper's) or all_pursue.
+    /// The pursuers' strategy: relay (the paper's), all_pursue, relay_intercept or
+    /// all_intercept.
     #[arg(long, default_value = "relay")]
     pursuit: PursuitPolicy,
     /// M-1's weights: a file written by `pegq train --out`.
@@ -137,32 +146,33 @@ struct EvalArgs {
 struct TrainArgs {
     #[command(flatten)]
     game: GameArgs,
-    /// Training episodes N_tr.
-    #[arg(long, default_value_t = 2000)]
-    episodes: u64,
+    /// Training episodes N_tr [2000].
+    #[arg(long)]
+    episodes: Option<u64>,
     /// Hard cap on episodes while |delta w| > tol [twice --episodes].
     #[arg(long)]
     max_episodes: Option<u64>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Discount factor.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
-    gamma: f64,
-    /// Initial learning rate.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.1)]
-    alpha: f64,
-    /// Learning-rate decay per episode.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
-    alpha_decay: f64,
-    /// Initial exploration probability.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.9)]
-    beta: f64,
-    /// Final exploration probability (reached linearly after --episodes).
-    #[arg(long, allow_negative_numbers = true, default_value_t = 0.01)]
-    beta_final: f64,
-    /// Convergence tolerance on |delta w| per episode.
-    #[arg(long, allow_negative_numbers = true, default_value_t = 1e-6)]
-    tol: f64,
+    /// Seed of the initial weights, the training games and the action samples [0].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Discount factor [0.9].
+    #[arg(long, allow_negative_numbers = true)]
+    gamma: Option<f64>,
+    /// Initial learning rate [0.1].
+    #[arg(long, allow_negative_numbers = true)]
+    alpha: Option<f64>,
+    /// Learning-rate decay per episode [0.9].
+    #[arg(long, allow_negative_numbers = true)]
+    alpha_decay: Option<f64>,
+    /// Initial exploration probability [0.9].
+    #[arg(long, allow_negative_numbers = true)]
+    beta: Option<f64>,
+    /// Final exploration probability, reached linearly after --episodes [0.01].
+    #[arg(long, allow_negative_numbers = true)]
+    beta_final: Option<f64>,
+    /// Convergence tolerance on |delta w| per episode [1e-6].
+    #[arg(long, allow_negative_numbers = true)]
+    tol: Option<f64>,
     /// Write the weights, parameters and per-episode log to this JSON file.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -207,6 +217,22 @@ struct ServeArgs {
     /// Most episodes one job may request.
     #[arg(long, default_value_t = 10_000_000)]
     max_episodes: u64,
+}
+
+#[derive(Args)]
+struct StudyArgs {
+    /// The study as JSON, e.g. {"vary":{"pursuers":[4,5]},"train":{"seeds":3},"episodes":1000}.
+    #[arg(long)]
+    spec: PathBuf,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Also write one CSV row per cell and method (and training seed for M-1) to this file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Worker threads [all cores].
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 #[derive(Args)]
@@ -259,6 +285,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train_command(args),
         Command::Reproduce(args) => reproduce(args),
         Command::Bench(args) => bench(args),
+        Command::Study(args) => study(args),
         Command::SolveGame { matrix } => solve_game(&matrix),
     };
     match result {
@@ -415,8 +442,8 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
 }
 
 fn train_command(args: TrainArgs) -> Result<(), Failure> {
-    let spec = TrainingSpec {
-        game: args.game.spec(GameSpec::paper_training()),
+    let spec = TrainInput {
+        game: args.game.input(),
         episodes: args.episodes,
         max_episodes: args.max_episodes,
         seed: args.seed,
@@ -426,7 +453,9 @@ fn train_command(args: TrainArgs) -> Result<(), Failure> {
         beta: args.beta,
         beta_final: args.beta_final,
         tol: args.tol,
-    };
+    }
+    .resolve(u64::MAX)?
+    .to_spec();
     let progress = Progress::new();
     let result = train(&spec, |log| {
         if log.episode % 50 == 0 {
@@ -505,6 +534,41 @@ fn bench(args: BenchArgs) -> Result<(), Failure> {
         print_json(&report)
     } else {
         print!("{}", pegq::bench::render(&report));
+        Ok(())
+    }
+}
+
+fn study(args: StudyArgs) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(&args.spec)
+        .map_err(|e| Failure::Usage(format!("--spec: cannot read {}: {e}", args.spec.display())))?;
+    let value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Failure::Usage(format!("--spec: {} is not JSON: {e}", args.spec.display())))?;
+    let serde_json::Value::Object(object) = value else {
+        return Err(Failure::Usage("--spec: the study must be a JSON object".into()));
+    };
+    let input = StudyInput::from_json(object).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    if !input.weights_ids().is_empty() {
+        return Err(Failure::Usage("--spec: weights_ids name stored weights, which only the server has".into()));
+    }
+    let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    let pool = thread_pool(args.threads)?;
+    let progress = Progress::new();
+    let cells = pool
+        .install(|| {
+            pegq::experiments::run_study(&params, |done, total| {
+                progress.show(format_args!("{done}/{total} episodes"));
+            })
+        })
+        .map_err(|e| Failure::Runtime(e.to_string()))?;
+    progress.finish();
+    if let Some(path) = &args.csv {
+        std::fs::write(path, pegq::domain::study::cells_csv(&params.vary, &cells))
+            .map_err(|e| Failure::Runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    if args.json {
+        print_json(&serde_json::json!({ "spec": params, "cells": cells }))
+    } else {
+        print!("{}", report::study_tables(&params, &cells));
         Ok(())
     }
 }

@@ -126,7 +126,7 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
             .find(|p| p.0 == m)
             .map_or("-".to_string(), |p| format!("{:.2}%", if captured { p.1 } else { p.2 }))
     };
-    let m1 = |spread: &crate::experiments::Spread, rate: &dyn Fn(&crate::engine::stats::MethodStats) -> &Rate| {
+    let m1 = |spread: &crate::engine::stats::Spread, rate: &dyn Fn(&crate::engine::stats::MethodStats) -> &Rate| {
         if result.m1_runs.len() == 1 {
             percent(rate(&result.m1_runs[0].stats))
         } else {
@@ -139,7 +139,7 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
             )
         }
     };
-    let rows: [(&str, &crate::experiments::Spread, RatePicker, Option<bool>); 3] = [
+    let rows: [(&str, &crate::engine::stats::Spread, RatePicker, Option<bool>); 3] = [
         ("Evader captured", &result.m1_captured, |s| &s.captured, Some(true)),
         ("Target reached", &result.m1_reached, |s| &s.reached, Some(false)),
         ("Timeout", &result.m1_timeout, |s| &s.timeout, None),
@@ -166,6 +166,67 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
             if run.converged { "converged" } else { "not converged" },
             run.training_episodes
         );
+    }
+    out
+}
+
+/// `pegq study`: one table per cell (rates with 95% intervals; M-1 pooled over its training
+/// seeds with their spread), then the cell's paired tests.
+pub fn study_tables(params: &crate::domain::study::StudyParams, cells: &[crate::domain::study::CellResult]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Study '{}': {} cells, {} episodes each, seed {}, methods {}",
+        params.name,
+        params.cells,
+        params.episodes,
+        params.seed,
+        params.methods.iter().map(|m| m.as_str()).collect::<Vec<_>>().join(", ")
+    );
+    for cell in cells {
+        let setting: Vec<String> = cell.setting.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        let _ = writeln!(
+            out,
+            "\nCell {}: {}",
+            cell.index,
+            if setting.is_empty() { "-".into() } else { setting.join(", ") }
+        );
+        if let Some(d) = &cell.target_dominated {
+            let _ = writeln!(out, "  target-dominated games: {}", percent(d));
+        }
+        let _ = writeln!(out, "  {:<8}{:>28}{:>28}{:>28}", "method", "captured", "reached", "timeout");
+        for (method, stats) in &cell.methods {
+            let rate = |key: &str| -> String {
+                serde_json::from_value::<Rate>(stats[key].clone()).map(|r| percent(&r)).unwrap_or_default()
+            };
+            let _ =
+                writeln!(out, "  {:<8}{:>28}{:>28}{:>28}", method, rate("captured"), rate("reached"), rate("timeout"));
+            if let Some(spread) = stats.get("spread") {
+                let s = |key: &str| -> String {
+                    let v = &spread[key];
+                    format!(
+                        "{:.2}% sd {:.2} [{:.1}-{:.1}]",
+                        100.0 * v["mean"].as_f64().unwrap_or(0.0),
+                        100.0 * v["sd"].as_f64().unwrap_or(0.0),
+                        100.0 * v["min"].as_f64().unwrap_or(0.0),
+                        100.0 * v["max"].as_f64().unwrap_or(0.0)
+                    )
+                };
+                let _ =
+                    writeln!(out, "  {:<8}{:>28}{:>28}{:>28}", "  seeds", s("captured"), s("reached"), s("timeout"));
+            }
+        }
+        if !cell.paired.is_empty() {
+            let _ = writeln!(out, "  paired tests (exact McNemar, same games):");
+            for t in &cell.paired {
+                let seed = t.train_seed.map_or(String::new(), |s| format!(" (M-1 seed {s})"));
+                let _ = writeln!(
+                    out,
+                    "    {} vs {} {}{}: {} only {}, {} only {}, p = {:.3e}",
+                    t.a, t.b, t.outcome, seed, t.a, t.a_only, t.b, t.b_only, t.p_value
+                );
+            }
+        }
     }
     out
 }

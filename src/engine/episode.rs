@@ -153,6 +153,8 @@ pub fn run_episode(
         t.push(&state);
     }
     let mut decision_ns = 0u64;
+    // What the pursuers observe of the evader's heading: the direction of its last step.
+    let mut evader_heading = Vec2::zeros();
     let outcome = loop {
         if let Some(outcome) = state.outcome(game) {
             break outcome;
@@ -160,8 +162,9 @@ pub fn run_episode(
         let started = Instant::now();
         let decision = policy.decide(game, &state, rng);
         decision_ns += started.elapsed().as_nanos() as u64;
-        pursuer_inputs(game, pursuit, state.evader, &state.pursuers, &mut scratch.inputs);
+        pursuer_inputs(game, pursuit, state.evader, evader_heading, &state.pursuers, &mut scratch.inputs);
         state.step(game, decision.direction, &scratch.inputs);
+        evader_heading = decision.direction;
         if let Some(t) = trajectory.as_mut() {
             t.actions.push(decision.action);
             t.push(&state);

@@ -15,9 +15,9 @@ use super::dynamics::Outcome;
 use super::episode::{run_episode, EpisodeResult, EpisodeScratch, InitialConditions};
 use super::params::{Game, GameSpec, ParamError};
 use super::policy::{EvaderPolicy, Method, QWeights};
-use super::pursuit::PursuitPolicy;
+use super::pursuit::{target_dominated, PursuitPolicy};
 use super::rng::{stream, Stream};
-use super::stats::{MethodStats, StatsAccumulator};
+use super::stats::{MethodStats, Rate, StatsAccumulator};
 
 /// Most episodes one evaluation may ask for.
 pub const MAX_EPISODES: u64 = 100_000_000;
@@ -63,6 +63,10 @@ pub struct EvaluationReport {
     /// Measured mean time of one decision (build the stage game and solve it), in
     /// microseconds per stage.
     pub decision_time_us: BTreeMap<Method, f64>,
+    /// Games that start target-dominated (some pursuer reaches the target no later than the
+    /// evader): a lower bound on capture against pursuers that play well. Depends only on
+    /// the initial conditions, so it is the same for every method.
+    pub target_dominated: Rate,
 }
 
 /// A checked evaluation, ready to run any range of episodes.
@@ -130,6 +134,23 @@ impl Evaluator {
             Some(fixed) => fixed.clone(),
             None => InitialConditions::draw(&self.game, self.seed, index),
         }
+    }
+
+    /// How many of episodes `range` start target-dominated (see
+    /// [`EvaluationReport::target_dominated`]), counted in parallel.
+    pub fn count_target_dominated(&self, range: Range<u64>) -> u64 {
+        range
+            .into_par_iter()
+            .filter(|&index| {
+                let state = self.initial_conditions(index).to_state();
+                target_dominated(&self.game, state.evader, &state.pursuers, state.target)
+            })
+            .count() as u64
+    }
+
+    /// The target-dominated share of the whole evaluation.
+    pub fn target_dominated(&self) -> Rate {
+        Rate::of(self.count_target_dominated(0..self.episodes), self.episodes)
     }
 
     /// Replay episode `index` under `method`, optionally recording the trajectory.
@@ -235,7 +256,7 @@ impl Evaluator {
     pub fn run(&self, on_batch: impl FnMut(&[EpisodeRecord]) -> ControlFlow<()>) -> EvaluationReport {
         let mut accumulators = self.empty_accumulators();
         let _ = self.run_from(0, &mut accumulators, &AtomicBool::new(false), on_batch);
-        report(&accumulators)
+        report(&accumulators, self.target_dominated())
     }
 
     /// One empty accumulator per method.
@@ -254,10 +275,11 @@ pub fn fold(accumulators: &mut BTreeMap<Method, StatsAccumulator>, records: &[Ep
 }
 
 /// Statistics from accumulated totals.
-pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>) -> EvaluationReport {
+pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>, target_dominated: Rate) -> EvaluationReport {
     EvaluationReport {
         methods: accumulators.iter().map(|(&m, a)| (m, a.stats())).collect(),
         decision_time_us: accumulators.iter().map(|(&m, a)| (m, a.mean_decision_us())).collect(),
+        target_dominated,
     }
 }
 
@@ -317,7 +339,7 @@ mod tests {
         assert!(stopped.is_break());
         assert_eq!(batches, 1);
         let _ = evaluator.run_from(BATCH_EPISODES, &mut acc, &never, |_| ControlFlow::Continue(()));
-        assert_eq!(report(&acc).methods, whole.methods);
+        assert_eq!(report(&acc, whole.target_dominated.clone()).methods, whole.methods);
     }
 
     #[test]
@@ -347,6 +369,22 @@ mod tests {
             assert_eq!((replay.outcome, replay.stages, replay.final_time), (r.outcome, r.stages, r.final_time));
             assert!(r.decision_ns > 0 || r.stages == 0);
         }
+    }
+
+    #[test]
+    fn target_domination_is_counted_from_the_initial_conditions() {
+        let evaluator = Evaluator::new(&spec(300)).unwrap();
+        let by_hand = (0..300)
+            .filter(|&i| {
+                let init = evaluator.initial_conditions(i);
+                let d = |p: &[f64; 2]| (p[0] - init.target[0]).hypot(p[1] - init.target[1]);
+                init.pursuers.iter().any(|p| d(p) / 1.0 <= d(&init.evader) / 0.9)
+            })
+            .count() as u64;
+        let rate = evaluator.target_dominated();
+        assert_eq!(rate.count, by_hand);
+        assert!(by_hand > 0 && by_hand < 300, "{by_hand}");
+        assert_eq!(evaluator.count_target_dominated(0..100) + evaluator.count_target_dominated(100..300), by_hand);
     }
 
     #[test]

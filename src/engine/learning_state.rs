@@ -246,7 +246,7 @@ mod tests {
                 let mut state =
                     crate::engine::dynamics::GameState { evader, pursuers: pursuers.to_vec(), target, stage: 0 };
                 let mut inputs = Vec::new();
-                crate::engine::pursuit::pursuer_inputs(&game, policy, evader, &pursuers, &mut inputs);
+                crate::engine::pursuit::pursuer_inputs(&game, policy, evader, Vec2::zeros(), &pursuers, &mut inputs);
                 assert_eq!(inputs.iter().filter(|u| u.norm() > 0.0).count(), if i == 0 { 1 } else { 3 });
                 assert!(inputs[active].norm() > 0.0);
                 state.step(&game, f.directions[j], &inputs);

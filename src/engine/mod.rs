@@ -16,5 +16,6 @@ pub(crate) mod reference;
 pub mod rng;
 pub mod solver;
 pub mod stats;
+pub mod study;
 pub mod time_metrics;
 pub mod training;

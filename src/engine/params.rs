@@ -15,13 +15,19 @@ pub const DEFAULT_TIME_BOUND_DIAGONALS: f64 = 2.0;
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("{field}: {message}")]
 pub struct ParamError {
-    pub field: &'static str,
+    /// The parameter's name, or its path inside a nested object (`train.gamma`).
+    pub field: std::borrow::Cow<'static, str>,
     pub message: String,
 }
 
 impl ParamError {
-    pub fn new(field: &'static str, message: impl Into<String>) -> Self {
-        Self { field, message: message.into() }
+    pub fn new(field: impl Into<std::borrow::Cow<'static, str>>, message: impl Into<String>) -> Self {
+        Self { field: field.into(), message: message.into() }
+    }
+
+    /// The same error for a parameter nested under `prefix` (`gamma` under `train`).
+    pub fn within(self, prefix: &str) -> Self {
+        Self { field: format!("{prefix}.{}", self.field).into(), message: self.message }
     }
 }
 

@@ -105,9 +105,121 @@ impl StatsAccumulator {
     }
 }
 
+/// Mean and spread of one rate across training seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spread {
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub sd: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (at least one).
+    pub fn of(values: &[f64]) -> Self {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var =
+            if values.len() > 1 { values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+        Self {
+            mean,
+            sd: var.sqrt(),
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// The exact two-sided McNemar test: the p-value of `a_only` against `b_only` discordant
+/// pairs under H0 (each discordant pair goes either way with probability 1/2), that is
+/// min(1, 2 P(X <= min(a_only, b_only))) for X ~ Binomial(a_only + b_only, 1/2).
+///
+/// Computed in log space, summing the lower tail from its largest term down until the terms
+/// no longer change the sum, so it is exact to rounding for any counts (millions included)
+/// and costs O(sqrt(n)) terms.
+pub fn mcnemar_exact(a_only: u64, b_only: u64) -> f64 {
+    let n = a_only + b_only;
+    let k = a_only.min(b_only);
+    if n == 0 || 2 * k >= n {
+        return 1.0;
+    }
+    // ln C(n, k) by the log-gamma-free recurrence ln C(n, j) = sum ln((n - i) / (i + 1)).
+    let ln_choose_k = ln_binomial(n, k);
+    let ln_half_n = -(n as f64) * std::f64::consts::LN_2;
+    // Terms t_j = C(n, j) / 2^n for j = k, k-1, ..., 0, relative to t_k: t_{j-1}/t_j = j/(n-j+1).
+    let mut relative_sum = 0.0f64;
+    let mut term = 1.0f64;
+    let mut j = k;
+    loop {
+        relative_sum += term;
+        if j == 0 || term < relative_sum * 1e-17 {
+            break;
+        }
+        term *= j as f64 / (n - j + 1) as f64;
+        j -= 1;
+    }
+    let ln_tail = ln_choose_k + ln_half_n + relative_sum.ln();
+    (2.0 * ln_tail.exp()).min(1.0)
+}
+
+/// ln C(n, k), by summing logarithms (exact to rounding; O(min(k, n - k)) terms, which the
+/// caller keeps to the smaller side).
+fn ln_binomial(n: u64, k: u64) -> f64 {
+    let k = k.min(n - k);
+    // Pairwise accumulation keeps the rounding error of long sums small.
+    let mut total = 0.0f64;
+    let mut compensation = 0.0f64;
+    for i in 0..k {
+        let term = ((n - i) as f64).ln() - ((i + 1) as f64).ln() - compensation;
+        let next = total + term;
+        compensation = (next - total) - term;
+        total = next;
+    }
+    total
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mcnemar_matches_values_worked_by_hand() {
+        // No discordant pairs, or as many each way: no evidence at all.
+        assert_eq!(mcnemar_exact(0, 0), 1.0);
+        assert_eq!(mcnemar_exact(7, 7), 1.0);
+        // 0 against 5: 2 (1/2)^5.
+        assert_eq!(mcnemar_exact(0, 5), 0.0625);
+        assert_eq!(mcnemar_exact(5, 0), 0.0625);
+        // 1 against 9: 2 (1 + 10) / 1024.
+        assert!((mcnemar_exact(1, 9) - 22.0 / 1024.0).abs() < 1e-15);
+        // 10 against 20: 2 sum_{j<=10} C(30, j) / 2^30 = 2 * 53009102 / 1073741824.
+        assert!((mcnemar_exact(10, 20) / (2.0 * 53_009_102.0 / 1_073_741_824.0) - 1.0).abs() < 1e-12);
+        // 4 against 5 sums past the half-way term: min(1, 2 * 256/512) = 1.
+        assert_eq!(mcnemar_exact(4, 5), 1.0);
+    }
+
+    #[test]
+    fn mcnemar_is_right_for_large_counts() {
+        // 995,000 against 1,005,000: 1.5451541255082e-12, worked independently from
+        // log-gamma sums of the same tail.
+        let p = mcnemar_exact(995_000, 1_005_000);
+        assert!((p / 1.545_154_125_508_2e-12 - 1.0).abs() < 1e-6, "{p}");
+        // A tiny imbalance on huge counts is not significant.
+        let p = mcnemar_exact(50_000_000, 50_001_000);
+        assert!(p > 0.9 && p <= 1.0, "{p}");
+        // Overwhelming evidence underflows to 0, never NaN.
+        assert_eq!(mcnemar_exact(0, 5_000), 0.0);
+    }
+
+    #[test]
+    fn spread_of_rates() {
+        let s = Spread::of(&[0.1, 0.2, 0.3]);
+        assert!((s.mean - 0.2).abs() < 1e-12);
+        assert!((s.sd - 0.1).abs() < 1e-12);
+        assert_eq!((s.min, s.max), (0.1, 0.3));
+        assert_eq!(Spread::of(&[0.4]).sd, 0.0);
+    }
 
     #[test]
     fn wilson_matches_a_worked_example() {

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::actions::GapScratch;
 use super::dynamics::Outcome;
 use super::episode::InitialConditions;
+use super::geometry::Vec2;
 use super::learning_state::{learning_state, stage_features, FeatureScratch, StageFeatures};
 use super::params::{unit_interval, Game, GameSpec, ParamError};
 use super::policy::m1::q_matrix;
@@ -309,6 +310,7 @@ impl Trainer {
                 game,
                 PursuitPolicy::ACTIONS[pursuer_action],
                 state.evader,
+                Vec2::zeros(),
                 &state.pursuers,
                 &mut self.inputs,
             );

@@ -2,29 +2,28 @@
 //! work on a rayon pool (never on the async runtime), results streamed to the store in
 //! batches, cancellation, graceful shutdown and recovery after a crash.
 //!
-//! A job stores its work as it goes (episode batches, training checkpoints), and running a
-//! job always starts from what is stored. So a job interrupted by a crash or a shutdown is
-//! simply queued again and finishes with the same results as an uninterrupted run.
+//! A job stores its work as it goes (episode batches, training checkpoints, finished study
+//! trainings and cells), and running a job always starts from what is stored. So a job
+//! interrupted by a crash or a shutdown is simply queued again and finishes with the same
+//! results as an uninterrupted run. Each kind is one module behind [`JobWork`]; the shared
+//! plumbing (pool, bounded channel, store writer, resume) is in `pipeline`.
 
-pub mod params;
+mod evaluate;
+mod pipeline;
+mod study;
+mod train;
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use tokio::sync::{mpsc, watch, Notify, OwnedSemaphorePermit, Semaphore};
+use tokio::sync::{watch, Notify, OwnedSemaphorePermit, Semaphore};
 
-use crate::engine::evaluation::{fold, report, EpisodeRecord, Evaluator, BATCH_EPISODES};
-use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSummary};
-use crate::store::{Id, Job, JobKind, JobStatus, Store, StoreError};
-use params::{EvaluateParams, TrainParams};
-
-/// Training episodes stored per transaction (at most; a slow run flushes every half second).
-const TRAINING_FLUSH_EPISODES: usize = 500;
-const TRAINING_FLUSH_INTERVAL: Duration = Duration::from_millis(500);
-/// Episodes read per query when an evaluation resumes.
-const RESUME_PAGE_EPISODES: u64 = 8 * BATCH_EPISODES;
+use crate::domain::{JobId, JobInput, JobSpec, JobStatus};
+use crate::engine::params::ParamError;
+use crate::engine::policy::QWeights;
+use crate::store::{CancelOutcome, Job, Store, StoreError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -34,6 +33,15 @@ pub enum JobError {
     Params(String),
     #[error("the engine stopped unexpectedly: {0}")]
     Engine(String),
+}
+
+/// Why a submission was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SubmitError {
+    #[error(transparent)]
+    Invalid(#[from] ParamError),
+    #[error(transparent)]
+    Store(#[from] StoreError),
 }
 
 /// Counters exported at /metrics.
@@ -56,6 +64,8 @@ pub struct RunnerConfig {
     pub workers: usize,
     /// Jobs running at once; the rest wait in the queue, in order.
     pub max_concurrent_jobs: usize,
+    /// Most episodes one evaluation (or training, as max_episodes) may ask for.
+    pub max_episodes: u64,
 }
 
 /// Flags and counters of a job running in this process.
@@ -64,7 +74,7 @@ struct RunningJob {
     /// Set by cancellation or shutdown: the engine stops within an episode.
     stop: AtomicBool,
     cancelled: AtomicBool,
-    /// Episodes computed so far (ahead of what is stored by at most a batch).
+    /// Units of work computed so far (ahead of what is stored by at most a batch).
     progress: AtomicU64,
 }
 
@@ -82,8 +92,36 @@ struct Inner {
     slots: Arc<Semaphore>,
     wake: Notify,
     shutdown: watch::Sender<bool>,
-    running: Mutex<HashMap<Id, Arc<RunningJob>>>,
+    running: Mutex<HashMap<JobId, Arc<RunningJob>>>,
     metrics: Arc<Metrics>,
+}
+
+/// What a job kind does when it runs: continue from what the job stored to the end, or until
+/// it is stopped.
+trait JobWork {
+    fn run(&self, ctx: &JobContext) -> impl std::future::Future<Output = Result<JobEnd, JobError>> + Send;
+}
+
+/// A running job's view of the runner.
+struct JobContext {
+    inner: Arc<Inner>,
+    job: Job,
+    handles: Arc<RunningJob>,
+}
+
+impl JobContext {
+    fn store(&self) -> &Store {
+        &self.inner.store
+    }
+
+    /// How a stopped run ends: cancelled, or interrupted by shutdown (and requeued).
+    fn end_of_stopped_run(&self) -> JobEnd {
+        if self.handles.cancelled.load(Ordering::SeqCst) {
+            JobEnd::Cancelled
+        } else {
+            JobEnd::Interrupted
+        }
+    }
 }
 
 /// Handle to the runner; cheap to clone.
@@ -119,21 +157,59 @@ impl JobRunner {
         Ok(JobRunner { inner })
     }
 
-    /// A job was queued: look at the queue now rather than at the next poll.
-    pub fn notify(&self) {
+    /// Resolve a submitted job (defaults, checks, the stored weights it names), queue it and
+    /// wake the dispatcher.
+    pub async fn submit(&self, input: JobInput) -> Result<Job, SubmitError> {
+        let store = &self.inner.store;
+        let cap = self.inner.config.max_episodes;
+        let spec = match input {
+            JobInput::Train(input) => JobSpec::Train(input.resolve(cap)?),
+            JobInput::Evaluate(input) => {
+                let weights = match input.weights_id {
+                    Some(id) if input.methods().iter().any(|m| m.needs_weights()) => {
+                        let record = store
+                            .weights(id)
+                            .await?
+                            .ok_or_else(|| ParamError::new("weights_id", format!("no weights with id {id}")))?;
+                        Some(QWeights(record.w))
+                    }
+                    _ => None,
+                };
+                JobSpec::Evaluate(input.resolve(weights, cap)?)
+            }
+            JobInput::Study(input) => {
+                let mut stored = Vec::new();
+                for &id in input.weights_ids() {
+                    let record = store
+                        .weights(id)
+                        .await?
+                        .ok_or_else(|| ParamError::new("weights_ids", format!("no weights with id {id}")))?;
+                    stored.push((id, QWeights(record.w), record.train_seed()));
+                }
+                JobSpec::Study(input.resolve(&stored, cap)?)
+            }
+        };
+        let job = store.insert_job(&spec).await?;
         self.inner.wake.notify_one();
+        tracing::info!(job = %job.id, kind = %job.kind(), "job queued");
+        Ok(job)
     }
 
-    /// Stop a job running in this process (its cancellation is already recorded in the store).
-    pub fn cancel(&self, id: Id) {
-        if let Some(job) = self.inner.running.lock().expect("running lock").get(&id) {
-            job.cancelled.store(true, Ordering::SeqCst);
-            job.stop.store(true, Ordering::SeqCst);
+    /// Cancel a job: a queued one at once, a running one within an episode (what it stored
+    /// is kept).
+    pub async fn cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
+        let outcome = self.inner.store.request_cancel(id).await?;
+        if outcome == CancelOutcome::Requested {
+            if let Some(job) = self.inner.running.lock().expect("running lock").get(&id) {
+                job.cancelled.store(true, Ordering::SeqCst);
+                job.stop.store(true, Ordering::SeqCst);
+            }
         }
+        Ok(outcome)
     }
 
-    /// Episodes computed so far by a job running in this process.
-    pub fn live_progress(&self, id: Id) -> Option<u64> {
+    /// Units of work computed so far by a job running in this process.
+    pub fn live_progress(&self, id: JobId) -> Option<u64> {
         self.inner.running.lock().expect("running lock").get(&id).map(|j| j.progress.load(Ordering::Relaxed))
     }
 
@@ -198,220 +274,29 @@ async fn run_job(inner: Arc<Inner>, job: Job, _permit: OwnedSemaphorePermit) {
     if *inner.shutdown.borrow() {
         handles.stop.store(true, Ordering::SeqCst);
     }
-    tracing::info!(job = job.id, kind = job.kind.as_str(), "job started");
-    let result = match job.kind {
-        JobKind::Train => run_training(&inner, &job, &handles).await,
-        JobKind::Evaluate => run_evaluation(&inner, &job, &handles).await,
+    let id = job.id;
+    tracing::info!(job = %id, kind = %job.kind(), "job started");
+    let ctx = JobContext { inner: inner.clone(), job, handles };
+    let result = match &ctx.job.spec {
+        JobSpec::Train(params) => params.run(&ctx).await,
+        JobSpec::Evaluate(params) => params.run(&ctx).await,
+        JobSpec::Study(params) => params.run(&ctx).await,
     };
     let outcome = match result {
         Ok(JobEnd::Completed) => Ok(()),
-        Ok(JobEnd::Cancelled) => inner.store.finish_job(job.id, JobStatus::Cancelled, None).await,
-        Ok(JobEnd::Interrupted) => inner.store.requeue(job.id).await,
+        Ok(JobEnd::Cancelled) => inner.store.finish_job(id, JobStatus::Cancelled, None).await,
+        Ok(JobEnd::Interrupted) => {
+            tracing::info!(job = %id, "job requeued: it resumes from what it stored");
+            inner.store.requeue(id).await
+        }
         Err(e) => {
-            tracing::error!(job = job.id, error = %e, "job failed");
-            inner.store.finish_job(job.id, JobStatus::Failed, Some(&e.to_string())).await
+            tracing::error!(job = %id, error = %e, "job failed");
+            inner.store.finish_job(id, JobStatus::Failed, Some(&e.to_string())).await
         }
     };
     if let Err(e) = outcome {
-        tracing::error!(job = job.id, error = %e, "cannot record the end of a job");
+        tracing::error!(job = %id, error = %e, "cannot record the end of a job");
     }
-    inner.running.lock().expect("running lock").remove(&job.id);
-    tracing::info!(job = job.id, "job ended");
-}
-
-fn end_of_interrupted_run(handles: &RunningJob) -> JobEnd {
-    if handles.cancelled.load(Ordering::SeqCst) {
-        JobEnd::Cancelled
-    } else {
-        JobEnd::Interrupted
-    }
-}
-
-async fn run_evaluation(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>) -> Result<JobEnd, JobError> {
-    let params: EvaluateParams =
-        serde_json::from_value(job.params.clone()).map_err(|e| JobError::Params(e.to_string()))?;
-    let evaluator = Arc::new(Evaluator::new(&params.to_spec()).map_err(|e| JobError::Params(e.to_string()))?);
-    let evaluation_id = inner
-        .store
-        .evaluation_of_job(job.id)
-        .await?
-        .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?
-        .id;
-    let per_episode = evaluator.methods().len() as u64;
-
-    // Fold what is already stored, in the engine's order, so the statistics come out
-    // bit-identical to an uninterrupted run.
-    let mut accumulators = evaluator.empty_accumulators();
-    let mut start = 0u64;
-    loop {
-        let page = inner.store.episodes_in_range(evaluation_id, start, start + RESUME_PAGE_EPISODES).await?;
-        fold(&mut accumulators, &page);
-        match page.last() {
-            Some(last) if last.index + 1 == start + RESUME_PAGE_EPISODES => start += RESUME_PAGE_EPISODES,
-            Some(last) => {
-                start = last.index + 1;
-                break;
-            }
-            None => break,
-        }
-    }
-    let stored: u64 = accumulators.values().map(|a| a.episodes).sum();
-    if stored != start * per_episode || (start % BATCH_EPISODES != 0 && start != evaluator.episodes()) {
-        return Err(JobError::Params(format!(
-            "stored episodes are not a prefix of whole batches ({stored} outcomes for {start} episodes)"
-        )));
-    }
-    handles.progress.store(start, Ordering::Relaxed);
-
-    // One pool task per batch (not one per job), so that concurrent jobs take turns on the
-    // pool instead of the first one starving the others, and no pool thread ever waits on the
-    // channel.
-    let (sender, mut receiver) = mpsc::channel::<Vec<EpisodeRecord>>(2);
-    let engine = {
-        let inner = inner.clone();
-        let evaluator = evaluator.clone();
-        let handles = handles.clone();
-        tokio::task::spawn_blocking(move || {
-            let mut next = start;
-            while next < evaluator.episodes() {
-                let end = (next + BATCH_EPISODES).min(evaluator.episodes());
-                let Some(records) =
-                    inner.pool.install(|| evaluator.run_batch_unless(next..end, &handles.stop, &handles.progress))
-                else {
-                    break;
-                };
-                fold(&mut accumulators, &records);
-                if sender.blocking_send(records).is_err() {
-                    break;
-                }
-                next = end;
-            }
-            accumulators
-        })
-    };
-    let mut done = start;
-    let mut write_error = None;
-    while let Some(batch) = receiver.recv().await {
-        let episodes = batch.len() as u64 / per_episode;
-        if let Err(e) = inner.store.store_episodes(job.id, evaluation_id, &batch, done + episodes).await {
-            handles.stop.store(true, Ordering::SeqCst);
-            write_error = Some(e);
-            break;
-        }
-        done += episodes;
-        inner.metrics.episodes_simulated.fetch_add(episodes * per_episode, Ordering::Relaxed);
-    }
-    drop(receiver);
-    let accumulators = engine.await.map_err(|e| JobError::Engine(e.to_string()))?;
-    if let Some(e) = write_error {
-        return Err(e.into());
-    }
-    if done < evaluator.episodes() {
-        return Ok(end_of_interrupted_run(handles));
-    }
-    let report = report(&accumulators);
-    let stats = serde_json::to_value(&report.methods).map_err(StoreError::from)?;
-    let decision_time = serde_json::to_value(&report.decision_time_us).map_err(StoreError::from)?;
-    inner.store.complete_evaluation(job.id, evaluation_id, &stats, &decision_time, done).await?;
-    Ok(JobEnd::Completed)
-}
-
-async fn run_training(inner: &Arc<Inner>, job: &Job, handles: &Arc<RunningJob>) -> Result<JobEnd, JobError> {
-    let params: TrainParams =
-        serde_json::from_value(job.params.clone()).map_err(|e| JobError::Params(e.to_string()))?;
-    let spec = params.to_spec();
-    let mut trainer = match &job.checkpoint {
-        Some(checkpoint) => {
-            let state: TrainerState =
-                serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
-            inner.store.truncate_training_log(job.id, state.episodes_done).await?;
-            Trainer::resume(&spec, state)
-        }
-        None => {
-            inner.store.truncate_training_log(job.id, 0).await?;
-            Trainer::new(&spec)
-        }
-    }
-    .map_err(|e| JobError::Params(e.to_string()))?;
-    handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
-
-    // Training is sequential: it runs on the pool a slice at a time (at most
-    // TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is stored
-    // with the trainer state after it, which is the checkpoint a resumed run starts from.
-    let (sender, mut receiver) = mpsc::channel::<(Vec<EpisodeLog>, TrainerState)>(4);
-    let engine = {
-        let inner = inner.clone();
-        let handles = handles.clone();
-        tokio::task::spawn_blocking(move || {
-            loop {
-                let logs = inner.pool.install(|| {
-                    let started = Instant::now();
-                    let mut logs = Vec::new();
-                    while !trainer.is_done()
-                        && !handles.stop.load(Ordering::Relaxed)
-                        && logs.len() < TRAINING_FLUSH_EPISODES
-                        && started.elapsed() < TRAINING_FLUSH_INTERVAL
-                    {
-                        logs.push(trainer.train_episode());
-                        handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
-                    }
-                    logs
-                });
-                if !logs.is_empty() && sender.blocking_send((logs, trainer.state().clone())).is_err() {
-                    break;
-                }
-                if trainer.is_done() || handles.stop.load(Ordering::Relaxed) {
-                    break;
-                }
-            }
-            trainer
-        })
-    };
-    let mut write_error = None;
-    while let Some((logs, state)) = receiver.recv().await {
-        if let Err(e) = inner.store.save_training_progress(job.id, &logs, &state).await {
-            handles.stop.store(true, Ordering::SeqCst);
-            write_error = Some(e);
-            break;
-        }
-        inner.metrics.episodes_simulated.fetch_add(logs.len() as u64, Ordering::Relaxed);
-    }
-    drop(receiver);
-    let trainer = engine.await.map_err(|e| JobError::Engine(e.to_string()))?;
-    if let Some(e) = write_error {
-        return Err(e.into());
-    }
-    if !trainer.is_done() {
-        return Ok(end_of_interrupted_run(handles));
-    }
-    let state = trainer.state();
-    let summary = training_summary(&inner.store, job.id).await?;
-    let params_json = serde_json::to_value(&params).map_err(StoreError::from)?;
-    let summary_json = serde_json::to_value(&summary).map_err(StoreError::from)?;
-    inner
-        .store
-        .complete_training(
-            job.id,
-            state.weights,
-            &params_json,
-            trainer.converged(),
-            state.episodes_done,
-            state.last_delta_w.unwrap_or(f64::INFINITY),
-            &summary_json,
-        )
-        .await?;
-    Ok(JobEnd::Completed)
-}
-
-/// The summary of a stored training log.
-async fn training_summary(store: &Store, job_id: Id) -> Result<TrainingSummary, StoreError> {
-    let mut log = Vec::new();
-    loop {
-        let page = store.training_log(job_id, log.len() as u64, 50_000).await?;
-        if page.is_empty() {
-            break;
-        }
-        log.extend(page);
-    }
-    Ok(TrainingSummary::of(&log))
+    inner.running.lock().expect("running lock").remove(&id);
+    tracing::info!(job = %id, "job ended");
 }

@@ -56,7 +56,6 @@ pub struct AppState {
     pub store: Store,
     pub runner: JobRunner,
     pub metrics: Arc<Metrics>,
-    pub max_episodes: u64,
     api_token: Option<Arc<str>>,
 }
 
@@ -73,6 +72,9 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/evaluations/{id}", get(handlers::get_evaluation))
         .route("/v1/evaluations/{id}/episodes", get(handlers::list_episodes))
         .route("/v1/evaluations/{id}/episodes/{index}/trajectory", get(handlers::trajectory))
+        .route("/v1/studies", get(handlers::list_studies))
+        .route("/v1/studies/{id}", get(handlers::get_study))
+        .route("/v1/studies/{id}/cells.csv", get(handlers::study_cells_csv))
         .route("/v1/games/solve", post(handlers::solve_game))
         .route("/healthz", get(handlers::healthz))
         .route("/metrics", get(handlers::metrics))
@@ -130,7 +132,11 @@ impl Server {
         let metrics = Arc::new(Metrics::default());
         let runner = JobRunner::start(
             store.clone(),
-            RunnerConfig { workers: config.workers, max_concurrent_jobs: config.max_concurrent_jobs },
+            RunnerConfig {
+                workers: config.workers,
+                max_concurrent_jobs: config.max_concurrent_jobs,
+                max_episodes: config.max_episodes,
+            },
             metrics.clone(),
         )
         .await?;
@@ -141,13 +147,8 @@ impl Server {
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");
         }
-        let state = AppState {
-            store,
-            runner: runner.clone(),
-            metrics,
-            max_episodes: config.max_episodes,
-            api_token: config.api_token.as_deref().map(Arc::from),
-        };
+        let state =
+            AppState { store, runner: runner.clone(), metrics, api_token: config.api_token.as_deref().map(Arc::from) };
         Ok(Server { addr, router: router(state), listener, runner })
     }
 

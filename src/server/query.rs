@@ -43,10 +43,10 @@ impl QueryParams {
     }
 }
 
-/// A numeric id from the path; anything else is an unknown id (404).
-pub fn path_id(raw: &str, what: &str) -> Result<i64, ApiError> {
-    raw.parse::<i64>()
-        .ok()
-        .filter(|id| *id > 0)
-        .ok_or_else(|| ApiError::not_found(format!("no {what} with id '{raw}'")))
+/// A typed id from the path; anything else is an unknown id (404).
+pub fn path_id<T: FromStr>(raw: &str) -> Result<T, ApiError>
+where
+    T::Err: std::fmt::Display,
+{
+    raw.parse::<T>().map_err(|e| ApiError::not_found(format!("no such id: {e}")))
 }

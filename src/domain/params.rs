@@ -1,16 +1,19 @@
-//! Job parameters as the API takes and shows them: flat, named like the CLI flags in
-//! snake_case, every default resolved. Conversion to the engine's specs is lossless, so a
-//! stored job reruns exactly.
+//! Job parameters as the API and the command line take them (`*Input`: every field optional)
+//! and as jobs store them (`*Params`: flat, named like the CLI flags in snake_case, every
+//! default resolved). Defaults live here alone. Conversion to the engine's specs is lossless,
+//! so a stored job reruns exactly.
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 
+use super::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
 use crate::engine::params::{GameSpec, ParamError};
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::training::TrainingSpec;
-use crate::store::Id;
 
 /// Game fields shared by both kinds of job; `None` takes the kind's default.
 #[derive(Clone, Debug, Default, Deserialize)]
@@ -41,10 +44,26 @@ pub const GAME_FIELDS: [&str; 9] = [
 
 /// Split a params object into its game fields and the rest (serde cannot combine
 /// `flatten` with `deny_unknown_fields`, so the two parts are deserialized one by one).
-pub fn split_game_fields(
-    params: serde_json::Map<String, serde_json::Value>,
-) -> (serde_json::Map<String, serde_json::Value>, serde_json::Map<String, serde_json::Value>) {
+pub fn split_game_fields(params: Map<String, Value>) -> (Map<String, Value>, Map<String, Value>) {
     params.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()))
+}
+
+/// Refuse keys that are in none of the `allowed` lists.
+pub fn reject_unknown_keys(object: &Map<String, Value>, allowed: &[&[&str]]) -> Result<(), ParamError> {
+    match object.keys().find(|key| !allowed.iter().any(|list| list.contains(&key.as_str()))) {
+        Some(key) => Err(ParamError::new(key.clone(), format!("unknown field '{key}'"))),
+        None => Ok(()),
+    }
+}
+
+/// Deserialize an object whose keys were already checked, naming the field of a type error.
+pub fn from_json<T: DeserializeOwned>(value: Value) -> Result<T, ParamError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let field = path.split(['.', '[']).next().unwrap_or("").to_string();
+        let field = if field.is_empty() || field == "?" { "params".to_string() } else { field };
+        ParamError::new(field, e.inner().to_string())
+    })
 }
 
 impl GameInput {
@@ -84,6 +103,15 @@ pub struct TrainInput {
 
 pub const TRAIN_FIELDS: [&str; 9] =
     ["episodes", "max_episodes", "seed", "gamma", "alpha", "alpha_decay", "beta", "beta_final", "tol"];
+
+impl TrainInput {
+    /// The `params` object of a training job.
+    pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
+        reject_unknown_keys(&params, &[&GAME_FIELDS, &TRAIN_FIELDS])?;
+        let (game, rest) = split_game_fields(params);
+        Ok(TrainInput { game: from_json(Value::Object(game))?, ..from_json(Value::Object(rest))? })
+    }
+}
 
 /// A training job's resolved parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -170,7 +198,7 @@ impl TrainParams {
 #[serde(deny_unknown_fields)]
 pub struct EvaluateInput {
     pub methods: Option<Vec<Method>>,
-    pub weights_id: Option<Id>,
+    pub weights_id: Option<WeightsId>,
     /// The game fields, deserialized separately (see [`split_game_fields`]).
     #[serde(skip)]
     pub game: GameInput,
@@ -182,12 +210,30 @@ pub struct EvaluateInput {
 
 pub const EVALUATE_FIELDS: [&str; 6] = ["methods", "weights_id", "episodes", "seed", "pursuit", "initial_conditions"];
 
+/// Episodes of an evaluation that does not say: 1000 random games, or one game from given
+/// initial conditions (the episodes would differ only in the mixed strategies' samples).
+pub const DEFAULT_EVALUATION_EPISODES: u64 = 1000;
+
+impl EvaluateInput {
+    /// The `params` object of an evaluation job.
+    pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
+        reject_unknown_keys(&params, &[&GAME_FIELDS, &EVALUATE_FIELDS])?;
+        let (game, rest) = split_game_fields(params);
+        Ok(EvaluateInput { game: from_json(Value::Object(game))?, ..from_json(Value::Object(rest))? })
+    }
+
+    /// The methods asked for (default m2 and m3).
+    pub fn methods(&self) -> Vec<Method> {
+        self.methods.clone().unwrap_or_else(|| vec![Method::M2, Method::M3])
+    }
+}
+
 /// An evaluation job's resolved parameters (with M-1's weights copied in, so the job is
 /// self-contained).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvaluateParams {
     pub methods: Vec<Method>,
-    pub weights_id: Option<Id>,
+    pub weights_id: Option<WeightsId>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub weights: Option<QWeights>,
     #[serde(flatten)]
@@ -203,16 +249,17 @@ impl EvaluateInput {
     /// Fill the defaults (Table I's setting, methods m2 and m3, 1000 episodes) and check
     /// everything. `weights` is the stored vector of `weights_id`, looked up by the caller.
     pub fn resolve(&self, weights: Option<QWeights>, episode_cap: u64) -> Result<EvaluateParams, ParamError> {
-        let methods = self.methods.clone().unwrap_or_else(|| vec![Method::M2, Method::M3]);
+        let methods = self.methods();
         let needs_weights = methods.iter().any(|m| m.needs_weights());
-        if needs_weights && self.weights_id.is_none() {
+        if needs_weights && self.weights_id.is_none() && weights.is_none() {
             return Err(ParamError::new("weights_id", "required when methods include m1"));
         }
         let mut game = self.game.over(GameSpec::paper_table1());
         if let (Some(init), None) = (&self.initial_conditions, self.game.pursuers) {
             game.pursuers = init.pursuers.len();
         }
-        let episodes = self.episodes.unwrap_or(1000);
+        let default_episodes = if self.initial_conditions.is_some() { 1 } else { DEFAULT_EVALUATION_EPISODES };
+        let episodes = self.episodes.unwrap_or(default_episodes);
         let cap = episode_cap.min(MAX_EPISODES);
         if episodes > cap {
             return Err(ParamError::new("episodes", format!("this server runs at most {cap} episodes per evaluation")));

@@ -1,0 +1,236 @@
+//! The domain model shared by the store, the job runner, the server and the command line:
+//! typed ids, job kinds and statuses, and job specs with their parameters (what users write,
+//! and the resolved form that is stored and rerun). No I/O.
+
+pub mod params;
+pub mod study;
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use params::{EvaluateInput, EvaluateParams, TrainInput, TrainParams};
+use study::{StudyInput, StudyParams};
+
+macro_rules! id_type {
+    ($(#[$doc:meta])* $name:ident, $what:literal) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+        #[serde(transparent)]
+        pub struct $name(pub i64);
+
+        impl $name {
+            /// What this id names, for messages ("no job with id 3").
+            pub const WHAT: &'static str = $what;
+        }
+
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                self.0.fmt(f)
+            }
+        }
+
+        impl FromStr for $name {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, Self::Err> {
+                s.parse::<i64>()
+                    .ok()
+                    .filter(|&id| id > 0)
+                    .map($name)
+                    .ok_or_else(|| format!("'{s}' is not a {} id (a positive integer)", $what))
+            }
+        }
+    };
+}
+
+id_type!(
+    /// A job's id.
+    JobId,
+    "job"
+);
+id_type!(
+    /// A stored weight vector's id.
+    WeightsId,
+    "weights"
+);
+id_type!(
+    /// An evaluation's id.
+    EvaluationId,
+    "evaluation"
+);
+id_type!(
+    /// A study's id.
+    StudyId,
+    "study"
+);
+
+/// What a job computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobKind {
+    Train,
+    Evaluate,
+    Study,
+}
+
+impl JobKind {
+    pub const ALL: [JobKind; 3] = [JobKind::Train, JobKind::Evaluate, JobKind::Study];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobKind::Train => "train",
+            JobKind::Evaluate => "evaluate",
+            JobKind::Study => "study",
+        }
+    }
+}
+
+impl fmt::Display for JobKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for JobKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        JobKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| format!("unknown job kind '{s}' (expected train, evaluate or study)"))
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub const ALL: [JobStatus; 5] =
+        [JobStatus::Queued, JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Cancelled];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn is_finished(self) -> bool {
+        matches!(self, JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled)
+    }
+}
+
+impl fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for JobStatus {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        JobStatus::ALL.into_iter().find(|k| k.as_str() == s).ok_or_else(|| {
+            format!("unknown status '{s}' (expected one of queued, running, succeeded, failed, cancelled)")
+        })
+    }
+}
+
+/// A job's resolved parameters, tagged by kind: a kind can never be paired with another
+/// kind's parameters. Stored as `{"kind": ..., "params": {...}}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", content = "params", rename_all = "snake_case")]
+pub enum JobSpec {
+    Train(TrainParams),
+    Evaluate(EvaluateParams),
+    Study(StudyParams),
+}
+
+impl JobSpec {
+    pub fn kind(&self) -> JobKind {
+        match self {
+            JobSpec::Train(_) => JobKind::Train,
+            JobSpec::Evaluate(_) => JobKind::Evaluate,
+            JobSpec::Study(_) => JobKind::Study,
+        }
+    }
+
+    /// The units of work the job's progress counts (episodes played).
+    pub fn progress_total(&self) -> u64 {
+        match self {
+            JobSpec::Train(p) => p.episodes,
+            JobSpec::Evaluate(p) => p.episodes,
+            JobSpec::Study(p) => p.progress_total(),
+        }
+    }
+
+    /// The parameters alone, as the API shows them under `params`.
+    pub fn params_json(&self) -> serde_json::Value {
+        let mut tagged = serde_json::to_value(self).expect("job specs serialize");
+        tagged.get_mut("params").map(serde_json::Value::take).unwrap_or_default()
+    }
+}
+
+/// A job as a user submits it: the kind's input, every field optional. The runner resolves it
+/// into a [`JobSpec`] (looking up stored weights it names).
+#[derive(Clone, Debug)]
+pub enum JobInput {
+    Train(TrainInput),
+    Evaluate(EvaluateInput),
+    Study(StudyInput),
+}
+
+impl JobInput {
+    /// Parse the `params` object of a job of kind `kind`.
+    pub fn from_json(
+        kind: JobKind,
+        params: serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Self, crate::engine::params::ParamError> {
+        Ok(match kind {
+            JobKind::Train => JobInput::Train(TrainInput::from_json(params)?),
+            JobKind::Evaluate => JobInput::Evaluate(EvaluateInput::from_json(params)?),
+            JobKind::Study => JobInput::Study(StudyInput::from_json(params)?),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use params::TrainInput;
+
+    #[test]
+    fn specs_are_tagged_by_kind_and_round_trip() {
+        let spec = JobSpec::Train(TrainInput::default().resolve(u64::MAX).unwrap());
+        let json = serde_json::to_value(&spec).unwrap();
+        assert_eq!(json["kind"], "train");
+        assert_eq!(json["params"]["episodes"], 2000);
+        assert_eq!(serde_json::from_value::<JobSpec>(json.clone()).unwrap(), spec);
+        assert_eq!(spec.params_json(), json["params"]);
+        // Training parameters under the evaluate tag do not parse.
+        let mut wrong = json;
+        wrong["kind"] = "evaluate".into();
+        assert!(serde_json::from_value::<JobSpec>(wrong).is_err());
+    }
+
+    #[test]
+    fn ids_parse_strictly() {
+        assert_eq!("7".parse::<JobId>().unwrap(), JobId(7));
+        assert!("0".parse::<JobId>().is_err());
+        assert!("-5".parse::<StudyId>().is_err());
+        assert!("x".parse::<WeightsId>().unwrap_err().contains("weights"));
+        for kind in JobKind::ALL {
+            assert_eq!(kind.as_str().parse::<JobKind>().unwrap(), kind);
+        }
+    }
+}

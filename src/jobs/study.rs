@@ -1,0 +1,143 @@
+//! Study jobs: M-1's trainings first (each stored whole with its log), then the cells in
+//! order, each a [`CellRunner`] over its evaluations, stored batch by batch and finished with
+//! its paired tests. Resuming skips what is stored and continues the cell it was in.
+
+use std::sync::atomic::Ordering;
+
+use super::pipeline::{run_cell, target_dominated};
+use super::{JobContext, JobEnd, JobError, JobWork};
+use crate::domain::study::{paired_tests, CellEvaluation, M1Run, StudyParams};
+use crate::domain::WeightsId;
+use crate::engine::policy::{Method, QWeights};
+use crate::engine::study::CellRunner;
+use crate::engine::training::{Trainer, TrainingSummary};
+use crate::store::{NewWeights, StoreError};
+
+fn params_error(e: impl std::fmt::Display) -> JobError {
+    JobError::Params(e.to_string())
+}
+
+impl JobWork for StudyParams {
+    async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
+        let job_id = ctx.job.id;
+        let study = ctx
+            .store()
+            .study_of_job(job_id)
+            .await?
+            .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
+        let stored = ctx.store().weights_of_job(job_id).await?;
+        let mut progress = 0u64;
+        let mut weights: Vec<(WeightsId, QWeights)> = Vec::with_capacity(self.m1_runs.len());
+        for (run, m1) in self.m1_runs.iter().enumerate() {
+            let params = match m1 {
+                M1Run::Stored { weights_id, w, .. } => {
+                    weights.push((*weights_id, *w));
+                    continue;
+                }
+                M1Run::Trained { params, .. } => params,
+            };
+            if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
+                weights.push((record.id, QWeights(record.w)));
+                progress += params.episodes;
+                continue;
+            }
+            ctx.handles.progress.store(progress, Ordering::Relaxed);
+            let spec = params.to_spec();
+            let inner = ctx.inner.clone();
+            let handles = ctx.handles.clone();
+            let base = progress;
+            let trained = tokio::task::spawn_blocking(move || {
+                inner.pool.install(|| {
+                    let mut trainer = Trainer::new(&spec)?;
+                    let mut log = Vec::new();
+                    while !trainer.is_done() {
+                        if handles.stop.load(Ordering::Relaxed) {
+                            return Ok::<_, crate::engine::params::ParamError>(None);
+                        }
+                        log.push(trainer.train_episode());
+                        let done = trainer.state().episodes_done.min(spec.episodes);
+                        handles.progress.store(base + done, Ordering::Relaxed);
+                    }
+                    Ok(Some((trainer, log)))
+                })
+            })
+            .await
+            .map_err(|e| JobError::Engine(e.to_string()))?
+            .map_err(params_error)?;
+            let Some((trainer, log)) = trained else {
+                return Ok(ctx.end_of_stopped_run());
+            };
+            let state = trainer.state();
+            let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
+            let summary = serde_json::to_value(TrainingSummary::of(&log)).map_err(StoreError::from)?;
+            let new = NewWeights {
+                run: run as u32,
+                w: state.weights,
+                params: &params_json,
+                converged: trainer.converged(),
+                episodes: state.episodes_done,
+                last_delta_w: state.last_delta_w.unwrap_or(f64::INFINITY),
+                summary: &summary,
+            };
+            progress += params.episodes;
+            let id = ctx.store().store_study_training(job_id, &new, &log, progress).await?;
+            ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+            weights.push((id, QWeights(state.weights)));
+        }
+
+        for index in 0..self.cells {
+            let plan = self.cell(index).map_err(params_error)?;
+            let mut planned = Vec::with_capacity(plan.evaluation_count());
+            if let Some(base) = &plan.base {
+                planned.push((None, base.clone()));
+            }
+            for &run in &plan.m1_runs {
+                let (id, w) = weights[run];
+                planned.push((Some(run), plan.m1_params(id, w).map_err(params_error)?));
+            }
+            let units = planned.len() as u64 * self.episodes;
+            let records = ctx.store().cell_evaluations(job_id, study.id, index, &planned).await?;
+            if records.iter().all(|r| r.is_complete()) {
+                progress += units;
+                continue;
+            }
+            let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+            let cell = CellRunner::new(&specs).map_err(params_error)?;
+            let dominated = target_dominated(ctx, &cell, &records).await?;
+            let ids = records.iter().map(|r| r.id).collect();
+            let (cell, finished) = run_cell(ctx, cell, ids, progress).await?;
+            if !finished {
+                return Ok(ctx.end_of_stopped_run());
+            }
+            let reports = cell.reports(&dominated);
+            let evaluations: Vec<CellEvaluation> = planned
+                .iter()
+                .zip(&records)
+                .zip(&reports)
+                .map(|(((m1_run, params), record), report)| CellEvaluation {
+                    evaluation_id: Some(record.id),
+                    methods: params.methods.clone(),
+                    weights_id: params.weights_id,
+                    train_seed: m1_run.and_then(|r| self.m1_runs[r].train_seed()),
+                    m1_run: *m1_run,
+                    stats: report.methods.clone(),
+                })
+                .collect();
+            let paired = serde_json::to_value(paired_tests(cell.paired(), &evaluations)).map_err(StoreError::from)?;
+            let mut results = Vec::with_capacity(records.len());
+            for (record, report) in records.iter().zip(&reports) {
+                results.push((
+                    record.id,
+                    serde_json::to_value(&report.methods).map_err(StoreError::from)?,
+                    serde_json::to_value(&report.decision_time_us).map_err(StoreError::from)?,
+                ));
+            }
+            let setting = serde_json::Value::Object(plan.setting.clone());
+            ctx.store().complete_cell(study.id, index, &setting, &paired, &results).await?;
+            progress += units;
+            debug_assert!(evaluations.iter().all(|e| e.methods.iter().all(|m| *m != Method::M1 || e.m1_run.is_some())));
+        }
+        ctx.store().complete_job(job_id, progress).await?;
+        Ok(JobEnd::Completed)
+    }
+}

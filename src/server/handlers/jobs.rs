@@ -1,0 +1,109 @@
+//! `/v1/jobs`: submit, list, read and cancel jobs (submission and cancellation belong to the
+//! runner; these handlers parse and answer).
+
+use std::collections::HashMap;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::{json, Map, Value};
+
+use super::{cursor_id, json_body, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use crate::domain::params::reject_unknown_keys;
+use crate::domain::{JobId, JobInput, JobKind, JobSpec, JobStatus};
+use crate::jobs::SubmitError;
+use crate::server::error::ApiError;
+use crate::server::query::{path_id, QueryParams};
+use crate::server::AppState;
+use crate::store::{CancelOutcome, Job, JobFilter};
+
+pub(super) fn job_json(job: &Job, live_progress: Option<u64>) -> Value {
+    let result = match &job.spec {
+        JobSpec::Train(_) => job.weights_id.map(|id| json!({ "weights_id": id })),
+        JobSpec::Evaluate(_) => job.evaluation_id.map(|id| json!({ "evaluation_id": id })),
+        JobSpec::Study(_) => job.study_id.map(|id| json!({ "study_id": id })),
+    };
+    // Progress never goes backwards: live counts run ahead of what is stored.
+    let done = match (job.status, live_progress) {
+        (JobStatus::Running, Some(live)) => live.max(job.progress_done),
+        _ => job.progress_done,
+    };
+    json!({
+        "id": job.id,
+        "kind": job.kind(),
+        "status": job.status,
+        "progress": { "done": done, "total": job.progress_total },
+        "params": job.spec.params_json(),
+        "error": job.error,
+        "created_at": job.created_at,
+        "started_at": job.started_at,
+        "finished_at": job.finished_at,
+        "result": result,
+    })
+}
+
+pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult<Response> {
+    let Value::Object(mut request) = json_body(body)? else {
+        return Err(ApiError::invalid("kind", "the body must be an object {\"kind\": ..., \"params\": {...}}"));
+    };
+    reject_unknown_keys(&request, &[&["kind", "params"]])?;
+    let expected = "\"train\", \"evaluate\" or \"study\"";
+    let kind: JobKind = match request.remove("kind") {
+        Some(Value::String(s)) => s.parse().map_err(|e: String| ApiError::invalid("kind", e))?,
+        Some(_) => return Err(ApiError::invalid("kind", format!("must be {expected}"))),
+        None => return Err(ApiError::invalid("kind", format!("required: {expected}"))),
+    };
+    let params = match request.remove("params") {
+        None | Some(Value::Null) => Map::new(),
+        Some(Value::Object(m)) => m,
+        Some(_) => return Err(ApiError::invalid("params", "must be an object")),
+    };
+    let input = JobInput::from_json(kind, params)?;
+    let job = state.runner.submit(input).await.map_err(|e| match e {
+        SubmitError::Invalid(e) => ApiError::from(e),
+        SubmitError::Store(e) => ApiError::from(e),
+    })?;
+    Ok((StatusCode::ACCEPTED, Json(job_json(&job, None))).into_response())
+}
+
+pub async fn list_jobs(
+    State(state): State<AppState>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Json<Value>> {
+    let mut q = QueryParams::new(q);
+    let filter = JobFilter { status: q.take::<JobStatus>("status")?, kind: q.take::<JobKind>("kind")? };
+    let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
+    let before = cursor_id::<JobId>(&mut q)?;
+    q.finish()?;
+    let jobs = state.store.jobs(&filter, limit, before).await?;
+    let next = next_cursor(&jobs, limit, |j| j.id.to_string());
+    let items = jobs.iter().map(|j| job_json(j, state.runner.live_progress(j.id))).collect();
+    Ok(page_json("jobs", items, next))
+}
+
+async fn find_job(state: &AppState, raw: &str) -> ApiResult<Job> {
+    let id: JobId = path_id(raw)?;
+    state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))
+}
+
+pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+    let job = find_job(&state, &id).await?;
+    Ok(Json(job_json(&job, state.runner.live_progress(job.id))))
+}
+
+pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let id: JobId = path_id(&id)?;
+    match state.runner.cancel(id).await? {
+        CancelOutcome::NotFound => Err(ApiError::not_found(format!("no job with id {id}"))),
+        CancelOutcome::AlreadyFinished(status) => {
+            Err(ApiError::conflict(format!("job {id} has already finished ({status})")))
+        }
+        CancelOutcome::CancelledQueued | CancelOutcome::Requested => {
+            let job = state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+            Ok((StatusCode::ACCEPTED, Json(job_json(&job, state.runner.live_progress(id)))).into_response())
+        }
+    }
+}

@@ -1,0 +1,132 @@
+//! Route handlers, one module per resource, and what they share: body and query parsing,
+//! paging, and the JSON shapes of jobs and evaluations.
+
+mod evaluations;
+mod games;
+mod jobs;
+mod studies;
+mod weights;
+
+pub use evaluations::{get_evaluation, list_episodes, list_evaluations, trajectory};
+pub use games::solve_game;
+pub use jobs::{cancel_job, create_job, get_job, list_jobs};
+pub use studies::{get_study, list_studies, study_cells_csv};
+pub use weights::{get_weights, list_weights, weights_log};
+
+use std::fmt::Write;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::State;
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::{json, Map, Value};
+
+use super::error::ApiError;
+use super::query::QueryParams;
+use super::AppState;
+use crate::domain::JobStatus;
+use crate::engine::stats::StatsAccumulator;
+use crate::store::EvaluationRecord;
+
+const DEFAULT_PAGE: u32 = 50;
+const MAX_PAGE: u32 = 1000;
+
+type ApiResult<T> = Result<T, ApiError>;
+
+/// Parse a JSON body, mapping size and syntax problems to 413 and 400.
+pub(super) fn json_body(body: Result<Bytes, BytesRejection>) -> ApiResult<Value> {
+    let bytes = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::too_large(format!("request bodies are limited to {} bytes", super::MAX_BODY_BYTES))
+        } else {
+            ApiError::malformed(e.body_text())
+        }
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
+}
+
+pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<Value> {
+    Json(json!({ key: items, "next_cursor": next_cursor }))
+}
+
+/// The cursor of the page after `items`: a full page may have a successor, a short one has not.
+pub(super) fn next_cursor<T>(items: &[T], limit: u32, cursor: impl Fn(&T) -> String) -> Option<String> {
+    if items.len() == limit as usize {
+        items.last().map(cursor)
+    } else {
+        None
+    }
+}
+
+/// The `cursor` query parameter of pages ordered by id.
+pub(super) fn cursor_id<T: std::str::FromStr>(params: &mut QueryParams) -> ApiResult<Option<T>>
+where
+    T::Err: std::fmt::Display,
+{
+    params.take::<T>("cursor")
+}
+
+/// Statistics of an evaluation (final ones when it finished, otherwise aggregated from the
+/// episodes stored so far), whether they are partial, and the mean decision time per method.
+pub(super) async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool, Value)> {
+    if let (Some(stats), Some(decision)) = (&e.stats, &e.decision_time) {
+        return Ok((stats.clone(), false, decision.clone()));
+    }
+    let counts = state.store.outcome_counts(e.id).await?;
+    let mut decision = Map::new();
+    for c in &counts {
+        decision.insert(c.method.as_str().to_string(), json!(c.totals.mean_decision_us()));
+    }
+    let mut methods = Map::new();
+    for &m in &e.methods {
+        let acc = counts.iter().find(|c| c.method == m).map_or_else(StatsAccumulator::default, |c| c.totals.clone());
+        methods.insert(m.as_str().to_string(), serde_json::to_value(acc.stats()).expect("stats serialize"));
+    }
+    Ok((Value::Object(methods), true, Value::Object(decision)))
+}
+
+pub(super) async fn evaluation_json(state: &AppState, e: &EvaluationRecord) -> ApiResult<Value> {
+    let (methods, partial, decision_time_us) = evaluation_stats(state, e).await?;
+    Ok(json!({
+        "id": e.id,
+        "job_id": e.job_id,
+        "status": e.status,
+        "params": e.params,
+        "weights_id": e.weights_id,
+        "study": e.study_id.map(|study_id| json!({"study_id": study_id, "cell": e.cell})),
+        "methods": methods,
+        "target_dominated": e.target_dominated,
+        "decision_time_us": decision_time_us,
+        "partial": partial,
+        "created_at": e.created_at,
+    }))
+}
+
+pub async fn healthz(State(state): State<AppState>) -> ApiResult<Json<Value>> {
+    state.store.ping().await.map_err(|e| ApiError::unavailable(format!("database: {e}")))?;
+    Ok(Json(json!({ "status": "ok" })))
+}
+
+pub async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
+    let counts = state.store.job_counts().await?;
+    let mut out = String::new();
+    out.push_str("# HELP pegq_jobs Jobs in the store by status.\n# TYPE pegq_jobs gauge\n");
+    for status in JobStatus::ALL {
+        let n = counts.iter().find(|(s, _)| *s == status).map_or(0, |(_, n)| *n);
+        let _ = writeln!(out, "pegq_jobs{{status=\"{}\"}} {n}", status.as_str());
+    }
+    out.push_str(
+        "# HELP pegq_episodes_simulated_total Episodes simulated and stored by this process (one per method).\n",
+    );
+    out.push_str("# TYPE pegq_episodes_simulated_total counter\n");
+    let episodes = state.metrics.episodes_simulated.load(std::sync::atomic::Ordering::Relaxed);
+    let _ = writeln!(out, "pegq_episodes_simulated_total {episodes}");
+    out.push_str("# HELP pegq_http_requests_total HTTP requests served, by method and status.\n");
+    out.push_str("# TYPE pegq_http_requests_total counter\n");
+    for ((method, status), n) in state.metrics.http_requests.lock().expect("metrics lock").iter() {
+        let _ = writeln!(out, "pegq_http_requests_total{{method=\"{method}\",status=\"{status}\"}} {n}");
+    }
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}

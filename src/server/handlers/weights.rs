@@ -1,0 +1,66 @@
+//! `/v1/weights`: learned weight vectors and their training logs.
+
+use std::collections::HashMap;
+
+use axum::extract::{Path, Query, State};
+use axum::Json;
+use serde_json::{json, Value};
+
+use super::{cursor_id, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use crate::domain::WeightsId;
+use crate::server::error::ApiError;
+use crate::server::query::{path_id, QueryParams};
+use crate::server::AppState;
+use crate::store::WeightsRecord;
+
+pub(super) fn weights_json(w: &WeightsRecord) -> Value {
+    json!({
+        "id": w.id,
+        "job_id": w.job_id,
+        "w": w.w,
+        "params": w.params,
+        "converged": w.converged,
+        "episodes": w.episodes,
+        "last_delta_w": w.last_delta_w,
+        "summary": w.summary,
+        "created_at": w.created_at,
+    })
+}
+
+pub async fn list_weights(
+    State(state): State<AppState>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Json<Value>> {
+    let mut q = QueryParams::new(q);
+    let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
+    let before = cursor_id::<WeightsId>(&mut q)?;
+    q.finish()?;
+    let list = state.store.weights_list(limit, before).await?;
+    let next = next_cursor(&list, limit, |w| w.id.to_string());
+    Ok(page_json("weights", list.iter().map(weights_json).collect(), next))
+}
+
+async fn find_weights(state: &AppState, raw: &str) -> ApiResult<WeightsRecord> {
+    let id: WeightsId = path_id(raw)?;
+    state.store.weights(id).await?.ok_or_else(|| ApiError::not_found(format!("no weights with id {id}")))
+}
+
+pub async fn get_weights(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+    Ok(Json(weights_json(&find_weights(&state, &id).await?)))
+}
+
+pub async fn weights_log(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Json<Value>> {
+    let weights = find_weights(&state, &id).await?;
+    let mut q = QueryParams::new(q);
+    let limit = q.limit(500, 10_000)?;
+    let from = q.take::<u64>("cursor")?.unwrap_or(0);
+    q.finish()?;
+    let log = state.store.training_log(weights.job_id, weights.run, from, limit).await?;
+    let next = next_cursor(&log, limit, |e| (e.episode + 1).to_string());
+    let items = log.iter().map(|e| serde_json::to_value(e).expect("log entries serialize")).collect();
+    Ok(page_json("log", items, next))
+}
