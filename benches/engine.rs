@@ -70,5 +70,51 @@ fn training(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, time_metric, solvers, decisions, training);
+/// A study cell against the plain evaluations it stands for, on one batch of the same games:
+/// the cell's bookkeeping (paired counts) must cost little next to the games.
+fn study_cell(c: &mut Criterion) {
+    use std::collections::BTreeMap;
+    use std::sync::atomic::{AtomicBool, AtomicU64};
+
+    use pegq::engine::evaluation::{fold, EvaluationSpec, Evaluator, BATCH_EPISODES};
+    use pegq::engine::pursuit::PursuitPolicy;
+    use pegq::engine::study::CellRunner;
+
+    let spec = |methods: Vec<Method>, weights| EvaluationSpec {
+        game: GameSpec { pursuers: 3, grid: 5.0, ..GameSpec::paper_table1() },
+        methods,
+        episodes: BATCH_EPISODES,
+        seed: 3,
+        pursuit: PursuitPolicy::Relay,
+        weights,
+        initial_conditions: None,
+    };
+    let specs = [
+        spec(vec![Method::M2, Method::M3, Method::Seek], None),
+        spec(vec![Method::M1], Some(QWeights([1.05, 4.1, 3.25, 1.47]))),
+    ];
+    let evaluators: Vec<Evaluator> = specs.iter().map(|s| Evaluator::new(s).unwrap()).collect();
+    let mut group = c.benchmark_group("study cell, one batch of 1024 games");
+    group.sample_size(10);
+    group.bench_function("two evaluations", |b| {
+        b.iter(|| {
+            for e in &evaluators {
+                let mut acc = BTreeMap::new();
+                fold(&mut acc, &e.run_batch(0..BATCH_EPISODES));
+                black_box(acc);
+            }
+        })
+    });
+    group.bench_function("one cell of the two", |b| {
+        b.iter(|| {
+            let mut cell = CellRunner::new(&specs).unwrap();
+            let batch = cell.run_batch_unless(0..BATCH_EPISODES, &AtomicBool::new(false), &AtomicU64::new(0)).unwrap();
+            cell.fold(&batch);
+            black_box(cell.paired().len())
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, time_metric, solvers, decisions, training, study_cell);
 criterion_main!(benches);

@@ -72,6 +72,68 @@ fn eval_json_has_the_server_shape() {
         assert!(ci[0].as_f64().unwrap() <= rate && rate <= ci[1].as_f64().unwrap());
         assert!(s["mean_stages"].as_f64().unwrap() > 0.0);
     }
+    let dominated = &v["target_dominated"];
+    assert!(dominated["count"].as_u64().unwrap() <= 20);
+    assert_eq!(dominated["rate"].as_f64().unwrap(), dominated["count"].as_f64().unwrap() / 20.0);
+}
+
+#[test]
+fn every_pursuit_law_runs_and_intercepting_pursuers_capture_more() {
+    let capture = |law: &str| {
+        let out = pegq(&[
+            "eval",
+            "--methods",
+            "seek",
+            "--pursuers",
+            "3",
+            "--grid",
+            "3",
+            "--episodes",
+            "400",
+            "--pursuit",
+            law,
+            "--json",
+        ]);
+        assert!(out.status.success(), "{law}: {}", stderr(&out));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+        (v["methods"]["seek"]["captured"]["count"].as_u64().unwrap(), v["target_dominated"]["count"].as_u64().unwrap())
+    };
+    let (relay, dominated) = capture("relay");
+    let (relay_intercept, same) = capture("relay_intercept");
+    let (all, _) = capture("all_pursue");
+    let (all_intercept, _) = capture("all_intercept");
+    // Against an evader that runs straight at its target, leading it beats chasing it.
+    assert!(relay_intercept > relay, "{relay_intercept} vs {relay}");
+    assert!(all_intercept >= all, "{all_intercept} vs {all}");
+    // The target-dominated share depends on the games alone.
+    assert_eq!(dominated, same);
+    let out = pegq(&["eval", "--pursuit", "swarm"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("relay_intercept"), "{}", stderr(&out));
+}
+
+#[test]
+fn study_runs_from_a_spec_file_and_writes_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("study.json");
+    std::fs::write(
+        &spec,
+        r#"{"episodes": 200, "methods": ["m2", "seek"], "vary": {"pursuers": [1, 2]}, "game": {"grid": 3}}"#,
+    )
+    .unwrap();
+    let csv = dir.path().join("cells.csv");
+    let out = pegq(&["study", "--spec", spec.to_str().unwrap(), "--csv", csv.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("Cell 1: pursuers = 2"), "{text}");
+    assert!(text.contains("m2 vs seek captured"), "{text}");
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(rows.lines().count(), 1 + 2 * 2);
+    // Bad specs exit 2 naming the field.
+    std::fs::write(&spec, r#"{"vary": {"pursuers": 3}}"#).unwrap();
+    let out = pegq(&["study", "--spec", spec.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("vary.pursuers"), "{}", stderr(&out));
 }
 
 #[test]

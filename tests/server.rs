@@ -95,6 +95,9 @@ async fn readme_walkthrough() {
     for m in ["m1", "m2", "m3"] {
         assert!(evaluation["decision_time_us"][m].as_f64().unwrap() > 0.0, "{evaluation}");
     }
+    // The share of games a pursuer can win by waiting at the target, as the CLI counts it.
+    assert_eq!(evaluation["target_dominated"], cli["target_dominated"]);
+    assert!(evaluation["target_dominated"]["count"].as_u64().unwrap() > 0, "{evaluation}");
 
     // Query rates by filters.
     let (_, found) =

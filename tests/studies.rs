@@ -1,0 +1,269 @@
+//! Studies end to end against the real server: submission, cells stored as evaluations, paired
+//! tests, CSV, the command line's identical results, bad input, cancel and crash resume.
+
+mod common;
+
+use common::*;
+use serde_json::{json, Value};
+
+/// The study of these tests: 4 cells, M-1 over two training seeds, two other methods.
+fn study_params(episodes: u64) -> Value {
+    json!({
+        "name": "readings", "episodes": episodes, "seed": 7, "methods": ["m1", "m2", "seek"],
+        "game": {"grid": 4},
+        "vary": {"pursuers": [2, 3], "pursuit": ["relay", "relay_intercept"]},
+        "train": {"seeds": 2, "episodes": 150}
+    })
+}
+
+/// Drop the ids a local run cannot have (weights and evaluation ids).
+fn without_ids(value: &Value) -> Value {
+    match value {
+        Value::Object(map) => Value::Object(
+            map.iter()
+                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
+                .map(|(k, v)| (k.clone(), without_ids(v)))
+                .collect(),
+        ),
+        Value::Array(items) => Value::Array(items.iter().map(without_ids).collect()),
+        other => other.clone(),
+    }
+}
+
+/// The exact two-sided McNemar p-value for small counts, by plain binomial sums.
+fn mcnemar_by_hand(a: u64, b: u64) -> f64 {
+    let n = a + b;
+    assert!(n < 1000, "too many discordant games for plain f64 sums: {n}");
+    let k = a.min(b);
+    let mut tail = 0.0;
+    let mut choose = 1.0f64; // C(n, 0)
+    for j in 0..=k {
+        tail += choose;
+        choose = choose * (n - j) as f64 / (j + 1) as f64;
+    }
+    (2.0 * tail / 2f64.powi(n as i32)).min(1.0)
+}
+
+fn cli_study(dir: &std::path::Path, params: &Value) -> Value {
+    let path = dir.join("study.json");
+    std::fs::write(&path, params.to_string()).unwrap();
+    cli_json(&["study", "--spec", path.to_str().unwrap(), "--json"])
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
+    let c = client();
+    let params = study_params(1500);
+    let (status, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": params})).await;
+    assert_eq!(status, 202, "{job}");
+    assert_eq!(job["kind"], "study");
+    // Trainings (2 seeds x 1 speed x 150) + 4 cells x 3 evaluations x 1500 episodes.
+    assert_eq!(job["progress"]["total"], 2 * 150 + 4 * 3 * 1500);
+    let study_id = job["result"]["study_id"].as_i64().unwrap();
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["progress"]["done"], job["progress"]["total"]);
+
+    let (status, study) = get(&c, s.url(&format!("/v1/studies/{study_id}"))).await;
+    assert_eq!(status, 200, "{study}");
+    assert_eq!((study["name"].as_str(), study["status"].as_str()), (Some("readings"), Some("succeeded")));
+    let cells = study["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 4);
+    let discordant: u64 = cells
+        .iter()
+        .flat_map(|c| c["paired"].as_array().unwrap())
+        .map(|t| t["a_only"].as_u64().unwrap() + t["b_only"].as_u64().unwrap())
+        .sum();
+    assert!(discordant > 0, "the methods differ on some games, so the tests test something");
+    assert_eq!(cells[1]["setting"], json!({"pursuers": 2, "pursuit": "relay_intercept"}));
+    for cell in cells {
+        assert_eq!(cell["finished"], true);
+        for m in ["m1", "m2", "seek"] {
+            let stats = &cell["methods"][m];
+            let total: u64 =
+                ["captured", "reached", "timeout"].iter().map(|k| stats[k]["count"].as_u64().unwrap()).sum();
+            assert_eq!(total, stats["episodes"].as_u64().unwrap(), "{m} in {cell}");
+        }
+        // M-1 pools its two training seeds.
+        let m1 = &cell["methods"]["m1"];
+        assert_eq!(m1["episodes"], 3000);
+        let per_seed = m1["per_seed"].as_array().unwrap();
+        assert_eq!(per_seed.len(), 2);
+        let captured: u64 = per_seed.iter().map(|p| p["captured"]["count"].as_u64().unwrap()).sum();
+        assert_eq!(m1["captured"]["count"].as_u64().unwrap(), captured);
+        let rates: Vec<f64> = per_seed.iter().map(|p| p["captured"]["rate"].as_f64().unwrap()).collect();
+        let spread = &m1["spread"]["captured"];
+        assert_eq!(spread["min"].as_f64().unwrap(), rates[0].min(rates[1]));
+        assert_eq!(spread["max"].as_f64().unwrap(), rates[0].max(rates[1]));
+        // m2-seek, and m2 and seek against each M-1 seed, for captured and reached.
+        let paired = cell["paired"].as_array().unwrap();
+        assert_eq!(paired.len(), 10, "{cell}");
+        for t in paired {
+            let (a, b) = (t["a_only"].as_u64().unwrap(), t["b_only"].as_u64().unwrap());
+            let p = t["p_value"].as_f64().unwrap();
+            assert!((p - mcnemar_by_hand(a, b)).abs() <= 1e-12 * p.max(1e-300), "{t}: {}", mcnemar_by_hand(a, b));
+            assert_eq!(t["train_seed"].is_null(), t["a"] != "m1" && t["b"] != "m1", "{t}");
+        }
+        assert!(cell["target_dominated"]["count"].as_u64().unwrap() <= 1500);
+    }
+
+    // A cell is stored as evaluations: bit-identical to standalone evaluations of its setting.
+    let cell = &cells[3];
+    let evaluations = cell["evaluations"].as_array().unwrap();
+    assert_eq!(evaluations.len(), 3);
+    let base_id = evaluations[0]["evaluation_id"].as_i64().unwrap();
+    let (_, base) = get(&c, s.url(&format!("/v1/evaluations/{base_id}"))).await;
+    assert_eq!(base["study"], json!({"study_id": study_id, "cell": 3}));
+    let standalone = json!({"methods": ["m2", "seek"], "grid": 4, "pursuers": 3, "pursuit": "relay_intercept",
+                            "episodes": 1500, "seed": 7});
+    let (_, alone) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": standalone})).await;
+    let alone = wait_finished(&c, &s, alone["id"].as_i64().unwrap()).await;
+    let (_, alone) = get(&c, s.url(&format!("/v1/evaluations/{}", alone["result"]["evaluation_id"]))).await;
+    assert_eq!(alone["methods"], base["methods"], "a cell's statistics equal a standalone evaluation's");
+    assert_eq!(alone["target_dominated"], cell["target_dominated"]);
+    assert_eq!(cell["methods"]["m2"], base["methods"]["m2"]);
+    let weights_id = evaluations[1]["weights_id"].as_i64().unwrap();
+    let m1_alone = json!({"methods": ["m1"], "weights_id": weights_id, "grid": 4, "pursuers": 3,
+                          "pursuit": "relay_intercept", "episodes": 1500, "seed": 7});
+    let (_, alone) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": m1_alone})).await;
+    let alone = wait_finished(&c, &s, alone["id"].as_i64().unwrap()).await;
+    let (_, alone) = get(&c, s.url(&format!("/v1/evaluations/{}", alone["result"]["evaluation_id"]))).await;
+    assert_eq!(alone["methods"]["m1"], {
+        let mut per_seed = cell["methods"]["m1"]["per_seed"][0].clone();
+        let o = per_seed.as_object_mut().unwrap();
+        o.remove("train_seed");
+        o.remove("weights_id");
+        per_seed
+    });
+    // Its weights are stored like any training's, log included.
+    let (_, w) = get(&c, s.url(&format!("/v1/weights/{weights_id}"))).await;
+    assert_eq!(w["params"]["seed"], evaluations[1]["train_seed"]);
+    let (_, log) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?limit=10000"))).await;
+    assert_eq!(log["log"].as_array().unwrap().len() as u64, w["episodes"].as_u64().unwrap());
+    // Episodes and trajectories work on a cell's evaluations.
+    let (_, page) = get(&c, s.url(&format!("/v1/evaluations/{base_id}/episodes?limit=4"))).await;
+    assert_eq!(page["episodes"].as_array().unwrap().len(), 4);
+    let (status, t) = get(&c, s.url(&format!("/v1/evaluations/{base_id}/episodes/3/trajectory?method=seek"))).await;
+    assert_eq!(status, 200, "{t}");
+
+    // The CSV: one row per cell and method (per training seed for M-1), numbers as in JSON.
+    let response = c.get(s.url(&format!("/v1/studies/{study_id}/cells.csv"))).send().await.unwrap();
+    assert_eq!(response.headers()["content-type"], "text/csv; charset=utf-8");
+    let csv = response.text().await.unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    let header = &rows[0];
+    assert_eq!(&header[..4], &["cell", "pursuers", "pursuit", "method"]);
+    assert_eq!(rows.len(), 1 + 4 * 4);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for row in &rows[1..] {
+        assert_eq!(row.len(), header.len());
+        let cell = &cells[row[col("cell")].parse::<usize>().unwrap()];
+        let method = row[col("method")];
+        let stats = if method == "m1" {
+            let seed: u64 = row[col("train_seed")].parse().unwrap();
+            cell["methods"]["m1"]["per_seed"].as_array().unwrap().iter().find(|p| p["train_seed"] == seed).unwrap()
+        } else {
+            &cell["methods"][method]
+        };
+        assert_eq!(row[col("captured")], stats["captured"]["count"].to_string());
+        assert_eq!(row[col("reached_rate")].parse::<f64>().unwrap(), stats["reached"]["rate"].as_f64().unwrap());
+        assert_eq!(row[col("pursuers")], cell["setting"]["pursuers"].to_string());
+    }
+
+    // The command line runs the same study to the same numbers.
+    let cli = cli_study(dir.path(), &params);
+    for (local, served) in cli["cells"].as_array().unwrap().iter().zip(cells) {
+        assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]));
+        assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]));
+        assert_eq!(local["target_dominated"], served["target_dominated"]);
+    }
+
+    let (_, list) = get(&c, s.url("/v1/studies")).await;
+    assert_eq!(list["studies"][0]["id"], study_id);
+    assert_eq!(list["studies"][0]["cells"], 4);
+    let (status, _) = get(&c, s.url("/v1/studies/999")).await;
+    assert_eq!(status, 404);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn bad_studies_get_422_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let cases = [
+        (json!({"vary": {"methods": [["m2"]]}}), "vary.methods"),
+        (json!({"vary": {"pursuers": [3, 0]}}), "vary.pursuers"),
+        (json!({"vary": {"grid": 5}}), "vary.grid"),
+        (json!({"game": {"evader_speed": -1}}), "game.evader_speed"),
+        (json!({"train": {"seeds": 0}}), "train.seeds"),
+        (json!({"train": {"alpha": 3}}), "train.alpha"),
+        (json!({"weights_ids": [42]}), "weights_ids"),
+        (json!({"methods": ["m2"], "weights_ids": [1]}), "weights_ids"),
+        (json!({"episodes": 0, "methods": ["m2"]}), "episodes"),
+        (json!({"vary": {"grid": (1..=50).collect::<Vec<_>>(), "pursuers": (1..=25).collect::<Vec<_>>()}}), "vary"),
+    ];
+    for (params, field) in cases {
+        let (status, body) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": params})).await;
+        assert_eq!(status, 422, "{params}: {body}");
+        assert_eq!(body["error"]["field"], field, "{params}: {body}");
+    }
+    let (_, jobs) = get(&c, s.url("/v1/jobs")).await;
+    assert!(jobs["jobs"].as_array().unwrap().is_empty(), "nothing was queued");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigkill_mid_study_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("pegq.db");
+    let c = client();
+    let params = study_params(6000);
+    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": params})).await;
+    let id = job["id"].as_i64().unwrap();
+    let study_id = job["result"]["study_id"].as_i64().unwrap();
+    // Past the trainings and the first cell, inside the second.
+    let threshold = 2 * 150 + 3 * 6000 + 3 * 2048;
+    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= threshold).await;
+    assert_eq!(running["status"], "running", "the study finished before the kill; make it longer: {running}");
+    s.kill();
+
+    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let job = wait_finished(&c, &s, id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let (_, study) = get(&c, s.url(&format!("/v1/studies/{study_id}"))).await;
+    let cli = cli_study(dir.path(), &params);
+    for (local, served) in cli["cells"].as_array().unwrap().iter().zip(study["cells"].as_array().unwrap()) {
+        assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]), "cell {}", served["index"]);
+        assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]), "cell {}", served["index"]);
+    }
+    // Every (episode, method) of every evaluation is stored exactly once, and the trainings
+    // were stored once each.
+    for cell in study["cells"].as_array().unwrap() {
+        for e in cell["evaluations"].as_array().unwrap() {
+            let id = e["evaluation_id"].as_i64().unwrap();
+            let method = e["methods"][0].as_str().unwrap();
+            let (_, last) =
+                get(&c, s.url(&format!("/v1/evaluations/{id}/episodes?method={method}&cursor=5998:{method}"))).await;
+            assert_eq!(last["episodes"].as_array().unwrap().len(), 1, "{e}");
+            assert_eq!(last["episodes"][0]["index"], 5999);
+        }
+    }
+    let (_, weights) = get(&c, s.url("/v1/weights")).await;
+    assert_eq!(weights["weights"].as_array().unwrap().len(), 2);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cancelled_study_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": study_params(2_000_000)})).await;
+    let id = job["id"].as_i64().unwrap();
+    wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() > 2 * 150 + 2048).await;
+    let (status, _) = post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+    assert_eq!(status, 202);
+    let job = wait_finished(&c, &s, id).await;
+    assert_eq!(job["status"], "cancelled", "{job}");
+}
