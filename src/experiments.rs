@@ -181,6 +181,55 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
     })
 }
 
+/// One of the paper's tables read under every pursuit law: a study whose cells are the laws.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReadingsTable {
+    pub table: PaperTable,
+    pub spec: StudyParams,
+    pub cells: Vec<CellResult>,
+}
+
+/// The study that reads `table` under every pursuit law: M-1 trained `train_seeds` times at
+/// the table's training speed, every method plus `seek` on the same games.
+pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyParams, ParamError> {
+    if spec.train_seeds == 0 {
+        return Err(ParamError::new("train_seeds", "must be at least 1"));
+    }
+    let game = serde_json::to_value(&table.evaluation).expect("game specs serialize");
+    let laws: Vec<serde_json::Value> = PursuitPolicy::ALL.iter().map(|l| serde_json::json!(l)).collect();
+    let input = serde_json::json!({
+        "name": table.name,
+        "episodes": spec.episodes,
+        "seed": spec.seed,
+        "methods": ["m1", "m2", "m3", "seek"],
+        "game": game,
+        "vary": {"pursuit": laws},
+        "train": {
+            "seeds": spec.train_seeds,
+            "seed": spec.seed,
+            "episodes": spec.training_episodes,
+            "evader_speed": table.training_evader_speed,
+        },
+    });
+    let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
+    crate::domain::study::StudyInput::from_json(object)?.resolve(&[], u64::MAX)
+}
+
+/// Tables I and II under every pursuit law (`pegq reproduce --readings`).
+pub fn reproduce_readings(
+    spec: &ReproduceSpec,
+    mut on_progress: impl FnMut(&str, u64, u64),
+) -> Result<Vec<ReadingsTable>, ParamError> {
+    paper_tables()
+        .into_iter()
+        .map(|table| {
+            let study = readings_study(&table, spec)?;
+            let cells = run_study(&study, |done, total| on_progress(table.name, done, total))?;
+            Ok(ReadingsTable { table, spec: study, cells })
+        })
+        .collect()
+}
+
 /// Run a whole study in this process (the command line's `pegq study`): M-1's trainings in
 /// parallel, then every cell on the pool. The cells come out exactly as the server stores
 /// them. `on_progress(done, total)` is called after every training and batch.

@@ -6,11 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use pegq::domain::params::{GameInput, TrainInput};
+use pegq::domain::params::{EvaluateInput, GameInput, TrainInput};
 use pegq::domain::study::StudyInput;
 use pegq::engine::episode::InitialConditions;
-use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
-use pegq::engine::params::{GameSpec, ParamError};
+use pegq::engine::evaluation::Evaluator;
+use pegq::engine::params::ParamError;
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::solver::{solve, PayoffMatrix};
@@ -83,10 +83,6 @@ struct GameArgs {
 }
 
 impl GameArgs {
-    fn spec(&self, base: GameSpec) -> GameSpec {
-        self.input().over(base)
-    }
-
     fn input(&self) -> GameInput {
         GameInput {
             pursuers: self.pursuers,
@@ -249,8 +245,14 @@ struct ReproduceArgs {
     /// Episodes per training run.
     #[arg(long, default_value_t = 2000)]
     training_episodes: u64,
+    /// Worker threads [all cores].
     #[arg(long)]
     threads: Option<usize>,
+    /// Read both tables under each pursuit law (relay, all_pursue, relay_intercept,
+    /// all_intercept), with every method plus seek, the target-dominated share and paired tests
+    /// of M-1 against M-2.
+    #[arg(long)]
+    readings: bool,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -383,28 +385,29 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         (None, Some(path)) => Some(read_initial_conditions(path)?),
         (None, None) => None,
     };
-    let mut game = args.game.spec(GameSpec::paper_table1());
-    if let Some(init) = &initial_conditions {
-        match args.game.pursuers {
-            Some(n) if n != init.pursuers.len() => {
-                return Err(Failure::Usage(format!(
-                    "--pursuers: {n} given but the initial conditions place {} pursuers",
-                    init.pursuers.len()
-                )))
-            }
-            _ => game.pursuers = init.pursuers.len(),
+    if let (Some(init), Some(n)) = (&initial_conditions, args.game.pursuers) {
+        if n != init.pursuers.len() {
+            return Err(Failure::Usage(format!(
+                "--pursuers: {n} given but the initial conditions place {} pursuers",
+                init.pursuers.len()
+            )));
         }
     }
     let weights = args.weights.as_deref().map(read_weights).transpose()?;
-    let spec = EvaluationSpec {
-        game,
-        methods: args.methods,
-        episodes: args.episodes.unwrap_or(if initial_conditions.is_some() { 1 } else { 1000 }),
-        seed: args.seed,
-        pursuit: args.pursuit,
-        weights,
+    let input = EvaluateInput {
+        methods: Some(args.methods.clone()),
+        weights_id: None,
+        game: args.game.input(),
+        episodes: args.episodes,
+        seed: Some(args.seed),
+        pursuit: Some(args.pursuit),
         initial_conditions,
     };
+    let params = input.resolve(weights, u64::MAX).map_err(|e| match e.field.as_ref() {
+        "weights_id" => Failure::Usage("--weights: required when --methods include m1".into()),
+        _ => Failure::from(e),
+    })?;
+    let spec = params.to_spec();
     let evaluator = Evaluator::new(&spec)?;
     if args.trajectory.is_some() && args.trajectory_episode >= evaluator.episodes() {
         return Err(Failure::Usage(format!(
@@ -431,7 +434,10 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         write_json(path, &trajectories)?;
     }
     if args.json {
-        print_json(&report)
+        // The statistics with the setting they come from (every default resolved).
+        let mut json = serde_json::to_value(&report).map_err(|e| Failure::Runtime(e.to_string()))?;
+        json["params"] = serde_json::to_value(&params).map_err(|e| Failure::Runtime(e.to_string()))?;
+        print_json(&json)
     } else {
         print!(
             "{}",
@@ -498,6 +504,30 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
     };
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new();
+    if args.readings {
+        let readings = pool
+            .install(|| {
+                pegq::experiments::reproduce_readings(&spec, |name, done, total| {
+                    progress.show(format_args!("{name}: {done}/{total} episodes"));
+                })
+            })
+            .map_err(|e| {
+                let flag = match e.field.as_ref() {
+                    "train.episodes" => "training-episodes".to_string(),
+                    "train.seeds" | "train_seeds" => "train-seeds".to_string(),
+                    other => other.replace('_', "-"),
+                };
+                Failure::Usage(format!("--{flag}: {}", e.message))
+            })?;
+        progress.finish();
+        if args.json {
+            return print_json(&readings);
+        }
+        for r in &readings {
+            println!("{}", report::readings_table(r));
+        }
+        return Ok(());
+    }
     let mut results = Vec::new();
     for table in paper_tables() {
         progress.show(format_args!("{}", table.name));

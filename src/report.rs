@@ -230,3 +230,89 @@ pub fn study_tables(params: &crate::domain::study::StudyParams, cells: &[crate::
     }
     out
 }
+
+/// `pegq reproduce --readings`: for each table, one row per pursuit law with every method's
+/// captured and reached rates (M-1: mean over its training seeds), the target-dominated share,
+/// and the paper's figures; then M-1 against M-2 by the paired test.
+pub fn readings_table(readings: &crate::experiments::ReadingsTable) -> String {
+    use crate::engine::policy::Method;
+    let table = &readings.table;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} (arena {}, {} episodes, seed {}; M-1 trained {} time(s) at v_e = {})",
+        table.name,
+        table.evaluation.grid,
+        readings.spec.episodes,
+        readings.spec.seed,
+        readings.spec.m1_runs.len(),
+        table.training_evader_speed
+    );
+    let paper: Vec<String> = table.paper.iter().map(|(m, c, r)| format!("{} {c:.2}% / {r:.2}%", m.label())).collect();
+    let _ = writeln!(out, "  paper, captured / reached: {}", paper.join(", "));
+    let methods = [Method::M1, Method::M2, Method::M3, Method::Seek];
+    for (outcome, key) in [("captured", "captured"), ("reached", "reached")] {
+        let _ = write!(out, "  {:<17}", outcome);
+        for m in methods {
+            let _ = write!(out, "{:>24}", m.label());
+        }
+        let _ = writeln!(out, "{:>24}", "target-dominated");
+        for cell in &readings.cells {
+            let law = cell.setting.get("pursuit").and_then(|v| v.as_str()).unwrap_or("-");
+            let _ = write!(out, "  {law:<17}");
+            for m in methods {
+                let stats = &cell.methods[m.as_str()];
+                let text = if m == Method::M1 {
+                    let s = &stats["spread"][key];
+                    format!(
+                        "{:.2}% sd {:.2}",
+                        100.0 * s["mean"].as_f64().unwrap_or(0.0),
+                        100.0 * s["sd"].as_f64().unwrap_or(0.0)
+                    )
+                } else {
+                    serde_json::from_value::<Rate>(stats[key].clone()).map(|r| percent(&r)).unwrap_or_default()
+                };
+                let _ = write!(out, "{text:>24}");
+            }
+            let dominated = cell.target_dominated.as_ref().map_or("-".to_string(), percent);
+            let _ = writeln!(out, "{dominated:>24}");
+        }
+    }
+    let _ = writeln!(out, "  M-1 against M-2 on the same games, each training seed by the exact McNemar test:");
+    for cell in &readings.cells {
+        let law = cell.setting.get("pursuit").and_then(|v| v.as_str()).unwrap_or("-");
+        for outcome in ["captured", "reached"] {
+            let tests: Vec<_> = cell
+                .paired
+                .iter()
+                .filter(|t| {
+                    t.outcome.as_str() == outcome
+                        && matches!((t.a, t.b), (Method::M1, Method::M2) | (Method::M2, Method::M1))
+                })
+                .collect();
+            // (M-1 only, M-2 only) of each training seed.
+            let counts: Vec<(u64, u64, f64)> =
+                tests
+                    .iter()
+                    .map(|t| {
+                        if t.a == Method::M1 {
+                            (t.a_only, t.b_only, t.p_value)
+                        } else {
+                            (t.b_only, t.a_only, t.p_value)
+                        }
+                    })
+                    .collect();
+            // Capture is bad for the evader, reaching the target good.
+            let m1_better = |m1: u64, m2: u64| if outcome == "captured" { m1 < m2 } else { m1 > m2 };
+            let better = counts.iter().filter(|&&(m1, m2, p)| p < 0.05 && m1_better(m1, m2)).count();
+            let worse = counts.iter().filter(|&&(m1, m2, p)| p < 0.05 && m1_better(m2, m1)).count();
+            let largest_p = counts.iter().map(|c| c.2).fold(0.0, f64::max);
+            let _ = writeln!(
+                out,
+                "    {law:<17} {outcome:<9} M-1 better on {better}, worse on {worse} of {} seeds (p < 0.05; largest p {largest_p:.2e})",
+                counts.len()
+            );
+        }
+    }
+    out
+}

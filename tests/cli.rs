@@ -296,3 +296,30 @@ fn reproduce_prints_both_tables_beside_the_paper() {
         assert!(text.contains(needle), "{needle} missing from\n{text}");
     }
 }
+
+#[test]
+fn reproduce_readings_reads_both_tables_under_every_pursuit_law() {
+    let args = ["reproduce", "--readings", "--episodes", "30", "--training-episodes", "40", "--train-seeds", "2"];
+    let out = pegq(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    for needle in ["Table I", "Table II", "relay_intercept", "all_intercept", "target-dominated", "89.51%", "McNemar"] {
+        assert!(text.contains(needle), "{needle} missing from\n{text}");
+    }
+    let out = pegq(&[&args[..], &["--json"]].concat());
+    let tables: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for table in tables.as_array().unwrap() {
+        let cells = table["cells"].as_array().unwrap();
+        let laws: Vec<&str> = cells.iter().map(|c| c["setting"]["pursuit"].as_str().unwrap()).collect();
+        assert_eq!(laws, ["relay", "all_pursue", "relay_intercept", "all_intercept"]);
+        // One game set for all laws: the target-dominated share is the same in every cell.
+        assert!(cells.iter().all(|c| c["target_dominated"] == cells[0]["target_dominated"]));
+        for cell in cells {
+            assert_eq!(cell["methods"]["m1"]["per_seed"].as_array().unwrap().len(), 2);
+            assert!(cell["methods"]["seek"]["episodes"] == 30);
+        }
+    }
+    let out = pegq(&["reproduce", "--readings", "--training-episodes", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--training-episodes"), "{}", stderr(&out));
+}
