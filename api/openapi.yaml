@@ -8,9 +8,18 @@ info:
     and evaluation jobs, fetch learned weight vectors, and query capture and success rates.
 
     Every error is `{"error": {"code", "message", "field"}}`: 400 for malformed JSON, 401 for a
-    missing or wrong token (only when the server has PEGQ_API_TOKEN), 404 for unknown ids and
-    routes, 409 for cancelling a finished job, 413 for bodies over 1 MiB, 422 for invalid
-    parameters (with `field` naming the parameter).
+    missing or wrong token, 403 for the read token on a POST, 404 for unknown ids and routes,
+    409 for cancelling a finished job, 413 for bodies over 1 MiB, 422 for invalid parameters
+    (with `field` naming the parameter; input quoted back is cut to a short prefix), 429 with
+    `Retry-After` when the queue is full.
+
+    Tokens: with PEGQ_API_TOKEN set, every route but /healthz needs
+    `Authorization: Bearer <token>` (the scheme in any case); PEGQ_READ_TOKEN, if also set, may
+    read (GET) but not submit or cancel. Without PEGQ_API_TOKEN the server is open.
+
+    Units: times (`dt`, `max_time`, `final_time`, `mean_time_to_target`) are in game time units
+    (distance over speed); `decision_time_us` and `decision_us_per_stage` are measured wall-clock
+    microseconds.
 servers:
   - url: http://127.0.0.1:8080
 security:
@@ -49,8 +58,13 @@ paths:
         "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "400": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
+        "403": { $ref: "#/components/responses/Error" }
         "413": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
+        "429":
+          description: The queue holds --max-queued-jobs jobs; try again after Retry-After seconds
+          headers: { Retry-After: { schema: { type: integer } } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } }
     get:
       operationId: listJobs
       summary: List jobs, newest first
@@ -60,6 +74,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of jobs
           content:
@@ -77,6 +92,7 @@ paths:
       summary: One job, with progress refreshed live while it runs
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: The job, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "404": { $ref: "#/components/responses/Error" }
   /v1/jobs/{id}/cancel:
@@ -85,6 +101,7 @@ paths:
       summary: Cancel a queued or running job (what it stored is kept)
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "403": { $ref: "#/components/responses/Error" }
         "202": { description: Cancelled or cancelling, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -95,6 +112,7 @@ paths:
       summary: Learned weight vectors, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of weight vectors
           content:
@@ -111,6 +129,7 @@ paths:
       summary: One weight vector with its training parameters and log summary
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: The weights, content: { application/json: { schema: { $ref: "#/components/schemas/Weights" } } } }
         "404": { $ref: "#/components/responses/Error" }
   /v1/weights/{id}/log:
@@ -122,6 +141,7 @@ paths:
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
         - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of the log
           content:
@@ -145,6 +165,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of evaluations
           content:
@@ -162,6 +183,7 @@ paths:
       summary: An evaluation's parameters and per-method statistics
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: The evaluation, content: { application/json: { schema: { $ref: "#/components/schemas/Evaluation" } } } }
         "404": { $ref: "#/components/responses/Error" }
   /v1/evaluations/{id}/episodes:
@@ -175,6 +197,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string } }
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of episodes
           content:
@@ -196,6 +219,7 @@ paths:
         - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
         - { name: method, in: query, description: Required when the evaluation ran several methods, schema: { $ref: "#/components/schemas/Method" } }
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -205,6 +229,7 @@ paths:
       summary: Studies, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of studies
           content:
@@ -222,6 +247,7 @@ paths:
       summary: A study's cells with per-method statistics, the target-dominated share and paired tests
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: The study, content: { application/json: { schema: { $ref: "#/components/schemas/Study" } } } }
         "404": { $ref: "#/components/responses/Error" }
   /v1/studies/{id}/cells.csv:
@@ -235,12 +261,16 @@ paths:
         mean_stages, mean_time_to_target, target_dominated_rate.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
   /v1/games/solve:
     post:
       operationId: solveGame
       summary: Value and equilibrium strategies of a zero-sum matrix game (rows minimize)
+      description: |
+        Any finite matrix of at most 10,000 entries (huge or tiny entries are rescaled exactly
+        before solving). Larger games: `pegq solve-game`.
       requestBody:
         required: true
         content:
@@ -253,8 +283,10 @@ paths:
                 matrix: { type: array, items: { type: array, items: { type: number } } }
             example: { matrix: [[3, 1], [0, 2]] }
       responses:
+        "403": { $ref: "#/components/responses/Error" }
         "200": { description: The solution, content: { application/json: { schema: { $ref: "#/components/schemas/Solution" } } } }
         "400": { $ref: "#/components/responses/Error" }
+        "413": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
   /healthz:
@@ -269,10 +301,11 @@ paths:
       operationId: metrics
       summary: Prometheus metrics (jobs by status, episodes simulated, HTTP requests)
       responses:
+        "401": { $ref: "#/components/responses/Error" }
         "200": { description: Prometheus text format, content: { text/plain: { schema: { type: string } } } }
 components:
   securitySchemes:
-    bearer: { type: http, scheme: bearer, description: "Required on POST when the server has PEGQ_API_TOKEN" }
+    bearer: { type: http, scheme: bearer, description: "Required on every route but /healthz when the server has PEGQ_API_TOKEN; PEGQ_READ_TOKEN reads only" }
   parameters:
     id: { name: id, in: path, required: true, schema: { type: integer, minimum: 1 } }
     limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
@@ -282,18 +315,21 @@ components:
       description: An error
       content:
         application/json:
-          schema:
-            type: object
-            required: [error]
-            properties:
-              error:
-                type: object
-                required: [code, message, field]
-                properties:
-                  code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unauthorized] }
-                  message: { type: string }
-                  field: { type: [string, "null"] }
+          schema: { $ref: "#/components/schemas/ErrorBody" }
   schemas:
+    ErrorBody:
+      type: object
+      required: [error]
+      additionalProperties: false
+      properties:
+        error:
+          type: object
+          required: [code, message, field]
+          additionalProperties: false
+          properties:
+            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal] }
+            message: { type: string }
+            field: { type: [string, "null"] }
     Method: { type: string, enum: [m1, m2, m3, seek] }
     Outcome: { type: string, enum: [captured, reached, timeout] }
     JobStatus: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
@@ -310,28 +346,33 @@ components:
       type: object
       properties:
         pursuers: { type: integer, minimum: 1, maximum: 1000, description: "N (train default 3, evaluate default 5)" }
-        pursuer_speed: { type: number, exclusiveMinimum: 0, default: 1 }
-        pursuer_speeds: { type: array, items: { type: number, exclusiveMinimum: 0 }, description: Per-pursuer speeds }
-        evader_speed: { type: number, exclusiveMinimum: 0, description: "train default 1, evaluate default 0.9" }
-        grid: { type: number, exclusiveMinimum: 0, description: "arena side (train default 1, evaluate default 10)" }
-        dt: { type: number, exclusiveMinimum: 0, default: 0.01 }
-        capture_radius: { type: number, exclusiveMinimum: 0, default: 0.01 }
-        target_radius: { type: number, exclusiveMinimum: 0, default: 0.01 }
-        max_time: { type: number, exclusiveMinimum: 0, description: "T_f; default twice the evader's time to cross the arena diagonal" }
+        pursuer_speed: { type: number, minimum: 1.0e-6, maximum: 1.0e6, default: 1 }
+        pursuer_speeds: { type: array, items: { type: number, minimum: 1.0e-6, maximum: 1.0e6 }, description: Per-pursuer speeds }
+        evader_speed: { type: number, minimum: 1.0e-6, maximum: 1.0e6, description: "train default 1, evaluate default 0.9" }
+        grid: { type: number, minimum: 1.0e-6, maximum: 1.0e6, description: "arena side (train default 1, evaluate default 10)" }
+        dt: { type: number, minimum: 1.0e-6, maximum: 1.0e9, default: 0.01, description: "step, game time units; at most max_time" }
+        capture_radius: { type: number, minimum: 1.0e-6, maximum: 1.0e6, default: 0.01 }
+        target_radius: { type: number, minimum: 1.0e-6, maximum: 1.0e6, default: 0.01 }
+        max_time: { type: number, minimum: 1.0e-6, maximum: 1.0e9, description: "T_f in game time units; default twice the evader's time to cross the arena diagonal; max_time / dt at most 1e7 stages" }
+        capture_check:
+          type: string
+          enum: [continuous, sampled]
+          default: continuous
+          description: "continuous: capture and arrival anywhere along each step (the players stop there); sampled: at the stages k dt only (the paper's letter)"
     TrainParams:
       allOf:
         - { $ref: "#/components/schemas/GameParams" }
         - type: object
           properties:
             episodes: { type: integer, minimum: 1, default: 2000 }
-            max_episodes: { type: integer, description: "hard cap while |delta w| > tol (default 2 x episodes)" }
+            max_episodes: { type: integer, minimum: 1, maximum: 10000000, description: "hard cap while |delta w| > tol (default 2 x episodes); at least episodes" }
             seed: { type: integer, minimum: 0, default: 0 }
             gamma: { type: number, minimum: 0, maximum: 1, default: 0.9 }
             alpha: { type: number, minimum: 0, maximum: 1, default: 0.1 }
             alpha_decay: { type: number, minimum: 0, maximum: 1, default: 0.9 }
             beta: { type: number, minimum: 0, maximum: 1, default: 0.9 }
             beta_final: { type: number, minimum: 0, maximum: 1, default: 0.01 }
-            tol: { type: number, minimum: 0, default: 1.0e-6 }
+            tol: { type: number, minimum: 0, maximum: 1.0e6, default: 1.0e-6 }
     EvaluateParams:
       allOf:
         - { $ref: "#/components/schemas/GameParams" }

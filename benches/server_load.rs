@@ -63,8 +63,10 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         database_url: format!("sqlite://{}", dir.join("load.db").display()),
         workers: 2,
         max_concurrent_jobs: 2,
+        max_queued_jobs: 10_000,
         max_episodes: 100_000_000,
         api_token: None,
+        read_token: None,
     };
     let server = Server::start(&config).await.unwrap();
     let base = format!("http://{}", server.addr);

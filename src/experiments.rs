@@ -14,7 +14,7 @@ use crate::domain::study::{cell_methods, paired_tests, CellEvaluation, CellResul
 use crate::domain::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
-use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::stats::{MethodStats, Spread};
@@ -93,11 +93,20 @@ pub struct ReproduceSpec {
     pub train_seeds: u64,
     /// Training episodes per run.
     pub training_episodes: u64,
+    /// How training and evaluation games detect capture and arrival.
+    #[serde(default)]
+    pub capture_check: CaptureCheck,
 }
 
 impl Default for ReproduceSpec {
     fn default() -> Self {
-        Self { episodes: 1000, seed: 0, train_seeds: 1, training_episodes: 2000 }
+        Self {
+            episodes: 1000,
+            seed: 0,
+            train_seeds: 1,
+            training_episodes: 2000,
+            capture_check: CaptureCheck::default(),
+        }
     }
 }
 
@@ -131,13 +140,17 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
         return Err(ParamError::new("train_seeds", "must be at least 1"));
     }
     let training = |seed: u64| TrainingSpec {
-        game: GameSpec { evader_speed: table.training_evader_speed, ..GameSpec::paper_training() },
+        game: GameSpec {
+            evader_speed: table.training_evader_speed,
+            capture_check: spec.capture_check,
+            ..GameSpec::paper_training()
+        },
         episodes: spec.training_episodes,
         seed,
         ..TrainingSpec::paper()
     };
     let evaluation = |methods: Vec<Method>, weights| EvaluationSpec {
-        game: table.evaluation.clone(),
+        game: GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() },
         methods,
         episodes: spec.episodes,
         seed: spec.seed,
@@ -195,7 +208,8 @@ pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyP
     if spec.train_seeds == 0 {
         return Err(ParamError::new("train_seeds", "must be at least 1"));
     }
-    let game = serde_json::to_value(&table.evaluation).expect("game specs serialize");
+    let game = serde_json::to_value(GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() })
+        .expect("game specs serialize");
     let laws: Vec<serde_json::Value> = PursuitPolicy::ALL.iter().map(|l| serde_json::json!(l)).collect();
     let input = serde_json::json!({
         "name": table.name,
@@ -209,6 +223,7 @@ pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyP
             "seed": spec.seed,
             "episodes": spec.training_episodes,
             "evader_speed": table.training_evader_speed,
+            "capture_check": spec.capture_check,
         },
     });
     let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
@@ -322,7 +337,7 @@ mod tests {
     fn a_small_reproduction_runs_every_method_on_the_same_episodes() {
         let mut table = paper_tables()[1].clone();
         table.evaluation = GameSpec { grid: 2.0, ..table.evaluation };
-        let spec = ReproduceSpec { episodes: 12, seed: 5, train_seeds: 2, training_episodes: 30 };
+        let spec = ReproduceSpec { episodes: 12, seed: 5, train_seeds: 2, training_episodes: 30, ..Default::default() };
         let result = reproduce_table(&table, &spec).unwrap();
         assert_eq!(result.m1_runs.len(), 2);
         assert_ne!(result.m1_runs[0].w, result.m1_runs[1].w);

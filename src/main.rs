@@ -10,7 +10,7 @@ use pegq::domain::params::{EvaluateInput, GameInput, TrainInput};
 use pegq::domain::study::StudyInput;
 use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::Evaluator;
-use pegq::engine::params::ParamError;
+use pegq::engine::params::{CaptureCheck, ParamError};
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::solver::{solve, PayoffMatrix};
@@ -77,9 +77,14 @@ struct GameArgs {
     /// Target radius epsilon [0.01].
     #[arg(long, allow_negative_numbers = true)]
     target_radius: Option<f64>,
-    /// Time bound T_f [twice the evader's time to cross the arena diagonal].
+    /// Time bound T_f, in game time units [twice the evader's time to cross the arena
+    /// diagonal].
     #[arg(long, allow_negative_numbers = true)]
     max_time: Option<f64>,
+    /// When capture and arrival are detected: continuous (anywhere along each step) or
+    /// sampled (at the stages k dt only, the paper's letter) [continuous].
+    #[arg(long)]
+    capture_check: Option<CaptureCheck>,
 }
 
 impl GameArgs {
@@ -94,6 +99,7 @@ impl GameArgs {
             capture_radius: self.capture_radius,
             target_radius: self.target_radius,
             max_time: self.max_time,
+            capture_check: self.capture_check,
         }
     }
 }
@@ -128,6 +134,7 @@ struct EvalArgs {
     /// Write the trajectory of episode --trajectory-episode of every method to this JSON file.
     #[arg(long)]
     trajectory: Option<PathBuf>,
+    /// Which episode --trajectory records [0].
     #[arg(long, default_value_t = 0, requires = "trajectory")]
     trajectory_episode: u64,
     /// Worker threads [all cores].
@@ -198,19 +205,23 @@ struct BenchArgs {
 
 #[derive(Args)]
 struct ServeArgs {
-    /// Address to listen on (port 0 picks a free port).
+    /// Address to listen on, HOST:PORT (a name such as localhost is resolved; port 0 picks a
+    /// free port).
     #[arg(long, default_value = "127.0.0.1:8080")]
-    addr: std::net::SocketAddr,
-    /// The SQLite database, created if missing.
+    addr: String,
+    /// The SQLite database (sqlite://PATH or a path), created if missing.
     #[arg(long, env = "DATABASE_URL", default_value = "sqlite://pegq.db")]
     database: String,
-    /// Threads of the simulation pool [all cores].
+    /// Threads of the simulation pool [all cores; at most 1024].
     #[arg(long)]
     workers: Option<usize>,
     /// Jobs running at once; the others wait in the queue in order.
     #[arg(long, default_value_t = 2)]
     max_concurrent_jobs: usize,
-    /// Most episodes one job may request.
+    /// Jobs that may wait in the queue; a submission beyond gets 429 with Retry-After.
+    #[arg(long, default_value_t = 10_000)]
+    max_queued_jobs: u64,
+    /// Most episodes one evaluation (or training, as max_episodes) may request.
     #[arg(long, default_value_t = 10_000_000)]
     max_episodes: u64,
 }
@@ -248,6 +259,9 @@ struct ReproduceArgs {
     /// Worker threads [all cores].
     #[arg(long)]
     threads: Option<usize>,
+    /// How training and evaluation games detect capture and arrival: continuous or sampled.
+    #[arg(long, default_value = "continuous")]
+    capture_check: CaptureCheck,
     /// Read both tables under each pursuit law (relay, all_pursue, relay_intercept,
     /// all_intercept), with every method plus seek, the target-dominated share and paired tests
     /// of M-1 against M-2.
@@ -303,38 +317,75 @@ fn main() -> ExitCode {
     }
 }
 
+/// Most threads a pool may have (far beyond any machine this runs on; a typo must not hang
+/// start-up spawning a hundred thousand threads).
+const MAX_THREADS: usize = 1024;
+
+/// A token from the environment: unset is `None`; set but empty is refused, never read as
+/// "no token" (that would run the server open by accident).
+fn token(name: &str) -> Result<Option<String>, Failure> {
+    match std::env::var(name) {
+        Err(_) => Ok(None),
+        Ok(t) if t.trim().is_empty() => {
+            Err(Failure::Usage(format!("{name} is set but empty; unset it to run without a token")))
+        }
+        Ok(t) => Ok(Some(t)),
+    }
+}
+
 fn serve(args: ServeArgs) -> Result<(), Failure> {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
-    if args.workers == Some(0) {
-        return Err(Failure::Usage("--workers: must be at least 1".into()));
+    match args.workers {
+        Some(n) if n == 0 || n > MAX_THREADS => {
+            return Err(Failure::Usage(format!("--workers: must be between 1 and {MAX_THREADS}, got {n}")))
+        }
+        _ => {}
     }
-    if args.max_concurrent_jobs == 0 {
-        return Err(Failure::Usage("--max-concurrent-jobs: must be at least 1".into()));
+    if args.max_concurrent_jobs == 0 || args.max_concurrent_jobs > MAX_THREADS {
+        return Err(Failure::Usage(format!("--max-concurrent-jobs: must be between 1 and {MAX_THREADS}")));
     }
-    let database_url = if args.database.contains("://") || args.database.starts_with("sqlite:") {
-        args.database
-    } else {
-        format!("sqlite://{}", args.database)
-    };
-    let config = pegq::server::ServerConfig {
-        addr: args.addr,
-        database_url,
-        workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        max_concurrent_jobs: args.max_concurrent_jobs,
-        max_episodes: args.max_episodes,
-        api_token: std::env::var("PEGQ_API_TOKEN").ok().filter(|t| !t.is_empty()),
-    };
+    if args.max_episodes == 0 {
+        return Err(Failure::Usage("--max-episodes: must be at least 1".into()));
+    }
+    if args.max_queued_jobs == 0 {
+        return Err(Failure::Usage("--max-queued-jobs: must be at least 1".into()));
+    }
+    let database_url =
+        pegq::server::database_url(&args.database).map_err(|e| Failure::Usage(format!("--database: {e}")))?;
+    let api_token = token("PEGQ_API_TOKEN")?;
+    let read_token = token("PEGQ_READ_TOKEN")?;
+    if read_token.is_some() && api_token.is_none() {
+        return Err(Failure::Usage(
+            "PEGQ_READ_TOKEN is set without PEGQ_API_TOKEN: writes would be open while reads are not".into(),
+        ));
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .map_err(|e| Failure::Runtime(format!("cannot start the async runtime: {e}")))?;
     runtime.block_on(async {
+        let addr = tokio::net::lookup_host(&args.addr)
+            .await
+            .ok()
+            .and_then(|mut addrs| addrs.next())
+            .ok_or_else(|| Failure::Usage(format!("--addr: '{}' is not HOST:PORT of this machine", args.addr)))?;
+        let config = pegq::server::ServerConfig {
+            addr,
+            database_url,
+            workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+            max_concurrent_jobs: args.max_concurrent_jobs,
+            max_queued_jobs: args.max_queued_jobs,
+            max_episodes: args.max_episodes,
+            api_token,
+            read_token,
+        };
         let server = pegq::server::Server::start(&config).await.map_err(|e| Failure::Runtime(e.to_string()))?;
         println!("pegq listening on http://{}", server.addr);
         let _ = std::io::stdout().flush();
@@ -343,8 +394,11 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
-    if threads == Some(0) {
-        return Err(Failure::Usage("--threads: must be at least 1".into()));
+    match threads {
+        Some(n) if n == 0 || n > MAX_THREADS => {
+            return Err(Failure::Usage(format!("--threads: must be between 1 and {MAX_THREADS}, got {n}")))
+        }
+        _ => {}
     }
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads.unwrap_or(0))
@@ -501,6 +555,7 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
         seed: args.seed,
         train_seeds: args.train_seeds,
         training_episodes: args.training_episodes,
+        capture_check: args.capture_check,
     };
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new();

@@ -323,3 +323,40 @@ fn reproduce_readings_reads_both_tables_under_every_pursuit_law() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("--training-episodes"), "{}", stderr(&out));
 }
+
+#[test]
+fn faster_pursuers_never_capture_less_with_the_continuous_check() {
+    let captured = |speed: &str, check: &str| {
+        let out = pegq(&[
+            "eval",
+            "--methods",
+            "seek",
+            "--pursuer-speed",
+            speed,
+            "--episodes",
+            "200",
+            "--capture-check",
+            check,
+            "--json",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+        assert_eq!(v["params"]["capture_check"], check);
+        v["methods"]["seek"]["captured"]["count"].as_u64().unwrap()
+    };
+    let speeds = ["1", "2", "5", "10", "50", "100", "1000"];
+    let continuous: Vec<u64> = speeds.iter().map(|v| captured(v, "continuous")).collect();
+    assert!(continuous.windows(2).all(|w| w[0] <= w[1]), "{continuous:?}");
+    assert_eq!(*continuous.last().unwrap(), 200, "a pursuer 1000 times faster always catches the evader");
+    // At the paper's letter a fast pursuer steps past the evader: capture falls with speed.
+    let sampled: Vec<u64> = speeds.iter().map(|v| captured(v, "sampled")).collect();
+    assert!(sampled[6] < sampled[2], "{sampled:?}");
+    // A coarse step no longer times games out: arrival is found within the step.
+    let out = pegq(&["eval", "--methods", "seek", "--dt", "0.5", "--episodes", "200", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(v["methods"]["seek"]["timeout"]["count"], 0);
+    // A step longer than the time bound is refused.
+    let out = pegq(&["eval", "--dt", "100", "--max-time", "1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--dt"), "{}", stderr(&out));
+}

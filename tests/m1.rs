@@ -36,9 +36,16 @@ fn trained_weights_play_legal_finite_games_for_1_to_10_pursuers() {
                 assert_eq!(frame.len(), pursuers);
                 assert!(frame.iter().flatten().all(|c| c.is_finite()));
             }
-            for w in t.evader.windows(2) {
+            // The evader moves at full speed every stage but the last, which ends where the
+            // capture or arrival happened.
+            let steps = t.evader.len() - 1;
+            for (k, w) in t.evader.windows(2).enumerate() {
                 let step = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
-                assert!((step - 0.01).abs() < 1e-12, "the evader moves at full speed every stage");
+                if k + 1 < steps || episode.outcome == pegq::engine::dynamics::Outcome::Timeout {
+                    assert!((step - 0.01).abs() < 1e-12, "the evader moves at full speed every stage");
+                } else {
+                    assert!(step <= 0.01 + 1e-12);
+                }
             }
         }
     }

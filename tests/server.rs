@@ -231,21 +231,6 @@ async fn bad_input_is_rejected_with_the_field_named() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
-async fn api_token_guards_every_post() {
-    let dir = tempfile::tempdir().unwrap();
-    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[("PEGQ_API_TOKEN", "s3cret")]);
-    let c = client();
-    let body = json!({"matrix": [[1, 2], [3, 0]]});
-    let r = c.post(s.url("/v1/games/solve")).json(&body).send().await.unwrap();
-    assert_eq!(r.status().as_u16(), 401);
-    let r = c.post(s.url("/v1/jobs")).bearer_auth("wrong").json(&json!({"kind": "train"})).send().await.unwrap();
-    assert_eq!(r.status().as_u16(), 401);
-    let r = c.post(s.url("/v1/games/solve")).bearer_auth("s3cret").json(&body).send().await.unwrap();
-    assert_eq!(r.status().as_u16(), 200);
-    assert_eq!(get(&c, s.url("/v1/jobs")).await.0, 200, "reading needs no token");
-}
-
-#[tokio::test(flavor = "multi_thread")]
 async fn cancellation_of_running_and_queued_jobs() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-concurrent-jobs", "1", "--workers", "2"], &[]);

@@ -10,7 +10,7 @@ use serde_json::{Map, Value};
 use super::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
-use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::training::TrainingSpec;
@@ -28,9 +28,10 @@ pub struct GameInput {
     pub capture_radius: Option<f64>,
     pub target_radius: Option<f64>,
     pub max_time: Option<f64>,
+    pub capture_check: Option<CaptureCheck>,
 }
 
-pub const GAME_FIELDS: [&str; 9] = [
+pub const GAME_FIELDS: [&str; 10] = [
     "pursuers",
     "pursuer_speed",
     "pursuer_speeds",
@@ -40,6 +41,7 @@ pub const GAME_FIELDS: [&str; 9] = [
     "capture_radius",
     "target_radius",
     "max_time",
+    "capture_check",
 ];
 
 /// Split a params object into its game fields and the rest (serde cannot combine
@@ -79,6 +81,7 @@ impl GameInput {
             capture_radius: self.capture_radius.unwrap_or(base.capture_radius),
             target_radius: self.target_radius.unwrap_or(base.target_radius),
             max_time: self.max_time.or(base.max_time),
+            capture_check: self.capture_check.unwrap_or(base.capture_check),
         }
     }
 }

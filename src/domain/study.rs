@@ -24,7 +24,7 @@ pub const MAX_STUDY_CELLS: usize = 1_000;
 /// Most M-1 weight vectors one study may train or use (training seeds times evader speeds).
 pub const MAX_STUDY_RUNS: usize = 200;
 /// Evaluation parameters a study may vary (any but methods, episodes and seed).
-pub const VARY_FIELDS: [&str; 10] = [
+pub const VARY_FIELDS: [&str; 11] = [
     "pursuers",
     "pursuer_speed",
     "pursuer_speeds",
@@ -34,6 +34,7 @@ pub const VARY_FIELDS: [&str; 10] = [
     "capture_radius",
     "target_radius",
     "max_time",
+    "capture_check",
     "pursuit",
 ];
 const STUDY_FIELDS: [&str; 8] = ["name", "episodes", "seed", "methods", "game", "vary", "train", "weights_ids"];

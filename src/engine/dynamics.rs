@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::geometry::Vec2;
-use super::params::Game;
+use super::params::{CaptureCheck, Game};
 
 /// How an episode ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
@@ -42,6 +42,42 @@ impl std::str::FromStr for Outcome {
             .into_iter()
             .find(|o| o.as_str() == s)
             .ok_or_else(|| format!("unknown outcome '{s}' (expected captured, reached or timeout)"))
+    }
+}
+
+/// How a step ended the game: the outcome, and when, as a fraction of the step in (0, 1]
+/// (1 for the sampled check and for a timeout).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepEnd {
+    pub outcome: Outcome,
+    pub fraction: f64,
+}
+
+/// The first tau in [0, 1] at which |r0 + tau w| <= radius, for a relative position r0 that
+/// moves by w over the step; `None` if it stays outside. The root of the quadratic is taken
+/// in the form c / (sqrt(D) - b), which never subtracts nearly equal numbers, on lengths
+/// scaled to the start distance, so that no square overflows or underflows.
+fn first_entry(r0: Vec2, w: Vec2, radius: f64) -> Option<f64> {
+    let scale = r0.norm();
+    if scale <= radius {
+        return Some(0.0);
+    }
+    let (r0, w, radius) = (r0 / scale, w / scale, radius / scale);
+    let r2 = radius * radius;
+    let c = r0.norm_squared() - r2;
+    if c <= 0.0 {
+        return Some(0.0);
+    }
+    let ends_inside = (r0 + w).norm_squared() <= r2;
+    let b = r0.dot(&w);
+    let a = w.norm_squared();
+    let discriminant = b * b - a * c;
+    let root = (b < 0.0 && discriminant >= 0.0).then(|| c / (discriminant.sqrt() - b)).filter(|&t| t <= 1.0);
+    // The end point decides when rounding puts the root a hair past the step.
+    match (root, ends_inside) {
+        (Some(t), _) => Some(t),
+        (None, true) => Some(1.0),
+        (None, false) => None,
     }
 }
 
@@ -85,15 +121,51 @@ impl GameState {
         }
     }
 
-    /// One step of x(k+1) = x(k) + v dt u(k). Inputs are unit or zero vectors.
-    pub fn step(&mut self, game: &Game, evader_input: Vec2, pursuer_inputs: &[Vec2]) {
+    /// One step of x(k+1) = x(k) + v dt u(k) (inputs are unit or zero vectors), and whether
+    /// it ended the game. With the continuous check, capture and arrival are found anywhere
+    /// along the step (both players move in straight lines), the earlier one wins (capture on
+    /// a tie), and the players stop where it happened.
+    pub fn step(&mut self, game: &Game, evader_input: Vec2, pursuer_inputs: &[Vec2]) -> Option<StepEnd> {
         debug_assert_eq!(pursuer_inputs.len(), self.pursuers.len());
         let dt = game.dt();
-        self.evader += evader_input * (game.evader_speed() * dt);
-        for ((p, u), &speed) in self.pursuers.iter_mut().zip(pursuer_inputs).zip(game.pursuer_speeds()) {
-            *p += u * (speed * dt);
+        let evader_move = evader_input * (game.evader_speed() * dt);
+        let moves = pursuer_inputs.iter().zip(game.pursuer_speeds()).map(|(u, &speed)| u * (speed * dt));
+        let end = match game.capture_check() {
+            CaptureCheck::Sampled => {
+                self.evader += evader_move;
+                for (p, m) in self.pursuers.iter_mut().zip(moves) {
+                    *p += m;
+                }
+                self.stage += 1;
+                return self.outcome(game).map(|outcome| StepEnd { outcome, fraction: 1.0 });
+            }
+            CaptureCheck::Continuous => {
+                let ell = game.capture_radius();
+                let capture = self
+                    .pursuers
+                    .iter()
+                    .zip(moves.clone())
+                    .filter_map(|(&p, m)| first_entry(self.evader - p, evader_move - m, ell))
+                    .reduce(f64::min);
+                let arrival = first_entry(self.evader - self.target, evader_move, game.target_radius());
+                match (capture, arrival) {
+                    (Some(c), Some(a)) if a < c => Some(StepEnd { outcome: Outcome::Reached, fraction: a }),
+                    (Some(c), _) => Some(StepEnd { outcome: Outcome::Captured, fraction: c }),
+                    (None, Some(a)) => Some(StepEnd { outcome: Outcome::Reached, fraction: a }),
+                    (None, None) => None,
+                }
+            }
+        };
+        // A whole step moves by exactly v dt u, as the sampled check does.
+        let fraction = end.map_or(1.0, |e| e.fraction);
+        self.evader += evader_move * fraction;
+        for (p, m) in self.pursuers.iter_mut().zip(moves) {
+            *p += m * fraction;
         }
         self.stage += 1;
+        end.or_else(|| {
+            (self.stage >= game.max_stages()).then_some(StepEnd { outcome: Outcome::Timeout, fraction: 1.0 })
+        })
     }
 }
 
@@ -127,14 +199,64 @@ mod tests {
         let spec = GameSpec { pursuers: 1, evader_speed: 0.5, max_time: Some(0.03), ..GameSpec::paper_training() };
         let game = spec.build().unwrap();
         let mut s = state((0.0, 0.0), &[(1.0, 0.0)], (5.0, 5.0));
-        for _ in 0..3 {
+        for k in 0..3 {
             assert_eq!(s.outcome(&game), None);
-            s.step(&game, Vec2::new(0.0, 1.0), &[Vec2::new(-1.0, 0.0)]);
+            let end = s.step(&game, Vec2::new(0.0, 1.0), &[Vec2::new(-1.0, 0.0)]);
+            assert_eq!(end.is_some(), k == 2);
         }
         assert!((s.evader - Vec2::new(0.0, 0.015)).norm() < 1e-15);
         assert!((s.pursuers[0] - Vec2::new(0.97, 0.0)).norm() < 1e-15);
         assert_eq!(s.outcome(&game), Some(Outcome::Timeout));
         assert!((s.time(&game) - 0.03).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_fast_pursuer_cannot_step_past_the_evader() {
+        // The pursuer moves 1.0 per step straight through an evader 0.5 ahead.
+        let spec = GameSpec { pursuers: 1, pursuer_speed: 100.0, evader_speed: 0.1, ..GameSpec::paper_training() };
+        let mut s = state((0.5, 0.0), &[(0.0, 0.0)], (5.0, 5.0));
+        let sampled = GameSpec { capture_check: CaptureCheck::Sampled, ..spec.clone() }.build().unwrap();
+        let mut t = s.clone();
+        assert_eq!(t.step(&sampled, Vec2::zeros(), &[Vec2::new(1.0, 0.0)]), None, "sampled: it stepped past");
+        let game = spec.build().unwrap();
+        let end = s.step(&game, Vec2::zeros(), &[Vec2::new(1.0, 0.0)]).unwrap();
+        assert_eq!(end.outcome, Outcome::Captured);
+        // It touches the capture disk when it has run 0.5 - ell = 0.49 of its 1.0.
+        assert!((end.fraction - 0.49).abs() < 1e-12, "{end:?}");
+        assert!(((s.pursuers[0] - s.evader).norm() - 0.01).abs() < 1e-12);
+        assert_eq!(s.stage, 1);
+    }
+
+    #[test]
+    fn arrival_is_found_mid_step_and_the_earlier_event_wins() {
+        let spec = GameSpec { pursuers: 1, evader_speed: 50.0, ..GameSpec::paper_training() };
+        let game = spec.build().unwrap();
+        // The evader crosses the target (0.3 ahead) in its 0.5 step; the pursuer is far.
+        let mut s = state((0.0, 0.0), &[(0.0, 3.0)], (0.3, 0.0));
+        let end = s.step(&game, Vec2::new(1.0, 0.0), &[Vec2::zeros()]).unwrap();
+        assert_eq!(end.outcome, Outcome::Reached);
+        assert!((end.fraction - 0.29 / 0.5).abs() < 1e-12, "{end:?}");
+        // A pursuer waiting just past the target: the evader reaches the target first.
+        let mut s = state((0.0, 0.0), &[(0.35, 0.0)], (0.3, 0.0));
+        assert_eq!(s.step(&game, Vec2::new(1.0, 0.0), &[Vec2::zeros()]).unwrap().outcome, Outcome::Reached);
+        // One waiting before it: captured first.
+        let mut s = state((0.0, 0.0), &[(0.2, 0.0)], (0.3, 0.0));
+        assert_eq!(s.step(&game, Vec2::new(1.0, 0.0), &[Vec2::zeros()]).unwrap().outcome, Outcome::Captured);
+    }
+
+    #[test]
+    fn first_entry_is_exact_and_never_nan() {
+        // Head-on at relative speed 1 from distance 1 with radius 0.25: tau = 0.75.
+        assert_eq!(first_entry(Vec2::new(1.0, 0.0), Vec2::new(-1.0, 0.0), 0.25), Some(0.75));
+        // Moving apart, standing still, or passing wide.
+        assert_eq!(first_entry(Vec2::new(1.0, 0.0), Vec2::new(1.0, 0.0), 0.25), None);
+        assert_eq!(first_entry(Vec2::new(1.0, 0.0), Vec2::zeros(), 0.25), None);
+        assert_eq!(first_entry(Vec2::new(1.0, 1.0), Vec2::new(-2.0, 0.0), 0.25), None);
+        // Huge and tiny magnitudes stay finite.
+        for scale in [1e-150, 1e-8, 1.0, 1e8, 1e150] {
+            let t = first_entry(Vec2::new(scale, 0.0), Vec2::new(-2.0 * scale, 0.0), 0.5 * scale).unwrap();
+            assert!((t - 0.25).abs() < 1e-12, "{scale}: {t}");
+        }
     }
 
     #[test]

@@ -5,9 +5,9 @@ use std::time::Instant;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{GameState, Outcome};
+use super::dynamics::{GameState, Outcome, StepEnd};
 use super::geometry::Vec2;
-use super::params::{Game, ParamError};
+use super::params::{Game, ParamError, COORDINATE_LIMIT};
 use super::policy::EvaderPolicy;
 use super::pursuit::{pursuer_inputs, PursuitPolicy};
 use super::rng::{stream, EngineRng, Stream};
@@ -63,9 +63,12 @@ impl InitialConditions {
                 ),
             ));
         }
-        let finite = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
-        if !finite(&self.evader) || !finite(&self.target) || !self.pursuers.iter().all(finite) {
-            return Err(ParamError::new("initial_conditions", "every coordinate must be a finite number"));
+        let bounded = |p: &[f64; 2]| p.iter().all(|v| v.abs() <= COORDINATE_LIMIT);
+        if !bounded(&self.evader) || !bounded(&self.target) || !self.pursuers.iter().all(bounded) {
+            return Err(ParamError::new(
+                "initial_conditions",
+                format!("every coordinate must be a number in [-{COORDINATE_LIMIT:e}, {COORDINATE_LIMIT:e}]"),
+            ));
         }
         Ok(())
     }
@@ -155,22 +158,26 @@ pub fn run_episode(
     let mut decision_ns = 0u64;
     // What the pursuers observe of the evader's heading: the direction of its last step.
     let mut evader_heading = Vec2::zeros();
-    let outcome = loop {
-        if let Some(outcome) = state.outcome(game) {
-            break outcome;
+    // Initial conditions can start decided (given ones, or draws that gave up).
+    let mut end = state.outcome(game).map(|outcome| StepEnd { outcome, fraction: 0.0 });
+    let end = loop {
+        if let Some(end) = end {
+            break end;
         }
         let started = Instant::now();
         let decision = policy.decide(game, &state, rng);
         decision_ns += started.elapsed().as_nanos() as u64;
         pursuer_inputs(game, pursuit, state.evader, evader_heading, &state.pursuers, &mut scratch.inputs);
-        state.step(game, decision.direction, &scratch.inputs);
+        end = state.step(game, decision.direction, &scratch.inputs);
         evader_heading = decision.direction;
         if let Some(t) = trajectory.as_mut() {
             t.actions.push(decision.action);
             t.push(&state);
         }
     };
-    EpisodeResult { outcome, stages: state.stage, final_time: state.time(game), decision_ns, trajectory }
+    // The time of the event within the last step (its end for the sampled check and timeouts).
+    let final_time = if state.stage == 0 { 0.0 } else { (f64::from(state.stage - 1) + end.fraction) * game.dt() };
+    EpisodeResult { outcome: end.outcome, stages: state.stage, final_time, decision_ns, trajectory }
 }
 
 #[cfg(test)]
@@ -217,11 +224,26 @@ mod tests {
                 assert_eq!(t.actions.len(), r.stages as usize);
                 assert!(r.stages <= game.max_stages());
                 let last = t.state_at(r.stages as usize);
-                assert_eq!(last.outcome(&game), Some(r.outcome));
-                // Each step moves the evader by exactly ve dt.
-                for w in t.evader.windows(2) {
+                // The game ends where the event happened: on the capture disk or target circle.
+                let near =
+                    |a: &[f64; 2], b: Vec2, radius: f64| (Vec2::new(a[0], a[1]) - b).norm() <= radius * (1.0 + 1e-9);
+                match r.outcome {
+                    Outcome::Captured => {
+                        assert!(last.pursuers.iter().any(|&p| near(&t.evader[r.stages as usize], p, 0.01)))
+                    }
+                    Outcome::Reached => assert!(near(&t.evader[r.stages as usize], last.target, 0.01)),
+                    Outcome::Timeout => assert_eq!(r.stages, game.max_stages()),
+                }
+                assert!(r.final_time <= f64::from(r.stages) * game.dt() + 1e-12);
+                assert!(r.final_time > f64::from(r.stages - 1) * game.dt());
+                // Each whole step moves the evader by exactly ve dt; the last may stop short.
+                for (k, w) in t.evader.windows(2).enumerate() {
                     let step = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
-                    assert!((step - 0.9 * 0.01).abs() < 1e-12);
+                    if k + 1 < t.evader.len() - 1 {
+                        assert!((step - 0.9 * 0.01).abs() < 1e-12);
+                    } else {
+                        assert!(step <= 0.9 * 0.01 + 1e-12);
+                    }
                 }
                 // Without recording, the same episode gives the same result.
                 let mut rng = stream(3, i, Stream::Actions);

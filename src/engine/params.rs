@@ -31,12 +31,32 @@ impl ParamError {
     }
 }
 
-/// Check that `value` is finite and > 0.
-pub fn positive(field: &'static str, value: f64) -> Result<f64, ParamError> {
-    if value.is_finite() && value > 0.0 {
+/// The closed range a numeric parameter must lie in. Every range is finite and wide enough
+/// for any experiment, and narrow enough that no product the engine forms overflows, loses
+/// all precision or becomes NaN.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    pub min: f64,
+    pub max: f64,
+}
+
+/// Speeds of every player.
+pub const SPEED_BOUNDS: Bounds = Bounds { min: 1e-6, max: 1e6 };
+/// The arena side and the capture and target radii.
+pub const LENGTH_BOUNDS: Bounds = Bounds { min: 1e-6, max: 1e6 };
+/// The step `dt` and the time bound `max_time`, in game time units.
+pub const TIME_BOUNDS: Bounds = Bounds { min: 1e-6, max: 1e9 };
+/// Positions given as initial conditions, in either coordinate.
+pub const COORDINATE_LIMIT: f64 = 1e9;
+/// M-1's weights, in absolute value.
+pub const WEIGHT_LIMIT: f64 = 1e6;
+
+/// Check that `value` lies in `bounds` (which excludes NaN and infinities).
+pub fn within(field: &'static str, value: f64, bounds: Bounds) -> Result<f64, ParamError> {
+    if (bounds.min..=bounds.max).contains(&value) {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be a finite number > 0, got {value}")))
+        Err(ParamError::new(field, format!("must be a number in [{:e}, {:e}], got {value}", bounds.min, bounds.max)))
     }
 }
 
@@ -46,6 +66,45 @@ pub fn unit_interval(field: &'static str, value: f64) -> Result<f64, ParamError>
         Ok(value)
     } else {
         Err(ParamError::new(field, format!("must be in [0, 1], got {value}")))
+    }
+}
+
+/// When capture and arrival are detected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CaptureCheck {
+    /// Anywhere along each step: both players move in straight lines during a step, so the
+    /// least distance over the step has a closed form. Right at any step size.
+    #[default]
+    Continuous,
+    /// At the sample points k dt only (the paper's letter): a pursuer whose step is longer than
+    /// the capture radius can step past the evader.
+    Sampled,
+}
+
+impl CaptureCheck {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CaptureCheck::Continuous => "continuous",
+            CaptureCheck::Sampled => "sampled",
+        }
+    }
+
+    /// What a stored spec without the field meant: specs before continuous checking existed
+    /// were played sampled, so that is how they replay.
+    fn stored_before_it_existed() -> Self {
+        CaptureCheck::Sampled
+    }
+}
+
+impl std::str::FromStr for CaptureCheck {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "continuous" => Ok(CaptureCheck::Continuous),
+            "sampled" => Ok(CaptureCheck::Sampled),
+            _ => Err(format!("unknown capture check '{s}' (expected continuous or sampled)")),
+        }
     }
 }
 
@@ -72,6 +131,9 @@ pub struct GameSpec {
     /// T_f: the time bound; `None` means [`DEFAULT_TIME_BOUND_DIAGONALS`] diagonal crossings.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_time: Option<f64>,
+    /// When capture and arrival are detected.
+    #[serde(default = "CaptureCheck::stored_before_it_existed")]
+    pub capture_check: CaptureCheck,
 }
 
 impl GameSpec {
@@ -87,6 +149,7 @@ impl GameSpec {
             capture_radius: 0.01,
             target_radius: 0.01,
             max_time: None,
+            capture_check: CaptureCheck::Continuous,
         }
     }
 
@@ -117,21 +180,29 @@ impl GameSpec {
                     ));
                 }
                 for &s in speeds {
-                    positive("pursuer_speeds", s)?;
+                    within("pursuer_speeds", s, SPEED_BOUNDS)?;
                 }
                 speeds.clone()
             }
-            None => vec![positive("pursuer_speed", self.pursuer_speed)?; self.pursuers],
+            None => vec![within("pursuer_speed", self.pursuer_speed, SPEED_BOUNDS)?; self.pursuers],
         };
-        let evader_speed = positive("evader_speed", self.evader_speed)?;
-        let grid = positive("grid", self.grid)?;
-        let dt = positive("dt", self.dt)?;
-        let capture_radius = positive("capture_radius", self.capture_radius)?;
-        let target_radius = positive("target_radius", self.target_radius)?;
+        let evader_speed = within("evader_speed", self.evader_speed, SPEED_BOUNDS)?;
+        let grid = within("grid", self.grid, LENGTH_BOUNDS)?;
+        let dt = within("dt", self.dt, TIME_BOUNDS)?;
+        let capture_radius = within("capture_radius", self.capture_radius, LENGTH_BOUNDS)?;
+        let target_radius = within("target_radius", self.target_radius, LENGTH_BOUNDS)?;
         let max_time = match self.max_time {
-            Some(t) => positive("max_time", t)?,
-            None => default_max_time(grid, evader_speed),
+            Some(t) => within("max_time", t, TIME_BOUNDS)?,
+            None => within("max_time", default_max_time(grid, evader_speed), TIME_BOUNDS).map_err(|e| {
+                ParamError::new("max_time", format!("the default (twice the diagonal crossing time) {}", e.message))
+            })?,
         };
+        if dt > max_time {
+            return Err(ParamError::new(
+                "dt",
+                format!("must not exceed max_time ({max_time}): the game would overrun its time bound, got {dt}"),
+            ));
+        }
         let stages = (max_time / dt).ceil();
         if stages > MAX_STAGES as f64 {
             return Err(ParamError::new(
@@ -151,6 +222,7 @@ impl GameSpec {
             target_radius,
             max_time,
             max_stages: stages.max(1.0) as u32,
+            capture_check: self.capture_check,
         })
     }
 }
@@ -172,6 +244,7 @@ pub struct Game {
     target_radius: f64,
     max_time: f64,
     max_stages: u32,
+    capture_check: CaptureCheck,
 }
 
 impl Game {
@@ -208,6 +281,9 @@ impl Game {
     pub fn max_stages(&self) -> u32 {
         self.max_stages
     }
+    pub fn capture_check(&self) -> CaptureCheck {
+        self.capture_check
+    }
     /// The same game with a different number of pursuers (all at `pursuer_speed`).
     pub fn with_pursuers(&self, pursuers: usize) -> Result<Game, ParamError> {
         GameSpec { pursuers, pursuer_speeds: None, ..self.spec.clone() }.build()
@@ -241,6 +317,12 @@ mod tests {
             (GameSpec { target_radius: -0.1, ..GameSpec::paper_training() }, "target_radius"),
             (GameSpec { max_time: Some(0.0), ..GameSpec::paper_training() }, "max_time"),
             (GameSpec { max_time: Some(1e9), ..GameSpec::paper_training() }, "max_time"),
+            (GameSpec { dt: 100.0, max_time: Some(1.0), ..GameSpec::paper_training() }, "dt"),
+            (GameSpec { evader_speed: 1e308, ..GameSpec::paper_training() }, "evader_speed"),
+            (GameSpec { evader_speed: 1e-300, ..GameSpec::paper_training() }, "evader_speed"),
+            (GameSpec { grid: 1e300, ..GameSpec::paper_training() }, "grid"),
+            (GameSpec { capture_radius: 1e7, ..GameSpec::paper_training() }, "capture_radius"),
+            (GameSpec { pursuer_speeds: Some(vec![1.0, 1e200, 1.0]), ..GameSpec::paper_training() }, "pursuer_speeds"),
             (GameSpec { pursuer_speeds: Some(vec![1.0]), ..GameSpec::paper_training() }, "pursuer_speeds"),
             (GameSpec { pursuer_speeds: Some(vec![1.0, 1.0, 0.0]), ..GameSpec::paper_training() }, "pursuer_speeds"),
         ];
@@ -263,5 +345,9 @@ mod tests {
         assert_eq!(serde_json::from_str::<GameSpec>(&json).unwrap(), spec);
         let bad = json.replace("\"grid\"", "\"gird\"");
         assert!(serde_json::from_str::<GameSpec>(&bad).is_err());
+        // A spec stored before capture checks existed replays as it was played: sampled.
+        let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+        old.as_object_mut().unwrap().remove("capture_check");
+        assert_eq!(serde_json::from_value::<GameSpec>(old).unwrap().capture_check, CaptureCheck::Sampled);
     }
 }

@@ -24,6 +24,8 @@ use super::solver::exact::solve_2xn;
 
 /// Most training episodes one run may take (including the convergence extension).
 pub const MAX_TRAINING_EPISODES: u64 = 10_000_000;
+/// Largest convergence tolerance on |delta w| (larger would stop every run at once).
+pub const TOL_LIMIT: f64 = 1e6;
 
 /// A training run as a user specifies it; defaults are the paper's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,8 +84,8 @@ impl TrainingSpec {
                 format!("must not exceed beta ({}), got {}", self.beta, self.beta_final),
             ));
         }
-        if !(self.tol.is_finite() && self.tol >= 0.0) {
-            return Err(ParamError::new("tol", format!("must be a finite number >= 0, got {}", self.tol)));
+        if !(0.0..=TOL_LIMIT).contains(&self.tol) {
+            return Err(ParamError::new("tol", format!("must be a number in [0, {TOL_LIMIT:e}], got {}", self.tol)));
         }
         if self.episodes == 0 || self.episodes > MAX_TRAINING_EPISODES {
             return Err(ParamError::new(
@@ -91,7 +93,18 @@ impl TrainingSpec {
                 format!("must be between 1 and {MAX_TRAINING_EPISODES}, got {}", self.episodes),
             ));
         }
-        let max_episodes = self.max_episodes.unwrap_or(2 * self.episodes).min(MAX_TRAINING_EPISODES);
+        // An explicit cap is checked like `episodes`; the default (twice the episodes) is cut
+        // to the limit.
+        let max_episodes = match self.max_episodes {
+            Some(m) if m > MAX_TRAINING_EPISODES => {
+                return Err(ParamError::new(
+                    "max_episodes",
+                    format!("must be at most {MAX_TRAINING_EPISODES}, got {m}"),
+                ))
+            }
+            Some(m) => m,
+            None => (2 * self.episodes).min(MAX_TRAINING_EPISODES),
+        };
         if max_episodes < self.episodes {
             return Err(ParamError::new(
                 "max_episodes",
@@ -292,8 +305,10 @@ impl Trainer {
         let mut psi = learning_state(game, state.evader, &state.pursuers, state.target, &mut self.gap);
         let mut features: StageFeatures =
             stage_features(game, state.evader, &state.pursuers, state.target, &mut self.scratch);
+        // Drawn initial conditions are undecided unless the draws gave up.
+        let mut ended = state.outcome(game);
         let outcome = loop {
-            if let Some(outcome) = state.outcome(game) {
+            if let Some(outcome) = ended {
                 break outcome;
             }
             let solution = solve_2xn(&q_matrix(&QWeights(w), &features));
@@ -314,8 +329,7 @@ impl Trainer {
                 &state.pursuers,
                 &mut self.inputs,
             );
-            state.step(game, features.directions[evader_action], &self.inputs);
-            let outcome = state.outcome(game);
+            let outcome = state.step(game, features.directions[evader_action], &self.inputs).map(|end| end.outcome);
             let r = reward(features.heading[evader_action], next_psi[2], psi[2], outcome);
             episode_return += r;
 
@@ -331,6 +345,7 @@ impl Trainer {
             };
             td_update(&mut w, &zeta, r, next_value, alpha, gamma);
             psi = next_psi;
+            ended = outcome;
         };
         let delta_w = w.iter().zip(&start_weights).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
         self.state.weights = w;
@@ -443,7 +458,7 @@ mod tests {
         assert_eq!(r.episodes, 12);
         assert!(!r.converged);
         // A generous tolerance converges as soon as the configured episodes are done.
-        let r = train(&TrainingSpec { tol: 1e9, ..small(10, 1) }, |_| {}).unwrap();
+        let r = train(&TrainingSpec { tol: TOL_LIMIT, ..small(10, 1) }, |_| {}).unwrap();
         assert_eq!(r.episodes, 10);
         assert!(r.converged);
     }

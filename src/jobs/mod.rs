@@ -40,6 +40,8 @@ pub enum JobError {
 pub enum SubmitError {
     #[error(transparent)]
     Invalid(#[from] ParamError),
+    #[error("the queue is full ({0} jobs wait); try again later")]
+    QueueFull(u64),
     #[error(transparent)]
     Store(#[from] StoreError),
 }
@@ -64,6 +66,8 @@ pub struct RunnerConfig {
     pub workers: usize,
     /// Jobs running at once; the rest wait in the queue, in order.
     pub max_concurrent_jobs: usize,
+    /// Jobs that may wait in the queue.
+    pub max_queued_jobs: u64,
     /// Most episodes one evaluation (or training, as max_episodes) may ask for.
     pub max_episodes: u64,
 }
@@ -161,6 +165,10 @@ impl JobRunner {
     /// wake the dispatcher.
     pub async fn submit(&self, input: JobInput) -> Result<Job, SubmitError> {
         let store = &self.inner.store;
+        let queued = store.job_counts().await?.into_iter().find(|(s, _)| *s == JobStatus::Queued).map_or(0, |c| c.1);
+        if queued >= self.inner.config.max_queued_jobs {
+            return Err(SubmitError::QueueFull(queued));
+        }
         let cap = self.inner.config.max_episodes;
         let spec = match input {
             JobInput::Train(input) => JobSpec::Train(input.resolve(cap)?),

@@ -16,9 +16,30 @@ pub struct ApiError {
     pub field: Option<String>,
 }
 
+/// Longest message and field name an error repeats: input quoted back is cut to this, so a
+/// huge key or value cannot make a huge error.
+const MAX_MESSAGE_CHARS: usize = 500;
+const MAX_FIELD_CHARS: usize = 100;
+
+fn shortened(text: String, limit: usize) -> String {
+    match text.char_indices().nth(limit) {
+        Some((cut, _)) => format!("{}...", &text[..cut]),
+        None => text,
+    }
+}
+
 impl ApiError {
     fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
-        Self { status, code, message: message.into(), field: None }
+        Self { status, code, message: shortened(message.into(), MAX_MESSAGE_CHARS), field: None }
+    }
+
+    pub fn forbidden(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::FORBIDDEN, "forbidden", message)
+    }
+
+    /// The queue is full: try again after `retry_after_seconds`.
+    pub fn queue_full(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::TOO_MANY_REQUESTS, "queue_full", message)
     }
 
     pub fn malformed(message: impl Into<String>) -> Self {
@@ -26,7 +47,10 @@ impl ApiError {
     }
 
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { field: Some(field.into()), ..Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_parameter", message) }
+        Self {
+            field: Some(shortened(field.into(), MAX_FIELD_CHARS)),
+            ..Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_parameter", message)
+        }
     }
 
     pub fn not_found(message: impl Into<String>) -> Self {
@@ -45,7 +69,7 @@ impl ApiError {
         Self::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
-            "this server requires 'Authorization: Bearer <token>' on POST requests",
+            "this server requires 'Authorization: Bearer <token>' (every route but /healthz)",
         )
     }
 
@@ -71,9 +95,16 @@ impl From<ParamError> for ApiError {
     }
 }
 
+/// Seconds a client should wait before resubmitting to a full queue.
+pub const RETRY_AFTER_SECONDS: u64 = 10;
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = json!({"error": {"code": self.code, "message": self.message, "field": self.field}});
-        (self.status, Json(body)).into_response()
+        let mut response = (self.status, Json(body)).into_response();
+        if self.status == StatusCode::TOO_MANY_REQUESTS {
+            response.headers_mut().insert(axum::http::header::RETRY_AFTER, RETRY_AFTER_SECONDS.into());
+        }
+        response
     }
 }

@@ -32,10 +32,28 @@ pub struct ServerConfig {
     pub database_url: String,
     pub workers: usize,
     pub max_concurrent_jobs: usize,
+    /// Jobs that may wait in the queue; beyond, submissions get 429.
+    pub max_queued_jobs: u64,
     /// Most episodes one job may ask for (evaluation episodes, training max_episodes).
     pub max_episodes: u64,
-    /// When set, every POST needs `Authorization: Bearer <token>`.
+    /// When set, every route but /healthz needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
+    /// When set (with `api_token`), this token may read (GET) but not submit or cancel.
+    pub read_token: Option<String>,
+}
+
+/// The database URL for `--database`: `sqlite://PATH`, `sqlite:PATH` or a plain path.
+pub fn database_url(given: &str) -> Result<String, String> {
+    if given.starts_with("postgres://") || given.starts_with("postgresql://") {
+        return Err("PostgreSQL is not supported yet; use sqlite://PATH".into());
+    }
+    if given.starts_with("sqlite:") {
+        return Ok(given.to_string());
+    }
+    if let Some((scheme, _)) = given.split_once("://") {
+        return Err(format!("unknown database scheme '{scheme}'; use sqlite://PATH"));
+    }
+    Ok(format!("sqlite://{given}"))
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -57,6 +75,7 @@ pub struct AppState {
     pub runner: JobRunner,
     pub metrics: Arc<Metrics>,
     api_token: Option<Arc<str>>,
+    read_token: Option<Arc<str>>,
 }
 
 /// The router with every route and middleware.
@@ -100,21 +119,39 @@ async fn count_requests(State(state): State<AppState>, request: Request, next: N
     response
 }
 
+/// The bearer token of a request (the scheme is case-insensitive, RFC 7235).
+fn bearer(request: &Request) -> Option<&str> {
+    let value = request.headers().get(header::AUTHORIZATION)?.to_str().ok()?;
+    let (scheme, token) = value.trim().split_once(' ')?;
+    scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
+}
+
+/// Constant time in the content (only a length mismatch returns early).
+fn same_token(presented: &str, token: &str) -> bool {
+    presented.as_bytes().ct_eq(token.as_bytes()).into()
+}
+
 async fn authorize(State(state): State<AppState>, request: Request, next: Next) -> Response {
-    if let (Some(token), &HttpMethod::POST) = (&state.api_token, request.method()) {
-        let presented = request
-            .headers()
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .unwrap_or("");
-        // Constant time in the content (only a length mismatch returns early).
-        let ok: bool = presented.as_bytes().ct_eq(token.as_bytes()).into();
-        if !ok {
-            return ApiError::unauthorized().into_response();
+    let Some(api_token) = &state.api_token else {
+        return next.run(request).await;
+    };
+    if request.uri().path() == "/healthz" {
+        return next.run(request).await;
+    }
+    let presented = bearer(&request).unwrap_or("");
+    if same_token(presented, api_token) {
+        return next.run(request).await;
+    }
+    if let Some(read_token) = &state.read_token {
+        if same_token(presented, read_token) {
+            if matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD) {
+                return next.run(request).await;
+            }
+            return ApiError::forbidden("the read token can only read; submitting and cancelling need PEGQ_API_TOKEN")
+                .into_response();
         }
     }
-    next.run(request).await
+    ApiError::unauthorized().into_response()
 }
 
 /// A running server.
@@ -126,8 +163,12 @@ pub struct Server {
 }
 
 impl Server {
-    /// Open the store, start the job runner (resuming interrupted jobs) and bind.
+    /// Bind, open the store, and start the job runner (resuming interrupted jobs). Binding
+    /// comes first, so a port in use leaves no database behind.
     pub async fn start(config: &ServerConfig) -> Result<Server, ServerError> {
+        let listener = tokio::net::TcpListener::bind(config.addr)
+            .await
+            .map_err(|source| ServerError::Bind { addr: config.addr, source })?;
         let store = Store::open(&config.database_url).await?;
         let metrics = Arc::new(Metrics::default());
         let runner = JobRunner::start(
@@ -135,20 +176,23 @@ impl Server {
             RunnerConfig {
                 workers: config.workers,
                 max_concurrent_jobs: config.max_concurrent_jobs,
+                max_queued_jobs: config.max_queued_jobs,
                 max_episodes: config.max_episodes,
             },
             metrics.clone(),
         )
         .await?;
-        let listener = tokio::net::TcpListener::bind(config.addr)
-            .await
-            .map_err(|source| ServerError::Bind { addr: config.addr, source })?;
         let addr = listener.local_addr()?;
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");
         }
-        let state =
-            AppState { store, runner: runner.clone(), metrics, api_token: config.api_token.as_deref().map(Arc::from) };
+        let state = AppState {
+            store,
+            runner: runner.clone(),
+            metrics,
+            api_token: config.api_token.as_deref().map(Arc::from),
+            read_token: config.read_token.as_deref().map(Arc::from),
+        };
         Ok(Server { addr, router: router(state), listener, runner })
     }
 

@@ -29,6 +29,7 @@ impl ServerProcess {
             .args(args)
             .envs(env.iter().copied())
             .env_remove("PEGQ_API_TOKEN")
+            .env_remove("PEGQ_READ_TOKEN")
             .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(log)

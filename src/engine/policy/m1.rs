@@ -18,10 +18,14 @@ pub struct QWeights(pub [f64; 4]);
 impl QWeights {
     /// Weights must be finite numbers (a diverged training run is not a policy).
     pub fn checked(w: [f64; 4]) -> Result<Self, ParamError> {
-        if w.iter().all(|v| v.is_finite()) {
+        use crate::engine::params::WEIGHT_LIMIT;
+        if w.iter().all(|v| v.abs() <= WEIGHT_LIMIT) {
             Ok(Self(w))
         } else {
-            Err(ParamError::new("weights", format!("every weight must be a finite number, got {w:?}")))
+            Err(ParamError::new(
+                "weights",
+                format!("every weight must be a number in [-{WEIGHT_LIMIT:e}, {WEIGHT_LIMIT:e}], got {w:?}"),
+            ))
         }
     }
 

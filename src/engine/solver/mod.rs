@@ -173,10 +173,25 @@ impl GameSolver {
     }
 }
 
-/// Solve any game: exact with two rows or columns, simplex (verified) for other small games,
-/// clarabel otherwise.
+/// Entries beyond this magnitude (or below its inverse) are rescaled before solving.
+const RESCALE_ABOVE: f64 = 18_446_744_073_709_551_616.0; // 2^64
+
+/// Solve any finite game: exact with two rows or columns, simplex (verified) for other small
+/// games, clarabel otherwise. A matrix with huge or tiny entries is first scaled by a power of
+/// two (exact) so that its largest entry is about 1, and the value scaled back, so no
+/// intermediate sum overflows: every finite matrix is solved.
 pub fn solve(m: &PayoffMatrix) -> Result<Solution, SolveError> {
-    GameSolver::default().solve(m)
+    let largest = m.data.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+    if largest == 0.0 || (1.0 / RESCALE_ABOVE..=RESCALE_ABOVE).contains(&largest) {
+        return GameSolver::default().solve(m);
+    }
+    // 2^-e in two normal factors (2^-1023 alone would be subnormal); each product is exact.
+    let e = largest.log2().floor() as i32;
+    let (first, second) = (2f64.powi(-(e / 2)), 2f64.powi(-(e - e / 2)));
+    let scaled = PayoffMatrix { data: m.data.iter().map(|v| v * first * second).collect(), ..m.clone() };
+    let mut solution = GameSolver::default().solve(&scaled)?;
+    solution.value = solution.value / second / first;
+    Ok(solution)
 }
 
 /// The pure strategy `at` as a probability vector of length `len`.
@@ -244,6 +259,29 @@ mod tests {
         let m = PayoffMatrix::from_rows(&[vec![3.0, 1.0], vec![0.0, 2.0]]).unwrap();
         let wrong = Solution { value: 1.5, row_strategy: vec![1.0, 0.0], col_strategy: vec![0.25, 0.75] };
         assert!((wrong.exploitability(&m) - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn huge_and_tiny_entries_are_solved_right() {
+        let m = PayoffMatrix::from_rows(&[vec![1e308, -1e308], vec![-1e308, 1e308]]).unwrap();
+        let sol = solve(&m).unwrap();
+        assert_eq!(sol.value, 0.0);
+        assert_eq!((sol.row_strategy.clone(), sol.col_strategy.clone()), (vec![0.5, 0.5], vec![0.5, 0.5]));
+        let m = PayoffMatrix::from_rows(&[vec![1e308, 0.0], vec![0.0, 1e308]]).unwrap();
+        let sol = solve(&m).unwrap();
+        assert!((sol.value / 5e307 - 1.0).abs() < 1e-12, "{sol:?}");
+        assert!((sol.row_strategy[0] - 0.5).abs() < 1e-12, "{sol:?}");
+        // The same through the simplex and LP paths (3 x 3 games).
+        let big = 1e300;
+        let rps = PayoffMatrix::from_rows(&[vec![0.0, big, -big], vec![-big, 0.0, big], vec![big, -big, 0.0]]).unwrap();
+        let sol = solve(&rps).unwrap();
+        assert!(sol.value.abs() < 1e-8 * big && sol.value.is_finite(), "{sol:?}");
+        for p in sol.row_strategy.iter().chain(&sol.col_strategy) {
+            assert!((p - 1.0 / 3.0).abs() < 1e-6, "{sol:?}");
+        }
+        let tiny = PayoffMatrix::from_rows(&[vec![3e-300, 1e-300], vec![0.0, 2e-300]]).unwrap();
+        let sol = solve(&tiny).unwrap();
+        assert!((sol.value / 1.5e-300 - 1.0).abs() < 1e-9, "{sol:?}");
     }
 
     #[test]

@@ -10,6 +10,10 @@ use crate::domain::params::reject_unknown_keys;
 use crate::engine::solver::{solve, PayoffMatrix};
 use crate::server::error::ApiError;
 
+/// Most entries a game sent to the server may have: a 100 x 100 game solves in well under a
+/// second, a 500 x 500 one takes seconds of a core.
+pub const MAX_GAME_ENTRIES: usize = 10_000;
+
 pub async fn solve_game(body: Result<Bytes, BytesRejection>) -> ApiResult<Json<Value>> {
     let Value::Object(mut request) = json_body(body)? else {
         return Err(ApiError::invalid("matrix", "the body must be an object {\"matrix\": [[...], ...]}"));
@@ -20,6 +24,15 @@ pub async fn solve_game(body: Result<Bytes, BytesRejection>) -> ApiResult<Json<V
             .map_err(|e| ApiError::invalid("matrix", format!("must be an array of rows of numbers: {e}")))?,
         None => return Err(ApiError::invalid("matrix", "required")),
     };
+    let entries: usize = rows.iter().map(Vec::len).sum();
+    if entries > MAX_GAME_ENTRIES {
+        return Err(ApiError::invalid(
+            "matrix",
+            format!(
+                "{entries} entries exceed this server's limit of {MAX_GAME_ENTRIES}; solve it with pegq solve-game"
+            ),
+        ));
+    }
     let matrix = PayoffMatrix::from_rows(&rows).map_err(|e| ApiError::invalid("matrix", e.to_string()))?;
     let solution = tokio::task::spawn_blocking(move || solve(&matrix))
         .await

@@ -64,6 +64,7 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
     let input = JobInput::from_json(kind, params)?;
     let job = state.runner.submit(input).await.map_err(|e| match e {
         SubmitError::Invalid(e) => ApiError::from(e),
+        e @ SubmitError::QueueFull(_) => ApiError::queue_full(e.to_string()),
         SubmitError::Store(e) => ApiError::from(e),
     })?;
     Ok((StatusCode::ACCEPTED, Json(job_json(&job, None))).into_response())
