@@ -452,6 +452,7 @@ components:
         w: { type: array, items: { type: number }, minItems: 4, maxItems: 4, description: "weights of [heading, psi'_1, psi'_2, psi'_3]" }
         params: { $ref: "#/components/schemas/TrainParams" }
         converged: { type: boolean }
+        partial: { type: boolean, description: "true for the last weights of a cancelled training" }
         episodes: { type: integer }
         last_delta_w: { type: number }
         summary:

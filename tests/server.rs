@@ -246,15 +246,38 @@ async fn cancellation_of_running_and_queued_jobs() {
     let (status, job) = post(&c, s.url(&format!("/v1/jobs/{b}/cancel")), &json!({})).await;
     assert_eq!((status, job["status"].as_str()), (202, Some("cancelled")), "{job}");
 
+    // Cancel in the middle of a batch: every episode it finished is kept, and its progress
+    // does not go back.
+    let before = wait_for(&c, &s, a, |j| j["progress"]["done"].as_u64().unwrap() % 1024 > 100).await;
     let (status, _) = post(&c, s.url(&format!("/v1/jobs/{a}/cancel")), &json!({})).await;
     assert_eq!(status, 202);
     let job = wait_finished(&c, &s, a).await;
     assert_eq!(job["status"], "cancelled");
-    // What was stored is kept.
+    let done = job["progress"]["done"].as_u64().unwrap();
+    assert!(done >= before["progress"]["done"].as_u64().unwrap(), "{before} then {job}");
     let evaluation_id = job["result"]["evaluation_id"].as_i64().unwrap();
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}"))).await;
     assert_eq!(e["partial"], true);
-    assert!(e["methods"]["m3"]["episodes"].as_u64().unwrap() >= 2048, "{e}");
+    assert_eq!(e["methods"]["m3"]["episodes"].as_u64().unwrap(), done, "{e}");
+    // Trajectories only of episodes it played.
+    let (status, _) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes/1999999/trajectory"))).await;
+    assert_eq!(status, 404);
+    let (status, _) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes/0/trajectory"))).await;
+    assert_eq!(status, 200);
+
+    // A cancelled training keeps its last weights, marked partial.
+    let (_, t) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 3000000}})).await;
+    let t = t["id"].as_i64().unwrap();
+    wait_for(&c, &s, t, |j| j["progress"]["done"].as_u64().unwrap() >= 1000).await;
+    post(&c, s.url(&format!("/v1/jobs/{t}/cancel")), &json!({})).await;
+    let t = wait_finished(&c, &s, t).await;
+    assert_eq!(t["status"], "cancelled");
+    let weights_id = t["result"]["weights_id"].as_i64().expect("the partial weights are reachable");
+    let (_, w) = get(&c, s.url(&format!("/v1/weights/{weights_id}"))).await;
+    assert_eq!((w["partial"].as_bool(), w["converged"].as_bool()), (Some(true), Some(false)));
+    assert_eq!(w["episodes"], t["progress"]["done"]);
+    let (_, log) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?limit=10000"))).await;
+    assert_eq!(log["log"].as_array().unwrap().len() as u64, w["episodes"].as_u64().unwrap());
 
     let (status, err) = post(&c, s.url(&format!("/v1/jobs/{a}/cancel")), &json!({})).await;
     assert_eq!((status, err["error"]["code"].as_str()), (409, Some("conflict")));

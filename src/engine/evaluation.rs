@@ -195,7 +195,15 @@ impl Evaluator {
         stop: &AtomicBool,
         progress: &AtomicU64,
     ) -> Option<Vec<EpisodeRecord>> {
-        let per_episode: Option<Vec<Vec<EpisodeRecord>>> = range
+        let expected = (range.end - range.start) as usize * self.methods.len();
+        Some(self.run_batch_finished(range, stop, progress)).filter(|records| records.len() == expected)
+    }
+
+    /// The episodes of `range` that finish before `stop` is set (all of them if it never is),
+    /// ordered by (index, method); each finished episode has every method. Those finished
+    /// after a stop need not be a prefix of the range.
+    pub fn run_batch_finished(&self, range: Range<u64>, stop: &AtomicBool, progress: &AtomicU64) -> Vec<EpisodeRecord> {
+        let per_episode: Vec<Option<Vec<EpisodeRecord>>> = range
             .into_par_iter()
             .map_init(
                 || (self.methods.iter().map(|&m| self.policy(m)).collect::<Vec<_>>(), EpisodeScratch::default()),
@@ -204,29 +212,28 @@ impl Evaluator {
                         return None;
                     }
                     let init = self.initial_conditions(index);
-                    let records = Some(
-                        self.methods
-                            .iter()
-                            .zip(policies.iter_mut())
-                            .map(|(&method, policy)| {
-                                let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
-                                EpisodeRecord {
-                                    index,
-                                    method,
-                                    outcome: r.outcome,
-                                    stages: r.stages,
-                                    final_time: r.final_time,
-                                    decision_ns: r.decision_ns,
-                                }
-                            })
-                            .collect(),
-                    );
+                    let records = self
+                        .methods
+                        .iter()
+                        .zip(policies.iter_mut())
+                        .map(|(&method, policy)| {
+                            let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
+                            EpisodeRecord {
+                                index,
+                                method,
+                                outcome: r.outcome,
+                                stages: r.stages,
+                                final_time: r.final_time,
+                                decision_ns: r.decision_ns,
+                            }
+                        })
+                        .collect();
                     progress.fetch_add(1, Ordering::Relaxed);
-                    records
+                    Some(records)
                 },
             )
             .collect();
-        Some(per_episode?.into_iter().flatten().collect())
+        per_episode.into_iter().flatten().flatten().collect()
     }
 
     /// Run episodes `start..episodes` batch by batch, folding them into `accumulators` and
@@ -358,6 +365,33 @@ mod tests {
         });
         assert!(flow.is_break() && !called);
         assert_eq!(acc[&Method::M2].episodes, 0);
+    }
+
+    #[test]
+    fn a_stopped_batch_keeps_the_episodes_that_finished() {
+        let evaluator = Evaluator::new(&spec(64)).unwrap();
+        let whole = evaluator.run_batch(0..64);
+        let stop = AtomicBool::new(true);
+        assert!(evaluator.run_batch_finished(0..64, &stop, &AtomicU64::new(0)).is_empty());
+        // Stopped from another thread part of the way through: what finished is kept whole.
+        let stop = AtomicBool::new(false);
+        let counted = AtomicU64::new(0);
+        let finished = std::thread::scope(|scope| {
+            scope.spawn(|| {
+                while counted.load(Ordering::Relaxed) < 8 {
+                    std::hint::spin_loop();
+                }
+                stop.store(true, Ordering::Relaxed);
+            });
+            evaluator.run_batch_finished(0..64, &stop, &counted)
+        });
+        assert_eq!(finished.len() as u64, 2 * counted.load(Ordering::Relaxed));
+        for pair in finished.chunks(2) {
+            assert_eq!(pair[0].index, pair[1].index);
+            let at = whole.iter().position(|r| r.index == pair[0].index).unwrap();
+            let strip = |r: &EpisodeRecord| (r.index, r.method, r.outcome, r.stages, r.final_time);
+            assert_eq!((strip(&pair[0]), strip(&pair[1])), (strip(&whole[at]), strip(&whole[at + 1])));
+        }
     }
 
     #[test]

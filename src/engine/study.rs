@@ -107,7 +107,24 @@ impl CellRunner {
         stop: &AtomicBool,
         progress: &AtomicU64,
     ) -> Option<Vec<Vec<EpisodeRecord>>> {
-        self.evaluators.iter().map(|e| e.run_batch_unless(range.clone(), stop, progress)).collect()
+        let batch = self.run_batch_finished(range.clone(), stop, progress);
+        self.is_whole(&batch, &range).then_some(batch)
+    }
+
+    /// Every evaluation on the episodes of `range` that finish before `stop` is set.
+    pub fn run_batch_finished(
+        &self,
+        range: Range<u64>,
+        stop: &AtomicBool,
+        progress: &AtomicU64,
+    ) -> Vec<Vec<EpisodeRecord>> {
+        self.evaluators.iter().map(|e| e.run_batch_finished(range.clone(), stop, progress)).collect()
+    }
+
+    /// Whether `batch` holds every episode of `range` for every evaluation.
+    pub fn is_whole(&self, batch: &[Vec<EpisodeRecord>], range: &Range<u64>) -> bool {
+        let episodes = (range.end - range.start) as usize;
+        self.evaluators.iter().zip(batch).all(|(e, records)| records.len() == episodes * e.methods().len())
     }
 
     /// Add a batch (records of each evaluation, ordered by (index, method), covering the

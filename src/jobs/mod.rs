@@ -84,6 +84,8 @@ struct RunningJob {
 
 /// How a job's run ended, when it did not fail.
 enum JobEnd {
+    /// The kind stored its results and recorded the job's end (succeeded, or cancelled with
+    /// what it kept).
     Completed,
     Cancelled,
     Interrupted,

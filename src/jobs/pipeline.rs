@@ -85,10 +85,12 @@ async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId]) -
         }
         start = end;
     }
+    // Any prefix resumes exactly: the statistics fold episodes in index order, whatever the
+    // batches were.
     let folded = cell.episodes_done();
-    if folded != start || start % BATCH_EPISODES != 0 && start != cell.episodes() {
+    if folded != start {
         return Err(JobError::Params(format!(
-            "stored episodes are not a prefix of whole batches ({folded} folded for {start} episodes)"
+            "stored episodes are not a prefix ({folded} folded for {start} episodes)"
         )));
     }
     Ok(start)
@@ -106,46 +108,86 @@ pub(super) async fn run_cell(
 ) -> Result<(CellRunner, bool), JobError> {
     let start = resume(ctx, &mut cell, &ids).await?;
     let per_episode = ids.len() as u64;
-    let methods_per_episode: u64 = cell.evaluators().iter().map(|e| e.methods().len() as u64).sum();
     ctx.handles.progress.store(progress_base + start * per_episode, Ordering::Relaxed);
     let total = cell.episodes();
-    let mut stream =
-        EngineStream::start(ctx, 2, move |inner, handles, sender: &mpsc::Sender<Vec<Vec<EpisodeRecord>>>| {
-            // One pool task per batch (not one per job), so that concurrent jobs take turns on
-            // the pool instead of the first one starving the others, and no pool thread ever
-            // waits on the channel.
-            let mut next = start;
-            while next < total {
-                let end = (next + BATCH_EPISODES).min(total);
-                let Some(batch) =
-                    inner.pool.install(|| cell.run_batch_unless(next..end, &handles.stop, &handles.progress))
-                else {
-                    return (cell, false);
-                };
-                cell.fold(&batch);
-                if sender.blocking_send(batch).is_err() {
-                    return (cell, false);
-                }
-                next = end;
+    let mut stream = EngineStream::start(ctx, 2, move |inner, handles, sender: &mpsc::Sender<CellBatch>| {
+        // One pool task per batch (not one per job), so that concurrent jobs take turns on
+        // the pool instead of the first one starving the others, and no pool thread ever
+        // waits on the channel.
+        let mut next = start;
+        while next < total {
+            let end = (next + BATCH_EPISODES).min(total);
+            let batch = inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &handles.progress));
+            if !cell.is_whole(&batch, &(next..end)) {
+                // Stopped inside the batch: hand on what finished; the run ends here.
+                let _ = sender.blocking_send(CellBatch::Stopped { start: next, records: batch });
+                return (cell, false);
             }
-            (cell, true)
-        });
+            cell.fold(&batch);
+            if sender.blocking_send(CellBatch::Whole(batch)).is_err() {
+                return (cell, false);
+            }
+            next = end;
+        }
+        (cell, true)
+    });
     let mut done = start;
     let mut write_error = None;
     while let Some(batch) = stream.next().await {
-        let episodes = batch[0].len() as u64 / methods_in(&batch[0]);
+        let (records, progress) = match batch {
+            CellBatch::Whole(records) => {
+                let episodes = records[0].len() as u64 / methods_in(&records[0]);
+                done += episodes;
+                (records, progress_base + done * per_episode)
+            }
+            // A cancelled job keeps every episode it finished (it never resumes); an
+            // interrupted one keeps the prefix its evaluations share, which a resumed run
+            // continues from. Its progress stays at what it had computed, so it never goes
+            // backwards while the resumed run catches up.
+            CellBatch::Stopped { start: first, records } => {
+                let live = ctx.handles.progress.load(Ordering::Relaxed);
+                if ctx.handles.cancelled.load(Ordering::SeqCst) {
+                    (records, live)
+                } else {
+                    let prefix = records.iter().map(|r| contiguous_from(r, first)).min().unwrap_or(first);
+                    let kept =
+                        records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
+                    (kept, live)
+                }
+            }
+        };
+        let stored: u64 = records.iter().map(|r| r.len() as u64).sum();
         let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
-            ids.iter().copied().zip(batch.iter().map(Vec::as_slice)).collect();
-        let progress = progress_base + (done + episodes) * per_episode;
+            ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
         if let Err(e) = ctx.store().store_episodes(ctx.job.id, &pairs, progress).await {
             write_error = Some(e);
             break;
         }
-        done += episodes;
-        ctx.inner.metrics.episodes_simulated.fetch_add(episodes * methods_per_episode, Ordering::Relaxed);
+        ctx.inner.metrics.episodes_simulated.fetch_add(stored, Ordering::Relaxed);
     }
     let (cell, reached_end) = stream.finish(write_error).await?;
     Ok((cell, reached_end && done == total))
+}
+
+/// What the engine hands the store writer.
+enum CellBatch {
+    /// Every episode of the batch, for every evaluation (folded into the cell).
+    Whole(Vec<Vec<EpisodeRecord>>),
+    /// What finished of the batch starting at `start` before the job was stopped.
+    Stopped { start: u64, records: Vec<Vec<EpisodeRecord>> },
+}
+
+/// The first index from `start` on that `records` (ordered by index) lacks.
+fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
+    let mut next = start;
+    for r in records {
+        if r.index == next {
+            next += 1;
+        } else if r.index > next {
+            break;
+        }
+    }
+    next
 }
 
 /// Methods per episode in one evaluation's records of a batch (at least 1).

@@ -75,8 +75,9 @@ impl JobWork for StudyParams {
                 w: state.weights,
                 params: &params_json,
                 converged: trainer.converged(),
+                partial: false,
                 episodes: state.episodes_done,
-                last_delta_w: state.last_delta_w.unwrap_or(f64::INFINITY),
+                last_delta_w: state.last_delta_w.unwrap_or_default(),
                 summary: &summary,
             };
             progress += params.episodes;

@@ -76,9 +76,16 @@ impl JobWork for TrainParams {
             ctx.inner.metrics.episodes_simulated.fetch_add(logs.len() as u64, Ordering::Relaxed);
         }
         let trainer = stream.finish(write_error).await?;
-        if !trainer.is_done() {
-            return Ok(ctx.end_of_stopped_run());
+        let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };
+        let Some(last_delta_w) = trainer.state().last_delta_w else {
+            // Stopped before its first episode: nothing learned to keep.
+            return Ok(end);
+        };
+        if matches!(end, JobEnd::Interrupted) {
+            return Ok(end);
         }
+        // Done, or cancelled: a cancelled training keeps the weights of its last finished
+        // episode (the checkpoint just stored), marked partial.
         let state = trainer.state();
         let summary = training_summary(ctx.store(), job_id).await?;
         let params = serde_json::to_value(self).map_err(StoreError::from)?;
@@ -87,12 +94,22 @@ impl JobWork for TrainParams {
             run: 0,
             w: state.weights,
             params: &params,
-            converged: trainer.converged(),
+            // A cancelled run never met its stopping rule, whatever its last |delta w|.
+            converged: trainer.is_done() && trainer.converged(),
+            partial: !trainer.is_done(),
             episodes: state.episodes_done,
-            last_delta_w: state.last_delta_w.unwrap_or(f64::INFINITY),
+            last_delta_w,
             summary: &summary,
         };
-        ctx.store().complete_training(job_id, &weights).await?;
+        match end {
+            JobEnd::Completed => {
+                ctx.store().complete_training(job_id, &weights).await?;
+            }
+            _ => {
+                ctx.store().cancel_training(job_id, &weights).await?;
+            }
+        }
+        // Either way the job's end is recorded with its weights.
         Ok(JobEnd::Completed)
     }
 }

@@ -248,6 +248,23 @@ impl Store {
         q.build().fetch_all(&self.pool).await?.iter().map(episode_from_row).collect()
     }
 
+    /// Whether episode `index` of `method` is stored.
+    pub async fn has_episode(
+        &self,
+        evaluation_id: EvaluationId,
+        index: u64,
+        method: Method,
+    ) -> Result<bool, StoreError> {
+        let found: Option<i64> =
+            sqlx::query_scalar("SELECT 1 FROM episodes WHERE evaluation_id = ? AND idx = ? AND method = ?")
+                .bind(evaluation_id.0)
+                .bind(index as i64)
+                .bind(method.as_str())
+                .fetch_optional(&self.pool)
+                .await?;
+        Ok(found.is_some())
+    }
+
     /// Stored episodes with index in `from..to`, in the order the engine folds them (for
     /// resuming an evaluation a page at a time).
     pub async fn episodes_in_range(

@@ -21,6 +21,8 @@ pub struct WeightsRecord {
     pub w: [f64; 4],
     pub params: Value,
     pub converged: bool,
+    /// The weights of a cancelled training, after its last finished episode.
+    pub partial: bool,
     pub episodes: u64,
     pub last_delta_w: f64,
     pub summary: Value,
@@ -42,6 +44,7 @@ fn weights_from_row(row: &SqliteRow) -> Result<WeightsRecord, StoreError> {
         w: serde_json::from_str(row.try_get::<&str, _>("w")?)?,
         params: serde_json::from_str(row.try_get::<&str, _>("params")?)?,
         converged: row.try_get::<i64, _>("converged")? != 0,
+        partial: row.try_get::<i64, _>("partial")? != 0,
         episodes: row.try_get::<i64, _>("episodes")? as u64,
         last_delta_w: row.try_get("last_delta_w")?,
         summary: serde_json::from_str(row.try_get::<&str, _>("summary")?)?,
@@ -56,6 +59,7 @@ pub struct NewWeights<'a> {
     pub w: [f64; 4],
     pub params: &'a Value,
     pub converged: bool,
+    pub partial: bool,
     pub episodes: u64,
     pub last_delta_w: f64,
     pub summary: &'a Value,
@@ -90,14 +94,15 @@ async fn insert_weights(
     w: &NewWeights<'_>,
 ) -> Result<WeightsId, StoreError> {
     let id: i64 = sqlx::query_scalar(&format!(
-        "INSERT INTO weights (job_id, run, w, params, converged, episodes, last_delta_w, summary, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, {NOW}) RETURNING id"
+        "INSERT INTO weights (job_id, run, w, params, converged, partial, episodes, last_delta_w, summary, created_at) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, {NOW}) RETURNING id"
     ))
     .bind(job_id.0)
     .bind(i64::from(w.run))
     .bind(serde_json::to_string(&w.w)?)
     .bind(w.params.to_string())
     .bind(w.converged)
+    .bind(w.partial)
     .bind(w.episodes as i64)
     .bind(w.last_delta_w)
     .bind(w.summary.to_string())
@@ -144,6 +149,19 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         let id = insert_weights(&mut tx, job_id, weights).await?;
         mark_succeeded(&mut tx, job_id, weights.episodes).await?;
+        tx.commit().await?;
+        Ok(id)
+    }
+
+    /// Store a cancelled training job's last weights (marked partial) and mark the job
+    /// cancelled, atomically.
+    pub async fn cancel_training(&self, job_id: JobId, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
+        let mut tx = self.pool.begin().await?;
+        let id = insert_weights(&mut tx, job_id, weights).await?;
+        sqlx::query(&format!("UPDATE jobs SET status = 'cancelled', finished_at = {NOW} WHERE id = ?"))
+            .bind(job_id.0)
+            .execute(&mut *tx)
+            .await?;
         tx.commit().await?;
         Ok(id)
     }

@@ -119,6 +119,10 @@ pub async fn trajectory(
         .ok()
         .filter(|&i| i < evaluator.episodes())
         .ok_or_else(|| ApiError::not_found(format!("evaluation {} has no episode '{index}'", e.id)))?;
+    // A running or cancelled evaluation has not played every episode: replay only those it did.
+    if !e.is_complete() && !state.store.has_episode(e.id, index, method).await? {
+        return Err(ApiError::not_found(format!("evaluation {} has not played episode {index} of {method}", e.id)));
+    }
     // One episode is milliseconds to seconds of simulation: keep it off the async runtime.
     // Replay once without recording to learn its length, so that a pathological setting
     // (a tiny dt with a huge time bound) cannot make the server build gigabytes of JSON.

@@ -20,6 +20,7 @@ pub(super) fn weights_json(w: &WeightsRecord) -> Value {
         "w": w.w,
         "params": w.params,
         "converged": w.converged,
+        "partial": w.partial,
         "episodes": w.episodes,
         "last_delta_w": w.last_delta_w,
         "summary": w.summary,
