@@ -159,7 +159,7 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
         initial_conditions: None,
     };
     // Check everything before spending minutes on it.
-    training(spec.seed).checked()?;
+    training(spec.seed).checked().map_err(|e| e.within("train"))?;
     let baselines = Evaluator::new(&evaluation(vec![Method::M2, Method::M3], None))?;
 
     let trained = (0..spec.train_seeds)

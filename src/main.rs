@@ -68,7 +68,7 @@ struct GameArgs {
     /// Side of the square arena in which initial conditions are drawn [eval: 10, train: 1].
     #[arg(long, allow_negative_numbers = true)]
     grid: Option<f64>,
-    /// Sampling period [0.01].
+    /// Sampling period, in game time units (distance over speed) [0.01].
     #[arg(long, allow_negative_numbers = true)]
     dt: Option<f64>,
     /// Capture radius ell [0.01].
@@ -406,6 +406,30 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
         .map_err(|e| Failure::Runtime(format!("cannot start the worker pool: {e}")))
 }
 
+/// Refuse an output path before spending a run on it: it must be creatable and writable.
+/// (The file is created empty now and written when the run ends.)
+fn writable(path: &std::path::Path, flag: &str) -> Result<(), Failure> {
+    if path.is_dir() {
+        return Err(Failure::Usage(format!("{flag}: {} is a directory", path.display())));
+    }
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map(drop)
+        .map_err(|e| Failure::Usage(format!("{flag}: cannot write {}: {e}", path.display())))
+}
+
+/// The flag of a reproduction parameter (the training ones are nested under `train`).
+fn reproduce_failure(e: ParamError) -> Failure {
+    let flag = match e.field.as_ref() {
+        "train.episodes" => "training-episodes".to_string(),
+        "train.seeds" | "train_seeds" => "train-seeds".to_string(),
+        other => other.trim_start_matches("train.").replace('_', "-"),
+    };
+    Failure::Usage(format!("--{flag}: {}", e.message))
+}
+
 fn print_json(value: &impl serde::Serialize) -> Result<(), Failure> {
     println!("{}", serde_json::to_string_pretty(value).map_err(|e| Failure::Runtime(e.to_string()))?);
     Ok(())
@@ -463,6 +487,9 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
     })?;
     let spec = params.to_spec();
     let evaluator = Evaluator::new(&spec)?;
+    if let Some(path) = &args.trajectory {
+        writable(path, "--trajectory")?;
+    }
     if args.trajectory.is_some() && args.trajectory_episode >= evaluator.episodes() {
         return Err(Failure::Usage(format!(
             "--trajectory-episode: {} is not among the {} episodes",
@@ -516,6 +543,9 @@ fn train_command(args: TrainArgs) -> Result<(), Failure> {
     }
     .resolve(u64::MAX)?
     .to_spec();
+    if let Some(path) = &args.out {
+        writable(path, "--out")?;
+    }
     let progress = Progress::new();
     let result = train(&spec, |log| {
         if log.episode % 50 == 0 {
@@ -566,14 +596,7 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
                     progress.show(format_args!("{name}: {done}/{total} episodes"));
                 })
             })
-            .map_err(|e| {
-                let flag = match e.field.as_ref() {
-                    "train.episodes" => "training-episodes".to_string(),
-                    "train.seeds" | "train_seeds" => "train-seeds".to_string(),
-                    other => other.replace('_', "-"),
-                };
-                Failure::Usage(format!("--{flag}: {}", e.message))
-            })?;
+            .map_err(reproduce_failure)?;
         progress.finish();
         if args.json {
             return print_json(&readings);
@@ -586,7 +609,7 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
     let mut results = Vec::new();
     for table in paper_tables() {
         progress.show(format_args!("{}", table.name));
-        let result = pool.install(|| reproduce_table(&table, &spec))?;
+        let result = pool.install(|| reproduce_table(&table, &spec)).map_err(reproduce_failure)?;
         if !args.json {
             progress.finish();
             println!("{}", report::reproduced_table(&result, &spec));
@@ -626,7 +649,7 @@ fn bench(args: BenchArgs) -> Result<(), Failure> {
 fn study(args: StudyArgs) -> Result<(), Failure> {
     let text = std::fs::read_to_string(&args.spec)
         .map_err(|e| Failure::Usage(format!("--spec: cannot read {}: {e}", args.spec.display())))?;
-    let value: serde_json::Value = serde_json::from_str(&text)
+    let value: serde_json::Value = pegq::domain::params::strict_json(text.as_bytes())
         .map_err(|e| Failure::Usage(format!("--spec: {} is not JSON: {e}", args.spec.display())))?;
     let serde_json::Value::Object(object) = value else {
         return Err(Failure::Usage("--spec: the study must be a JSON object".into()));
@@ -636,6 +659,9 @@ fn study(args: StudyArgs) -> Result<(), Failure> {
         return Err(Failure::Usage("--spec: weights_ids name stored weights, which only the server has".into()));
     }
     let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    if let Some(path) = &args.csv {
+        writable(path, "--csv")?;
+    }
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new();
     let cells = pool

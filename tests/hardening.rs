@@ -160,3 +160,76 @@ async fn errors_quote_only_a_short_prefix_of_the_input() {
     assert_eq!(r.status().as_u16(), 422);
     assert!(r.text().await.unwrap().len() < 2_000);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn smaller_defects_of_the_api() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("pegq.db");
+    let s = ServerProcess::start(&db, &[], &[]);
+    let c = client();
+    // Duplicate keys are malformed, not "last one wins".
+    let body = r#"{"kind":"train","params":{"seed":1},"kind":"evaluate"}"#;
+    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(body).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 400);
+    let err: Value = r.json().await.unwrap();
+    assert!(err["error"]["message"].as_str().unwrap().contains("duplicate key 'kind'"), "{err}");
+    // weights_id without m1 is a mistake, not silently dropped.
+    let (status, err) =
+        post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": {"methods": ["m2"], "weights_id": 1}})).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("weights_id")), "{err}");
+    for (query, field) in [("/v1/jobs?cursor=-5", "cursor"), ("/v1/evaluations?evader_speed=NaN", "evader_speed")] {
+        let (status, err) = get(&c, s.url(query)).await;
+        assert_eq!((status, err["error"]["field"].as_str()), (422, Some(field)), "{query}: {err}");
+    }
+    // Huge numbers are refused where they are written, never stored as null.
+    let (status, err) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"evader_speed": 1e308}})).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("evader_speed")), "{err}");
+    let (status, err) =
+        post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"max_episodes": 20000000}})).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("max_episodes")), "{err}");
+    let (status, err) =
+        post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"dt": 100, "max_time": 1}})).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("dt")), "{err}");
+    // Games of any finite size up to the cap are solved right; beyond, a 422.
+    let (status, sol) =
+        post(&c, s.url("/v1/games/solve"), &json!({"matrix": [[1e308, -1e308], [-1e308, 1e308]]})).await;
+    assert_eq!((status, sol["value"].as_f64()), (200, Some(0.0)), "{sol}");
+    let big = vec![vec![1.0; 101]; 100];
+    let (status, err) = post(&c, s.url("/v1/games/solve"), &json!({"matrix": big})).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("matrix")), "{err}");
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 5}})).await;
+    wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    drop(s);
+    // Logs written to a file carry no colour codes.
+    let log = std::fs::read_to_string(db.with_extension("log")).unwrap();
+    assert!(log.contains("job queued"), "{log}");
+    assert!(!log.contains('\u{1b}'), "escape codes in a log file");
+}
+
+#[test]
+fn bad_output_paths_are_refused_before_the_run() {
+    let started = std::time::Instant::now();
+    for args in [
+        vec!["eval", "--episodes", "1000000", "--trajectory", "/nonexistent/dir/t.json"],
+        vec!["train", "--episodes", "1000000", "--out", "/nonexistent/dir/w.json"],
+        vec!["train", "--episodes", "1000000", "--out", "/tmp"],
+    ] {
+        let out = pegq(&args, &[]);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let flag = if args[0] == "eval" { "--trajectory" } else { "--out" };
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(flag),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    // A million episodes would take minutes: the refusals came before any of them.
+    assert!(started.elapsed() < std::time::Duration::from_secs(60));
+    let out = pegq(&["reproduce", "--training-episodes", "0"], &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--training-episodes"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

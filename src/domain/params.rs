@@ -50,6 +50,70 @@ pub fn split_game_fields(params: Map<String, Value>) -> (Map<String, Value>, Map
     params.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()))
 }
 
+/// Parse JSON text, refusing duplicate keys in any object (serde_json would keep the last one
+/// silently, so `{"kind":"train",...,"kind":"evaluate"}` would queue an evaluation).
+pub fn strict_json(text: &[u8]) -> Result<Value, serde_json::Error> {
+    use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
+
+    struct Strict(Value);
+    struct StrictVisitor;
+
+    impl<'de> Deserialize<'de> for Strict {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            d.deserialize_any(StrictVisitor).map(Strict)
+        }
+    }
+
+    impl<'de> Visitor<'de> for StrictVisitor {
+        type Value = Value;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a JSON value")
+        }
+        fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+            Ok(Value::Bool(v))
+        }
+        fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+            Ok(v.into())
+        }
+        fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+            Ok(v.into())
+        }
+        fn visit_f64<E: de::Error>(self, v: f64) -> Result<Value, E> {
+            serde_json::Number::from_f64(v).map(Value::Number).ok_or_else(|| E::custom("a number must be finite"))
+        }
+        fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+            Ok(Value::String(v.to_string()))
+        }
+        fn visit_string<E>(self, v: String) -> Result<Value, E> {
+            Ok(Value::String(v))
+        }
+        fn visit_unit<E>(self) -> Result<Value, E> {
+            Ok(Value::Null)
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+            let mut items = Vec::new();
+            while let Some(Strict(v)) = seq.next_element()? {
+                items.push(v);
+            }
+            Ok(Value::Array(items))
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+            let mut object = Map::new();
+            while let Some(key) = map.next_key::<String>()? {
+                if object.contains_key(&key) {
+                    let shown: String = key.chars().take(64).collect();
+                    return Err(de::Error::custom(format!("duplicate key '{shown}'")));
+                }
+                let Strict(value) = map.next_value()?;
+                object.insert(key, value);
+            }
+            Ok(Value::Object(object))
+        }
+    }
+
+    serde_json::from_slice::<Strict>(text).map(|s| s.0)
+}
+
 /// Refuse keys that are in none of the `allowed` lists.
 pub fn reject_unknown_keys(object: &Map<String, Value>, allowed: &[&[&str]]) -> Result<(), ParamError> {
     match object.keys().find(|key| !allowed.iter().any(|list| list.contains(&key.as_str()))) {
@@ -257,6 +321,9 @@ impl EvaluateInput {
         if needs_weights && self.weights_id.is_none() && weights.is_none() {
             return Err(ParamError::new("weights_id", "required when methods include m1"));
         }
+        if !needs_weights && self.weights_id.is_some() {
+            return Err(ParamError::new("weights_id", "only used with method m1, which methods does not name"));
+        }
         let mut game = self.game.over(GameSpec::paper_table1());
         if let (Some(init), None) = (&self.initial_conditions, self.game.pursuers) {
             game.pursuers = init.pursuers.len();
@@ -333,5 +400,19 @@ mod tests {
         assert_eq!(capped.resolve(None, 10).unwrap_err().field, "episodes");
         let zero = EvaluateInput { game: GameInput { pursuers: Some(0), ..Default::default() }, ..Default::default() };
         assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
+        let stray = EvaluateInput { weights_id: Some(WeightsId(1)), ..Default::default() };
+        assert_eq!(stray.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
+    }
+
+    #[test]
+    fn duplicate_keys_are_refused_at_any_depth() {
+        assert!(strict_json(br#"{"kind":"train","params":{"seed":1},"kind":"evaluate"}"#).is_err());
+        assert!(strict_json(br#"{"params":{"seed":1,"seed":2}}"#)
+            .unwrap_err()
+            .to_string()
+            .contains("duplicate key 'seed'"));
+        assert!(strict_json(br#"[{"a":1},{"a":2}]"#).is_ok());
+        let v = strict_json(br#"{"a":[1,2.5,"x",null,true,{"b":-3}]}"#).unwrap();
+        assert_eq!(v, serde_json::json!({"a":[1,2.5,"x",null,true,{"b":-3}]}));
     }
 }

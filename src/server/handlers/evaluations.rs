@@ -27,7 +27,10 @@ pub async fn list_evaluations(
     let filter = EvaluationFilter {
         method: q.take::<Method>("method")?,
         pursuers: q.take::<u64>("pursuers")?,
-        evader_speed: q.take::<f64>("evader_speed")?,
+        evader_speed: match q.take::<f64>("evader_speed")? {
+            Some(v) if !v.is_finite() => return Err(ApiError::invalid("evader_speed", "must be a finite number")),
+            v => v,
+        },
         weights_id: q.take::<WeightsId>("weights_id")?,
     };
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;

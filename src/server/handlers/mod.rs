@@ -44,7 +44,8 @@ pub(super) fn json_body(body: Result<Bytes, BytesRejection>) -> ApiResult<Value>
             ApiError::malformed(e.body_text())
         }
     })?;
-    serde_json::from_slice(&bytes).map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
+    crate::domain::params::strict_json(&bytes)
+        .map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
 }
 
 pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<Value> {
