@@ -213,11 +213,19 @@ paths:
   /v1/evaluations/{id}/episodes/{index}/trajectory:
     get:
       operationId: getTrajectory
-      summary: The full trajectory of one episode, recomputed exactly from the seed and index
+      summary: The trajectory of one played episode, recomputed exactly from the seed and index
+      description: |
+        Streamed. Every `stride`-th stage and the last are recorded; without `stride` the server
+        picks the smallest stride that keeps the response within `max_points` positions (players
+        x recorded stages). An evaluation whose replays could exceed 2e8 player-stages is
+        refused (422, field index) before any work; so is an episode a running or cancelled
+        evaluation has not played (404).
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
         - { name: method, in: query, description: Required when the evaluation ran several methods, schema: { $ref: "#/components/schemas/Method" } }
+        - { name: stride, in: query, description: Record every stride-th stage (and the last), schema: { type: integer, minimum: 1 } }
+        - { name: max_points, in: query, description: Most positions in the response, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
       responses:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
@@ -545,9 +553,10 @@ components:
           properties:
             dt: { type: number }
             target: { type: array, items: { type: number } }
-            evader: { type: array, items: { type: array, items: { type: number } }, description: Position at stages 0..K }
-            pursuers: { type: array, items: { type: array, items: { type: array, items: { type: number } } }, description: "pursuers[k][i]" }
-            actions: { type: array, items: { type: integer }, description: "Column of the stage game the evader sampled, stages 0..K-1" }
+            stride: { type: integer, minimum: 1, description: "Every stride-th stage and the last are recorded" }
+            evader: { type: array, items: { type: array, items: { type: number } }, description: "Position at the recorded stages 0, stride, 2 stride, ..., K" }
+            pursuers: { type: array, items: { type: array, items: { type: array, items: { type: number } } }, description: "pursuers[j][i]: pursuer i at the j-th recorded stage" }
+            actions: { type: array, items: { type: integer }, description: "Column of the stage game the evader sampled at the recorded stages before K" }
     Solution:
       type: object
       properties:

@@ -233,3 +233,53 @@ fn bad_output_paths_are_refused_before_the_run() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn trajectories_are_bounded_before_they_are_computed_and_downsampled_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let params = json!({"methods": ["m3"], "pursuers": 2, "grid": 6, "episodes": 4, "seed": 3});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    let e = job["result"]["evaluation_id"].as_i64().unwrap();
+    let url = |query: &str| s.url(&format!("/v1/evaluations/{e}/episodes/1/trajectory{query}"));
+    let (status, full) = get(&c, url("")).await;
+    assert_eq!(status, 200, "{full}");
+    let stages = full["stages"].as_u64().unwrap() as usize;
+    assert!(stages > 20, "a game long enough to downsample: {stages}");
+    let all = full["trajectory"]["evader"].as_array().unwrap();
+    assert_eq!((all.len(), full["trajectory"]["stride"].as_u64()), (stages + 1, Some(1)));
+    // Every 5th stage and the last.
+    let (_, sampled) = get(&c, url("?stride=5")).await;
+    let every5 = sampled["trajectory"]["evader"].as_array().unwrap();
+    assert_eq!(every5.len(), stages.div_ceil(5) + 1);
+    for (j, p) in every5.iter().enumerate().take(every5.len() - 1) {
+        assert_eq!(p, &all[5 * j]);
+    }
+    assert_eq!(every5.last(), all.last());
+    assert_eq!(sampled["trajectory"]["pursuers"].as_array().unwrap().len(), every5.len());
+    assert_eq!(sampled["stages"], full["stages"]);
+    // max_points picks the stride itself.
+    let (_, small) = get(&c, url("?max_points=30")).await;
+    let points = small["trajectory"]["evader"].as_array().unwrap().len() * 3;
+    assert!(points <= 30 && small["trajectory"]["stride"].as_u64().unwrap() > 1, "{small}");
+    assert_eq!(small["trajectory"]["evader"].as_array().unwrap().last(), all.last());
+    let (status, err) = get(&c, url("?stride=1&max_points=30")).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("stride")), "{err}");
+    for query in ["?stride=0", "?max_points=0", "?max_points=99999999"] {
+        assert_eq!(get(&c, url(query)).await.0, 422, "{query}");
+    }
+    // An evaluation whose replays could run to billions of player-stages is refused at once.
+    let huge = json!({"methods": ["seek"], "pursuers": 1000, "max_time": 24999, "episodes": 1,
+                      "initial_conditions": {"evader": [0, 0], "target": [1e6, 1e6],
+                      "pursuers": vec![[1e8, 1e8]; 1000]}});
+    let (status, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": huge})).await;
+    assert_eq!(status, 202, "{job}");
+    let e = job["result"]["evaluation_id"].as_i64().unwrap();
+    post(&c, s.url(&format!("/v1/jobs/{}/cancel", job["id"])), &json!({})).await;
+    let started = std::time::Instant::now();
+    let (status, err) = get(&c, s.url(&format!("/v1/evaluations/{e}/episodes/0/trajectory"))).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("index")), "{err}");
+    assert!(started.elapsed() < std::time::Duration::from_secs(5));
+}

@@ -84,21 +84,36 @@ impl InitialConditions {
     }
 }
 
-/// Positions of every player at every stage, and the evader's sampled actions.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// Positions of every player at the recorded stages (every `stride`-th and the last), and the
+/// evader's sampled actions at them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trajectory {
     pub dt: f64,
     pub target: [f64; 2],
-    /// Evader position at stages 0..=K.
+    /// Every `stride`-th stage is recorded, and the last (1: every stage).
+    #[serde(default = "one")]
+    pub stride: u32,
+    /// Evader position at the recorded stages (0, stride, 2 stride, ..., K).
     pub evader: Vec<[f64; 2]>,
-    /// `pursuers[k][i]`: pursuer i at stage k.
+    /// `pursuers[j][i]`: pursuer i at the j-th recorded stage.
     pub pursuers: Vec<Vec<[f64; 2]>>,
-    /// Index of the evader's pure strategy at stages 0..K (column of the stage game).
+    /// Index of the evader's pure strategy (column of the stage game) at the recorded stages
+    /// before the last.
     pub actions: Vec<usize>,
 }
 
+fn one() -> u32 {
+    1
+}
+
+impl Default for Trajectory {
+    fn default() -> Self {
+        Self { dt: 0.0, target: [0.0; 2], stride: 1, evader: Vec::new(), pursuers: Vec::new(), actions: Vec::new() }
+    }
+}
+
 impl Trajectory {
-    /// The positions at stage `k` (0..=K).
+    /// The positions at the `k`-th recorded stage (stage k with stride 1).
     pub fn state_at(&self, k: usize) -> GameState {
         let v = |p: &[f64; 2]| Vec2::new(p[0], p[1]);
         GameState {
@@ -139,19 +154,24 @@ pub struct EpisodeScratch {
 }
 
 /// Play one episode: at every stage the evader's policy decides, the pursuers play `pursuit`,
-/// everybody moves, and the termination rule is applied.
+/// everybody moves, and the termination rule is applied. `record_every` > 0 records the
+/// trajectory at every `record_every`-th stage and the last.
 pub fn run_episode(
     game: &Game,
     init: &InitialConditions,
     policy: &mut dyn EvaderPolicy,
     pursuit: PursuitPolicy,
     rng: &mut EngineRng,
-    record_trajectory: bool,
+    record_every: u32,
     scratch: &mut EpisodeScratch,
 ) -> EpisodeResult {
     let mut state = init.to_state();
-    let mut trajectory =
-        record_trajectory.then(|| Trajectory { dt: game.dt(), target: init.target, ..Default::default() });
+    let mut trajectory = (record_every > 0).then(|| Trajectory {
+        dt: game.dt(),
+        target: init.target,
+        stride: record_every,
+        ..Default::default()
+    });
     if let Some(t) = trajectory.as_mut() {
         t.push(&state);
     }
@@ -168,11 +188,16 @@ pub fn run_episode(
         let decision = policy.decide(game, &state, rng);
         decision_ns += started.elapsed().as_nanos() as u64;
         pursuer_inputs(game, pursuit, state.evader, evader_heading, &state.pursuers, &mut scratch.inputs);
+        let recorded_stage = state.stage;
         end = state.step(game, decision.direction, &scratch.inputs);
         evader_heading = decision.direction;
         if let Some(t) = trajectory.as_mut() {
-            t.actions.push(decision.action);
-            t.push(&state);
+            if recorded_stage % record_every == 0 {
+                t.actions.push(decision.action);
+            }
+            if state.stage % record_every == 0 || end.is_some() {
+                t.push(&state);
+            }
         }
     };
     // The time of the event within the last step (its end for the sampled check and timeouts).
@@ -215,7 +240,7 @@ mod tests {
                     policy.as_mut(),
                     PursuitPolicy::Relay,
                     &mut rng,
-                    true,
+                    1,
                     &mut EpisodeScratch::default(),
                 );
                 let t = r.trajectory.as_ref().unwrap();
@@ -253,7 +278,7 @@ mod tests {
                     policy.as_mut(),
                     PursuitPolicy::Relay,
                     &mut rng,
-                    false,
+                    0,
                     &mut EpisodeScratch::default(),
                 );
                 assert_eq!((again.outcome, again.stages), (r.outcome, r.stages));
@@ -272,7 +297,7 @@ mod tests {
             Method::M3.policy(None).unwrap().as_mut(),
             PursuitPolicy::Relay,
             &mut rng,
-            false,
+            0,
             &mut EpisodeScratch::default(),
         );
         assert_eq!((r.outcome, r.stages), (Outcome::Captured, 0));

@@ -155,15 +155,14 @@ impl Evaluator {
 
     /// Replay episode `index` under `method`, optionally recording the trajectory.
     pub fn play(&self, method: Method, index: u64, record_trajectory: bool) -> EpisodeResult {
+        self.play_recording_every(method, index, u32::from(record_trajectory))
+    }
+
+    /// Replay episode `index` under `method`, recording every `stride`-th stage and the last
+    /// (0: nothing). The game is the same whatever is recorded.
+    pub fn play_recording_every(&self, method: Method, index: u64, stride: u32) -> EpisodeResult {
         let init = self.initial_conditions(index);
-        self.play_from(
-            method,
-            index,
-            &init,
-            self.policy(method).as_mut(),
-            record_trajectory,
-            &mut EpisodeScratch::default(),
-        )
+        self.play_from(method, index, &init, self.policy(method).as_mut(), stride, &mut EpisodeScratch::default())
     }
 
     fn play_from(
@@ -172,13 +171,13 @@ impl Evaluator {
         index: u64,
         init: &InitialConditions,
         policy: &mut dyn EvaderPolicy,
-        record_trajectory: bool,
+        record_every: u32,
         scratch: &mut EpisodeScratch,
     ) -> EpisodeResult {
         debug_assert_eq!(policy.method(), method);
         // Every method draws its actions from the same stream: common random numbers.
         let mut rng = stream(self.seed, index, Stream::Actions);
-        run_episode(&self.game, init, policy, self.pursuit, &mut rng, record_trajectory, scratch)
+        run_episode(&self.game, init, policy, self.pursuit, &mut rng, record_every, scratch)
     }
 
     /// All methods on episodes `range`, in parallel; records ordered by (index, method).
@@ -217,7 +216,7 @@ impl Evaluator {
                         .iter()
                         .zip(policies.iter_mut())
                         .map(|(&method, policy)| {
-                            let r = self.play_from(method, index, &init, policy.as_mut(), false, scratch);
+                            let r = self.play_from(method, index, &init, policy.as_mut(), 0, scratch);
                             EpisodeRecord {
                                 index,
                                 method,

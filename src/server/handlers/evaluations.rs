@@ -2,13 +2,17 @@
 
 use std::collections::HashMap;
 
+use axum::body::{Body, Bytes};
 use axum::extract::{Path, Query, State};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_json, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
+use crate::engine::episode::Trajectory;
 use crate::engine::evaluation::Evaluator;
 use crate::engine::policy::Method;
 use crate::server::error::ApiError;
@@ -16,8 +20,12 @@ use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::{EpisodeFilter, EvaluationFilter, EvaluationRecord};
 
-/// Most positions (players x stages) one trajectory response may hold.
-const MAX_TRAJECTORY_POINTS: usize = 5_000_000;
+/// Positions (players x recorded stages) a trajectory response holds unless `max_points` says
+/// otherwise, and the most it may ask for.
+const DEFAULT_TRAJECTORY_POINTS: usize = 100_000;
+const MAX_TRAJECTORY_POINTS: usize = 1_000_000;
+/// Most player-stages one replay may simulate (the bound of its work, known before it runs).
+const MAX_REPLAY_POSITIONS: u64 = 200_000_000;
 
 pub async fn list_evaluations(
     State(state): State<AppState>,
@@ -106,7 +114,7 @@ pub async fn trajectory(
     State(state): State<AppState>,
     Path((id, index)): Path<(String, String)>,
     Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Response> {
     let e = find_evaluation(&state, &id).await?;
     let mut q = QueryParams::new(q);
     let method = match q.take::<Method>("method")? {
@@ -115,8 +123,27 @@ pub async fn trajectory(
         None if e.methods.len() == 1 => e.methods[0],
         None => return Err(ApiError::invalid("method", "required: this evaluation ran several methods")),
     };
+    let stride = q.take::<u32>("stride")?;
+    if stride == Some(0) {
+        return Err(ApiError::invalid("stride", "must be at least 1"));
+    }
+    let max_points = q.take::<usize>("max_points")?.unwrap_or(DEFAULT_TRAJECTORY_POINTS);
+    if max_points == 0 || max_points > MAX_TRAJECTORY_POINTS {
+        return Err(ApiError::invalid("max_points", format!("must be between 1 and {MAX_TRAJECTORY_POINTS}")));
+    }
     q.finish()?;
     let evaluator = evaluator_of(&e)?;
+    // Bound the work before doing any: a replay costs up to its stages times its players.
+    let players = evaluator.game().pursuers() + 1;
+    let work = u64::from(evaluator.game().max_stages()) * players as u64;
+    if work > MAX_REPLAY_POSITIONS {
+        return Err(ApiError::invalid(
+            "index",
+            format!(
+                "replaying an episode of this evaluation may take {work} player-stages, above this server's limit of {MAX_REPLAY_POSITIONS}"
+            ),
+        ));
+    }
     let index = index
         .parse::<u64>()
         .ok()
@@ -127,25 +154,34 @@ pub async fn trajectory(
         return Err(ApiError::not_found(format!("evaluation {} has not played episode {index} of {method}", e.id)));
     }
     // One episode is milliseconds to seconds of simulation: keep it off the async runtime.
-    // Replay once without recording to learn its length, so that a pathological setting
-    // (a tiny dt with a huge time bound) cannot make the server build gigabytes of JSON.
+    // Without a stride, replay once unrecorded to learn its length and pick the stride that
+    // keeps the response within max_points positions.
     let result = tokio::task::spawn_blocking(move || {
-        let stages = evaluator.play(method, index, false).stages as usize;
-        let points = (stages + 1) * (evaluator.game().pursuers() + 1);
-        if points > MAX_TRAJECTORY_POINTS {
-            return Err(stages);
+        let stride = match stride {
+            Some(s) => s,
+            None => {
+                // Recorded frames are ceil(stages / stride) + 1 (the first and the last).
+                let stages = u64::from(evaluator.play(method, index, false).stages);
+                let frames = (max_points / players).max(2) as u64;
+                stages.div_ceil(frames - 1).clamp(1, u64::from(u32::MAX)) as u32
+            }
+        };
+        let episode = evaluator.play_recording_every(method, index, stride);
+        let recorded = episode.trajectory.as_ref().map_or(0, |t| t.evader.len()) * players;
+        if recorded > max_points {
+            return Err((episode.stages, recorded));
         }
-        Ok((evaluator.initial_conditions(index), evaluator.play(method, index, true)))
+        Ok((evaluator.initial_conditions(index), episode))
     })
     .await
     .map_err(ApiError::internal)?;
-    let (initial, episode) = result.map_err(|stages| {
+    let (initial, episode) = result.map_err(|(stages, recorded)| {
         ApiError::invalid(
-            "index",
-            format!("episode {index} has {stages} stages: its trajectory exceeds {MAX_TRAJECTORY_POINTS} positions"),
+            "stride",
+            format!("episode {index} has {stages} stages: {recorded} positions at this stride exceed max_points ({max_points})"),
         )
     })?;
-    Ok(Json(json!({
+    let head = json!({
         "evaluation_id": e.id,
         "index": index,
         "method": method,
@@ -153,6 +189,47 @@ pub async fn trajectory(
         "stages": episode.stages,
         "final_time": episode.final_time,
         "initial_conditions": initial,
-        "trajectory": episode.trajectory,
-    })))
+    });
+    let trajectory = episode.trajectory.expect("recorded");
+    let body = Body::from_stream(futures_util::stream::iter(
+        trajectory_json_chunks(head, trajectory).map(Ok::<_, std::convert::Infallible>),
+    ));
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}
+
+/// The items of a JSON list without its brackets, led by a comma unless `first`.
+fn list_items<T: serde::Serialize>(items: &[T], first: bool) -> Bytes {
+    let text = serde_json::to_string(items).expect("positions serialize");
+    let inner = &text[1..text.len() - 1];
+    Bytes::from(if first || inner.is_empty() { inner.to_string() } else { format!(",{inner}") })
+}
+
+/// Positions serialized per chunk of a streamed trajectory.
+const POINTS_PER_CHUNK: usize = 4096;
+
+/// The trajectory response as JSON text in chunks, so a large one is never held whole.
+fn trajectory_json_chunks(head: Value, t: Trajectory) -> impl Iterator<Item = Bytes> {
+    let mut opening = head.to_string();
+    opening.pop(); // the closing brace: the trajectory follows
+    let opening = format!(
+        "{opening},\"trajectory\":{{\"dt\":{},\"target\":{},\"stride\":{},\"evader\":[",
+        json!(t.dt),
+        json!(t.target),
+        t.stride
+    );
+    let closing = format!("],\"actions\":{}}}}}", json!(t.actions));
+    // Serialized lazily, a chunk at a time, as the body is sent.
+    let Trajectory { evader, pursuers, .. } = t;
+    let frames_per_chunk = (POINTS_PER_CHUNK / pursuers.first().map_or(1, Vec::len).max(1)).max(1);
+    let evader_chunks = (0..evader.len().div_ceil(POINTS_PER_CHUNK)).map(move |i| {
+        list_items(&evader[i * POINTS_PER_CHUNK..((i + 1) * POINTS_PER_CHUNK).min(evader.len())], i == 0)
+    });
+    let pursuer_chunks = (0..pursuers.len().div_ceil(frames_per_chunk)).map(move |i| {
+        list_items(&pursuers[i * frames_per_chunk..((i + 1) * frames_per_chunk).min(pursuers.len())], i == 0)
+    });
+    std::iter::once(Bytes::from(opening))
+        .chain(evader_chunks)
+        .chain(std::iter::once(Bytes::from_static(b"],\"pursuers\":[")))
+        .chain(pursuer_chunks)
+        .chain(std::iter::once(Bytes::from(closing)))
 }
