@@ -24,7 +24,7 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 }
 
 async fn store_throughput(dir: &std::path::Path) -> f64 {
-    let store = Store::open(&format!("sqlite://{}", dir.join("rows.db").display())).await.unwrap();
+    let store = Store::open(&format!("sqlite://{}", dir.join("rows.db").display()), None).await.unwrap();
     let input = EvaluateInput {
         methods: Some(vec![Method::M2, Method::M3, Method::Seek]),
         episodes: Some(ROWS / 3),
@@ -65,6 +65,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         max_concurrent_jobs: 2,
         max_queued_jobs: 10_000,
         max_episodes: 100_000_000,
+        max_database_bytes: None,
         api_token: None,
         read_token: None,
     };

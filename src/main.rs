@@ -224,6 +224,10 @@ struct ServeArgs {
     /// Most episodes one evaluation (or training, as max_episodes) may request.
     #[arg(long, default_value_t = 10_000_000)]
     max_episodes: u64,
+    /// Largest size, in MiB, the database may grow to; a job that would grow it further fails
+    /// with a clear error, and the server and every earlier result stay [no limit].
+    #[arg(long)]
+    max_database_mib: Option<u64>,
 }
 
 #[derive(Args)]
@@ -354,6 +358,9 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
     if args.max_episodes == 0 {
         return Err(Failure::Usage("--max-episodes: must be at least 1".into()));
     }
+    if args.max_database_mib == Some(0) {
+        return Err(Failure::Usage("--max-database-mib: must be at least 1".into()));
+    }
     if args.max_queued_jobs == 0 {
         return Err(Failure::Usage("--max-queued-jobs: must be at least 1".into()));
     }
@@ -383,6 +390,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
             max_concurrent_jobs: args.max_concurrent_jobs,
             max_queued_jobs: args.max_queued_jobs,
             max_episodes: args.max_episodes,
+            max_database_bytes: args.max_database_mib.map(|m| m.saturating_mul(1 << 20)),
             api_token,
             read_token,
         };

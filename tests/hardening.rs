@@ -283,3 +283,44 @@ async fn trajectories_are_bounded_before_they_are_computed_and_downsampled_on_re
     assert_eq!((status, err["error"]["field"].as_str()), (422, Some("index")), "{err}");
     assert!(started.elapsed() < std::time::Duration::from_secs(5));
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_full_database_fails_the_job_and_keeps_the_server_and_earlier_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-database-mib", "2"], &[]);
+    let c = client();
+    let small = json!({"methods": ["seek"], "grid": 2, "pursuers": 1, "episodes": 100, "seed": 1});
+    let (_, first) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": small})).await;
+    let first = wait_finished(&c, &s, first["id"].as_i64().unwrap()).await;
+    assert_eq!(first["status"], "succeeded");
+    let (_, before) = get(&c, s.url(&format!("/v1/evaluations/{}", first["result"]["evaluation_id"]))).await;
+    // Far more episode rows than 2 MiB hold.
+    let big = json!({"methods": ["seek", "m3"], "grid": 2, "pursuers": 1, "episodes": 400000, "seed": 2});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": big})).await;
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert!(job["error"].as_str().unwrap().contains("full"), "{job}");
+    assert_eq!(get(&c, s.url("/healthz")).await.0, 200);
+    let (_, after) = get(&c, s.url(&format!("/v1/evaluations/{}", first["result"]["evaluation_id"]))).await;
+    assert_eq!(after, before, "earlier results are intact");
+}
+
+#[test]
+fn unusable_database_files_stop_start_up_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let corrupt = dir.path().join("corrupt.db");
+    std::fs::write(&corrupt, vec![0x5a; 8192]).unwrap();
+    let url = format!("sqlite://{}", corrupt.display());
+    let out = pegq(&["serve", "--addr", "127.0.0.1:0", "--database", &url], &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&corrupt.display().to_string()) && err.contains("not a database"), "{err}");
+    // Read-only (a file mode would not stop root, which CI runs as; the URL's mode does).
+    let empty = dir.path().join("empty.db");
+    let url = format!("sqlite://{}?mode=ro", empty.display());
+    std::fs::write(&empty, b"").unwrap();
+    let out = pegq(&["serve", "--addr", "127.0.0.1:0", "--database", &url], &[]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&empty.display().to_string()) && err.contains("readonly"), "{err}");
+}

@@ -37,7 +37,7 @@ async fn a_version_one_database_is_migrated_in_place() {
         pool.close().await;
     }
 
-    let store = Store::open(&url).await.unwrap();
+    let store = Store::open(&url, None).await.unwrap();
     let train = store.job(JobId(1)).await.unwrap().unwrap();
     assert_eq!((train.kind(), train.status), (JobKind::Train, JobStatus::Succeeded));
     assert!(matches!(&train.spec, JobSpec::Train(p) if p.seed == 1 && p.episodes == 10));

@@ -36,6 +36,9 @@ pub struct ServerConfig {
     pub max_queued_jobs: u64,
     /// Most episodes one job may ask for (evaluation episodes, training max_episodes).
     pub max_episodes: u64,
+    /// Largest size the database may grow to (SQLite's max_page_count); a job that would
+    /// grow it further fails, and the server and every earlier result stay.
+    pub max_database_bytes: Option<u64>,
     /// When set, every route but /healthz needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
     /// When set (with `api_token`), this token may read (GET) but not submit or cancel.
@@ -58,8 +61,8 @@ pub fn database_url(given: &str) -> Result<String, String> {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
-    #[error("cannot open the database: {0}")]
-    Store(#[from] crate::store::StoreError),
+    #[error("cannot open the database {url}: {source}")]
+    Store { url: String, source: crate::store::StoreError },
     #[error("cannot start the job runner: {0}")]
     Jobs(#[from] crate::jobs::JobError),
     #[error("cannot listen on {addr}: {source}")]
@@ -169,7 +172,9 @@ impl Server {
         let listener = tokio::net::TcpListener::bind(config.addr)
             .await
             .map_err(|source| ServerError::Bind { addr: config.addr, source })?;
-        let store = Store::open(&config.database_url).await?;
+        let store = Store::open(&config.database_url, config.max_database_bytes)
+            .await
+            .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })?;
         let metrics = Arc::new(Metrics::default());
         let runner = JobRunner::start(
             store.clone(),

@@ -103,13 +103,18 @@ pub struct Store {
 
 impl Store {
     /// Open (creating if needed) the database at `url` (`sqlite://PATH`) and migrate it.
-    pub async fn open(url: &str) -> Result<Store, StoreError> {
-        let options = SqliteConnectOptions::from_str(url)?
+    /// `max_bytes` caps the size it may grow to.
+    pub async fn open(url: &str, max_bytes: Option<u64>) -> Result<Store, StoreError> {
+        let mut options = SqliteConnectOptions::from_str(url)?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
+        if let Some(bytes) = max_bytes {
+            // SQLite's default page size; the cap is per connection, so every one sets it.
+            options = options.pragma("max_page_count", (bytes / 4096).max(1).to_string());
+        }
         let pool = SqlitePoolOptions::new().max_connections(8).connect_with(options).await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
         Ok(Store { pool })
