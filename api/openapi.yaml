@@ -387,7 +387,7 @@ components:
         - type: object
           properties:
             methods: { type: array, items: { $ref: "#/components/schemas/Method" }, default: [m2, m3] }
-            weights_id: { type: integer, description: Required when methods include m1 }
+            weights_id: { type: [integer, "null"], description: "Required when methods include m1 (and only then); null in the resolved params without m1" }
             episodes: { type: integer, minimum: 1, default: 1000 }
             seed: { type: integer, minimum: 0, default: 0 }
             pursuit: { $ref: "#/components/schemas/Pursuit" }

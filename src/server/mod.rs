@@ -14,7 +14,6 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, Method as HttpMethod};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
 use axum::Router;
 use subtle::ConstantTimeEq;
 
@@ -81,34 +80,51 @@ pub struct AppState {
     read_token: Option<Arc<str>>,
 }
 
+/// Every route, written once: the macro makes both the router and [`ROUTES`], the list the
+/// OpenAPI test compares with `api/openapi.yaml`.
+macro_rules! routes {
+    ($($method:ident $path:literal => $handler:path),* $(,)?) => {
+        /// (method, path) of every route the router serves.
+        pub const ROUTES: &[(&str, &str)] = &[$((stringify!($method), $path)),*];
+
+        fn api_routes() -> Router<AppState> {
+            Router::new()$(.route($path, axum::routing::$method($handler)))*
+        }
+    };
+}
+
+routes! {
+    post "/v1/jobs" => handlers::create_job,
+    get "/v1/jobs" => handlers::list_jobs,
+    get "/v1/jobs/{id}" => handlers::get_job,
+    post "/v1/jobs/{id}/cancel" => handlers::cancel_job,
+    get "/v1/weights" => handlers::list_weights,
+    get "/v1/weights/{id}" => handlers::get_weights,
+    get "/v1/weights/{id}/log" => handlers::weights_log,
+    get "/v1/evaluations" => handlers::list_evaluations,
+    get "/v1/evaluations/{id}" => handlers::get_evaluation,
+    get "/v1/evaluations/{id}/episodes" => handlers::list_episodes,
+    get "/v1/evaluations/{id}/episodes/{index}/trajectory" => handlers::trajectory,
+    get "/v1/studies" => handlers::list_studies,
+    get "/v1/studies/{id}" => handlers::get_study,
+    get "/v1/studies/{id}/cells.csv" => handlers::study_cells_csv,
+    post "/v1/games/solve" => handlers::solve_game,
+    get "/healthz" => handlers::healthz,
+    get "/metrics" => handlers::metrics,
+}
+
 /// The router with every route and middleware.
 pub fn router(state: AppState) -> Router {
-    let api = Router::new()
-        .route("/v1/jobs", post(handlers::create_job).get(handlers::list_jobs))
-        .route("/v1/jobs/{id}", get(handlers::get_job))
-        .route("/v1/jobs/{id}/cancel", post(handlers::cancel_job))
-        .route("/v1/weights", get(handlers::list_weights))
-        .route("/v1/weights/{id}", get(handlers::get_weights))
-        .route("/v1/weights/{id}/log", get(handlers::weights_log))
-        .route("/v1/evaluations", get(handlers::list_evaluations))
-        .route("/v1/evaluations/{id}", get(handlers::get_evaluation))
-        .route("/v1/evaluations/{id}/episodes", get(handlers::list_episodes))
-        .route("/v1/evaluations/{id}/episodes/{index}/trajectory", get(handlers::trajectory))
-        .route("/v1/studies", get(handlers::list_studies))
-        .route("/v1/studies/{id}", get(handlers::get_study))
-        .route("/v1/studies/{id}/cells.csv", get(handlers::study_cells_csv))
-        .route("/v1/games/solve", post(handlers::solve_game))
-        .route("/healthz", get(handlers::healthz))
-        .route("/metrics", get(handlers::metrics))
-        .fallback(|| async { ApiError::not_found("no such route") })
-        .method_not_allowed_fallback(|| async {
+    let api = api_routes().fallback(|| async { ApiError::not_found("no such route") }).method_not_allowed_fallback(
+        || async {
             ApiError {
                 status: axum::http::StatusCode::METHOD_NOT_ALLOWED,
                 code: "method_not_allowed",
                 message: "method not allowed on this route".into(),
                 field: None,
             }
-        });
+        },
+    );
     api.layer(middleware::from_fn_with_state(state.clone(), authorize))
         .layer(middleware::from_fn_with_state(state.clone(), count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))

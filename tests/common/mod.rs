@@ -90,15 +90,92 @@ pub fn client() -> reqwest::Client {
 }
 
 pub async fn get(c: &reqwest::Client, url: String) -> (u16, Value) {
-    let r = c.get(url).send().await.expect("GET");
-    let status = r.status().as_u16();
-    (status, r.json().await.unwrap_or(Value::Null))
+    let r = c.get(&url).send().await.expect("GET");
+    checked("get", &url, r).await
 }
 
 pub async fn post(c: &reqwest::Client, url: String, body: &Value) -> (u16, Value) {
-    let r = c.post(url).json(body).send().await.expect("POST");
+    let r = c.post(&url).json(body).send().await.expect("POST");
+    checked("post", &url, r).await
+}
+
+/// The body of a response, checked against api/openapi.yaml: its route, its status and (for
+/// JSON) its body must be what the spec documents.
+pub async fn checked(method: &str, url: &str, r: reqwest::Response) -> (u16, Value) {
     let status = r.status().as_u16();
-    (status, r.json().await.unwrap_or(Value::Null))
+    let json =
+        r.headers().get("content-type").is_some_and(|v| v.to_str().unwrap_or("").starts_with("application/json"));
+    let text = r.text().await.expect("a body");
+    let body = if json { serde_json::from_str(&text).expect("a JSON body") } else { Value::Null };
+    contract::check(method, url, status, json.then_some(&body));
+    (status, body)
+}
+
+/// The OpenAPI document as the tests read it.
+pub mod contract {
+    use std::sync::OnceLock;
+
+    use serde_json::Value;
+
+    pub fn spec() -> &'static Value {
+        static SPEC: OnceLock<Value> = OnceLock::new();
+        SPEC.get_or_init(|| {
+            let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
+            serde_yaml::from_str(&text).expect("api/openapi.yaml is YAML")
+        })
+    }
+
+    /// Replace every local `$ref` by what it points to (the spec's schemas are not recursive).
+    pub fn inline(value: &Value) -> Value {
+        match value {
+            Value::Object(map) => {
+                if let Some(Value::String(target)) = map.get("$ref") {
+                    let pointer = target.strip_prefix('#').expect("local references only");
+                    return inline(spec().pointer(pointer).unwrap_or_else(|| panic!("dangling $ref {target}")));
+                }
+                Value::Object(map.iter().map(|(k, v)| (k.clone(), inline(v))).collect())
+            }
+            Value::Array(items) => Value::Array(items.iter().map(inline).collect()),
+            other => other.clone(),
+        }
+    }
+
+    /// The documented path template matching `path` (`/v1/jobs/7` -> `/v1/jobs/{id}`).
+    pub fn template(path: &str) -> Option<String> {
+        let segments: Vec<&str> = path.split('/').collect();
+        spec()["paths"]
+            .as_object()?
+            .keys()
+            .find(|t| {
+                let parts: Vec<&str> = t.split('/').collect();
+                parts.len() == segments.len()
+                    && parts.iter().zip(&segments).all(|(p, s)| p == s || (p.starts_with('{') && p.ends_with('}')))
+            })
+            .cloned()
+    }
+
+    pub fn check(method: &str, url: &str, status: u16, body: Option<&Value>) {
+        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
+        let path = &path[path.find('/').unwrap_or(path.len())..];
+        let path = path.split('?').next().unwrap_or(path);
+        let Some(template) = template(path) else {
+            // Unknown routes answer the documented error shape.
+            assert_eq!(status, 404, "{method} {path} is not in the spec");
+            return;
+        };
+        let operation = &spec()["paths"][&template][method];
+        if operation.is_null() {
+            assert_eq!(status, 405, "{method} {template} is not in the spec");
+            return;
+        }
+        let response = inline(&operation["responses"][status.to_string()]);
+        assert!(!response.is_null(), "{method} {template} answered {status}, which the spec does not list");
+        let (Some(body), Some(schema)) = (body, response.pointer("/content/application~1json/schema")) else { return };
+        let validator = jsonschema::validator_for(schema).expect("the spec's schema compiles");
+        let errors: Vec<String> =
+            validator.iter_errors(body).map(|e| format!("{} at {}", e, e.instance_path)).collect();
+        assert!(errors.is_empty(), "{method} {template} {status}: the body breaks the spec: {errors:#?}\n{body}");
+    }
 }
 
 /// Poll a job until `done(job)` holds.
