@@ -62,6 +62,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         addr: "127.0.0.1:0".parse().unwrap(),
         database_url: format!("sqlite://{}", dir.join("load.db").display()),
         workers: 2,
+        worker_nice: 10,
         max_concurrent_jobs: 2,
         max_queued_jobs: 10_000,
         max_episodes: 100_000_000,
@@ -118,6 +119,63 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
     latencies
 }
 
+/// `pegq serve` in its own process, two evaluation jobs keeping both cores busy, and 64
+/// connections asking for a job as fast as they can: the latency the API keeps while it
+/// simulates, with the simulation threads at nice `nice`.
+async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Duration> {
+    use std::io::BufRead;
+    let db = dir.join(format!("load-nice{nice}.db"));
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2", "--worker-nice", &nice.to_string()])
+        .args(["--database", &format!("sqlite://{}", db.display())])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let base = line.trim().strip_prefix("pegq listening on ").unwrap().to_string();
+    let client = reqwest::Client::new();
+    let mut ids = Vec::new();
+    for seed in 0..2 {
+        let body =
+            json!({"kind": "evaluate", "params": {"methods": ["m2", "m3"], "episodes": 10_000_000, "seed": seed}});
+        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
+        ids.push(job["id"].as_i64().unwrap());
+    }
+    loop {
+        let job: Value = client.get(format!("{base}/v1/jobs/{}", ids[1])).send().await.unwrap().json().await.unwrap();
+        if job["status"] == "running" && job["progress"]["done"].as_u64().unwrap() > 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let tasks: Vec<_> = (0..64)
+        .map(|k| {
+            let (client, base, id) = (client.clone(), base.clone(), ids[k % 2]);
+            tokio::spawn(async move {
+                let mut latencies = Vec::with_capacity(100);
+                for _ in 0..100 {
+                    let start = Instant::now();
+                    let response = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap();
+                    assert_eq!(response.status().as_u16(), 200);
+                    let _ = response.bytes().await.unwrap();
+                    latencies.push(start.elapsed());
+                }
+                latencies
+            })
+        })
+        .collect();
+    let mut latencies = Vec::new();
+    for task in tasks {
+        latencies.extend(task.await.unwrap());
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    latencies.sort();
+    latencies
+}
+
 fn main() {
     // `cargo test --benches` runs bench targets with --bench absent; do nothing then.
     if !std::env::args().any(|a| a == "--bench") {
@@ -136,5 +194,15 @@ fn main() {
             percentile(&latencies, 0.99).as_secs_f64() * 1e3,
             latencies.last().unwrap().as_secs_f64() * 1e3,
         );
+        for nice in [0, 10] {
+            let latencies = latency_with_64_connections(dir.path(), nice).await;
+            println!(
+                "GET /v1/jobs/{{id}}, 64 connections, `pegq serve --worker-nice {nice}` busy with 2 jobs ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+                latencies.len(),
+                percentile(&latencies, 0.50).as_secs_f64() * 1e3,
+                percentile(&latencies, 0.99).as_secs_f64() * 1e3,
+                latencies.last().unwrap().as_secs_f64() * 1e3,
+            );
+        }
     });
 }

@@ -215,6 +215,10 @@ struct ServeArgs {
     /// Threads of the simulation pool [all cores; at most 1024].
     #[arg(long)]
     workers: Option<usize>,
+    /// Nice value (0 to 19) of the simulation threads, so the API stays responsive while they
+    /// keep every core busy; 0 runs them at the server's priority.
+    #[arg(long, default_value_t = 10)]
+    worker_nice: i32,
     /// Jobs running at once; the others wait in the queue in order.
     #[arg(long, default_value_t = 2)]
     max_concurrent_jobs: usize,
@@ -358,6 +362,9 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
     if args.max_episodes == 0 {
         return Err(Failure::Usage("--max-episodes: must be at least 1".into()));
     }
+    if !(0..=19).contains(&args.worker_nice) {
+        return Err(Failure::Usage(format!("--worker-nice: must be between 0 and 19, got {}", args.worker_nice)));
+    }
     if args.max_database_mib == Some(0) {
         return Err(Failure::Usage("--max-database-mib: must be at least 1".into()));
     }
@@ -387,6 +394,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
             addr,
             database_url,
             workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+            worker_nice: args.worker_nice,
             max_concurrent_jobs: args.max_concurrent_jobs,
             max_queued_jobs: args.max_queued_jobs,
             max_episodes: args.max_episodes,

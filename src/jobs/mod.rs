@@ -70,6 +70,9 @@ pub struct RunnerConfig {
     pub max_queued_jobs: u64,
     /// Most episodes one evaluation (or training, as max_episodes) may ask for.
     pub max_episodes: u64,
+    /// Nice value of the simulation threads (Linux; 0 leaves them at the server's priority),
+    /// so that the API answers promptly while simulations keep every core busy.
+    pub worker_nice: i32,
 }
 
 /// Flags and counters of a job running in this process.
@@ -143,9 +146,11 @@ impl JobRunner {
         if recovered > 0 {
             tracing::info!(recovered, "requeued jobs that were running when the server last stopped");
         }
+        let nice = config.worker_nice;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.workers)
             .thread_name(|i| format!("pegq-worker-{i}"))
+            .start_handler(move |_| lower_priority(nice))
             .build()
             .map_err(|e| JobError::Engine(format!("cannot start the worker pool: {e}")))?;
         let (shutdown, _) = watch::channel(false);
@@ -233,6 +238,20 @@ impl JobRunner {
         let all = u32::try_from(self.inner.config.max_concurrent_jobs).unwrap_or(u32::MAX);
         let _ = self.inner.slots.acquire_many(all).await;
     }
+}
+
+/// Lower the calling thread's priority by `nice` (on Linux a nice value belongs to a thread).
+fn lower_priority(nice: i32) {
+    #[cfg(target_os = "linux")]
+    if nice > 0 {
+        // SAFETY: plain system calls on the calling thread, with no memory passed.
+        let result = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice) };
+        if result != 0 {
+            tracing::warn!(nice, "cannot lower the priority of a simulation thread");
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
 }
 
 async fn dispatch(inner: Arc<Inner>) {

@@ -30,6 +30,8 @@ pub struct ServerConfig {
     /// `sqlite://PATH`.
     pub database_url: String,
     pub workers: usize,
+    /// Nice value of the simulation threads (0: the server's own priority).
+    pub worker_nice: i32,
     pub max_concurrent_jobs: usize,
     /// Jobs that may wait in the queue; beyond, submissions get 429.
     pub max_queued_jobs: u64,
@@ -196,6 +198,7 @@ impl Server {
             store.clone(),
             RunnerConfig {
                 workers: config.workers,
+                worker_nice: config.worker_nice,
                 max_concurrent_jobs: config.max_concurrent_jobs,
                 max_queued_jobs: config.max_queued_jobs,
                 max_episodes: config.max_episodes,
