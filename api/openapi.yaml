@@ -106,6 +106,31 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "409": { $ref: "#/components/responses/Error" }
+  /v1/jobs/{id}/events:
+    get:
+      operationId: jobEvents
+      summary: Server-sent events of one job's live progress and its end
+      description: |
+        `progress` events `{"id","done","total"}` while the job runs (at most four a second,
+        only when it moved), then one `status` event with the job (as GET /v1/jobs/{id}
+        answers it) once it has finished, and the stream ends. Comments keep the connection
+        alive meanwhile.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/events:
+    get:
+      operationId: allEvents
+      summary: Server-sent events of every job (the newest 200)
+      description: |
+        First a `status` event for every job, then a `status` event whenever a job's status
+        changes (submitted, started, finished) and `progress` events `{"id","done","total"}`
+        while jobs run, at most four a second. The stream does not end.
+      responses:
+        "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
   /v1/weights:
     get:
       operationId: listWeights

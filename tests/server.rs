@@ -393,3 +393,60 @@ async fn concurrent_jobs_share_the_pool() {
     let t = wait_finished(&c, &s, t["id"].as_i64().unwrap()).await;
     assert_eq!(t["status"], "succeeded");
 }
+
+/// The events of a server-sent event stream until it ends or `enough` holds.
+async fn read_events(
+    response: &mut reqwest::Response,
+    enough: impl Fn(&[(String, Value)]) -> bool,
+) -> Vec<(String, Value)> {
+    let mut buffer = String::new();
+    let mut events = Vec::new();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while std::time::Instant::now() < deadline && !enough(&events) {
+        let Some(chunk) = response.chunk().await.expect("the stream stays readable") else { break };
+        buffer.push_str(&String::from_utf8_lossy(&chunk));
+        while let Some(end) = buffer.find("\n\n") {
+            let block: String = buffer.drain(..end + 2).collect();
+            let name = block.lines().find_map(|l| l.strip_prefix("event: ")).map(str::to_string);
+            let data = block.lines().find_map(|l| l.strip_prefix("data: "));
+            if let (Some(name), Some(data)) = (name, data) {
+                events.push((name, serde_json::from_str(data).expect("event data is JSON")));
+            }
+        }
+    }
+    events
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn live_progress_streams_as_server_sent_events() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
+    let c = client();
+    let mut all = c.get(s.url("/v1/events")).send().await.unwrap();
+    assert_eq!(all.headers()["content-type"], "text/event-stream");
+    let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 10000, "seed": 4});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
+    let id = job["id"].as_i64().unwrap();
+    let mut one = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
+    assert_eq!(one.status().as_u16(), 200);
+    let events = read_events(&mut one, |_| false).await;
+    // Progress while it ran, never backwards, then its end; then the stream closed.
+    let progress: Vec<u64> =
+        events.iter().filter(|(n, _)| n == "progress").map(|(_, d)| d["done"].as_u64().unwrap()).collect();
+    assert!(progress.len() >= 2, "{events:?}");
+    assert!(progress.windows(2).all(|w| w[0] < w[1]), "{progress:?}");
+    assert!(events.iter().all(|(n, d)| n != "progress" || d["total"] == 10000));
+    let (last, job) = events.last().unwrap();
+    assert_eq!((last.as_str(), job["status"].as_str()), ("status", Some("succeeded")));
+    assert_eq!(job["progress"]["done"], 10000);
+    // The all-jobs stream saw it queued or running, then finished.
+    let seen =
+        read_events(&mut all, |e| e.iter().any(|(n, d)| n == "status" && d["id"] == id && d["status"] == "succeeded"))
+            .await;
+    assert!(seen.iter().any(|(n, d)| n == "status" && d["id"] == id && d["status"] == "succeeded"), "{seen:?}");
+    // A finished job's stream ends at once with its status; unknown jobs are 404.
+    let mut again = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
+    let events = read_events(&mut again, |_| false).await;
+    assert_eq!(events.len(), 1);
+    assert_eq!(get(&c, s.url("/v1/jobs/999/events")).await.0, 404);
+}

@@ -23,20 +23,12 @@ use crate::engine::study::{PairedCount, Variant};
 pub const MAX_STUDY_CELLS: usize = 1_000;
 /// Most M-1 weight vectors one study may train or use (training seeds times evader speeds).
 pub const MAX_STUDY_RUNS: usize = 200;
-/// Evaluation parameters a study may vary (any but methods, episodes and seed).
-pub const VARY_FIELDS: [&str; 11] = [
-    "pursuers",
-    "pursuer_speed",
-    "pursuer_speeds",
-    "evader_speed",
-    "grid",
-    "dt",
-    "capture_radius",
-    "target_radius",
-    "max_time",
-    "capture_check",
-    "pursuit",
-];
+/// Whether a study may vary `field`: any evaluation parameter but methods, episodes, seed,
+/// weights and initial conditions, that is every game field and the pursuit law.
+pub fn can_vary(field: &str) -> bool {
+    GAME_FIELDS.contains(&field) || field == "pursuit"
+}
+
 const STUDY_FIELDS: [&str; 8] = ["name", "episodes", "seed", "methods", "game", "vary", "train", "weights_ids"];
 const DEFAULT_METHODS: [Method; 3] = [Method::M1, Method::M2, Method::M3];
 
@@ -144,15 +136,13 @@ impl StudyInput {
             Some(_) => Err(ParamError::new(key, "must be an object")),
         };
         let game = object(&mut params, "game")?;
-        let mut game_fields: Vec<&str> = GAME_FIELDS.to_vec();
-        game_fields.push("pursuit");
-        reject_unknown_keys(&game, &[&game_fields]).map_err(|e| e.within("game"))?;
+        reject_unknown_keys(&game, &[&GAME_FIELDS, &["pursuit"]]).map_err(|e| e.within("game"))?;
         let mut vary = BTreeMap::new();
         for (key, values) in object(&mut params, "vary")? {
-            if !VARY_FIELDS.contains(&key.as_str()) {
+            if !can_vary(&key) {
                 return Err(ParamError::new(
                     format!("vary.{key}"),
-                    format!("cannot vary '{key}' (vary takes {})", VARY_FIELDS.join(", ")),
+                    format!("cannot vary '{key}' (vary takes {} and pursuit)", GAME_FIELDS.join(", ")),
                 ));
             }
             match values {

@@ -100,6 +100,8 @@ routes! {
     get "/v1/jobs" => handlers::list_jobs,
     get "/v1/jobs/{id}" => handlers::get_job,
     post "/v1/jobs/{id}/cancel" => handlers::cancel_job,
+    get "/v1/jobs/{id}/events" => handlers::job_events,
+    get "/v1/events" => handlers::all_events,
     get "/v1/weights" => handlers::list_weights,
     get "/v1/weights/{id}" => handlers::get_weights,
     get "/v1/weights/{id}/log" => handlers::weights_log,

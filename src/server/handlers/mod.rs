@@ -2,12 +2,14 @@
 //! paging, and the JSON shapes of jobs and evaluations.
 
 mod evaluations;
+mod events;
 mod games;
 mod jobs;
 mod studies;
 mod weights;
 
 pub use evaluations::{get_evaluation, list_episodes, list_evaluations, trajectory};
+pub use events::{all_events, job_events};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use studies::{get_study, list_studies, study_cells_csv};
