@@ -178,6 +178,20 @@ paths:
                   log: { type: array, items: { $ref: "#/components/schemas/TrainingEpisode" } }
                   next_cursor: { type: [string, "null"] }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/weights/{id}/curve.svg:
+    get:
+      operationId: getTrainingCurveSvg
+      summary: The training curve from the stored log
+      description: |
+        The return and the captured and reached shares (moving averages over 50 episodes) and
+        |delta w| per episode (log scale). Logs over 100,000 episodes are sampled evenly. The
+        log stores no per-episode weights, so they are not drawn.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/evaluations:
     get:
       operationId: listEvaluations
@@ -297,6 +311,48 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}/episodes/{index}/trajectory.svg:
+    get:
+      operationId: getTrajectorySvg
+      summary: The game as a picture, every method side by side (or the one named)
+      description: |
+        Pursuers red with capture disks every so often and at the end (enlarged to stay
+        visible), the evader green, the target black; equal aspect. The same bounds, stride and
+        max_points as the JSON trajectory (max_points shared by the methods shown).
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
+        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
+        - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
+        - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
+      responses:
+        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}/rates.svg:
+    get:
+      operationId: getRatesSvg
+      summary: Each method's captured, reached and timeout rates as bars with 95% intervals
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/plot.svg:
+    get:
+      operationId: getStudyPlotSvg
+      summary: An outcome rate against a varied parameter, with interval bars, one line per method
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
+        - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
+      responses:
+        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/games/solve:
     post:
       operationId: solveGame

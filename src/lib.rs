@@ -4,6 +4,7 @@
 //! See ARCHITECTURE.md for the code map.
 
 pub mod bench;
+pub mod charts;
 pub mod domain;
 pub mod engine;
 pub mod experiments;

@@ -137,6 +137,9 @@ struct EvalArgs {
     /// Which episode --trajectory records [0].
     #[arg(long, default_value_t = 0, requires = "trajectory")]
     trajectory_episode: u64,
+    /// Draw the recorded game of every method side by side to this SVG file.
+    #[arg(long, requires = "trajectory")]
+    svg: Option<PathBuf>,
     /// Worker threads [all cores].
     #[arg(long)]
     threads: Option<usize>,
@@ -201,6 +204,9 @@ struct BenchArgs {
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
+    /// Draw the per-stage cost against N for every method (log scale) to this SVG file.
+    #[arg(long)]
+    svg: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -503,8 +509,10 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
     })?;
     let spec = params.to_spec();
     let evaluator = Evaluator::new(&spec)?;
-    if let Some(path) = &args.trajectory {
-        writable(path, "--trajectory")?;
+    for (path, flag) in [(&args.trajectory, "--trajectory"), (&args.svg, "--svg")] {
+        if let Some(path) = path {
+            writable(path, flag)?;
+        }
     }
     if args.trajectory.is_some() && args.trajectory_episode >= evaluator.episodes() {
         return Err(Failure::Usage(format!(
@@ -529,6 +537,21 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         let trajectories: std::collections::BTreeMap<Method, _> =
             evaluator.methods().iter().map(|&m| (m, evaluator.play(m, args.trajectory_episode, true))).collect();
         write_json(path, &trajectories)?;
+        if let Some(svg) = &args.svg {
+            let panels: Vec<pegq::charts::TrajectoryPanel<'_>> = trajectories
+                .iter()
+                .map(|(method, episode)| pegq::charts::TrajectoryPanel {
+                    title: method.label().to_string(),
+                    trajectory: episode.trajectory.as_ref().expect("recorded"),
+                    capture_radius: evaluator.game().capture_radius(),
+                    outcome: episode.outcome,
+                    final_time: episode.final_time,
+                })
+                .collect();
+            let picture = pegq::charts::trajectories_svg(&panels).map_err(|e| Failure::Runtime(e.to_string()))?;
+            std::fs::write(svg, picture)
+                .map_err(|e| Failure::Runtime(format!("cannot write {}: {e}", svg.display())))?;
+        }
     }
     if args.json {
         // The statistics with the setting they come from (every default resolved).
@@ -653,7 +676,14 @@ fn bench(args: BenchArgs) -> Result<(), Failure> {
         episodes: args.episodes,
         ..pegq::bench::BenchSpec::standard(weights)
     };
+    if let Some(path) = &args.svg {
+        writable(path, "--svg")?;
+    }
     let report = pegq::bench::run(&spec)?;
+    if let Some(path) = &args.svg {
+        let picture = pegq::charts::cost_svg(&report.decision).map_err(|e| Failure::Runtime(e.to_string()))?;
+        std::fs::write(path, picture).map_err(|e| Failure::Runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
     if args.json {
         print_json(&report)
     } else {

@@ -360,3 +360,35 @@ fn faster_pursuers_never_capture_less_with_the_continuous_check() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("--dt"), "{}", stderr(&out));
 }
+
+#[test]
+fn eval_and_bench_draw_their_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json, svg) = (dir.path().join("fig3.json"), dir.path().join("fig3.svg"));
+    let out = pegq(&[
+        "eval",
+        "--scenario",
+        "fig3",
+        "--methods",
+        "m2,m3",
+        "--evader-speed",
+        "1",
+        "--trajectory",
+        json.to_str().unwrap(),
+        "--svg",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("an SVG document");
+    let evader_paths =
+        doc.descendants().filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some("#4DAF4A")).count();
+    assert_eq!(evader_paths, 2, "one panel per method");
+    let cost = dir.path().join("cost.svg");
+    let out =
+        pegq(&["bench", "--decisions", "20", "--episodes", "2", "--pursuers", "1,3", "--svg", cost.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&cost).unwrap();
+    roxmltree::Document::parse(&text).expect("an SVG document");
+    assert!(text.contains("M-1") && text.contains("M-2") && text.contains("M-3"));
+}

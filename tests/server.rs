@@ -450,3 +450,62 @@ async fn live_progress_streams_as_server_sent_events() {
     assert_eq!(events.len(), 1);
     assert_eq!(get(&c, s.url("/v1/jobs/999/events")).await.0, 404);
 }
+
+/// (fill, height) of the outcome bars in a rates picture.
+fn outcome_bars(svg: &str) -> Vec<(String, f64)> {
+    let fills: Vec<String> =
+        pegq::charts::OUTCOME_FILLS.iter().map(|c| format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2)).collect();
+    let doc = roxmltree::Document::parse(svg).expect("the picture is XML");
+    doc.descendants()
+        .filter(|n| n.has_tag_name("rect"))
+        .filter_map(|n| {
+            let fill = n.attribute("fill")?.to_string();
+            fills.contains(&fill).then(|| (fill, n.attribute("height").unwrap().parse().unwrap()))
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn pictures_of_an_evaluation_match_its_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let params = json!({"methods": ["m2", "m3", "seek"], "pursuers": 3, "grid": 5, "episodes": 300, "seed": 9});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    let id = job["result"]["evaluation_id"].as_i64().unwrap();
+    let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{id}"))).await;
+    let r = c.get(s.url(&format!("/v1/evaluations/{id}/rates.svg"))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "image/svg+xml");
+    let bars = outcome_bars(&r.text().await.unwrap());
+    // Three bars a method (then three legend swatches), each its share of the full height.
+    let full: f64 = bars[..3].iter().map(|b| b.1).sum();
+    for (k, method) in ["m2", "m3", "seek"].iter().enumerate() {
+        for (j, outcome) in ["captured", "reached", "timeout"].iter().enumerate() {
+            let rate = e["methods"][method][outcome]["rate"].as_f64().unwrap();
+            let height = bars[3 * k + j].1;
+            assert!((height - rate * full).abs() <= 1.5, "{method} {outcome}: {height} px for {rate} of {full}");
+        }
+    }
+    // The game: a panel per method, each with one path per pursuer and one for the evader.
+    let r = c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let svg = r.text().await.unwrap();
+    let doc = roxmltree::Document::parse(&svg).expect("the picture is XML");
+    let stroked = |color: &str| {
+        doc.descendants().filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some(color)).count()
+    };
+    assert_eq!((stroked("#B2182B"), stroked("#4DAF4A")), (3 * 3, 3), "{svg}");
+    assert!(doc.descendants().filter(|n| n.has_tag_name("circle")).count() >= 3 * 3 * 2);
+    for label in ["M-2", "M-3", "Seek"] {
+        assert!(svg.contains(label), "{label}");
+    }
+    let one = c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg?method=m3"))).send().await.unwrap();
+    let one = roxmltree::Document::parse(&one.text().await.unwrap())
+        .unwrap()
+        .descendants()
+        .filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some("#4DAF4A"))
+        .count();
+    assert_eq!(one, 1);
+    assert_eq!(get(&c, s.url(&format!("/v1/evaluations/{id}/episodes/300/trajectory.svg"))).await.0, 404);
+}

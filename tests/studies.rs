@@ -172,6 +172,21 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         assert_eq!(row[col("pursuers")], cell["setting"]["pursuers"].to_string());
     }
 
+    // The pictures: a rate against a varied parameter, and a training curve.
+    let r = c.get(s.url(&format!("/v1/studies/{study_id}/plot.svg?x=pursuers&outcome=reached"))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "image/svg+xml");
+    let svg = r.text().await.unwrap();
+    roxmltree::Document::parse(&svg).expect("the plot is XML");
+    // One line per method and pursuit law: m1, m2 and seek under relay and relay_intercept.
+    for label in ["m2 (pursuit = \"relay\")", "seek (pursuit = \"relay_intercept\")", "m1 (pursuit"] {
+        assert!(svg.contains(&label.replace('"', "&quot;")) || svg.contains(label), "{label} missing");
+    }
+    let (status, err) = get(&c, s.url(&format!("/v1/studies/{study_id}/plot.svg?x=grid"))).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("x")));
+    let r = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    roxmltree::Document::parse(&r.text().await.unwrap()).expect("the curve is XML");
+
     // The command line runs the same study to the same numbers.
     let cli = cli_study(dir.path(), &params);
     for (local, served) in cli["cells"].as_array().unwrap().iter().zip(cells) {

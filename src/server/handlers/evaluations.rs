@@ -10,11 +10,13 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_json, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
-use crate::engine::episode::Trajectory;
+use crate::engine::episode::{EpisodeResult, Trajectory};
 use crate::engine::evaluation::Evaluator;
 use crate::engine::policy::Method;
+use crate::engine::stats::MethodStats;
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
@@ -110,17 +112,31 @@ pub async fn list_episodes(
     Ok(page_json("episodes", items, next))
 }
 
-pub async fn trajectory(
-    State(state): State<AppState>,
-    Path((id, index)): Path<(String, String)>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Response> {
-    let e = find_evaluation(&state, &id).await?;
+/// Which replays a trajectory request asks for, and how finely to record them.
+struct Replay {
+    evaluation: EvaluationRecord,
+    evaluator: Evaluator,
+    index: u64,
+    methods: Vec<Method>,
+    stride: Option<u32>,
+    max_points: usize,
+}
+
+/// Parse and check a trajectory request. `all_methods_by_default` lets the picture show every
+/// method side by side when none is named.
+async fn replay_request(
+    state: &AppState,
+    id: &str,
+    index: &str,
+    q: HashMap<String, String>,
+    all_methods_by_default: bool,
+) -> ApiResult<Replay> {
+    let e = find_evaluation(state, id).await?;
     let mut q = QueryParams::new(q);
-    let method = match q.take::<Method>("method")? {
-        Some(m) if e.methods.contains(&m) => m,
+    let methods = match q.take::<Method>("method")? {
+        Some(m) if e.methods.contains(&m) => vec![m],
         Some(m) => return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id))),
-        None if e.methods.len() == 1 => e.methods[0],
+        None if e.methods.len() == 1 || all_methods_by_default => e.methods.clone(),
         None => return Err(ApiError::invalid("method", "required: this evaluation ran several methods")),
     };
     let stride = q.take::<u32>("stride")?;
@@ -135,12 +151,12 @@ pub async fn trajectory(
     let evaluator = evaluator_of(&e)?;
     // Bound the work before doing any: a replay costs up to its stages times its players.
     let players = evaluator.game().pursuers() + 1;
-    let work = u64::from(evaluator.game().max_stages()) * players as u64;
+    let work = u64::from(evaluator.game().max_stages()) * players as u64 * methods.len() as u64;
     if work > MAX_REPLAY_POSITIONS {
         return Err(ApiError::invalid(
             "index",
             format!(
-                "replaying an episode of this evaluation may take {work} player-stages, above this server's limit of {MAX_REPLAY_POSITIONS}"
+                "replaying this episode may take {work} player-stages, above this server's limit of {MAX_REPLAY_POSITIONS}"
             ),
         ));
     }
@@ -150,51 +166,124 @@ pub async fn trajectory(
         .filter(|&i| i < evaluator.episodes())
         .ok_or_else(|| ApiError::not_found(format!("evaluation {} has no episode '{index}'", e.id)))?;
     // A running or cancelled evaluation has not played every episode: replay only those it did.
-    if !e.is_complete() && !state.store.has_episode(e.id, index, method).await? {
-        return Err(ApiError::not_found(format!("evaluation {} has not played episode {index} of {method}", e.id)));
-    }
-    // One episode is milliseconds to seconds of simulation: keep it off the async runtime.
-    // Without a stride, replay once unrecorded to learn its length and pick the stride that
-    // keeps the response within max_points positions.
-    let result = tokio::task::spawn_blocking(move || {
-        let stride = match stride {
-            Some(s) => s,
-            None => {
-                // Recorded frames are ceil(stages / stride) + 1 (the first and the last).
-                let stages = u64::from(evaluator.play(method, index, false).stages);
-                let frames = (max_points / players).max(2) as u64;
-                stages.div_ceil(frames - 1).clamp(1, u64::from(u32::MAX)) as u32
-            }
-        };
-        let episode = evaluator.play_recording_every(method, index, stride);
-        let recorded = episode.trajectory.as_ref().map_or(0, |t| t.evader.len()) * players;
-        if recorded > max_points {
-            return Err((episode.stages, recorded));
+    for &method in &methods {
+        if !e.is_complete() && !state.store.has_episode(e.id, index, method).await? {
+            return Err(ApiError::not_found(format!("evaluation {} has not played episode {index} of {method}", e.id)));
         }
-        Ok((evaluator.initial_conditions(index), episode))
+    }
+    Ok(Replay { evaluation: e, evaluator, index, methods, stride, max_points })
+}
+
+/// Replay the requested episodes off the async runtime, each recorded at the stride that keeps
+/// all of them within `max_points` positions (without a stride, a first unrecorded replay
+/// learns the length).
+async fn replayed(r: &Replay) -> ApiResult<Vec<(Method, EpisodeResult)>> {
+    let (evaluator, methods, index, stride, max_points) =
+        (r.evaluator.clone(), r.methods.clone(), r.index, r.stride, r.max_points);
+    let players = evaluator.game().pursuers() + 1;
+    let result = tokio::task::spawn_blocking(move || {
+        let budget = (max_points / methods.len()).max(1);
+        let mut out = Vec::with_capacity(methods.len());
+        for method in methods {
+            let stride = match stride {
+                Some(s) => s,
+                None => {
+                    // Recorded frames are ceil(stages / stride) + 1 (the first and the last).
+                    let stages = u64::from(evaluator.play(method, index, false).stages);
+                    let frames = (budget / players).max(2) as u64;
+                    stages.div_ceil(frames - 1).clamp(1, u64::from(u32::MAX)) as u32
+                }
+            };
+            let episode = evaluator.play_recording_every(method, index, stride);
+            let recorded = episode.trajectory.as_ref().map_or(0, |t| t.evader.len()) * players;
+            if recorded > budget {
+                return Err((episode.stages, recorded));
+            }
+            out.push((method, episode));
+        }
+        Ok(out)
     })
     .await
     .map_err(ApiError::internal)?;
-    let (initial, episode) = result.map_err(|(stages, recorded)| {
+    result.map_err(|(stages, recorded)| {
         ApiError::invalid(
             "stride",
             format!("episode {index} has {stages} stages: {recorded} positions at this stride exceed max_points ({max_points})"),
         )
-    })?;
+    })
+}
+
+pub async fn trajectory(
+    State(state): State<AppState>,
+    Path((id, index)): Path<(String, String)>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Response> {
+    let request = replay_request(&state, &id, &index, q, false).await?;
+    let (method, episode) = replayed(&request).await?.remove(0);
     let head = json!({
-        "evaluation_id": e.id,
-        "index": index,
+        "evaluation_id": request.evaluation.id,
+        "index": request.index,
         "method": method,
         "outcome": episode.outcome,
         "stages": episode.stages,
         "final_time": episode.final_time,
-        "initial_conditions": initial,
+        "initial_conditions": request.evaluator.initial_conditions(request.index),
     });
     let trajectory = episode.trajectory.expect("recorded");
     let body = Body::from_stream(futures_util::stream::iter(
         trajectory_json_chunks(head, trajectory).map(Ok::<_, std::convert::Infallible>),
     ));
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+}
+
+fn svg_response(svg: String) -> Response {
+    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
+}
+
+/// The game as in the paper's figures; every method of the evaluation side by side unless
+/// `method` names one.
+pub async fn trajectory_svg(
+    State(state): State<AppState>,
+    Path((id, index)): Path<(String, String)>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Response> {
+    let request = replay_request(&state, &id, &index, q, true).await?;
+    let played = replayed(&request).await?;
+    let capture_radius = request.evaluator.game().capture_radius();
+    let svg = tokio::task::spawn_blocking(move || {
+        let panels: Vec<TrajectoryPanel<'_>> = played
+            .iter()
+            .map(|(method, episode)| TrajectoryPanel {
+                title: method.label().to_string(),
+                trajectory: episode.trajectory.as_ref().expect("recorded"),
+                capture_radius,
+                outcome: episode.outcome,
+                final_time: episode.final_time,
+            })
+            .collect();
+        trajectories_svg(&panels)
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::internal)?;
+    Ok(svg_response(svg))
+}
+
+/// Each method's outcome rates as bars with their 95% intervals.
+pub async fn rates_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Response> {
+    QueryParams::new(q).finish()?;
+    let e = find_evaluation(&state, &id).await?;
+    let (methods, partial, _) = super::evaluation_stats(&state, &e).await?;
+    let stats: std::collections::BTreeMap<Method, MethodStats> =
+        serde_json::from_value(methods).map_err(ApiError::internal)?;
+    let bars: Vec<(String, MethodStats)> = stats.into_iter().map(|(m, s)| (m.label().to_string(), s)).collect();
+    let title = format!("Evaluation {}: {} games{}", e.id, e.params.episodes, if partial { " (partial)" } else { "" });
+    let svg = charts_rates_svg(&title, &bars).map_err(ApiError::internal)?;
+    Ok(svg_response(svg))
 }
 
 /// The items of a JSON list without its brackets, led by a comma unless `first`.

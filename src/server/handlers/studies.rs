@@ -109,3 +109,55 @@ pub async fn study_cells_csv(State(state): State<AppState>, Path(id): Path<Strin
     let csv = cells_csv(&study.params.vary, &cells);
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
 }
+
+/// An outcome rate against one varied parameter, one line per method (and per value of the
+/// other varied parameters), with interval bars.
+pub async fn plot_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Response> {
+    let study = find_study(&state, &id).await?;
+    let mut q = QueryParams::new(q);
+    let x = match q.take::<String>("x")? {
+        Some(x) if study.params.vary.contains_key(&x) => x,
+        Some(x) => return Err(ApiError::invalid("x", format!("the study does not vary '{x}'"))),
+        None => match study.params.vary.keys().next() {
+            Some(first) => first.clone(),
+            None => return Err(ApiError::invalid("x", "the study varies nothing to plot against")),
+        },
+    };
+    let outcome =
+        q.take::<crate::engine::dynamics::Outcome>("outcome")?.unwrap_or(crate::engine::dynamics::Outcome::Captured);
+    q.finish()?;
+    let values = &study.params.vary[&x];
+    // Numbers are plotted at their value, anything else at its place in the list.
+    let position = |v: &Value| v.as_f64().unwrap_or_else(|| values.iter().position(|w| w == v).unwrap_or(0) as f64);
+    let mut lines: BTreeMap<String, crate::charts::StudyLine> = BTreeMap::new();
+    for cell in cells(&state, &study).await? {
+        let rest: Vec<String> =
+            cell.setting.iter().filter(|(k, _)| **k != x).map(|(k, v)| format!("{k} = {v}")).collect();
+        let at = position(&cell.setting[&x]);
+        for (method, stats) in &cell.methods {
+            let rate = &stats[outcome.as_str()];
+            let (Some(r), Some(lo), Some(hi)) =
+                (rate["rate"].as_f64(), rate["ci95"][0].as_f64(), rate["ci95"][1].as_f64())
+            else {
+                continue;
+            };
+            let label = if rest.is_empty() { method.clone() } else { format!("{method} ({})", rest.join(", ")) };
+            lines
+                .entry(label.clone())
+                .or_insert_with(|| crate::charts::StudyLine { label, points: Vec::new() })
+                .points
+                .push((at, r, [lo, hi]));
+        }
+    }
+    let mut lines: Vec<_> = lines.into_values().collect();
+    for line in &mut lines {
+        line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let title = format!("Study {} ({})", study.id, study.name);
+    let svg = crate::charts::study_plot_svg(&title, &x, outcome.as_str(), &lines).map_err(ApiError::internal)?;
+    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}

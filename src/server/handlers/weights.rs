@@ -65,3 +65,38 @@ pub async fn weights_log(
     let items = log.iter().map(|e| serde_json::to_value(e).expect("log entries serialize")).collect();
     Ok(page_json("log", items, next))
 }
+
+/// Episodes a training curve may draw: longer logs are sampled evenly.
+const CURVE_EPISODES: u64 = 100_000;
+
+/// The training curve of a weight vector, from its stored log.
+pub async fn curve_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<axum::response::Response> {
+    use axum::response::IntoResponse;
+    QueryParams::new(q).finish()?;
+    let weights = find_weights(&state, &id).await?;
+    let every = weights.episodes.div_ceil(CURVE_EPISODES).max(1);
+    let mut log = Vec::new();
+    let mut from = 0;
+    loop {
+        let page = state.store.training_log(weights.job_id, weights.run, from, 10_000).await?;
+        let Some(last) = page.last() else { break };
+        from = last.episode + 1;
+        log.extend(page.into_iter().filter(|e| e.episode % every == 0));
+    }
+    let title = format!(
+        "Weights {} ({} episodes{}{})",
+        weights.id,
+        weights.episodes,
+        if every > 1 { format!(", every {every}th drawn") } else { String::new() },
+        if weights.partial { ", cancelled" } else { "" }
+    );
+    let svg = tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::internal)?;
+    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}
