@@ -57,6 +57,30 @@ async fn store_throughput(dir: &std::path::Path) -> f64 {
     (ROWS / BATCH_ROWS * BATCH_ROWS) as f64 / start.elapsed().as_secs_f64()
 }
 
+/// Submit two long evaluations and wait until both run and have stored a batch.
+async fn two_running_jobs(client: &reqwest::Client, base: &str) -> Vec<i64> {
+    let mut ids = Vec::new();
+    for seed in 0..2 {
+        let body =
+            json!({"kind": "evaluate", "params": {"methods": ["m2", "m3"], "episodes": 10_000_000, "seed": seed}});
+        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
+        ids.push(job["id"].as_i64().unwrap());
+    }
+    loop {
+        let mut ready = 0;
+        for id in &ids {
+            let job: Value = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
+            if job["status"] == "running" && job["progress"]["done"].as_u64().unwrap() > 0 {
+                ready += 1;
+            }
+        }
+        if ready == ids.len() {
+            return ids;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
     let config = ServerConfig {
         addr: "127.0.0.1:0".parse().unwrap(),
@@ -77,27 +101,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         let _ = stopped.await;
     }));
     let client = reqwest::Client::new();
-    let mut ids = Vec::new();
-    for seed in 0..2 {
-        let body =
-            json!({"kind": "evaluate", "params": {"methods": ["m2", "m3"], "episodes": 10_000_000, "seed": seed}});
-        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
-        ids.push(job["id"].as_i64().unwrap());
-    }
-    // Wait until both jobs run and have stored a batch.
-    loop {
-        let mut ready = 0;
-        for id in &ids {
-            let job: Value = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
-            if job["status"] == "running" && job["progress"]["done"].as_u64().unwrap() > 0 {
-                ready += 1;
-            }
-        }
-        if ready == ids.len() {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let ids = two_running_jobs(&client, &base).await;
     eprintln!("both jobs running; measuring");
     let mut latencies = Vec::with_capacity(REQUESTS);
     for k in 0..REQUESTS {
@@ -136,20 +140,7 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
     std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
     let base = line.trim().strip_prefix("pegq listening on ").unwrap().to_string();
     let client = reqwest::Client::new();
-    let mut ids = Vec::new();
-    for seed in 0..2 {
-        let body =
-            json!({"kind": "evaluate", "params": {"methods": ["m2", "m3"], "episodes": 10_000_000, "seed": seed}});
-        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
-        ids.push(job["id"].as_i64().unwrap());
-    }
-    loop {
-        let job: Value = client.get(format!("{base}/v1/jobs/{}", ids[1])).send().await.unwrap().json().await.unwrap();
-        if job["status"] == "running" && job["progress"]["done"].as_u64().unwrap() > 0 {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let ids = two_running_jobs(&client, &base).await;
     let tasks: Vec<_> = (0..64)
         .map(|k| {
             let (client, base, id) = (client.clone(), base.clone(), ids[k % 2]);
