@@ -146,6 +146,9 @@ struct EvalArgs {
     /// Print the statistics as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -185,6 +188,9 @@ struct TrainArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -254,6 +260,9 @@ struct StudyArgs {
     /// Worker threads [all cores].
     #[arg(long)]
     threads: Option<usize>,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -284,6 +293,9 @@ struct ReproduceArgs {
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// A failure, reported as `error: ...` with exit code 2 for bad input and 1 otherwise.
@@ -457,25 +469,40 @@ fn print_json(value: &impl serde::Serialize) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Progress on a terminal's stderr, silent otherwise.
+/// A progress bar on stderr when it is a terminal (episodes done, rate, time left); nothing
+/// otherwise or with `--quiet`.
 struct Progress {
-    enabled: bool,
+    bar: indicatif::ProgressBar,
+    started: std::time::Instant,
 }
 
 impl Progress {
-    fn new() -> Self {
-        Self { enabled: std::io::stderr().is_terminal() }
+    fn new(quiet: bool) -> Self {
+        let bar = if quiet || !std::io::stderr().is_terminal() {
+            indicatif::ProgressBar::hidden()
+        } else {
+            indicatif::ProgressBar::with_draw_target(Some(0), indicatif::ProgressDrawTarget::stderr())
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {human_pos}/{human_len} episodes, {msg}, {eta} left",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        Self { bar, started: std::time::Instant::now() }
     }
-    fn show(&self, line: std::fmt::Arguments) {
-        if self.enabled {
-            eprint!("\r\x1b[2K  {line}");
-            let _ = std::io::stderr().flush();
-        }
+
+    fn set(&self, done: u64, total: u64, label: impl Into<std::borrow::Cow<'static, str>>) {
+        let rate = done as f64 / self.started.elapsed().as_secs_f64().max(1e-3);
+        self.bar.set_length(total);
+        self.bar.set_position(done);
+        self.bar.set_prefix(label);
+        self.bar.set_message(format!("{rate:.0}/s"));
     }
+
     fn finish(&self) {
-        if self.enabled {
-            eprint!("\r\x1b[2K");
-        }
+        self.bar.finish_and_clear();
     }
 }
 
@@ -522,13 +549,14 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         )));
     }
     let pool = thread_pool(args.threads)?;
-    let progress = Progress::new();
+    let progress = Progress::new(args.quiet);
     let per_episode = evaluator.methods().len() as u64;
     let mut done = 0u64;
+    progress.set(0, evaluator.episodes(), "eval");
     let report = pool.install(|| {
         evaluator.run(|batch| {
             done += batch.len() as u64 / per_episode;
-            progress.show(format_args!("{done}/{} episodes", evaluator.episodes()));
+            progress.set(done, evaluator.episodes(), "eval");
             ControlFlow::Continue(())
         })
     });
@@ -585,15 +613,11 @@ fn train_command(args: TrainArgs) -> Result<(), Failure> {
     if let Some(path) = &args.out {
         writable(path, "--out")?;
     }
-    let progress = Progress::new();
+    let progress = Progress::new(args.quiet);
     let result = train(&spec, |log| {
         if log.episode % 50 == 0 {
-            progress.show(format_args!(
-                "episode {} of {}: |delta w| = {:.3e}",
-                log.episode + 1,
-                spec.episodes,
-                log.delta_w
-            ));
+            let total = spec.episodes.max(log.episode + 1);
+            progress.set(log.episode + 1, total, format!("train |delta w| {:.1e}", log.delta_w));
         }
     })?;
     progress.finish();
@@ -627,12 +651,12 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
         capture_check: args.capture_check,
     };
     let pool = thread_pool(args.threads)?;
-    let progress = Progress::new();
+    let progress = Progress::new(args.quiet);
     if args.readings {
         let readings = pool
             .install(|| {
                 pegq::experiments::reproduce_readings(&spec, |name, done, total| {
-                    progress.show(format_args!("{name}: {done}/{total} episodes"));
+                    progress.set(done, total, name.to_string());
                 })
             })
             .map_err(reproduce_failure)?;
@@ -647,7 +671,7 @@ fn reproduce(args: ReproduceArgs) -> Result<(), Failure> {
     }
     let mut results = Vec::new();
     for table in paper_tables() {
-        progress.show(format_args!("{}", table.name));
+        progress.set(0, 1, table.name);
         let result = pool.install(|| reproduce_table(&table, &spec)).map_err(reproduce_failure)?;
         if !args.json {
             progress.finish();
@@ -709,11 +733,11 @@ fn study(args: StudyArgs) -> Result<(), Failure> {
         writable(path, "--csv")?;
     }
     let pool = thread_pool(args.threads)?;
-    let progress = Progress::new();
+    let progress = Progress::new(args.quiet);
     let cells = pool
         .install(|| {
             pegq::experiments::run_study(&params, |done, total| {
-                progress.show(format_args!("{done}/{total} episodes"));
+                progress.set(done, total, "study");
             })
         })
         .map_err(|e| Failure::Runtime(e.to_string()))?;

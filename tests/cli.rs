@@ -392,3 +392,25 @@ fn eval_and_bench_draw_their_pictures() {
     roxmltree::Document::parse(&text).expect("an SVG document");
     assert!(text.contains("M-1") && text.contains("M-2") && text.contains("M-3"));
 }
+
+#[test]
+fn progress_bars_show_on_a_terminal_only() {
+    // Off a terminal: nothing on stderr.
+    let args = ["eval", "--methods", "m3", "--pursuers", "3", "--grid", "4", "--episodes", "5000"];
+    let out = pegq(&args);
+    assert!(out.status.success());
+    assert!(out.stderr.is_empty(), "{}", stderr(&out));
+    // On a pseudo-terminal (util-linux `script`): a bar with episodes and the rate, unless --quiet.
+    let on_terminal = |extra: &str| {
+        let command = format!("{} {} {extra}", env!("CARGO_BIN_EXE_pegq"), args.join(" "));
+        let out = Command::new("script").args(["-qec", &command, "/dev/null"]).output().expect("script runs");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let shown = on_terminal("");
+    assert!(shown.contains("/5,000 episodes") && shown.contains("/s"), "{shown}");
+    assert!(shown.contains("Outcome of games"));
+    let quiet = on_terminal("--quiet");
+    assert!(!quiet.contains("/5,000 episodes"), "{quiet}");
+    assert!(quiet.contains("Outcome of games"));
+}
