@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::domain::study::{cell_methods, paired_tests, CellEvaluation, CellResult, M1Run as StudyRun, StudyParams};
+use crate::domain::study::{cell_methods, paired_tests, CellResult, M1Run as StudyRun, StudyParams};
 use crate::domain::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
@@ -270,15 +270,7 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
     let mut cells = Vec::with_capacity(params.cells);
     for index in 0..params.cells {
         let plan = params.cell(index)?;
-        let mut planned = Vec::new();
-        if let Some(base) = &plan.base {
-            planned.push((None, base.clone()));
-        }
-        for &run in &plan.m1_runs {
-            let (id, w) = weights[run];
-            // Locally trained weights have no id; WeightsId(0) stands for "not stored".
-            planned.push((Some(run), plan.m1_params(id.unwrap_or(WeightsId(0)), w)?));
-        }
+        let planned = plan.evaluations(&weights)?;
         let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
         let mut runner = CellRunner::new(&specs)?;
         let never = AtomicBool::new(false);
@@ -294,18 +286,8 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
         }
         let dominated = runner.evaluators()[0].target_dominated();
         let reports = runner.reports(&dominated);
-        let evaluations: Vec<CellEvaluation> = planned
-            .iter()
-            .zip(reports)
-            .map(|((m1_run, p), report)| CellEvaluation {
-                evaluation_id: None,
-                methods: p.methods.clone(),
-                weights_id: m1_run.and_then(|r| weights[r].0),
-                train_seed: m1_run.and_then(|r| params.m1_runs[r].train_seed()),
-                m1_run: *m1_run,
-                stats: report.methods,
-            })
-            .collect();
+        let stats = reports.into_iter().map(|r| r.methods).collect();
+        let evaluations = params.cell_evaluations(&planned, &weights, &vec![None; planned.len()], stats);
         cells.push(CellResult {
             index,
             setting: plan.setting.clone(),

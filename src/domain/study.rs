@@ -124,6 +124,50 @@ impl CellPlan {
     pub fn evaluation_count(&self) -> usize {
         usize::from(self.base.is_some()) + self.m1_runs.len()
     }
+
+    /// The cell's evaluations in that order, each with its M-1 run (`None` for the base one).
+    /// `weights[r]` is run r's vector and its stored id (`None`: trained here, not stored).
+    pub fn evaluations(
+        &self,
+        weights: &[(Option<WeightsId>, QWeights)],
+    ) -> Result<Vec<(Option<usize>, EvaluateParams)>, ParamError> {
+        let mut planned = Vec::with_capacity(self.evaluation_count());
+        if let Some(base) = &self.base {
+            planned.push((None, base.clone()));
+        }
+        for &run in &self.m1_runs {
+            let (id, w) = weights[run];
+            // An unstored vector is named by no id; the id only labels the evaluation.
+            planned.push((Some(run), self.m1_params(id.unwrap_or(WeightsId(0)), w)?));
+        }
+        Ok(planned)
+    }
+}
+
+impl StudyParams {
+    /// A cell's evaluations as its results show them, from the plan, their stored ids (if
+    /// stored) and their statistics.
+    pub fn cell_evaluations(
+        &self,
+        planned: &[(Option<usize>, EvaluateParams)],
+        weights: &[(Option<WeightsId>, QWeights)],
+        ids: &[Option<EvaluationId>],
+        stats: Vec<BTreeMap<Method, MethodStats>>,
+    ) -> Vec<CellEvaluation> {
+        planned
+            .iter()
+            .zip(ids)
+            .zip(stats)
+            .map(|(((m1_run, params), &evaluation_id), stats)| CellEvaluation {
+                evaluation_id,
+                methods: params.methods.clone(),
+                weights_id: m1_run.and_then(|r| weights[r].0),
+                train_seed: m1_run.and_then(|r| self.m1_runs[r].train_seed()),
+                m1_run: *m1_run,
+                stats,
+            })
+            .collect()
+    }
 }
 
 impl StudyInput {
@@ -342,7 +386,7 @@ impl StudyParams {
             setting.insert(key.clone(), values[rest % values.len()].clone());
             rest /= values.len();
         }
-        setting.into_iter().collect::<BTreeMap<_, _>>().into_iter().collect()
+        setting
     }
 
     fn cell_input(&self, index: usize) -> Result<EvaluateInput, ParamError> {

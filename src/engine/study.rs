@@ -49,8 +49,10 @@ pub struct CellRunner {
     evaluators: Vec<Evaluator>,
     variants: Vec<Variant>,
     accumulators: Vec<BTreeMap<Method, StatsAccumulator>>,
-    /// Counts for every compared pair and outcome, in `pairs` order.
+    /// Counts for every compared pair and outcome.
     paired: Vec<PairedCount>,
+    /// Positions in `variants` of each count's `a` and `b`, found once rather than per game.
+    pair_slots: Vec<(usize, usize)>,
 }
 
 impl CellRunner {
@@ -77,18 +79,20 @@ impl CellRunner {
             .flat_map(|(evaluation, e)| e.methods().iter().map(move |&method| Variant { evaluation, method }))
             .collect();
         let mut paired = Vec::new();
+        let mut pair_slots = Vec::new();
         for (i, &a) in variants.iter().enumerate() {
-            for &b in &variants[i + 1..] {
+            for (j, &b) in variants.iter().enumerate().skip(i + 1) {
                 if a.method == Method::M1 && b.method == Method::M1 {
                     continue;
                 }
                 for outcome in PAIRED_OUTCOMES {
                     paired.push(PairedCount { a, b, outcome, a_only: 0, b_only: 0 });
+                    pair_slots.push((i, j));
                 }
             }
         }
         let accumulators = evaluators.iter().map(Evaluator::empty_accumulators).collect();
-        Ok(Self { evaluators, variants, accumulators, paired })
+        Ok(Self { evaluators, variants, accumulators, paired, pair_slots })
     }
 
     pub fn evaluators(&self) -> &[Evaluator] {
@@ -144,10 +148,8 @@ impl CellRunner {
             }
         }
         for episode in outcomes.values() {
-            for count in &mut self.paired {
-                let a = self.variants.iter().position(|v| *v == count.a).and_then(|i| episode[i]);
-                let b = self.variants.iter().position(|v| *v == count.b).and_then(|i| episode[i]);
-                if let (Some(a), Some(b)) = (a, b) {
+            for (count, &(i, j)) in self.paired.iter_mut().zip(&self.pair_slots) {
+                if let (Some(a), Some(b)) = (episode[i], episode[j]) {
                     match (a == count.outcome, b == count.outcome) {
                         (true, false) => count.a_only += 1,
                         (false, true) => count.b_only += 1,

@@ -6,9 +6,9 @@ use std::sync::atomic::Ordering;
 
 use super::pipeline::{run_cell, target_dominated};
 use super::{JobContext, JobEnd, JobError, JobWork};
-use crate::domain::study::{paired_tests, CellEvaluation, M1Run, StudyParams};
+use crate::domain::study::{paired_tests, M1Run, StudyParams};
 use crate::domain::WeightsId;
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::QWeights;
 use crate::engine::study::CellRunner;
 use crate::engine::training::{Trainer, TrainingSummary};
 use crate::store::{NewWeights, StoreError};
@@ -27,17 +27,17 @@ impl JobWork for StudyParams {
             .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
         let stored = ctx.store().weights_of_job(job_id).await?;
         let mut progress = 0u64;
-        let mut weights: Vec<(WeightsId, QWeights)> = Vec::with_capacity(self.m1_runs.len());
+        let mut weights: Vec<(Option<WeightsId>, QWeights)> = Vec::with_capacity(self.m1_runs.len());
         for (run, m1) in self.m1_runs.iter().enumerate() {
             let params = match m1 {
                 M1Run::Stored { weights_id, w, .. } => {
-                    weights.push((*weights_id, *w));
+                    weights.push((Some(*weights_id), *w));
                     continue;
                 }
                 M1Run::Trained { params, .. } => params,
             };
             if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
-                weights.push((record.id, QWeights(record.w)));
+                weights.push((Some(record.id), QWeights(record.w)));
                 progress += params.episodes;
                 continue;
             }
@@ -83,19 +83,12 @@ impl JobWork for StudyParams {
             progress += params.episodes;
             let id = ctx.store().store_study_training(job_id, &new, &log, progress).await?;
             ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
-            weights.push((id, QWeights(state.weights)));
+            weights.push((Some(id), QWeights(state.weights)));
         }
 
         for index in 0..self.cells {
             let plan = self.cell(index).map_err(params_error)?;
-            let mut planned = Vec::with_capacity(plan.evaluation_count());
-            if let Some(base) = &plan.base {
-                planned.push((None, base.clone()));
-            }
-            for &run in &plan.m1_runs {
-                let (id, w) = weights[run];
-                planned.push((Some(run), plan.m1_params(id, w).map_err(params_error)?));
-            }
+            let planned = plan.evaluations(&weights).map_err(params_error)?;
             let units = planned.len() as u64 * self.episodes;
             let records = ctx.store().cell_evaluations(job_id, study.id, index, &planned).await?;
             if records.iter().all(|r| r.is_complete()) {
@@ -111,19 +104,9 @@ impl JobWork for StudyParams {
                 return Ok(ctx.end_of_stopped_run());
             }
             let reports = cell.reports(&dominated);
-            let evaluations: Vec<CellEvaluation> = planned
-                .iter()
-                .zip(&records)
-                .zip(&reports)
-                .map(|(((m1_run, params), record), report)| CellEvaluation {
-                    evaluation_id: Some(record.id),
-                    methods: params.methods.clone(),
-                    weights_id: params.weights_id,
-                    train_seed: m1_run.and_then(|r| self.m1_runs[r].train_seed()),
-                    m1_run: *m1_run,
-                    stats: report.methods.clone(),
-                })
-                .collect();
+            let ids: Vec<_> = records.iter().map(|r| Some(r.id)).collect();
+            let stats = reports.iter().map(|r| r.methods.clone()).collect();
+            let evaluations = self.cell_evaluations(&planned, &weights, &ids, stats);
             let paired = serde_json::to_value(paired_tests(cell.paired(), &evaluations)).map_err(StoreError::from)?;
             let mut results = Vec::with_capacity(records.len());
             for (record, report) in records.iter().zip(&reports) {
@@ -136,7 +119,6 @@ impl JobWork for StudyParams {
             let setting = serde_json::Value::Object(plan.setting.clone());
             ctx.store().complete_cell(study.id, index, &setting, &paired, &results).await?;
             progress += units;
-            debug_assert!(evaluations.iter().all(|e| e.methods.iter().all(|m| *m != Method::M1 || e.m1_run.is_some())));
         }
         ctx.store().complete_job(job_id, progress).await?;
         Ok(JobEnd::Completed)
