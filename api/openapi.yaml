@@ -563,6 +563,12 @@ components:
         stages: { type: integer }
         return: { type: number }
         delta_w: { type: number }
+        weights:
+          description: The weights after the episode; absent from logs stored before version 0.1 recorded them.
+          type: array
+          items: { type: number }
+          minItems: 4
+          maxItems: 4
     Rate:
       type: object
       properties:

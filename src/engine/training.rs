@@ -128,6 +128,48 @@ pub struct EpisodeLog {
     pub episode_return: f64,
     /// Euclidean norm of the weight change over the episode.
     pub delta_w: f64,
+    /// The weights after the episode (absent from logs stored before they were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<[f64; 4]>,
+}
+
+/// The learning rate and exploration probability of each episode of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    pub alpha: f64,
+    pub alpha_decay: f64,
+    pub beta: f64,
+    pub beta_final: f64,
+    pub episodes: u64,
+}
+
+impl Schedule {
+    /// Learning rate of episode n: alpha times alpha_decay^n (the trainer multiplies once per
+    /// episode, so this equals its value up to rounding).
+    pub fn alpha(&self, n: u64) -> f64 {
+        self.alpha * self.alpha_decay.powf(n as f64)
+    }
+
+    /// Exploration probability of episode n: linear from beta to beta_final over `episodes`.
+    pub fn beta(&self, n: u64) -> f64 {
+        if self.episodes <= 1 {
+            return self.beta_final;
+        }
+        let step = (self.beta - self.beta_final) / (self.episodes - 1) as f64;
+        (self.beta - step * n as f64).max(self.beta_final)
+    }
+}
+
+impl TrainingSpec {
+    pub fn schedule(&self) -> Schedule {
+        Schedule {
+            alpha: self.alpha,
+            alpha_decay: self.alpha_decay,
+            beta: self.beta,
+            beta_final: self.beta_final,
+            episodes: self.episodes,
+        }
+    }
 }
 
 /// Everything needed to continue a run at an episode boundary.
@@ -280,12 +322,7 @@ impl Trainer {
 
     /// Exploration probability of episode n: linear from beta to beta_final over `episodes`.
     pub fn beta(&self, n: u64) -> f64 {
-        let s = &self.spec;
-        if s.episodes <= 1 {
-            return s.beta_final;
-        }
-        let step = (s.beta - s.beta_final) / (s.episodes - 1) as f64;
-        (s.beta - step * n as f64).max(s.beta_final)
+        self.spec.schedule().beta(n)
     }
 
     /// Play and learn from the next episode.
@@ -352,7 +389,7 @@ impl Trainer {
         self.state.alpha *= self.spec.alpha_decay;
         self.state.episodes_done += 1;
         self.state.last_delta_w = Some(delta_w);
-        EpisodeLog { episode: n, outcome, stages: state.stage, episode_return, delta_w }
+        EpisodeLog { episode: n, outcome, stages: state.stage, episode_return, delta_w, weights: Some(w) }
     }
 
     /// Train until done, handing each episode to `on_episode` (which may stop the run).

@@ -73,7 +73,7 @@ async fn insert_log(
 ) -> Result<(), StoreError> {
     insert_rows(
         conn,
-        "INSERT INTO training_log (job_id, run, episode, outcome, stages, ret, delta_w) ",
+        "INSERT INTO training_log (job_id, run, episode, outcome, stages, ret, delta_w, w0, w1, w2, w3) ",
         logs,
         |b, log| {
             b.push_bind(job_id.0)
@@ -83,6 +83,10 @@ async fn insert_log(
                 .push_bind(i64::from(log.stages))
                 .push_bind(log.episode_return)
                 .push_bind(log.delta_w);
+            let w = log.weights.map_or([None; 4], |w| w.map(Some));
+            for wi in w {
+                b.push_bind(wi);
+            }
         },
     )
     .await
@@ -220,7 +224,7 @@ impl Store {
         limit: u32,
     ) -> Result<Vec<EpisodeLog>, StoreError> {
         let rows = sqlx::query(
-            "SELECT episode, outcome, stages, ret, delta_w FROM training_log \
+            "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3 FROM training_log \
              WHERE job_id = ? AND run = ? AND episode >= ? ORDER BY episode LIMIT ?",
         )
         .bind(job_id.0)
@@ -237,6 +241,10 @@ impl Store {
                     stages: r.try_get::<i64, _>("stages")? as u32,
                     episode_return: r.try_get("ret")?,
                     delta_w: r.try_get("delta_w")?,
+                    weights: match [r.try_get("w0")?, r.try_get("w1")?, r.try_get("w2")?, r.try_get("w3")?] {
+                        [Some(a), Some(b), Some(c), Some(d)] => Some([a, b, c, d]),
+                        _ => None,
+                    },
                 })
             })
             .collect()

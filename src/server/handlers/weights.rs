@@ -8,6 +8,7 @@ use serde_json::{json, Value};
 
 use super::{cursor_id, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::WeightsId;
+use crate::engine::training::Schedule;
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
@@ -66,6 +67,18 @@ pub async fn weights_log(
     Ok(page_json("log", items, next))
 }
 
+/// The alpha and beta schedule of a run, from its stored training parameters.
+pub(crate) fn schedule_of(params: &Value) -> Option<Schedule> {
+    let number = |key: &str| params.get(key).and_then(Value::as_f64);
+    Some(Schedule {
+        alpha: number("alpha")?,
+        alpha_decay: number("alpha_decay")?,
+        beta: number("beta")?,
+        beta_final: number("beta_final")?,
+        episodes: params.get("episodes")?.as_u64()?,
+    })
+}
+
 /// Episodes a training curve may draw: longer logs are sampled evenly.
 const CURVE_EPISODES: u64 = 100_000;
 
@@ -94,7 +107,8 @@ pub async fn curve_svg(
         if every > 1 { format!(", every {every}th drawn") } else { String::new() },
         if weights.partial { ", cancelled" } else { "" }
     );
-    let svg = tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log))
+    let schedule = schedule_of(&weights.params);
+    let svg = tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref()))
         .await
         .map_err(ApiError::internal)?
         .map_err(ApiError::internal)?;
