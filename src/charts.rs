@@ -26,6 +26,9 @@ const PURSUER: RGBColor = RGBColor(178, 24, 43);
 const EVADER: RGBColor = RGBColor(77, 175, 74);
 /// Fill of the captured, reached and timeout bars: dark, mid and light in greyscale too.
 pub const OUTCOME_FILLS: [RGBColor; 3] = [RGBColor(178, 24, 43), RGBColor(90, 174, 97), RGBColor(200, 200, 200)];
+/// Stroke width of the active pursuer's stretch of path (others are drawn 1 wide).
+const ACTIVE_STROKE: u32 = 3;
+
 /// Capture disks drawn along a trajectory (and one at the end).
 const DISKS_ALONG: usize = 8;
 /// Smallest radius a capture disk is drawn with, in pixels: the paper's disks (ell = 0.01 in an
@@ -40,6 +43,28 @@ pub struct TrajectoryPanel<'a> {
     pub capture_radius: f64,
     pub outcome: Outcome,
     pub final_time: f64,
+    /// The active pursuer at each recorded frame (relay laws), marked on the picture: its
+    /// stretch of path drawn thick and its capture disks filled. Empty: nothing marked.
+    pub active: Vec<Option<usize>>,
+}
+
+impl<'a> TrajectoryPanel<'a> {
+    /// A method's recorded play of an evaluation's game, its active pursuers marked.
+    pub fn of_play(
+        evaluator: &crate::engine::evaluation::Evaluator,
+        method: crate::engine::policy::Method,
+        episode: &'a crate::engine::episode::EpisodeResult,
+    ) -> Self {
+        let trajectory = episode.trajectory.as_ref().expect("a recorded play");
+        TrajectoryPanel {
+            title: method.label().to_string(),
+            trajectory,
+            capture_radius: evaluator.game().capture_radius(),
+            outcome: episode.outcome,
+            final_time: episode.final_time,
+            active: crate::engine::pursuit::active_pursuers_along(evaluator.game(), evaluator.pursuit(), trajectory),
+        }
+    }
 }
 
 /// The data range `lo..hi` widened to `span` around its centre.
@@ -96,18 +121,40 @@ fn trajectory_panel(
     )?;
     drawn(chart.configure_mesh().x_desc("x").y_desc("y").light_line_style(WHITE).draw())?;
     let pursuers = t.pursuers.first().map_or(0, Vec::len);
+    let frames = t.pursuers.len();
     for i in 0..pursuers {
         let path = t.pursuers.iter().map(|frame| (frame[i][0], frame[i][1]));
         drawn(chart.draw_series(LineSeries::new(path, PURSUER.stroke_width(1))))?;
     }
+    // Stretches of frames where pursuer i is the active one (a stretch shares its end frame
+    // with the next, so the thick line has no gaps).
+    let is_active = |k: usize, i: usize| panel.active.get(k).copied().flatten() == Some(i);
+    for i in 0..pursuers {
+        let mut k = 0;
+        while k < frames {
+            if !is_active(k, i) {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < frames && is_active(k, i) {
+                k += 1;
+            }
+            let end = k.min(frames - 1);
+            let stretch = (start..=end).map(|j| (t.pursuers[j][i][0], t.pursuers[j][i][1]));
+            drawn(chart.draw_series(LineSeries::new(stretch, PURSUER.stroke_width(ACTIVE_STROKE))))?;
+        }
+    }
     drawn(chart.draw_series(LineSeries::new(t.evader.iter().map(|p| (p[0], p[1])), EVADER.stroke_width(3))))?;
     let radius_px = (panel.capture_radius / span * plot_px).max(MIN_DISK_PX).round() as i32;
-    let frames = t.pursuers.len();
     let mut disk_frames: Vec<usize> = (0..DISKS_ALONG).map(|k| k * frames / DISKS_ALONG).collect();
     disk_frames.push(frames.saturating_sub(1));
     disk_frames.dedup();
     let disks = disk_frames.iter().filter(|&&k| k < frames).flat_map(|&k| {
-        t.pursuers[k].iter().map(move |p| Circle::new((p[0], p[1]), radius_px, PURSUER.stroke_width(1)))
+        t.pursuers[k].iter().enumerate().map(move |(i, p)| {
+            let style = if is_active(k, i) { PURSUER.mix(0.45).filled() } else { PURSUER.stroke_width(1) };
+            Circle::new((p[0], p[1]), radius_px, style)
+        })
     });
     drawn(chart.draw_series(disks))?;
     if let Some(last) = t.evader.last() {
@@ -459,6 +506,7 @@ mod tests {
             capture_radius: 0.01,
             outcome: Outcome::Reached,
             final_time: 0.49,
+            active: Vec::new(),
         };
         let svg = trajectories_svg(&[panel.clone(), TrajectoryPanel { title: "M-2".into(), ..panel }]).unwrap();
         // Two panels, each with two pursuer paths and one evader path.
@@ -469,6 +517,31 @@ mod tests {
         let disks = svg.matches("<circle").count();
         // Two pursuers x (8 along + the end) disks per panel, plus the target dot.
         assert_eq!(disks, 2 * (2 * 9 + 1));
+
+        // Pursuer 0 active for the first 20 frames, pursuer 1 after: two thick stretches, and
+        // every disk frame's active pursuer filled.
+        let active: Vec<Option<usize>> = (0..50).map(|k| Some(usize::from(k >= 20))).collect();
+        let marked = TrajectoryPanel { active, ..panel_of(&t) };
+        let svg = trajectories_svg(&[marked]).unwrap();
+        let thick = svg
+            .split("<polyline")
+            .map(|p| p.split('>').next().unwrap())
+            .filter(|tag| tag.contains("#B2182B") && tag.contains("stroke-width=\"3\""))
+            .count();
+        assert_eq!(thick, 2);
+        let filled = svg.split("<circle").filter(|c| c.split('>').next().unwrap().contains("fill=\"#B2182B\"")).count();
+        assert_eq!(filled, 9, "one filled disk per disk frame");
+    }
+
+    fn panel_of(t: &Trajectory) -> TrajectoryPanel<'_> {
+        TrajectoryPanel {
+            title: "M-1".into(),
+            trajectory: t,
+            capture_radius: 0.01,
+            outcome: Outcome::Reached,
+            final_time: 0.49,
+            active: Vec::new(),
+        }
     }
 
     #[test]

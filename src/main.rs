@@ -568,13 +568,7 @@ fn eval(args: EvalArgs) -> Result<(), Failure> {
         if let Some(svg) = &args.svg {
             let panels: Vec<pegq::charts::TrajectoryPanel<'_>> = trajectories
                 .iter()
-                .map(|(method, episode)| pegq::charts::TrajectoryPanel {
-                    title: method.label().to_string(),
-                    trajectory: episode.trajectory.as_ref().expect("recorded"),
-                    capture_radius: evaluator.game().capture_radius(),
-                    outcome: episode.outcome,
-                    final_time: episode.final_time,
-                })
+                .map(|(method, episode)| pegq::charts::TrajectoryPanel::of_play(&evaluator, *method, episode))
                 .collect();
             let picture = pegq::charts::trajectories_svg(&panels).map_err(|e| Failure::Runtime(e.to_string()))?;
             std::fs::write(svg, picture)

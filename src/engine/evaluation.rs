@@ -124,6 +124,9 @@ impl Evaluator {
     pub fn methods(&self) -> &[Method] {
         &self.methods
     }
+    pub fn pursuit(&self) -> PursuitPolicy {
+        self.pursuit
+    }
     pub fn episodes(&self) -> u64 {
         self.episodes
     }

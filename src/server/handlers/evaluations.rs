@@ -249,18 +249,10 @@ pub async fn trajectory_svg(
 ) -> ApiResult<Response> {
     let request = replay_request(&state, &id, &index, q, true).await?;
     let played = replayed(&request).await?;
-    let capture_radius = request.evaluator.game().capture_radius();
+    let evaluator = request.evaluator.clone();
     let svg = tokio::task::spawn_blocking(move || {
-        let panels: Vec<TrajectoryPanel<'_>> = played
-            .iter()
-            .map(|(method, episode)| TrajectoryPanel {
-                title: method.label().to_string(),
-                trajectory: episode.trajectory.as_ref().expect("recorded"),
-                capture_radius,
-                outcome: episode.outcome,
-                final_time: episode.final_time,
-            })
-            .collect();
+        let panels: Vec<TrajectoryPanel<'_>> =
+            played.iter().map(|(method, episode)| TrajectoryPanel::of_play(&evaluator, *method, episode)).collect();
         trajectories_svg(&panels)
     })
     .await
