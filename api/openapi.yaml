@@ -353,6 +353,24 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/heatmap.svg:
+    get:
+      operationId: getStudyHeatmapSvg
+      summary: An outcome rate over two varied parameters, one panel per method
+      description: |
+        One cell per pair of values, filled light (0) to dark (1) and labelled with the rate;
+        any further varied parameters are held at their first value. A cell not yet run is
+        white and labelled "-".
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
+        - { name: y, in: query, description: "Another varied parameter [the second in name order]", schema: { type: string } }
+        - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
+      responses:
+        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/games/solve:
     post:
       operationId: solveGame

@@ -443,6 +443,83 @@ pub fn study_plot_svg(title: &str, x_label: &str, outcome: &str, lines: &[StudyL
     Ok(svg)
 }
 
+/// One method's rates over a grid of two varied parameters, for [`study_heatmap_svg`].
+#[derive(Clone, Debug)]
+pub struct Heatmap {
+    pub label: String,
+    /// `rates[yi][xi]`: the rate at the xi-th x value and yi-th y value (None: not run yet).
+    pub rates: Vec<Vec<Option<f64>>>,
+}
+
+/// Fill of a rate in 0..=1: light to dark on one hue, so the order holds in greyscale.
+fn rate_fill(rate: f64) -> RGBColor {
+    let t = rate.clamp(0.0, 1.0);
+    let mix = |light: f64, dark: f64| (light + (dark - light) * t).round() as u8;
+    RGBColor(mix(247.0, 103.0), mix(251.0, 0.0), mix(255.0, 13.0))
+}
+
+/// An outcome rate over two varied parameters: a panel per method, a cell per pair of values
+/// with its rate written in it (one `rect` per cell).
+pub fn study_heatmap_svg(
+    title: &str,
+    (x_label, x_values): (&str, &[String]),
+    (y_label, y_values): (&str, &[String]),
+    maps: &[Heatmap],
+) -> Result<String, ChartError> {
+    const PANEL: (u32, u32) = (420, 400);
+    let mut svg = String::new();
+    {
+        let width = PANEL.0 * maps.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (width, PANEL.1 + 30)).into_drawing_area();
+        drawn(root.fill(&WHITE))?;
+        let root = drawn(root.titled(title, ("sans-serif", 16)))?;
+        let (nx, ny) = (x_values.len().max(1), y_values.len().max(1));
+        for (area, map) in root.split_evenly((1, maps.len().max(1))).iter().zip(maps) {
+            let mut chart = drawn(
+                ChartBuilder::on(area)
+                    .caption(&map.label, ("sans-serif", 14))
+                    .margin(10)
+                    .x_label_area_size(40)
+                    .y_label_area_size(60)
+                    .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented()),
+            )?;
+            let label_of = |values: &[String], v: &SegmentValue<usize>| match v {
+                SegmentValue::CenterOf(i) => values.get(*i).cloned().unwrap_or_default(),
+                _ => String::new(),
+            };
+            drawn(
+                chart
+                    .configure_mesh()
+                    .disable_mesh()
+                    .x_desc(x_label)
+                    .y_desc(y_label)
+                    .x_labels(nx)
+                    .y_labels(ny)
+                    .x_label_formatter(&|v| label_of(x_values, v))
+                    .y_label_formatter(&|v| label_of(y_values, v))
+                    .draw(),
+            )?;
+            for (yi, row) in map.rates.iter().enumerate() {
+                for (xi, rate) in row.iter().enumerate() {
+                    let corners = [(SegmentValue::Exact(xi), SegmentValue::Exact(yi)), (SegmentValue::Exact(xi + 1), SegmentValue::Exact(yi + 1))];
+                    let fill = rate.map_or(RGBColor(255, 255, 255), rate_fill);
+                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners.clone(), fill.filled()))))?;
+                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners, RGBColor(120, 120, 120).stroke_width(1)))))?;
+                    let text = rate.map_or_else(|| "-".to_string(), |r| format!("{:.1}%", 100.0 * r));
+                    let ink = if rate.is_some_and(|r| r > 0.55) { WHITE } else { BLACK };
+                    let style = ("sans-serif", 12).into_font().color(&ink).pos(plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ));
+                    drawn(chart.draw_series(std::iter::once(Text::new(text, (SegmentValue::CenterOf(xi), SegmentValue::CenterOf(yi)), style))))?;
+                }
+            }
+        }
+        drawn(root.present())?;
+    }
+    Ok(svg)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -573,6 +650,14 @@ mod tests {
             vec![StudyLine { label: "M-2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }];
         let svg = study_plot_svg("study", "pursuers", "captured", &lines).unwrap();
         assert!(svg.contains("M-2") && svg.contains("pursuers"));
+
+        let xs = ["1".to_string(), "2".to_string(), "3".to_string()];
+        let ys = ["0.5".to_string(), "1".to_string()];
+        let map = Heatmap { label: "M-2".into(), rates: vec![vec![Some(0.25), Some(0.5), None], vec![Some(1.0); 3]] };
+        let svg = study_heatmap_svg("study", ("pursuers", &xs), ("evader_speed", &ys), &[map]).unwrap();
+        assert!(svg.contains("25.0%") && svg.contains("100.0%") && svg.contains("evader_speed"));
+        let darkest = format!("fill=\"#{:02X}{:02X}{:02X}\"", 103, 0, 13);
+        assert_eq!(svg.matches(&darkest).count(), 3, "the three cells at 100%");
     }
 
     #[test]

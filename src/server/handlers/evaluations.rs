@@ -55,7 +55,7 @@ pub async fn list_evaluations(
     Ok(page_json("evaluations", items, next))
 }
 
-pub(super) async fn find_evaluation(state: &AppState, raw: &str) -> ApiResult<EvaluationRecord> {
+pub(in crate::server) async fn find_evaluation(state: &AppState, raw: &str) -> ApiResult<EvaluationRecord> {
     let id: EvaluationId = path_id(raw)?;
     state.store.evaluation(id).await?.ok_or_else(|| ApiError::not_found(format!("no evaluation with id {id}")))
 }
@@ -65,7 +65,7 @@ pub async fn get_evaluation(State(state): State<AppState>, Path(id): Path<String
     Ok(Json(evaluation_json(&state, &e).await?))
 }
 
-fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluator> {
+pub(in crate::server) fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluator> {
     Evaluator::new(&e.params.to_spec()).map_err(ApiError::internal)
 }
 
@@ -247,18 +247,31 @@ pub async fn trajectory_svg(
     Path((id, index)): Path<(String, String)>,
     Query(q): Query<HashMap<String, String>>,
 ) -> ApiResult<Response> {
-    let request = replay_request(&state, &id, &index, q, true).await?;
+    let (_, _, svg) = trajectory_picture(&state, &id, &index, q).await?;
+    Ok(svg_response(svg))
+}
+
+/// A replayed game of an evaluation (what the query asks for), its plays and their picture.
+pub(in crate::server) async fn trajectory_picture(
+    state: &AppState,
+    id: &str,
+    index: &str,
+    q: HashMap<String, String>,
+) -> ApiResult<(EvaluationRecord, Vec<(Method, EpisodeResult)>, String)> {
+    let request = replay_request(state, id, index, q, true).await?;
     let played = replayed(&request).await?;
     let evaluator = request.evaluator.clone();
-    let svg = tokio::task::spawn_blocking(move || {
+    let (played, svg) = tokio::task::spawn_blocking(move || {
         let panels: Vec<TrajectoryPanel<'_>> =
             played.iter().map(|(method, episode)| TrajectoryPanel::of_play(&evaluator, *method, episode)).collect();
-        trajectories_svg(&panels)
+        let svg = trajectories_svg(&panels);
+        drop(panels);
+        svg.map(|svg| (played, svg))
     })
     .await
     .map_err(ApiError::internal)?
     .map_err(ApiError::internal)?;
-    Ok(svg_response(svg))
+    Ok((request.evaluation, played, svg))
 }
 
 /// Each method's outcome rates as bars with their 95% intervals.
@@ -269,13 +282,17 @@ pub async fn rates_svg(
 ) -> ApiResult<Response> {
     QueryParams::new(q).finish()?;
     let e = find_evaluation(&state, &id).await?;
-    let (methods, partial, _) = super::evaluation_stats(&state, &e).await?;
+    Ok(svg_response(rates_picture(&state, &e).await?))
+}
+
+/// The picture of [`rates_svg`].
+pub(in crate::server) async fn rates_picture(state: &AppState, e: &EvaluationRecord) -> ApiResult<String> {
+    let (methods, partial, _) = super::evaluation_stats(state, e).await?;
     let stats: std::collections::BTreeMap<Method, MethodStats> =
         serde_json::from_value(methods).map_err(ApiError::internal)?;
     let bars: Vec<(String, MethodStats)> = stats.into_iter().map(|(m, s)| (m.label().to_string(), s)).collect();
     let title = format!("Evaluation {}: {} games{}", e.id, e.params.episodes, if partial { " (partial)" } else { "" });
-    let svg = charts_rates_svg(&title, &bars).map_err(ApiError::internal)?;
-    Ok(svg_response(svg))
+    charts_rates_svg(&title, &bars).map_err(ApiError::internal)
 }
 
 /// The items of a JSON list without its brackets, led by a comma unless `first`.

@@ -12,7 +12,7 @@ pub use evaluations::{get_evaluation, list_episodes, list_evaluations, rates_svg
 pub use events::{all_events, job_events};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
-pub use studies::{get_study, list_studies, plot_svg, study_cells_csv};
+pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log};
 
 use std::fmt::Write;

@@ -11,6 +11,8 @@ use serde_json::{json, Value};
 use super::{cursor_id, evaluation_stats, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::study::{cell_methods, cells_csv, CellEvaluation, CellResult, PairedTest};
 use crate::domain::StudyId;
+use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
+use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
 use crate::engine::stats::MethodStats;
 use crate::server::error::ApiError;
@@ -42,13 +44,13 @@ pub async fn list_studies(
     Ok(page_json("studies", list.iter().map(study_summary).collect(), next))
 }
 
-async fn find_study(state: &AppState, raw: &str) -> ApiResult<StudyRecord> {
+pub(in crate::server) async fn find_study(state: &AppState, raw: &str) -> ApiResult<StudyRecord> {
     let id: StudyId = path_id(raw)?;
     state.store.study(id).await?.ok_or_else(|| ApiError::not_found(format!("no study with id {id}")))
 }
 
 /// Every cell of a study as far as it has run (partial statistics for the running cell).
-async fn cells(state: &AppState, study: &StudyRecord) -> ApiResult<Vec<CellResult>> {
+pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> ApiResult<Vec<CellResult>> {
     let mut by_cell: BTreeMap<usize, Vec<_>> = BTreeMap::new();
     for e in state.store.study_evaluations(study.id).await? {
         by_cell.entry(e.cell.unwrap_or_default()).or_default().push(e);
@@ -110,6 +112,21 @@ pub async fn study_cells_csv(State(state): State<AppState>, Path(id): Path<Strin
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
 }
 
+/// A varied parameter named by query parameter `key`, or the `default`-th varied one.
+fn varied_parameter(study: &StudyRecord, q: &mut QueryParams, key: &str, default: usize) -> ApiResult<String> {
+    match q.take::<String>(key)? {
+        Some(x) if study.params.vary.contains_key(&x) => Ok(x),
+        Some(x) => Err(ApiError::invalid(key, format!("the study does not vary '{x}'"))),
+        None => study.params.vary.keys().nth(default).cloned().ok_or_else(|| {
+            ApiError::invalid(key, format!("the study varies {} parameters: none to plot here", study.params.vary.len()))
+        }),
+    }
+}
+
+fn svg_response(svg: String) -> Response {
+    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
+}
+
 /// An outcome rate against one varied parameter, one line per method (and per value of the
 /// other varied parameters), with interval bars.
 pub async fn plot_svg(
@@ -119,36 +136,34 @@ pub async fn plot_svg(
 ) -> ApiResult<Response> {
     let study = find_study(&state, &id).await?;
     let mut q = QueryParams::new(q);
-    let x = match q.take::<String>("x")? {
-        Some(x) if study.params.vary.contains_key(&x) => x,
-        Some(x) => return Err(ApiError::invalid("x", format!("the study does not vary '{x}'"))),
-        None => match study.params.vary.keys().next() {
-            Some(first) => first.clone(),
-            None => return Err(ApiError::invalid("x", "the study varies nothing to plot against")),
-        },
-    };
-    let outcome =
-        q.take::<crate::engine::dynamics::Outcome>("outcome")?.unwrap_or(crate::engine::dynamics::Outcome::Captured);
+    let x = varied_parameter(&study, &mut q, "x", 0)?;
+    let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
     q.finish()?;
-    let values = &study.params.vary[&x];
+    let cells = cells(&state, &study).await?;
+    Ok(svg_response(plot_picture(&study, &cells, &x, outcome)?))
+}
+
+/// The picture of [`plot_svg`] (`x` is a varied parameter).
+pub(in crate::server) fn plot_picture(
+    study: &StudyRecord,
+    cells: &[CellResult],
+    x: &str,
+    outcome: Outcome,
+) -> ApiResult<String> {
+    let values = &study.params.vary[x];
     // Numbers are plotted at their value, anything else at its place in the list.
     let position = |v: &Value| v.as_f64().unwrap_or_else(|| values.iter().position(|w| w == v).unwrap_or(0) as f64);
-    let mut lines: BTreeMap<String, crate::charts::StudyLine> = BTreeMap::new();
-    for cell in cells(&state, &study).await? {
+    let mut lines: BTreeMap<String, StudyLine> = BTreeMap::new();
+    for cell in cells {
         let rest: Vec<String> =
-            cell.setting.iter().filter(|(k, _)| **k != x).map(|(k, v)| format!("{k} = {v}")).collect();
-        let at = position(&cell.setting[&x]);
+            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {v}")).collect();
+        let at = position(&cell.setting[x]);
         for (method, stats) in &cell.methods {
-            let rate = &stats[outcome.as_str()];
-            let (Some(r), Some(lo), Some(hi)) =
-                (rate["rate"].as_f64(), rate["ci95"][0].as_f64(), rate["ci95"][1].as_f64())
-            else {
-                continue;
-            };
+            let Some((r, lo, hi)) = rate_of(stats, outcome) else { continue };
             let label = if rest.is_empty() { method.clone() } else { format!("{method} ({})", rest.join(", ")) };
             lines
                 .entry(label.clone())
-                .or_insert_with(|| crate::charts::StudyLine { label, points: Vec::new() })
+                .or_insert_with(|| StudyLine { label, points: Vec::new() })
                 .points
                 .push((at, r, [lo, hi]));
         }
@@ -158,6 +173,75 @@ pub async fn plot_svg(
         line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     let title = format!("Study {} ({})", study.id, study.name);
-    let svg = crate::charts::study_plot_svg(&title, &x, outcome.as_str(), &lines).map_err(ApiError::internal)?;
-    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    study_plot_svg(&title, x, outcome.as_str(), &lines).map_err(ApiError::internal)
+}
+
+/// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
+fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
+    let rate = &stats[outcome.as_str()];
+    Some((rate["rate"].as_f64()?, rate["ci95"][0].as_f64()?, rate["ci95"][1].as_f64()?))
+}
+
+/// An outcome rate over two varied parameters, a panel per method (the other varied
+/// parameters, if any, at their first value).
+pub async fn heatmap_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> ApiResult<Response> {
+    let study = find_study(&state, &id).await?;
+    let mut q = QueryParams::new(q);
+    let x = varied_parameter(&study, &mut q, "x", 0)?;
+    let y = varied_parameter(&study, &mut q, "y", 1)?;
+    if x == y {
+        return Err(ApiError::invalid("y", "must differ from x"));
+    }
+    let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
+    q.finish()?;
+    let cells = cells(&state, &study).await?;
+    Ok(svg_response(heatmap_picture(&study, &cells, (&x, &y), outcome)?))
+}
+
+/// The picture of [`heatmap_svg`] (`x` and `y` are two different varied parameters).
+pub(in crate::server) fn heatmap_picture(
+    study: &StudyRecord,
+    cells: &[CellResult],
+    (x, y): (&str, &str),
+    outcome: Outcome,
+) -> ApiResult<String> {
+    let vary = &study.params.vary;
+    let (x_values, y_values) = (&vary[x], &vary[y]);
+    let mut maps: BTreeMap<String, Vec<Vec<Option<f64>>>> = BTreeMap::new();
+    // Cells where every other varied parameter is at its first value.
+    let shown = cells.iter().filter(|c| {
+        vary.iter().all(|(k, values)| k == x || k == y || values.first() == c.setting.get(k))
+    });
+    for cell in shown {
+        let (Some(xi), Some(yi)) = (
+            x_values.iter().position(|v| Some(v) == cell.setting.get(x)),
+            y_values.iter().position(|v| Some(v) == cell.setting.get(y)),
+        ) else {
+            continue;
+        };
+        for (method, stats) in &cell.methods {
+            let grid = maps.entry(method.clone()).or_insert_with(|| vec![vec![None; x_values.len()]; y_values.len()]);
+            grid[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
+        }
+    }
+    let maps: Vec<Heatmap> = maps.into_iter().map(|(label, rates)| Heatmap { label, rates }).collect();
+    let labels = |values: &[Value]| values.iter().map(|v| v.to_string()).collect::<Vec<_>>();
+    let (xs, ys) = (labels(x_values), labels(y_values));
+    let rest: Vec<String> = vary
+        .iter()
+        .filter(|(k, _)| *k != x && *k != y)
+        .filter_map(|(k, values)| values.first().map(|v| format!("{k} = {v}")))
+        .collect();
+    let title = format!(
+        "Study {} ({}): {} rate{}",
+        study.id,
+        study.name,
+        outcome.as_str(),
+        if rest.is_empty() { String::new() } else { format!(" at {}", rest.join(", ")) }
+    );
+    study_heatmap_svg(&title, (x, &xs), (y, &ys), &maps).map_err(ApiError::internal)
 }

@@ -14,7 +14,7 @@ use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::WeightsRecord;
 
-pub(super) fn weights_json(w: &WeightsRecord) -> Value {
+pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
     json!({
         "id": w.id,
         "job_id": w.job_id,
@@ -42,7 +42,7 @@ pub async fn list_weights(
     Ok(page_json("weights", list.iter().map(weights_json).collect(), next))
 }
 
-async fn find_weights(state: &AppState, raw: &str) -> ApiResult<WeightsRecord> {
+pub(in crate::server) async fn find_weights(state: &AppState, raw: &str) -> ApiResult<WeightsRecord> {
     let id: WeightsId = path_id(raw)?;
     state.store.weights(id).await?.ok_or_else(|| ApiError::not_found(format!("no weights with id {id}")))
 }
@@ -91,6 +91,12 @@ pub async fn curve_svg(
     use axum::response::IntoResponse;
     QueryParams::new(q).finish()?;
     let weights = find_weights(&state, &id).await?;
+    let svg = curve_picture(&state, &weights).await?;
+    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+}
+
+/// The picture of [`curve_svg`].
+pub(in crate::server) async fn curve_picture(state: &AppState, weights: &WeightsRecord) -> ApiResult<String> {
     let every = weights.episodes.div_ceil(CURVE_EPISODES).max(1);
     let mut log = Vec::new();
     let mut from = 0;
@@ -108,9 +114,8 @@ pub async fn curve_svg(
         if weights.partial { ", cancelled" } else { "" }
     );
     let schedule = schedule_of(&weights.params);
-    let svg = tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref()))
+    tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref()))
         .await
         .map_err(ApiError::internal)?
-        .map_err(ApiError::internal)?;
-    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+        .map_err(ApiError::internal)
 }
