@@ -410,6 +410,117 @@ paths:
       responses:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: Prometheus text format, content: { text/plain: { schema: { type: string } } } }
+  /:
+    get:
+      operationId: dashboard
+      tags: [dashboard]
+      summary: "Dashboard: every job, newest first, with live progress bars and links to its results"
+      description: |
+        An HTML page (as are all `/ui/` routes). Errors on pages are HTML pages with the
+        same status codes as the API's. When reads are protected, a browser without a token
+        cookie is redirected (303) to `/ui/login`.
+      parameters:
+        - { name: kind, in: query, schema: { type: string, enum: ["", train, evaluate, study] } }
+        - { name: status, in: query, schema: { type: string, enum: ["", queued, running, succeeded, failed, cancelled] } }
+        - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string } }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first, headers: { Location: { schema: { type: string } } } }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/evaluations/{id}:
+    get:
+      operationId: evaluationPage
+      tags: [dashboard]
+      summary: An evaluation's setting, rates with 95% intervals, decision times and episodes
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: method, in: query, schema: { type: string } }
+        - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
+        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string } }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/evaluations/{id}/episodes/{index}:
+    get:
+      operationId: episodePage
+      tags: [dashboard]
+      summary: One game replayed as in the paper's figures, every method side by side unless one is named
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
+        - { name: method, in: query, schema: { type: string } }
+        - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
+        - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000 } }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/weights/{id}:
+    get:
+      operationId: weightsPage
+      tags: [dashboard]
+      summary: "Learned weights and their training curves: return, outcomes, the four weights, |delta w|, alpha and beta"
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/studies/{id}:
+    get:
+      operationId: studyPage
+      tags: [dashboard]
+      summary: A study's plots against each varied parameter, a heatmap over two, its cells and paired tests
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { name: outcome, in: query, schema: { type: string, enum: [captured, reached, timeout] } }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/login:
+    get:
+      operationId: loginPage
+      tags: [dashboard]
+      summary: The sign-in form for protected reads
+      parameters:
+        - { name: next, in: query, description: The page to return to (a path on this server), schema: { type: string } }
+      responses:
+        "200": { $ref: "#/components/responses/Page" }
+    post:
+      operationId: login
+      tags: [dashboard]
+      summary: Sign in with the API or read token; sets an HttpOnly cookie that reads (GET) accept, writes never
+      requestBody:
+        required: true
+        content:
+          application/x-www-form-urlencoded:
+            schema:
+              type: object
+              required: [token]
+              properties:
+                token: { type: string }
+                next: { type: string }
+      responses:
+        "303": { description: Signed in; back to `next`, headers: { Set-Cookie: { schema: { type: string } } } }
+        "401": { $ref: "#/components/responses/Page" }
+        "415": { description: The body is not a form }
+        "422": { description: The form lacks `token` }
+  /ui/assets/{name}:
+    get:
+      operationId: asset
+      tags: [dashboard]
+      summary: The dashboard's embedded stylesheet, script and icon
+      parameters:
+        - { name: name, in: path, required: true, schema: { type: string, enum: [pegq.css, live.js, favicon.svg] } }
+      responses:
+        "200": { description: The asset, content: { text/css: { schema: { type: string } }, text/javascript: { schema: { type: string } }, image/svg+xml: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Page" }
 components:
   securitySchemes:
     bearer: { type: http, scheme: bearer, description: "Required on every route but /healthz when the server has PEGQ_API_TOKEN; PEGQ_READ_TOKEN reads only" }
@@ -423,6 +534,10 @@ components:
       content:
         application/json:
           schema: { $ref: "#/components/schemas/ErrorBody" }
+    Page:
+      description: An HTML page (sent with a Content-Security-Policy that allows only this server's own assets)
+      content:
+        text/html: { schema: { type: string } }
   schemas:
     ErrorBody:
       type: object

@@ -315,8 +315,7 @@ pub fn training_curve_svg(
     schedule: Option<&crate::engine::training::Schedule>,
 ) -> Result<String, ChartError> {
     const PANEL_HEIGHT: u32 = 190;
-    let weighted: Vec<(f64, [f64; 4])> =
-        log.iter().filter_map(|e| e.weights.map(|w| (e.episode as f64, w))).collect();
+    let weighted: Vec<(f64, [f64; 4])> = log.iter().filter_map(|e| e.weights.map(|w| (e.episode as f64, w))).collect();
     let panels = 3 + u32::from(!weighted.is_empty()) + u32::from(schedule.is_some());
     let mut svg = String::new();
     {
@@ -501,17 +500,27 @@ pub fn study_heatmap_svg(
             )?;
             for (yi, row) in map.rates.iter().enumerate() {
                 for (xi, rate) in row.iter().enumerate() {
-                    let corners = [(SegmentValue::Exact(xi), SegmentValue::Exact(yi)), (SegmentValue::Exact(xi + 1), SegmentValue::Exact(yi + 1))];
+                    let corners = [
+                        (SegmentValue::Exact(xi), SegmentValue::Exact(yi)),
+                        (SegmentValue::Exact(xi + 1), SegmentValue::Exact(yi + 1)),
+                    ];
                     let fill = rate.map_or(RGBColor(255, 255, 255), rate_fill);
                     drawn(chart.draw_series(std::iter::once(Rectangle::new(corners.clone(), fill.filled()))))?;
-                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners, RGBColor(120, 120, 120).stroke_width(1)))))?;
+                    drawn(chart.draw_series(std::iter::once(Rectangle::new(
+                        corners,
+                        RGBColor(120, 120, 120).stroke_width(1),
+                    ))))?;
                     let text = rate.map_or_else(|| "-".to_string(), |r| format!("{:.1}%", 100.0 * r));
                     let ink = if rate.is_some_and(|r| r > 0.55) { WHITE } else { BLACK };
                     let style = ("sans-serif", 12).into_font().color(&ink).pos(plotters::style::text_anchor::Pos::new(
                         plotters::style::text_anchor::HPos::Center,
                         plotters::style::text_anchor::VPos::Center,
                     ));
-                    drawn(chart.draw_series(std::iter::once(Text::new(text, (SegmentValue::CenterOf(xi), SegmentValue::CenterOf(yi)), style))))?;
+                    drawn(chart.draw_series(std::iter::once(Text::new(
+                        text,
+                        (SegmentValue::CenterOf(xi), SegmentValue::CenterOf(yi)),
+                        style,
+                    ))))?;
                 }
             }
         }

@@ -492,10 +492,14 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
     assert_eq!(r.status().as_u16(), 200);
     let svg = r.text().await.unwrap();
     let doc = roxmltree::Document::parse(&svg).expect("the picture is XML");
-    let stroked = |color: &str| {
-        doc.descendants().filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some(color)).count()
+    let stroked = |color: &str, width: &str| {
+        let path =
+            |n: &roxmltree::Node| n.attribute("stroke") == Some(color) && n.attribute("stroke-width") == Some(width);
+        doc.descendants().filter(|n| n.has_tag_name("polyline") && path(n)).count()
     };
-    assert_eq!((stroked("#B2182B"), stroked("#4DAF4A")), (3 * 3, 3), "{svg}");
+    assert_eq!((stroked("#B2182B", "1"), stroked("#4DAF4A", "3")), (3 * 3, 3), "{svg}");
+    // Under relay pursuit one pursuer is active at a time: its stretches are drawn thick.
+    assert!(stroked("#B2182B", "3") >= 3, "{svg}");
     assert!(doc.descendants().filter(|n| n.has_tag_name("circle")).count() >= 3 * 3 * 2);
     for label in ["M-2", "M-3", "Seek"] {
         assert!(svg.contains(label), "{label}");

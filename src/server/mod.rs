@@ -4,6 +4,7 @@
 
 pub mod error;
 mod handlers;
+pub mod pages;
 pub mod query;
 
 use std::future::Future;
@@ -120,24 +121,40 @@ routes! {
     post "/v1/games/solve" => handlers::solve_game,
     get "/healthz" => handlers::healthz,
     get "/metrics" => handlers::metrics,
+    get "/" => pages::index_page,
+    get "/ui/evaluations/{id}" => pages::evaluation_page,
+    get "/ui/evaluations/{id}/episodes/{index}" => pages::episode_page,
+    get "/ui/weights/{id}" => pages::weights_page,
+    get "/ui/studies/{id}" => pages::study_page,
+    get "/ui/login" => pages::login_page,
+    post "/ui/login" => pages::login,
+    get "/ui/assets/{name}" => pages::asset,
 }
 
 /// The router with every route and middleware.
 pub fn router(state: AppState) -> Router {
-    let api = api_routes().fallback(|| async { ApiError::not_found("no such route") }).method_not_allowed_fallback(
-        || async {
-            ApiError {
-                status: axum::http::StatusCode::METHOD_NOT_ALLOWED,
-                code: "method_not_allowed",
-                message: "method not allowed on this route".into(),
-                field: None,
-            }
-        },
-    );
+    let api = api_routes().fallback(not_found).method_not_allowed_fallback(|| async {
+        ApiError {
+            status: axum::http::StatusCode::METHOD_NOT_ALLOWED,
+            code: "method_not_allowed",
+            message: "method not allowed on this route".into(),
+            field: None,
+        }
+    });
     api.layer(middleware::from_fn_with_state(state.clone(), authorize))
         .layer(middleware::from_fn_with_state(state.clone(), count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
+}
+
+/// An unknown route: a page for page paths, JSON for the API.
+async fn not_found(uri: axum::http::Uri) -> Response {
+    let error = ApiError::not_found("no such route");
+    if pages::is_page(uri.path()) {
+        pages::PageError::from(error).into_response()
+    } else {
+        error.into_response()
+    }
 }
 
 async fn count_requests(State(state): State<AppState>, request: Request, next: Next) -> Response {
@@ -159,27 +176,56 @@ fn same_token(presented: &str, token: &str) -> bool {
     presented.as_bytes().ct_eq(token.as_bytes()).into()
 }
 
+impl AppState {
+    /// Whether `token` may read: the API token or the read token.
+    fn reads_with(&self, token: &str) -> bool {
+        let matches = |t: &Option<Arc<str>>| t.as_deref().is_some_and(|t| same_token(token, t));
+        self.api_token.is_none() || matches(&self.api_token) || matches(&self.read_token)
+    }
+}
+
+/// Bearer tokens guard every route but /healthz and the sign-in page. Pages and other reads
+/// also take the token from the cookie the sign-in page sets; writes never do, so a page of
+/// another site cannot make a signed-in browser submit or cancel.
 async fn authorize(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let Some(api_token) = &state.api_token else {
         return next.run(request).await;
     };
-    if request.uri().path() == "/healthz" {
+    let path = request.uri().path();
+    if path == "/healthz" || pages::is_public_page(path) {
         return next.run(request).await;
     }
-    let presented = bearer(&request).unwrap_or("");
+    let reading = matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD);
+    let cookie = if reading { pages::cookie_token(request.headers()) } else { None };
+    let presented = bearer(&request).or(cookie.as_deref()).unwrap_or("");
     if same_token(presented, api_token) {
         return next.run(request).await;
     }
     if let Some(read_token) = &state.read_token {
         if same_token(presented, read_token) {
-            if matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD) {
+            if reading {
                 return next.run(request).await;
             }
             return ApiError::forbidden("the read token can only read; submitting and cancelling need PEGQ_API_TOKEN")
                 .into_response();
         }
     }
+    if reading && pages::is_page(path) {
+        let here = request.uri().path_and_query().map_or(path, |p| p.as_str());
+        let target = format!("/ui/login?next={}", percent_encode(here));
+        return axum::response::Redirect::to(&target).into_response();
+    }
     ApiError::unauthorized().into_response()
+}
+
+/// A URL query value: everything but unreserved characters percent-encoded.
+fn percent_encode(text: &str) -> String {
+    text.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' | b'/' => (b as char).to_string(),
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
 }
 
 /// A running server.

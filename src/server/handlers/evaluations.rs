@@ -69,7 +69,7 @@ pub(in crate::server) fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluat
     Evaluator::new(&e.params.to_spec()).map_err(ApiError::internal)
 }
 
-fn parse_cursor(raw: &str) -> ApiResult<(u64, Method)> {
+pub(in crate::server) fn parse_cursor(raw: &str) -> ApiResult<(u64, Method)> {
     let invalid = || ApiError::invalid("cursor", format!("'{raw}' is not a cursor returned by this endpoint"));
     let (idx, method) = raw.split_once(':').ok_or_else(invalid)?;
     Ok((idx.parse().map_err(|_| invalid())?, method.parse().map_err(|_| invalid())?))

@@ -15,6 +15,16 @@ pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log};
 
+/// What the dashboard pages share with the API handlers: lookups, statistics and pictures.
+pub(super) mod pictures {
+    pub(in crate::server) use super::evaluation_stats;
+    pub(in crate::server) use super::evaluations::{
+        find_evaluation, parse_cursor as parse_episode_cursor, rates_picture, trajectory_picture,
+    };
+    pub(in crate::server) use super::studies::{cells as study_cells, find_study, heatmap_picture, plot_picture};
+    pub(in crate::server) use super::weights::{curve_picture, find_weights};
+}
+
 use std::fmt::Write;
 
 use axum::body::Bytes;
@@ -73,7 +83,10 @@ where
 
 /// Statistics of an evaluation (final ones when it finished, otherwise aggregated from the
 /// episodes stored so far), whether they are partial, and the mean decision time per method.
-pub(super) async fn evaluation_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool, Value)> {
+pub(in crate::server) async fn evaluation_stats(
+    state: &AppState,
+    e: &EvaluationRecord,
+) -> ApiResult<(Value, bool, Value)> {
     if let (Some(stats), Some(decision)) = (&e.stats, &e.decision_time) {
         return Ok((stats.clone(), false, decision.clone()));
     }

@@ -9,9 +9,9 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_stats, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
 use crate::domain::study::{cell_methods, cells_csv, CellEvaluation, CellResult, PairedTest};
 use crate::domain::StudyId;
-use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
 use crate::engine::stats::MethodStats;
@@ -118,7 +118,10 @@ fn varied_parameter(study: &StudyRecord, q: &mut QueryParams, key: &str, default
         Some(x) if study.params.vary.contains_key(&x) => Ok(x),
         Some(x) => Err(ApiError::invalid(key, format!("the study does not vary '{x}'"))),
         None => study.params.vary.keys().nth(default).cloned().ok_or_else(|| {
-            ApiError::invalid(key, format!("the study varies {} parameters: none to plot here", study.params.vary.len()))
+            ApiError::invalid(
+                key,
+                format!("the study varies {} parameters: none to plot here", study.params.vary.len()),
+            )
         }),
     }
 }
@@ -161,11 +164,11 @@ pub(in crate::server) fn plot_picture(
         for (method, stats) in &cell.methods {
             let Some((r, lo, hi)) = rate_of(stats, outcome) else { continue };
             let label = if rest.is_empty() { method.clone() } else { format!("{method} ({})", rest.join(", ")) };
-            lines
-                .entry(label.clone())
-                .or_insert_with(|| StudyLine { label, points: Vec::new() })
-                .points
-                .push((at, r, [lo, hi]));
+            lines.entry(label.clone()).or_insert_with(|| StudyLine { label, points: Vec::new() }).points.push((
+                at,
+                r,
+                [lo, hi],
+            ));
         }
     }
     let mut lines: Vec<_> = lines.into_values().collect();
@@ -213,9 +216,8 @@ pub(in crate::server) fn heatmap_picture(
     let (x_values, y_values) = (&vary[x], &vary[y]);
     let mut maps: BTreeMap<String, Vec<Vec<Option<f64>>>> = BTreeMap::new();
     // Cells where every other varied parameter is at its first value.
-    let shown = cells.iter().filter(|c| {
-        vary.iter().all(|(k, values)| k == x || k == y || values.first() == c.setting.get(k))
-    });
+    let shown =
+        cells.iter().filter(|c| vary.iter().all(|(k, values)| k == x || k == y || values.first() == c.setting.get(k)));
     for cell in shown {
         let (Some(xi), Some(yi)) = (
             x_values.iter().position(|v| Some(v) == cell.setting.get(x)),

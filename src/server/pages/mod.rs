@@ -1,0 +1,197 @@
+//! The dashboard: server-rendered HTML pages over the same store and pictures as the API.
+//!
+//! Every page has a permanent URL and works without JavaScript; `live.js` only adds the live
+//! progress (from `/v1/events`). Templates are askama's (checked at compile time, output
+//! escaped); the only unescaped output is SVG drawn by [`crate::charts`] from our own data.
+//! Assets are embedded in the binary and every page is sent with a strict
+//! Content-Security-Policy: nothing but this server's own scripts, styles and connections.
+
+mod views;
+
+pub use views::{episode_page, evaluation_page, index_page, study_page, weights_page};
+
+use askama::Template;
+use axum::extract::{Form, Path, Query};
+use axum::http::{header, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Redirect, Response};
+use serde::Deserialize;
+
+use super::error::ApiError;
+
+/// Pages may load only this server's own scripts, styles and pictures, open event streams to
+/// it, and be framed by nobody.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; \
+     img-src 'self'; connect-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'";
+
+/// The cookie that carries a token for the pages (reads only; see `server::authorize`).
+pub const TOKEN_COOKIE: &str = "pegq_token";
+
+/// A rendered page with its status; errors render as pages too.
+pub struct Page(StatusCode, Result<String, askama::Error>);
+
+impl Page {
+    pub fn ok(template: &impl Template) -> Self {
+        Page(StatusCode::OK, template.render())
+    }
+}
+
+impl IntoResponse for Page {
+    fn into_response(self) -> Response {
+        match self.1 {
+            Ok(html) => {
+                with_policy((self.0, [(header::CONTENT_TYPE, "text/html; charset=utf-8")], html).into_response())
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "a page did not render");
+                (StatusCode::INTERNAL_SERVER_ERROR, "the page did not render").into_response()
+            }
+        }
+    }
+}
+
+fn with_policy(mut response: Response) -> Response {
+    let headers = response.headers_mut();
+    headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+    headers.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
+    headers.insert(header::REFERRER_POLICY, HeaderValue::from_static("same-origin"));
+    response
+}
+
+#[derive(Template)]
+#[template(path = "error.html", config = "src/server/pages/askama.toml")]
+struct ErrorPage {
+    status: String,
+    message: String,
+}
+
+/// What a page handler returns: a page, or the API's error drawn as a page.
+pub type PageResult = Result<Page, PageError>;
+
+pub struct PageError(ApiError);
+
+impl<E: Into<ApiError>> From<E> for PageError {
+    fn from(e: E) -> Self {
+        PageError(e.into())
+    }
+}
+
+impl IntoResponse for PageError {
+    fn into_response(self) -> Response {
+        let status = self.0.status;
+        let page = ErrorPage {
+            status: format!("{} {}", status.as_u16(), status.canonical_reason().unwrap_or("")),
+            message: self.0.message,
+        };
+        Page(status, page.render()).into_response()
+    }
+}
+
+/// An embedded asset.
+pub async fn asset(Path(name): Path<String>) -> Response {
+    let (content_type, body): (&str, &'static str) = match name.as_str() {
+        "pegq.css" => ("text/css; charset=utf-8", include_str!("assets/pegq.css")),
+        "live.js" => ("text/javascript; charset=utf-8", include_str!("assets/live.js")),
+        "favicon.svg" => ("image/svg+xml", include_str!("assets/favicon.svg")),
+        _ => return PageError(ApiError::not_found(format!("no asset '{name}'"))).into_response(),
+    };
+    let headers = [(header::CONTENT_TYPE, content_type), (header::CACHE_CONTROL, "public, max-age=3600")];
+    with_policy((headers, body).into_response())
+}
+
+#[derive(Template)]
+#[template(path = "login.html", config = "src/server/pages/askama.toml")]
+struct LoginPage {
+    next: String,
+    error: Option<String>,
+}
+
+#[derive(Deserialize)]
+pub struct LoginQuery {
+    next: Option<String>,
+}
+
+/// Where to go after signing in: a path on this server, never another site.
+fn local_path(next: Option<String>) -> String {
+    next.filter(|n| n.starts_with('/') && !n.starts_with("//") && !n.contains('\\')).unwrap_or_else(|| "/".into())
+}
+
+pub async fn login_page(Query(q): Query<LoginQuery>) -> Page {
+    Page::ok(&LoginPage { next: local_path(q.next), error: None })
+}
+
+#[derive(Deserialize)]
+pub struct LoginForm {
+    token: String,
+    next: Option<String>,
+}
+
+/// Check the token and keep it in an HttpOnly, same-site cookie.
+pub async fn login(
+    axum::extract::State(state): axum::extract::State<super::AppState>,
+    Form(form): Form<LoginForm>,
+) -> Response {
+    let next = local_path(form.next);
+    if !state.reads_with(form.token.trim()) {
+        let page = LoginPage { next, error: Some("That is neither the API token nor the read token.".into()) };
+        return Page(StatusCode::UNAUTHORIZED, page.render()).into_response();
+    }
+    let cookie = format!("{TOKEN_COOKIE}={}; Path=/; HttpOnly; SameSite=Strict", hex(form.token.trim().as_bytes()));
+    let mut response = Redirect::to(&next).into_response();
+    if let Ok(value) = HeaderValue::from_str(&cookie) {
+        response.headers_mut().insert(header::SET_COOKIE, value);
+    }
+    with_policy(response)
+}
+
+/// Tokens travel hex-encoded in the cookie: any token fits a cookie value that way.
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The token in a request's cookie, if any.
+pub fn cookie_token(headers: &axum::http::HeaderMap) -> Option<String> {
+    let cookies = headers.get_all(header::COOKIE);
+    let value = cookies
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .find_map(|pair| pair.trim().strip_prefix(TOKEN_COOKIE)?.strip_prefix('='))?;
+    let bytes: Option<Vec<u8>> =
+        (0..value.len()).step_by(2).map(|i| value.get(i..i + 2).and_then(|h| u8::from_str_radix(h, 16).ok())).collect();
+    String::from_utf8(bytes?).ok()
+}
+
+/// Whether a path is a page (HTML), as opposed to the JSON API.
+pub fn is_page(path: &str) -> bool {
+    path == "/" || path.starts_with("/ui/")
+}
+
+/// Pages and assets anyone may load: the sign-in page and what it needs.
+pub fn is_public_page(path: &str) -> bool {
+    path == "/ui/login" || path.starts_with("/ui/assets/")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens_survive_the_cookie() {
+        let token = "s3cr=t; with spaces,and\"quotes\" ü";
+        let mut headers = axum::http::HeaderMap::new();
+        let cookie = format!("other=1; {TOKEN_COOKIE}={}; last=2", hex(token.as_bytes()));
+        headers.insert(header::COOKIE, HeaderValue::from_str(&cookie).unwrap());
+        assert_eq!(cookie_token(&headers).as_deref(), Some(token));
+        headers.insert(header::COOKIE, HeaderValue::from_static("pegq_token=zz"));
+        assert_eq!(cookie_token(&headers), None);
+    }
+
+    #[test]
+    fn sign_in_only_returns_to_this_server() {
+        assert_eq!(local_path(Some("/ui/weights/3".into())), "/ui/weights/3");
+        for elsewhere in ["//evil.example/", "https://evil.example/", "/\\evil.example", "ui"] {
+            assert_eq!(local_path(Some(elsewhere.into())), "/", "{elsewhere}");
+        }
+        assert_eq!(local_path(None), "/");
+    }
+}

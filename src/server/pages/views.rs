@@ -1,0 +1,451 @@
+//! One handler per page: read what the API reads, shape it for its template.
+
+use std::collections::{BTreeMap, HashMap};
+
+use askama::Template;
+use axum::extract::{Path, Query, State};
+use serde_json::Value;
+
+use super::{Page, PageResult};
+use crate::domain::{JobId, JobKind, JobSpec, JobStatus};
+use crate::engine::dynamics::Outcome;
+use crate::engine::policy::Method;
+use crate::engine::stats::{MethodStats, Rate};
+use crate::server::error::ApiError;
+use crate::server::handlers::pictures;
+use crate::server::query::QueryParams;
+use crate::server::AppState;
+use crate::store::{EpisodeFilter, Job, JobFilter};
+
+const JOBS_PER_PAGE: u32 = 50;
+const EPISODES_PER_PAGE: u32 = 50;
+
+/// A job as its progress bar and list row show it.
+pub struct JobRow {
+    id: JobId,
+    kind: &'static str,
+    status: &'static str,
+    done: u64,
+    total: u64,
+    created_at: String,
+    error: Option<String>,
+    /// The job's result page and its name.
+    link: Option<(String, String)>,
+}
+
+impl JobRow {
+    fn of(job: &Job, live_progress: Option<u64>) -> Self {
+        // As in the API: live counts run ahead of the stored ones, never behind.
+        let done = match (job.status, live_progress) {
+            (JobStatus::Running, Some(live)) => live.max(job.progress_done),
+            _ => job.progress_done,
+        };
+        let link = match &job.spec {
+            JobSpec::Train(_) => job.weights_id.map(|id| (format!("/ui/weights/{id}"), format!("weights {id}"))),
+            JobSpec::Evaluate(_) => {
+                job.evaluation_id.map(|id| (format!("/ui/evaluations/{id}"), format!("evaluation {id}")))
+            }
+            JobSpec::Study(_) => job.study_id.map(|id| (format!("/ui/studies/{id}"), format!("study {id}"))),
+        };
+        JobRow {
+            id: job.id,
+            kind: job.kind().as_str(),
+            status: job.status.as_str(),
+            done,
+            total: job.progress_total,
+            created_at: job.created_at.clone(),
+            error: job.error.clone(),
+            link,
+        }
+    }
+
+    /// A `<progress>` needs a positive maximum.
+    fn total_or_one(&self) -> u64 {
+        self.total.max(1)
+    }
+}
+
+async fn job_row(state: &AppState, id: JobId) -> Result<JobRow, ApiError> {
+    let job = state.store.job(id).await?.ok_or_else(|| ApiError::internal(format!("job {id} is missing")))?;
+    Ok(JobRow::of(&job, state.runner.live_progress(id)))
+}
+
+/// A query parameter of a filter form, where the empty choice means "any".
+fn chosen<T: std::str::FromStr>(q: &mut QueryParams, key: &str) -> Result<Option<T>, ApiError>
+where
+    T::Err: std::fmt::Display,
+{
+    match q.take::<String>(key)?.filter(|v| !v.is_empty()) {
+        None => Ok(None),
+        Some(v) => v.parse().map(Some).map_err(|e: T::Err| ApiError::invalid(key, e.to_string())),
+    }
+}
+
+/// `key=value` pairs of a setting, nested values as compact JSON.
+fn setting_of(value: &Value) -> Vec<(String, String)> {
+    let Value::Object(map) = value else { return Vec::new() };
+    map.iter()
+        .filter(|(_, v)| !v.is_null())
+        .map(|(k, v)| (k.clone(), v.as_str().map_or_else(|| v.to_string(), str::to_string)))
+        .collect()
+}
+
+fn percent(r: &Rate) -> String {
+    format!("{:.1}% [{:.1}, {:.1}]", 100.0 * r.rate, 100.0 * r.ci95[0], 100.0 * r.ci95[1])
+}
+
+/// An option of a filter form's select, and whether it is the chosen one.
+struct Choice {
+    value: &'static str,
+    selected: bool,
+}
+
+fn choices(values: impl IntoIterator<Item = &'static str>, chosen: Option<&str>) -> Vec<Choice> {
+    values.into_iter().map(|value| Choice { value, selected: Some(value) == chosen }).collect()
+}
+
+#[derive(Template)]
+#[template(path = "index.html", config = "src/server/pages/askama.toml")]
+struct IndexPage {
+    jobs: Vec<JobRow>,
+    kinds: Vec<Choice>,
+    statuses: Vec<Choice>,
+    filtered: bool,
+    /// The newest job on the page (live.js reloads the first page when a newer one starts).
+    newest: i64,
+    next: Option<String>,
+}
+
+/// `/`: every job, newest first, filtered by kind and status.
+pub async fn index_page(State(state): State<AppState>, Query(q): Query<HashMap<String, String>>) -> PageResult {
+    let mut q = QueryParams::new(q);
+    let kind = chosen::<JobKind>(&mut q, "kind")?;
+    let status = chosen::<JobStatus>(&mut q, "status")?;
+    let before = chosen::<JobId>(&mut q, "cursor")?;
+    q.finish()?;
+    let jobs = state.store.jobs(&JobFilter { status, kind }, JOBS_PER_PAGE, before).await?;
+    let next = (jobs.len() == JOBS_PER_PAGE as usize).then(|| {
+        let last = jobs.last().expect("a full page").id;
+        let mut query = format!("/?cursor={last}");
+        if let Some(k) = kind {
+            query.push_str(&format!("&kind={}", k.as_str()));
+        }
+        if let Some(s) = status {
+            query.push_str(&format!("&status={}", s.as_str()));
+        }
+        query
+    });
+    let page = IndexPage {
+        newest: jobs.first().map_or(0, |j| j.id.0),
+        jobs: jobs.iter().map(|j| JobRow::of(j, state.runner.live_progress(j.id))).collect(),
+        kinds: choices(JobKind::ALL.map(JobKind::as_str), kind.map(JobKind::as_str)),
+        statuses: choices(JobStatus::ALL.map(JobStatus::as_str), status.map(JobStatus::as_str)),
+        filtered: kind.is_some() || status.is_some(),
+        next,
+    };
+    Ok(Page::ok(&page))
+}
+
+struct RateRow {
+    label: &'static str,
+    episodes: u64,
+    captured: String,
+    reached: String,
+    timeout: String,
+    decision: String,
+}
+
+struct EpisodeRow {
+    index: u64,
+    method: &'static str,
+    outcome: &'static str,
+    stages: u32,
+    final_time: String,
+}
+
+#[derive(Template)]
+#[template(path = "evaluation.html", config = "src/server/pages/askama.toml")]
+struct EvaluationPage {
+    id: i64,
+    job: JobRow,
+    partial: bool,
+    weights_id: Option<i64>,
+    study: Option<(i64, usize)>,
+    setting: Vec<(String, String)>,
+    rates_svg: String,
+    rates: Vec<RateRow>,
+    target_dominated: Option<String>,
+    methods: Vec<Choice>,
+    outcomes: Vec<Choice>,
+    episodes: Vec<EpisodeRow>,
+    next: Option<String>,
+}
+
+/// `/ui/evaluations/{id}`: the setting, the rates with their intervals, and the episodes.
+pub async fn evaluation_page(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> PageResult {
+    let e = pictures::find_evaluation(&state, &id).await?;
+    let mut q = QueryParams::new(q);
+    let method = chosen::<Method>(&mut q, "method")?;
+    if let Some(m) = method.filter(|m| !e.methods.contains(m)) {
+        return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)).into());
+    }
+    let outcome = chosen::<Outcome>(&mut q, "outcome")?;
+    let after = match q.take::<String>("cursor")? {
+        Some(c) => Some(pictures::parse_episode_cursor(&c)?),
+        None => None,
+    };
+    q.finish()?;
+    let (stats, partial, decision) = pictures::evaluation_stats(&state, &e).await?;
+    let stats: BTreeMap<Method, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
+    let rates = stats
+        .iter()
+        .map(|(m, s)| RateRow {
+            label: m.label(),
+            episodes: s.episodes,
+            captured: percent(&s.captured),
+            reached: percent(&s.reached),
+            timeout: percent(&s.timeout),
+            decision: decision[m.as_str()].as_f64().map_or_else(|| "–".into(), |us| format!("{us:.1} µs")),
+        })
+        .collect();
+    let episodes = state.store.episodes(e.id, &EpisodeFilter { method, outcome, after }, EPISODES_PER_PAGE).await?;
+    let next = (episodes.len() == EPISODES_PER_PAGE as usize).then(|| {
+        let last = episodes.last().expect("a full page");
+        let mut query = format!("/ui/evaluations/{}?cursor={}:{}", e.id, last.index, last.method);
+        if let Some(m) = method {
+            query.push_str(&format!("&method={m}"));
+        }
+        if let Some(o) = outcome {
+            query.push_str(&format!("&outcome={}", o.as_str()));
+        }
+        query
+    });
+    let page = EvaluationPage {
+        id: e.id.0,
+        job: job_row(&state, e.job_id).await?,
+        partial,
+        weights_id: e.weights_id.map(|w| w.0),
+        study: e.study_id.map(|s| (s.0, e.cell.unwrap_or_default())),
+        setting: setting_of(&serde_json::to_value(&e.params).map_err(ApiError::internal)?),
+        rates_svg: pictures::rates_picture(&state, &e).await?,
+        rates,
+        target_dominated: e.target_dominated.as_ref().map(percent),
+        methods: choices(e.methods.iter().map(|m| m.as_str()), method.map(Method::as_str)),
+        outcomes: choices(Outcome::ALL.map(Outcome::as_str), outcome.map(Outcome::as_str)),
+        episodes: episodes
+            .iter()
+            .map(|r| EpisodeRow {
+                index: r.index,
+                method: r.method.as_str(),
+                outcome: r.outcome.as_str(),
+                stages: r.stages,
+                final_time: format!("{:.3}", r.final_time),
+            })
+            .collect(),
+        next,
+    };
+    Ok(Page::ok(&page))
+}
+
+struct PlayRow {
+    method: &'static str,
+    label: &'static str,
+    outcome: &'static str,
+    stages: u32,
+    final_time: String,
+}
+
+#[derive(Template)]
+#[template(path = "episode.html", config = "src/server/pages/askama.toml")]
+struct EpisodePage {
+    evaluation_id: i64,
+    index: u64,
+    /// A link per method (showing it alone), and whether it is what the page shows.
+    methods: Vec<Choice>,
+    side_by_side: bool,
+    svg: String,
+    plays: Vec<PlayRow>,
+}
+
+/// `/ui/evaluations/{id}/episodes/{index}?method=`: one game as in the paper's figures, every
+/// method side by side unless `method` names one.
+pub async fn episode_page(
+    State(state): State<AppState>,
+    Path((id, index)): Path<(String, String)>,
+    Query(q): Query<HashMap<String, String>>,
+) -> PageResult {
+    let (e, played, svg) = pictures::trajectory_picture(&state, &id, &index, q).await?;
+    let index = index.parse().map_err(ApiError::internal)?;
+    let page = EpisodePage {
+        evaluation_id: e.id.0,
+        index,
+        methods: choices(
+            e.methods.iter().map(|m| m.as_str()),
+            if played.len() == 1 { Some(played[0].0.as_str()) } else { None },
+        ),
+        side_by_side: played.len() > 1,
+        svg,
+        plays: played
+            .iter()
+            .map(|(m, p)| PlayRow {
+                method: m.as_str(),
+                label: m.label(),
+                outcome: p.outcome.as_str(),
+                stages: p.stages,
+                final_time: format!("{:.3}", p.final_time),
+            })
+            .collect(),
+    };
+    Ok(Page::ok(&page))
+}
+
+#[derive(Template)]
+#[template(path = "weights.html", config = "src/server/pages/askama.toml")]
+struct WeightsPage {
+    id: i64,
+    job: JobRow,
+    w: String,
+    episodes: u64,
+    converged: bool,
+    partial: bool,
+    last_delta_w: String,
+    setting: Vec<(String, String)>,
+    svg: String,
+}
+
+/// `/ui/weights/{id}`: the learned weights and their training curves.
+pub async fn weights_page(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> PageResult {
+    QueryParams::new(q).finish()?;
+    let w = pictures::find_weights(&state, &id).await?;
+    let page = WeightsPage {
+        id: w.id.0,
+        job: job_row(&state, w.job_id).await?,
+        w: serde_json::to_string(&w.w).map_err(ApiError::internal)?,
+        episodes: w.episodes,
+        converged: w.converged,
+        partial: w.partial,
+        last_delta_w: format!("{:.3e}", w.last_delta_w),
+        setting: setting_of(&w.params),
+        svg: pictures::curve_picture(&state, &w).await?,
+    };
+    Ok(Page::ok(&page))
+}
+
+struct CellRow {
+    index: usize,
+    finished: bool,
+    values: Vec<String>,
+    rates: Vec<String>,
+    evaluations: Vec<i64>,
+}
+
+struct TestRow {
+    cell: usize,
+    a: &'static str,
+    b: &'static str,
+    outcome: &'static str,
+    a_only: u64,
+    b_only: u64,
+    p_value: String,
+    seed: String,
+}
+
+#[derive(Template)]
+#[template(path = "study.html", config = "src/server/pages/askama.toml")]
+struct StudyPage {
+    id: i64,
+    name: String,
+    job: JobRow,
+    outcomes: Vec<Choice>,
+    outcome: &'static str,
+    /// (varied parameter, its plot).
+    plots: Vec<(String, String)>,
+    heatmap: Option<String>,
+    varied: Vec<String>,
+    methods: Vec<String>,
+    cells: Vec<CellRow>,
+    tests: Vec<TestRow>,
+}
+
+/// `/ui/studies/{id}`: an outcome rate against each varied parameter, a heatmap over the first
+/// two, the cells, and the paired tests.
+pub async fn study_page(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> PageResult {
+    let study = pictures::find_study(&state, &id).await?;
+    let mut q = QueryParams::new(q);
+    let outcome = chosen::<Outcome>(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
+    q.finish()?;
+    let cells = pictures::study_cells(&state, &study).await?;
+    let varied: Vec<String> = study.params.vary.keys().cloned().collect();
+    let plots = varied
+        .iter()
+        .map(|x| Ok((x.clone(), pictures::plot_picture(&study, &cells, x, outcome)?)))
+        .collect::<Result<Vec<_>, ApiError>>()?;
+    let heatmap = match varied.as_slice() {
+        [x, y, ..] => Some(pictures::heatmap_picture(&study, &cells, (x, y), outcome)?),
+        _ => None,
+    };
+    let mut methods: Vec<String> = Vec::new();
+    for cell in &cells {
+        for m in cell.methods.keys() {
+            if !methods.contains(m) {
+                methods.push(m.clone());
+            }
+        }
+    }
+    let rate_text = |stats: Option<&Value>| {
+        stats
+            .and_then(|s| serde_json::from_value::<Rate>(s[outcome.as_str()].clone()).ok())
+            .map_or_else(|| "–".to_string(), |r| percent(&r))
+    };
+    let rows = cells
+        .iter()
+        .map(|c| CellRow {
+            index: c.index,
+            finished: c.finished,
+            values: varied.iter().map(|k| c.setting.get(k).map_or_else(String::new, Value::to_string)).collect(),
+            rates: methods.iter().map(|m| rate_text(c.methods.get(m))).collect(),
+            evaluations: c.evaluations.iter().filter_map(|e| e.evaluation_id.map(|id| id.0)).collect(),
+        })
+        .collect();
+    let tests = cells
+        .iter()
+        .flat_map(|c| {
+            c.paired.iter().map(|t| TestRow {
+                cell: c.index,
+                a: t.a.label(),
+                b: t.b.label(),
+                outcome: t.outcome.as_str(),
+                a_only: t.a_only,
+                b_only: t.b_only,
+                p_value: format!("{:.3e}", t.p_value),
+                seed: t.train_seed.map_or_else(|| "–".into(), |s| s.to_string()),
+            })
+        })
+        .collect();
+    let page = StudyPage {
+        id: study.id.0,
+        name: study.name.clone(),
+        job: job_row(&state, study.job_id).await?,
+        outcomes: choices(Outcome::ALL.map(Outcome::as_str), Some(outcome.as_str())),
+        outcome: outcome.as_str(),
+        plots,
+        heatmap,
+        varied,
+        methods,
+        cells: rows,
+        tests,
+    };
+    Ok(Page::ok(&page))
+}

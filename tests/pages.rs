@@ -1,0 +1,380 @@
+//! The dashboard in a real headless Chromium (driven through chromedriver by fantoccini),
+//! against the real server with real jobs: every page loads without console errors and holds
+//! the pictures it should; a progress bar on `/` moves while a job runs; a protected server's
+//! pages ask for the token and work once it is given.
+//!
+//! Needs Debian's `chromium` and `chromium-driver`. Without them the tests print that they were
+//! skipped, unless PEGQ_REQUIRE_BROWSER=1 (set by `.ci/run`) makes that a failure.
+//! PEGQ_SCREENSHOTS=DIR saves a screenshot of each page there (how docs/img/ is made).
+
+mod common;
+
+use std::net::TcpListener;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{client, get, post, wait_finished, ServerProcess};
+use fantoccini::wd::WebDriverCompatibleCommand;
+use fantoccini::{Client, ClientBuilder, Locator};
+use serde_json::{json, Value};
+
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+const CHROMIUM: &str = "/usr/bin/chromium";
+
+/// A chromedriver process and a browser session on it.
+struct Browser {
+    driver: Child,
+    client: Client,
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+/// The browser's console since the last call (chromedriver's log endpoint).
+#[derive(Debug)]
+struct ConsoleLog;
+
+impl WebDriverCompatibleCommand for ConsoleLog {
+    fn endpoint(&self, base: &url::Url, session: Option<&str>) -> Result<url::Url, url::ParseError> {
+        base.join(&format!("session/{}/se/log", session.unwrap_or_default()))
+    }
+
+    fn method_and_body(&self, _: &url::Url) -> (http::Method, Option<String>) {
+        (http::Method::POST, Some(json!({"type": "browser"}).to_string()))
+    }
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+impl Browser {
+    /// Start chromedriver and a headless Chromium, or None (with a notice) where they are not
+    /// installed and not required.
+    async fn start() -> Option<Browser> {
+        if !std::path::Path::new(CHROMEDRIVER).exists() || !std::path::Path::new(CHROMIUM).exists() {
+            assert!(
+                std::env::var("PEGQ_REQUIRE_BROWSER").as_deref() != Ok("1"),
+                "PEGQ_REQUIRE_BROWSER=1 but {CHROMEDRIVER} or {CHROMIUM} is missing (apt-get install chromium chromium-driver)"
+            );
+            eprintln!(
+                "SKIPPED: browser tests need {CHROMIUM} and {CHROMEDRIVER} (apt-get install chromium chromium-driver)"
+            );
+            return None;
+        }
+        let port = free_port();
+        let driver = Command::new(CHROMEDRIVER)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver starts");
+        let profile = tempfile::tempdir().unwrap().keep();
+        let capabilities = json!({
+            "goog:chromeOptions": {
+                "binary": CHROMIUM,
+                // This machine's network is closed: no background connections, no first-run.
+                "args": [
+                    "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic",
+                    "--no-first-run", "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", "--window-size=1280,1000",
+                    format!("--user-data-dir={}", profile.display()),
+                ],
+            },
+            "goog:loggingPrefs": {"browser": "ALL"},
+        });
+        let Value::Object(capabilities) = capabilities else { unreachable!() };
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let client = loop {
+            let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+            match ClientBuilder::new(connector)
+                .capabilities(capabilities.clone())
+                .connect(&format!("http://127.0.0.1:{port}"))
+                .await
+            {
+                Ok(client) => break client,
+                Err(e) if Instant::now() < deadline => {
+                    let _ = e;
+                    tokio::time::sleep(Duration::from_millis(200)).await;
+                }
+                Err(e) => panic!("no browser session from chromedriver: {e}"),
+            }
+        };
+        Some(Browser { driver, client })
+    }
+
+    /// Errors the console received since the last call (JavaScript errors, refused
+    /// resources, Content-Security-Policy violations).
+    async fn console_errors(&self) -> Vec<String> {
+        let log = self.client.issue_cmd(ConsoleLog).await.expect("the browser log");
+        log.as_array()
+            .expect("a list of log entries")
+            .iter()
+            .filter(|e| e["level"] == "SEVERE")
+            .map(|e| e["message"].as_str().unwrap_or_default().to_string())
+            .collect()
+    }
+
+    /// Open a page, wait for it to load, and check the console stayed clean.
+    async fn visit(&self, url: &str) {
+        self.client.goto(url).await.unwrap_or_else(|e| panic!("{url}: {e}"));
+        self.client.wait().for_element(Locator::Css("main")).await.expect("the page has its main element");
+        // live.js opens its event stream after load: give an error from it time to show.
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let errors = self.console_errors().await;
+        assert!(errors.is_empty(), "{url}: console errors {errors:#?}");
+    }
+
+    /// Evaluate a JavaScript expression in the page.
+    async fn eval(&self, expression: &str) -> Value {
+        self.client.execute(&format!("return {expression};"), Vec::new()).await.expect("the script runs")
+    }
+
+    async fn count(&self, selector: &str) -> usize {
+        let selector = serde_json::to_string(selector).unwrap();
+        self.eval(&format!("document.querySelectorAll({selector}).length")).await.as_u64().unwrap() as usize
+    }
+
+    async fn screenshot(&self, name: &str) {
+        if let Ok(dir) = std::env::var("PEGQ_SCREENSHOTS") {
+            let png = self.client.screenshot().await.expect("a screenshot");
+            std::fs::write(std::path::Path::new(&dir).join(format!("{name}.png")), png).unwrap();
+        }
+    }
+}
+
+/// Submit a job and wait for it to succeed.
+async fn finished_job(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: Value) -> Value {
+    let (status, job) = post(c, s.url("/v1/jobs"), &json!({"kind": kind, "params": params})).await;
+    assert_eq!(status, 202, "{job}");
+    let job = wait_finished(c, s, job["id"].as_i64().unwrap()).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    job
+}
+
+/// The polylines inside `scope` stroked with `color` at `width` (the trajectory's paths).
+fn stroked(color: &str, width: u32, scope: &str) -> String {
+    format!("{scope} polyline[stroke='{color}'][stroke-width='{width}']")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_page_renders_its_jobs_without_console_errors() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+
+    let train = finished_job(&c, &s, "train", json!({"episodes": 300, "seed": 3})).await;
+    let weights_id = train["result"]["weights_id"].as_i64().unwrap();
+    let methods = ["m1", "m2", "m3", "seek"];
+    let eval = finished_job(
+        &c,
+        &s,
+        "evaluate",
+        json!({"methods": methods, "weights_id": weights_id, "pursuers": 3, "episodes": 120, "seed": 4}),
+    )
+    .await;
+    let evaluation_id = eval["result"]["evaluation_id"].as_i64().unwrap();
+    let study = finished_job(
+        &c,
+        &s,
+        "study",
+        json!({"name": "pages", "methods": ["m2", "seek"], "episodes": 60,
+               "vary": {"pursuers": [2, 3], "evader_speed": [0.8, 1.2]}}),
+    )
+    .await;
+    let study_id = study["result"]["study_id"].as_i64().unwrap();
+
+    // The jobs, newest first, each linking to its result.
+    browser.visit(&s.url("/")).await;
+    assert_eq!(browser.count("table.jobs tbody tr").await, 3);
+    for href in [
+        format!("/ui/weights/{weights_id}"),
+        format!("/ui/evaluations/{evaluation_id}"),
+        format!("/ui/studies/{study_id}"),
+    ] {
+        assert_eq!(browser.count(&format!("table.jobs a[href='{href}']")).await, 1, "a link to {href}");
+    }
+    let first_row = browser.eval("document.querySelector('table.jobs tbody tr td').textContent.trim()").await;
+    assert_eq!(first_row, json!(study["id"].to_string()));
+    assert_eq!(browser.count("progress[data-job-bar]").await, 3);
+    browser.screenshot("jobs").await;
+    // Filters narrow the list.
+    browser.visit(&s.url("/?kind=train&status=succeeded")).await;
+    assert_eq!(browser.count("table.jobs tbody tr").await, 1);
+
+    // The evaluation: a bar per method and outcome whose height is its rate, and episodes.
+    browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}"))).await;
+    let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}"))).await;
+    let fills = ["#B2182B", "#5AAE61", "#C8C8C8"];
+    let heights = browser
+        .eval(&format!(
+            "Array.from(document.querySelectorAll('#rates svg rect')).filter(r => {fills:?}.includes(r.getAttribute('fill')))
+                .map(r => Number(r.getAttribute('height')))"
+        ))
+        .await;
+    let heights: Vec<f64> = heights.as_array().unwrap().iter().map(|h| h.as_f64().unwrap()).collect();
+    assert!(heights.len() >= 3 * methods.len(), "a bar per method and outcome, then the legend: {heights:?}");
+    let full: f64 = heights[..3].iter().sum();
+    let mut labels: Vec<&str> = methods.to_vec();
+    labels.sort_by_key(|m| *m); // bars follow the methods' order: m1, m2, m3, seek
+    for (k, method) in labels.iter().enumerate() {
+        for (j, outcome) in ["captured", "reached", "timeout"].iter().enumerate() {
+            let rate = e["methods"][method][outcome]["rate"].as_f64().unwrap();
+            assert!((heights[3 * k + j] - rate * full).abs() <= 1.5, "{method} {outcome}");
+        }
+    }
+    assert_eq!(browser.count("table.rates tbody tr").await, methods.len());
+    assert_eq!(browser.count("table.episodes tbody tr").await, 50, "the first page of episodes");
+    assert!(browser.count("a[href*='/episodes/0?method=m1']").await >= 1);
+    browser.screenshot("evaluation").await;
+    // Filtered by method and outcome: only those rows.
+    browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}?method=m2&outcome=captured"))).await;
+    let outcomes = browser
+        .eval("Array.from(document.querySelectorAll('table.episodes tbody tr')).map(r => r.children[1].textContent + ' ' + r.children[2].textContent)")
+        .await;
+    let captured_m2 = e["methods"]["m2"]["captured"]["count"].as_u64().unwrap() as usize;
+    assert_eq!(outcomes.as_array().unwrap().len(), captured_m2.min(50));
+    assert!(outcomes.as_array().unwrap().iter().all(|o| o == "m2 captured"), "{outcomes}");
+
+    // One game, every method side by side: one path per player per panel, capture disks, the
+    // active pursuer marked.
+    browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}/episodes/5"))).await;
+    let panels = methods.len();
+    assert_eq!(browser.count(&stroked("#B2182B", 1, "#trajectory")).await, 3 * panels, "three pursuers a panel");
+    assert_eq!(browser.count(&stroked("#4DAF4A", 3, "#trajectory")).await, panels, "one evader a panel");
+    assert!(browser.count(&stroked("#B2182B", 3, "#trajectory")).await >= panels, "the active pursuer's path");
+    assert!(browser.count("#trajectory circle").await >= panels * 3 * 2, "capture disks");
+    assert_eq!(browser.count("table.plays tbody tr").await, panels);
+    browser.screenshot("episode").await;
+    browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}/episodes/5?method=m1"))).await;
+    assert_eq!(browser.count(&stroked("#4DAF4A", 3, "#trajectory")).await, 1);
+    assert_eq!(browser.count("a[aria-current='page']").await, 1);
+
+    // The training curves: return, outcome shares, four weights, |delta w|, alpha and beta.
+    browser.visit(&s.url(&format!("/ui/weights/{weights_id}"))).await;
+    let texts =
+        browser.eval("Array.from(document.querySelectorAll('#curve svg text')).map(t => t.textContent.trim())").await;
+    for label in ["w1", "w2", "w3", "w4", "|delta w|", "alpha, beta", "captured", "reached"] {
+        assert!(texts.as_array().unwrap().iter().any(|t| t == label), "{label} in {texts}");
+    }
+    browser.screenshot("weights").await;
+
+    // The study: a plot per varied parameter, a heatmap cell per pair of values and method,
+    // the cells and their paired tests.
+    browser.visit(&s.url(&format!("/ui/studies/{study_id}"))).await;
+    assert_eq!(browser.count("figure.study-plot").await, 2);
+    let heat_cells = browser
+        .eval("Array.from(document.querySelectorAll('figure.heatmap svg text')).filter(t => /%$/.test(t.textContent.trim())).length")
+        .await;
+    assert_eq!(heat_cells, json!(2 * 2 * 2), "2 x 2 values x 2 methods");
+    assert_eq!(browser.count("table.cells tbody tr").await, 4);
+    assert_eq!(browser.count("table.paired tbody tr").await, 4 * 2, "M-2 against seek, captured and reached");
+    browser.screenshot("study").await;
+
+    // The console check can fail: a page answered 404 is an error in the browser's console.
+    browser.client.goto(&s.url("/ui/evaluations/999")).await.unwrap();
+    let errors = browser.console_errors().await;
+    assert!(errors.iter().any(|e| e.contains("404")), "{errors:?}");
+
+    // Unknown things are pages too, with the API's status.
+    let r = c.get(s.url("/ui/evaluations/999")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 404);
+    assert!(r.headers()["content-type"].to_str().unwrap().starts_with("text/html"));
+    assert!(r.headers()["content-security-policy"].to_str().unwrap().contains("default-src 'none'"));
+    browser.client.clone().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_progress_bar_moves_while_its_job_runs() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "1"], &[]);
+    let c = client();
+    let (_, job) = post(
+        &c,
+        s.url("/v1/jobs"),
+        &json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 10, "episodes": 1_000_000}}),
+    )
+    .await;
+    let id = job["id"].as_i64().unwrap();
+    browser.visit(&s.url("/")).await;
+    // A mark that a reload would wipe: the bar must move by the live events, not by reloads.
+    browser.eval("(window.notReloaded = true)").await;
+    let bar = format!("Number(document.querySelector('progress[data-job-bar=\"{id}\"]').value)");
+    let first = browser.eval(&bar).await.as_f64().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut moves = Vec::new();
+    while moves.len() < 2 {
+        assert!(Instant::now() < deadline, "the bar stayed at {first} (moves: {moves:?})");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        let now = browser.eval(&bar).await.as_f64().unwrap();
+        if now > moves.last().copied().unwrap_or(first) {
+            moves.push(now);
+        }
+    }
+    assert_eq!(browser.eval("window.notReloaded === true").await, json!(true));
+    let count = browser.eval(&format!("document.querySelector('[data-job-count=\"{id}\"]').textContent")).await;
+    assert!(count.as_str().unwrap().ends_with("/ 1000000"), "{count}");
+    assert!(browser.console_errors().await.is_empty());
+
+    // Cancelled, the status shows it without a reload.
+    let (status, _) = post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+    assert_eq!(status, 202);
+    let status_text = format!("document.querySelector('[data-job-status=\"{id}\"]').textContent");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while browser.eval(&status_text).await != json!("cancelled") {
+        assert!(Instant::now() < deadline, "the status never showed the cancel");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    browser.client.clone().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn protected_pages_ask_for_the_token_and_cookies_never_write() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("PEGQ_API_TOKEN", "write-secret"), ("PEGQ_READ_TOKEN", "read-secret")];
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &env);
+
+    browser.visit(&s.url("/?kind=train")).await;
+    let here = browser.client.current_url().await.unwrap();
+    assert_eq!(here.path(), "/ui/login", "a page without the token asks for it");
+    // A wrong token is refused on the form's page.
+    browser.client.find(Locator::Css("input[name=token]")).await.unwrap().send_keys("guess").await.unwrap();
+    browser.client.find(Locator::Css("form.login button")).await.unwrap().click().await.unwrap();
+    browser.client.wait().for_element(Locator::Css("p.error")).await.unwrap();
+    // The chromedriver log shows the 401 of the refused form as an error; that one is expected.
+    let _ = browser.console_errors().await;
+    browser.client.find(Locator::Css("input[name=token]")).await.unwrap().send_keys("read-secret").await.unwrap();
+    browser.client.find(Locator::Css("form.login button")).await.unwrap().click().await.unwrap();
+    browser.client.wait().for_element(Locator::Css("form.filters")).await.unwrap();
+    let here = browser.client.current_url().await.unwrap();
+    assert_eq!((here.path(), here.query()), ("/", Some("kind=train")), "back where the browser was going");
+    assert!(browser.console_errors().await.is_empty(), "the live events are authorized by the cookie too");
+
+    // The cookie reads, but never writes: a page of another site cannot submit through it.
+    let cookies = browser.client.get_all_cookies().await.unwrap();
+    let cookie = cookies.iter().find(|c| c.name() == "pegq_token").expect("the token cookie");
+    assert_eq!(cookie.http_only(), Some(true));
+    let header = format!("pegq_token={}", cookie.value());
+    let c = client();
+    let r = c.get(s.url("/v1/jobs")).header("cookie", &header).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    let r = c
+        .post(s.url("/v1/jobs"))
+        .header("cookie", &header)
+        .json(&json!({"kind": "train", "params": {"episodes": 10}}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    // The API itself still answers JSON 401 without a token, and no redirect.
+    let r = c.get(s.url("/v1/jobs")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 401);
+    browser.client.clone().close().await.unwrap();
+}
