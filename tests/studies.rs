@@ -181,6 +181,33 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     for label in ["m2 (pursuit = \"relay\")", "seek (pursuit = \"relay_intercept\")", "m1 (pursuit"] {
         assert!(svg.contains(&label.replace('"', "&quot;")) || svg.contains(label), "{label} missing");
     }
+    // The heatmap: per method (in name order), per pursuit law, per N, the rate written in its cell.
+    let r = c.get(s.url(&format!("/v1/studies/{study_id}/heatmap.svg?outcome=reached"))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "image/svg+xml");
+    let svg = r.text().await.unwrap();
+    let doc = roxmltree::Document::parse(&svg).expect("the heatmap is XML");
+    let written: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .filter(|t| t.ends_with('%'))
+        .collect();
+    let mut expected = Vec::new();
+    for method in ["m1", "m2", "seek"] {
+        for pursuit in ["relay", "relay_intercept"] {
+            for pursuers in [2, 3] {
+                let cell = cells
+                    .iter()
+                    .find(|c| c["setting"] == json!({"pursuers": pursuers, "pursuit": pursuit}))
+                    .expect("every pair of values has a cell");
+                let rate = cell["methods"][method]["reached"]["rate"].as_f64().unwrap();
+                expected.push(format!("{:.1}%", 100.0 * rate));
+            }
+        }
+    }
+    assert_eq!(written, expected);
+    let (status, err) = get(&c, s.url(&format!("/v1/studies/{study_id}/heatmap.svg?x=pursuit&y=pursuit"))).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("y")));
     let (status, err) = get(&c, s.url(&format!("/v1/studies/{study_id}/plot.svg?x=grid"))).await;
     assert_eq!((status, err["error"]["field"].as_str()), (422, Some("x")));
     let r = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
