@@ -1,7 +1,8 @@
 //! Load benchmark of the experiment server: `cargo bench --bench server_load`.
 //!
 //! Starts the real server (library entry point, real SQLite file) and measures
-//! 1. per-episode rows stored per second through the store's batched writes, and
+//! 1. per-episode rows stored per second through the store's batched writes, on SQLite and
+//!    (where `PEGQ_TEST_POSTGRES` or the local default answers) PostgreSQL, and
 //! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy.
 
 use std::time::{Duration, Instant};
@@ -23,8 +24,20 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
     sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
 }
 
-async fn store_throughput(dir: &std::path::Path) -> f64 {
-    let store = Store::open(&format!("sqlite://{}", dir.join("rows.db").display()), None).await.unwrap();
+/// A fresh PostgreSQL database for the benchmark on the server of `PEGQ_TEST_POSTGRES`, or None.
+async fn bench_postgres() -> Option<String> {
+    use sqlx::Connection;
+    let admin =
+        std::env::var("PEGQ_TEST_POSTGRES").unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into());
+    let mut conn = sqlx::PgConnection::connect(&admin).await.ok()?;
+    sqlx::query("DROP DATABASE IF EXISTS pegq_bench WITH (FORCE)").execute(&mut conn).await.ok()?;
+    sqlx::query("CREATE DATABASE pegq_bench").execute(&mut conn).await.ok()?;
+    let (base, _) = admin.rsplit_once('/')?;
+    Some(format!("{base}/pegq_bench"))
+}
+
+async fn store_throughput(url: &str) -> f64 {
+    let store = Store::open(url, None).await.unwrap();
     let input = EvaluateInput {
         methods: Some(vec![Method::M2, Method::M3, Method::Seek]),
         episodes: Some(ROWS / 3),
@@ -176,8 +189,18 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     runtime.block_on(async {
         eprintln!("storing {ROWS} rows");
-        let rows_per_s = store_throughput(dir.path()).await;
-        println!("episode rows stored: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
+        let rows_per_s = store_throughput(&format!("sqlite://{}", dir.path().join("rows.db").display())).await;
+        println!("episode rows stored, SQLite: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
+        match bench_postgres().await {
+            Some(url) => {
+                let rows_per_s = store_throughput(&url).await;
+                println!("episode rows stored, PostgreSQL: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
+            }
+            None => println!("episode rows stored, PostgreSQL: skipped (no server at PEGQ_TEST_POSTGRES)"),
+        }
+        if std::env::var("PEGQ_BENCH_STORE_ONLY").is_ok() {
+            return;
+        }
         let latencies = latency_under_load(dir.path()).await;
         println!(
             "GET /v1/jobs/{{id}} under load ({REQUESTS} requests, 2 evaluation jobs on 2 workers): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",

@@ -73,9 +73,15 @@ fn start_up_refuses_bad_addresses_and_databases_before_creating_anything() {
     let out = pegq(&["serve", "--addr", "nowhere.invalid:99999", "--database", &db], &[]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--addr"));
-    let out = pegq(&["serve", "--database", "postgres://postgres@127.0.0.1/x"], &[]);
+    let out = pegq(&["serve", "--database", "mysql://root@127.0.0.1/x"], &[]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("PostgreSQL is not supported yet"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown database scheme 'mysql'"));
+    // A PostgreSQL server that does not answer: the error names the URL.
+    let closed = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let url = format!("postgres://postgres@127.0.0.1:{closed}/x");
+    let out = pegq(&["serve", "--addr", "127.0.0.1:0", "--database", &url], &[]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&url), "{}", String::from_utf8_lossy(&out.stderr));
     // A port already in use: the error names it and no database file is left behind.
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = taken.local_addr().unwrap().to_string();

@@ -10,7 +10,7 @@ async fn a_version_one_database_is_migrated_in_place() {
     let old = dir.path().join("migrations");
     std::fs::create_dir(&old).unwrap();
     for name in ["0001_init.sql", "0002_decision_time.sql"] {
-        std::fs::copy(format!("{}/migrations/{name}", env!("CARGO_MANIFEST_DIR")), old.join(name)).unwrap();
+        std::fs::copy(format!("{}/migrations/sqlite/{name}", env!("CARGO_MANIFEST_DIR")), old.join(name)).unwrap();
     }
     let url = format!("sqlite://{}", dir.path().join("pegq.db").display());
     {

@@ -10,6 +10,19 @@ use serde_json::{json, Value};
 async fn readme_walkthrough() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
+    walkthrough(&s).await;
+}
+
+/// The same walkthrough with PostgreSQL as the store answers the same.
+#[tokio::test(flavor = "multi_thread")]
+async fn readme_walkthrough_on_postgres() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start_postgres(&pg, &dir.path().join("server.log"), &["--workers", "2"], &[]);
+    walkthrough(&s).await;
+}
+
+async fn walkthrough(s: &ServerProcess) {
     let c = client();
 
     let (status, health) = get(&c, s.url("/healthz")).await;
@@ -26,7 +39,7 @@ async fn readme_walkthrough() {
     assert_eq!(job["status"], "queued");
     assert_eq!(job["params"]["gamma"], 0.9, "defaults are resolved: {job}");
     assert_eq!(job["params"]["pursuers"], 3);
-    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    let job = wait_finished(&c, s, job["id"].as_i64().unwrap()).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let weights_id = job["result"]["weights_id"].as_i64().unwrap();
 
@@ -57,7 +70,7 @@ async fn readme_walkthrough() {
     let (status, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     assert_eq!(status, 202, "{job}");
     let evaluation_id = job["result"]["evaluation_id"].as_i64().unwrap();
-    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    let job = wait_finished(&c, s, job["id"].as_i64().unwrap()).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     assert_eq!(job["progress"], json!({"done": 1500, "total": 1500}));
 
@@ -71,6 +84,7 @@ async fn readme_walkthrough() {
         assert_eq!(total, 1500);
     }
     // Same statistics, to the bit, as the command line on the same parameters.
+    let dir = tempfile::tempdir().unwrap();
     let weights_file = dir.path().join("w.json");
     std::fs::write(&weights_file, serde_json::to_string(&w).unwrap()).unwrap();
     let cli = cli_json(&[
@@ -285,18 +299,26 @@ async fn cancellation_of_running_and_queued_jobs() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn sigkill_mid_evaluation_resumes_to_the_same_statistics() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("pegq.db");
+    sigkill_mid_evaluation(TestDb::sqlite()).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigkill_mid_evaluation_on_postgres_resumes_to_the_same_statistics() {
+    let Some(db) = TestDb::postgres().await else { return };
+    sigkill_mid_evaluation(db).await;
+}
+
+async fn sigkill_mid_evaluation(db: TestDb) {
     let c = client();
     let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 3, "episodes": 12000, "seed": 5});
-    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let s = db.start(&["--workers", "2"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 3000).await;
     assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
     s.kill();
 
-    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let s = db.start(&["--workers", "2"], &[]);
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let evaluation_id = job["result"]["evaluation_id"].as_i64().unwrap();
@@ -320,6 +342,9 @@ async fn sigkill_mid_evaluation_resumes_to_the_same_statistics() {
     let (_, last) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes?cursor=11999:m2"))).await;
     assert_eq!(last["episodes"].as_array().unwrap().len(), 1);
     assert_eq!(last["episodes"][0]["index"], 11999);
+    if let TestDb::Postgres(pg, _) = &db {
+        assert_eq!(pg.count("episodes").await, 2 * 12000, "every episode stored once");
+    }
 }
 
 #[tokio::test(flavor = "multi_thread")]

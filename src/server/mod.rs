@@ -28,7 +28,7 @@ pub const MAX_BODY_BYTES: usize = 1 << 20;
 #[derive(Clone, Debug)]
 pub struct ServerConfig {
     pub addr: SocketAddr,
-    /// `sqlite://PATH`.
+    /// `sqlite://PATH` or `postgres://USER@HOST/DB`.
     pub database_url: String,
     pub workers: usize,
     /// Nice value of the simulation threads (0: the server's own priority).
@@ -47,16 +47,14 @@ pub struct ServerConfig {
     pub read_token: Option<String>,
 }
 
-/// The database URL for `--database`: `sqlite://PATH`, `sqlite:PATH` or a plain path.
+/// The database URL for `--database`: `sqlite://PATH`, `sqlite:PATH`, a plain path (SQLite),
+/// or `postgres://USER@HOST[:PORT]/DB`.
 pub fn database_url(given: &str) -> Result<String, String> {
-    if given.starts_with("postgres://") || given.starts_with("postgresql://") {
-        return Err("PostgreSQL is not supported yet; use sqlite://PATH".into());
-    }
-    if given.starts_with("sqlite:") {
+    if crate::store::Backend::of_url(given).is_some() {
         return Ok(given.to_string());
     }
     if let Some((scheme, _)) = given.split_once("://") {
-        return Err(format!("unknown database scheme '{scheme}'; use sqlite://PATH"));
+        return Err(format!("unknown database scheme '{scheme}'; use sqlite://PATH or postgres://USER@HOST/DB"));
     }
     Ok(format!("sqlite://{given}"))
 }

@@ -1,11 +1,9 @@
 //! Evaluations and their per-episode outcomes.
 
 use serde_json::Value;
-use sqlx::sqlite::SqliteRow;
-use sqlx::types::Json;
-use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection};
 
-use super::{insert_rows, mark_succeeded, parse, set_progress, typed_json, Store, StoreError, NOW};
+use super::db::{args, Arg, Db, DbRow, Dialect, Sql, Tx};
+use super::{mark_succeeded, set_progress, Store, StoreError};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, JobId, JobStatus, StudyId, WeightsId};
 use crate::engine::dynamics::Outcome;
@@ -40,41 +38,44 @@ impl EvaluationRecord {
     }
 }
 
-const EVALUATION_COLUMNS: &str = "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.study_id, e.cell, \
-     e.m1_run, e.stats, e.decision_time, e.target_dominated, e.created_at";
+fn evaluation_columns(d: &Dialect) -> String {
+    format!(
+        "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.study_id, e.cell, e.m1_run, e.stats, \
+         e.decision_time, e.target_dominated, {}",
+        (d.timestamp_text)("e.created_at")
+    )
+}
 
-fn evaluation_from_row(row: &SqliteRow) -> Result<EvaluationRecord, StoreError> {
-    let id = EvaluationId(row.try_get("id")?);
-    let json_column = |name: &str| -> Result<Option<Value>, StoreError> {
-        let text: Option<String> = row.try_get(name)?;
-        Ok(text.map(|s| serde_json::from_str(&s)).transpose()?)
-    };
-    let target_dominated = json_column("target_dominated")?.map(serde_json::from_value).transpose()?;
+fn evaluation_from_row(row: &DbRow) -> Result<EvaluationRecord, StoreError> {
+    let id = EvaluationId(row.get("id")?);
+    let target_dominated = row.json_opt("target_dominated")?.map(serde_json::from_value).transpose()?;
+    let index =
+        |column: &str| -> Result<Option<usize>, StoreError> { Ok(row.get::<Option<i64>>(column)?.map(|v| v as usize)) };
     Ok(EvaluationRecord {
         id,
-        job_id: JobId(row.try_get("job_id")?),
-        status: parse(row.try_get::<&str, _>("status")?)?,
-        params: typed_json(row, "params", format!("evaluation {id}"))?,
-        methods: serde_json::from_str(row.try_get::<&str, _>("methods")?)?,
-        weights_id: row.try_get::<Option<i64>, _>("weights_id")?.map(WeightsId),
-        study_id: row.try_get::<Option<i64>, _>("study_id")?.map(StudyId),
-        cell: row.try_get::<Option<i64>, _>("cell")?.map(|c| c as usize),
-        m1_run: row.try_get::<Option<i64>, _>("m1_run")?.map(|r| r as usize),
-        stats: json_column("stats")?,
-        decision_time: json_column("decision_time")?,
+        job_id: JobId(row.get("job_id")?),
+        status: row.parsed("status")?,
+        params: row.json("params", format!("evaluation {id}"))?,
+        methods: row.json("methods", format!("evaluation {id}"))?,
+        weights_id: row.get::<Option<i64>>("weights_id")?.map(WeightsId),
+        study_id: row.get::<Option<i64>>("study_id")?.map(StudyId),
+        cell: index("cell")?,
+        m1_run: index("m1_run")?,
+        stats: row.json_opt("stats")?,
+        decision_time: row.json_opt("decision_time")?,
         target_dominated,
-        created_at: row.try_get("created_at")?,
+        created_at: row.get("created_at")?,
     })
 }
 
-fn episode_from_row(row: &SqliteRow) -> Result<EpisodeRecord, StoreError> {
+fn episode_from_row(row: &DbRow) -> Result<EpisodeRecord, StoreError> {
     Ok(EpisodeRecord {
-        index: row.try_get::<i64, _>("idx")? as u64,
-        method: parse(row.try_get::<&str, _>("method")?)?,
-        outcome: parse(row.try_get::<&str, _>("outcome")?)?,
-        stages: row.try_get::<i64, _>("stages")? as u32,
-        final_time: row.try_get("final_time")?,
-        decision_ns: row.try_get::<i64, _>("decision_ns")? as u64,
+        index: row.count("idx")?,
+        method: row.parsed("method")?,
+        outcome: row.parsed("outcome")?,
+        stages: row.count("stages")? as u32,
+        final_time: row.get("final_time")?,
+        decision_ns: row.count("decision_ns")?,
     })
 }
 
@@ -87,27 +88,29 @@ pub struct CellSlot {
 }
 
 pub(super) async fn insert_evaluation(
-    conn: &mut SqliteConnection,
+    tx: &mut Tx,
+    db: &Db,
     job_id: JobId,
     params: &EvaluateParams,
     slot: Option<CellSlot>,
 ) -> Result<EvaluationId, StoreError> {
-    let id: i64 = sqlx::query_scalar(&format!(
+    let sql = format!(
         "INSERT INTO evaluations (job_id, study_id, cell, m1_run, params, methods, pursuers, evader_speed, weights_id, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, {NOW}) RETURNING id"
-    ))
-    .bind(job_id.0)
-    .bind(slot.map(|s| s.study_id.0))
-    .bind(slot.map(|s| s.cell as i64))
-    .bind(slot.and_then(|s| s.m1_run).map(|r| r as i64))
-    .bind(Json(params))
-    .bind(serde_json::to_string(&params.methods)?)
-    .bind(params.game.pursuers as i64)
-    .bind(params.game.evader_speed)
-    .bind(params.weights_id.map(|w| w.0))
-    .fetch_one(conn)
-    .await?;
-    Ok(EvaluationId(id))
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {}) RETURNING id",
+        db.dialect().now
+    );
+    let args = vec![
+        job_id.0.into(),
+        slot.map(|s| s.study_id.0).into(),
+        slot.map(|s| s.cell as i64).into(),
+        slot.and_then(|s| s.m1_run).map(|r| r as i64).into(),
+        Arg::json(params)?,
+        Arg::json(&params.methods)?,
+        (params.game.pursuers as i64).into(),
+        params.game.evader_speed.into(),
+        params.weights_id.map(|w| w.0).into(),
+    ];
+    Ok(EvaluationId(tx.fetch_one(&sql, args).await?.get("id")?))
 }
 
 /// Filters of `GET /v1/evaluations`.
@@ -136,17 +139,13 @@ pub struct OutcomeCounts {
 }
 
 async fn set_results(
-    conn: &mut SqliteConnection,
+    tx: &mut Tx,
     evaluation_id: EvaluationId,
     stats: &Value,
     decision_time: &Value,
 ) -> Result<(), StoreError> {
-    sqlx::query("UPDATE evaluations SET stats = ?, decision_time = ? WHERE id = ?")
-        .bind(stats.to_string())
-        .bind(decision_time.to_string())
-        .bind(evaluation_id.0)
-        .execute(conn)
-        .await?;
+    let sql = "UPDATE evaluations SET stats = $1, decision_time = $2 WHERE id = $3";
+    tx.execute(sql, vec![Arg::json(stats)?, Arg::json(decision_time)?, evaluation_id.0.into()]).await?;
     Ok(())
 }
 
@@ -159,22 +158,20 @@ impl Store {
         cell: usize,
         evaluations: &[(Option<usize>, EvaluateParams)],
     ) -> Result<Vec<EvaluationRecord>, StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.db.begin().await?;
         let mut ids = Vec::new();
         for (m1_run, params) in evaluations {
-            let existing: Option<i64> = sqlx::query_scalar(
-                "SELECT id FROM evaluations WHERE study_id = ? AND cell = ? AND COALESCE(m1_run, -1) = ?",
-            )
-            .bind(study_id.0)
-            .bind(cell as i64)
-            .bind(m1_run.map_or(-1, |r| r as i64))
-            .fetch_optional(&mut *tx)
-            .await?;
+            let existing = tx
+                .fetch_optional(
+                    "SELECT id FROM evaluations WHERE study_id = $1 AND cell = $2 AND COALESCE(m1_run, -1) = $3",
+                    args![study_id.0, cell as i64, m1_run.map_or(-1, |r| r as i64)],
+                )
+                .await?;
             let id = match existing {
-                Some(id) => EvaluationId(id),
+                Some(row) => EvaluationId(row.get("id")?),
                 None => {
                     let slot = CellSlot { study_id, cell, m1_run: *m1_run };
-                    insert_evaluation(&mut tx, job_id, params, Some(slot)).await?
+                    insert_evaluation(&mut tx, &self.db, job_id, params, Some(slot)).await?
                 }
             };
             ids.push(id);
@@ -189,11 +186,8 @@ impl Store {
 
     /// Store the target-dominated share of an evaluation (it depends only on the games).
     pub async fn set_target_dominated(&self, evaluation_id: EvaluationId, rate: &Rate) -> Result<(), StoreError> {
-        sqlx::query("UPDATE evaluations SET target_dominated = ? WHERE id = ?")
-            .bind(Json(rate))
-            .bind(evaluation_id.0)
-            .execute(&self.pool)
-            .await?;
+        let sql = "UPDATE evaluations SET target_dominated = $1 WHERE id = $2";
+        self.db.execute(sql, vec![Arg::json(rate)?, evaluation_id.0.into()]).await?;
         Ok(())
     }
 
@@ -205,23 +199,24 @@ impl Store {
         batches: &[(EvaluationId, &[EpisodeRecord])],
         done: u64,
     ) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.db.begin().await?;
         for &(evaluation_id, records) in batches {
-            let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns) ";
-            insert_rows(&mut tx, head, records, |b, r| {
-                b.push_bind(evaluation_id.0)
-                    .push_bind(r.index as i64)
-                    .push_bind(r.method.as_str())
-                    .push_bind(r.outcome.as_str())
-                    .push_bind(i64::from(r.stages))
-                    .push_bind(r.final_time)
-                    .push_bind(r.decision_ns as i64);
+            let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns)";
+            tx.insert_rows(head, records, |r| {
+                args![
+                    evaluation_id.0,
+                    r.index as i64,
+                    r.method.as_str(),
+                    r.outcome.as_str(),
+                    i64::from(r.stages),
+                    r.final_time,
+                    r.decision_ns as i64,
+                ]
             })
             .await?;
         }
-        set_progress(&mut tx, job_id, done).await?;
-        tx.commit().await?;
-        Ok(())
+        set_progress(&mut tx, &self.db, job_id, done).await?;
+        tx.commit().await
     }
 
     /// Episodes of an evaluation in (index, method) order, from `after` (exclusive).
@@ -231,21 +226,21 @@ impl Store {
         filter: &EpisodeFilter,
         limit: u32,
     ) -> Result<Vec<EpisodeRecord>, StoreError> {
-        let mut q = QueryBuilder::<Sqlite>::new(
+        let mut q = Sql::new(
             "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes WHERE evaluation_id = ",
         );
-        q.push_bind(evaluation_id.0);
+        q.bind(evaluation_id.0);
         if let Some(method) = filter.method {
-            q.push(" AND method = ").push_bind(method.as_str());
+            q.push(" AND method = ").bind(method.as_str());
         }
         if let Some(outcome) = filter.outcome {
-            q.push(" AND outcome = ").push_bind(outcome.as_str());
+            q.push(" AND outcome = ").bind(outcome.as_str());
         }
         if let Some((idx, method)) = filter.after {
-            q.push(" AND (idx, method) > (").push_bind(idx as i64).push(", ").push_bind(method.as_str()).push(")");
+            q.push(" AND (idx, method) > (").bind(idx as i64).push(", ").bind(method.as_str()).push(")");
         }
-        q.push(" ORDER BY idx, method LIMIT ").push_bind(i64::from(limit));
-        q.build().fetch_all(&self.pool).await?.iter().map(episode_from_row).collect()
+        q.push(" ORDER BY idx, method LIMIT ").bind(i64::from(limit));
+        self.db.run(&q).await?.iter().map(episode_from_row).collect()
     }
 
     /// Whether episode `index` of `method` is stored.
@@ -255,14 +250,8 @@ impl Store {
         index: u64,
         method: Method,
     ) -> Result<bool, StoreError> {
-        let found: Option<i64> =
-            sqlx::query_scalar("SELECT 1 FROM episodes WHERE evaluation_id = ? AND idx = ? AND method = ?")
-                .bind(evaluation_id.0)
-                .bind(index as i64)
-                .bind(method.as_str())
-                .fetch_optional(&self.pool)
-                .await?;
-        Ok(found.is_some())
+        let sql = "SELECT 1 AS found FROM episodes WHERE evaluation_id = $1 AND idx = $2 AND method = $3";
+        Ok(self.db.fetch_optional(sql, args![evaluation_id.0, index as i64, method.as_str()]).await?.is_some())
     }
 
     /// Stored episodes with index in `from..to`, in the order the engine folds them (for
@@ -273,43 +262,36 @@ impl Store {
         from: u64,
         to: u64,
     ) -> Result<Vec<EpisodeRecord>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes \
-             WHERE evaluation_id = ? AND idx >= ? AND idx < ? ORDER BY idx, method",
-        )
-        .bind(evaluation_id.0)
-        .bind(from as i64)
-        .bind(to as i64)
-        .fetch_all(&self.pool)
-        .await?;
+        let sql = "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes \
+                   WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3 ORDER BY idx, method";
+        let rows = self.db.fetch_all(sql, args![evaluation_id.0, from as i64, to as i64]).await?;
         rows.iter().map(episode_from_row).collect()
     }
 
     /// Per-method counts aggregated in SQL (for evaluations still running).
     pub async fn outcome_counts(&self, evaluation_id: EvaluationId) -> Result<Vec<OutcomeCounts>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT method, COUNT(*) AS n, \
-                    SUM(outcome = 'captured') AS captured, SUM(outcome = 'reached') AS reached, \
-                    SUM(outcome = 'timeout') AS timeout, SUM(stages) AS stage_sum, \
-                    COALESCE(SUM(CASE WHEN outcome = 'reached' THEN final_time END), 0.0) AS success_time_sum, \
-                    SUM(decision_ns) AS decision_ns_sum \
-             FROM episodes WHERE evaluation_id = ? GROUP BY method ORDER BY method",
-        )
-        .bind(evaluation_id.0)
-        .fetch_all(&self.pool)
-        .await?;
+        // Sums are cast back to bigint: PostgreSQL sums bigints as numeric.
+        let sql = "SELECT method, COUNT(*) AS n, \
+                    CAST(SUM(CASE WHEN outcome = 'captured' THEN 1 ELSE 0 END) AS BIGINT) AS captured, \
+                    CAST(SUM(CASE WHEN outcome = 'reached' THEN 1 ELSE 0 END) AS BIGINT) AS reached, \
+                    CAST(SUM(CASE WHEN outcome = 'timeout' THEN 1 ELSE 0 END) AS BIGINT) AS timeout, \
+                    CAST(SUM(stages) AS BIGINT) AS stage_sum, \
+                    CAST(COALESCE(SUM(CASE WHEN outcome = 'reached' THEN final_time END), 0.0) AS DOUBLE PRECISION) AS success_time_sum, \
+                    CAST(SUM(decision_ns) AS BIGINT) AS decision_ns_sum \
+             FROM episodes WHERE evaluation_id = $1 GROUP BY method ORDER BY method";
+        let rows = self.db.fetch_all(sql, args![evaluation_id.0]).await?;
         rows.iter()
             .map(|r| {
                 Ok(OutcomeCounts {
-                    method: parse(r.try_get::<&str, _>("method")?)?,
+                    method: r.parsed("method")?,
                     totals: StatsAccumulator {
-                        episodes: r.try_get::<i64, _>("n")? as u64,
-                        captured: r.try_get::<i64, _>("captured")? as u64,
-                        reached: r.try_get::<i64, _>("reached")? as u64,
-                        timeout: r.try_get::<i64, _>("timeout")? as u64,
-                        stage_sum: r.try_get::<i64, _>("stage_sum")? as u64,
-                        success_time_sum: r.try_get("success_time_sum")?,
-                        decision_ns_sum: r.try_get::<i64, _>("decision_ns_sum")? as u64,
+                        episodes: r.count("n")?,
+                        captured: r.count("captured")?,
+                        reached: r.count("reached")?,
+                        timeout: r.count("timeout")?,
+                        stage_sum: r.count("stage_sum")?,
+                        success_time_sum: r.get("success_time_sum")?,
+                        decision_ns_sum: r.count("decision_ns_sum")?,
                     },
                 })
             })
@@ -325,11 +307,10 @@ impl Store {
         decision_time: &Value,
         done: u64,
     ) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.db.begin().await?;
         set_results(&mut tx, evaluation_id, stats, decision_time).await?;
-        mark_succeeded(&mut tx, job_id, done).await?;
-        tx.commit().await?;
-        Ok(())
+        mark_succeeded(&mut tx, &self.db, job_id, done).await?;
+        tx.commit().await
     }
 
     /// Store the final statistics of a study cell's evaluations and the cell's paired tests,
@@ -342,28 +323,22 @@ impl Store {
         paired: &Value,
         results: &[(EvaluationId, Value, Value)],
     ) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.db.begin().await?;
         for (id, stats, decision_time) in results {
             set_results(&mut tx, *id, stats, decision_time).await?;
         }
-        sqlx::query("INSERT OR REPLACE INTO study_cells (study_id, cell, setting, paired) VALUES (?, ?, ?, ?)")
-            .bind(study_id.0)
-            .bind(cell as i64)
-            .bind(setting.to_string())
-            .bind(paired.to_string())
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(())
+        let sql = "INSERT INTO study_cells (study_id, cell, setting, paired) VALUES ($1, $2, $3, $4) \
+                   ON CONFLICT (study_id, cell) DO UPDATE SET setting = excluded.setting, paired = excluded.paired";
+        tx.execute(sql, vec![study_id.0.into(), (cell as i64).into(), Arg::json(setting)?, Arg::json(paired)?]).await?;
+        tx.commit().await
     }
 
     pub async fn evaluation(&self, id: EvaluationId) -> Result<Option<EvaluationRecord>, StoreError> {
-        let row = sqlx::query(&format!(
-            "SELECT {EVALUATION_COLUMNS} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE e.id = ?"
-        ))
-        .bind(id.0)
-        .fetch_optional(&self.pool)
-        .await?;
+        let sql = format!(
+            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE e.id = $1",
+            evaluation_columns(self.db.dialect())
+        );
+        let row = self.db.fetch_optional(&sql, args![id.0]).await?;
         row.as_ref().map(evaluation_from_row).transpose()
     }
 
@@ -373,51 +348,50 @@ impl Store {
         limit: u32,
         before: Option<EvaluationId>,
     ) -> Result<Vec<EvaluationRecord>, StoreError> {
-        let mut q = QueryBuilder::<Sqlite>::new(format!(
-            "SELECT {EVALUATION_COLUMNS} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE 1 = 1"
+        let d = self.db.dialect();
+        let mut q = Sql::new(format!(
+            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE 1 = 1",
+            evaluation_columns(d)
         ));
         if let Some(method) = filter.method {
-            q.push(" AND EXISTS (SELECT 1 FROM json_each(e.methods) WHERE value = ")
-                .push_bind(method.as_str())
-                .push(")");
+            q.args.push(method.as_str().into());
+            let param = format!("${}", q.args.len());
+            q.push(" AND ").push(&(d.array_contains)("e.methods", &param));
         }
         if let Some(n) = filter.pursuers {
-            q.push(" AND e.pursuers = ").push_bind(n as i64);
+            q.push(" AND e.pursuers = ").bind(n as i64);
         }
         if let Some(v) = filter.evader_speed {
-            q.push(" AND e.evader_speed = ").push_bind(v);
+            q.push(" AND e.evader_speed = ").bind(v);
         }
         if let Some(w) = filter.weights_id {
-            q.push(" AND e.weights_id = ").push_bind(w.0);
+            q.push(" AND e.weights_id = ").bind(w.0);
         }
         if let Some(before) = before {
-            q.push(" AND e.id < ").push_bind(before.0);
+            q.push(" AND e.id < ").bind(before.0);
         }
-        q.push(" ORDER BY e.id DESC LIMIT ").push_bind(i64::from(limit));
-        q.build().fetch_all(&self.pool).await?.iter().map(evaluation_from_row).collect()
+        q.push(" ORDER BY e.id DESC LIMIT ").bind(i64::from(limit));
+        self.db.run(&q).await?.iter().map(evaluation_from_row).collect()
     }
 
     /// The evaluation of an evaluation job.
     pub async fn evaluation_of_job(&self, job_id: JobId) -> Result<Option<EvaluationRecord>, StoreError> {
-        let row = sqlx::query(&format!(
-            "SELECT {EVALUATION_COLUMNS} FROM evaluations e JOIN jobs j ON j.id = e.job_id \
-             WHERE e.job_id = ? AND e.study_id IS NULL"
-        ))
-        .bind(job_id.0)
-        .fetch_optional(&self.pool)
-        .await?;
+        let sql = format!(
+            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE e.job_id = $1 AND e.study_id IS NULL",
+            evaluation_columns(self.db.dialect())
+        );
+        let row = self.db.fetch_optional(&sql, args![job_id.0]).await?;
         row.as_ref().map(evaluation_from_row).transpose()
     }
 
     /// Every evaluation of a study, by cell and then base evaluation first.
     pub async fn study_evaluations(&self, study_id: StudyId) -> Result<Vec<EvaluationRecord>, StoreError> {
-        let rows = sqlx::query(&format!(
-            "SELECT {EVALUATION_COLUMNS} FROM evaluations e JOIN jobs j ON j.id = e.job_id \
-             WHERE e.study_id = ? ORDER BY e.cell, COALESCE(e.m1_run, -1)"
-        ))
-        .bind(study_id.0)
-        .fetch_all(&self.pool)
-        .await?;
+        let sql = format!(
+            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id \
+             WHERE e.study_id = $1 ORDER BY e.cell, COALESCE(e.m1_run, -1)",
+            evaluation_columns(self.db.dialect())
+        );
+        let rows = self.db.fetch_all(&sql, args![study_id.0]).await?;
         rows.iter().map(evaluation_from_row).collect()
     }
 }

@@ -1,11 +1,9 @@
 //! The job queue: typed specs, status, progress, cancellation and checkpoints.
 
 use serde_json::Value;
-use sqlx::sqlite::SqliteRow;
-use sqlx::types::Json;
-use sqlx::{QueryBuilder, Row, Sqlite};
 
-use super::{parse, typed_json, Store, StoreError, NOW};
+use super::db::{args, Arg, DbRow, Dialect, Sql};
+use super::{Store, StoreError};
 use crate::domain::{EvaluationId, JobId, JobKind, JobSpec, JobStatus, StudyId, WeightsId};
 
 /// A job as stored.
@@ -36,35 +34,41 @@ impl Job {
     }
 }
 
-const JOB_COLUMNS: &str = "j.id, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, \
-     j.cancel_requested, j.checkpoint, j.created_at, j.started_at, j.finished_at, \
-     (SELECT w.id FROM weights w WHERE w.job_id = j.id AND w.run = 0 AND j.kind = 'train') AS weights_id, \
-     (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate') AS evaluation_id, \
-     (SELECT s.id FROM studies s WHERE s.job_id = j.id) AS study_id";
+fn job_columns(d: &Dialect) -> String {
+    format!(
+        "j.id, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, j.cancel_requested, j.checkpoint, \
+         {}, {}, {}, \
+         (SELECT w.id FROM weights w WHERE w.job_id = j.id AND w.run = 0 AND j.kind = 'train') AS weights_id, \
+         (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate') AS evaluation_id, \
+         (SELECT s.id FROM studies s WHERE s.job_id = j.id) AS study_id",
+        (d.timestamp_text)("j.created_at"),
+        (d.timestamp_text)("j.started_at"),
+        (d.timestamp_text)("j.finished_at"),
+    )
+}
 
-fn job_from_row(row: &SqliteRow) -> Result<Job, StoreError> {
-    let id = JobId(row.try_get("id")?);
-    let spec: JobSpec = typed_json(row, "spec", format!("job {id}"))?;
-    let kind: JobKind = parse(row.try_get::<&str, _>("kind")?)?;
+fn job_from_row(row: &DbRow) -> Result<Job, StoreError> {
+    let id = JobId(row.get("id")?);
+    let spec: JobSpec = row.json("spec", format!("job {id}"))?;
+    let kind: JobKind = row.parsed("kind")?;
     if kind != spec.kind() {
         return Err(StoreError::Corrupt(format!("job {id}: kind {kind} but a {} spec", spec.kind())));
     }
-    let checkpoint: Option<String> = row.try_get("checkpoint")?;
     Ok(Job {
         id,
         spec,
-        status: parse(row.try_get::<&str, _>("status")?)?,
-        progress_done: row.try_get::<i64, _>("progress_done")? as u64,
-        progress_total: row.try_get::<i64, _>("progress_total")? as u64,
-        error: row.try_get("error")?,
-        cancel_requested: row.try_get::<i64, _>("cancel_requested")? != 0,
-        checkpoint: checkpoint.map(|c| serde_json::from_str(&c)).transpose()?,
-        created_at: row.try_get("created_at")?,
-        started_at: row.try_get("started_at")?,
-        finished_at: row.try_get("finished_at")?,
-        weights_id: row.try_get::<Option<i64>, _>("weights_id")?.map(WeightsId),
-        evaluation_id: row.try_get::<Option<i64>, _>("evaluation_id")?.map(EvaluationId),
-        study_id: row.try_get::<Option<i64>, _>("study_id")?.map(StudyId),
+        status: row.parsed("status")?,
+        progress_done: row.count("progress_done")?,
+        progress_total: row.count("progress_total")?,
+        error: row.get("error")?,
+        cancel_requested: row.get("cancel_requested")?,
+        checkpoint: row.json_opt("checkpoint")?,
+        created_at: row.get("created_at")?,
+        started_at: row.get("started_at")?,
+        finished_at: row.get("finished_at")?,
+        weights_id: row.get::<Option<i64>>("weights_id")?.map(WeightsId),
+        evaluation_id: row.get::<Option<i64>>("evaluation_id")?.map(EvaluationId),
+        study_id: row.get::<Option<i64>>("study_id")?.map(StudyId),
     })
 }
 
@@ -90,27 +94,23 @@ pub struct JobFilter {
 impl Store {
     /// Queue a job, with its evaluation or study row, in one transaction.
     pub async fn insert_job(&self, spec: &JobSpec) -> Result<Job, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let id: i64 = sqlx::query_scalar(&format!(
-            "INSERT INTO jobs (kind, status, spec, progress_total, created_at) VALUES (?, 'queued', ?, ?, {NOW}) RETURNING id"
-        ))
-        .bind(spec.kind().as_str())
-        .bind(Json(spec))
-        .bind(spec.progress_total() as i64)
-        .fetch_one(&mut *tx)
-        .await?;
-        let id = JobId(id);
+        let now = self.db.dialect().now;
+        let mut tx = self.db.begin().await?;
+        let sql = format!(
+            "INSERT INTO jobs (kind, status, spec, progress_total, created_at) VALUES ($1, 'queued', $2, $3, {now}) RETURNING id"
+        );
+        let row = tx
+            .fetch_one(&sql, vec![spec.kind().as_str().into(), Arg::json(spec)?, (spec.progress_total() as i64).into()])
+            .await?;
+        let id = JobId(row.get("id")?);
         match spec {
             JobSpec::Train(_) => {}
             JobSpec::Evaluate(params) => {
-                super::evaluations::insert_evaluation(&mut tx, id, params, None).await?;
+                super::evaluations::insert_evaluation(&mut tx, &self.db, id, params, None).await?;
             }
             JobSpec::Study(params) => {
-                sqlx::query(&format!("INSERT INTO studies (job_id, name, created_at) VALUES (?, ?, {NOW})"))
-                    .bind(id.0)
-                    .bind(&params.name)
-                    .execute(&mut *tx)
-                    .await?;
+                let sql = format!("INSERT INTO studies (job_id, name, created_at) VALUES ($1, $2, {now})");
+                tx.execute(&sql, args![id.0, params.name.clone()]).await?;
             }
         }
         tx.commit().await?;
@@ -118,39 +118,37 @@ impl Store {
     }
 
     pub async fn job(&self, id: JobId) -> Result<Option<Job>, StoreError> {
-        let row = sqlx::query(&format!("SELECT {JOB_COLUMNS} FROM jobs j WHERE j.id = ?"))
-            .bind(id.0)
-            .fetch_optional(&self.pool)
-            .await?;
+        let sql = format!("SELECT {} FROM jobs j WHERE j.id = $1", job_columns(self.db.dialect()));
+        let row = self.db.fetch_optional(&sql, args![id.0]).await?;
         row.as_ref().map(job_from_row).transpose()
     }
 
     /// Jobs newest first, after the cursor id.
     pub async fn jobs(&self, filter: &JobFilter, limit: u32, before: Option<JobId>) -> Result<Vec<Job>, StoreError> {
-        let mut q = QueryBuilder::<Sqlite>::new(format!("SELECT {JOB_COLUMNS} FROM jobs j WHERE 1 = 1"));
+        let mut q = Sql::new(format!("SELECT {} FROM jobs j WHERE 1 = 1", job_columns(self.db.dialect())));
         if let Some(status) = filter.status {
-            q.push(" AND j.status = ").push_bind(status.as_str());
+            q.push(" AND j.status = ").bind(status.as_str());
         }
         if let Some(kind) = filter.kind {
-            q.push(" AND j.kind = ").push_bind(kind.as_str());
+            q.push(" AND j.kind = ").bind(kind.as_str());
         }
         if let Some(before) = before {
-            q.push(" AND j.id < ").push_bind(before.0);
+            q.push(" AND j.id < ").bind(before.0);
         }
-        q.push(" ORDER BY j.id DESC LIMIT ").push_bind(i64::from(limit));
-        q.build().fetch_all(&self.pool).await?.iter().map(job_from_row).collect()
+        q.push(" ORDER BY j.id DESC LIMIT ").bind(i64::from(limit));
+        self.db.run(&q).await?.iter().map(job_from_row).collect()
     }
 
     /// Take the oldest queued job and mark it running.
     pub async fn claim_next_queued(&self) -> Result<Option<Job>, StoreError> {
-        let id: Option<i64> = sqlx::query_scalar(&format!(
-            "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, {NOW}) \
-             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1) RETURNING id"
-        ))
-        .fetch_optional(&self.pool)
-        .await?;
-        match id {
-            Some(id) => self.job(JobId(id)).await,
+        let d = self.db.dialect();
+        let sql = format!(
+            "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, {}) \
+             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1{}) RETURNING id",
+            d.now, d.skip_locked
+        );
+        match self.db.fetch_optional(&sql, Vec::new()).await? {
+            Some(row) => self.job(JobId(row.get("id")?)).await,
             None => Ok(None),
         }
     }
@@ -158,36 +156,25 @@ impl Store {
     /// Put jobs left running (by a crash or a shutdown) back in the queue; they resume from
     /// what they stored. Returns how many.
     pub async fn requeue_running(&self) -> Result<u64, StoreError> {
-        Ok(sqlx::query("UPDATE jobs SET status = 'queued' WHERE status = 'running'")
-            .execute(&self.pool)
-            .await?
-            .rows_affected())
+        self.db.execute("UPDATE jobs SET status = 'queued' WHERE status = 'running'", Vec::new()).await
     }
 
     /// Put one running job back in the queue (graceful shutdown).
     pub async fn requeue(&self, id: JobId) -> Result<(), StoreError> {
-        sqlx::query("UPDATE jobs SET status = 'queued' WHERE id = ? AND status = 'running'")
-            .bind(id.0)
-            .execute(&self.pool)
-            .await?;
+        self.db.execute("UPDATE jobs SET status = 'queued' WHERE id = $1 AND status = 'running'", args![id.0]).await?;
         Ok(())
     }
 
     pub async fn request_cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
-        let queued = sqlx::query(&format!(
-            "UPDATE jobs SET status = 'cancelled', cancel_requested = 1, finished_at = {NOW} WHERE id = ? AND status = 'queued'"
-        ))
-        .bind(id.0)
-        .execute(&self.pool)
-        .await?;
-        if queued.rows_affected() == 1 {
+        let sql = format!(
+            "UPDATE jobs SET status = 'cancelled', cancel_requested = TRUE, finished_at = {} WHERE id = $1 AND status = 'queued'",
+            self.db.dialect().now
+        );
+        if self.db.execute(&sql, args![id.0]).await? == 1 {
             return Ok(CancelOutcome::CancelledQueued);
         }
-        let running = sqlx::query("UPDATE jobs SET cancel_requested = 1 WHERE id = ? AND status = 'running'")
-            .bind(id.0)
-            .execute(&self.pool)
-            .await?;
-        if running.rows_affected() == 1 {
+        let sql = "UPDATE jobs SET cancel_requested = TRUE WHERE id = $1 AND status = 'running'";
+        if self.db.execute(sql, args![id.0]).await? == 1 {
             return Ok(CancelOutcome::Requested);
         }
         Ok(match self.job(id).await? {
@@ -198,31 +185,28 @@ impl Store {
 
     /// Mark a running job finished.
     pub async fn finish_job(&self, id: JobId, status: JobStatus, error: Option<&str>) -> Result<(), StoreError> {
-        sqlx::query(&format!("UPDATE jobs SET status = ?, error = ?, finished_at = {NOW} WHERE id = ?"))
-            .bind(status.as_str())
-            .bind(error)
-            .bind(id.0)
-            .execute(&self.pool)
-            .await?;
+        let sql =
+            format!("UPDATE jobs SET status = $1, error = $2, finished_at = {} WHERE id = $3", self.db.dialect().now);
+        self.db.execute(&sql, args![status.as_str(), error.map(str::to_string), id.0]).await?;
         Ok(())
     }
 
     /// Record a running job's progress (never backwards).
     pub async fn set_progress(&self, id: JobId, done: u64) -> Result<(), StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        super::set_progress(&mut conn, id, done).await
+        let mut tx = self.db.begin().await?;
+        super::set_progress(&mut tx, &self.db, id, done).await?;
+        tx.commit().await
     }
 
     pub async fn job_counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError> {
-        let rows = sqlx::query("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status").fetch_all(&self.pool).await?;
-        rows.iter().map(|r| Ok((parse(r.try_get::<&str, _>("status")?)?, r.try_get::<i64, _>("n")? as u64))).collect()
+        let rows = self.db.fetch_all("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status", Vec::new()).await?;
+        rows.iter().map(|r| Ok((r.parsed("status")?, r.count("n")?))).collect()
     }
-}
 
-impl Store {
     /// Mark a job succeeded whose results are already stored.
     pub async fn complete_job(&self, id: JobId, done: u64) -> Result<(), StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        super::mark_succeeded(&mut conn, id, done).await
+        let mut tx = self.db.begin().await?;
+        super::mark_succeeded(&mut tx, &self.db, id, done).await?;
+        tx.commit().await
     }
 }

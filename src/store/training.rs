@@ -3,10 +3,9 @@
 
 use serde::Serialize;
 use serde_json::Value;
-use sqlx::sqlite::SqliteRow;
-use sqlx::{Row, SqliteConnection};
 
-use super::{insert_rows, mark_succeeded, parse, set_progress, Store, StoreError, NOW};
+use super::db::{args, Arg, Db, DbRow, Dialect, Tx};
+use super::{mark_succeeded, set_progress, Store, StoreError};
 use crate::domain::{JobId, WeightsId};
 use crate::engine::training::{EpisodeLog, TrainerState};
 
@@ -36,19 +35,27 @@ impl WeightsRecord {
     }
 }
 
-fn weights_from_row(row: &SqliteRow) -> Result<WeightsRecord, StoreError> {
+fn weights_columns(d: &Dialect) -> String {
+    format!(
+        "id, job_id, run, w, params, converged, partial, episodes, last_delta_w, summary, {}",
+        (d.timestamp_text)("created_at")
+    )
+}
+
+fn weights_from_row(row: &DbRow) -> Result<WeightsRecord, StoreError> {
+    let id = WeightsId(row.get("id")?);
     Ok(WeightsRecord {
-        id: WeightsId(row.try_get("id")?),
-        job_id: JobId(row.try_get("job_id")?),
-        run: row.try_get::<i64, _>("run")? as u32,
-        w: serde_json::from_str(row.try_get::<&str, _>("w")?)?,
-        params: serde_json::from_str(row.try_get::<&str, _>("params")?)?,
-        converged: row.try_get::<i64, _>("converged")? != 0,
-        partial: row.try_get::<i64, _>("partial")? != 0,
-        episodes: row.try_get::<i64, _>("episodes")? as u64,
-        last_delta_w: row.try_get("last_delta_w")?,
-        summary: serde_json::from_str(row.try_get::<&str, _>("summary")?)?,
-        created_at: row.try_get("created_at")?,
+        id,
+        job_id: JobId(row.get("job_id")?),
+        run: row.count("run")? as u32,
+        w: row.json("w", format!("weights {id}"))?,
+        params: row.json("params", format!("weights {id}"))?,
+        converged: row.get("converged")?,
+        partial: row.get("partial")?,
+        episodes: row.count("episodes")?,
+        last_delta_w: row.get("last_delta_w")?,
+        summary: row.json("summary", format!("weights {id}"))?,
+        created_at: row.get("created_at")?,
     })
 }
 
@@ -65,54 +72,45 @@ pub struct NewWeights<'a> {
     pub summary: &'a Value,
 }
 
-async fn insert_log(
-    conn: &mut SqliteConnection,
-    job_id: JobId,
-    run: u32,
-    logs: &[EpisodeLog],
-) -> Result<(), StoreError> {
-    insert_rows(
-        conn,
-        "INSERT INTO training_log (job_id, run, episode, outcome, stages, ret, delta_w, w0, w1, w2, w3) ",
-        logs,
-        |b, log| {
-            b.push_bind(job_id.0)
-                .push_bind(i64::from(run))
-                .push_bind(log.episode as i64)
-                .push_bind(log.outcome.as_str())
-                .push_bind(i64::from(log.stages))
-                .push_bind(log.episode_return)
-                .push_bind(log.delta_w);
-            let w = log.weights.map_or([None; 4], |w| w.map(Some));
-            for wi in w {
-                b.push_bind(wi);
-            }
-        },
-    )
+async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -> Result<(), StoreError> {
+    let head = "INSERT INTO training_log (job_id, run, episode, outcome, stages, ret, delta_w, w0, w1, w2, w3)";
+    tx.insert_rows(head, logs, |log| {
+        let w = log.weights.map_or([None; 4], |w| w.map(Some));
+        args![
+            job_id.0,
+            i64::from(run),
+            log.episode as i64,
+            log.outcome.as_str(),
+            i64::from(log.stages),
+            log.episode_return,
+            log.delta_w,
+            w[0],
+            w[1],
+            w[2],
+            w[3],
+        ]
+    })
     .await
 }
 
-async fn insert_weights(
-    conn: &mut SqliteConnection,
-    job_id: JobId,
-    w: &NewWeights<'_>,
-) -> Result<WeightsId, StoreError> {
-    let id: i64 = sqlx::query_scalar(&format!(
+async fn insert_weights(tx: &mut Tx, db: &Db, job_id: JobId, w: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
+    let sql = format!(
         "INSERT INTO weights (job_id, run, w, params, converged, partial, episodes, last_delta_w, summary, created_at) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, {NOW}) RETURNING id"
-    ))
-    .bind(job_id.0)
-    .bind(i64::from(w.run))
-    .bind(serde_json::to_string(&w.w)?)
-    .bind(w.params.to_string())
-    .bind(w.converged)
-    .bind(w.partial)
-    .bind(w.episodes as i64)
-    .bind(w.last_delta_w)
-    .bind(w.summary.to_string())
-    .fetch_one(conn)
-    .await?;
-    Ok(WeightsId(id))
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {}) RETURNING id",
+        db.dialect().now
+    );
+    let args = vec![
+        job_id.0.into(),
+        i64::from(w.run).into(),
+        Arg::json(&w.w)?,
+        Arg::json(w.params)?,
+        w.converged.into(),
+        w.partial.into(),
+        (w.episodes as i64).into(),
+        w.last_delta_w.into(),
+        Arg::json(w.summary)?,
+    ];
+    Ok(WeightsId(tx.fetch_one(&sql, args).await?.get("id")?))
 }
 
 impl Store {
@@ -123,36 +121,30 @@ impl Store {
         logs: &[EpisodeLog],
         state: &TrainerState,
     ) -> Result<(), StoreError> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.db.begin().await?;
         insert_log(&mut tx, job_id, 0, logs).await?;
         // A run past its configured episodes (not yet converged) grows its total with it.
-        sqlx::query("UPDATE jobs SET checkpoint = ?1, progress_done = ?2, progress_total = MAX(progress_total, ?2) WHERE id = ?3")
-            .bind(serde_json::to_string(state)?)
-            .bind(state.episodes_done as i64)
-            .bind(job_id.0)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(())
+        let sql = format!(
+            "UPDATE jobs SET checkpoint = $1, progress_done = $2, progress_total = {}(progress_total, $2) WHERE id = $3",
+            self.db.dialect().greatest
+        );
+        tx.execute(&sql, vec![Arg::json(state)?, (state.episodes_done as i64).into(), job_id.0.into()]).await?;
+        tx.commit().await
     }
 
     /// Drop log rows of run `run` from episode `from` on (left by an interrupted study
     /// training, or by hand edits).
     pub async fn truncate_training_log(&self, job_id: JobId, run: u32, from: u64) -> Result<(), StoreError> {
-        sqlx::query("DELETE FROM training_log WHERE job_id = ? AND run = ? AND episode >= ?")
-            .bind(job_id.0)
-            .bind(i64::from(run))
-            .bind(from as i64)
-            .execute(&self.pool)
-            .await?;
+        let sql = "DELETE FROM training_log WHERE job_id = $1 AND run = $2 AND episode >= $3";
+        self.db.execute(sql, args![job_id.0, i64::from(run), from as i64]).await?;
         Ok(())
     }
 
     /// Store a training job's weights and mark the job succeeded, atomically.
     pub async fn complete_training(&self, job_id: JobId, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let id = insert_weights(&mut tx, job_id, weights).await?;
-        mark_succeeded(&mut tx, job_id, weights.episodes).await?;
+        let mut tx = self.db.begin().await?;
+        let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
+        mark_succeeded(&mut tx, &self.db, job_id, weights.episodes).await?;
         tx.commit().await?;
         Ok(id)
     }
@@ -160,12 +152,11 @@ impl Store {
     /// Store a cancelled training job's last weights (marked partial) and mark the job
     /// cancelled, atomically.
     pub async fn cancel_training(&self, job_id: JobId, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        let id = insert_weights(&mut tx, job_id, weights).await?;
-        sqlx::query(&format!("UPDATE jobs SET status = 'cancelled', finished_at = {NOW} WHERE id = ?"))
-            .bind(job_id.0)
-            .execute(&mut *tx)
-            .await?;
+        let mut tx = self.db.begin().await?;
+        let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
+        let sql =
+            format!("UPDATE jobs SET status = 'cancelled', finished_at = {} WHERE id = $1", self.db.dialect().now);
+        tx.execute(&sql, args![job_id.0]).await?;
         tx.commit().await?;
         Ok(id)
     }
@@ -179,39 +170,35 @@ impl Store {
         logs: &[EpisodeLog],
         progress_done: u64,
     ) -> Result<WeightsId, StoreError> {
-        let mut tx = self.pool.begin().await?;
-        sqlx::query("DELETE FROM training_log WHERE job_id = ? AND run = ?")
-            .bind(job_id.0)
-            .bind(i64::from(weights.run))
-            .execute(&mut *tx)
+        let mut tx = self.db.begin().await?;
+        tx.execute("DELETE FROM training_log WHERE job_id = $1 AND run = $2", args![job_id.0, i64::from(weights.run)])
             .await?;
         insert_log(&mut tx, job_id, weights.run, logs).await?;
-        let id = insert_weights(&mut tx, job_id, weights).await?;
-        set_progress(&mut tx, job_id, progress_done).await?;
+        let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
+        set_progress(&mut tx, &self.db, job_id, progress_done).await?;
         tx.commit().await?;
         Ok(id)
     }
 
     pub async fn weights(&self, id: WeightsId) -> Result<Option<WeightsRecord>, StoreError> {
-        let row = sqlx::query("SELECT * FROM weights WHERE id = ?").bind(id.0).fetch_optional(&self.pool).await?;
+        let sql = format!("SELECT {} FROM weights WHERE id = $1", weights_columns(self.db.dialect()));
+        let row = self.db.fetch_optional(&sql, args![id.0]).await?;
         row.as_ref().map(weights_from_row).transpose()
     }
 
     /// The weights a job stored, by run.
     pub async fn weights_of_job(&self, job_id: JobId) -> Result<Vec<WeightsRecord>, StoreError> {
-        let rows = sqlx::query("SELECT * FROM weights WHERE job_id = ? ORDER BY run")
-            .bind(job_id.0)
-            .fetch_all(&self.pool)
-            .await?;
+        let sql = format!("SELECT {} FROM weights WHERE job_id = $1 ORDER BY run", weights_columns(self.db.dialect()));
+        let rows = self.db.fetch_all(&sql, args![job_id.0]).await?;
         rows.iter().map(weights_from_row).collect()
     }
 
     pub async fn weights_list(&self, limit: u32, before: Option<WeightsId>) -> Result<Vec<WeightsRecord>, StoreError> {
-        let rows = sqlx::query("SELECT * FROM weights WHERE id < ? ORDER BY id DESC LIMIT ?")
-            .bind(before.map_or(i64::MAX, |b| b.0))
-            .bind(i64::from(limit))
-            .fetch_all(&self.pool)
-            .await?;
+        let sql = format!(
+            "SELECT {} FROM weights WHERE id < $1 ORDER BY id DESC LIMIT $2",
+            weights_columns(self.db.dialect())
+        );
+        let rows = self.db.fetch_all(&sql, args![before.map_or(i64::MAX, |b| b.0), i64::from(limit)]).await?;
         rows.iter().map(weights_from_row).collect()
     }
 
@@ -223,25 +210,18 @@ impl Store {
         from: u64,
         limit: u32,
     ) -> Result<Vec<EpisodeLog>, StoreError> {
-        let rows = sqlx::query(
-            "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3 FROM training_log \
-             WHERE job_id = ? AND run = ? AND episode >= ? ORDER BY episode LIMIT ?",
-        )
-        .bind(job_id.0)
-        .bind(i64::from(run))
-        .bind(from as i64)
-        .bind(i64::from(limit))
-        .fetch_all(&self.pool)
-        .await?;
+        let sql = "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3 FROM training_log \
+                   WHERE job_id = $1 AND run = $2 AND episode >= $3 ORDER BY episode LIMIT $4";
+        let rows = self.db.fetch_all(sql, args![job_id.0, i64::from(run), from as i64, i64::from(limit)]).await?;
         rows.iter()
             .map(|r| {
                 Ok(EpisodeLog {
-                    episode: r.try_get::<i64, _>("episode")? as u64,
-                    outcome: parse(r.try_get::<&str, _>("outcome")?)?,
-                    stages: r.try_get::<i64, _>("stages")? as u32,
-                    episode_return: r.try_get("ret")?,
-                    delta_w: r.try_get("delta_w")?,
-                    weights: match [r.try_get("w0")?, r.try_get("w1")?, r.try_get("w2")?, r.try_get("w3")?] {
+                    episode: r.count("episode")?,
+                    outcome: r.parsed("outcome")?,
+                    stages: r.count("stages")? as u32,
+                    episode_return: r.get("ret")?,
+                    delta_w: r.get("delta_w")?,
+                    weights: match [r.get("w0")?, r.get("w1")?, r.get("w2")?, r.get("w3")?] {
                         [Some(a), Some(b), Some(c), Some(d)] => Some([a, b, c, d]),
                         _ => None,
                     },

@@ -1,0 +1,45 @@
+//! The PostgreSQL backend, shared by the processes of many machines
+//! (`postgres://USER@HOST/DB`). Migrations in `migrations/postgres/`; native types (bigint,
+//! timestamptz, jsonb, boolean).
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
+
+use super::db::{Db, Dialect};
+use super::StoreError;
+
+fn timestamp_text(column: &str) -> String {
+    format!("to_char({column} AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"') AS {}", bare(column))
+}
+
+/// `j.created_at` -> `created_at`: the name a formatted column keeps.
+fn bare(column: &str) -> &str {
+    column.rsplit('.').next().unwrap_or(column)
+}
+
+fn array_contains(column: &str, param: &str) -> String {
+    format!("{column} ? {param}")
+}
+
+pub(super) static DIALECT: Dialect = Dialect {
+    now: "now()",
+    timestamp_text,
+    greatest: "GREATEST",
+    skip_locked: " FOR UPDATE SKIP LOCKED",
+    array_contains,
+};
+
+/// Connect and migrate (the database must exist). A server-side `max_bytes` is not PostgreSQL's
+/// to enforce per client: it is refused by the caller.
+pub(super) async fn open(url: &str) -> Result<Db, StoreError> {
+    let options = PgConnectOptions::from_str(url)?.application_name("pegq");
+    // One connection first: a server that is down or refuses us fails at once with its own
+    // error, instead of the pool retrying until its acquire timeout.
+    sqlx::Connection::close(<sqlx::PgConnection as sqlx::Connection>::connect_with(&options).await?).await?;
+    let pool =
+        PgPoolOptions::new().max_connections(16).acquire_timeout(Duration::from_secs(30)).connect_with(options).await?;
+    sqlx::migrate!("./migrations/postgres").run(&pool).await?;
+    Ok(Db::Postgres(pool))
+}

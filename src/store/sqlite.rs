@@ -1,0 +1,45 @@
+//! The SQLite backend: the embedded default of one machine (`sqlite://PATH`). Migrations in
+//! `migrations/sqlite/`.
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+
+use super::db::{Db, Dialect};
+use super::StoreError;
+
+/// Timestamps are stored as RFC 3339 text already.
+fn timestamp_text(column: &str) -> String {
+    column.to_string()
+}
+
+fn array_contains(column: &str, param: &str) -> String {
+    format!("EXISTS (SELECT 1 FROM json_each({column}) WHERE value = {param})")
+}
+
+pub(super) static DIALECT: Dialect = Dialect {
+    now: "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
+    timestamp_text,
+    greatest: "MAX",
+    // A write transaction locks the whole database: nothing to skip.
+    skip_locked: "",
+    array_contains,
+};
+
+/// Open (creating if needed) and migrate; `max_bytes` caps the size the file may grow to.
+pub(super) async fn open(url: &str, max_bytes: Option<u64>) -> Result<Db, StoreError> {
+    let mut options = SqliteConnectOptions::from_str(url)?
+        .create_if_missing(true)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Normal)
+        .busy_timeout(Duration::from_secs(10))
+        .foreign_keys(true);
+    if let Some(bytes) = max_bytes {
+        // SQLite's default page size; the cap is per connection, so every one sets it.
+        options = options.pragma("max_page_count", (bytes / 4096).max(1).to_string());
+    }
+    let pool = SqlitePoolOptions::new().max_connections(8).connect_with(options).await?;
+    sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
+    Ok(Db::Sqlite(pool))
+}
