@@ -371,6 +371,27 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
+  /v1/workers:
+    get:
+      operationId: listWorkers
+      summary: The live processes that run jobs on this database (heartbeat within 10 s)
+      description: |
+        Every `pegq serve` without `--api-only` and every `pegq worker` on the same database,
+        newest first. A worker holds each job it runs under a lease that its heartbeat extends;
+        a job whose lease expired (its worker died) is taken over by another from what it stored.
+      responses:
+        "200":
+          description: The live workers
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [workers]
+                additionalProperties: false
+                properties:
+                  workers: { type: array, items: { $ref: "#/components/schemas/Worker" } }
+        "401": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/games/solve:
     post:
       operationId: solveGame
@@ -539,6 +560,21 @@ components:
       content:
         text/html: { schema: { type: string } }
   schemas:
+    Worker:
+      type: object
+      required: [id, name, host, pid, threads, started_at, last_heartbeat, jobs_held, jobs_done, episodes_stored]
+      additionalProperties: false
+      properties:
+        id: { type: integer }
+        name: { type: string, description: "--name, or HOST-PID" }
+        host: { type: string }
+        pid: { type: integer }
+        threads: { type: integer }
+        started_at: { type: string, format: date-time }
+        last_heartbeat: { type: string, format: date-time }
+        jobs_held: { type: integer, description: Running jobs it holds under an unexpired lease }
+        jobs_done: { type: integer, description: Jobs it finished (succeeded) }
+        episodes_stored: { type: integer, description: Episode rows it stored }
     ErrorBody:
       type: object
       required: [error]

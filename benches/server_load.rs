@@ -13,7 +13,7 @@ use pegq::engine::dynamics::Outcome;
 use pegq::engine::evaluation::EpisodeRecord;
 use pegq::engine::policy::Method;
 use pegq::server::{Server, ServerConfig};
-use pegq::store::Store;
+use pegq::store::{Store, WorkerInfo};
 use serde_json::{json, Value};
 
 const ROWS: u64 = 600_000;
@@ -43,7 +43,10 @@ async fn store_throughput(url: &str) -> f64 {
         episodes: Some(ROWS / 3),
         ..Default::default()
     };
-    let job = store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
+    store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
+    let info = WorkerInfo { name: "bench".into(), host: "localhost".into(), pid: std::process::id(), threads: 1 };
+    let worker = store.register_worker(&info).await.unwrap();
+    let (job, lease) = store.claim_job(worker, 3600.0).await.unwrap().expect("the job just queued");
     let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
     let methods = [Method::M2, Method::M3, Method::Seek];
     let batches: Vec<Vec<EpisodeRecord>> = (0..ROWS / BATCH_ROWS)
@@ -65,7 +68,7 @@ async fn store_throughput(url: &str) -> f64 {
         .collect();
     let start = Instant::now();
     for (b, batch) in batches.iter().enumerate() {
-        store.store_episodes(job.id, &[(evaluation, batch)], (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
+        store.store_episodes(&lease, &[(evaluation, batch)], (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
     }
     (ROWS / BATCH_ROWS * BATCH_ROWS) as f64 / start.elapsed().as_secs_f64()
 }
@@ -98,6 +101,9 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
     let config = ServerConfig {
         addr: "127.0.0.1:0".parse().unwrap(),
         database_url: format!("sqlite://{}", dir.join("load.db").display()),
+        api_only: false,
+        worker_name: None,
+        lease_seconds: 10.0,
         workers: 2,
         worker_nice: 10,
         max_concurrent_jobs: 2,

@@ -30,6 +30,9 @@ struct Cli {
 enum Command {
     /// Run the HTTP experiment server.
     Serve(ServeArgs),
+    /// Run jobs from a shared database (PostgreSQL) until stopped; SIGTERM checkpoints the
+    /// running jobs and releases them to other workers.
+    Worker(WorkerArgs),
     /// Evaluate evader methods on the same random games and print their outcome rates.
     Eval(EvalArgs),
     /// Learn M-1's weights by min-max Q-learning (Algorithm 2).
@@ -221,9 +224,20 @@ struct ServeArgs {
     /// free port).
     #[arg(long, default_value = "127.0.0.1:8080")]
     addr: String,
-    /// The SQLite database (sqlite://PATH or a path), created if missing.
+    /// The database: sqlite://PATH (or a path), created if missing, or
+    /// postgres://USER@HOST[:PORT]/DB, shared with `pegq worker` processes.
     #[arg(long, env = "DATABASE_URL", default_value = "sqlite://pegq.db")]
     database: String,
+    /// Serve the API without running jobs (`pegq worker` processes run them).
+    #[arg(long)]
+    api_only: bool,
+    /// The name this server lists under in GET /v1/workers [HOST-PID].
+    #[arg(long)]
+    name: Option<String>,
+    /// Seconds a running job stays this process's without a heartbeat; after a crash its jobs
+    /// resume (here or in another worker) once their lease has expired.
+    #[arg(long, default_value_t = 10.0)]
+    lease_seconds: f64,
     /// Threads of the simulation pool [all cores; at most 1024].
     #[arg(long)]
     workers: Option<usize>,
@@ -244,6 +258,29 @@ struct ServeArgs {
     /// with a clear error, and the server and every earlier result stay [no limit].
     #[arg(long)]
     max_database_mib: Option<u64>,
+}
+
+#[derive(Args)]
+struct WorkerArgs {
+    /// The shared database, postgres://USER@HOST[:PORT]/DB (a sqlite:// file works for workers
+    /// on one machine).
+    #[arg(long, env = "DATABASE_URL")]
+    database: String,
+    /// Simulation threads [all cores; at most 1024].
+    #[arg(long)]
+    threads: Option<usize>,
+    /// The name this worker lists under in GET /v1/workers [HOST-PID].
+    #[arg(long)]
+    name: Option<String>,
+    /// Jobs this worker runs at once.
+    #[arg(long, default_value_t = 1)]
+    max_concurrent_jobs: usize,
+    /// Seconds a running job stays this worker's without a heartbeat.
+    #[arg(long, default_value_t = 10.0)]
+    lease_seconds: f64,
+    /// Nice value (0 to 19) of the simulation threads.
+    #[arg(long, default_value_t = 10)]
+    worker_nice: i32,
 }
 
 #[derive(Args)]
@@ -323,6 +360,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(args) => serve(args),
+        Command::Worker(args) => worker(args),
         Command::Eval(args) => eval(args),
         Command::Train(args) => train_command(args),
         Command::Reproduce(args) => reproduce(args),
@@ -359,7 +397,8 @@ fn token(name: &str) -> Result<Option<String>, Failure> {
     }
 }
 
-fn serve(args: ServeArgs) -> Result<(), Failure> {
+/// Logs on stderr (info unless RUST_LOG says otherwise), coloured only on a terminal.
+fn init_logging() {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -368,6 +407,10 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
+}
+
+fn serve(args: ServeArgs) -> Result<(), Failure> {
+    init_logging();
     match args.workers {
         Some(n) if n == 0 || n > MAX_THREADS => {
             return Err(Failure::Usage(format!("--workers: must be between 1 and {MAX_THREADS}, got {n}")))
@@ -389,6 +432,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
     if args.max_queued_jobs == 0 {
         return Err(Failure::Usage("--max-queued-jobs: must be at least 1".into()));
     }
+    lease_seconds(args.lease_seconds)?;
     let database_url =
         pegq::server::database_url(&args.database).map_err(|e| Failure::Usage(format!("--database: {e}")))?;
     let api_token = token("PEGQ_API_TOKEN")?;
@@ -411,6 +455,9 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
         let config = pegq::server::ServerConfig {
             addr,
             database_url,
+            api_only: args.api_only,
+            worker_name: args.name,
+            lease_seconds: args.lease_seconds,
             workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             worker_nice: args.worker_nice,
             max_concurrent_jobs: args.max_concurrent_jobs,
@@ -424,6 +471,56 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
         println!("pegq listening on http://{}", server.addr);
         let _ = std::io::stdout().flush();
         server.run(pegq::server::shutdown_signal()).await.map_err(|e| Failure::Runtime(e.to_string()))
+    })
+}
+
+/// Leases between 0.1 s and a day: shorter would expire between heartbeats of a busy process.
+fn lease_seconds(seconds: f64) -> Result<(), Failure> {
+    if !(0.1..=86_400.0).contains(&seconds) {
+        return Err(Failure::Usage(format!("--lease-seconds: must be between 0.1 and 86400, got {seconds}")));
+    }
+    Ok(())
+}
+
+fn worker(args: WorkerArgs) -> Result<(), Failure> {
+    init_logging();
+    match args.threads {
+        Some(n) if n == 0 || n > MAX_THREADS => {
+            return Err(Failure::Usage(format!("--threads: must be between 1 and {MAX_THREADS}, got {n}")))
+        }
+        _ => {}
+    }
+    if args.max_concurrent_jobs == 0 || args.max_concurrent_jobs > MAX_THREADS {
+        return Err(Failure::Usage(format!("--max-concurrent-jobs: must be between 1 and {MAX_THREADS}")));
+    }
+    if !(0..=19).contains(&args.worker_nice) {
+        return Err(Failure::Usage(format!("--worker-nice: must be between 0 and 19, got {}", args.worker_nice)));
+    }
+    lease_seconds(args.lease_seconds)?;
+    let database_url =
+        pegq::server::database_url(&args.database).map_err(|e| Failure::Usage(format!("--database: {e}")))?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Failure::Runtime(format!("cannot start the async runtime: {e}")))?;
+    runtime.block_on(async {
+        let store = pegq::store::Store::open(&database_url, None)
+            .await
+            .map_err(|e| Failure::Runtime(format!("cannot open the database {database_url}: {e}")))?;
+        let config = pegq::jobs::RunnerConfig {
+            runs_jobs: true,
+            worker_name: args.name,
+            lease_seconds: args.lease_seconds,
+            workers: args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+            worker_nice: args.worker_nice,
+            max_concurrent_jobs: args.max_concurrent_jobs,
+            // Submissions go through the API, which checks them; a worker only runs jobs.
+            max_queued_jobs: u64::MAX,
+            max_episodes: u64::MAX,
+        };
+        pegq::jobs::run_worker(store, config, pegq::server::shutdown_signal())
+            .await
+            .map_err(|e| Failure::Runtime(e.to_string()))
     })
 }
 

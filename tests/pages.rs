@@ -25,6 +25,8 @@ const CHROMIUM: &str = "/usr/bin/chromium";
 struct Browser {
     driver: Child,
     client: Client,
+    /// The browser's profile, removed with it.
+    _profile: tempfile::TempDir,
 }
 
 impl Drop for Browser {
@@ -73,7 +75,7 @@ impl Browser {
             .stderr(Stdio::null())
             .spawn()
             .expect("chromedriver starts");
-        let profile = tempfile::tempdir().unwrap().keep();
+        let profile = tempfile::tempdir().unwrap();
         let capabilities = json!({
             "goog:chromeOptions": {
                 "binary": CHROMIUM,
@@ -82,7 +84,7 @@ impl Browser {
                     "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic",
                     "--no-first-run", "--disable-background-networking", "--disable-component-update",
                     "--disable-sync", "--window-size=1280,1000",
-                    format!("--user-data-dir={}", profile.display()),
+                    format!("--user-data-dir={}", profile.path().display()),
                 ],
             },
             "goog:loggingPrefs": {"browser": "ALL"},
@@ -104,7 +106,7 @@ impl Browser {
                 Err(e) => panic!("no browser session from chromedriver: {e}"),
             }
         };
-        Some(Browser { driver, client })
+        Some(Browser { driver, client, _profile: profile })
     }
 
     /// Errors the console received since the last call (JavaScript errors, refused

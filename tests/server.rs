@@ -311,14 +311,14 @@ async fn sigkill_mid_evaluation_on_postgres_resumes_to_the_same_statistics() {
 async fn sigkill_mid_evaluation(db: TestDb) {
     let c = client();
     let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 3, "episodes": 12000, "seed": 5});
-    let s = db.start(&["--workers", "2"], &[]);
+    let s = db.start(&["--workers", "2", "--lease-seconds", "1"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 3000).await;
     assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
     s.kill();
 
-    let s = db.start(&["--workers", "2"], &[]);
+    let s = db.start(&["--workers", "2", "--lease-seconds", "1"], &[]);
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let evaluation_id = job["result"]["evaluation_id"].as_i64().unwrap();
@@ -353,14 +353,14 @@ async fn sigkill_mid_training_resumes_to_the_same_weights() {
     let db = dir.path().join("pegq.db");
     let c = client();
     let params = json!({"grid": 4, "episodes": 3000, "seed": 3});
-    let s = ServerProcess::start(&db, &[], &[]);
+    let s = ServerProcess::start(&db, &["--lease-seconds", "1"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 600).await;
     assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
     s.kill();
 
-    let s = ServerProcess::start(&db, &[], &[]);
+    let s = ServerProcess::start(&db, &["--lease-seconds", "1"], &[]);
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let (_, weights) = get(&c, s.url(&format!("/v1/weights/{}", job["result"]["weights_id"]))).await;

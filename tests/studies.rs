@@ -261,7 +261,7 @@ async fn sigkill_mid_study_resumes_to_the_same_results() {
     let db = dir.path().join("pegq.db");
     let c = client();
     let params = study_params(6000);
-    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let s = ServerProcess::start(&db, &["--workers", "2", "--lease-seconds", "1"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let study_id = job["result"]["study_id"].as_i64().unwrap();
@@ -271,7 +271,7 @@ async fn sigkill_mid_study_resumes_to_the_same_results() {
     assert_eq!(running["status"], "running", "the study finished before the kill; make it longer: {running}");
     s.kill();
 
-    let s = ServerProcess::start(&db, &["--workers", "2"], &[]);
+    let s = ServerProcess::start(&db, &["--workers", "2", "--lease-seconds", "1"], &[]);
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let (_, study) = get(&c, s.url(&format!("/v1/studies/{study_id}"))).await;

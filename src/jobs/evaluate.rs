@@ -22,7 +22,7 @@ impl JobWork for EvaluateParams {
         let report = cell.reports(&dominated).remove(0);
         let stats = serde_json::to_value(&report.methods).map_err(StoreError::from)?;
         let decision_time = serde_json::to_value(&report.decision_time_us).map_err(StoreError::from)?;
-        ctx.store().complete_evaluation(ctx.job.id, evaluation.id, &stats, &decision_time, self.episodes).await?;
+        ctx.store().complete_evaluation(&ctx.lease, evaluation.id, &stats, &decision_time, self.episodes).await?;
         Ok(JobEnd::Completed)
     }
 }

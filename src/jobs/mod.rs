@@ -23,7 +23,7 @@ use tokio::sync::{watch, Notify, OwnedSemaphorePermit, Semaphore};
 use crate::domain::{JobId, JobInput, JobSpec, JobStatus};
 use crate::engine::params::ParamError;
 use crate::engine::policy::QWeights;
-use crate::store::{CancelOutcome, Job, Store, StoreError};
+use crate::store::{CancelOutcome, Job, Lease, Store, StoreError, WorkerId, WorkerInfo};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -60,8 +60,15 @@ impl Metrics {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct RunnerConfig {
+    /// Whether this process runs jobs (a worker) or only takes and answers them (`--api-only`).
+    pub runs_jobs: bool,
+    /// The name this process registers under as a worker (default: host and process id).
+    pub worker_name: Option<String>,
+    /// How long a claimed job stays this process's without a heartbeat; a job whose lease
+    /// expired is taken over by another worker from what it stored.
+    pub lease_seconds: f64,
     /// Threads of the rayon pool that runs the engine.
     pub workers: usize,
     /// Jobs running at once; the rest wait in the queue, in order.
@@ -76,8 +83,9 @@ pub struct RunnerConfig {
 }
 
 /// Flags and counters of a job running in this process.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct RunningJob {
+    lease: Lease,
     /// Set by cancellation or shutdown: the engine stops within an episode.
     stop: AtomicBool,
     cancelled: AtomicBool,
@@ -96,6 +104,8 @@ enum JobEnd {
 
 struct Inner {
     store: Store,
+    /// This process as a worker (None: `--api-only`).
+    worker: Option<WorkerId>,
     pool: rayon::ThreadPool,
     config: RunnerConfig,
     slots: Arc<Semaphore>,
@@ -115,6 +125,7 @@ trait JobWork {
 struct JobContext {
     inner: Arc<Inner>,
     job: Job,
+    lease: Lease,
     handles: Arc<RunningJob>,
 }
 
@@ -140,31 +151,64 @@ pub struct JobRunner {
 }
 
 impl JobRunner {
-    /// Requeue jobs that were running when the last process died, and start dispatching.
+    /// Start taking jobs (unless `runs_jobs` is off): register as a worker, claim queued jobs
+    /// and jobs whose lease expired, keep the leases held by a heartbeat, and follow the
+    /// store's notifications. Jobs other live workers hold are never touched.
     pub async fn start(store: Store, config: RunnerConfig, metrics: Arc<Metrics>) -> Result<JobRunner, JobError> {
-        let recovered = store.requeue_running().await?;
-        if recovered > 0 {
-            tracing::info!(recovered, "requeued jobs that were running when the server last stopped");
-        }
         let nice = config.worker_nice;
+        let threads = if config.runs_jobs { config.workers } else { 1 };
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(config.workers)
+            .num_threads(threads)
             .thread_name(|i| format!("pegq-worker-{i}"))
             .start_handler(move |_| lower_priority(nice))
             .build()
             .map_err(|e| JobError::Engine(format!("cannot start the worker pool: {e}")))?;
+        let worker = if config.runs_jobs {
+            let info = WorkerInfo {
+                name: config.worker_name.clone().unwrap_or_else(|| format!("{}-{}", host_name(), std::process::id())),
+                host: host_name(),
+                pid: std::process::id(),
+                threads: config.workers,
+            };
+            let id = store.register_worker(&info).await?;
+            tracing::info!(worker = %id, name = %info.name, threads = info.threads, "registered as a worker");
+            Some(id)
+        } else {
+            None
+        };
         let (shutdown, _) = watch::channel(false);
         let inner = Arc::new(Inner {
             store,
+            worker,
             pool,
-            config,
             slots: Arc::new(Semaphore::new(config.max_concurrent_jobs)),
+            config,
             wake: Notify::new(),
             shutdown,
             running: Mutex::new(HashMap::new()),
             metrics,
         });
-        tokio::spawn(dispatch(inner.clone()));
+        if let Some(worker) = worker {
+            let (on_job, on_cancel) = (Arc::downgrade(&inner), Arc::downgrade(&inner));
+            let listening = inner
+                .store
+                .listen(
+                    move || {
+                        if let Some(inner) = on_job.upgrade() {
+                            inner.wake.notify_one();
+                        }
+                    },
+                    move |id| {
+                        if let Some(inner) = on_cancel.upgrade() {
+                            inner.stop_cancelled(id);
+                        }
+                    },
+                )
+                .await?;
+            tracing::debug!(listening, "store notifications");
+            tokio::spawn(dispatch(inner.clone(), worker));
+            tokio::spawn(heartbeat(inner.clone(), worker));
+        }
         Ok(JobRunner { inner })
     }
 
@@ -215,10 +259,8 @@ impl JobRunner {
     pub async fn cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
         let outcome = self.inner.store.request_cancel(id).await?;
         if outcome == CancelOutcome::Requested {
-            if let Some(job) = self.inner.running.lock().expect("running lock").get(&id) {
-                job.cancelled.store(true, Ordering::SeqCst);
-                job.stop.store(true, Ordering::SeqCst);
-            }
+            // Here at once; a worker of another process hears it by notification or heartbeat.
+            self.inner.stop_cancelled(id);
         }
         Ok(outcome)
     }
@@ -237,7 +279,90 @@ impl JobRunner {
         }
         let all = u32::try_from(self.inner.config.max_concurrent_jobs).unwrap_or(u32::MAX);
         let _ = self.inner.slots.acquire_many(all).await;
+        if let Some(worker) = self.inner.worker {
+            if let Err(e) = self.inner.store.stop_worker(worker).await {
+                tracing::warn!(error = %e, "cannot record this worker's stop");
+            }
+        }
     }
+}
+
+impl Inner {
+    /// Stop a job running in this process because its cancel was requested.
+    fn stop_cancelled(&self, id: JobId) {
+        if let Some(job) = self.running.lock().expect("running lock").get(&id) {
+            job.cancelled.store(true, Ordering::SeqCst);
+            job.stop.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+/// This machine's name, for the workers list.
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into())
+}
+
+/// Time between heartbeats: a third of the lease, and at most a second (a cancel is heard
+/// within it even without notifications).
+fn heartbeat_interval(lease_seconds: f64) -> Duration {
+    Duration::from_secs_f64((lease_seconds / 3.0).min(1.0))
+}
+
+/// Extend the leases of the jobs running here; stop those whose lease was lost or whose
+/// cancel was requested.
+async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
+    let mut shutdown = inner.shutdown.subscribe();
+    let interval = heartbeat_interval(inner.config.lease_seconds);
+    loop {
+        let leases: Vec<Lease> =
+            inner.running.lock().expect("running lock").values().map(|j| j.lease.clone()).collect();
+        match inner.store.heartbeat(worker, &leases, inner.config.lease_seconds).await {
+            Ok(held) => {
+                let running = inner.running.lock().expect("running lock");
+                for lease in &leases {
+                    let Some(job) = running.get(&lease.job) else { continue };
+                    match held.iter().find(|h| h.job == lease.job) {
+                        Some(h) if h.cancel_requested => {
+                            job.cancelled.store(true, Ordering::SeqCst);
+                            job.stop.store(true, Ordering::SeqCst);
+                        }
+                        Some(_) => {}
+                        None => {
+                            tracing::warn!(job = %lease.job, "lost the lease of a job (another worker took it over): stopping it here");
+                            job.stop.store(true, Ordering::SeqCst);
+                        }
+                    }
+                }
+            }
+            Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+        }
+        // Beat until every job has ended, after shutdown too: their last writes need the lease.
+        if *shutdown.borrow() && inner.running.lock().expect("running lock").is_empty() {
+            return;
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(interval) => {}
+            _ = shutdown.changed() => {}
+        }
+    }
+}
+
+/// Run jobs until `shutdown` resolves (the `pegq worker` process); then checkpoint the running
+/// ones, release their leases to other workers, and return.
+pub async fn run_worker(
+    store: Store,
+    config: RunnerConfig,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), JobError> {
+    let runner = JobRunner::start(store, config, Arc::new(Metrics::default())).await?;
+    shutdown.await;
+    tracing::info!("stopping: checkpointing running jobs and releasing their leases");
+    runner.shutdown().await;
+    Ok(())
 }
 
 /// Lower the calling thread's priority by `nice` (on Linux a nice value belongs to a thread).
@@ -254,7 +379,7 @@ fn lower_priority(nice: i32) {
     let _ = nice;
 }
 
-async fn dispatch(inner: Arc<Inner>) {
+async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
     let mut shutdown = inner.shutdown.subscribe();
     loop {
         if *shutdown.borrow() {
@@ -267,9 +392,9 @@ async fn dispatch(inner: Arc<Inner>) {
         if *shutdown.borrow() {
             return;
         }
-        match inner.store.claim_next_queued().await {
-            Ok(Some(job)) => {
-                tokio::spawn(run_job(inner.clone(), job, permit));
+        match inner.store.claim_job(worker, inner.config.lease_seconds).await {
+            Ok(Some((job, lease))) => {
+                tokio::spawn(run_job(inner.clone(), job, lease, permit));
             }
             Ok(None) => {
                 drop(permit);
@@ -288,9 +413,13 @@ async fn dispatch(inner: Arc<Inner>) {
     }
 }
 
-async fn run_job(inner: Arc<Inner>, job: Job, _permit: OwnedSemaphorePermit) {
-    let handles = Arc::new(RunningJob::default());
-    handles.progress.store(job.progress_done, Ordering::Relaxed);
+async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaphorePermit) {
+    let handles = Arc::new(RunningJob {
+        lease: lease.clone(),
+        stop: AtomicBool::new(false),
+        cancelled: AtomicBool::new(false),
+        progress: AtomicU64::new(job.progress_done),
+    });
     inner.running.lock().expect("running lock").insert(job.id, handles.clone());
     // A cancellation recorded before this process registered the job.
     match inner.store.job(job.id).await {
@@ -305,7 +434,7 @@ async fn run_job(inner: Arc<Inner>, job: Job, _permit: OwnedSemaphorePermit) {
     }
     let id = job.id;
     tracing::info!(job = %id, kind = %job.kind(), "job started");
-    let ctx = JobContext { inner: inner.clone(), job, handles };
+    let ctx = JobContext { inner: inner.clone(), job, lease: lease.clone(), handles };
     let result = match &ctx.job.spec {
         JobSpec::Train(params) => params.run(&ctx).await,
         JobSpec::Evaluate(params) => params.run(&ctx).await,
@@ -313,19 +442,29 @@ async fn run_job(inner: Arc<Inner>, job: Job, _permit: OwnedSemaphorePermit) {
     };
     let outcome = match result {
         Ok(JobEnd::Completed) => Ok(()),
-        Ok(JobEnd::Cancelled) => inner.store.finish_job(id, JobStatus::Cancelled, None).await,
+        Ok(JobEnd::Cancelled) => inner.store.finish_job(&lease, JobStatus::Cancelled, None).await,
         Ok(JobEnd::Interrupted) => {
             tracing::info!(job = %id, "job requeued: it resumes from what it stored");
-            inner.store.requeue(id).await
+            inner.store.release(&lease).await
         }
+        Err(JobError::Store(e @ StoreError::LeaseLost(_))) => Err(e),
         Err(e) => {
             tracing::error!(job = %id, error = %e, "job failed");
-            inner.store.finish_job(id, JobStatus::Failed, Some(&e.to_string())).await
+            inner.store.finish_job(&lease, JobStatus::Failed, Some(&e.to_string())).await
         }
     };
-    if let Err(e) = outcome {
-        tracing::error!(job = %id, error = %e, "cannot record the end of a job");
+    match outcome {
+        Ok(()) => {}
+        // Another worker holds the job now and continues it from what this one stored.
+        Err(StoreError::LeaseLost(_)) => tracing::warn!(job = %id, "stopped: the job's lease was lost"),
+        Err(e) => tracing::error!(job = %id, error = %e, "cannot record the end of a job"),
     }
-    inner.running.lock().expect("running lock").remove(&id);
+    {
+        // Only this run's entry: a later run of the same job may have registered since.
+        let mut running = inner.running.lock().expect("running lock");
+        if running.get(&id).is_some_and(|j| j.lease == lease) {
+            running.remove(&id);
+        }
+    }
     tracing::info!(job = %id, "job ended");
 }

@@ -159,7 +159,7 @@ pub(super) async fn run_cell(
         let stored: u64 = records.iter().map(|r| r.len() as u64).sum();
         let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
             ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
-        if let Err(e) = ctx.store().store_episodes(ctx.job.id, &pairs, progress).await {
+        if let Err(e) = ctx.store().store_episodes(&ctx.lease, &pairs, progress).await {
             write_error = Some(e);
             break;
         }
@@ -212,7 +212,7 @@ pub(super) async fn target_dominated(
         .await
         .map_err(|e| JobError::Engine(e.to_string()))?;
     for e in evaluations {
-        ctx.store().set_target_dominated(e.id, &rate).await?;
+        ctx.store().set_target_dominated(&ctx.lease, e.id, &rate).await?;
     }
     Ok(rate)
 }

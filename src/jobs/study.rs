@@ -81,7 +81,7 @@ impl JobWork for StudyParams {
                 summary: &summary,
             };
             progress += params.episodes;
-            let id = ctx.store().store_study_training(job_id, &new, &log, progress).await?;
+            let id = ctx.store().store_study_training(&ctx.lease, &new, &log, progress).await?;
             ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
             weights.push((Some(id), QWeights(state.weights)));
         }
@@ -90,7 +90,7 @@ impl JobWork for StudyParams {
             let plan = self.cell(index).map_err(params_error)?;
             let planned = plan.evaluations(&weights).map_err(params_error)?;
             let units = planned.len() as u64 * self.episodes;
-            let records = ctx.store().cell_evaluations(job_id, study.id, index, &planned).await?;
+            let records = ctx.store().cell_evaluations(&ctx.lease, study.id, index, &planned).await?;
             if records.iter().all(|r| r.is_complete()) {
                 progress += units;
                 continue;
@@ -117,10 +117,10 @@ impl JobWork for StudyParams {
                 ));
             }
             let setting = serde_json::Value::Object(plan.setting.clone());
-            ctx.store().complete_cell(study.id, index, &setting, &paired, &results).await?;
+            ctx.store().complete_cell(&ctx.lease, study.id, index, &setting, &paired, &results).await?;
             progress += units;
         }
-        ctx.store().complete_job(job_id, progress).await?;
+        ctx.store().complete_job(&ctx.lease, progress).await?;
         Ok(JobEnd::Completed)
     }
 }

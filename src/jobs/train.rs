@@ -24,11 +24,11 @@ impl JobWork for TrainParams {
             Some(checkpoint) => {
                 let state: TrainerState =
                     serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
-                ctx.store().truncate_training_log(job_id, 0, state.episodes_done).await?;
+                ctx.store().truncate_training_log(&ctx.lease, 0, state.episodes_done).await?;
                 Trainer::resume(&spec, state)
             }
             None => {
-                ctx.store().truncate_training_log(job_id, 0, 0).await?;
+                ctx.store().truncate_training_log(&ctx.lease, 0, 0).await?;
                 Trainer::new(&spec)
             }
         }
@@ -69,7 +69,7 @@ impl JobWork for TrainParams {
         );
         let mut write_error = None;
         while let Some((logs, state)) = stream.next().await {
-            if let Err(e) = ctx.store().save_training_progress(job_id, &logs, &state).await {
+            if let Err(e) = ctx.store().save_training_progress(&ctx.lease, &logs, &state).await {
                 write_error = Some(e);
                 break;
             }
@@ -103,10 +103,10 @@ impl JobWork for TrainParams {
         };
         match end {
             JobEnd::Completed => {
-                ctx.store().complete_training(job_id, &weights).await?;
+                ctx.store().complete_training(&ctx.lease, &weights).await?;
             }
             _ => {
-                ctx.store().cancel_training(job_id, &weights).await?;
+                ctx.store().cancel_training(&ctx.lease, &weights).await?;
             }
         }
         // Either way the job's end is recorded with its weights.

@@ -41,6 +41,12 @@ pub struct ServerConfig {
     /// Largest size the database may grow to (SQLite's max_page_count); a job that would
     /// grow it further fails, and the server and every earlier result stay.
     pub max_database_bytes: Option<u64>,
+    /// Serve the API without running jobs (workers elsewhere run them).
+    pub api_only: bool,
+    /// The name this server registers under as a worker.
+    pub worker_name: Option<String>,
+    /// Seconds a claimed job stays this process's without a heartbeat.
+    pub lease_seconds: f64,
     /// When set, every route but /healthz needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
     /// When set (with `api_token`), this token may read (GET) but not submit or cancel.
@@ -117,6 +123,7 @@ routes! {
     get "/v1/studies/{id}/plot.svg" => handlers::plot_svg,
     get "/v1/studies/{id}/heatmap.svg" => handlers::heatmap_svg,
     post "/v1/games/solve" => handlers::solve_game,
+    get "/v1/workers" => handlers::list_workers,
     get "/healthz" => handlers::healthz,
     get "/metrics" => handlers::metrics,
     get "/" => pages::index_page,
@@ -248,6 +255,9 @@ impl Server {
         let runner = JobRunner::start(
             store.clone(),
             RunnerConfig {
+                runs_jobs: !config.api_only,
+                worker_name: config.worker_name.clone(),
+                lease_seconds: config.lease_seconds,
                 workers: config.workers,
                 worker_nice: config.worker_nice,
                 max_concurrent_jobs: config.max_concurrent_jobs,

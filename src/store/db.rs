@@ -23,6 +23,8 @@ pub(super) struct Dialect {
     pub skip_locked: &'static str,
     /// Whether a JSON array column holds a string parameter.
     pub array_contains: fn(column: &str, param: &str) -> String,
+    /// The time a number of seconds (a parameter) from now, as a timestamp column's value.
+    pub later: fn(seconds_param: &str) -> String,
 }
 
 /// A bound value.

@@ -3,7 +3,7 @@
 use serde_json::Value;
 
 use super::db::{args, Arg, Db, DbRow, Dialect, Sql, Tx};
-use super::{mark_succeeded, set_progress, Store, StoreError};
+use super::{leased, leases, mark_succeeded, set_progress, Lease, Store, StoreError};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, JobId, JobStatus, StudyId, WeightsId};
 use crate::engine::dynamics::Outcome;
@@ -153,12 +153,13 @@ impl Store {
     /// The evaluations of a study cell, created (in one transaction) when missing.
     pub async fn cell_evaluations(
         &self,
-        job_id: JobId,
+        lease: &Lease,
         study_id: StudyId,
         cell: usize,
         evaluations: &[(Option<usize>, EvaluateParams)],
     ) -> Result<Vec<EvaluationRecord>, StoreError> {
-        let mut tx = self.db.begin().await?;
+        let job_id = lease.job;
+        let mut tx = leased(&self.db, lease).await?;
         let mut ids = Vec::new();
         for (m1_run, params) in evaluations {
             let existing = tx
@@ -185,21 +186,29 @@ impl Store {
     }
 
     /// Store the target-dominated share of an evaluation (it depends only on the games).
-    pub async fn set_target_dominated(&self, evaluation_id: EvaluationId, rate: &Rate) -> Result<(), StoreError> {
+    pub async fn set_target_dominated(
+        &self,
+        lease: &Lease,
+        evaluation_id: EvaluationId,
+        rate: &Rate,
+    ) -> Result<(), StoreError> {
+        let mut tx = leased(&self.db, lease).await?;
         let sql = "UPDATE evaluations SET target_dominated = $1 WHERE id = $2";
-        self.db.execute(sql, vec![Arg::json(rate)?, evaluation_id.0.into()]).await?;
-        Ok(())
+        tx.execute(sql, vec![Arg::json(rate)?, evaluation_id.0.into()]).await?;
+        tx.commit().await
     }
 
     /// Store one batch of episode outcomes of one or more evaluations and the job's progress
     /// after it, atomically.
     pub async fn store_episodes(
         &self,
-        job_id: JobId,
+        lease: &Lease,
         batches: &[(EvaluationId, &[EpisodeRecord])],
         done: u64,
     ) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
+        let mut tx = leased(&self.db, lease).await?;
+        let stored: usize = batches.iter().map(|b| b.1.len()).sum();
+        leases::count_episodes(&mut tx, lease, stored as u64).await?;
         for &(evaluation_id, records) in batches {
             let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns)";
             tx.insert_rows(head, records, |r| {
@@ -215,7 +224,7 @@ impl Store {
             })
             .await?;
         }
-        set_progress(&mut tx, &self.db, job_id, done).await?;
+        set_progress(&mut tx, &self.db, lease.job, done).await?;
         tx.commit().await
     }
 
@@ -301,15 +310,15 @@ impl Store {
     /// Store an evaluation job's final statistics and mark the job succeeded, atomically.
     pub async fn complete_evaluation(
         &self,
-        job_id: JobId,
+        lease: &Lease,
         evaluation_id: EvaluationId,
         stats: &Value,
         decision_time: &Value,
         done: u64,
     ) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
+        let mut tx = leased(&self.db, lease).await?;
         set_results(&mut tx, evaluation_id, stats, decision_time).await?;
-        mark_succeeded(&mut tx, &self.db, job_id, done).await?;
+        mark_succeeded(&mut tx, &self.db, lease, done).await?;
         tx.commit().await
     }
 
@@ -317,13 +326,14 @@ impl Store {
     /// atomically.
     pub async fn complete_cell(
         &self,
+        lease: &Lease,
         study_id: StudyId,
         cell: usize,
         setting: &Value,
         paired: &Value,
         results: &[(EvaluationId, Value, Value)],
     ) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
+        let mut tx = leased(&self.db, lease).await?;
         for (id, stats, decision_time) in results {
             set_results(&mut tx, *id, stats, decision_time).await?;
         }

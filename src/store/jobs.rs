@@ -2,8 +2,8 @@
 
 use serde_json::Value;
 
-use super::db::{args, Arg, DbRow, Dialect, Sql};
-use super::{Store, StoreError};
+use super::db::{args, Arg, DbRow, Dialect, Sql, Tx};
+use super::{Lease, Store, StoreError};
 use crate::domain::{EvaluationId, JobId, JobKind, JobSpec, JobStatus, StudyId, WeightsId};
 
 /// A job as stored.
@@ -113,6 +113,8 @@ impl Store {
                 tx.execute(&sql, args![id.0, params.name.clone()]).await?;
             }
         }
+        // Idle workers of other processes wake at once (PostgreSQL delivers on commit).
+        self.notify(&mut tx, super::postgres::JOBS_CHANNEL, "").await?;
         tx.commit().await?;
         self.job(id).await?.ok_or_else(|| StoreError::Corrupt("inserted job vanished".into()))
     }
@@ -139,32 +141,6 @@ impl Store {
         self.db.run(&q).await?.iter().map(job_from_row).collect()
     }
 
-    /// Take the oldest queued job and mark it running.
-    pub async fn claim_next_queued(&self) -> Result<Option<Job>, StoreError> {
-        let d = self.db.dialect();
-        let sql = format!(
-            "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, {}) \
-             WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY id LIMIT 1{}) RETURNING id",
-            d.now, d.skip_locked
-        );
-        match self.db.fetch_optional(&sql, Vec::new()).await? {
-            Some(row) => self.job(JobId(row.get("id")?)).await,
-            None => Ok(None),
-        }
-    }
-
-    /// Put jobs left running (by a crash or a shutdown) back in the queue; they resume from
-    /// what they stored. Returns how many.
-    pub async fn requeue_running(&self) -> Result<u64, StoreError> {
-        self.db.execute("UPDATE jobs SET status = 'queued' WHERE status = 'running'", Vec::new()).await
-    }
-
-    /// Put one running job back in the queue (graceful shutdown).
-    pub async fn requeue(&self, id: JobId) -> Result<(), StoreError> {
-        self.db.execute("UPDATE jobs SET status = 'queued' WHERE id = $1 AND status = 'running'", args![id.0]).await?;
-        Ok(())
-    }
-
     pub async fn request_cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
         let sql = format!(
             "UPDATE jobs SET status = 'cancelled', cancel_requested = TRUE, finished_at = {} WHERE id = $1 AND status = 'queued'",
@@ -174,28 +150,38 @@ impl Store {
             return Ok(CancelOutcome::CancelledQueued);
         }
         let sql = "UPDATE jobs SET cancel_requested = TRUE WHERE id = $1 AND status = 'running'";
-        if self.db.execute(sql, args![id.0]).await? == 1 {
+        let mut tx = self.db.begin().await?;
+        if tx.execute(sql, args![id.0]).await? == 1 {
+            // The worker holding it, in whatever process, stops at once.
+            self.notify(&mut tx, super::postgres::CANCEL_CHANNEL, &id.to_string()).await?;
+            tx.commit().await?;
             return Ok(CancelOutcome::Requested);
         }
+        tx.commit().await?;
         Ok(match self.job(id).await? {
             Some(job) => CancelOutcome::AlreadyFinished(job.status),
             None => CancelOutcome::NotFound,
         })
     }
 
-    /// Mark a running job finished.
-    pub async fn finish_job(&self, id: JobId, status: JobStatus, error: Option<&str>) -> Result<(), StoreError> {
-        let sql =
-            format!("UPDATE jobs SET status = $1, error = $2, finished_at = {} WHERE id = $3", self.db.dialect().now);
-        self.db.execute(&sql, args![status.as_str(), error.map(str::to_string), id.0]).await?;
-        Ok(())
+    /// Mark a running job finished (failed or cancelled), ending its lease.
+    pub async fn finish_job(&self, lease: &Lease, status: JobStatus, error: Option<&str>) -> Result<(), StoreError> {
+        let mut tx = super::leased(&self.db, lease).await?;
+        let sql = format!(
+            "UPDATE jobs SET status = $1, error = $2, finished_at = {}, {} WHERE id = $3",
+            self.db.dialect().now,
+            super::leases::lease_cleared()
+        );
+        tx.execute(&sql, args![status.as_str(), error.map(str::to_string), lease.job.0]).await?;
+        tx.commit().await
     }
 
-    /// Record a running job's progress (never backwards).
-    pub async fn set_progress(&self, id: JobId, done: u64) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
-        super::set_progress(&mut tx, &self.db, id, done).await?;
-        tx.commit().await
+    /// Notify other processes on PostgreSQL (delivered when `tx` commits); nothing on SQLite.
+    async fn notify(&self, tx: &mut Tx, channel: &'static str, payload: &str) -> Result<(), StoreError> {
+        if let Tx::Postgres(_) = tx {
+            tx.execute("SELECT pg_notify($1, $2)", args![channel, payload.to_string()]).await?;
+        }
+        Ok(())
     }
 
     pub async fn job_counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError> {
@@ -204,9 +190,9 @@ impl Store {
     }
 
     /// Mark a job succeeded whose results are already stored.
-    pub async fn complete_job(&self, id: JobId, done: u64) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
-        super::mark_succeeded(&mut tx, &self.db, id, done).await?;
+    pub async fn complete_job(&self, lease: &Lease, done: u64) -> Result<(), StoreError> {
+        let mut tx = super::leased(&self.db, lease).await?;
+        super::mark_succeeded(&mut tx, &self.db, lease, done).await?;
         tx.commit().await
     }
 }

@@ -10,6 +10,7 @@
 mod db;
 mod evaluations;
 mod jobs;
+mod leases;
 mod postgres;
 mod sqlite;
 mod studies;
@@ -17,6 +18,7 @@ mod training;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
 pub use jobs::{CancelOutcome, Job, JobFilter};
+pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
 
@@ -39,17 +41,28 @@ pub enum StoreError {
     Corrupt(String),
     #[error("{0}")]
     Unsupported(String),
+    #[error("job {0}: this worker's lease expired and another worker holds the job now")]
+    LeaseLost(JobId),
 }
 
 /// Mark a job succeeded with `done` units of work, which is then also its total (a training
 /// run may end past its configured episodes).
-async fn mark_succeeded(tx: &mut Tx, db: &Db, job_id: JobId, done: u64) -> Result<(), StoreError> {
+async fn mark_succeeded(tx: &mut Tx, db: &Db, lease: &Lease, done: u64) -> Result<(), StoreError> {
+    leases::count_job_done(tx, lease).await?;
     let sql = format!(
-        "UPDATE jobs SET status = 'succeeded', progress_done = $1, progress_total = $1, finished_at = {} WHERE id = $2",
-        db.dialect().now
+        "UPDATE jobs SET status = 'succeeded', progress_done = $1, progress_total = $1, finished_at = {}, {} WHERE id = $2",
+        db.dialect().now,
+        leases::lease_cleared()
     );
-    tx.execute(&sql, args![done as i64, job_id.0]).await?;
+    tx.execute(&sql, args![done as i64, lease.job.0]).await?;
     Ok(())
+}
+
+/// A write transaction of a running job: it fails at once unless `lease` still holds the job.
+async fn leased(db: &Db, lease: &Lease) -> Result<Tx, StoreError> {
+    let mut tx = db.begin().await?;
+    leases::check_lease(&mut tx, lease).await?;
+    Ok(tx)
 }
 
 /// Set a running job's progress (never backwards).

@@ -23,12 +23,17 @@ fn array_contains(column: &str, param: &str) -> String {
     format!("{column} ? {param}")
 }
 
+fn later(seconds: &str) -> String {
+    format!("now() + make_interval(secs => CAST({seconds} AS DOUBLE PRECISION))")
+}
+
 pub(super) static DIALECT: Dialect = Dialect {
     now: "now()",
     timestamp_text,
     greatest: "GREATEST",
     skip_locked: " FOR UPDATE SKIP LOCKED",
     array_contains,
+    later,
 };
 
 /// Connect and migrate (the database must exist). A server-side `max_bytes` is not PostgreSQL's
@@ -42,4 +47,39 @@ pub(super) async fn open(url: &str) -> Result<Db, StoreError> {
         PgPoolOptions::new().max_connections(16).acquire_timeout(Duration::from_secs(30)).connect_with(options).await?;
     sqlx::migrate!("./migrations/postgres").run(&pool).await?;
     Ok(Db::Postgres(pool))
+}
+
+/// Channels of the notifications that wake workers: a job was queued; a job's cancel was
+/// requested (the payload is its id).
+pub(super) const JOBS_CHANNEL: &str = "pegq_jobs";
+pub(super) const CANCEL_CHANNEL: &str = "pegq_cancel";
+
+/// Follow both channels on a connection of its own, for as long as the process runs
+/// (reconnecting after a dropped connection).
+pub(super) async fn listen(
+    pool: &sqlx::PgPool,
+    on_job: impl Fn() + Send + 'static,
+    on_cancel: impl Fn(crate::domain::JobId) + Send + 'static,
+) -> Result<(), StoreError> {
+    let mut listener = sqlx::postgres::PgListener::connect_with(pool).await?;
+    listener.listen_all([JOBS_CHANNEL, CANCEL_CHANNEL]).await?;
+    tokio::spawn(async move {
+        loop {
+            match listener.recv().await {
+                Ok(n) if n.channel() == CANCEL_CHANNEL => {
+                    if let Ok(id) = n.payload().parse() {
+                        on_cancel(crate::domain::JobId(id));
+                    }
+                }
+                Ok(_) => on_job(),
+                Err(e) => {
+                    tracing::warn!(error = %e, "lost the notification connection; reconnecting");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                    // Work queued meanwhile is found by the dispatcher's periodic poll.
+                    on_job();
+                }
+            }
+        }
+    });
+    Ok(())
 }

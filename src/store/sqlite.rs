@@ -18,6 +18,10 @@ fn array_contains(column: &str, param: &str) -> String {
     format!("EXISTS (SELECT 1 FROM json_each({column}) WHERE value = {param})")
 }
 
+fn later(seconds: &str) -> String {
+    format!("strftime('%Y-%m-%dT%H:%M:%fZ', 'now', {seconds} || ' seconds')")
+}
+
 pub(super) static DIALECT: Dialect = Dialect {
     now: "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
     timestamp_text,
@@ -25,6 +29,7 @@ pub(super) static DIALECT: Dialect = Dialect {
     // A write transaction locks the whole database: nothing to skip.
     skip_locked: "",
     array_contains,
+    later,
 };
 
 /// Open (creating if needed) and migrate; `max_bytes` caps the size the file may grow to.

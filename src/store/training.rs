@@ -5,7 +5,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::db::{args, Arg, Db, DbRow, Dialect, Tx};
-use super::{mark_succeeded, set_progress, Store, StoreError};
+use super::{leased, mark_succeeded, set_progress, Lease, Store, StoreError};
 use crate::domain::{JobId, WeightsId};
 use crate::engine::training::{EpisodeLog, TrainerState};
 
@@ -117,11 +117,12 @@ impl Store {
     /// Store a run of a training job's episodes and the trainer state after them, atomically.
     pub async fn save_training_progress(
         &self,
-        job_id: JobId,
+        lease: &Lease,
         logs: &[EpisodeLog],
         state: &TrainerState,
     ) -> Result<(), StoreError> {
-        let mut tx = self.db.begin().await?;
+        let job_id = lease.job;
+        let mut tx = leased(&self.db, lease).await?;
         insert_log(&mut tx, job_id, 0, logs).await?;
         // A run past its configured episodes (not yet converged) grows its total with it.
         let sql = format!(
@@ -134,29 +135,33 @@ impl Store {
 
     /// Drop log rows of run `run` from episode `from` on (left by an interrupted study
     /// training, or by hand edits).
-    pub async fn truncate_training_log(&self, job_id: JobId, run: u32, from: u64) -> Result<(), StoreError> {
+    pub async fn truncate_training_log(&self, lease: &Lease, run: u32, from: u64) -> Result<(), StoreError> {
+        let mut tx = leased(&self.db, lease).await?;
         let sql = "DELETE FROM training_log WHERE job_id = $1 AND run = $2 AND episode >= $3";
-        self.db.execute(sql, args![job_id.0, i64::from(run), from as i64]).await?;
-        Ok(())
+        tx.execute(sql, args![lease.job.0, i64::from(run), from as i64]).await?;
+        tx.commit().await
     }
 
     /// Store a training job's weights and mark the job succeeded, atomically.
-    pub async fn complete_training(&self, job_id: JobId, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
-        let mut tx = self.db.begin().await?;
-        let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
-        mark_succeeded(&mut tx, &self.db, job_id, weights.episodes).await?;
+    pub async fn complete_training(&self, lease: &Lease, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
+        let mut tx = leased(&self.db, lease).await?;
+        let id = insert_weights(&mut tx, &self.db, lease.job, weights).await?;
+        mark_succeeded(&mut tx, &self.db, lease, weights.episodes).await?;
         tx.commit().await?;
         Ok(id)
     }
 
     /// Store a cancelled training job's last weights (marked partial) and mark the job
     /// cancelled, atomically.
-    pub async fn cancel_training(&self, job_id: JobId, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
-        let mut tx = self.db.begin().await?;
-        let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
-        let sql =
-            format!("UPDATE jobs SET status = 'cancelled', finished_at = {} WHERE id = $1", self.db.dialect().now);
-        tx.execute(&sql, args![job_id.0]).await?;
+    pub async fn cancel_training(&self, lease: &Lease, weights: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
+        let mut tx = leased(&self.db, lease).await?;
+        let id = insert_weights(&mut tx, &self.db, lease.job, weights).await?;
+        let sql = format!(
+            "UPDATE jobs SET status = 'cancelled', finished_at = {}, {} WHERE id = $1",
+            self.db.dialect().now,
+            super::leases::lease_cleared()
+        );
+        tx.execute(&sql, args![lease.job.0]).await?;
         tx.commit().await?;
         Ok(id)
     }
@@ -165,12 +170,13 @@ impl Store {
     /// atomically.
     pub async fn store_study_training(
         &self,
-        job_id: JobId,
+        lease: &Lease,
         weights: &NewWeights<'_>,
         logs: &[EpisodeLog],
         progress_done: u64,
     ) -> Result<WeightsId, StoreError> {
-        let mut tx = self.db.begin().await?;
+        let job_id = lease.job;
+        let mut tx = leased(&self.db, lease).await?;
         tx.execute("DELETE FROM training_log WHERE job_id = $1 AND run = $2", args![job_id.0, i64::from(weights.run)])
             .await?;
         insert_log(&mut tx, job_id, weights.run, logs).await?;

@@ -177,6 +177,51 @@ impl Drop for PgTestDb {
     }
 }
 
+/// A `pegq worker` process on a database.
+pub struct WorkerProcess {
+    child: Option<Child>,
+}
+
+impl WorkerProcess {
+    pub fn start(url: &str, name: &str, log: &Path, args: &[&str]) -> WorkerProcess {
+        let log = std::fs::OpenOptions::new().create(true).append(true).open(log).expect("worker log file");
+        let child = Command::new(env!("CARGO_BIN_EXE_pegq"))
+            .args(["worker", "--database", url, "--name", name])
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("pegq worker starts");
+        WorkerProcess { child: Some(child) }
+    }
+
+    /// SIGKILL: its leases are left to expire.
+    pub fn kill(mut self) {
+        if let Some(mut child) = self.child.take() {
+            child.kill().expect("kill");
+            child.wait().expect("wait");
+        }
+    }
+
+    /// SIGTERM, then wait for a clean exit.
+    pub fn terminate(mut self) -> std::process::ExitStatus {
+        let mut child = self.child.take().expect("running");
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGTERM);
+        }
+        child.wait().expect("wait")
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 pub fn client() -> reqwest::Client {
     reqwest::Client::builder().timeout(Duration::from_secs(60)).build().unwrap()
 }

@@ -7,6 +7,7 @@ mod games;
 mod jobs;
 mod studies;
 mod weights;
+mod workers;
 
 pub use evaluations::{get_evaluation, list_episodes, list_evaluations, rates_svg, trajectory, trajectory_svg};
 pub use events::{all_events, job_events};
@@ -14,6 +15,7 @@ pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log};
+pub use workers::list_workers;
 
 /// What the dashboard pages share with the API handlers: lookups, statistics and pictures.
 pub(super) mod pictures {
@@ -125,6 +127,9 @@ pub async fn healthz(State(state): State<AppState>) -> ApiResult<Json<Value>> {
     Ok(Json(json!({ "status": "ok" })))
 }
 
+/// A per-worker series of /metrics: name, type, help, and its value for a worker.
+type WorkerSeries = (&'static str, &'static str, &'static str, fn(&crate::store::WorkerRecord) -> u64);
+
 pub async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
     let counts = state.store.job_counts().await?;
     let mut out = String::new();
@@ -143,6 +148,20 @@ pub async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
     out.push_str("# TYPE pegq_http_requests_total counter\n");
     for ((method, status), n) in state.metrics.http_requests.lock().expect("metrics lock").iter() {
         let _ = writeln!(out, "pegq_http_requests_total{{method=\"{method}\",status=\"{status}\"}} {n}");
+    }
+    let workers = workers::live_workers(&state).await?;
+    let series: [WorkerSeries; 4] = [
+        ("pegq_worker_threads", "gauge", "Simulation threads of each live worker.", |w| w.threads),
+        ("pegq_worker_jobs_held", "gauge", "Running jobs each live worker holds under a lease.", |w| w.jobs_held),
+        ("pegq_worker_jobs_done_total", "counter", "Jobs each live worker finished.", |w| w.jobs_done),
+        ("pegq_worker_episodes_stored_total", "counter", "Episodes each live worker stored.", |w| w.episodes_stored),
+    ];
+    for (name, kind, help, value) in series {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+        for w in &workers {
+            let label = w.name.replace('\\', "\\\\").replace('"', "\\\"");
+            let _ = writeln!(out, "{name}{{worker=\"{label}\",id=\"{}\"}} {}", w.id, value(w));
+        }
     }
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
 }

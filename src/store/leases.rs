@@ -1,0 +1,243 @@
+//! Workers and leases: how several processes share the queue.
+//!
+//! A process that runs jobs registers as a worker. It claims a job (the oldest queued one, or a
+//! running one whose lease expired) under a fresh lease token and an expiry, and its heartbeat
+//! extends the leases it still holds. Every write of a running job checks its lease in the
+//! same transaction ([`check_lease`]), so a worker that lost its lease (it stalled past the
+//! expiry and another took the job over) changes nothing.
+
+use serde::Serialize;
+
+use super::db::{args, Db, DbRow, Dialect, Tx};
+use super::{Job, Store, StoreError};
+use crate::domain::JobId;
+
+/// A registered worker process.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct WorkerId(pub i64);
+
+impl std::fmt::Display for WorkerId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+/// A worker's hold on a running job: writes of the job must present it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Lease {
+    pub job: JobId,
+    pub token: String,
+}
+
+/// Who a worker is, as it registers.
+#[derive(Clone, Debug)]
+pub struct WorkerInfo {
+    pub name: String,
+    pub host: String,
+    pub pid: u32,
+    pub threads: usize,
+}
+
+/// A worker as `GET /v1/workers` shows it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WorkerRecord {
+    pub id: WorkerId,
+    pub name: String,
+    pub host: String,
+    pub pid: u64,
+    pub threads: u64,
+    pub started_at: String,
+    pub last_heartbeat: String,
+    /// Running jobs it holds under an unexpired lease.
+    pub jobs_held: u64,
+    pub jobs_done: u64,
+    pub episodes_stored: u64,
+}
+
+/// What a heartbeat found of one held lease.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HeldLease {
+    pub job: JobId,
+    pub cancel_requested: bool,
+}
+
+/// A new lease token: 128 random bits.
+fn new_token() -> String {
+    format!("{:032x}", rand::random::<u128>())
+}
+
+/// Fail with [`StoreError::LeaseLost`] unless `lease` still holds its job (running, same
+/// token). Called first in every write transaction of a running job; the update locks the
+/// job's row, so a takeover waits for this transaction and then sees what it wrote.
+pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
+    let sql = "UPDATE jobs SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running'";
+    if tx.execute(sql, args![lease.job.0, lease.token.clone()]).await? == 1 {
+        Ok(())
+    } else {
+        Err(StoreError::LeaseLost(lease.job))
+    }
+}
+
+fn worker_columns(d: &Dialect) -> String {
+    format!(
+        "w.id, w.name, w.host, w.pid, w.threads, {}, {}, w.jobs_done, w.episodes, \
+         (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.id AND j.status = 'running' AND j.lease_expires_at > {}) AS jobs_held",
+        (d.timestamp_text)("w.started_at"),
+        (d.timestamp_text)("w.heartbeat_at"),
+        d.now,
+    )
+}
+
+fn worker_from_row(row: &DbRow) -> Result<WorkerRecord, StoreError> {
+    Ok(WorkerRecord {
+        id: WorkerId(row.get("id")?),
+        name: row.get("name")?,
+        host: row.get("host")?,
+        pid: row.count("pid")?,
+        threads: row.count("threads")?,
+        started_at: row.get("started_at")?,
+        last_heartbeat: row.get("heartbeat_at")?,
+        jobs_held: row.count("jobs_held")?,
+        jobs_done: row.count("jobs_done")?,
+        episodes_stored: row.count("episodes")?,
+    })
+}
+
+/// Count a worker's stored episodes (in the transaction that stores them).
+pub(super) async fn count_episodes(tx: &mut Tx, lease: &Lease, episodes: u64) -> Result<(), StoreError> {
+    let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM jobs WHERE id = $2)";
+    tx.execute(sql, args![episodes as i64, lease.job.0]).await?;
+    Ok(())
+}
+
+/// Count a finished job for the worker that held it.
+pub(super) async fn count_job_done(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
+    let sql = "UPDATE workers SET jobs_done = jobs_done + 1 WHERE id = (SELECT worker_id FROM jobs WHERE id = $1)";
+    tx.execute(sql, args![lease.job.0]).await?;
+    Ok(())
+}
+
+/// End a lease (the job finished, or went back to the queue).
+pub(super) fn lease_cleared() -> &'static str {
+    "lease_token = NULL, lease_expires_at = NULL"
+}
+
+impl Store {
+    pub async fn register_worker(&self, info: &WorkerInfo) -> Result<WorkerId, StoreError> {
+        let now = self.db.dialect().now;
+        let sql = format!(
+            "INSERT INTO workers (name, host, pid, threads, started_at, heartbeat_at) VALUES ($1, $2, $3, $4, {now}, {now}) RETURNING id"
+        );
+        let mut tx = self.db.begin().await?;
+        let row = tx
+            .fetch_one(&sql, args![info.name.clone(), info.host.clone(), i64::from(info.pid), info.threads as i64])
+            .await?;
+        tx.commit().await?;
+        Ok(WorkerId(row.get("id")?))
+    }
+
+    /// Mark a worker stopped (it releases its leases itself first).
+    pub async fn stop_worker(&self, worker: WorkerId) -> Result<(), StoreError> {
+        let sql = format!("UPDATE workers SET stopped_at = {} WHERE id = $1", self.db.dialect().now);
+        self.db.execute(&sql, args![worker.0]).await?;
+        Ok(())
+    }
+
+    /// Claim the oldest job that is queued or whose lease expired, for `worker`, under a new
+    /// lease of `lease_seconds`. A job whose lease `worker` itself let expire is left to the
+    /// others: its run here may still be going, and stops when its heartbeat finds the lease
+    /// gone.
+    pub async fn claim_job(&self, worker: WorkerId, lease_seconds: f64) -> Result<Option<(Job, Lease)>, StoreError> {
+        let d = self.db.dialect();
+        let token = new_token();
+        let sql = format!(
+            "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, {now}), worker_id = $1, \
+                 lease_token = $2, lease_expires_at = {expiry} \
+             WHERE id = (SELECT id FROM jobs \
+                         WHERE status = 'queued' \
+                            OR (status = 'running' AND (lease_expires_at IS NULL OR lease_expires_at < {now}) \
+                                AND (worker_id IS NULL OR worker_id <> $1)) \
+                         ORDER BY id LIMIT 1{skip}) \
+             RETURNING id",
+            now = d.now,
+            expiry = (d.later)("$3"),
+            skip = d.skip_locked,
+        );
+        let mut tx = self.db.begin().await?;
+        let claimed = tx.fetch_optional(&sql, args![worker.0, token.clone(), lease_seconds]).await?;
+        tx.commit().await?;
+        let Some(row) = claimed else { return Ok(None) };
+        let id = JobId(row.get("id")?);
+        let job = self.job(id).await?.ok_or_else(|| StoreError::Corrupt(format!("claimed job {id} vanished")))?;
+        Ok(Some((job, Lease { job: id, token })))
+    }
+
+    /// Extend the leases `worker` holds by `lease_seconds` and record its heartbeat. Returns
+    /// the leases it still holds, with their jobs' cancel flags; a lease missing from the
+    /// answer was lost (expired and taken over, or the job ended).
+    pub async fn heartbeat(
+        &self,
+        worker: WorkerId,
+        leases: &[Lease],
+        lease_seconds: f64,
+    ) -> Result<Vec<HeldLease>, StoreError> {
+        let d = self.db.dialect();
+        let mut tx = self.db.begin().await?;
+        // Job rows before the worker's row: the order every write transaction of a job takes
+        // them in (its lease check, then its worker's counters), so the two never deadlock.
+        let sql = format!(
+            "UPDATE jobs SET lease_expires_at = {} WHERE id = $2 AND lease_token = $3 AND status = 'running' \
+             RETURNING cancel_requested",
+            (d.later)("$1")
+        );
+        let mut held = Vec::new();
+        for lease in leases {
+            if let Some(row) = tx.fetch_optional(&sql, args![lease_seconds, lease.job.0, lease.token.clone()]).await? {
+                held.push(HeldLease { job: lease.job, cancel_requested: row.get("cancel_requested")? });
+            }
+        }
+        tx.execute(&format!("UPDATE workers SET heartbeat_at = {} WHERE id = $1", d.now), args![worker.0]).await?;
+        tx.commit().await?;
+        Ok(held)
+    }
+
+    /// Put a running job back in the queue and end its lease (a worker stopping gracefully).
+    pub async fn release(&self, lease: &Lease) -> Result<(), StoreError> {
+        let sql = format!(
+            "UPDATE jobs SET status = 'queued', worker_id = NULL, {} WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+            lease_cleared()
+        );
+        self.db.execute(&sql, args![lease.job.0, lease.token.clone()]).await?;
+        Ok(())
+    }
+
+    /// Workers whose heartbeat is at most `within_seconds` old, newest first.
+    pub async fn live_workers(&self, within_seconds: f64) -> Result<Vec<WorkerRecord>, StoreError> {
+        let d = self.db.dialect();
+        let sql = format!(
+            "SELECT {} FROM workers w WHERE w.stopped_at IS NULL AND w.heartbeat_at > {} ORDER BY w.id DESC",
+            worker_columns(d),
+            (d.later)("$1")
+        );
+        let rows = self.db.fetch_all(&sql, args![-within_seconds]).await?;
+        rows.iter().map(worker_from_row).collect()
+    }
+
+    /// The backend's change notifications, where it has them (PostgreSQL's LISTEN): `on_job`
+    /// runs when a job is queued, `on_cancel` with the id of a job whose cancel was requested.
+    /// Returns false where there are none (SQLite: one process, woken in-process).
+    pub async fn listen(
+        &self,
+        on_job: impl Fn() + Send + 'static,
+        on_cancel: impl Fn(JobId) + Send + 'static,
+    ) -> Result<bool, StoreError> {
+        match &self.db {
+            Db::Sqlite(_) => Ok(false),
+            Db::Postgres(pool) => {
+                super::postgres::listen(pool, on_job, on_cancel).await?;
+                Ok(true)
+            }
+        }
+    }
+}

@@ -1,0 +1,261 @@
+//! Many processes on one PostgreSQL database: an API process (`serve --api-only`) and
+//! `pegq worker` processes share the queue under leases. Results equal the single-process CLI
+//! run bit for bit; a killed worker's job is taken over from what it stored, with nothing lost
+//! or stored twice; a late write under an expired lease changes nothing; a cancel reaches the
+//! worker in another process.
+//!
+//! Needs PostgreSQL (PEGQ_TEST_POSTGRES, default the local server); without one the tests
+//! print that they were skipped, unless PEGQ_REQUIRE_POSTGRES=1 (set by `.ci/run`).
+
+mod common;
+
+use common::*;
+use pegq::domain::params::EvaluateInput;
+use pegq::domain::JobSpec;
+use pegq::engine::dynamics::Outcome;
+use pegq::engine::evaluation::EpisodeRecord;
+use pegq::engine::policy::Method;
+use pegq::store::{Store, StoreError, WorkerInfo};
+use serde_json::{json, Value};
+
+/// Leases short enough that a takeover after SIGKILL comes quickly.
+const LEASE: &str = "1";
+
+fn worker_args() -> [&'static str; 4] {
+    ["--threads", "1", "--lease-seconds", LEASE]
+}
+
+/// Drop the ids a local run cannot have.
+fn without_ids(value: &Value) -> Value {
+    match value {
+        Value::Object(map) => Value::Object(
+            map.iter()
+                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
+                .map(|(k, v)| (k.clone(), without_ids(v)))
+                .collect(),
+        ),
+        Value::Array(items) => Value::Array(items.iter().map(without_ids).collect()),
+        other => other.clone(),
+    }
+}
+
+async fn submit(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: &Value) -> i64 {
+    let (status, job) = post(c, s.url("/v1/jobs"), &json!({"kind": kind, "params": params})).await;
+    assert_eq!(status, 202, "{job}");
+    job["id"].as_i64().unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn an_api_process_and_three_workers_match_the_cli() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let workers: Vec<WorkerProcess> = (0..3)
+        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
+        .collect();
+    let c = client();
+
+    let evaluation = json!({"methods": ["m2", "m3", "seek"], "pursuers": 3, "grid": 4, "episodes": 6000, "seed": 11});
+    let training = json!({"grid": 4, "episodes": 1500, "seed": 5});
+    let study = json!({"name": "spread", "episodes": 1500, "seed": 3, "methods": ["m2", "seek"], "game": {"grid": 4},
+                       "vary": {"pursuers": [2, 3]}});
+    let ids = [
+        submit(&c, &api, "evaluate", &evaluation).await,
+        submit(&c, &api, "train", &training).await,
+        submit(&c, &api, "study", &study).await,
+    ];
+    let mut jobs = Vec::new();
+    for id in ids {
+        let job = wait_finished(&c, &api, id).await;
+        assert_eq!(job["status"], "succeeded", "{job}");
+        jobs.push(job);
+    }
+
+    let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", jobs[0]["result"]["evaluation_id"]))).await;
+    let cli = cli_json(&[
+        "eval",
+        "--methods",
+        "m2,m3,seek",
+        "--pursuers",
+        "3",
+        "--grid",
+        "4",
+        "--episodes",
+        "6000",
+        "--seed",
+        "11",
+        "--json",
+    ]);
+    assert_eq!(e["methods"], cli["methods"], "the workers' statistics differ from the CLI's");
+    assert_eq!(pg.count("episodes").await, 3 * 6000 + 2 * 2 * 1500, "every episode stored once");
+
+    let (_, w) = get(&c, api.url(&format!("/v1/weights/{}", jobs[1]["result"]["weights_id"]))).await;
+    let cli = cli_json(&["train", "--grid", "4", "--episodes", "1500", "--seed", "5", "--json"]);
+    assert_eq!((&w["w"], &w["episodes"]), (&cli["w"], &cli["episodes"]));
+
+    let (_, served) = get(&c, api.url(&format!("/v1/studies/{}", jobs[2]["result"]["study_id"]))).await;
+    let spec = dir.path().join("study.json");
+    std::fs::write(&spec, study.to_string()).unwrap();
+    let local = cli_json(&["study", "--spec", spec.to_str().unwrap(), "--json"]);
+    for (l, s) in local["cells"].as_array().unwrap().iter().zip(served["cells"].as_array().unwrap()) {
+        assert_eq!(without_ids(&l["methods"]), without_ids(&s["methods"]));
+        assert_eq!(without_ids(&l["paired"]), without_ids(&s["paired"]));
+    }
+
+    // The three workers are listed live; the API process is not one.
+    let (status, list) = get(&c, api.url("/v1/workers")).await;
+    assert_eq!(status, 200);
+    let mut names: Vec<&str> =
+        list["workers"].as_array().unwrap().iter().map(|w| w["name"].as_str().unwrap()).collect();
+    names.sort_unstable();
+    assert_eq!(names, ["w0", "w1", "w2"]);
+    let done: u64 = list["workers"].as_array().unwrap().iter().map(|w| w["jobs_done"].as_u64().unwrap()).sum();
+    assert_eq!(done, 3);
+    let stored: u64 = list["workers"].as_array().unwrap().iter().map(|w| w["episodes_stored"].as_u64().unwrap()).sum();
+    assert_eq!(stored as i64, pg.count("episodes").await);
+    let metrics = c.get(api.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    assert!(metrics.contains("pegq_worker_jobs_done_total{worker=\"w0\""), "{metrics}");
+
+    // SIGTERM: each worker stops cleanly and leaves the list.
+    for w in workers {
+        assert!(w.terminate().success());
+    }
+    let (_, list) = get(&c, api.url("/v1/workers")).await;
+    assert_eq!(list["workers"], json!([]));
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let c = client();
+    let log = |name: &str| dir.path().join(format!("{name}.log"));
+
+    // An evaluation and a training, both held by the first worker when it is killed.
+    let evaluation = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 3, "episodes": 20000, "seed": 5});
+    let training = json!({"grid": 4, "episodes": 4000, "seed": 3});
+    let eval_id = submit(&c, &api, "evaluate", &evaluation).await;
+    let train_id = submit(&c, &api, "train", &training).await;
+    let first = WorkerProcess::start(
+        &pg.url,
+        "first",
+        &log("first"),
+        &["--threads", "1", "--lease-seconds", LEASE, "--max-concurrent-jobs", "2"],
+    );
+    wait_for(&c, &api, eval_id, |j| j["progress"]["done"].as_u64().unwrap() >= 4000).await;
+    let running = wait_for(&c, &api, train_id, |j| j["progress"]["done"].as_u64().unwrap() >= 500).await;
+    assert_eq!(running["status"], "running", "{running}");
+    first.kill();
+    let (_, evaluating) = get(&c, api.url(&format!("/v1/jobs/{eval_id}"))).await;
+    assert_eq!(evaluating["status"], "running", "the evaluation finished before the kill: {evaluating}");
+    // The API process dies too, and comes back: it holds nothing, so nothing is lost.
+    api.kill();
+    let api = ServerProcess::start_postgres(&pg, &log("api2"), &["--api-only"], &[]);
+
+    let second = WorkerProcess::start(
+        &pg.url,
+        "second",
+        &log("second"),
+        &["--threads", "2", "--lease-seconds", LEASE, "--max-concurrent-jobs", "2"],
+    );
+    let e_job = wait_finished(&c, &api, eval_id).await;
+    let t_job = wait_finished(&c, &api, train_id).await;
+    assert_eq!(
+        (e_job["status"].as_str(), t_job["status"].as_str()),
+        (Some("succeeded"), Some("succeeded")),
+        "{e_job}\n{t_job}"
+    );
+
+    let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", e_job["result"]["evaluation_id"]))).await;
+    let cli = cli_json(&[
+        "eval",
+        "--methods",
+        "m2,m3",
+        "--pursuers",
+        "3",
+        "--grid",
+        "3",
+        "--episodes",
+        "20000",
+        "--seed",
+        "5",
+        "--json",
+    ]);
+    assert_eq!(e["methods"], cli["methods"], "the taken-over evaluation differs from an uninterrupted run");
+    assert_eq!(pg.count("episodes").await, 2 * 20000, "every episode stored exactly once");
+    let (_, w) = get(&c, api.url(&format!("/v1/weights/{}", t_job["result"]["weights_id"]))).await;
+    let cli = cli_json(&["train", "--grid", "4", "--episodes", "4000", "--seed", "3", "--json"]);
+    assert_eq!((&w["w"], &w["episodes"]), (&cli["w"], &cli["episodes"]));
+    assert_eq!(pg.count("training_log").await, cli["episodes"].as_i64().unwrap(), "one log row per episode");
+    assert!(second.terminate().success());
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_write_under_an_expired_lease_changes_nothing() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let store = Store::open(&pg.url, None).await.unwrap();
+    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(10), ..Default::default() };
+    store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
+    let info = |name: &str| WorkerInfo { name: name.into(), host: "test".into(), pid: 1, threads: 1 };
+    let (a, b) = (store.register_worker(&info("a")).await.unwrap(), store.register_worker(&info("b")).await.unwrap());
+
+    let (job, stale) = store.claim_job(a, 0.2).await.unwrap().expect("a queued job");
+    assert!(store.claim_job(b, 0.2).await.unwrap().is_none(), "a live lease is never taken");
+    tokio::time::sleep(std::time::Duration::from_millis(400)).await;
+    // The lease expired: b takes the job over, and a's heartbeat no longer holds it.
+    let (taken, fresh) = store.claim_job(b, 30.0).await.unwrap().expect("the expired job");
+    assert_eq!(taken.id, job.id);
+    assert_ne!(stale.token, fresh.token);
+    assert!(store.heartbeat(a, std::slice::from_ref(&stale), 30.0).await.unwrap().is_empty());
+
+    let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
+    let episode = |index| EpisodeRecord {
+        index,
+        method: Method::M2,
+        outcome: Outcome::Reached,
+        stages: 3,
+        final_time: 0.03,
+        decision_ns: 1,
+    };
+    let late = store.store_episodes(&stale, &[(evaluation, &[episode(0), episode(1)])], 2).await;
+    assert!(matches!(late, Err(StoreError::LeaseLost(id)) if id == job.id), "{late:?}");
+    assert_eq!(pg.count("episodes").await, 0, "the late write stored nothing");
+    assert_eq!(store.job(job.id).await.unwrap().unwrap().progress_done, 0);
+    store.store_episodes(&fresh, &[(evaluation, &[episode(0)])], 1).await.unwrap();
+    assert_eq!(pg.count("episodes").await, 1);
+    // Nor can the stale holder end the job.
+    let end = store.finish_job(&stale, pegq::domain::JobStatus::Failed, Some("late")).await;
+    assert!(matches!(end, Err(StoreError::LeaseLost(_))));
+    assert_eq!(store.job(job.id).await.unwrap().unwrap().status, pegq::domain::JobStatus::Running);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cancel_reaches_the_worker_in_another_process() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let workers: Vec<WorkerProcess> = (0..2)
+        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
+        .collect();
+    let c = client();
+    let long = json!({"methods": ["m2"], "pursuers": 10, "episodes": 5_000_000});
+    let ids = [submit(&c, &api, "evaluate", &long).await, submit(&c, &api, "evaluate", &long).await];
+    for &id in &ids {
+        wait_for(&c, &api, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() > 0).await;
+    }
+    for &id in &ids {
+        let (status, _) = post(&c, api.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+        assert_eq!(status, 202);
+    }
+    for &id in &ids {
+        let job = wait_finished(&c, &api, id).await;
+        assert_eq!(job["status"], "cancelled", "{job}");
+        // What the worker finished before it stopped is kept.
+        let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
+        assert!(e["methods"]["m2"]["episodes"].as_u64().unwrap() > 0);
+    }
+    for w in workers {
+        assert!(w.terminate().success());
+    }
+}
