@@ -27,8 +27,8 @@ const BATCH_ROWS: u64 = 2_048;
 
 async fn fresh_database(name: &str) -> Option<String> {
     use sqlx::Connection;
-    let admin = std::env::var("PEGQ_TEST_POSTGRES")
-        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into());
+    let admin =
+        std::env::var("PEGQ_TEST_POSTGRES").unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into());
     let mut conn = sqlx::PgConnection::connect(&admin).await.ok()?;
     sqlx::query(&format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)")).execute(&mut conn).await.ok()?;
     sqlx::query(&format!("CREATE DATABASE {name}")).execute(&mut conn).await.ok()?;

@@ -16,20 +16,6 @@ fn study_params(episodes: u64) -> Value {
     })
 }
 
-/// Drop the ids a local run cannot have (weights and evaluation ids).
-fn without_ids(value: &Value) -> Value {
-    match value {
-        Value::Object(map) => Value::Object(
-            map.iter()
-                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
-                .map(|(k, v)| (k.clone(), without_ids(v)))
-                .collect(),
-        ),
-        Value::Array(items) => Value::Array(items.iter().map(without_ids).collect()),
-        other => other.clone(),
-    }
-}
-
 /// The exact two-sided McNemar p-value for small counts, by plain binomial sums.
 fn mcnemar_by_hand(a: u64, b: u64) -> f64 {
     let n = a + b;

@@ -25,20 +25,6 @@ fn worker_args() -> [&'static str; 4] {
     ["--threads", "1", "--lease-seconds", LEASE]
 }
 
-/// Drop the ids a local run cannot have.
-fn without_ids(value: &Value) -> Value {
-    match value {
-        Value::Object(map) => Value::Object(
-            map.iter()
-                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
-                .map(|(k, v)| (k.clone(), without_ids(v)))
-                .collect(),
-        ),
-        Value::Array(items) => Value::Array(items.iter().map(without_ids).collect()),
-        other => other.clone(),
-    }
-}
-
 async fn submit(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: &Value) -> i64 {
     let (status, job) = post(c, s.url("/v1/jobs"), &json!({"kind": kind, "params": params})).await;
     assert_eq!(status, 202, "{job}");

@@ -58,26 +58,34 @@ impl ServerProcess {
 
     /// SIGKILL: no chance to checkpoint.
     pub fn kill(mut self) {
-        if let Some(mut child) = self.child.take() {
-            child.kill().expect("kill");
-            child.wait().expect("wait");
-        }
+        kill(self.child.take());
     }
 
     /// SIGTERM, then wait for a clean exit.
     pub fn terminate(mut self) -> std::process::ExitStatus {
-        let mut child = self.child.take().expect("running");
-        unsafe {
-            libc::kill(child.id() as i32, libc::SIGTERM);
+        terminate(self.child.take().expect("running"))
+    }
+}
+
+fn kill(child: Option<Child>) {
+    if let Some(mut child) = child {
+        child.kill().expect("kill");
+        child.wait().expect("wait");
+    }
+}
+
+/// SIGTERM, then wait (at most a minute) for the process to exit.
+fn terminate(mut child: Child) -> std::process::ExitStatus {
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            return status;
         }
-        let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            if let Some(status) = child.try_wait().expect("try_wait") {
-                return status;
-            }
-            assert!(Instant::now() < deadline, "the server did not stop within 60 s of SIGTERM");
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        assert!(Instant::now() < deadline, "the process did not stop within 60 s of SIGTERM");
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
@@ -197,19 +205,12 @@ impl WorkerProcess {
 
     /// SIGKILL: its leases are left to expire.
     pub fn kill(mut self) {
-        if let Some(mut child) = self.child.take() {
-            child.kill().expect("kill");
-            child.wait().expect("wait");
-        }
+        kill(self.child.take());
     }
 
     /// SIGTERM, then wait for a clean exit.
     pub fn terminate(mut self) -> std::process::ExitStatus {
-        let mut child = self.child.take().expect("running");
-        unsafe {
-            libc::kill(child.id() as i32, libc::SIGTERM);
-        }
-        child.wait().expect("wait")
+        terminate(self.child.take().expect("running"))
     }
 }
 
@@ -337,6 +338,20 @@ pub async fn wait_for(c: &reqwest::Client, s: &ServerProcess, id: i64, done: imp
 
 pub async fn wait_finished(c: &reqwest::Client, s: &ServerProcess, id: i64) -> Value {
     wait_for(c, s, id, |j| ["succeeded", "failed", "cancelled"].contains(&j["status"].as_str().unwrap())).await
+}
+
+/// A result without the ids a local (CLI) run cannot have: weights and evaluation ids.
+pub fn without_ids(value: &Value) -> Value {
+    match value {
+        Value::Object(map) => Value::Object(
+            map.iter()
+                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
+                .map(|(k, v)| (k.clone(), without_ids(v)))
+                .collect(),
+        ),
+        Value::Array(items) => Value::Array(items.iter().map(without_ids).collect()),
+        other => other.clone(),
+    }
 }
 
 /// Run the CLI and parse its JSON output.

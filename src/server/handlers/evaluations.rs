@@ -9,7 +9,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Value};
 
-use super::{cursor_id, evaluation_json, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use super::{cursor_id, evaluation_json, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
@@ -234,10 +234,6 @@ pub async fn trajectory(
         trajectory_json_chunks(head, trajectory).map(Ok::<_, std::convert::Infallible>),
     ));
     Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
-}
-
-fn svg_response(svg: String) -> Response {
-    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
 }
 
 /// The game as in the paper's figures; every method of the evaluation side by side unless

@@ -62,6 +62,11 @@ pub(super) fn json_body(body: Result<Bytes, BytesRejection>) -> ApiResult<Value>
         .map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
 }
 
+/// An SVG picture as a response.
+pub(super) fn svg_response(svg: String) -> Response {
+    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
+}
+
 pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<Value> {
     Json(json!({ key: items, "next_cursor": next_cursor }))
 }

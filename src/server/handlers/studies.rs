@@ -8,7 +8,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Value};
 
-use super::{cursor_id, evaluation_stats, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use super::{cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
 use crate::domain::study::{cell_methods, cells_csv, CellEvaluation, CellResult, PairedTest};
 use crate::domain::StudyId;
@@ -124,10 +124,6 @@ fn varied_parameter(study: &StudyRecord, q: &mut QueryParams, key: &str, default
             )
         }),
     }
-}
-
-fn svg_response(svg: String) -> Response {
-    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
 }
 
 /// An outcome rate against one varied parameter, one line per method (and per value of the
