@@ -111,6 +111,45 @@ async fn an_api_process_and_three_workers_match_the_cli() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn idle_workers_share_one_evaluation_by_its_units() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let c = client();
+    let evaluation = json!({"methods": ["m2", "seek"], "pursuers": 3, "grid": 4, "episodes": 60000, "seed": 21});
+    let id = submit(&c, &api, "evaluate", &evaluation).await;
+    let workers: Vec<WorkerProcess> = (0..3)
+        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
+        .collect();
+    let job = wait_finished(&c, &api, id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    // 60,000 episodes are 8 units; the two workers that do not hold the job computed some.
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 8);
+    let sharing = pg.scalar("SELECT COUNT(DISTINCT worker_id) FROM units").await;
+    assert!(sharing >= 2, "only {sharing} worker(s) computed units");
+    let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
+    let cli = cli_json(&[
+        "eval",
+        "--methods",
+        "m2,seek",
+        "--pursuers",
+        "3",
+        "--grid",
+        "4",
+        "--episodes",
+        "60000",
+        "--seed",
+        "21",
+        "--json",
+    ]);
+    assert_eq!(e["methods"], cli["methods"], "the shared evaluation differs from the CLI's");
+    assert_eq!(pg.count("episodes").await, 2 * 60000, "every episode stored once");
+    for w in workers {
+        assert!(w.terminate().success());
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();

@@ -10,6 +10,7 @@
 
 mod evaluate;
 mod pipeline;
+mod shard;
 mod study;
 mod train;
 
@@ -93,6 +94,9 @@ struct RunningJob {
     progress: AtomicU64,
 }
 
+/// A job held whole (None) or one of its units computed by a helper.
+type RunKey = (JobId, Option<i64>);
+
 /// How a job's run ended, when it did not fail.
 enum JobEnd {
     /// The kind stored its results and recorded the job's end (succeeded, or cancelled with
@@ -111,7 +115,8 @@ struct Inner {
     slots: Arc<Semaphore>,
     wake: Notify,
     shutdown: watch::Sender<bool>,
-    running: Mutex<HashMap<JobId, Arc<RunningJob>>>,
+    /// What runs here: a job (its holder, unit None) or a helper's unit of one.
+    running: Mutex<HashMap<RunKey, Arc<RunningJob>>>,
     metrics: Arc<Metrics>,
 }
 
@@ -267,7 +272,7 @@ impl JobRunner {
 
     /// Units of work computed so far by a job running in this process.
     pub fn live_progress(&self, id: JobId) -> Option<u64> {
-        self.inner.running.lock().expect("running lock").get(&id).map(|j| j.progress.load(Ordering::Relaxed))
+        self.inner.running.lock().expect("running lock").get(&(id, None)).map(|j| j.progress.load(Ordering::Relaxed))
     }
 
     /// Stop taking jobs, stop the running ones at their next episode, store what they did,
@@ -290,9 +295,11 @@ impl JobRunner {
 impl Inner {
     /// Stop a job running in this process because its cancel was requested.
     fn stop_cancelled(&self, id: JobId) {
-        if let Some(job) = self.running.lock().expect("running lock").get(&id) {
-            job.cancelled.store(true, Ordering::SeqCst);
-            job.stop.store(true, Ordering::SeqCst);
+        for (key, job) in self.running.lock().expect("running lock").iter() {
+            if key.0 == id {
+                job.cancelled.store(true, Ordering::SeqCst);
+                job.stop.store(true, Ordering::SeqCst);
+            }
         }
     }
 }
@@ -324,8 +331,8 @@ async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
             Ok(held) => {
                 let running = inner.running.lock().expect("running lock");
                 for lease in &leases {
-                    let Some(job) = running.get(&lease.job) else { continue };
-                    match held.iter().find(|h| h.job == lease.job) {
+                    let Some(job) = running.get(&(lease.job, lease.unit)) else { continue };
+                    match held.iter().find(|h| h.lease == *lease) {
                         Some(h) if h.cancel_requested => {
                             job.cancelled.store(true, Ordering::SeqCst);
                             job.stop.store(true, Ordering::SeqCst);
@@ -379,6 +386,10 @@ fn lower_priority(nice: i32) {
     let _ = nice;
 }
 
+/// How often an idle worker looks for work nobody announced (units freed by a stopped helper,
+/// leases that expired).
+const IDLE_POLL: Duration = Duration::from_millis(500);
+
 async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
     let mut shutdown = inner.shutdown.subscribe();
     loop {
@@ -396,14 +407,25 @@ async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
             Ok(Some((job, lease))) => {
                 tokio::spawn(run_job(inner.clone(), job, lease, permit));
             }
-            Ok(None) => {
-                drop(permit);
-                tokio::select! {
-                    _ = inner.wake.notified() => {}
-                    _ = shutdown.changed() => return,
-                    _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+            // Nothing to take whole: help a running evaluation with one of its units.
+            Ok(None) => match inner.store.claim_unit(worker, inner.config.lease_seconds).await {
+                Ok(Some((job, unit, lease))) => {
+                    tokio::spawn(shard::run_unit(inner.clone(), job, unit, lease, permit));
                 }
-            }
+                Ok(None) => {
+                    drop(permit);
+                    tokio::select! {
+                        _ = inner.wake.notified() => {}
+                        _ = shutdown.changed() => return,
+                        _ = tokio::time::sleep(IDLE_POLL) => {}
+                    }
+                }
+                Err(e) => {
+                    drop(permit);
+                    tracing::error!(error = %e, "cannot read the units of running jobs");
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                }
+            },
             Err(e) => {
                 drop(permit);
                 tracing::error!(error = %e, "cannot read the job queue");
@@ -420,7 +442,7 @@ async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaph
         cancelled: AtomicBool::new(false),
         progress: AtomicU64::new(job.progress_done),
     });
-    inner.running.lock().expect("running lock").insert(job.id, handles.clone());
+    inner.running.lock().expect("running lock").insert((job.id, None), handles.clone());
     // A cancellation recorded before this process registered the job.
     match inner.store.job(job.id).await {
         Ok(Some(current)) if current.cancel_requested => {
@@ -462,8 +484,8 @@ async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaph
     {
         // Only this run's entry: a later run of the same job may have registered since.
         let mut running = inner.running.lock().expect("running lock");
-        if running.get(&id).is_some_and(|j| j.lease == lease) {
-            running.remove(&id);
+        if running.get(&(id, None)).is_some_and(|j| j.lease == lease) {
+            running.remove(&(id, None));
         }
     }
     tracing::info!(job = %id, "job ended");

@@ -12,7 +12,7 @@ use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
-use crate::store::{EvaluationRecord, StoreError};
+use crate::store::{EvaluationRecord, StoreError, UnitState, UNIT_EPISODES};
 
 /// Episodes read per query when a cell resumes.
 const RESUME_PAGE_EPISODES: u64 = 8 * BATCH_EPISODES;
@@ -64,8 +64,8 @@ impl<T: Send + 'static, R: Send + 'static> EngineStream<T, R> {
 /// Fold what a cell's evaluations stored into `cell`, in the engine's order, so that its
 /// statistics and paired counts come out bit-identical to an uninterrupted run. Returns the
 /// first episode not stored.
-async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId]) -> Result<u64, JobError> {
-    let mut start = 0u64;
+async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], from: u64) -> Result<u64, JobError> {
+    let mut start = from;
     loop {
         let end = start + RESUME_PAGE_EPISODES;
         let mut pages = Vec::with_capacity(ids.len());
@@ -100,16 +100,71 @@ async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId]) -
 /// of them is stored in one transaction with the job's progress, `progress_base` plus the
 /// (episode, evaluation) pairs done. Returns the runner with everything folded and whether
 /// it reached the end (false: stopped).
+///
+/// A `sharded` cell (an evaluation job, whose episodes are split into units) goes a unit at a
+/// time: units that helpers computed are folded from the store, free ones computed here, and
+/// one a live helper holds is waited for.
 pub(super) async fn run_cell(
     ctx: &JobContext,
     mut cell: CellRunner,
     ids: Vec<EvaluationId>,
     progress_base: u64,
+    sharded: bool,
 ) -> Result<(CellRunner, bool), JobError> {
-    let start = resume(ctx, &mut cell, &ids).await?;
+    let mut start = resume(ctx, &mut cell, &ids, 0).await?;
+    let total = cell.episodes();
+    let per_episode = ids.len() as u64;
+    if !sharded {
+        return run_range(ctx, cell, ids, progress_base, start, total).await;
+    }
+    loop {
+        if start >= total {
+            return Ok((cell, true));
+        }
+        if ctx.handles.stop.load(Ordering::SeqCst) {
+            return Ok((cell, false));
+        }
+        let unit_start = start / UNIT_EPISODES * UNIT_EPISODES;
+        match ctx.store().holder_unit(&ctx.lease, unit_start).await? {
+            UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total).await,
+            UnitState::Mine(unit) => {
+                let (ran, whole) = run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop).await?;
+                cell = ran;
+                if !whole {
+                    return Ok((cell, false));
+                }
+                ctx.store().finish_holder_unit(&ctx.lease, &unit).await?;
+                start = unit.stop;
+            }
+            UnitState::Done(unit) => {
+                start = resume(ctx, &mut cell, &ids, start).await?;
+                if start < unit.stop {
+                    return Err(JobError::Params(format!(
+                        "unit {} of episodes {}..{} is marked done but stores only up to {start}",
+                        unit.id, unit.start, unit.stop
+                    )));
+                }
+                ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
+            }
+            UnitState::Busy(_) => tokio::time::sleep(HELPER_WAIT).await,
+        }
+    }
+}
+
+/// How often a holder looks again at a unit a helper computes.
+const HELPER_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Run episodes `start..to` of a cell (everything before is folded) and store them.
+async fn run_range(
+    ctx: &JobContext,
+    mut cell: CellRunner,
+    ids: Vec<EvaluationId>,
+    progress_base: u64,
+    start: u64,
+    total: u64,
+) -> Result<(CellRunner, bool), JobError> {
     let per_episode = ids.len() as u64;
     ctx.handles.progress.store(progress_base + start * per_episode, Ordering::Relaxed);
-    let total = cell.episodes();
     let mut stream = EngineStream::start(ctx, 2, move |inner, handles, sender: &mpsc::Sender<CellBatch>| {
         // One pool task per batch (not one per job), so that concurrent jobs take turns on
         // the pool instead of the first one starving the others, and no pool thread ever

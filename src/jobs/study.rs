@@ -99,7 +99,7 @@ impl JobWork for StudyParams {
             let cell = CellRunner::new(&specs).map_err(params_error)?;
             let dominated = target_dominated(ctx, &cell, &records).await?;
             let ids = records.iter().map(|r| r.id).collect();
-            let (cell, finished) = run_cell(ctx, cell, ids, progress).await?;
+            let (cell, finished) = run_cell(ctx, cell, ids, progress, false).await?;
             if !finished {
                 return Ok(ctx.end_of_stopped_run());
             }

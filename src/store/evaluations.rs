@@ -138,6 +138,26 @@ pub struct OutcomeCounts {
     pub totals: StatsAccumulator,
 }
 
+pub(super) async fn insert_episodes(
+    tx: &mut Tx,
+    evaluation_id: EvaluationId,
+    records: &[EpisodeRecord],
+) -> Result<(), StoreError> {
+    let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns)";
+    tx.insert_rows(head, records, |r| {
+        args![
+            evaluation_id.0,
+            r.index as i64,
+            r.method.as_str(),
+            r.outcome.as_str(),
+            i64::from(r.stages),
+            r.final_time,
+            r.decision_ns as i64,
+        ]
+    })
+    .await
+}
+
 async fn set_results(
     tx: &mut Tx,
     evaluation_id: EvaluationId,
@@ -210,19 +230,7 @@ impl Store {
         let stored: usize = batches.iter().map(|b| b.1.len()).sum();
         leases::count_episodes(&mut tx, lease, stored as u64).await?;
         for &(evaluation_id, records) in batches {
-            let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns)";
-            tx.insert_rows(head, records, |r| {
-                args![
-                    evaluation_id.0,
-                    r.index as i64,
-                    r.method.as_str(),
-                    r.outcome.as_str(),
-                    i64::from(r.stages),
-                    r.final_time,
-                    r.decision_ns as i64,
-                ]
-            })
-            .await?;
+            insert_episodes(&mut tx, evaluation_id, records).await?;
         }
         set_progress(&mut tx, &self.db, lease.job, done).await?;
         tx.commit().await

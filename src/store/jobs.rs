@@ -107,6 +107,7 @@ impl Store {
             JobSpec::Train(_) => {}
             JobSpec::Evaluate(params) => {
                 super::evaluations::insert_evaluation(&mut tx, &self.db, id, params, None).await?;
+                super::units::create_units(&mut tx, id, params.episodes).await?;
             }
             JobSpec::Study(params) => {
                 let sql = format!("INSERT INTO studies (job_id, name, created_at) VALUES ($1, $2, {now})");

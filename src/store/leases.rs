@@ -28,6 +28,8 @@ impl std::fmt::Display for WorkerId {
 pub struct Lease {
     pub job: JobId,
     pub token: String,
+    /// A helper's lease is on one unit (shard) of the job; a holder's on the whole job.
+    pub unit: Option<i64>,
 }
 
 /// Who a worker is, as it registers.
@@ -58,12 +60,12 @@ pub struct WorkerRecord {
 /// What a heartbeat found of one held lease.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct HeldLease {
-    pub job: JobId,
+    pub lease: Lease,
     pub cancel_requested: bool,
 }
 
 /// A new lease token: 128 random bits.
-fn new_token() -> String {
+pub(super) fn new_token() -> String {
     format!("{:032x}", rand::random::<u128>())
 }
 
@@ -170,7 +172,7 @@ impl Store {
         let Some(row) = claimed else { return Ok(None) };
         let id = JobId(row.get("id")?);
         let job = self.job(id).await?.ok_or_else(|| StoreError::Corrupt(format!("claimed job {id} vanished")))?;
-        Ok(Some((job, Lease { job: id, token })))
+        Ok(Some((job, Lease { job: id, token, unit: None })))
     }
 
     /// Extend the leases `worker` holds by `lease_seconds` and record its heartbeat. Returns
@@ -191,10 +193,27 @@ impl Store {
              RETURNING cancel_requested",
             (d.later)("$1")
         );
+        // A job's units held under its token, and helpers' units, after the job rows.
+        let job_units = format!(
+            "UPDATE units SET lease_expires_at = {} WHERE job_id = $2 AND lease_token = $3 AND status = 'running'",
+            (d.later)("$1")
+        );
+        let unit_sql = format!(
+            "UPDATE units SET lease_expires_at = {} WHERE id = $2 AND lease_token = $3 AND status = 'running' \
+             RETURNING (SELECT cancel_requested FROM jobs WHERE jobs.id = units.job_id) AS cancel_requested",
+            (d.later)("$1")
+        );
         let mut held = Vec::new();
-        for lease in leases {
+        for lease in leases.iter().filter(|l| l.unit.is_none()) {
             if let Some(row) = tx.fetch_optional(&sql, args![lease_seconds, lease.job.0, lease.token.clone()]).await? {
-                held.push(HeldLease { job: lease.job, cancel_requested: row.get("cancel_requested")? });
+                held.push(HeldLease { lease: lease.clone(), cancel_requested: row.get("cancel_requested")? });
+                tx.execute(&job_units, args![lease_seconds, lease.job.0, lease.token.clone()]).await?;
+            }
+        }
+        for lease in leases.iter().filter(|l| l.unit.is_some()) {
+            let unit = lease.unit.expect("filtered");
+            if let Some(row) = tx.fetch_optional(&unit_sql, args![lease_seconds, unit, lease.token.clone()]).await? {
+                held.push(HeldLease { lease: lease.clone(), cancel_requested: row.get("cancel_requested")? });
             }
         }
         tx.execute(&format!("UPDATE workers SET heartbeat_at = {} WHERE id = $1", d.now), args![worker.0]).await?;
@@ -202,14 +221,23 @@ impl Store {
         Ok(held)
     }
 
-    /// Put a running job back in the queue and end its lease (a worker stopping gracefully).
+    /// Put a running job (or a helper's unit) back in the queue and end its lease (a worker
+    /// stopping gracefully). A job's units taken under its token go back with it.
     pub async fn release(&self, lease: &Lease) -> Result<(), StoreError> {
-        let sql = format!(
-            "UPDATE jobs SET status = 'queued', worker_id = NULL, {} WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+        let mut tx = self.db.begin().await?;
+        let units = format!(
+            "UPDATE units SET status = 'queued', worker_id = NULL, {} WHERE lease_token = $1 AND status = 'running'",
             lease_cleared()
         );
-        self.db.execute(&sql, args![lease.job.0, lease.token.clone()]).await?;
-        Ok(())
+        if lease.unit.is_none() {
+            let sql = format!(
+                "UPDATE jobs SET status = 'queued', worker_id = NULL, {} WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+                lease_cleared()
+            );
+            tx.execute(&sql, args![lease.job.0, lease.token.clone()]).await?;
+        }
+        tx.execute(&units, args![lease.token.clone()]).await?;
+        tx.commit().await
     }
 
     /// Workers whose heartbeat is at most `within_seconds` old, newest first.

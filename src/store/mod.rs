@@ -15,12 +15,14 @@ mod postgres;
 mod sqlite;
 mod studies;
 mod training;
+mod units;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
 pub use jobs::{CancelOutcome, Job, JobFilter};
 pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
+pub use units::{Unit, UnitState, UNIT_EPISODES};
 
 use db::{args, Db, Tx};
 

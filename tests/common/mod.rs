@@ -162,9 +162,14 @@ impl PgTestDb {
 
     /// Rows of a table (to check that nothing was lost or stored twice).
     pub async fn count(&self, table: &str) -> i64 {
+        self.scalar(&format!("SELECT COUNT(*) FROM {table}")).await
+    }
+
+    /// A query's one bigint.
+    pub async fn scalar(&self, sql: &str) -> i64 {
         use sqlx::Connection;
         let mut conn = sqlx::PgConnection::connect(&self.url).await.unwrap();
-        sqlx::query_scalar(&format!("SELECT COUNT(*) FROM {table}")).fetch_one(&mut conn).await.unwrap()
+        sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
     }
 }
 
