@@ -1,7 +1,8 @@
 //! Many-process benchmark on PostgreSQL: `cargo bench --bench workers`.
 //!
-//! 1. Evaluation throughput of one API process (`serve --api-only`) with 1 worker process of 2
-//!    threads against 2 worker processes of 1 thread each, on the same queue of evaluations.
+//! 1. Evaluation throughput of one API process (`serve --api-only`) with 1 worker process of 1
+//!    or 2 threads against 2 worker processes of 1 thread each, on a queue of evaluations and on
+//!    one long evaluation (which the second process helps with by its units).
 //! 2. The database cost of the coordination a worker does: a claim, a heartbeat, and an
 //!    episode batch written under its lease (mean time per operation, one client), from which
 //!    docs/scaling.md works out how many workers one server can feed.
@@ -22,6 +23,7 @@ use serde_json::{json, Value};
 
 const JOBS: usize = 4;
 const EPISODES: u64 = 20_000;
+const LONG_EPISODES: u64 = 80_000;
 const OPERATIONS: u32 = 2_000;
 const BATCH_ROWS: u64 = 2_048;
 
@@ -47,9 +49,9 @@ impl Drop for Killed {
     }
 }
 
-/// Episodes per second of `processes` workers of `threads` threads each on a queue of JOBS
-/// evaluations.
-async fn throughput(url: &str, processes: usize, threads: usize) -> f64 {
+/// Episodes per second of `processes` workers of `threads` threads each on a queue of `jobs`
+/// evaluations of `episodes` episodes.
+async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, episodes: u64) -> f64 {
     let bin = env!("CARGO_BIN_EXE_pegq");
     let mut api = Command::new(bin)
         .args(["serve", "--api-only", "--addr", "127.0.0.1:0", "--database", url])
@@ -63,8 +65,8 @@ async fn throughput(url: &str, processes: usize, threads: usize) -> f64 {
     let mut children = Killed(vec![api]);
     let client = reqwest::Client::new();
     let mut ids = Vec::new();
-    for seed in 0..JOBS {
-        let body = json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 3, "episodes": EPISODES, "seed": seed}});
+    for seed in 0..jobs {
+        let body = json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 3, "episodes": episodes, "seed": seed}});
         let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
         ids.push(job["id"].as_i64().unwrap());
     }
@@ -88,7 +90,7 @@ async fn throughput(url: &str, processes: usize, threads: usize) -> f64 {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
-    (JOBS as u64 * EPISODES) as f64 / start.elapsed().as_secs_f64()
+    (jobs as u64 * episodes) as f64 / start.elapsed().as_secs_f64()
 }
 
 /// Mean time of a claim, a heartbeat and an episode batch write, in milliseconds.
@@ -143,12 +145,15 @@ fn main() {
             println!("skipped: no PostgreSQL at PEGQ_TEST_POSTGRES");
             return;
         };
-        for (processes, threads) in [(1, 2), (2, 1)] {
-            let url = fresh_database(&format!("pegq_bench_workers_{processes}")).await.unwrap();
-            let rate = throughput(&url, processes, threads).await;
-            println!(
-                "evaluation throughput, {processes} worker process(es) x {threads} thread(s), {JOBS} jobs x {EPISODES} M-2 episodes (N = 3): {rate:.0} episodes/s"
-            );
+        // A queue of evaluations, and one long evaluation that idle workers share by its units.
+        for (jobs, episodes) in [(JOBS, EPISODES), (1, LONG_EPISODES)] {
+            for (processes, threads) in [(1, 1), (1, 2), (2, 1)] {
+                let url = fresh_database(&format!("pegq_bench_workers_{processes}_{threads}")).await.unwrap();
+                let rate = throughput(&url, processes, threads, jobs, episodes).await;
+                println!(
+                    "evaluation throughput, {processes} worker process(es) x {threads} thread(s), {jobs} job(s) x {episodes} M-2 episodes (N = 3): {rate:.0} episodes/s"
+                );
+            }
         }
         let (claim, heartbeat, write) = coordination_costs(&url).await;
         println!(

@@ -310,7 +310,7 @@ async fn sigkill_mid_evaluation_on_postgres_resumes_to_the_same_statistics() {
 
 async fn sigkill_mid_evaluation(db: TestDb) {
     let c = client();
-    let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 3, "episodes": 12000, "seed": 5});
+    let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 3, "episodes": 40000, "seed": 5});
     let s = db.start(&["--workers", "2", "--lease-seconds", "1"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
@@ -332,18 +332,18 @@ async fn sigkill_mid_evaluation(db: TestDb) {
         "--grid",
         "3",
         "--episodes",
-        "12000",
+        "40000",
         "--seed",
         "5",
         "--json",
     ]);
     assert_eq!(e["methods"], cli["methods"], "resumed statistics differ from an uninterrupted run");
     // Every (episode, method) is stored exactly once.
-    let (_, last) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes?cursor=11999:m2"))).await;
+    let (_, last) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes?cursor=39999:m2"))).await;
     assert_eq!(last["episodes"].as_array().unwrap().len(), 1);
-    assert_eq!(last["episodes"][0]["index"], 11999);
+    assert_eq!(last["episodes"][0]["index"], 39999);
     if let TestDb::Postgres(pg, _) = &db {
-        assert_eq!(pg.count("episodes").await, 2 * 12000, "every episode stored once");
+        assert_eq!(pg.count("episodes").await, 2 * 40000, "every episode stored once");
     }
 }
 
@@ -449,7 +449,7 @@ async fn live_progress_streams_as_server_sent_events() {
     let c = client();
     let mut all = c.get(s.url("/v1/events")).send().await.unwrap();
     assert_eq!(all.headers()["content-type"], "text/event-stream");
-    let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 10000, "seed": 4});
+    let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 30000, "seed": 4});
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let mut one = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
@@ -460,10 +460,10 @@ async fn live_progress_streams_as_server_sent_events() {
         events.iter().filter(|(n, _)| n == "progress").map(|(_, d)| d["done"].as_u64().unwrap()).collect();
     assert!(progress.len() >= 2, "{events:?}");
     assert!(progress.windows(2).all(|w| w[0] < w[1]), "{progress:?}");
-    assert!(events.iter().all(|(n, d)| n != "progress" || d["total"] == 10000));
+    assert!(events.iter().all(|(n, d)| n != "progress" || d["total"] == 30000));
     let (last, job) = events.last().unwrap();
     assert_eq!((last.as_str(), job["status"].as_str()), ("status", Some("succeeded")));
-    assert_eq!(job["progress"]["done"], 10000);
+    assert_eq!(job["progress"]["done"], 30000);
     // The all-jobs stream saw it queued or running, then finished.
     let seen =
         read_events(&mut all, |e| e.iter().any(|(n, d)| n == "status" && d["id"] == id && d["status"] == "succeeded"))

@@ -146,7 +146,37 @@ pub(super) async fn run_cell(
                 }
                 ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
             }
-            UnitState::Busy(_) => tokio::time::sleep(HELPER_WAIT).await,
+            // Rather than wait, compute a later free unit (stored whole, folded when its turn
+            // comes), as a helper would.
+            UnitState::Busy(busy) => match ctx.store().holder_take_ahead(&ctx.lease, busy.stop).await? {
+                Some(ahead) => {
+                    // Counted in the job's live progress (which only ever grows: the prefix
+                    // folded later is at least what was counted).
+                    let counter = Arc::new(std::sync::atomic::AtomicU64::new(0));
+                    let live = ctx.handles.clone();
+                    let watch = tokio::spawn({
+                        let counter = counter.clone();
+                        async move {
+                            let mut last = 0;
+                            loop {
+                                tokio::time::sleep(HELPER_WAIT).await;
+                                let now = counter.load(Ordering::Relaxed);
+                                live.progress.fetch_add(now - last, Ordering::Relaxed);
+                                last = now;
+                            }
+                        }
+                    });
+                    let result =
+                        super::shard::unit_records(&ctx.inner, ctx.handles.clone(), cell, &ahead, counter).await;
+                    watch.abort();
+                    let (back, records) = result?;
+                    cell = back;
+                    let Some(records) = records else { return Ok((cell, false)) };
+                    ctx.store().complete_unit(&ctx.lease, ahead.id, ids[0], &records).await?;
+                    ctx.inner.metrics.episodes_simulated.fetch_add(records.len() as u64, Ordering::Relaxed);
+                }
+                None => tokio::time::sleep(HELPER_WAIT).await,
+            },
         }
     }
 }
@@ -164,7 +194,7 @@ async fn run_range(
     total: u64,
 ) -> Result<(CellRunner, bool), JobError> {
     let per_episode = ids.len() as u64;
-    ctx.handles.progress.store(progress_base + start * per_episode, Ordering::Relaxed);
+    ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
     let mut stream = EngineStream::start(ctx, 2, move |inner, handles, sender: &mpsc::Sender<CellBatch>| {
         // One pool task per batch (not one per job), so that concurrent jobs take turns on
         // the pool instead of the first one starving the others, and no pool thread ever

@@ -59,28 +59,38 @@ async fn compute(
         .await?
         .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
     let cell = CellRunner::new(&[params.to_spec()]).map_err(|e| JobError::Params(e.to_string()))?;
-    let (pool_inner, handles_inner, range) = (inner.clone(), handles.clone(), unit.start..unit.stop);
-    let records = tokio::task::spawn_blocking(move || {
+    let (_, records) = unit_records(inner, handles.clone(), cell, unit, Arc::new(AtomicU64::new(0))).await?;
+    let Some(records) = records else { return Ok(false) };
+    inner.store.complete_unit(lease, unit.id, evaluation.id, &records).await?;
+    inner.metrics.episodes_simulated.fetch_add(records.len() as u64, Ordering::Relaxed);
+    Ok(true)
+}
+
+/// A unit's episodes (of a cell of one evaluation), computed on the pool a batch at a time
+/// without folding them; None when stopped first. `counter` counts the finished episodes.
+pub(super) async fn unit_records(
+    inner: &Arc<Inner>,
+    handles: Arc<RunningJob>,
+    cell: CellRunner,
+    unit: &Unit,
+    counter: Arc<AtomicU64>,
+) -> Result<(CellRunner, Option<Vec<EpisodeRecord>>), JobError> {
+    let (pool_inner, range) = (inner.clone(), unit.start..unit.stop);
+    tokio::task::spawn_blocking(move || {
         let mut records: Vec<EpisodeRecord> = Vec::new();
         let mut next = range.start;
         while next < range.end {
             let end = (next + BATCH_EPISODES).min(range.end);
             // One pool task per batch, so that the jobs of this process take turns.
-            let batch = pool_inner
-                .pool
-                .install(|| cell.run_batch_finished(next..end, &handles_inner.stop, &handles_inner.progress));
+            let batch = pool_inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &counter));
             if !cell.is_whole(&batch, &(next..end)) {
-                return None;
+                return (cell, None);
             }
             records.extend(batch.into_iter().flatten());
             next = end;
         }
-        Some(records)
+        (cell, Some(records))
     })
     .await
-    .map_err(|e| JobError::Engine(e.to_string()))?;
-    let Some(records) = records else { return Ok(false) };
-    inner.store.complete_unit(lease, evaluation.id, &records).await?;
-    inner.metrics.episodes_simulated.fetch_add(records.len() as u64, Ordering::Relaxed);
-    Ok(true)
+    .map_err(|e| JobError::Engine(e.to_string()))
 }

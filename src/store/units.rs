@@ -102,16 +102,22 @@ impl Store {
         Ok(Some((job, unit, Lease { job: unit.job, token, unit: Some(unit.id) })))
     }
 
-    /// Store a helper's whole shard and mark it done, atomically, if its lease still holds.
+    /// Store a whole shard and mark it done, atomically, if the lease still holds: a helper's
+    /// lease on the unit, or the holder's on the job (for a unit it took ahead of its place).
     pub async fn complete_unit(
         &self,
         lease: &Lease,
+        unit: i64,
         evaluation: EvaluationId,
         records: &[EpisodeRecord],
     ) -> Result<(), StoreError> {
-        let unit = lease.unit.ok_or_else(|| StoreError::Corrupt("a job lease is not a unit's".into()))?;
-        let mut tx = self.db.begin().await?;
-        check_unit_lease(&mut tx, lease, unit).await?;
+        let mut tx = if lease.unit.is_some() {
+            let mut tx = self.db.begin().await?;
+            check_unit_lease(&mut tx, lease, unit).await?;
+            tx
+        } else {
+            leased(&self.db, lease).await?
+        };
         super::evaluations::insert_episodes(&mut tx, evaluation, records).await?;
         let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM units WHERE id = $2)";
         tx.execute(sql, args![records.len() as i64, unit]).await?;
@@ -153,6 +159,26 @@ impl Store {
         };
         tx.commit().await?;
         Ok(state)
+    }
+
+    /// For a holder that would wait on a helper: take the first free unit of its job from
+    /// episode `from` on, to compute ahead (under the job's lease).
+    pub async fn holder_take_ahead(&self, lease: &Lease, from: u64) -> Result<Option<Unit>, StoreError> {
+        let d = self.db.dialect();
+        let mut tx = leased(&self.db, lease).await?;
+        let sql = format!(
+            "UPDATE units SET status = 'running', worker_id = (SELECT worker_id FROM jobs WHERE id = $1), lease_token = $2, \
+                 lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1) \
+             WHERE id = (SELECT id FROM units WHERE job_id = $1 AND start >= $3 \
+                           AND (status IN ('queued', 'holder') OR (status = 'running' AND lease_expires_at < {now})) \
+                         ORDER BY start LIMIT 1{skip}) \
+             RETURNING id, job_id, start, stop",
+            now = d.now,
+            skip = d.skip_locked,
+        );
+        let row = tx.fetch_optional(&sql, args![lease.job.0, lease.token.clone(), from as i64]).await?;
+        tx.commit().await?;
+        row.as_ref().map(unit_from_row).transpose()
     }
 
     /// Leave a unit a helper failed on to the job's holder (helpers do not take it again).
