@@ -150,6 +150,47 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn a_helper_killed_in_its_unit_loses_nothing() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let c = client();
+    let evaluation = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 30000, "seed": 8});
+    let id = submit(&c, &api, "evaluate", &evaluation).await;
+    let _holder = WorkerProcess::start(&pg.url, "holder", &dir.path().join("holder.log"), &worker_args());
+    wait_for(&c, &api, id, |j| j["status"] == "running").await;
+    // The helper has nothing to take whole: it takes a unit; it dies in the middle of it.
+    let helper = WorkerProcess::start(&pg.url, "helper", &dir.path().join("helper.log"), &worker_args());
+    let held = "SELECT COUNT(*) FROM units u JOIN workers w ON w.id = u.worker_id \
+                WHERE w.name = 'helper' AND u.status = 'running'";
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while pg.scalar(held).await == 0 {
+        assert!(std::time::Instant::now() < deadline, "the helper never took a unit");
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    helper.kill();
+    let job = wait_finished(&c, &api, id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
+    let cli = cli_json(&[
+        "eval",
+        "--methods",
+        "m2,m3",
+        "--pursuers",
+        "3",
+        "--grid",
+        "4",
+        "--episodes",
+        "30000",
+        "--seed",
+        "8",
+        "--json",
+    ]);
+    assert_eq!(e["methods"], cli["methods"]);
+    assert_eq!(pg.count("episodes").await, 2 * 30000, "every episode stored exactly once");
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
