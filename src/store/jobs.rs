@@ -114,10 +114,14 @@ impl Store {
                 tx.execute(&sql, args![id.0, params.name.clone()]).await?;
             }
         }
+        // Read back inside the transaction: once it commits, a worker may claim the job at
+        // once, and the submitter is answered with the job as queued.
+        let sql = format!("SELECT {} FROM jobs j WHERE j.id = $1", job_columns(self.db.dialect()));
+        let job = tx.fetch_one(&sql, args![id.0]).await.and_then(|row| job_from_row(&row))?;
         // Idle workers of other processes wake at once (PostgreSQL delivers on commit).
         self.notify(&mut tx, super::postgres::JOBS_CHANNEL, "").await?;
         tx.commit().await?;
-        self.job(id).await?.ok_or_else(|| StoreError::Corrupt("inserted job vanished".into()))
+        Ok(job)
     }
 
     pub async fn job(&self, id: JobId) -> Result<Option<Job>, StoreError> {
