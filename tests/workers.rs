@@ -25,6 +25,18 @@ fn worker_args() -> [&'static str; 4] {
     ["--threads", "1", "--lease-seconds", LEASE]
 }
 
+/// An `--api-only` server on the database, logging into `dir`.
+fn api_only(pg: &PgTestDb, dir: &std::path::Path) -> ServerProcess {
+    ServerProcess::start_postgres(pg, &dir.join("api.log"), &["--api-only"], &[])
+}
+
+/// `n` workers named w0, w1, ... on the database, logging into `dir`.
+fn workers(pg: &PgTestDb, dir: &std::path::Path, n: usize) -> Vec<WorkerProcess> {
+    (0..n)
+        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.join(format!("w{k}.log")), &worker_args()))
+        .collect()
+}
+
 async fn submit(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: &Value) -> i64 {
     let (status, job) = post(c, s.url("/v1/jobs"), &json!({"kind": kind, "params": params})).await;
     assert_eq!(status, 202, "{job}");
@@ -35,10 +47,8 @@ async fn submit(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: &Val
 async fn an_api_process_and_three_workers_match_the_cli() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
-    let workers: Vec<WorkerProcess> = (0..3)
-        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
-        .collect();
+    let api = api_only(&pg, dir.path());
+    let workers = workers(&pg, dir.path(), 3);
     let c = client();
 
     let evaluation = json!({"methods": ["m2", "m3", "seek"], "pursuers": 3, "grid": 4, "episodes": 6000, "seed": 11});
@@ -114,13 +124,11 @@ async fn an_api_process_and_three_workers_match_the_cli() {
 async fn idle_workers_share_one_evaluation_by_its_units() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let api = api_only(&pg, dir.path());
     let c = client();
     let evaluation = json!({"methods": ["m2", "seek"], "pursuers": 3, "grid": 4, "episodes": 60000, "seed": 21});
     let id = submit(&c, &api, "evaluate", &evaluation).await;
-    let workers: Vec<WorkerProcess> = (0..3)
-        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
-        .collect();
+    let workers = workers(&pg, dir.path(), 3);
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     // 60,000 episodes are 8 units; the two workers that do not hold the job computed some.
@@ -153,7 +161,7 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
 async fn a_helper_killed_in_its_unit_loses_nothing() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let api = api_only(&pg, dir.path());
     let c = client();
     let evaluation = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 30000, "seed": 8});
     let id = submit(&c, &api, "evaluate", &evaluation).await;
@@ -194,7 +202,7 @@ async fn a_helper_killed_in_its_unit_loses_nothing() {
 async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
+    let api = api_only(&pg, dir.path());
     let c = client();
     let log = |name: &str| dir.path().join(format!("{name}.log"));
 
@@ -300,10 +308,8 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
 async fn a_cancel_reaches_the_worker_in_another_process() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = ServerProcess::start_postgres(&pg, &dir.path().join("api.log"), &["--api-only"], &[]);
-    let workers: Vec<WorkerProcess> = (0..2)
-        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &worker_args()))
-        .collect();
+    let api = api_only(&pg, dir.path());
+    let workers = workers(&pg, dir.path(), 2);
     let c = client();
     let long = json!({"methods": ["m2"], "pursuers": 10, "episodes": 5_000_000});
     let ids = [submit(&c, &api, "evaluate", &long).await, submit(&c, &api, "evaluate", &long).await];
