@@ -4,7 +4,7 @@ use super::pipeline::{run_cell, target_dominated};
 use super::{JobContext, JobEnd, JobError, JobWork};
 use crate::domain::params::EvaluateParams;
 use crate::engine::study::CellRunner;
-use crate::store::StoreError;
+use crate::store::{StoreError, UnitPart};
 
 impl JobWork for EvaluateParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
@@ -15,7 +15,7 @@ impl JobWork for EvaluateParams {
             .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
         let cell = CellRunner::new(&[self.to_spec()]).map_err(|e| JobError::Params(e.to_string()))?;
         let dominated = target_dominated(ctx, &cell, std::slice::from_ref(&evaluation)).await?;
-        let (cell, finished) = run_cell(ctx, cell, vec![evaluation.id], 0, true).await?;
+        let (cell, finished) = run_cell(ctx, cell, vec![evaluation.id], 0, Some(UnitPart::Episodes)).await?;
         if !finished {
             return Ok(ctx.end_of_stopped_run());
         }

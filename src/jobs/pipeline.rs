@@ -12,7 +12,7 @@ use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
-use crate::store::{EvaluationRecord, StoreError, UnitState, UNIT_EPISODES};
+use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState, UNIT_EPISODES};
 
 /// Episodes read per query when a cell resumes.
 const RESUME_PAGE_EPISODES: u64 = 8 * BATCH_EPISODES;
@@ -101,22 +101,22 @@ async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], f
 /// (episode, evaluation) pairs done. Returns the runner with everything folded and whether
 /// it reached the end (false: stopped).
 ///
-/// A `sharded` cell (an evaluation job, whose episodes are split into units) goes a unit at a
-/// time: units that helpers computed are folded from the store, free ones computed here, and
-/// one a live helper holds is waited for.
+/// A cell split into `units` (an evaluation job's episodes, or a study's cell) goes a unit at
+/// a time: units that helpers computed are folded from the store, free ones computed here,
+/// and while a live helper holds the next one, a later free unit is computed ahead.
 pub(super) async fn run_cell(
     ctx: &JobContext,
     mut cell: CellRunner,
     ids: Vec<EvaluationId>,
     progress_base: u64,
-    sharded: bool,
+    units: Option<UnitPart>,
 ) -> Result<(CellRunner, bool), JobError> {
     let mut start = resume(ctx, &mut cell, &ids, 0).await?;
     let total = cell.episodes();
     let per_episode = ids.len() as u64;
-    if !sharded {
+    let Some(part) = units else {
         return run_range(ctx, cell, ids, progress_base, start, total).await;
-    }
+    };
     loop {
         if start >= total {
             return Ok((cell, true));
@@ -125,7 +125,7 @@ pub(super) async fn run_cell(
             return Ok((cell, false));
         }
         let unit_start = start / UNIT_EPISODES * UNIT_EPISODES;
-        match ctx.store().holder_unit(&ctx.lease, unit_start).await? {
+        match ctx.store().holder_unit(&ctx.lease, part, unit_start).await? {
             UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total).await,
             UnitState::Mine(unit) => {
                 let (ran, whole) = run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop).await?;
@@ -146,43 +146,14 @@ pub(super) async fn run_cell(
                 }
                 ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
             }
-            // Rather than wait, compute a later free unit (stored whole, folded when its turn
-            // comes), as a helper would.
-            UnitState::Busy(busy) => match ctx.store().holder_take_ahead(&ctx.lease, busy.stop).await? {
-                Some(ahead) => {
-                    // Counted in the job's live progress (which only ever grows: the prefix
-                    // folded later is at least what was counted).
-                    let counter = Arc::new(std::sync::atomic::AtomicU64::new(0));
-                    let live = ctx.handles.clone();
-                    let watch = tokio::spawn({
-                        let counter = counter.clone();
-                        async move {
-                            let mut last = 0;
-                            loop {
-                                tokio::time::sleep(HELPER_WAIT).await;
-                                let now = counter.load(Ordering::Relaxed);
-                                live.progress.fetch_add(now - last, Ordering::Relaxed);
-                                last = now;
-                            }
-                        }
-                    });
-                    let result =
-                        super::shard::unit_records(&ctx.inner, ctx.handles.clone(), cell, &ahead, counter).await;
-                    watch.abort();
-                    let (back, records) = result?;
-                    cell = back;
-                    let Some(records) = records else { return Ok((cell, false)) };
-                    ctx.store().complete_unit(&ctx.lease, ahead.id, ids[0], &records).await?;
-                    ctx.inner.metrics.episodes_simulated.fetch_add(records.len() as u64, Ordering::Relaxed);
+            UnitState::Busy(busy) => {
+                if !super::shard::compute_ahead(ctx, &busy).await? {
+                    return Ok((cell, false));
                 }
-                None => tokio::time::sleep(HELPER_WAIT).await,
-            },
+            }
         }
     }
 }
-
-/// How often a holder looks again at a unit a helper computes.
-const HELPER_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// Run episodes `start..to` of a cell (everything before is folded) and store them.
 async fn run_range(

@@ -1,18 +1,25 @@
-//! Helping a running evaluation: a worker with nothing to take whole computes one unit (a
-//! shard of episodes) of an evaluation another worker holds, and stores it in one
-//! transaction under the unit's own lease. The holder folds it in order when it gets there.
+//! Units computed out of their holder's order: a worker with nothing to take whole computes
+//! one unit of a job another worker holds (a shard of an evaluation's or a study cell's
+//! episodes, or a study's training run) and stores it in one transaction under the unit's
+//! own lease; a holder that would wait on a helper computes a later unit the same way under
+//! the job's lease. The holder uses what they stored when it gets there.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use tokio::sync::OwnedSemaphorePermit;
 
-use super::{Inner, JobError, RunningJob};
-use crate::domain::JobSpec;
+use super::{Inner, JobContext, JobError, RunningJob};
+use crate::domain::study::M1Run;
+use crate::domain::{EvaluationId, JobSpec};
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::study::CellRunner;
-use crate::store::{Job, Lease, StoreError, Unit};
+use crate::store::{Job, Lease, StoreError, Unit, UnitPart};
 
+/// How often a holder with nothing to compute ahead looks again at a unit a helper holds.
+const HELPER_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// A helper's run of a unit it claimed.
 pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lease, _permit: OwnedSemaphorePermit) {
     let handles = Arc::new(RunningJob {
         lease: lease.clone(),
@@ -22,8 +29,9 @@ pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lea
     });
     let key = (job.id, Some(unit.id));
     inner.running.lock().expect("running lock").insert(key, handles.clone());
-    tracing::debug!(job = %job.id, unit = unit.id, start = unit.start, stop = unit.stop, "unit started");
-    let outcome = match compute(&inner, &job, &unit, &lease, &handles).await {
+    tracing::debug!(job = %job.id, unit = unit.id, part = ?unit.part, start = unit.start, stop = unit.stop, "unit started");
+    let counter = Arc::new(AtomicU64::new(0));
+    let outcome = match compute_unit(&inner, &handles, &job, &unit, &lease, counter).await {
         Ok(true) => Ok(()),
         // Stopped (cancel, or this worker stopping): the unit goes back, unstored.
         Ok(false) => inner.store.release(&lease).await,
@@ -41,56 +49,146 @@ pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lea
     inner.running.lock().expect("running lock").remove(&key);
 }
 
-/// Compute the unit's episodes on the pool, a batch at a time, and store them whole.
-/// Returns false when stopped first.
-async fn compute(
+/// For a holder whose next unit `busy` a live helper computes: compute the first free unit
+/// after it (counted into the job's live progress as it goes), or wait a moment when there is
+/// none. Returns false when the job was stopped first.
+pub(super) async fn compute_ahead(ctx: &JobContext, busy: &Unit) -> Result<bool, JobError> {
+    let Some(ahead) = ctx.store().holder_take_ahead(&ctx.lease, busy).await? else {
+        tokio::time::sleep(HELPER_WAIT).await;
+        return Ok(true);
+    };
+    // The job's live progress only ever grows: what the holder counts when it reaches this
+    // unit is at least what is counted here.
+    let counter = Arc::new(AtomicU64::new(0));
+    let live = ctx.handles.clone();
+    let watch = tokio::spawn({
+        let counter = counter.clone();
+        async move {
+            let mut last = 0;
+            loop {
+                tokio::time::sleep(HELPER_WAIT).await;
+                let now = counter.load(Ordering::Relaxed);
+                live.progress.fetch_add(now - last, Ordering::Relaxed);
+                last = now;
+            }
+        }
+    });
+    let result = compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, counter).await;
+    watch.abort();
+    result
+}
+
+/// Compute a unit on the pool and store it whole under `lease` (a helper's on the unit, or
+/// the holder's on the job). `counter` counts its work as it goes (episodes of each of its
+/// evaluations, or training episodes). Returns false when stopped first.
+async fn compute_unit(
     inner: &Arc<Inner>,
+    handles: &Arc<RunningJob>,
     job: &Job,
     unit: &Unit,
     lease: &Lease,
-    handles: &Arc<RunningJob>,
+    counter: Arc<AtomicU64>,
 ) -> Result<bool, JobError> {
-    let JobSpec::Evaluate(params) = &job.spec else {
-        return Err(JobError::Params(format!("job {} has units but is not an evaluation", job.id)));
+    match (&job.spec, unit.part) {
+        (JobSpec::Evaluate(params), UnitPart::Episodes) => {
+            let evaluation = inner
+                .store
+                .evaluation_of_job(job.id)
+                .await?
+                .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
+            let cell = CellRunner::new(&[params.to_spec()]).map_err(params_error)?;
+            store_shard(inner, handles, cell, &[evaluation.id], unit, lease, counter).await
+        }
+        (JobSpec::Study(study), UnitPart::Training(run)) => {
+            let Some(M1Run::Trained { params, .. }) = study.m1_runs.get(run) else {
+                return Err(JobError::Params(format!("unit {} names run {run}, which the study does not train", unit.id)));
+            };
+            let report = move |done| counter.store(done, Ordering::Relaxed);
+            let Some((trainer, log)) = super::study::train_run(inner, handles, params, report).await? else {
+                return Ok(false);
+            };
+            // The job's progress is its holder's to set; it counts this run when it gets there.
+            super::study::store_run(&inner.store, lease, Some(unit.id), run, params, &trainer, &log, 0).await?;
+            inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+            Ok(true)
+        }
+        (JobSpec::Study(study), UnitPart::Cell(index)) => {
+            let record = inner
+                .store
+                .study_of_job(job.id)
+                .await?
+                .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
+            let weights = super::study::trained_weights(&inner.store, study, job).await?.ok_or_else(|| {
+                JobError::Params(format!("unit {} of cell {index} was claimed before the study's trainings ended", unit.id))
+            })?;
+            let planned = study.cell(index).and_then(|plan| plan.evaluations(&weights)).map_err(params_error)?;
+            let evaluations = inner.store.cell_evaluations(lease, record.id, index, &planned).await?;
+            let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+            let cell = CellRunner::new(&specs).map_err(params_error)?;
+            let ids: Vec<_> = evaluations.iter().map(|e| e.id).collect();
+            store_shard(inner, handles, cell, &ids, unit, lease, counter).await
+        }
+        (spec, part) => Err(JobError::Params(format!(
+            "unit {} is a {part:?} unit, which a {} job does not have",
+            unit.id,
+            spec.kind()
+        ))),
+    }
+}
+
+/// Compute the episodes of a shard for every evaluation of `cell` (`ids` in the same order)
+/// and store them, with the unit's done mark, in one transaction.
+async fn store_shard(
+    inner: &Arc<Inner>,
+    handles: &Arc<RunningJob>,
+    cell: CellRunner,
+    ids: &[EvaluationId],
+    unit: &Unit,
+    lease: &Lease,
+    counter: Arc<AtomicU64>,
+) -> Result<bool, JobError> {
+    let Some(records) = unit_records(inner, handles.clone(), cell, unit, counter).await? else {
+        return Ok(false);
     };
-    let evaluation = inner
-        .store
-        .evaluation_of_job(job.id)
-        .await?
-        .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
-    let cell = CellRunner::new(&[params.to_spec()]).map_err(|e| JobError::Params(e.to_string()))?;
-    let (_, records) = unit_records(inner, handles.clone(), cell, unit, Arc::new(AtomicU64::new(0))).await?;
-    let Some(records) = records else { return Ok(false) };
-    inner.store.complete_unit(lease, unit.id, evaluation.id, &records).await?;
-    inner.metrics.episodes_simulated.fetch_add(records.len() as u64, Ordering::Relaxed);
+    let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
+        ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
+    inner.store.complete_unit(lease, unit, &pairs).await?;
+    let stored: usize = records.iter().map(Vec::len).sum();
+    inner.metrics.episodes_simulated.fetch_add(stored as u64, Ordering::Relaxed);
     Ok(true)
 }
 
-/// A unit's episodes (of a cell of one evaluation), computed on the pool a batch at a time
+/// A shard's episodes, for each evaluation of `cell`, computed on the pool a batch at a time
 /// without folding them; None when stopped first. `counter` counts the finished episodes.
-pub(super) async fn unit_records(
+async fn unit_records(
     inner: &Arc<Inner>,
     handles: Arc<RunningJob>,
     cell: CellRunner,
     unit: &Unit,
     counter: Arc<AtomicU64>,
-) -> Result<(CellRunner, Option<Vec<EpisodeRecord>>), JobError> {
+) -> Result<Option<Vec<Vec<EpisodeRecord>>>, JobError> {
     let (pool_inner, range) = (inner.clone(), unit.start..unit.stop);
     tokio::task::spawn_blocking(move || {
-        let mut records: Vec<EpisodeRecord> = Vec::new();
+        let mut records: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); cell.evaluators().len()];
         let mut next = range.start;
         while next < range.end {
             let end = (next + BATCH_EPISODES).min(range.end);
             // One pool task per batch, so that the jobs of this process take turns.
             let batch = pool_inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &counter));
             if !cell.is_whole(&batch, &(next..end)) {
-                return (cell, None);
+                return None;
             }
-            records.extend(batch.into_iter().flatten());
+            for (all, part) in records.iter_mut().zip(batch) {
+                all.extend(part);
+            }
             next = end;
         }
-        (cell, Some(records))
+        Some(records)
     })
     .await
     .map_err(|e| JobError::Engine(e.to_string()))
+}
+
+fn params_error(e: impl std::fmt::Display) -> JobError {
+    JobError::Params(e.to_string())
 }

@@ -1,21 +1,29 @@
 //! Study jobs: M-1's trainings first (each stored whole with its log), then the cells in
 //! order, each a [`CellRunner`] over its evaluations, stored batch by batch and finished with
 //! its paired tests. Resuming skips what is stored and continues the cell it was in.
+//!
+//! A study's trainings and its cells' shards are units: idle workers train runs and compute
+//! shards ahead of the holder (`shard.rs`), and the holder uses what they stored.
 
 use std::sync::atomic::Ordering;
+use std::sync::Arc;
 
 use super::pipeline::{run_cell, target_dominated};
-use super::{JobContext, JobEnd, JobError, JobWork};
+use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
+use crate::domain::params::TrainParams;
 use crate::domain::study::{paired_tests, M1Run, StudyParams};
 use crate::domain::WeightsId;
 use crate::engine::policy::QWeights;
 use crate::engine::study::CellRunner;
-use crate::engine::training::{Trainer, TrainingSummary};
-use crate::store::{NewWeights, StoreError};
+use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
+use crate::store::{Job, Lease, NewWeights, Store, StoreError, UnitPart, UnitState};
 
 fn params_error(e: impl std::fmt::Display) -> JobError {
     JobError::Params(e.to_string())
 }
+
+/// Each M-1 run's weights, with the id of the stored vector.
+type RunWeights = Vec<(Option<WeightsId>, QWeights)>;
 
 impl JobWork for StudyParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
@@ -25,9 +33,8 @@ impl JobWork for StudyParams {
             .study_of_job(job_id)
             .await?
             .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
-        let stored = ctx.store().weights_of_job(job_id).await?;
         let mut progress = 0u64;
-        let mut weights: Vec<(Option<WeightsId>, QWeights)> = Vec::with_capacity(self.m1_runs.len());
+        let mut weights: RunWeights = Vec::with_capacity(self.m1_runs.len());
         for (run, m1) in self.m1_runs.iter().enumerate() {
             let params = match m1 {
                 M1Run::Stored { weights_id, w, .. } => {
@@ -36,54 +43,12 @@ impl JobWork for StudyParams {
                 }
                 M1Run::Trained { params, .. } => params,
             };
-            if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
-                weights.push((Some(record.id), QWeights(record.w)));
-                progress += params.episodes;
-                continue;
-            }
-            ctx.handles.progress.store(progress, Ordering::Relaxed);
-            let spec = params.to_spec();
-            let inner = ctx.inner.clone();
-            let handles = ctx.handles.clone();
-            let base = progress;
-            let trained = tokio::task::spawn_blocking(move || {
-                inner.pool.install(|| {
-                    let mut trainer = Trainer::new(&spec)?;
-                    let mut log = Vec::new();
-                    while !trainer.is_done() {
-                        if handles.stop.load(Ordering::Relaxed) {
-                            return Ok::<_, crate::engine::params::ParamError>(None);
-                        }
-                        log.push(trainer.train_episode());
-                        let done = trainer.state().episodes_done.min(spec.episodes);
-                        handles.progress.store(base + done, Ordering::Relaxed);
-                    }
-                    Ok(Some((trainer, log)))
-                })
-            })
-            .await
-            .map_err(|e| JobError::Engine(e.to_string()))?
-            .map_err(params_error)?;
-            let Some((trainer, log)) = trained else {
+            let Some(trained) = self.holder_run(ctx, run, params, progress).await? else {
                 return Ok(ctx.end_of_stopped_run());
             };
-            let state = trainer.state();
-            let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
-            let summary = serde_json::to_value(TrainingSummary::of(&log)).map_err(StoreError::from)?;
-            let new = NewWeights {
-                run: run as u32,
-                w: state.weights,
-                params: &params_json,
-                converged: trainer.converged(),
-                partial: false,
-                episodes: state.episodes_done,
-                last_delta_w: state.last_delta_w.unwrap_or_default(),
-                summary: &summary,
-            };
+            weights.push(trained);
             progress += params.episodes;
-            let id = ctx.store().store_study_training(&ctx.lease, &new, &log, progress).await?;
-            ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
-            weights.push((Some(id), QWeights(state.weights)));
+            ctx.handles.progress.fetch_max(progress, Ordering::Relaxed);
         }
 
         for index in 0..self.cells {
@@ -99,7 +64,7 @@ impl JobWork for StudyParams {
             let cell = CellRunner::new(&specs).map_err(params_error)?;
             let dominated = target_dominated(ctx, &cell, &records).await?;
             let ids = records.iter().map(|r| r.id).collect();
-            let (cell, finished) = run_cell(ctx, cell, ids, progress, false).await?;
+            let (cell, finished) = run_cell(ctx, cell, ids, progress, Some(UnitPart::Cell(index))).await?;
             if !finished {
                 return Ok(ctx.end_of_stopped_run());
             }
@@ -123,4 +88,129 @@ impl JobWork for StudyParams {
         ctx.store().complete_job(&ctx.lease, progress).await?;
         Ok(JobEnd::Completed)
     }
+}
+
+impl StudyParams {
+    /// The holder's M-1 training run `run`: what is stored of it, else trained here (when its
+    /// unit is free) or by a helper (while this holder computes ahead). None when stopped.
+    async fn holder_run(
+        &self,
+        ctx: &JobContext,
+        run: usize,
+        params: &TrainParams,
+        progress: u64,
+    ) -> Result<Option<(Option<WeightsId>, QWeights)>, JobError> {
+        loop {
+            let stored = ctx.store().weights_of_job(ctx.job.id).await?;
+            if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
+                return Ok(Some((Some(record.id), QWeights(record.w))));
+            }
+            if ctx.handles.stop.load(Ordering::SeqCst) {
+                return Ok(None);
+            }
+            let unit = match ctx.store().holder_unit(&ctx.lease, UnitPart::Training(run), 0).await? {
+                // A study stored before it had units trains here.
+                UnitState::None => None,
+                UnitState::Mine(unit) => Some(unit.id),
+                UnitState::Done(unit) => {
+                    return Err(JobError::Params(format!("unit {} of run {run} is done but stored no weights", unit.id)))
+                }
+                UnitState::Busy(busy) => {
+                    if !super::shard::compute_ahead(ctx, &busy).await? {
+                        return Ok(None);
+                    }
+                    continue;
+                }
+            };
+            let handles = ctx.handles.clone();
+            let report = move |done| {
+                handles.progress.fetch_max(progress + done, Ordering::Relaxed);
+            };
+            let Some((trainer, log)) = train_run(&ctx.inner, &ctx.handles, params, report).await? else {
+                return Ok(None);
+            };
+            let done = progress + params.episodes;
+            let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trainer, &log, done).await?;
+            ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+            return Ok(Some((Some(id), QWeights(trainer.state().weights))));
+        }
+    }
+}
+
+/// Train one of a study's runs whole on the pool; `report` hears the episodes done. None when
+/// the job was stopped first (a study keeps no partial training).
+pub(super) async fn train_run(
+    inner: &Arc<Inner>,
+    handles: &Arc<RunningJob>,
+    params: &TrainParams,
+    report: impl Fn(u64) + Send + Sync + 'static,
+) -> Result<Option<(Trainer, Vec<EpisodeLog>)>, JobError> {
+    let spec = params.to_spec();
+    let (inner, handles) = (inner.clone(), handles.clone());
+    tokio::task::spawn_blocking(move || {
+        inner.pool.install(|| {
+            let mut trainer = Trainer::new(&spec)?;
+            let mut log = Vec::new();
+            while !trainer.is_done() {
+                if handles.stop.load(Ordering::Relaxed) {
+                    return Ok::<_, crate::engine::params::ParamError>(None);
+                }
+                log.push(trainer.train_episode());
+                report(trainer.state().episodes_done.min(spec.episodes));
+            }
+            Ok(Some((trainer, log)))
+        })
+    })
+    .await
+    .map_err(|e| JobError::Engine(e.to_string()))?
+    .map_err(params_error)
+}
+
+/// Store a trained run under `lease` (marking its unit done), with the job's progress after
+/// it (a holder's; a helper leaves the progress alone).
+#[allow(clippy::too_many_arguments)]
+pub(super) async fn store_run(
+    store: &Store,
+    lease: &Lease,
+    unit: Option<i64>,
+    run: usize,
+    params: &TrainParams,
+    trainer: &Trainer,
+    log: &[EpisodeLog],
+    progress: u64,
+) -> Result<WeightsId, JobError> {
+    let state = trainer.state();
+    let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
+    let summary = serde_json::to_value(TrainingSummary::of(log)).map_err(StoreError::from)?;
+    let new = NewWeights {
+        run: run as u32,
+        w: state.weights,
+        params: &params_json,
+        converged: trainer.converged(),
+        partial: false,
+        episodes: state.episodes_done,
+        last_delta_w: state.last_delta_w.unwrap_or_default(),
+        summary: &summary,
+    };
+    Ok(store.store_study_training(lease, unit, &new, log, progress).await?)
+}
+
+/// Every M-1 run's weights once all the study's trainings are stored; None before.
+pub(super) async fn trained_weights(
+    store: &Store,
+    study: &StudyParams,
+    job: &Job,
+) -> Result<Option<RunWeights>, JobError> {
+    let stored = store.weights_of_job(job.id).await?;
+    let mut weights = Vec::with_capacity(study.m1_runs.len());
+    for (run, m1) in study.m1_runs.iter().enumerate() {
+        match m1 {
+            M1Run::Stored { weights_id, w, .. } => weights.push((Some(*weights_id), *w)),
+            M1Run::Trained { .. } => match stored.iter().find(|r| r.run as usize == run) {
+                Some(record) => weights.push((Some(record.id), QWeights(record.w))),
+                None => return Ok(None),
+            },
+        }
+    }
+    Ok(Some(weights))
 }

@@ -170,7 +170,8 @@ async fn set_results(
 }
 
 impl Store {
-    /// The evaluations of a study cell, created (in one transaction) when missing.
+    /// The evaluations of a study cell, created (in one transaction) when missing, under the
+    /// job's lease or a helper's on one of the cell's units.
     pub async fn cell_evaluations(
         &self,
         lease: &Lease,
@@ -180,6 +181,9 @@ impl Store {
     ) -> Result<Vec<EvaluationRecord>, StoreError> {
         let job_id = lease.job;
         let mut tx = leased(&self.db, lease).await?;
+        // The holder and helpers may create a cell's evaluations at the same time: the study's
+        // row lock makes the second wait and then find the first one's rows.
+        tx.execute("UPDATE studies SET name = name WHERE id = $1", args![study_id.0]).await?;
         let mut ids = Vec::new();
         for (m1_run, params) in evaluations {
             let existing = tx

@@ -70,9 +70,13 @@ pub(super) fn new_token() -> String {
 }
 
 /// Fail with [`StoreError::LeaseLost`] unless `lease` still holds its job (running, same
-/// token). Called first in every write transaction of a running job; the update locks the
-/// job's row, so a takeover waits for this transaction and then sees what it wrote.
+/// token), or its unit for a helper's lease. Called first in every write transaction of a
+/// running job; the update locks the job's (or the unit's) row, so a takeover waits for this
+/// transaction and then sees what it wrote.
 pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
+    if let Some(unit) = lease.unit {
+        return super::units::check_unit_lease(tx, lease, unit).await;
+    }
     let sql = "UPDATE jobs SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running'";
     if tx.execute(sql, args![lease.job.0, lease.token.clone()]).await? == 1 {
         Ok(())

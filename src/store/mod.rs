@@ -22,7 +22,7 @@ pub use jobs::{CancelOutcome, Job, JobFilter};
 pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
-pub use units::{Unit, UnitState, UNIT_EPISODES};
+pub use units::{Unit, UnitPart, UnitState, UNIT_EPISODES};
 
 use db::{args, Db, Tx};
 

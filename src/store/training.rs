@@ -166,11 +166,13 @@ impl Store {
         Ok(id)
     }
 
-    /// Store one whole training of a study (weights and log) and the study's progress,
-    /// atomically.
+    /// Store a study's trained run (its weights and log) under `lease`: the job's holder's,
+    /// which also sets the job's progress to `progress_done`, or a helper's on the run's unit.
+    /// The run's `unit` (if it has one) is marked done in the same transaction.
     pub async fn store_study_training(
         &self,
         lease: &Lease,
+        unit: Option<i64>,
         weights: &NewWeights<'_>,
         logs: &[EpisodeLog],
         progress_done: u64,
@@ -181,7 +183,15 @@ impl Store {
             .await?;
         insert_log(&mut tx, job_id, weights.run, logs).await?;
         let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
-        set_progress(&mut tx, &self.db, job_id, progress_done).await?;
+        // A helper leaves the job's row alone: its lease locks the unit's row, and taking the
+        // job's after it would invert the order every holder's write takes them in.
+        if lease.unit.is_none() {
+            set_progress(&mut tx, &self.db, job_id, progress_done).await?;
+        }
+        if let Some(unit) = unit {
+            super::units::count_unit_episodes(&mut tx, unit, logs.len()).await?;
+            super::units::mark_done(&mut tx, unit).await?;
+        }
         tx.commit().await?;
         Ok(id)
     }

@@ -1,11 +1,14 @@
-//! Units: a long evaluation's episodes in aligned shards, so that idle workers can compute
-//! ahead of the worker holding the job. A helper claims a queued shard under a lease of its
-//! own and stores the whole shard (its episodes and its `done` mark) in one transaction; the
-//! holder takes each shard in order as it reaches it: computes it if it is still queued,
-//! folds it from the store if a helper finished it, or waits while a live helper has it.
+//! Units: the parts of a job that idle workers can compute ahead of the worker holding it. A
+//! long evaluation's episodes come in aligned shards; a study has one unit per M-1 training
+//! run and shards of each cell's episodes. A helper claims a queued unit under a lease of its
+//! own and stores the whole unit (its episodes or its trained weights, and its `done` mark)
+//! in one transaction; the holder takes each unit in order as it reaches it: computes it if
+//! it is still queued, uses what a helper stored, or computes a later free unit ahead while
+//! a live helper has it.
 
 use super::db::{args, DbRow, Tx};
 use super::{leased, leases, Job, Lease, Store, StoreError, WorkerId};
+use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::{EvaluationId, JobId};
 use crate::engine::evaluation::EpisodeRecord;
 
@@ -13,54 +16,120 @@ use crate::engine::evaluation::EpisodeRecord;
 /// never holds both a holder's unfinished shard and a helper's finished one.
 pub const UNIT_EPISODES: u64 = 8 * crate::engine::evaluation::BATCH_EPISODES;
 
-/// A shard of an evaluation job's episodes.
+/// What part of its job a unit is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UnitPart {
+    /// Episodes of an evaluation job.
+    Episodes,
+    /// A study's M-1 training run (its index in the study's runs), trained whole.
+    Training(usize),
+    /// Episodes of every evaluation of a study's cell (its index).
+    Cell(usize),
+}
+
+impl UnitPart {
+    fn kind(self) -> &'static str {
+        match self {
+            UnitPart::Episodes => "episodes",
+            UnitPart::Training(_) => "training",
+            UnitPart::Cell(_) => "cell",
+        }
+    }
+
+    fn index(self) -> i64 {
+        match self {
+            UnitPart::Episodes => 0,
+            UnitPart::Training(i) | UnitPart::Cell(i) => i as i64,
+        }
+    }
+}
+
+/// A unit of a job: episodes `start..stop` of its part (a training's episodes, for a
+/// training run).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Unit {
     pub id: i64,
     pub job: JobId,
+    pub part: UnitPart,
     pub start: u64,
     pub stop: u64,
 }
 
-/// Where the shard that starts at an episode stands, for the job's holder.
+/// Where a unit stands, for the job's holder.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum UnitState {
-    /// The job has no units there (a short evaluation): the holder computes on.
+    /// The job has no unit there (a short evaluation, or a job stored before it had units):
+    /// the holder computes on.
     None,
     /// The holder took it (queued, or its helper's lease expired): compute it.
     Mine(Unit),
-    /// A helper stored it: fold it from the store.
+    /// A helper stored it: use what it stored.
     Done(Unit),
-    /// A live helper computes it: wait.
+    /// A live helper computes it: compute something else meanwhile, or wait.
     Busy(Unit),
 }
 
+const UNIT_COLUMNS: &str = "id, job_id, kind, part, start, stop";
+
 fn unit_from_row(row: &DbRow) -> Result<Unit, StoreError> {
-    Ok(Unit {
-        id: row.get("id")?,
-        job: JobId(row.get("job_id")?),
-        start: row.count("start")?,
-        stop: row.count("stop")?,
-    })
+    let id = row.get("id")?;
+    let index = row.count("part")? as usize;
+    let part = match row.get::<String>("kind")?.as_str() {
+        "episodes" => UnitPart::Episodes,
+        "training" => UnitPart::Training(index),
+        "cell" => UnitPart::Cell(index),
+        other => return Err(StoreError::Corrupt(format!("unit {id} is of unknown kind {other:?}"))),
+    };
+    Ok(Unit { id, job: JobId(row.get("job_id")?), part, start: row.count("start")?, stop: row.count("stop")? })
+}
+
+/// Aligned shards of `episodes` episodes.
+fn shards(episodes: u64) -> impl Iterator<Item = (u64, u64)> {
+    (0..episodes.div_ceil(UNIT_EPISODES)).map(move |k| (k * UNIT_EPISODES, ((k + 1) * UNIT_EPISODES).min(episodes)))
 }
 
 /// The shards of a new evaluation job of `episodes` episodes (none when one shard would do).
-pub(super) async fn create_units(tx: &mut Tx, job: JobId, episodes: u64) -> Result<(), StoreError> {
+pub(super) async fn create_evaluation_units(tx: &mut Tx, job: JobId, episodes: u64) -> Result<(), StoreError> {
     if episodes <= UNIT_EPISODES {
         return Ok(());
     }
-    let shards: Vec<(u64, u64)> = (0..episodes.div_ceil(UNIT_EPISODES))
-        .map(|k| (k * UNIT_EPISODES, ((k + 1) * UNIT_EPISODES).min(episodes)))
-        .collect();
-    tx.insert_rows("INSERT INTO units (job_id, start, stop)", &shards, |&(start, stop)| {
-        args![job.0, start as i64, stop as i64]
+    let units: Vec<_> = shards(episodes).map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
+    insert_units(tx, job, &units).await
+}
+
+/// The units of a new study: its training runs first (the cells need their weights), then
+/// each cell's shards, so that unit ids follow the order the holder goes in.
+pub(super) async fn create_study_units(tx: &mut Tx, job: JobId, study: &StudyParams) -> Result<(), StoreError> {
+    let mut units = Vec::new();
+    for (run, m1) in study.m1_runs.iter().enumerate() {
+        if let M1Run::Trained { params, .. } = m1 {
+            units.push((UnitPart::Training(run), 0, params.episodes));
+        }
+    }
+    for cell in 0..study.cells {
+        units.extend(shards(study.episodes).map(|(start, stop)| (UnitPart::Cell(cell), start, stop)));
+    }
+    insert_units(tx, job, &units).await
+}
+
+async fn insert_units(tx: &mut Tx, job: JobId, units: &[(UnitPart, u64, u64)]) -> Result<(), StoreError> {
+    if units.is_empty() {
+        return Ok(());
+    }
+    tx.insert_rows("INSERT INTO units (job_id, kind, part, start, stop)", units, |&(part, start, stop)| {
+        args![job.0, part.kind(), part.index(), start as i64, stop as i64]
     })
     .await
 }
 
+/// A condition on unit `u`: it can be computed now. A cell's shards need the weights of every
+/// training run of their study, so they wait until those are done.
+const UNIT_READY: &str = "(u.kind <> 'cell' OR NOT EXISTS (SELECT 1 FROM units t WHERE t.job_id = u.job_id \
+                          AND t.kind = 'training' AND t.status <> 'done'))";
+
 /// Fail with [`StoreError::LeaseLost`] unless a helper's `lease` still holds its unit, of a
 /// job still running and not being cancelled.
-async fn check_unit_lease(tx: &mut Tx, lease: &Lease, unit: i64) -> Result<(), StoreError> {
+pub(super) async fn check_unit_lease(tx: &mut Tx, lease: &Lease, unit: i64) -> Result<(), StoreError> {
     let sql = "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
                AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running' AND NOT j.cancel_requested)";
     if tx.execute(sql, args![unit, lease.token.clone()]).await? == 1 {
@@ -71,8 +140,8 @@ async fn check_unit_lease(tx: &mut Tx, lease: &Lease, unit: i64) -> Result<(), S
 }
 
 impl Store {
-    /// For a worker with nothing else to do: the first queued (or abandoned) shard of the
-    /// oldest running evaluation that has one, under a new lease of `lease_seconds`.
+    /// For a worker with nothing else to do: the first queued (or abandoned) unit, ready to
+    /// compute, of the oldest running job that has one, under a new lease of `lease_seconds`.
     pub async fn claim_unit(
         &self,
         worker: WorkerId,
@@ -83,11 +152,11 @@ impl Store {
         let sql = format!(
             "UPDATE units SET status = 'running', worker_id = $1, lease_token = $2, lease_expires_at = {expiry} \
              WHERE id = (SELECT u.id FROM units u JOIN jobs j ON j.id = u.job_id \
-                         WHERE j.status = 'running' AND NOT j.cancel_requested \
+                         WHERE j.status = 'running' AND NOT j.cancel_requested AND {UNIT_READY} \
                            AND (u.status = 'queued' OR (u.status = 'running' AND u.lease_expires_at < {now} \
                                                         AND (u.worker_id IS NULL OR u.worker_id <> $1))) \
-                         ORDER BY u.job_id, u.start LIMIT 1{skip}) \
-             RETURNING id, job_id, start, stop",
+                         ORDER BY u.job_id, u.id LIMIT 1{skip}) \
+             RETURNING {UNIT_COLUMNS}",
             expiry = (d.later)("$3"),
             now = d.now,
             skip = d.skip_locked,
@@ -102,41 +171,42 @@ impl Store {
         Ok(Some((job, unit, Lease { job: unit.job, token, unit: Some(unit.id) })))
     }
 
-    /// Store a whole shard and mark it done, atomically, if the lease still holds: a helper's
-    /// lease on the unit, or the holder's on the job (for a unit it took ahead of its place).
+    /// Store a whole shard (the episodes of each of its evaluations) and mark it done,
+    /// atomically, if the lease still holds: a helper's lease on the unit, or the holder's on
+    /// the job (for a unit it took ahead of its place). What a holder stored of the shard
+    /// before it stopped is replaced (by the same episodes: they depend only on the seed).
     pub async fn complete_unit(
         &self,
         lease: &Lease,
-        unit: i64,
-        evaluation: EvaluationId,
-        records: &[EpisodeRecord],
+        unit: &Unit,
+        evaluations: &[(EvaluationId, &[EpisodeRecord])],
     ) -> Result<(), StoreError> {
-        let mut tx = if lease.unit.is_some() {
-            let mut tx = self.db.begin().await?;
-            check_unit_lease(&mut tx, lease, unit).await?;
-            tx
-        } else {
-            leased(&self.db, lease).await?
-        };
-        super::evaluations::insert_episodes(&mut tx, evaluation, records).await?;
-        let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM units WHERE id = $2)";
-        tx.execute(sql, args![records.len() as i64, unit]).await?;
-        let sql = format!("UPDATE units SET status = 'done', {} WHERE id = $1", leases::lease_cleared());
-        tx.execute(&sql, args![unit]).await?;
+        let mut tx = leased(&self.db, lease).await?;
+        let mut stored = 0;
+        for &(evaluation, records) in evaluations {
+            let sql = "DELETE FROM episodes WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3";
+            tx.execute(sql, args![evaluation.0, unit.start as i64, unit.stop as i64]).await?;
+            super::evaluations::insert_episodes(&mut tx, evaluation, records).await?;
+            stored += records.len();
+        }
+        count_unit_episodes(&mut tx, unit.id, stored).await?;
+        mark_done(&mut tx, unit.id).await?;
         tx.commit().await
     }
 
-    /// The holder's view of the shard starting at `start`, taking it when it is free.
-    pub async fn holder_unit(&self, lease: &Lease, start: u64) -> Result<UnitState, StoreError> {
+    /// The holder's view of its job's unit of `part` that starts at episode `start`, taking
+    /// it when it is free.
+    pub async fn holder_unit(&self, lease: &Lease, part: UnitPart, start: u64) -> Result<UnitState, StoreError> {
         let d = self.db.dialect();
         let mut tx = leased(&self.db, lease).await?;
         let sql = format!(
-            "SELECT id, job_id, start, stop, status, lease_token, \
+            "SELECT {UNIT_COLUMNS}, status, lease_token, \
                     CAST(CASE WHEN lease_expires_at < {} THEN 1 ELSE 0 END AS BIGINT) AS expired \
-             FROM units WHERE job_id = $1 AND start = $2",
+             FROM units WHERE job_id = $1 AND kind = $2 AND part = $3 AND start = $4",
             d.now
         );
-        let Some(row) = tx.fetch_optional(&sql, args![lease.job.0, start as i64]).await? else {
+        let found = tx.fetch_optional(&sql, args![lease.job.0, part.kind(), part.index(), start as i64]).await?;
+        let Some(row) = found else {
             tx.commit().await?;
             return Ok(UnitState::None);
         };
@@ -149,11 +219,8 @@ impl Store {
             "running" if token.as_deref() != Some(&lease.token) && !expired => UnitState::Busy(unit),
             _ => {
                 // Held under the job's own token: the heartbeat that keeps the job keeps it.
-                let sql =
-                    "UPDATE units SET status = 'running', worker_id = (SELECT worker_id FROM jobs WHERE id = $1), \
-                               lease_token = $2, lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1) \
-                           WHERE id = $3 AND status <> 'done'";
-                tx.execute(sql, args![lease.job.0, lease.token.clone(), unit.id]).await?;
+                let sql = format!("UPDATE units SET {HELD_BY_JOB} WHERE id = $3 AND status <> 'done'");
+                tx.execute(&sql, args![lease.job.0, lease.token.clone(), unit.id]).await?;
                 UnitState::Mine(unit)
             }
         };
@@ -161,22 +228,21 @@ impl Store {
         Ok(state)
     }
 
-    /// For a holder that would wait on a helper: take the first free unit of its job from
-    /// episode `from` on, to compute ahead (under the job's lease).
-    pub async fn holder_take_ahead(&self, lease: &Lease, from: u64) -> Result<Option<Unit>, StoreError> {
+    /// For a holder that would wait on a helper's unit `busy`: take the first free unit of its
+    /// job after that one, ready to compute, to compute ahead (under the job's lease).
+    pub async fn holder_take_ahead(&self, lease: &Lease, busy: &Unit) -> Result<Option<Unit>, StoreError> {
         let d = self.db.dialect();
         let mut tx = leased(&self.db, lease).await?;
         let sql = format!(
-            "UPDATE units SET status = 'running', worker_id = (SELECT worker_id FROM jobs WHERE id = $1), lease_token = $2, \
-                 lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1) \
-             WHERE id = (SELECT id FROM units WHERE job_id = $1 AND start >= $3 \
-                           AND (status IN ('queued', 'holder') OR (status = 'running' AND lease_expires_at < {now})) \
-                         ORDER BY start LIMIT 1{skip}) \
-             RETURNING id, job_id, start, stop",
+            "UPDATE units SET {HELD_BY_JOB} \
+             WHERE id = (SELECT u.id FROM units u WHERE u.job_id = $1 AND u.id > $3 AND {UNIT_READY} \
+                           AND (u.status IN ('queued', 'holder') OR (u.status = 'running' AND u.lease_expires_at < {now})) \
+                         ORDER BY u.id LIMIT 1{skip}) \
+             RETURNING {UNIT_COLUMNS}",
             now = d.now,
             skip = d.skip_locked,
         );
-        let row = tx.fetch_optional(&sql, args![lease.job.0, lease.token.clone(), from as i64]).await?;
+        let row = tx.fetch_optional(&sql, args![lease.job.0, lease.token.clone(), busy.id]).await?;
         tx.commit().await?;
         row.as_ref().map(unit_from_row).transpose()
     }
@@ -192,7 +258,7 @@ impl Store {
         Ok(())
     }
 
-    /// The holder finished computing its shard (its episodes are stored batch by batch).
+    /// The holder finished computing a unit of its own (whose results it stored as it went).
     pub async fn finish_holder_unit(&self, lease: &Lease, unit: &Unit) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
         let sql =
@@ -200,4 +266,23 @@ impl Store {
         tx.execute(&sql, args![unit.id, lease.token.clone()]).await?;
         tx.commit().await
     }
+}
+
+/// Assignments that put a unit under the lease of its job's holder (`$1` the job, `$2` its
+/// token): the heartbeat that keeps the job keeps the unit.
+const HELD_BY_JOB: &str = "status = 'running', worker_id = (SELECT worker_id FROM jobs WHERE id = $1), \
+                           lease_token = $2, lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1)";
+
+/// Count `episodes` stored by a unit to the worker whose lease it is under.
+pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: i64, episodes: usize) -> Result<(), StoreError> {
+    let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM units WHERE id = $2)";
+    tx.execute(sql, args![episodes as i64, unit]).await?;
+    Ok(())
+}
+
+/// Mark a unit done (inside the transaction that stored its results).
+pub(super) async fn mark_done(tx: &mut Tx, unit: i64) -> Result<(), StoreError> {
+    let sql = format!("UPDATE units SET status = 'done', {} WHERE id = $1", leases::lease_cleared());
+    tx.execute(&sql, args![unit]).await?;
+    Ok(())
 }
