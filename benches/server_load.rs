@@ -104,6 +104,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         api_only: false,
         worker_name: None,
         lease_seconds: 10.0,
+        unit_episodes: pegq::store::UnitEpisodes::DEFAULT,
         workers: 2,
         worker_nice: 10,
         max_concurrent_jobs: 2,

@@ -238,6 +238,11 @@ struct ServeArgs {
     /// resume (here or in another worker) once their lease has expired.
     #[arg(long, default_value_t = 10.0)]
     lease_seconds: f64,
+    /// Episodes per unit (shard) of the evaluations and study cells submitted here, which idle
+    /// workers compute ahead of a job's holder: a multiple of 8192. Raise it for many workers
+    /// (docs/scaling.md).
+    #[arg(long, default_value = "8192")]
+    unit_episodes: pegq::store::UnitEpisodes,
     /// Threads of the simulation pool [all cores; at most 1024].
     #[arg(long)]
     workers: Option<usize>,
@@ -458,6 +463,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
             api_only: args.api_only,
             worker_name: args.name,
             lease_seconds: args.lease_seconds,
+            unit_episodes: args.unit_episodes,
             workers: args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             worker_nice: args.worker_nice,
             max_concurrent_jobs: args.max_concurrent_jobs,

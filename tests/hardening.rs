@@ -89,9 +89,14 @@ fn start_up_refuses_bad_addresses_and_databases_before_creating_anything() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains(&addr), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(!db_path.exists());
-    for (flag, value) in
-        [("--workers", "100000"), ("--workers", "0"), ("--max-episodes", "0"), ("--max-queued-jobs", "0")]
-    {
+    for (flag, value) in [
+        ("--workers", "100000"),
+        ("--workers", "0"),
+        ("--max-episodes", "0"),
+        ("--max-queued-jobs", "0"),
+        ("--unit-episodes", "1000"),
+        ("--unit-episodes", "0"),
+    ] {
         let out = pegq(&["serve", flag, value, "--database", &db], &[]);
         assert_eq!(out.status.code(), Some(2), "{flag} {value}");
         assert!(

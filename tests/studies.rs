@@ -30,12 +30,6 @@ fn mcnemar_by_hand(a: u64, b: u64) -> f64 {
     (2.0 * tail / 2f64.powi(n as i32)).min(1.0)
 }
 
-fn cli_study(dir: &std::path::Path, params: &Value) -> Value {
-    let path = dir.join("study.json");
-    std::fs::write(&path, params.to_string()).unwrap();
-    cli_json(&["study", "--spec", path.to_str().unwrap(), "--json"])
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     let dir = tempfile::tempdir().unwrap();

@@ -2,7 +2,7 @@
 //! `pegq worker` processes share the queue under leases. Results equal the single-process CLI
 //! run bit for bit; a killed worker's job is taken over from what it stored, with nothing lost
 //! or stored twice; a late write under an expired lease changes nothing; a cancel reaches the
-//! worker in another process.
+//! worker in another process. A study, too, is shared by its units (trainings and cells' shards).
 //!
 //! Needs PostgreSQL (PEGQ_TEST_POSTGRES, default the local server); without one the tests
 //! print that they were skipped, unless PEGQ_REQUIRE_POSTGRES=1 (set by `.ci/run`).
@@ -89,14 +89,7 @@ async fn an_api_process_and_three_workers_match_the_cli() {
     let cli = cli_json(&["train", "--grid", "4", "--episodes", "1500", "--seed", "5", "--json"]);
     assert_eq!((&w["w"], &w["episodes"]), (&cli["w"], &cli["episodes"]));
 
-    let (_, served) = get(&c, api.url(&format!("/v1/studies/{}", jobs[2]["result"]["study_id"]))).await;
-    let spec = dir.path().join("study.json");
-    std::fs::write(&spec, study.to_string()).unwrap();
-    let local = cli_json(&["study", "--spec", spec.to_str().unwrap(), "--json"]);
-    for (l, s) in local["cells"].as_array().unwrap().iter().zip(served["cells"].as_array().unwrap()) {
-        assert_eq!(without_ids(&l["methods"]), without_ids(&s["methods"]));
-        assert_eq!(without_ids(&l["paired"]), without_ids(&s["paired"]));
-    }
+    assert_study_matches_cli(&c, &api, &jobs[2], dir.path(), &study).await;
 
     // The three workers are listed live; the API process is not one.
     let (status, list) = get(&c, api.url("/v1/workers")).await;
@@ -124,15 +117,22 @@ async fn an_api_process_and_three_workers_match_the_cli() {
 async fn idle_workers_share_one_evaluation_by_its_units() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
+    let api = ServerProcess::start_postgres(
+        &pg,
+        &dir.path().join("api.log"),
+        &["--api-only", "--unit-episodes", "16384"],
+        &[],
+    );
     let c = client();
     let evaluation = json!({"methods": ["m2", "seek"], "pursuers": 3, "grid": 4, "episodes": 60000, "seed": 21});
     let id = submit(&c, &api, "evaluate", &evaluation).await;
     let workers = workers(&pg, dir.path(), 3);
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
-    // 60,000 episodes are 8 units; the two workers that do not hold the job computed some.
-    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 8);
+    // 60,000 episodes are 4 units of 16,384 (the last one shorter); the two workers that do
+    // not hold the job computed some.
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 4);
+    assert_eq!(pg.scalar("SELECT MAX(stop - start) FROM units").await, 16384);
     let sharing = pg.scalar("SELECT COUNT(DISTINCT worker_id) FROM units").await;
     assert!(sharing >= 2, "only {sharing} worker(s) computed units");
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
@@ -155,6 +155,101 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
     for w in workers {
         assert!(w.terminate().success());
     }
+}
+
+/// Check a finished study job's cells against the single-process CLI run of `params`: the
+/// statistics and paired tests bit for bit. Returns the served study.
+async fn assert_study_matches_cli(
+    c: &reqwest::Client,
+    api: &ServerProcess,
+    job: &Value,
+    dir: &std::path::Path,
+    params: &Value,
+) -> Value {
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let (_, served) = get(c, api.url(&format!("/v1/studies/{}", job["result"]["study_id"]))).await;
+    let local = cli_study(dir, params);
+    let (local, cells) = (local["cells"].as_array().unwrap(), served["cells"].as_array().unwrap());
+    assert_eq!(local.len(), cells.len());
+    for (l, s) in local.iter().zip(cells) {
+        assert_eq!(without_ids(&l["methods"]), without_ids(&s["methods"]), "cell {}", s["index"]);
+        assert_eq!(without_ids(&l["paired"]), without_ids(&s["paired"]), "cell {}", s["index"]);
+    }
+    served
+}
+
+/// A study that is 7 units: 3 M-1 trainings, and 2 cells of 2 shards each (8,192 + 1,808
+/// episodes), each cell 5 (evaluation, method) pairs (m2 and seek, and m1 once per seed).
+fn shared_study() -> Value {
+    json!({"name": "shared", "episodes": 10000, "seed": 4, "methods": ["m1", "m2", "seek"], "game": {"grid": 4},
+           "vary": {"pursuers": [2, 3]}, "train": {"seeds": 3, "episodes": 5000}})
+}
+
+/// What the shared study stores, each exactly once: episode rows, weights and log rows.
+async fn assert_shared_study_stored_once(pg: &PgTestDb) {
+    assert_eq!(pg.count("episodes").await, 2 * 5 * 10000, "every episode stored once");
+    assert_eq!(pg.count("weights").await, 3, "every training stored once");
+    let trained = pg.scalar("SELECT CAST(SUM(episodes) AS BIGINT) FROM weights").await;
+    assert_eq!(pg.count("training_log").await, trained, "one log row per training episode");
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 7);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn idle_workers_share_one_study_by_its_units() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = api_only(&pg, dir.path());
+    let c = client();
+    let study = shared_study();
+    let id = submit(&c, &api, "study", &study).await;
+    let workers = workers(&pg, dir.path(), 3);
+    let job = wait_finished(&c, &api, id).await;
+    assert_study_matches_cli(&c, &api, &job, dir.path(), &study).await;
+    assert_shared_study_stored_once(&pg).await;
+    // The two workers that do not hold the job trained runs and computed cells' shards.
+    for kind in ["training", "cell"] {
+        let sharing = pg.scalar(&format!("SELECT COUNT(DISTINCT worker_id) FROM units WHERE kind = '{kind}'")).await;
+        assert!(sharing >= 2, "only {sharing} worker(s) computed {kind} units");
+    }
+    for w in workers {
+        assert!(w.terminate().success());
+    }
+}
+
+/// Wait until the worker `name` holds a running unit of `kind`.
+async fn wait_for_unit(pg: &PgTestDb, name: &str, kind: &str) {
+    let held = format!(
+        "SELECT COUNT(*) FROM units u JOIN workers w ON w.id = u.worker_id \
+         WHERE w.name = '{name}' AND u.status = 'running' AND u.kind = '{kind}' AND u.lease_token IS NOT NULL"
+    );
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while pg.scalar(&held).await == 0 {
+        assert!(std::time::Instant::now() < deadline, "{name} never took a {kind} unit");
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn helpers_killed_in_a_study_training_and_shard_lose_nothing() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = api_only(&pg, dir.path());
+    let c = client();
+    let study = shared_study();
+    let id = submit(&c, &api, "study", &study).await;
+    let holder = WorkerProcess::start(&pg.url, "holder", &dir.path().join("holder.log"), &worker_args());
+    wait_for(&c, &api, id, |j| j["status"] == "running").await;
+    // Each helper has nothing to take whole, so it takes a unit; it dies in the middle of it.
+    let trainer = WorkerProcess::start(&pg.url, "trainer", &dir.path().join("trainer.log"), &worker_args());
+    wait_for_unit(&pg, "trainer", "training").await;
+    trainer.kill();
+    let evaluator = WorkerProcess::start(&pg.url, "evaluator", &dir.path().join("evaluator.log"), &worker_args());
+    wait_for_unit(&pg, "evaluator", "cell").await;
+    evaluator.kill();
+    let job = wait_finished(&c, &api, id).await;
+    assert_study_matches_cli(&c, &api, &job, dir.path(), &study).await;
+    assert_shared_study_stored_once(&pg).await;
+    assert!(holder.terminate().success());
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -12,7 +12,7 @@ use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
-use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState, UNIT_EPISODES};
+use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState};
 
 /// Episodes read per query when a cell resumes.
 const RESUME_PAGE_EPISODES: u64 = 8 * BATCH_EPISODES;
@@ -124,8 +124,7 @@ pub(super) async fn run_cell(
         if ctx.handles.stop.load(Ordering::SeqCst) {
             return Ok((cell, false));
         }
-        let unit_start = start / UNIT_EPISODES * UNIT_EPISODES;
-        match ctx.store().holder_unit(&ctx.lease, part, unit_start).await? {
+        match ctx.store().holder_unit(&ctx.lease, part, start).await? {
             UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total).await,
             UnitState::Mine(unit) => {
                 let (ran, whole) = run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop).await?;

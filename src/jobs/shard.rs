@@ -101,7 +101,10 @@ async fn compute_unit(
         }
         (JobSpec::Study(study), UnitPart::Training(run)) => {
             let Some(M1Run::Trained { params, .. }) = study.m1_runs.get(run) else {
-                return Err(JobError::Params(format!("unit {} names run {run}, which the study does not train", unit.id)));
+                return Err(JobError::Params(format!(
+                    "unit {} names run {run}, which the study does not train",
+                    unit.id
+                )));
             };
             let report = move |done| counter.store(done, Ordering::Relaxed);
             let Some((trainer, log)) = super::study::train_run(inner, handles, params, report).await? else {
@@ -119,7 +122,10 @@ async fn compute_unit(
                 .await?
                 .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
             let weights = super::study::trained_weights(&inner.store, study, job).await?.ok_or_else(|| {
-                JobError::Params(format!("unit {} of cell {index} was claimed before the study's trainings ended", unit.id))
+                JobError::Params(format!(
+                    "unit {} of cell {index} was claimed before the study's trainings ended",
+                    unit.id
+                ))
             })?;
             let planned = study.cell(index).and_then(|plan| plan.evaluations(&weights)).map_err(params_error)?;
             let evaluations = inner.store.cell_evaluations(lease, record.id, index, &planned).await?;

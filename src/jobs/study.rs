@@ -113,7 +113,10 @@ impl StudyParams {
                 UnitState::None => None,
                 UnitState::Mine(unit) => Some(unit.id),
                 UnitState::Done(unit) => {
-                    return Err(JobError::Params(format!("unit {} of run {run} is done but stored no weights", unit.id)))
+                    return Err(JobError::Params(format!(
+                        "unit {} of run {run} is done but stored no weights",
+                        unit.id
+                    )))
                 }
                 UnitState::Busy(busy) => {
                     if !super::shard::compute_ahead(ctx, &busy).await? {

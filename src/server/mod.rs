@@ -19,7 +19,7 @@ use axum::Router;
 use subtle::ConstantTimeEq;
 
 use crate::jobs::{JobRunner, Metrics, RunnerConfig};
-use crate::store::Store;
+use crate::store::{Store, UnitEpisodes};
 use error::ApiError;
 
 /// Request bodies larger than this are refused with 413.
@@ -47,6 +47,8 @@ pub struct ServerConfig {
     pub worker_name: Option<String>,
     /// Seconds a claimed job stays this process's without a heartbeat.
     pub lease_seconds: f64,
+    /// Episodes per shard of the evaluations and study cells submitted here.
+    pub unit_episodes: UnitEpisodes,
     /// When set, every route but /healthz needs `Authorization: Bearer <token>`.
     pub api_token: Option<String>,
     /// When set (with `api_token`), this token may read (GET) but not submit or cancel.
@@ -250,7 +252,8 @@ impl Server {
             .map_err(|source| ServerError::Bind { addr: config.addr, source })?;
         let store = Store::open(&config.database_url, config.max_database_bytes)
             .await
-            .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })?;
+            .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })?
+            .with_unit_episodes(config.unit_episodes);
         let metrics = Arc::new(Metrics::default());
         let runner = JobRunner::start(
             store.clone(),

@@ -107,12 +107,12 @@ impl Store {
             JobSpec::Train(_) => {}
             JobSpec::Evaluate(params) => {
                 super::evaluations::insert_evaluation(&mut tx, &self.db, id, params, None).await?;
-                super::units::create_evaluation_units(&mut tx, id, params.episodes).await?;
+                super::units::create_evaluation_units(&mut tx, id, params.episodes, self.unit_episodes).await?;
             }
             JobSpec::Study(params) => {
                 let sql = format!("INSERT INTO studies (job_id, name, created_at) VALUES ($1, $2, {now})");
                 tx.execute(&sql, args![id.0, params.name.clone()]).await?;
-                super::units::create_study_units(&mut tx, id, params).await?;
+                super::units::create_study_units(&mut tx, id, params, self.unit_episodes).await?;
             }
         }
         // Read back inside the transaction: once it commits, a worker may claim the job at

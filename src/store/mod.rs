@@ -22,7 +22,7 @@ pub use jobs::{CancelOutcome, Job, JobFilter};
 pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
-pub use units::{Unit, UnitPart, UnitState, UNIT_EPISODES};
+pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
 
 use db::{args, Db, Tx};
 
@@ -104,6 +104,8 @@ impl Backend {
 #[derive(Clone, Debug)]
 pub struct Store {
     db: Db,
+    /// Shard size of the jobs this store queues.
+    unit_episodes: UnitEpisodes,
 }
 
 impl Store {
@@ -121,7 +123,14 @@ impl Store {
             Some(Backend::Postgres) => postgres::open(url).await?,
             None => return Err(StoreError::Unsupported(format!("'{url}' is neither sqlite:// nor postgres://"))),
         };
-        Ok(Store { db })
+        Ok(Store { db, unit_episodes: UnitEpisodes::DEFAULT })
+    }
+
+    /// Split the jobs queued from now on into shards of `size` episodes (jobs already queued
+    /// keep theirs: every process reads a job's units from the database).
+    pub fn with_unit_episodes(mut self, size: UnitEpisodes) -> Store {
+        self.unit_episodes = size;
+        self
     }
 
     pub fn backend(&self) -> Backend {

@@ -189,7 +189,6 @@ impl Store {
             set_progress(&mut tx, &self.db, job_id, progress_done).await?;
         }
         if let Some(unit) = unit {
-            super::units::count_unit_episodes(&mut tx, unit, logs.len()).await?;
             super::units::mark_done(&mut tx, unit).await?;
         }
         tx.commit().await?;

@@ -12,9 +12,51 @@ use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::{EvaluationId, JobId};
 use crate::engine::evaluation::EpisodeRecord;
 
-/// Episodes per unit. A multiple of the pages a resuming evaluation reads, so that a page
-/// never holds both a holder's unfinished shard and a helper's finished one.
+/// The granularity of units: a shard is a whole number of the pages a resuming evaluation
+/// reads, so that a page never holds both a holder's unfinished shard and a helper's
+/// finished one.
 pub const UNIT_EPISODES: u64 = 8 * crate::engine::evaluation::BATCH_EPISODES;
+
+/// Episodes per shard of the jobs a store queues: a positive multiple of [`UNIT_EPISODES`],
+/// at most [`UnitEpisodes::MAX`]. Larger shards mean fewer claims per second for the
+/// database (see docs/scaling.md); smaller ones, finer sharing among few workers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnitEpisodes(u64);
+
+impl UnitEpisodes {
+    pub const DEFAULT: UnitEpisodes = UnitEpisodes(UNIT_EPISODES);
+    /// 131,072 pages: about 1.07 billion episodes, beyond any one job.
+    pub const MAX: u64 = UNIT_EPISODES * 131_072;
+
+    pub fn new(episodes: u64) -> Result<UnitEpisodes, String> {
+        if episodes == 0 || episodes % UNIT_EPISODES != 0 || episodes > Self::MAX {
+            return Err(format!(
+                "must be a positive multiple of {UNIT_EPISODES} episodes, at most {}, got {episodes}",
+                Self::MAX
+            ));
+        }
+        Ok(UnitEpisodes(episodes))
+    }
+
+    pub fn get(self) -> u64 {
+        self.0
+    }
+}
+
+impl Default for UnitEpisodes {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+impl std::str::FromStr for UnitEpisodes {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let episodes = s.trim().parse::<u64>().map_err(|_| format!("'{s}' is not a whole number of episodes"))?;
+        UnitEpisodes::new(episodes)
+    }
+}
 
 /// What part of its job a unit is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,22 +126,33 @@ fn unit_from_row(row: &DbRow) -> Result<Unit, StoreError> {
 }
 
 /// Aligned shards of `episodes` episodes.
-fn shards(episodes: u64) -> impl Iterator<Item = (u64, u64)> {
-    (0..episodes.div_ceil(UNIT_EPISODES)).map(move |k| (k * UNIT_EPISODES, ((k + 1) * UNIT_EPISODES).min(episodes)))
+fn shards(episodes: u64, size: UnitEpisodes) -> impl Iterator<Item = (u64, u64)> {
+    let size = size.get();
+    (0..episodes.div_ceil(size)).map(move |k| (k * size, ((k + 1) * size).min(episodes)))
 }
 
 /// The shards of a new evaluation job of `episodes` episodes (none when one shard would do).
-pub(super) async fn create_evaluation_units(tx: &mut Tx, job: JobId, episodes: u64) -> Result<(), StoreError> {
-    if episodes <= UNIT_EPISODES {
+pub(super) async fn create_evaluation_units(
+    tx: &mut Tx,
+    job: JobId,
+    episodes: u64,
+    size: UnitEpisodes,
+) -> Result<(), StoreError> {
+    if episodes <= size.get() {
         return Ok(());
     }
-    let units: Vec<_> = shards(episodes).map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
+    let units: Vec<_> = shards(episodes, size).map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
     insert_units(tx, job, &units).await
 }
 
 /// The units of a new study: its training runs first (the cells need their weights), then
 /// each cell's shards, so that unit ids follow the order the holder goes in.
-pub(super) async fn create_study_units(tx: &mut Tx, job: JobId, study: &StudyParams) -> Result<(), StoreError> {
+pub(super) async fn create_study_units(
+    tx: &mut Tx,
+    job: JobId,
+    study: &StudyParams,
+    size: UnitEpisodes,
+) -> Result<(), StoreError> {
     let mut units = Vec::new();
     for (run, m1) in study.m1_runs.iter().enumerate() {
         if let M1Run::Trained { params, .. } = m1 {
@@ -107,7 +160,7 @@ pub(super) async fn create_study_units(tx: &mut Tx, job: JobId, study: &StudyPar
         }
     }
     for cell in 0..study.cells {
-        units.extend(shards(study.episodes).map(|(start, stop)| (UnitPart::Cell(cell), start, stop)));
+        units.extend(shards(study.episodes, size).map(|(start, stop)| (UnitPart::Cell(cell), start, stop)));
     }
     insert_units(tx, job, &units).await
 }
@@ -194,18 +247,18 @@ impl Store {
         tx.commit().await
     }
 
-    /// The holder's view of its job's unit of `part` that starts at episode `start`, taking
-    /// it when it is free.
-    pub async fn holder_unit(&self, lease: &Lease, part: UnitPart, start: u64) -> Result<UnitState, StoreError> {
+    /// The holder's view of its job's unit of `part` that holds `episode`, taking it when it
+    /// is free.
+    pub async fn holder_unit(&self, lease: &Lease, part: UnitPart, episode: u64) -> Result<UnitState, StoreError> {
         let d = self.db.dialect();
         let mut tx = leased(&self.db, lease).await?;
         let sql = format!(
             "SELECT {UNIT_COLUMNS}, status, lease_token, \
                     CAST(CASE WHEN lease_expires_at < {} THEN 1 ELSE 0 END AS BIGINT) AS expired \
-             FROM units WHERE job_id = $1 AND kind = $2 AND part = $3 AND start = $4",
+             FROM units WHERE job_id = $1 AND kind = $2 AND part = $3 AND start <= $4 AND $4 < stop",
             d.now
         );
-        let found = tx.fetch_optional(&sql, args![lease.job.0, part.kind(), part.index(), start as i64]).await?;
+        let found = tx.fetch_optional(&sql, args![lease.job.0, part.kind(), part.index(), episode as i64]).await?;
         let Some(row) = found else {
             tx.commit().await?;
             return Ok(UnitState::None);
@@ -285,4 +338,28 @@ pub(super) async fn mark_done(tx: &mut Tx, unit: i64) -> Result<(), StoreError> 
     let sql = format!("UPDATE units SET status = 'done', {} WHERE id = $1", leases::lease_cleared());
     tx.execute(&sql, args![unit]).await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_sizes_are_whole_pages() {
+        assert_eq!("16384".parse::<UnitEpisodes>().unwrap().get(), 16384);
+        for bad in ["0", "1000", "8193", "-8192", "lots", &(UnitEpisodes::MAX + UNIT_EPISODES).to_string()] {
+            let error = bad.parse::<UnitEpisodes>().unwrap_err();
+            assert!(error.contains(bad) || error.contains("multiple"), "{bad}: {error}");
+        }
+    }
+
+    #[test]
+    fn shards_cover_the_episodes_once_in_order() {
+        let size = UnitEpisodes::new(2 * UNIT_EPISODES).unwrap();
+        let all: Vec<_> = shards(5 * UNIT_EPISODES + 7, size).collect();
+        assert_eq!(all.len(), 3);
+        assert_eq!(all[0], (0, 2 * UNIT_EPISODES));
+        assert!(all.windows(2).all(|w| w[0].1 == w[1].0));
+        assert_eq!(all[2].1, 5 * UNIT_EPISODES + 7);
+    }
 }

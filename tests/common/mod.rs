@@ -365,3 +365,10 @@ pub fn cli_json(args: &[&str]) -> Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// The single-process CLI's run of a study (its spec written into `dir`).
+pub fn cli_study(dir: &std::path::Path, params: &Value) -> Value {
+    let path = dir.join("study.json");
+    std::fs::write(&path, params.to_string()).unwrap();
+    cli_json(&["study", "--spec", path.to_str().unwrap(), "--json"])
+}
