@@ -3,6 +3,7 @@
 //! 1. Evaluation throughput of one API process (`serve --api-only`) with 1 worker process of 1
 //!    or 2 threads against 2 worker processes of 1 thread each, on a queue of evaluations and on
 //!    one long evaluation (which the second process helps with by its units).
+//!    Then the wall time of one study (its trainings and cells' shards are units).
 //! 2. The database cost of the coordination a worker does: a claim, a heartbeat, and an
 //!    episode batch written under its lease (mean time per operation, one client), from which
 //!    docs/scaling.md works out how many workers one server can feed.
@@ -49,9 +50,9 @@ impl Drop for Killed {
     }
 }
 
-/// Episodes per second of `processes` workers of `threads` threads each on a queue of `jobs`
-/// evaluations of `episodes` episodes.
-async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, episodes: u64) -> f64 {
+/// Wall time for `processes` workers of `threads` threads each to finish the jobs `bodies`
+/// (queued before the workers start).
+async fn time_to_finish(url: &str, processes: usize, threads: usize, bodies: &[Value]) -> Duration {
     let bin = env!("CARGO_BIN_EXE_pegq");
     let mut api = Command::new(bin)
         .args(["serve", "--api-only", "--addr", "127.0.0.1:0", "--database", url])
@@ -65,9 +66,8 @@ async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, ep
     let mut children = Killed(vec![api]);
     let client = reqwest::Client::new();
     let mut ids = Vec::new();
-    for seed in 0..jobs {
-        let body = json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 3, "episodes": episodes, "seed": seed}});
-        let job: Value = client.post(format!("{base}/v1/jobs")).json(&body).send().await.unwrap().json().await.unwrap();
+    for body in bodies {
+        let job: Value = client.post(format!("{base}/v1/jobs")).json(body).send().await.unwrap().json().await.unwrap();
         ids.push(job["id"].as_i64().unwrap());
     }
     let start = Instant::now();
@@ -90,7 +90,23 @@ async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, ep
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
-    (jobs as u64 * episodes) as f64 / start.elapsed().as_secs_f64()
+    start.elapsed()
+}
+
+/// Episodes per second of `processes` workers of `threads` threads each on a queue of `jobs`
+/// evaluations of `episodes` episodes.
+async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, episodes: u64) -> f64 {
+    let bodies: Vec<Value> = (0..jobs)
+        .map(|seed| json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 3, "episodes": episodes, "seed": seed}}))
+        .collect();
+    (jobs as u64 * episodes) as f64 / time_to_finish(url, processes, threads, &bodies).await.as_secs_f64()
+}
+
+/// A study of 4 M-1 trainings and 4 cells of 2 shards each.
+fn bench_study() -> Value {
+    json!({"kind": "study", "params": {"name": "bench", "episodes": 16384, "seed": 1, "methods": ["m1", "m2"],
+           "game": {"grid": 4}, "vary": {"pursuers": [2, 3], "evader_speed": [0.8, 1.0]},
+           "train": {"seeds": 4, "episodes": 4000, "evader_speed": 1.0}})}
 }
 
 /// Mean time of a claim, a heartbeat and an episode batch write, in milliseconds.
@@ -154,6 +170,15 @@ fn main() {
                     "evaluation throughput, {processes} worker process(es) x {threads} thread(s), {jobs} job(s) x {episodes} M-2 episodes (N = 3): {rate:.0} episodes/s"
                 );
             }
+        }
+        // One study, shared by its units: trainings first, then the cells' shards.
+        for (processes, threads) in [(1, 1), (1, 2), (2, 1)] {
+            let url = fresh_database(&format!("pegq_bench_study_{processes}_{threads}")).await.unwrap();
+            let took = time_to_finish(&url, processes, threads, &[bench_study()]).await;
+            println!(
+                "study of 4 trainings x 4000 episodes and 4 cells x 16384 games, {processes} worker process(es) x {threads} thread(s): {:.1} s",
+                took.as_secs_f64()
+            );
         }
         let (claim, heartbeat, write) = coordination_costs(&url).await;
         println!(
