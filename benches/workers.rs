@@ -106,7 +106,7 @@ async fn throughput(url: &str, processes: usize, threads: usize, jobs: usize, ep
 fn bench_study() -> Value {
     json!({"kind": "study", "params": {"name": "bench", "episodes": 16384, "seed": 1, "methods": ["m1", "m2"],
            "game": {"grid": 4}, "vary": {"pursuers": [2, 3], "evader_speed": [0.8, 1.0]},
-           "train": {"seeds": 4, "episodes": 4000, "evader_speed": 1.0}})}
+           "train": {"seeds": 4, "episodes": 4000, "evader_speed": 1.0}}})
 }
 
 /// Mean time of a claim, a heartbeat and an episode batch write, in milliseconds.
