@@ -562,7 +562,7 @@ components:
   schemas:
     Worker:
       type: object
-      required: [id, name, host, pid, threads, started_at, last_heartbeat, jobs_held, jobs_done, episodes_stored]
+      required: [id, name, host, pid, threads, started_at, last_heartbeat, jobs_held, units_held, jobs_done, episodes_stored]
       additionalProperties: false
       properties:
         id: { type: integer }
@@ -573,6 +573,7 @@ components:
         started_at: { type: string, format: date-time }
         last_heartbeat: { type: string, format: date-time }
         jobs_held: { type: integer, description: Running jobs it holds under an unexpired lease }
+        units_held: { type: integer, description: "Units (shards of episodes, study training runs) it computes under an unexpired lease, of the jobs it holds and of others' jobs it helps with" }
         jobs_done: { type: integer, description: Jobs it finished (succeeded) }
         episodes_stored: { type: integer, description: Episode rows it stored }
     ErrorBody:

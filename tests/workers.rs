@@ -220,7 +220,7 @@ async fn idle_workers_share_one_study_by_its_units() {
 async fn wait_for_unit(pg: &PgTestDb, name: &str, kind: &str) {
     let held = format!(
         "SELECT COUNT(*) FROM units u JOIN workers w ON w.id = u.worker_id \
-         WHERE w.name = '{name}' AND u.status = 'running' AND u.kind = '{kind}' AND u.lease_token IS NOT NULL"
+         WHERE w.name = '{name}' AND u.status = 'running' AND u.kind = '{kind}'"
     );
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
     while pg.scalar(&held).await == 0 {
@@ -245,6 +245,15 @@ async fn helpers_killed_in_a_study_training_and_shard_lose_nothing() {
     trainer.kill();
     let evaluator = WorkerProcess::start(&pg.url, "evaluator", &dir.path().join("evaluator.log"), &worker_args());
     wait_for_unit(&pg, "evaluator", "cell").await;
+    // The workers list says who holds what: the holder its job, the helper one unit.
+    let (status, list) = get(&c, api.url("/v1/workers")).await;
+    assert_eq!(status, 200);
+    let held = |name: &str| {
+        let w = list["workers"].as_array().unwrap().iter().find(|w| w["name"] == name).unwrap();
+        (w["jobs_held"].as_u64().unwrap(), w["units_held"].as_u64().unwrap())
+    };
+    assert_eq!(held("evaluator"), (0, 1), "{list}");
+    assert_eq!(held("holder").0, 1, "{list}");
     evaluator.kill();
     let job = wait_finished(&c, &api, id).await;
     assert_study_matches_cli(&c, &api, &job, dir.path(), &study).await;
@@ -264,13 +273,7 @@ async fn a_helper_killed_in_its_unit_loses_nothing() {
     wait_for(&c, &api, id, |j| j["status"] == "running").await;
     // The helper has nothing to take whole: it takes a unit; it dies in the middle of it.
     let helper = WorkerProcess::start(&pg.url, "helper", &dir.path().join("helper.log"), &worker_args());
-    let held = "SELECT COUNT(*) FROM units u JOIN workers w ON w.id = u.worker_id \
-                WHERE w.name = 'helper' AND u.status = 'running'";
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    while pg.scalar(held).await == 0 {
-        assert!(std::time::Instant::now() < deadline, "the helper never took a unit");
-        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-    }
+    wait_for_unit(&pg, "helper", "episodes").await;
     helper.kill();
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");

@@ -53,6 +53,9 @@ pub struct WorkerRecord {
     pub last_heartbeat: String,
     /// Running jobs it holds under an unexpired lease.
     pub jobs_held: u64,
+    /// Units it computes under an unexpired lease: of the jobs it holds, and of others' jobs
+    /// it helps with.
+    pub units_held: u64,
     pub jobs_done: u64,
     pub episodes_stored: u64,
 }
@@ -88,10 +91,11 @@ pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreE
 fn worker_columns(d: &Dialect) -> String {
     format!(
         "w.id, w.name, w.host, w.pid, w.threads, {}, {}, w.jobs_done, w.episodes, \
-         (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.id AND j.status = 'running' AND j.lease_expires_at > {}) AS jobs_held",
+         (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.id AND j.status = 'running' AND j.lease_expires_at > {now}) AS jobs_held, \
+         (SELECT COUNT(*) FROM units u WHERE u.worker_id = w.id AND u.status = 'running' AND u.lease_expires_at > {now}) AS units_held",
         (d.timestamp_text)("w.started_at"),
         (d.timestamp_text)("w.heartbeat_at"),
-        d.now,
+        now = d.now,
     )
 }
 
@@ -105,6 +109,7 @@ fn worker_from_row(row: &DbRow) -> Result<WorkerRecord, StoreError> {
         started_at: row.get("started_at")?,
         last_heartbeat: row.get("heartbeat_at")?,
         jobs_held: row.count("jobs_held")?,
+        units_held: row.count("units_held")?,
         jobs_done: row.count("jobs_done")?,
         episodes_stored: row.count("episodes")?,
     })

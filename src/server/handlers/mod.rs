@@ -155,9 +155,10 @@ pub async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
         let _ = writeln!(out, "pegq_http_requests_total{{method=\"{method}\",status=\"{status}\"}} {n}");
     }
     let workers = workers::live_workers(&state).await?;
-    let series: [WorkerSeries; 4] = [
+    let series: [WorkerSeries; 5] = [
         ("pegq_worker_threads", "gauge", "Simulation threads of each live worker.", |w| w.threads),
         ("pegq_worker_jobs_held", "gauge", "Running jobs each live worker holds under a lease.", |w| w.jobs_held),
+        ("pegq_worker_units_held", "gauge", "Units each live worker computes under a lease.", |w| w.units_held),
         ("pegq_worker_jobs_done_total", "counter", "Jobs each live worker finished.", |w| w.jobs_done),
         ("pegq_worker_episodes_stored_total", "counter", "Episodes each live worker stored.", |w| w.episodes_stored),
     ];
