@@ -143,8 +143,8 @@ pub(super) async fn insert_episodes(
     evaluation_id: EvaluationId,
     records: &[EpisodeRecord],
 ) -> Result<(), StoreError> {
-    let head = "INSERT INTO episodes (evaluation_id, idx, method, outcome, stages, final_time, decision_ns)";
-    tx.insert_rows(head, records, |r| {
+    let columns = ["evaluation_id", "idx", "method", "outcome", "stages", "final_time", "decision_ns"];
+    tx.insert_rows("episodes", &columns, records, |r| {
         args![
             evaluation_id.0,
             r.index as i64,

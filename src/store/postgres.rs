@@ -49,6 +49,19 @@ pub(super) async fn open(url: &str) -> Result<Db, StoreError> {
     Ok(Db::Postgres(pool))
 }
 
+/// Stream `data`, rows of `COPY`'s text format, into `columns` (comma-separated) of `table`.
+pub(super) async fn copy_in(
+    tx: &mut sqlx::Transaction<'static, sqlx::Postgres>,
+    table: &str,
+    columns: &str,
+    data: String,
+) -> Result<(), StoreError> {
+    let mut copy = tx.copy_in_raw(&format!("COPY {table} ({columns}) FROM STDIN")).await?;
+    copy.send(data.into_bytes()).await?;
+    copy.finish().await?;
+    Ok(())
+}
+
 /// Channels of the notifications that wake workers: a job was queued; a job's cancel was
 /// requested (the payload is its id).
 pub(super) const JOBS_CHANNEL: &str = "pegq_jobs";

@@ -73,8 +73,8 @@ pub struct NewWeights<'a> {
 }
 
 async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -> Result<(), StoreError> {
-    let head = "INSERT INTO training_log (job_id, run, episode, outcome, stages, ret, delta_w, w0, w1, w2, w3)";
-    tx.insert_rows(head, logs, |log| {
+    let columns = ["job_id", "run", "episode", "outcome", "stages", "ret", "delta_w", "w0", "w1", "w2", "w3"];
+    tx.insert_rows("training_log", &columns, logs, |log| {
         let w = log.weights.map_or([None; 4], |w| w.map(Some));
         args![
             job_id.0,

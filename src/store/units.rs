@@ -169,7 +169,7 @@ async fn insert_units(tx: &mut Tx, job: JobId, units: &[(UnitPart, u64, u64)]) -
     if units.is_empty() {
         return Ok(());
     }
-    tx.insert_rows("INSERT INTO units (job_id, kind, part, start, stop)", units, |&(part, start, stop)| {
+    tx.insert_rows("units", &["job_id", "kind", "part", "start", "stop"], units, |&(part, start, stop)| {
         args![job.0, part.kind(), part.index(), start as i64, stop as i64]
     })
     .await

@@ -1,0 +1,77 @@
+//! The store's bulk writes on both backends (multi-row inserts on SQLite, `COPY` on
+//! PostgreSQL): what is read back is what was written, bit for bit.
+//!
+//! The PostgreSQL half needs a server (PEGQ_TEST_POSTGRES, default the local one); without one
+//! it prints that it was skipped, unless PEGQ_REQUIRE_POSTGRES=1 (set by `.ci/run`).
+
+mod common;
+
+use common::PgTestDb;
+use pegq::domain::params::EvaluateInput;
+use pegq::domain::JobSpec;
+use pegq::engine::dynamics::Outcome;
+use pegq::engine::evaluation::EpisodeRecord;
+use pegq::engine::policy::Method;
+use pegq::store::{Store, WorkerInfo};
+
+/// Episodes whose final times are awkward doubles (subnormal, the largest, thirds), more of
+/// them than one bulk statement takes. Not -0.0: SQLite keeps it as 0 (final times are never
+/// negative anyway).
+fn awkward_episodes(n: u64) -> Vec<EpisodeRecord> {
+    let times = [5e-324, f64::MAX, 1.0 / 3.0, 0.0, 0.1, 2.2250738585072014e-308, 1e-7, 123456789.123456789];
+    let methods = [Method::M1, Method::M2, Method::M3, Method::Seek];
+    let outcomes = [Outcome::Captured, Outcome::Reached, Outcome::Timeout];
+    (0..n)
+        .map(|index| EpisodeRecord {
+            index,
+            method: methods[(index % 4) as usize],
+            outcome: outcomes[(index % 3) as usize],
+            stages: (index * 7919 % 100_000) as u32,
+            final_time: times[(index % times.len() as u64) as usize] * (1.0 + index as f64 * 1e-9),
+            decision_ns: index * 1_000_003,
+        })
+        .collect()
+}
+
+async fn round_trip(store: &Store) {
+    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(5000), ..Default::default() };
+    let job = store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
+    let info = WorkerInfo { name: "test".into(), host: "test".into(), pid: 1, threads: 1 };
+    let worker = store.register_worker(&info).await.unwrap();
+    let (_, lease) = store.claim_job(worker, 30.0).await.unwrap().expect("the queued job");
+    let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
+    let written = awkward_episodes(2500);
+    // One batch of many rows (bulk), then one of a few (a plain insert on PostgreSQL).
+    store.store_episodes(&lease, &[(evaluation, &written[..2490])], 2490).await.unwrap();
+    store.store_episodes(&lease, &[(evaluation, &written[2490..])], 2500).await.unwrap();
+    let read = store.episodes_in_range(evaluation, 0, 10_000).await.unwrap();
+    assert_eq!(read.len(), written.len());
+    for (r, w) in read.iter().zip(&written) {
+        assert_eq!(
+            (r.index, r.method, r.outcome, r.stages, r.decision_ns),
+            (w.index, w.method, w.outcome, w.stages, w.decision_ns)
+        );
+        assert_eq!(
+            r.final_time.to_bits(),
+            w.final_time.to_bits(),
+            "episode {}: {} read as {}",
+            w.index,
+            w.final_time,
+            r.final_time
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn episodes_round_trip_bit_for_bit_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&format!("sqlite://{}", dir.path().join("pegq.db").display()), None).await.unwrap();
+    round_trip(&store).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn episodes_round_trip_bit_for_bit_on_postgres() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let store = Store::open(&pg.url, None).await.unwrap();
+    round_trip(&store).await;
+}
