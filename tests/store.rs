@@ -18,7 +18,7 @@ use pegq::store::{Store, WorkerInfo};
 /// them than one bulk statement takes. Not -0.0: SQLite keeps it as 0 (final times are never
 /// negative anyway).
 fn awkward_episodes(n: u64) -> Vec<EpisodeRecord> {
-    let times = [5e-324, f64::MAX, 1.0 / 3.0, 0.0, 0.1, 2.2250738585072014e-308, 1e-7, 123456789.123456789];
+    let times = [5e-324, f64::MAX, 1.0 / 3.0, 0.0, 0.1, 2.2250738585072014e-308, 1e-7, 123_456_789.123_456_79];
     let methods = [Method::M1, Method::M2, Method::M3, Method::Seek];
     let outcomes = [Outcome::Captured, Outcome::Reached, Outcome::Timeout];
     (0..n)
