@@ -167,7 +167,7 @@ fn stroked(color: &str, width: u32, scope: &str) -> String {
 async fn every_page_renders_its_jobs_without_console_errors() {
     let Some(browser) = Browser::start().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--name", "dashboard", "--workers", "2"], &[]);
     let c = client();
 
     let train = finished_job(&c, &s, "train", json!({"episodes": 300, "seed": 3})).await;
@@ -204,6 +204,14 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     let first_row = browser.eval("document.querySelector('table.jobs tbody tr td').textContent.trim()").await;
     assert_eq!(first_row, json!(study["id"].to_string()));
     assert_eq!(browser.count("progress[data-job-bar]").await, 3);
+    // The live workers: this server, with what it did, as GET /v1/workers lists it.
+    let (_, list) = get(&c, s.url("/v1/workers")).await;
+    let w = &list["workers"][0];
+    let cells = browser
+        .eval("Array.from(document.querySelectorAll('table.workers tbody tr td')).slice(0, 7).map(td => td.textContent.trim())")
+        .await;
+    let stored = w["episodes_stored"].to_string();
+    assert_eq!(cells, json!(["dashboard", w["host"], "2", "0", "0", "3", stored]), "{list}");
     browser.screenshot("jobs").await;
     // Filters narrow the list.
     browser.visit(&s.url("/?kind=train&status=succeeded")).await;
@@ -288,6 +296,22 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert_eq!(r.status().as_u16(), 404);
     assert!(r.headers()["content-type"].to_str().unwrap().starts_with("text/html"));
     assert!(r.headers()["content-security-policy"].to_str().unwrap().contains("default-src 'none'"));
+    browser.client.clone().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_api_only_server_says_no_worker_runs_its_jobs() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--api-only"], &[]);
+    let c = client();
+    let (status, _) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 10}})).await;
+    assert_eq!(status, 202);
+    browser.visit(&s.url("/")).await;
+    assert_eq!(browser.count("table.jobs tbody tr").await, 1);
+    assert_eq!(browser.count("table.workers").await, 0);
+    let said = browser.eval("document.querySelector('h2 + p.empty').textContent").await;
+    assert!(said.as_str().unwrap().starts_with("No live workers"), "{said}");
     browser.client.clone().close().await.unwrap();
 }
 

@@ -17,7 +17,8 @@ pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_cs
 pub use weights::{curve_svg, get_weights, list_weights, weights_log};
 pub use workers::list_workers;
 
-/// What the dashboard pages share with the API handlers: lookups, statistics and pictures.
+/// What the dashboard pages share with the API handlers: lookups, statistics, pictures and
+/// the live workers.
 pub(super) mod pictures {
     pub(in crate::server) use super::evaluation_stats;
     pub(in crate::server) use super::evaluations::{
@@ -25,6 +26,7 @@ pub(super) mod pictures {
     };
     pub(in crate::server) use super::studies::{cells as study_cells, find_study, heatmap_picture, plot_picture};
     pub(in crate::server) use super::weights::{curve_picture, find_weights};
+    pub(in crate::server) use super::workers::live_workers;
 }
 
 use std::fmt::Write;

@@ -16,7 +16,7 @@ use crate::store::WorkerRecord;
 /// second).
 pub(super) const LIVE_WORKER_SECONDS: f64 = 10.0;
 
-pub(super) async fn live_workers(state: &AppState) -> ApiResult<Vec<WorkerRecord>> {
+pub(in crate::server) async fn live_workers(state: &AppState) -> ApiResult<Vec<WorkerRecord>> {
     Ok(state.store.live_workers(LIVE_WORKER_SECONDS).await?)
 }
 

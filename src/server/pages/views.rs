@@ -15,7 +15,7 @@ use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
 use crate::server::query::QueryParams;
 use crate::server::AppState;
-use crate::store::{EpisodeFilter, Job, JobFilter};
+use crate::store::{EpisodeFilter, Job, JobFilter, WorkerRecord};
 
 const JOBS_PER_PAGE: u32 = 50;
 const EPISODES_PER_PAGE: u32 = 50;
@@ -114,9 +114,11 @@ struct IndexPage {
     /// The newest job on the page (live.js reloads the first page when a newer one starts).
     newest: i64,
     next: Option<String>,
+    /// The live processes that run jobs on this database, as `GET /v1/workers` lists them.
+    workers: Vec<WorkerRecord>,
 }
 
-/// `/`: every job, newest first, filtered by kind and status.
+/// `/`: every job, newest first, filtered by kind and status; and the live workers.
 pub async fn index_page(State(state): State<AppState>, Query(q): Query<HashMap<String, String>>) -> PageResult {
     let mut q = QueryParams::new(q);
     let kind = chosen::<JobKind>(&mut q, "kind")?;
@@ -142,6 +144,7 @@ pub async fn index_page(State(state): State<AppState>, Query(q): Query<HashMap<S
         statuses: choices(JobStatus::ALL.map(JobStatus::as_str), status.map(JobStatus::as_str)),
         filtered: kind.is_some() || status.is_some(),
         next,
+        workers: pictures::live_workers(&state).await?,
     };
     Ok(Page::ok(&page))
 }
