@@ -185,6 +185,14 @@ fn shared_study() -> Value {
            "vary": {"pursuers": [2, 3]}, "train": {"seeds": 3, "episodes": 5000}})
 }
 
+/// An `--api-only` process with the shared study queued (no worker runs yet); its job id.
+async fn api_with_shared_study(pg: &PgTestDb, dir: &std::path::Path) -> (ServerProcess, reqwest::Client, i64) {
+    let api = api_only(pg, dir);
+    let c = client();
+    let id = submit(&c, &api, "study", &shared_study()).await;
+    (api, c, id)
+}
+
 /// What the shared study stores, each exactly once: episode rows, weights and log rows.
 async fn assert_shared_study_stored_once(pg: &PgTestDb) {
     assert_eq!(pg.count("episodes").await, 2 * 5 * 10000, "every episode stored once");
@@ -198,13 +206,10 @@ async fn assert_shared_study_stored_once(pg: &PgTestDb) {
 async fn idle_workers_share_one_study_by_its_units() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
-    let study = shared_study();
-    let id = submit(&c, &api, "study", &study).await;
+    let (api, c, id) = api_with_shared_study(&pg, dir.path()).await;
     let workers = workers(&pg, dir.path(), 3);
     let job = wait_finished(&c, &api, id).await;
-    assert_study_matches_cli(&c, &api, &job, dir.path(), &study).await;
+    assert_study_matches_cli(&c, &api, &job, dir.path(), &shared_study()).await;
     assert_shared_study_stored_once(&pg).await;
     // The two workers that do not hold the job trained runs and computed cells' shards.
     for kind in ["training", "cell"] {
@@ -233,10 +238,7 @@ async fn wait_for_unit(pg: &PgTestDb, name: &str, kind: &str) {
 async fn helpers_killed_in_a_study_training_and_shard_lose_nothing() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
-    let study = shared_study();
-    let id = submit(&c, &api, "study", &study).await;
+    let (api, c, id) = api_with_shared_study(&pg, dir.path()).await;
     let holder = WorkerProcess::start(&pg.url, "holder", &dir.path().join("holder.log"), &worker_args());
     wait_for(&c, &api, id, |j| j["status"] == "running").await;
     // Each helper has nothing to take whole, so it takes a unit; it dies in the middle of it.
@@ -256,7 +258,7 @@ async fn helpers_killed_in_a_study_training_and_shard_lose_nothing() {
     assert_eq!(held("holder").0, 1, "{list}");
     evaluator.kill();
     let job = wait_finished(&c, &api, id).await;
-    assert_study_matches_cli(&c, &api, &job, dir.path(), &study).await;
+    assert_study_matches_cli(&c, &api, &job, dir.path(), &shared_study()).await;
     assert_shared_study_stored_once(&pg).await;
     assert!(holder.terminate().success());
 }
