@@ -100,6 +100,7 @@ impl StudyParams {
         params: &TrainParams,
         progress: u64,
     ) -> Result<Option<(Option<WeightsId>, QWeights)>, JobError> {
+        let mut seen_done = false;
         loop {
             let stored = ctx.store().weights_of_job(ctx.job.id).await?;
             if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
@@ -112,6 +113,12 @@ impl StudyParams {
                 // A study stored before it had units trains here.
                 UnitState::None => None,
                 UnitState::Mine(unit) => Some(unit.id),
+                // A helper stored the run (with its done mark, at once) since the look above:
+                // look again, once.
+                UnitState::Done(_) if !seen_done => {
+                    seen_done = true;
+                    continue;
+                }
                 UnitState::Done(unit) => {
                     return Err(JobError::Params(format!(
                         "unit {} of run {run} is done but stored no weights",
