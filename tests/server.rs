@@ -323,20 +323,7 @@ async fn sigkill_mid_evaluation(db: TestDb) {
     assert_eq!(job["status"], "succeeded", "{job}");
     let evaluation_id = job["result"]["evaluation_id"].as_i64().unwrap();
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}"))).await;
-    let cli = cli_json(&[
-        "eval",
-        "--methods",
-        "m2,m3",
-        "--pursuers",
-        "3",
-        "--grid",
-        "3",
-        "--episodes",
-        "40000",
-        "--seed",
-        "5",
-        "--json",
-    ]);
+    let cli = cli_eval(&params);
     assert_eq!(e["methods"], cli["methods"], "resumed statistics differ from an uninterrupted run");
     // Every (episode, method) is stored exactly once.
     let (_, last) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes?cursor=39999:m2"))).await;

@@ -68,20 +68,7 @@ async fn an_api_process_and_three_workers_match_the_cli() {
     }
 
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", jobs[0]["result"]["evaluation_id"]))).await;
-    let cli = cli_json(&[
-        "eval",
-        "--methods",
-        "m2,m3,seek",
-        "--pursuers",
-        "3",
-        "--grid",
-        "4",
-        "--episodes",
-        "6000",
-        "--seed",
-        "11",
-        "--json",
-    ]);
+    let cli = cli_eval(&evaluation);
     assert_eq!(e["methods"], cli["methods"], "the workers' statistics differ from the CLI's");
     assert_eq!(pg.count("episodes").await, 3 * 6000 + 2 * 2 * 1500, "every episode stored once");
 
@@ -136,20 +123,7 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
     let sharing = pg.scalar("SELECT COUNT(DISTINCT worker_id) FROM units").await;
     assert!(sharing >= 2, "only {sharing} worker(s) computed units");
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
-    let cli = cli_json(&[
-        "eval",
-        "--methods",
-        "m2,seek",
-        "--pursuers",
-        "3",
-        "--grid",
-        "4",
-        "--episodes",
-        "60000",
-        "--seed",
-        "21",
-        "--json",
-    ]);
+    let cli = cli_eval(&evaluation);
     assert_eq!(e["methods"], cli["methods"], "the shared evaluation differs from the CLI's");
     assert_eq!(pg.count("episodes").await, 2 * 60000, "every episode stored once");
     for w in workers {
@@ -280,20 +254,7 @@ async fn a_helper_killed_in_its_unit_loses_nothing() {
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
-    let cli = cli_json(&[
-        "eval",
-        "--methods",
-        "m2,m3",
-        "--pursuers",
-        "3",
-        "--grid",
-        "4",
-        "--episodes",
-        "30000",
-        "--seed",
-        "8",
-        "--json",
-    ]);
+    let cli = cli_eval(&evaluation);
     assert_eq!(e["methods"], cli["methods"]);
     assert_eq!(pg.count("episodes").await, 2 * 30000, "every episode stored exactly once");
 }
@@ -342,20 +303,7 @@ async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
     );
 
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", e_job["result"]["evaluation_id"]))).await;
-    let cli = cli_json(&[
-        "eval",
-        "--methods",
-        "m2,m3",
-        "--pursuers",
-        "3",
-        "--grid",
-        "3",
-        "--episodes",
-        "20000",
-        "--seed",
-        "5",
-        "--json",
-    ]);
+    let cli = cli_eval(&evaluation);
     assert_eq!(e["methods"], cli["methods"], "the taken-over evaluation differs from an uninterrupted run");
     assert_eq!(pg.count("episodes").await, 2 * 20000, "every episode stored exactly once");
     let (_, w) = get(&c, api.url(&format!("/v1/weights/{}", t_job["result"]["weights_id"]))).await;

@@ -366,6 +366,24 @@ pub fn cli_json(args: &[&str]) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// The single-process CLI's `eval --json` on the same parameters as an evaluation job's
+/// `params` (each key a flag: `evader_speed` is `--evader-speed`, a list is comma-separated).
+pub fn cli_eval(params: &Value) -> Value {
+    let mut args = vec!["eval".to_string()];
+    for (key, value) in params.as_object().expect("evaluation params are an object") {
+        args.push(format!("--{}", key.replace('_', "-")));
+        args.push(match value {
+            Value::Array(items) => {
+                items.iter().map(|i| i.as_str().expect("a list of names")).collect::<Vec<_>>().join(",")
+            }
+            Value::String(text) => text.clone(),
+            other => other.to_string(),
+        });
+    }
+    args.push("--json".into());
+    cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
 /// The single-process CLI's run of a study (its spec written into `dir`).
 pub fn cli_study(dir: &std::path::Path, params: &Value) -> Value {
     let path = dir.join("study.json");
