@@ -12,10 +12,11 @@ use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
-use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState};
+use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState, UNIT_EPISODES};
 
-/// Episodes read per query when a cell resumes.
-const RESUME_PAGE_EPISODES: u64 = 8 * BATCH_EPISODES;
+/// Episodes read per query when a cell resumes: the units' granularity, so that a unit is a
+/// whole number of pages and a page never holds parts of two units.
+const RESUME_PAGE_EPISODES: u64 = UNIT_EPISODES;
 
 /// Engine work on a blocking thread whose results come through a channel of `depth` items
 /// (so the engine runs at most that far ahead of the store writer that reads them).
