@@ -43,7 +43,7 @@ impl JobWork for StudyParams {
                 }
                 M1Run::Trained { params, .. } => params,
             };
-            let Some(trained) = self.holder_run(ctx, run, params, progress).await? else {
+            let Some(trained) = holder_run(ctx, run, params, progress).await? else {
                 return Ok(ctx.end_of_stopped_run());
             };
             weights.push(trained);
@@ -90,60 +90,54 @@ impl JobWork for StudyParams {
     }
 }
 
-impl StudyParams {
-    /// The holder's M-1 training run `run`: what is stored of it, else trained here (when its
-    /// unit is free) or by a helper (while this holder computes ahead). None when stopped.
-    async fn holder_run(
-        &self,
-        ctx: &JobContext,
-        run: usize,
-        params: &TrainParams,
-        progress: u64,
-    ) -> Result<Option<(Option<WeightsId>, QWeights)>, JobError> {
-        let mut seen_done = false;
-        loop {
-            let stored = ctx.store().weights_of_job(ctx.job.id).await?;
-            if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
-                return Ok(Some((Some(record.id), QWeights(record.w))));
-            }
-            if ctx.handles.stop.load(Ordering::SeqCst) {
-                return Ok(None);
-            }
-            let unit = match ctx.store().holder_unit(&ctx.lease, UnitPart::Training(run), 0).await? {
-                // A study stored before it had units trains here.
-                UnitState::None => None,
-                UnitState::Mine(unit) => Some(unit.id),
-                // A helper stored the run (with its done mark, at once) since the look above:
-                // look again, once.
-                UnitState::Done(_) if !seen_done => {
-                    seen_done = true;
-                    continue;
-                }
-                UnitState::Done(unit) => {
-                    return Err(JobError::Params(format!(
-                        "unit {} of run {run} is done but stored no weights",
-                        unit.id
-                    )))
-                }
-                UnitState::Busy(busy) => {
-                    if !super::shard::compute_ahead(ctx, &busy).await? {
-                        return Ok(None);
-                    }
-                    continue;
-                }
-            };
-            let handles = ctx.handles.clone();
-            let report = move |done| {
-                handles.progress.fetch_max(progress + done, Ordering::Relaxed);
-            };
-            let Some((trainer, log)) = train_run(&ctx.inner, &ctx.handles, params, report).await? else {
-                return Ok(None);
-            };
-            let done = progress + params.episodes;
-            let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trainer, &log, done).await?;
-            ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
-            return Ok(Some((Some(id), QWeights(trainer.state().weights))));
+/// The holder's M-1 training run `run`: what is stored of it, else trained here (when its
+/// unit is free) or by a helper (while this holder computes ahead). None when stopped.
+async fn holder_run(
+    ctx: &JobContext,
+    run: usize,
+    params: &TrainParams,
+    progress: u64,
+) -> Result<Option<(Option<WeightsId>, QWeights)>, JobError> {
+    let mut seen_done = false;
+    loop {
+        let stored = ctx.store().weights_of_job(ctx.job.id).await?;
+        if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
+            return Ok(Some((Some(record.id), QWeights(record.w))));
         }
+        if ctx.handles.stop.load(Ordering::SeqCst) {
+            return Ok(None);
+        }
+        let unit = match ctx.store().holder_unit(&ctx.lease, UnitPart::Training(run), 0).await? {
+            // A study stored before it had units trains here.
+            UnitState::None => None,
+            UnitState::Mine(unit) => Some(unit.id),
+            // A helper stored the run (with its done mark, at once) since the look above:
+            // look again, once.
+            UnitState::Done(_) if !seen_done => {
+                seen_done = true;
+                continue;
+            }
+            UnitState::Done(unit) => {
+                return Err(JobError::Params(format!("unit {} of run {run} is done but stored no weights", unit.id)))
+            }
+            UnitState::Busy(busy) => {
+                if !super::shard::compute_ahead(ctx, &busy).await? {
+                    return Ok(None);
+                }
+                continue;
+            }
+        };
+        let handles = ctx.handles.clone();
+        let report = move |done| {
+            handles.progress.fetch_max(progress + done, Ordering::Relaxed);
+        };
+        let Some((trainer, log)) = train_run(&ctx.inner, &ctx.handles, params, report).await? else {
+            return Ok(None);
+        };
+        let done = progress + params.episodes;
+        let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trainer, &log, done).await?;
+        ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+        return Ok(Some((Some(id), QWeights(trainer.state().weights))));
     }
 }
 
