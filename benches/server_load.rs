@@ -68,7 +68,7 @@ async fn store_throughput(url: &str) -> f64 {
         .collect();
     let start = Instant::now();
     for (b, batch) in batches.iter().enumerate() {
-        store.store_episodes(&lease, &[(evaluation, batch)], (b as u64 + 1) * BATCH_ROWS / 3).await.unwrap();
+        store.store_episodes(&lease, &[(evaluation, batch)], (b as u64 + 1) * BATCH_ROWS / 3, None).await.unwrap();
     }
     (ROWS / BATCH_ROWS * BATCH_ROWS) as f64 / start.elapsed().as_secs_f64()
 }
@@ -113,6 +113,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         max_database_bytes: None,
         api_token: None,
         read_token: None,
+        max_streams: pegq::server::DEFAULT_MAX_STREAMS,
     };
     let server = Server::start(&config).await.unwrap();
     let base = format!("http://{}", server.addr);

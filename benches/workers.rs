@@ -125,7 +125,7 @@ async fn coordination_costs(url: &str) -> (f64, f64, f64) {
         leases.push(store.claim_job(worker, 3600.0).await.unwrap().unwrap().1);
     }
     let claim = start.elapsed().as_secs_f64() * 1e3 / f64::from(OPERATIONS);
-    let held = &leases[..1];
+    let held = &[(leases[0].clone(), 0)];
     let start = Instant::now();
     for _ in 0..OPERATIONS {
         store.heartbeat(worker, held, 3600.0).await.unwrap();
@@ -145,7 +145,7 @@ async fn coordination_costs(url: &str) -> (f64, f64, f64) {
     let start = Instant::now();
     for lease in leases.iter().take(writes) {
         let evaluation = store.evaluation_of_job(lease.job).await.unwrap().unwrap().id;
-        store.store_episodes(lease, &[(evaluation, &batch)], BATCH_ROWS).await.unwrap();
+        store.store_episodes(lease, &[(evaluation, &batch)], BATCH_ROWS, None).await.unwrap();
     }
     let write = start.elapsed().as_secs_f64() * 1e3 / writes as f64;
     (claim, heartbeat, write)

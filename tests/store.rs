@@ -42,8 +42,8 @@ async fn round_trip(store: &Store) {
     let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
     let written = awkward_episodes(2500);
     // One batch of many rows (bulk), then one of a few (a plain insert on PostgreSQL).
-    store.store_episodes(&lease, &[(evaluation, &written[..2490])], 2490).await.unwrap();
-    store.store_episodes(&lease, &[(evaluation, &written[2490..])], 2500).await.unwrap();
+    store.store_episodes(&lease, &[(evaluation, &written[..2490])], 2490, None).await.unwrap();
+    store.store_episodes(&lease, &[(evaluation, &written[2490..])], 2500, None).await.unwrap();
     let read = store.episodes_in_range(evaluation, 0, 10_000).await.unwrap();
     assert_eq!(read.len(), written.len());
     for (r, w) in read.iter().zip(&written) {

@@ -329,7 +329,7 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
     let (taken, fresh) = store.claim_job(b, 30.0).await.unwrap().expect("the expired job");
     assert_eq!(taken.id, job.id);
     assert_ne!(stale.token, fresh.token);
-    assert!(store.heartbeat(a, std::slice::from_ref(&stale), 30.0).await.unwrap().is_empty());
+    assert!(store.heartbeat(a, &[(stale.clone(), 0)], 30.0).await.unwrap().is_empty());
 
     let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
     let episode = |index| EpisodeRecord {
@@ -340,14 +340,14 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
         final_time: 0.03,
         decision_ns: 1,
     };
-    let late = store.store_episodes(&stale, &[(evaluation, &[episode(0), episode(1)])], 2).await;
+    let late = store.store_episodes(&stale, &[(evaluation, &[episode(0), episode(1)])], 2, None).await;
     assert!(matches!(late, Err(StoreError::LeaseLost(id)) if id == job.id), "{late:?}");
     assert_eq!(pg.count("episodes").await, 0, "the late write stored nothing");
     assert_eq!(store.job(job.id).await.unwrap().unwrap().progress_done, 0);
-    store.store_episodes(&fresh, &[(evaluation, &[episode(0)])], 1).await.unwrap();
+    store.store_episodes(&fresh, &[(evaluation, &[episode(0)])], 1, None).await.unwrap();
     assert_eq!(pg.count("episodes").await, 1);
     // Nor can the stale holder end the job.
-    let end = store.finish_job(&stale, pegq::domain::JobStatus::Failed, Some("late")).await;
+    let end = store.finish_job(&stale, pegq::domain::JobStatus::Failed, Some("late"), 0).await;
     assert!(matches!(end, Err(StoreError::LeaseLost(_))));
     assert_eq!(store.job(job.id).await.unwrap().unwrap().status, pegq::domain::JobStatus::Running);
 }

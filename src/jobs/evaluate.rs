@@ -14,7 +14,9 @@ impl JobWork for EvaluateParams {
             .await?
             .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
         let cell = CellRunner::new(&[self.to_spec()]).map_err(|e| JobError::Params(e.to_string()))?;
-        let dominated = target_dominated(ctx, &cell, std::slice::from_ref(&evaluation)).await?;
+        let Some(dominated) = target_dominated(ctx, &cell, std::slice::from_ref(&evaluation)).await? else {
+            return Ok(ctx.end_of_stopped_run());
+        };
         let (cell, finished) = run_cell(ctx, cell, vec![evaluation.id], 0, Some(UnitPart::Episodes)).await?;
         if !finished {
             return Ok(ctx.end_of_stopped_run());

@@ -83,15 +83,30 @@ pub struct RunnerConfig {
     pub worker_nice: i32,
 }
 
-/// Flags and counters of a job running in this process.
+/// Flags and counters of a job running in this process (its holder's run, or a unit of it).
 #[derive(Debug)]
 struct RunningJob {
     lease: Lease,
     /// Set by cancellation or shutdown: the engine stops within an episode.
     stop: AtomicBool,
     cancelled: AtomicBool,
-    /// Units of work computed so far (ahead of what is stored by at most a batch).
-    progress: AtomicU64,
+    /// Set when the heartbeat found the lease gone (another worker holds the job now).
+    lease_lost: AtomicBool,
+    /// Work computed so far, in the job's progress measure: the holder's count of the job, or
+    /// a unit's of itself. Ahead of what is stored by at most a batch; the heartbeat records it.
+    progress: Arc<AtomicU64>,
+}
+
+impl RunningJob {
+    fn new(lease: Lease, stopped: bool) -> RunningJob {
+        RunningJob {
+            lease,
+            stop: AtomicBool::new(stopped),
+            cancelled: AtomicBool::new(false),
+            lease_lost: AtomicBool::new(false),
+            progress: Arc::new(AtomicU64::new(0)),
+        }
+    }
 }
 
 /// A job held whole (None) or one of its units computed by a helper.
@@ -270,11 +285,6 @@ impl JobRunner {
         Ok(outcome)
     }
 
-    /// Units of work computed so far by a job running in this process.
-    pub fn live_progress(&self, id: JobId) -> Option<u64> {
-        self.inner.running.lock().expect("running lock").get(&(id, None)).map(|j| j.progress.load(Ordering::Relaxed))
-    }
-
     /// Stop taking jobs, stop the running ones at their next episode, store what they did,
     /// put them back in the queue, and wait for all of that.
     pub async fn shutdown(&self) {
@@ -325,12 +335,17 @@ async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
     let mut shutdown = inner.shutdown.subscribe();
     let interval = heartbeat_interval(inner.config.lease_seconds);
     loop {
-        let leases: Vec<Lease> =
-            inner.running.lock().expect("running lock").values().map(|j| j.lease.clone()).collect();
+        let leases: Vec<(Lease, u64)> = inner
+            .running
+            .lock()
+            .expect("running lock")
+            .values()
+            .map(|j| (j.lease.clone(), j.progress.load(Ordering::Relaxed)))
+            .collect();
         match inner.store.heartbeat(worker, &leases, inner.config.lease_seconds).await {
             Ok(held) => {
                 let running = inner.running.lock().expect("running lock");
-                for lease in &leases {
+                for (lease, _) in &leases {
                     let Some(job) = running.get(&(lease.job, lease.unit)) else { continue };
                     match held.iter().find(|h| h.lease == *lease) {
                         Some(h) if h.cancel_requested => {
@@ -340,6 +355,7 @@ async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
                         Some(_) => {}
                         None => {
                             tracing::warn!(job = %lease.job, "lost the lease of a job (another worker took it over): stopping it here");
+                            job.lease_lost.store(true, Ordering::SeqCst);
                             job.stop.store(true, Ordering::SeqCst);
                         }
                     }
@@ -384,6 +400,28 @@ fn lower_priority(nice: i32) {
     }
     #[cfg(not(target_os = "linux"))]
     let _ = nice;
+}
+
+/// How often a cancelled job's holder looks whether its helpers have stopped.
+const HELPERS_POLL: Duration = Duration::from_millis(50);
+
+/// Before a cancelled job ends: wait until no helper computes a unit of it any more, so that
+/// what they finished before the cancel is stored (they hear it within a heartbeat, stop within
+/// an episode, store and let go). A helper that neither stops nor beats loses its lease, which
+/// bounds the wait.
+async fn wait_for_helpers(inner: &Inner, lease: &Lease) {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(inner.config.lease_seconds + 1.0);
+    while tokio::time::Instant::now() < deadline {
+        match inner.store.helpers_busy(lease).await {
+            Ok(false) => return,
+            Ok(true) => tokio::time::sleep(HELPERS_POLL).await,
+            Err(e) => {
+                tracing::warn!(job = %lease.job, error = %e, "cannot see whether helpers stopped");
+                return;
+            }
+        }
+    }
+    tracing::warn!(job = %lease.job, "helpers of a cancelled job did not stop within their lease");
 }
 
 /// How often an idle worker looks for work nobody announced (units freed by a stopped helper,
@@ -436,12 +474,9 @@ async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
 }
 
 async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaphorePermit) {
-    let handles = Arc::new(RunningJob {
-        lease: lease.clone(),
-        stop: AtomicBool::new(false),
-        cancelled: AtomicBool::new(false),
-        progress: AtomicU64::new(job.progress_done),
-    });
+    // The holder's count starts at 0 and is raised to where the run resumes; the heartbeat
+    // records it only ever upwards (`Store::heartbeat`), so the job's progress never goes back.
+    let handles = Arc::new(RunningJob::new(lease.clone(), false));
     inner.running.lock().expect("running lock").insert((job.id, None), handles.clone());
     // A cancellation recorded before this process registered the job.
     match inner.store.job(job.id).await {
@@ -462,9 +497,14 @@ async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaph
         JobSpec::Evaluate(params) => params.run(&ctx).await,
         JobSpec::Study(params) => params.run(&ctx).await,
     };
+    let done = ctx.handles.progress.load(Ordering::Relaxed);
     let outcome = match result {
         Ok(JobEnd::Completed) => Ok(()),
-        Ok(JobEnd::Cancelled) => inner.store.finish_job(&lease, JobStatus::Cancelled, None).await,
+        Ok(JobEnd::Cancelled) => {
+            wait_for_helpers(&inner, &lease).await;
+            inner.store.finish_job(&lease, JobStatus::Cancelled, None, done).await
+        }
+        Ok(JobEnd::Interrupted) if ctx.handles.lease_lost.load(Ordering::SeqCst) => Err(StoreError::LeaseLost(id)),
         Ok(JobEnd::Interrupted) => {
             tracing::info!(job = %id, "job requeued: it resumes from what it stored");
             inner.store.release(&lease).await
@@ -472,7 +512,7 @@ async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaph
         Err(JobError::Store(e @ StoreError::LeaseLost(_))) => Err(e),
         Err(e) => {
             tracing::error!(job = %id, error = %e, "job failed");
-            inner.store.finish_job(&lease, JobStatus::Failed, Some(&e.to_string())).await
+            inner.store.finish_job(&lease, JobStatus::Failed, Some(&e.to_string()), done).await
         }
     };
     match outcome {

@@ -12,7 +12,7 @@ use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
-use crate::store::{EvaluationRecord, StoreError, UnitPart, UnitState, UNIT_EPISODES};
+use crate::store::{EvaluationRecord, StoreError, Unit, UnitPart, UnitState, UNIT_EPISODES};
 
 /// Episodes read per query when a cell resumes: the units' granularity, so that a unit is a
 /// whole number of pages and a page never holds parts of two units.
@@ -68,7 +68,9 @@ impl<T: Send + 'static, R: Send + 'static> EngineStream<T, R> {
 async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], from: u64) -> Result<u64, JobError> {
     let mut start = from;
     loop {
-        let end = start + RESUME_PAGE_EPISODES;
+        // Pages end on the units' boundaries, so a page never runs from one unit's stored
+        // prefix into the next unit's episodes.
+        let end = (start / RESUME_PAGE_EPISODES + 1) * RESUME_PAGE_EPISODES;
         let mut pages = Vec::with_capacity(ids.len());
         for &id in ids {
             pages.push(ctx.store().episodes_in_range(id, start, end).await?);
@@ -116,7 +118,7 @@ pub(super) async fn run_cell(
     let total = cell.episodes();
     let per_episode = ids.len() as u64;
     let Some(part) = units else {
-        return run_range(ctx, cell, ids, progress_base, start, total).await;
+        return run_range(ctx, cell, ids, progress_base, start, total, None).await;
     };
     loop {
         if start >= total {
@@ -126,14 +128,17 @@ pub(super) async fn run_cell(
             return Ok((cell, false));
         }
         match ctx.store().holder_unit(&ctx.lease, part, start).await? {
-            UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total).await,
+            UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total, None).await,
             UnitState::Mine(unit) => {
-                let (ran, whole) = run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop).await?;
+                // A stopped run may have stored a prefix of it: continue from there.
+                start = resume(ctx, &mut cell, &ids, start).await?;
+                let (ran, whole) =
+                    run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop, Some(unit)).await?;
                 cell = ran;
                 if !whole {
                     return Ok((cell, false));
                 }
-                ctx.store().finish_holder_unit(&ctx.lease, &unit).await?;
+                ctx.store().finish_holder_unit(&ctx.lease, &unit, per_episode).await?;
                 start = unit.stop;
             }
             UnitState::Done(unit) => {
@@ -155,7 +160,8 @@ pub(super) async fn run_cell(
     }
 }
 
-/// Run episodes `start..to` of a cell (everything before is folded) and store them.
+/// Run episodes `start..to` of a cell (everything before is folded) and store them; with
+/// `unit`, the holder's unit they belong to, whose recorded work follows.
 async fn run_range(
     ctx: &JobContext,
     mut cell: CellRunner,
@@ -163,6 +169,7 @@ async fn run_range(
     progress_base: u64,
     start: u64,
     total: u64,
+    unit: Option<Unit>,
 ) -> Result<(CellRunner, bool), JobError> {
     let per_episode = ids.len() as u64;
     ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
@@ -190,6 +197,7 @@ async fn run_range(
     let mut done = start;
     let mut write_error = None;
     while let Some(batch) = stream.next().await {
+        let whole = matches!(batch, CellBatch::Whole(_));
         let (records, progress) = match batch {
             CellBatch::Whole(records) => {
                 let episodes = records[0].len() as u64 / methods_in(&records[0]);
@@ -213,9 +221,17 @@ async fn run_range(
             }
         };
         let stored: u64 = records.iter().map(|r| r.len() as u64).sum();
+        let unit_work = unit.map(|u| {
+            let finished: u64 = if whole {
+                (done - u.start) * per_episode
+            } else {
+                (done - u.start) * per_episode + records.iter().map(|r| finished_episodes(r)).sum::<u64>()
+            };
+            (u.id, finished)
+        });
         let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
             ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
-        if let Err(e) = ctx.store().store_episodes(&ctx.lease, &pairs, progress).await {
+        if let Err(e) = ctx.store().store_episodes(&ctx.lease, &pairs, progress, unit_work).await {
             write_error = Some(e);
             break;
         }
@@ -234,7 +250,7 @@ enum CellBatch {
 }
 
 /// The first index from `start` on that `records` (ordered by index) lacks.
-fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
+pub(super) fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
     let mut next = start;
     for r in records {
         if r.index == next {
@@ -246,6 +262,19 @@ fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
     next
 }
 
+/// How many episodes `records` (one evaluation's, ordered by index) hold.
+pub(super) fn finished_episodes(records: &[EpisodeRecord]) -> u64 {
+    let mut count = 0;
+    let mut last = None;
+    for r in records {
+        if last != Some(r.index) {
+            count += 1;
+            last = Some(r.index);
+        }
+    }
+    count
+}
+
 /// Methods per episode in one evaluation's records of a batch (at least 1).
 fn methods_in(records: &[EpisodeRecord]) -> u64 {
     let Some(first) = records.first() else { return 1 };
@@ -253,22 +282,25 @@ fn methods_in(records: &[EpisodeRecord]) -> u64 {
 }
 
 /// The share of target-dominated games of a cell (computed on the pool the first time and
-/// stored with each of its evaluations; it depends only on the games).
+/// stored with each of its evaluations; it depends only on the games). None when the job was
+/// stopped first.
 pub(super) async fn target_dominated(
     ctx: &JobContext,
     cell: &CellRunner,
     evaluations: &[EvaluationRecord],
-) -> Result<Rate, JobError> {
+) -> Result<Option<Rate>, JobError> {
     if let Some(rate) = evaluations.iter().find_map(|e| e.target_dominated.clone()) {
-        return Ok(rate);
+        return Ok(Some(rate));
     }
     let evaluator = cell.evaluators()[0].clone();
-    let inner = ctx.inner.clone();
-    let rate = tokio::task::spawn_blocking(move || inner.pool.install(|| evaluator.target_dominated()))
-        .await
-        .map_err(|e| JobError::Engine(e.to_string()))?;
+    let (inner, handles) = (ctx.inner.clone(), ctx.handles.clone());
+    let rate =
+        tokio::task::spawn_blocking(move || inner.pool.install(|| evaluator.target_dominated_unless(&handles.stop)))
+            .await
+            .map_err(|e| JobError::Engine(e.to_string()))?;
+    let Some(rate) = rate else { return Ok(None) };
     for e in evaluations {
         ctx.store().set_target_dominated(&ctx.lease, e.id, &rate).await?;
     }
-    Ok(rate)
+    Ok(Some(rate))
 }

@@ -4,7 +4,7 @@
 //! own lease; a holder that would wait on a helper computes a later unit the same way under
 //! the job's lease. The holder uses what they stored when it gets there.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use tokio::sync::OwnedSemaphorePermit;
@@ -21,19 +21,15 @@ const HELPER_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// A helper's run of a unit it claimed.
 pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lease, _permit: OwnedSemaphorePermit) {
-    let handles = Arc::new(RunningJob {
-        lease: lease.clone(),
-        stop: AtomicBool::new(*inner.shutdown.borrow()),
-        cancelled: AtomicBool::new(false),
-        progress: AtomicU64::new(0),
-    });
+    let handles = Arc::new(RunningJob::new(lease.clone(), *inner.shutdown.borrow()));
     let key = (job.id, Some(unit.id));
     inner.running.lock().expect("running lock").insert(key, handles.clone());
     tracing::debug!(job = %job.id, unit = unit.id, part = ?unit.part, start = unit.start, stop = unit.stop, "unit started");
-    let counter = Arc::new(AtomicU64::new(0));
+    let counter = handles.progress.clone();
     let outcome = match compute_unit(&inner, &handles, &job, &unit, &lease, counter).await {
         Ok(true) => Ok(()),
-        // Stopped (cancel, or this worker stopping): the unit goes back, unstored.
+        // Stopped (cancel, or this worker stopping): what it finished is stored, and the unit
+        // goes back.
         Ok(false) => inner.store.release(&lease).await,
         Err(JobError::Store(e @ StoreError::LeaseLost(_))) => Err(e),
         Err(e) => {
@@ -50,31 +46,20 @@ pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lea
 }
 
 /// For a holder whose next unit `busy` a live helper computes: compute the first free unit
-/// after it (counted into the job's live progress as it goes), or wait a moment when there is
-/// none. Returns false when the job was stopped first.
+/// after it, or wait a moment when there is none. Returns false when the job was stopped
+/// first. The unit's work is counted on the unit (the heartbeat records it), and so reaches
+/// the job's progress with every other unit's.
 pub(super) async fn compute_ahead(ctx: &JobContext, busy: &Unit) -> Result<bool, JobError> {
     let Some(ahead) = ctx.store().holder_take_ahead(&ctx.lease, busy).await? else {
         tokio::time::sleep(HELPER_WAIT).await;
         return Ok(true);
     };
-    // The job's live progress only ever grows: what the holder counts when it reaches this
-    // unit is at least what is counted here.
-    let counter = Arc::new(AtomicU64::new(0));
-    let live = ctx.handles.clone();
-    let watch = tokio::spawn({
-        let counter = counter.clone();
-        async move {
-            let mut last = 0;
-            loop {
-                tokio::time::sleep(HELPER_WAIT).await;
-                let now = counter.load(Ordering::Relaxed);
-                live.progress.fetch_add(now - last, Ordering::Relaxed);
-                last = now;
-            }
-        }
-    });
-    let result = compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, counter).await;
-    watch.abort();
+    let lease = Lease { unit: Some(ahead.id), ..ctx.lease.clone() };
+    let entry = Arc::new(RunningJob::new(lease, false));
+    let key = (ctx.job.id, Some(ahead.id));
+    ctx.inner.running.lock().expect("running lock").insert(key, entry.clone());
+    let result = compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, entry.progress.clone()).await;
+    ctx.inner.running.lock().expect("running lock").remove(&key);
     result
 }
 
@@ -143,7 +128,10 @@ async fn compute_unit(
 }
 
 /// Compute the episodes of a shard for every evaluation of `cell` (`ids` in the same order)
-/// and store them, with the unit's done mark, in one transaction.
+/// and store them, with the unit's done mark, in one transaction. Stopped first, it stores
+/// what it finished instead (every finished episode for a cancelled job, which never resumes;
+/// the prefix its evaluations share for an interrupted one, which a resumed run continues
+/// from) and returns false.
 async fn store_shard(
     inner: &Arc<Inner>,
     handles: &Arc<RunningJob>,
@@ -153,26 +141,42 @@ async fn store_shard(
     lease: &Lease,
     counter: Arc<AtomicU64>,
 ) -> Result<bool, JobError> {
-    let Some(records) = unit_records(inner, handles.clone(), cell, unit, counter).await? else {
-        return Ok(false);
+    let (records, whole) = unit_records(inner, handles.clone(), cell, unit, counter).await?;
+    let (records, work) = if whole {
+        let work = (unit.stop - unit.start) * ids.len() as u64;
+        (records, work)
+    } else if handles.cancelled.load(Ordering::SeqCst) {
+        let work = records.iter().map(|r| super::pipeline::finished_episodes(r)).sum();
+        (records, work)
+    } else {
+        let prefix =
+            records.iter().map(|r| super::pipeline::contiguous_from(r, unit.start)).min().unwrap_or(unit.start);
+        let kept: Vec<Vec<EpisodeRecord>> =
+            records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
+        (kept, (prefix - unit.start) * ids.len() as u64)
     };
     let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
         ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
-    inner.store.complete_unit(lease, unit, &pairs).await?;
     let stored: usize = records.iter().map(Vec::len).sum();
+    if whole {
+        inner.store.complete_unit(lease, unit, &pairs).await?;
+    } else if stored > 0 && !handles.lease_lost.load(Ordering::SeqCst) {
+        inner.store.store_unit_part(lease, unit, &pairs, work).await?;
+    }
     inner.metrics.episodes_simulated.fetch_add(stored as u64, Ordering::Relaxed);
-    Ok(true)
+    Ok(whole)
 }
 
-/// A shard's episodes, for each evaluation of `cell`, computed on the pool a batch at a time
-/// without folding them; None when stopped first. `counter` counts the finished episodes.
+/// A shard's episodes that finished, for each evaluation of `cell`, computed on the pool a
+/// batch at a time without folding them, and whether that is all of them (false: stopped
+/// first). `counter` counts the finished (episode, evaluation) pairs.
 async fn unit_records(
     inner: &Arc<Inner>,
     handles: Arc<RunningJob>,
     cell: CellRunner,
     unit: &Unit,
     counter: Arc<AtomicU64>,
-) -> Result<Option<Vec<Vec<EpisodeRecord>>>, JobError> {
+) -> Result<(Vec<Vec<EpisodeRecord>>, bool), JobError> {
     let (pool_inner, range) = (inner.clone(), unit.start..unit.stop);
     tokio::task::spawn_blocking(move || {
         let mut records: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); cell.evaluators().len()];
@@ -181,15 +185,16 @@ async fn unit_records(
             let end = (next + BATCH_EPISODES).min(range.end);
             // One pool task per batch, so that the jobs of this process take turns.
             let batch = pool_inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &counter));
-            if !cell.is_whole(&batch, &(next..end)) {
-                return None;
-            }
+            let whole = cell.is_whole(&batch, &(next..end));
             for (all, part) in records.iter_mut().zip(batch) {
                 all.extend(part);
             }
+            if !whole {
+                return (records, false);
+            }
             next = end;
         }
-        Some(records)
+        (records, true)
     })
     .await
     .map_err(|e| JobError::Engine(e.to_string()))

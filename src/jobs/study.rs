@@ -62,7 +62,9 @@ impl JobWork for StudyParams {
             }
             let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
             let cell = CellRunner::new(&specs).map_err(params_error)?;
-            let dominated = target_dominated(ctx, &cell, &records).await?;
+            let Some(dominated) = target_dominated(ctx, &cell, &records).await? else {
+                return Ok(ctx.end_of_stopped_run());
+            };
             let ids = records.iter().map(|r| r.id).collect();
             let (cell, finished) = run_cell(ctx, cell, ids, progress, Some(UnitPart::Cell(index))).await?;
             if !finished {

@@ -303,6 +303,13 @@ impl Db {
 }
 
 impl Tx {
+    pub fn dialect(&self) -> &'static Dialect {
+        match self {
+            Tx::Sqlite(_) => &super::sqlite::DIALECT,
+            Tx::Postgres(_) => &super::postgres::DIALECT,
+        }
+    }
+
     pub async fn commit(self) -> Result<(), StoreError> {
         on_backend!(self, Tx::Sqlite, Tx::Postgres, |tx| tx.commit().await?);
         Ok(())

@@ -223,12 +223,14 @@ impl Store {
     }
 
     /// Store one batch of episode outcomes of one or more evaluations and the job's progress
-    /// after it, atomically.
+    /// after it, atomically; with `unit`, also raise the work recorded for the holder's unit
+    /// the batch belongs to (its id, its work so far).
     pub async fn store_episodes(
         &self,
         lease: &Lease,
         batches: &[(EvaluationId, &[EpisodeRecord])],
         done: u64,
+        unit: Option<(i64, u64)>,
     ) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
         let stored: usize = batches.iter().map(|b| b.1.len()).sum();
@@ -237,6 +239,9 @@ impl Store {
             insert_episodes(&mut tx, evaluation_id, records).await?;
         }
         set_progress(&mut tx, &self.db, lease.job, done).await?;
+        if let Some((unit, work)) = unit {
+            super::units::raise_progress(&mut tx, unit, work).await?;
+        }
         tx.commit().await
     }
 

@@ -171,14 +171,26 @@ impl Store {
     }
 
     /// Mark a running job finished (failed or cancelled), ending its lease.
-    pub async fn finish_job(&self, lease: &Lease, status: JobStatus, error: Option<&str>) -> Result<(), StoreError> {
+    /// End a running job as `status` (cancelled or failed), with its progress raised to `done`
+    /// (the holder's count) or its units' work, whichever is more.
+    pub async fn finish_job(
+        &self,
+        lease: &Lease,
+        status: JobStatus,
+        error: Option<&str>,
+        done: u64,
+    ) -> Result<(), StoreError> {
         let mut tx = super::leased(&self.db, lease).await?;
+        let d = self.db.dialect();
         let sql = format!(
-            "UPDATE jobs SET status = $1, error = $2, finished_at = {}, {} WHERE id = $3",
-            self.db.dialect().now,
-            super::leases::lease_cleared()
+            "UPDATE jobs SET status = $1, error = $2, finished_at = {now}, {cleared}, \
+                 progress_done = {max}(progress_done, $4, {units_work}) WHERE id = $3",
+            now = d.now,
+            cleared = super::leases::lease_cleared(),
+            max = d.greatest,
+            units_work = super::units::UNITS_WORK,
         );
-        tx.execute(&sql, args![status.as_str(), error.map(str::to_string), lease.job.0]).await?;
+        tx.execute(&sql, args![status.as_str(), error.map(str::to_string), lease.job.0, done as i64]).await?;
         tx.commit().await
     }
 

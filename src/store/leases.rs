@@ -78,7 +78,7 @@ pub(super) fn new_token() -> String {
 /// transaction and then sees what it wrote.
 pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
     if let Some(unit) = lease.unit {
-        return super::units::check_unit_lease(tx, lease, unit).await;
+        return super::units::check_unit_lease(tx, lease, unit, false).await;
     }
     let sql = "UPDATE jobs SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running'";
     if tx.execute(sql, args![lease.job.0, lease.token.clone()]).await? == 1 {
@@ -184,23 +184,34 @@ impl Store {
         Ok(Some((job, Lease { job: id, token, unit: None })))
     }
 
-    /// Extend the leases `worker` holds by `lease_seconds` and record its heartbeat. Returns
-    /// the leases it still holds, with their jobs' cancel flags; a lease missing from the
-    /// answer was lost (expired and taken over, or the job ended).
+    /// Extend the leases `worker` holds by `lease_seconds`, record the work each has done so
+    /// far (`progress`, in its job's measure: a holder's count of the job, a unit's of itself)
+    /// and the worker's heartbeat. Returns the leases it still holds, with their jobs' cancel
+    /// flags; a lease missing from the answer was lost (expired and taken over, or the job
+    /// ended).
+    ///
+    /// A holder's beat raises its job's progress to the larger of its own count and the sum
+    /// of the job's units, so the work of helpers shows in the job within a beat; progress is
+    /// never lowered.
     pub async fn heartbeat(
         &self,
         worker: WorkerId,
-        leases: &[Lease],
+        leases: &[(Lease, u64)],
         lease_seconds: f64,
     ) -> Result<Vec<HeldLease>, StoreError> {
         let d = self.db.dialect();
         let mut tx = self.db.begin().await?;
         // Job rows before the worker's row: the order every write transaction of a job takes
         // them in (its lease check, then its worker's counters), so the two never deadlock.
+        // The units' sum is a plain read: it locks none of their rows.
         let sql = format!(
-            "UPDATE jobs SET lease_expires_at = {} WHERE id = $2 AND lease_token = $3 AND status = 'running' \
+            "UPDATE jobs SET lease_expires_at = {later}, \
+                 progress_done = {max}(progress_done, $4, {units_work}) \
+             WHERE id = $2 AND lease_token = $3 AND status = 'running' \
              RETURNING cancel_requested",
-            (d.later)("$1")
+            later = (d.later)("$1"),
+            max = d.greatest,
+            units_work = super::units::UNITS_WORK,
         );
         // A job's units held under its token, and helpers' units, after the job rows.
         let job_units = format!(
@@ -208,20 +219,26 @@ impl Store {
             (d.later)("$1")
         );
         let unit_sql = format!(
-            "UPDATE units SET lease_expires_at = {} WHERE id = $2 AND lease_token = $3 AND status = 'running' \
+            "UPDATE units SET lease_expires_at = {}, progress = {}(progress, $4) \
+             WHERE id = $2 AND lease_token = $3 AND status = 'running' \
              RETURNING (SELECT cancel_requested FROM jobs WHERE jobs.id = units.job_id) AS cancel_requested",
-            (d.later)("$1")
+            (d.later)("$1"),
+            d.greatest,
         );
         let mut held = Vec::new();
-        for lease in leases.iter().filter(|l| l.unit.is_none()) {
-            if let Some(row) = tx.fetch_optional(&sql, args![lease_seconds, lease.job.0, lease.token.clone()]).await? {
+        for (lease, done) in leases.iter().filter(|l| l.0.unit.is_none()) {
+            let row =
+                tx.fetch_optional(&sql, args![lease_seconds, lease.job.0, lease.token.clone(), *done as i64]).await?;
+            if let Some(row) = row {
                 held.push(HeldLease { lease: lease.clone(), cancel_requested: row.get("cancel_requested")? });
                 tx.execute(&job_units, args![lease_seconds, lease.job.0, lease.token.clone()]).await?;
             }
         }
-        for lease in leases.iter().filter(|l| l.unit.is_some()) {
+        for (lease, done) in leases.iter().filter(|l| l.0.unit.is_some()) {
             let unit = lease.unit.expect("filtered");
-            if let Some(row) = tx.fetch_optional(&unit_sql, args![lease_seconds, unit, lease.token.clone()]).await? {
+            let row =
+                tx.fetch_optional(&unit_sql, args![lease_seconds, unit, lease.token.clone(), *done as i64]).await?;
+            if let Some(row) = row {
                 held.push(HeldLease { lease: lease.clone(), cancel_requested: row.get("cancel_requested")? });
             }
         }
@@ -239,9 +256,13 @@ impl Store {
             lease_cleared()
         );
         if lease.unit.is_none() {
+            // Its progress keeps what its units did: the run that resumes it starts from there.
             let sql = format!(
-                "UPDATE jobs SET status = 'queued', worker_id = NULL, {} WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-                lease_cleared()
+                "UPDATE jobs SET status = 'queued', worker_id = NULL, {}, progress_done = {}(progress_done, {}) \
+                 WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+                lease_cleared(),
+                self.db.dialect().greatest,
+                super::units::UNITS_WORK,
             );
             tx.execute(&sql, args![lease.job.0, lease.token.clone()]).await?;
         }

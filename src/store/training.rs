@@ -126,8 +126,9 @@ impl Store {
         insert_log(&mut tx, job_id, 0, logs).await?;
         // A run past its configured episodes (not yet converged) grows its total with it.
         let sql = format!(
-            "UPDATE jobs SET checkpoint = $1, progress_done = $2, progress_total = {}(progress_total, $2) WHERE id = $3",
-            self.db.dialect().greatest
+            "UPDATE jobs SET checkpoint = $1, progress_done = {max}(progress_done, $2), progress_total = {max}(progress_total, $2) \
+             WHERE id = $3",
+            max = self.db.dialect().greatest
         );
         tx.execute(&sql, vec![Arg::json(state)?, (state.episodes_done as i64).into(), job_id.0.into()]).await?;
         tx.commit().await
@@ -189,7 +190,7 @@ impl Store {
             set_progress(&mut tx, &self.db, job_id, progress_done).await?;
         }
         if let Some(unit) = unit {
-            super::units::mark_done(&mut tx, unit).await?;
+            super::units::mark_done(&mut tx, unit, 1).await?;
         }
         tx.commit().await?;
         Ok(id)

@@ -180,12 +180,26 @@ async fn insert_units(tx: &mut Tx, job: JobId, units: &[(UnitPart, u64, u64)]) -
 const UNIT_READY: &str = "(u.kind <> 'cell' OR NOT EXISTS (SELECT 1 FROM units t WHERE t.job_id = u.job_id \
                           AND t.kind = 'training' AND t.status <> 'done'))";
 
+/// The sum of the work the units of job `jobs.id` have done (in an `UPDATE jobs`).
+pub(super) const UNITS_WORK: &str =
+    "CAST((SELECT COALESCE(SUM(u.progress), 0) FROM units u WHERE u.job_id = jobs.id) AS BIGINT)";
+
 /// Fail with [`StoreError::LeaseLost`] unless a helper's `lease` still holds its unit, of a
-/// job still running and not being cancelled.
-pub(super) async fn check_unit_lease(tx: &mut Tx, lease: &Lease, unit: i64) -> Result<(), StoreError> {
-    let sql = "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
-               AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running' AND NOT j.cancel_requested)";
-    if tx.execute(sql, args![unit, lease.token.clone()]).await? == 1 {
+/// job still running and (unless `cancelling` is allowed) not being cancelled. A helper stopped
+/// by a cancel stores what it finished under `cancelling`: the holder ends the job only after
+/// its helpers have stopped (see `Store::helpers_busy`).
+pub(super) async fn check_unit_lease(
+    tx: &mut Tx,
+    lease: &Lease,
+    unit: i64,
+    cancelling: bool,
+) -> Result<(), StoreError> {
+    let sql = format!(
+        "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
+         AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running'{})",
+        if cancelling { "" } else { " AND NOT j.cancel_requested" }
+    );
+    if tx.execute(&sql, args![unit, lease.token.clone()]).await? == 1 {
         Ok(())
     } else {
         Err(StoreError::LeaseLost(lease.job))
@@ -226,8 +240,8 @@ impl Store {
 
     /// Store a whole shard (the episodes of each of its evaluations) and mark it done,
     /// atomically, if the lease still holds: a helper's lease on the unit, or the holder's on
-    /// the job (for a unit it took ahead of its place). What a holder stored of the shard
-    /// before it stopped is replaced (by the same episodes: they depend only on the seed).
+    /// the job (for a unit it took ahead of its place). What was stored of the shard before
+    /// (a stopped run's prefix) is replaced, by the same episodes: they depend only on the seed.
     pub async fn complete_unit(
         &self,
         lease: &Lease,
@@ -235,16 +249,41 @@ impl Store {
         evaluations: &[(EvaluationId, &[EpisodeRecord])],
     ) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
-        let mut stored = 0;
-        for &(evaluation, records) in evaluations {
-            let sql = "DELETE FROM episodes WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3";
-            tx.execute(sql, args![evaluation.0, unit.start as i64, unit.stop as i64]).await?;
-            super::evaluations::insert_episodes(&mut tx, evaluation, records).await?;
-            stored += records.len();
-        }
-        count_unit_episodes(&mut tx, unit.id, stored).await?;
-        mark_done(&mut tx, unit.id).await?;
+        replace_shard(&mut tx, unit, evaluations).await?;
+        mark_done(&mut tx, unit.id, evaluations.len() as u64).await?;
         tx.commit().await
+    }
+
+    /// Store what a stopped run finished of a shard (`work` of it, in the job's measure),
+    /// leaving the unit unfinished, in place of what was stored of it before. A cancelled
+    /// job's helper may still store here: every episode computed before a cancel is kept.
+    pub async fn store_unit_part(
+        &self,
+        lease: &Lease,
+        unit: &Unit,
+        evaluations: &[(EvaluationId, &[EpisodeRecord])],
+        work: u64,
+    ) -> Result<(), StoreError> {
+        let mut tx = self.db.begin().await?;
+        match lease.unit {
+            Some(id) => check_unit_lease(&mut tx, lease, id, true).await?,
+            None => leases::check_lease(&mut tx, lease).await?,
+        }
+        replace_shard(&mut tx, unit, evaluations).await?;
+        raise_progress(&mut tx, unit.id, work).await?;
+        tx.commit().await
+    }
+
+    /// Whether helpers (workers other than the job's holder) still compute units of the job
+    /// under a live lease: a cancelled job ends once they have stored what they finished.
+    pub async fn helpers_busy(&self, lease: &Lease) -> Result<bool, StoreError> {
+        let sql = format!(
+            "SELECT COUNT(*) AS n FROM units WHERE job_id = $1 AND status = 'running' \
+             AND lease_token <> $2 AND lease_expires_at > {}",
+            self.db.dialect().now
+        );
+        let row = self.db.fetch_optional(&sql, args![lease.job.0, lease.token.clone()]).await?;
+        Ok(row.map(|r| r.count("n")).transpose()?.unwrap_or(0) > 0)
     }
 
     /// The holder's view of its job's unit of `part` that holds `episode`, taking it when it
@@ -311,14 +350,37 @@ impl Store {
         Ok(())
     }
 
-    /// The holder finished computing a unit of its own (whose results it stored as it went).
-    pub async fn finish_holder_unit(&self, lease: &Lease, unit: &Unit) -> Result<(), StoreError> {
+    /// The holder finished computing a unit of its own (whose results it stored as it went,
+    /// for each of `per_episode` evaluations).
+    pub async fn finish_holder_unit(&self, lease: &Lease, unit: &Unit, per_episode: u64) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
-        let sql =
-            format!("UPDATE units SET status = 'done', {} WHERE id = $1 AND lease_token = $2", leases::lease_cleared());
-        tx.execute(&sql, args![unit.id, lease.token.clone()]).await?;
+        mark_done(&mut tx, unit.id, per_episode).await?;
         tx.commit().await
     }
+}
+
+/// Replace whatever is stored of a shard's episodes by `evaluations`' records, counting them
+/// to the worker whose lease the unit is under.
+async fn replace_shard(
+    tx: &mut Tx,
+    unit: &Unit,
+    evaluations: &[(EvaluationId, &[EpisodeRecord])],
+) -> Result<(), StoreError> {
+    let mut stored = 0;
+    for &(evaluation, records) in evaluations {
+        let sql = "DELETE FROM episodes WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3";
+        tx.execute(sql, args![evaluation.0, unit.start as i64, unit.stop as i64]).await?;
+        super::evaluations::insert_episodes(tx, evaluation, records).await?;
+        stored += records.len();
+    }
+    count_unit_episodes(tx, unit.id, stored).await
+}
+
+/// Raise a unit's recorded work to `work` (never lower it).
+pub(super) async fn raise_progress(tx: &mut Tx, unit: i64, work: u64) -> Result<(), StoreError> {
+    let sql = format!("UPDATE units SET progress = {}(progress, $1) WHERE id = $2", tx.dialect().greatest);
+    tx.execute(&sql, args![work as i64, unit]).await?;
+    Ok(())
 }
 
 /// Assignments that put a unit under the lease of its job's holder (`$1` the job, `$2` its
@@ -333,10 +395,14 @@ pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: i64, episodes: usize)
     Ok(())
 }
 
-/// Mark a unit done (inside the transaction that stored its results).
-pub(super) async fn mark_done(tx: &mut Tx, unit: i64) -> Result<(), StoreError> {
-    let sql = format!("UPDATE units SET status = 'done', {} WHERE id = $1", leases::lease_cleared());
-    tx.execute(&sql, args![unit]).await?;
+/// Mark a unit done (inside the transaction that stored its results): all its work is done,
+/// its episodes for each of `per_episode` evaluations (1 for a training run).
+pub(super) async fn mark_done(tx: &mut Tx, unit: i64, per_episode: u64) -> Result<(), StoreError> {
+    let sql = format!(
+        "UPDATE units SET status = 'done', progress = (stop - start) * $2, {} WHERE id = $1",
+        leases::lease_cleared()
+    );
+    tx.execute(&sql, args![unit, per_episode as i64]).await?;
     Ok(())
 }
 

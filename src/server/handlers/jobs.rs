@@ -20,17 +20,16 @@ use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::{CancelOutcome, Job, JobFilter};
 
-pub(super) fn job_json(job: &Job, live_progress: Option<u64>) -> Value {
+pub(super) fn job_json(job: &Job) -> Value {
     let result = match &job.spec {
         JobSpec::Train(_) => job.weights_id.map(|id| json!({ "weights_id": id })),
         JobSpec::Evaluate(_) => job.evaluation_id.map(|id| json!({ "evaluation_id": id })),
         JobSpec::Study(_) => job.study_id.map(|id| json!({ "study_id": id })),
     };
-    // Progress never goes backwards: live counts run ahead of what is stored.
-    let done = match (job.status, live_progress) {
-        (JobStatus::Running, Some(live)) => live.max(job.progress_done),
-        _ => job.progress_done,
-    };
+    // What is stored, which the holder's heartbeat raises at least once a second with its
+    // own count and its helpers' units: shown from any process, and never lowered (a count
+    // kept only in memory would go back after a crash).
+    let done = job.progress_done;
     json!({
         "id": job.id,
         "kind": job.kind(),
@@ -67,7 +66,7 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
         e @ SubmitError::QueueFull(_) => ApiError::queue_full(e.to_string()),
         SubmitError::Store(e) => ApiError::from(e),
     })?;
-    Ok((StatusCode::ACCEPTED, Json(job_json(&job, None))).into_response())
+    Ok((StatusCode::ACCEPTED, Json(job_json(&job))).into_response())
 }
 
 pub async fn list_jobs(
@@ -81,7 +80,7 @@ pub async fn list_jobs(
     q.finish()?;
     let jobs = state.store.jobs(&filter, limit, before).await?;
     let next = next_cursor(&jobs, limit, |j| j.id.to_string());
-    let items = jobs.iter().map(|j| job_json(j, state.runner.live_progress(j.id))).collect();
+    let items = jobs.iter().map(job_json).collect();
     Ok(page_json("jobs", items, next))
 }
 
@@ -92,7 +91,7 @@ async fn find_job(state: &AppState, raw: &str) -> ApiResult<Job> {
 
 pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
     let job = find_job(&state, &id).await?;
-    Ok(Json(job_json(&job, state.runner.live_progress(job.id))))
+    Ok(Json(job_json(&job)))
 }
 
 pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
@@ -104,7 +103,7 @@ pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -
         }
         CancelOutcome::CancelledQueued | CancelOutcome::Requested => {
             let job = state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
-            Ok((StatusCode::ACCEPTED, Json(job_json(&job, state.runner.live_progress(id)))).into_response())
+            Ok((StatusCode::ACCEPTED, Json(job_json(&job))).into_response())
         }
     }
 }

@@ -34,12 +34,9 @@ pub struct JobRow {
 }
 
 impl JobRow {
-    fn of(job: &Job, live_progress: Option<u64>) -> Self {
-        // As in the API: live counts run ahead of the stored ones, never behind.
-        let done = match (job.status, live_progress) {
-            (JobStatus::Running, Some(live)) => live.max(job.progress_done),
-            _ => job.progress_done,
-        };
+    fn of(job: &Job) -> Self {
+        // As in the API: the stored progress, which the holder's heartbeat keeps live.
+        let done = job.progress_done;
         let link = match &job.spec {
             JobSpec::Train(_) => job.weights_id.map(|id| (format!("/ui/weights/{id}"), format!("weights {id}"))),
             JobSpec::Evaluate(_) => {
@@ -67,7 +64,7 @@ impl JobRow {
 
 async fn job_row(state: &AppState, id: JobId) -> Result<JobRow, ApiError> {
     let job = state.store.job(id).await?.ok_or_else(|| ApiError::internal(format!("job {id} is missing")))?;
-    Ok(JobRow::of(&job, state.runner.live_progress(id)))
+    Ok(JobRow::of(&job))
 }
 
 /// A query parameter of a filter form, where the empty choice means "any".
@@ -139,7 +136,7 @@ pub async fn index_page(State(state): State<AppState>, Query(q): Query<HashMap<S
     });
     let page = IndexPage {
         newest: jobs.first().map_or(0, |j| j.id.0),
-        jobs: jobs.iter().map(|j| JobRow::of(j, state.runner.live_progress(j.id))).collect(),
+        jobs: jobs.iter().map(JobRow::of).collect(),
         kinds: choices(JobKind::ALL.map(JobKind::as_str), kind.map(JobKind::as_str)),
         statuses: choices(JobStatus::ALL.map(JobStatus::as_str), status.map(JobStatus::as_str)),
         filtered: kind.is_some() || status.is_some(),
