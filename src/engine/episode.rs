@@ -184,6 +184,10 @@ pub fn run_episode(
         if let Some(end) = end {
             break end;
         }
+        if super::interrupt::requested() {
+            // Cut short: the caller drops this result (see `interrupt::unless_stopped`).
+            break StepEnd { outcome: Outcome::Timeout, fraction: 1.0 };
+        }
         let started = Instant::now();
         let decision = policy.decide(game, &state, rng);
         decision_ns += started.elapsed().as_nanos() as u64;

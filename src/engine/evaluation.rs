@@ -142,18 +142,33 @@ impl Evaluator {
     /// How many of episodes `range` start target-dominated (see
     /// [`EvaluationReport::target_dominated`]), counted in parallel.
     pub fn count_target_dominated(&self, range: Range<u64>) -> u64 {
-        range
+        self.count_target_dominated_unless(range, &AtomicBool::new(false)).expect("never stopped")
+    }
+
+    /// Like [`Evaluator::count_target_dominated`], but None once `stop` is set (a large game
+    /// of many episodes takes long).
+    pub fn count_target_dominated_unless(&self, range: Range<u64>, stop: &AtomicBool) -> Option<u64> {
+        let count = range
             .into_par_iter()
             .filter(|&index| {
+                if stop.load(Ordering::Relaxed) {
+                    return false;
+                }
                 let state = self.initial_conditions(index).to_state();
                 target_dominated(&self.game, state.evader, &state.pursuers, state.target)
             })
-            .count() as u64
+            .count() as u64;
+        (!stop.load(Ordering::Relaxed)).then_some(count)
     }
 
     /// The target-dominated share of the whole evaluation.
     pub fn target_dominated(&self) -> Rate {
         Rate::of(self.count_target_dominated(0..self.episodes), self.episodes)
+    }
+
+    /// The target-dominated share of the whole evaluation; None once `stop` is set.
+    pub fn target_dominated_unless(&self, stop: &AtomicBool) -> Option<Rate> {
+        Some(Rate::of(self.count_target_dominated_unless(0..self.episodes, stop)?, self.episodes))
     }
 
     /// Replay episode `index` under `method`, optionally recording the trajectory.
@@ -213,23 +228,25 @@ impl Evaluator {
                     if stop.load(Ordering::Relaxed) {
                         return None;
                     }
-                    let init = self.initial_conditions(index);
-                    let records = self
-                        .methods
-                        .iter()
-                        .zip(policies.iter_mut())
-                        .map(|(&method, policy)| {
-                            let r = self.play_from(method, index, &init, policy.as_mut(), 0, scratch);
-                            EpisodeRecord {
-                                index,
-                                method,
-                                outcome: r.outcome,
-                                stages: r.stages,
-                                final_time: r.final_time,
-                                decision_ns: r.decision_ns,
-                            }
-                        })
-                        .collect();
+                    // Watched inside its stages too: one episode of a large game takes minutes.
+                    let records = crate::engine::interrupt::unless_stopped(stop, || {
+                        let init = self.initial_conditions(index);
+                        self.methods
+                            .iter()
+                            .zip(policies.iter_mut())
+                            .map(|(&method, policy)| {
+                                let r = self.play_from(method, index, &init, policy.as_mut(), 0, scratch);
+                                EpisodeRecord {
+                                    index,
+                                    method,
+                                    outcome: r.outcome,
+                                    stages: r.stages,
+                                    final_time: r.final_time,
+                                    decision_ns: r.decision_ns,
+                                }
+                            })
+                            .collect::<Vec<_>>()
+                    })?;
                     progress.fetch_add(1, Ordering::Relaxed);
                     Some(records)
                 },

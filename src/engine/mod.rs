@@ -7,6 +7,7 @@ pub mod dynamics;
 pub mod episode;
 pub mod evaluation;
 pub mod geometry;
+pub mod interrupt;
 pub mod learning_state;
 pub mod params;
 pub mod policy;

@@ -9,7 +9,7 @@
 //! in v makes them sum to one), so one solve gives both strategies.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{DefaultInfo, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 use super::{pure_strategy, PayoffMatrix, Solution, SolveError};
 
@@ -72,6 +72,8 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
         .map_err(|e| SolveError::Lp(format!("bad solver settings: {e:?}")))?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
         .map_err(|e| SolveError::Lp(format!("could not set up the LP: {e:?}")))?;
+    // A large game takes seconds: a job's stop is heard between iterations.
+    solver.set_termination_callback(|_: &DefaultInfo<f64>| crate::engine::interrupt::requested());
     solver.solve();
     let solution = &solver.solution;
     match solution.status {
