@@ -263,6 +263,16 @@ struct ServeArgs {
     /// with a clear error, and the server and every earlier result stay [no limit].
     #[arg(long)]
     max_database_mib: Option<u64>,
+    /// Event streams (/v1/events, /v1/jobs/{id}/events) open at once; beyond, 503.
+    #[arg(long, default_value_t = pegq::server::DEFAULT_MAX_STREAMS, value_parser = max_streams)]
+    max_streams: usize,
+}
+
+fn max_streams(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(n) if (1..=1_000_000).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from 1 to 1000000, got '{text}'")),
+    }
 }
 
 #[derive(Args)]
@@ -472,6 +482,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
             max_database_bytes: args.max_database_mib.map(|m| m.saturating_mul(1 << 20)),
             api_token,
             read_token,
+            max_streams: args.max_streams,
         };
         let server = pegq::server::Server::start(&config).await.map_err(|e| Failure::Runtime(e.to_string()))?;
         println!("pegq listening on http://{}", server.addr);

@@ -53,7 +53,16 @@ pub struct ServerConfig {
     pub api_token: Option<String>,
     /// When set (with `api_token`), this token may read (GET) but not submit or cancel.
     pub read_token: Option<String>,
+    /// Event streams open at once; beyond, `/v1/events` and `/v1/jobs/{id}/events` get 503.
+    pub max_streams: usize,
 }
+
+/// Default of [`ServerConfig::max_streams`]: a dashboard tab holds one or two.
+pub const DEFAULT_MAX_STREAMS: usize = 4096;
+
+/// How long a stopping server waits for its requests to finish before it stops serving them
+/// (event streams end at once; a slow download is cut).
+pub const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// The database URL for `--database`: `sqlite://PATH`, `sqlite:PATH`, a plain path (SQLite),
 /// or `postgres://USER@HOST[:PORT]/DB`.
@@ -85,6 +94,8 @@ pub struct AppState {
     pub store: Store,
     pub runner: JobRunner,
     pub metrics: Arc<Metrics>,
+    /// The shared poller of the event streams.
+    pub events: handlers::EventHub,
     api_token: Option<Arc<str>>,
     read_token: Option<Arc<str>>,
 }
@@ -241,6 +252,8 @@ pub struct Server {
     router: Router,
     listener: tokio::net::TcpListener,
     runner: JobRunner,
+    /// Turned true when the server starts stopping: event streams end on it.
+    stopping: tokio::sync::watch::Sender<bool>,
 }
 
 impl Server {
@@ -274,22 +287,42 @@ impl Server {
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");
         }
+        let (stopping, stopping_seen) = tokio::sync::watch::channel(false);
+        let events = handlers::EventHub::start(store.clone(), config.max_streams, stopping_seen);
         let state = AppState {
             store,
             runner: runner.clone(),
             metrics,
+            events,
             api_token: config.api_token.as_deref().map(Arc::from),
             read_token: config.read_token.as_deref().map(Arc::from),
         };
-        Ok(Server { addr, router: router(state), listener, runner })
+        Ok(Server { addr, router: router(state), listener, runner, stopping })
     }
 
-    /// Serve until `shutdown` resolves; then finish in-flight requests, checkpoint and
-    /// requeue running jobs, and return.
+    /// Serve until `shutdown` resolves; then end the event streams, finish in-flight requests
+    /// (for at most [`SHUTDOWN_GRACE`]), checkpoint and requeue running jobs, and return.
     pub async fn run(self, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), ServerError> {
-        axum::serve(self.listener, self.router).with_graceful_shutdown(shutdown).await?;
+        let Server { listener, router, runner, stopping, .. } = self;
+        let (stopped_tx, mut stopped_rx) = tokio::sync::watch::channel(false);
+        let signal = async move {
+            shutdown.await;
+            let _ = stopping.send(true);
+            let _ = stopped_tx.send(true);
+        };
+        let serving =
+            std::future::IntoFuture::into_future(axum::serve(listener, router).with_graceful_shutdown(signal));
+        tokio::pin!(serving);
+        let grace = async move {
+            let _ = stopped_rx.wait_for(|&stopped| stopped).await;
+            tokio::time::sleep(SHUTDOWN_GRACE).await;
+        };
+        tokio::select! {
+            served = &mut serving => served?,
+            _ = grace => tracing::warn!(grace = ?SHUTDOWN_GRACE, "requests still open after the grace period: stopping anyway"),
+        }
         tracing::info!("stopping: checkpointing running jobs");
-        self.runner.shutdown().await;
+        runner.shutdown().await;
         Ok(())
     }
 }

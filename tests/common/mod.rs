@@ -65,6 +65,24 @@ impl ServerProcess {
     pub fn terminate(mut self) -> std::process::ExitStatus {
         terminate(self.child.take().expect("running"))
     }
+
+    /// SIGTERM, then wait at most `limit` for the process to exit; None if it is still running
+    /// then (it is killed).
+    pub fn terminate_within(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let mut child = self.child.take().expect("running");
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + limit;
+        while Instant::now() < deadline {
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        kill(Some(child));
+        None
+    }
 }
 
 fn kill(child: Option<Child>) {
@@ -216,6 +234,24 @@ impl WorkerProcess {
     /// SIGTERM, then wait for a clean exit.
     pub fn terminate(mut self) -> std::process::ExitStatus {
         terminate(self.child.take().expect("running"))
+    }
+
+    /// SIGTERM, then wait at most `limit` for the process to exit; None if it is still running
+    /// then (it is killed).
+    pub fn terminate_within(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let mut child = self.child.take().expect("running");
+        unsafe {
+            libc::kill(child.id() as i32, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + limit;
+        while Instant::now() < deadline {
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        kill(Some(child));
+        None
     }
 }
 

@@ -10,7 +10,7 @@ mod weights;
 mod workers;
 
 pub use evaluations::{get_evaluation, list_episodes, list_evaluations, rates_svg, trajectory, trajectory_svg};
-pub use events::{all_events, job_events};
+pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
