@@ -8,10 +8,17 @@ info:
     and evaluation jobs, fetch learned weight vectors, and query capture and success rates.
 
     Every error is `{"error": {"code", "message", "field"}}`: 400 for malformed JSON, 401 for a
-    missing or wrong token, 403 for the read token on a POST, 404 for unknown ids and routes,
-    409 for cancelling a finished job, 413 for bodies over 1 MiB, 422 for invalid parameters
-    (with `field` naming the parameter; input quoted back is cut to a short prefix), 429 with
-    `Retry-After` when the queue is full.
+    missing or wrong token, 403 for the read token on a POST and for a write from another site,
+    404 for unknown ids and routes, 409 for cancelling a finished job, 413 for bodies over 1 MiB,
+    415 for an API write whose body is not `Content-Type: application/json`, 422 for invalid
+    parameters (with `field` naming the parameter; input quoted back is cut to a short prefix),
+    429 with `Retry-After` when the queue is full, 503 when the database does not answer or
+    too many event streams are open.
+
+    Writes (POST) from another site are refused with 403, with or without a token: a request
+    whose `Origin` is not this server, or that the browser marks `Sec-Fetch-Site: cross-site`
+    or `same-site`. Callers that send neither header (curl, scripts, generated clients) are
+    unaffected.
 
     Tokens: with PEGQ_API_TOKEN set, every route but /healthz needs
     `Authorization: Bearer <token>` (the scheme in any case); PEGQ_READ_TOKEN, if also set, may
@@ -60,6 +67,7 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "403": { $ref: "#/components/responses/Error" }
         "413": { $ref: "#/components/responses/Error" }
+        "415": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
         "429":
           description: The queue holds --max-queued-jobs jobs; try again after Retry-After seconds
@@ -106,6 +114,7 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "409": { $ref: "#/components/responses/Error" }
+        "415": { $ref: "#/components/responses/Error" }
   /v1/jobs/{id}/events:
     get:
       operationId: jobEvents
@@ -120,6 +129,7 @@ paths:
         "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
   /v1/events:
     get:
       operationId: allEvents
@@ -127,10 +137,12 @@ paths:
       description: |
         First a `status` event for every job, then a `status` event whenever a job's status
         changes (submitted, started, finished) and `progress` events `{"id","done","total"}`
-        while jobs run, at most four a second. The stream does not end.
+        while jobs run, at most four a second. The stream ends only when the server stops.
+        At most --max-streams event streams (of both routes) are open at once; beyond, 503.
       responses:
         "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
   /v1/weights:
     get:
       operationId: listWeights
@@ -415,6 +427,7 @@ paths:
         "200": { description: The solution, content: { application/json: { schema: { $ref: "#/components/schemas/Solution" } } } }
         "400": { $ref: "#/components/responses/Error" }
         "413": { $ref: "#/components/responses/Error" }
+        "415": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
   /healthz:
@@ -528,8 +541,9 @@ paths:
                 token: { type: string }
                 next: { type: string }
       responses:
-        "303": { description: Signed in; back to `next`, headers: { Set-Cookie: { schema: { type: string } } } }
+        "303": { description: "Signed in; back to `next` if it is a path of this server (one leading `/`, no backslash, control character or space), else to `/`", headers: { Set-Cookie: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Page" }
+        "403": { description: The form was posted from another site, content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } } }
         "415": { description: The body is not a form }
         "422": { description: The form lacks `token` }
   /ui/assets/{name}:
@@ -586,7 +600,7 @@ components:
           required: [code, message, field]
           additionalProperties: false
           properties:
-            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal] }
+            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal] }
             message: { type: string }
             field: { type: [string, "null"] }
     Method: { type: string, enum: [m1, m2, m3, seek] }

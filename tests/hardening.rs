@@ -335,3 +335,89 @@ fn unusable_database_files_stop_start_up_naming_the_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(&empty.display().to_string()) && err.contains("readonly"), "{err}");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn writes_need_json_and_a_caller_of_this_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    // No token (the default): only the origin rules stand between another site and a write.
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-concurrent-jobs", "1"], &[]);
+    let c = client();
+    let train = json!({"kind": "train", "params": {"episodes": 3000000}});
+    let (status, job) = post(&c, s.url("/v1/jobs"), &train).await;
+    assert_eq!(status, 202, "a plain JSON client (curl, a script) writes as before");
+    let running = job["id"].as_i64().unwrap();
+    let host = s.base.strip_prefix("http://").unwrap().to_string();
+    let body = train.to_string();
+    let cancel = s.url(&format!("/v1/jobs/{running}/cancel"));
+    let jobs = s.url("/v1/jobs");
+
+    // What another site's page can send without asking first: a text/plain or form body, an
+    // Origin of its own, Sec-Fetch-Site: cross-site.
+    let refused: Vec<(reqwest::RequestBuilder, u16)> = vec![
+        (c.post(&jobs).header("content-type", "text/plain").body(body.clone()), 415),
+        (c.post(&jobs).header("content-type", "application/x-www-form-urlencoded").body(body.clone()), 415),
+        (c.post(&jobs).body(body.clone()), 415),
+        (c.post(&jobs).json(&train).header("origin", "http://evil.example"), 403),
+        (c.post(&jobs).json(&train).header("origin", "null"), 403),
+        (c.post(&jobs).json(&train).header("origin", format!("http://{host}.evil.example")), 403),
+        (c.post(&jobs).json(&train).header("sec-fetch-site", "cross-site"), 403),
+        (c.post(&jobs).json(&train).header("sec-fetch-site", "same-site"), 403),
+        (c.post(&cancel).header("origin", "http://evil.example"), 403),
+        (c.post(&cancel).header("sec-fetch-site", "cross-site"), 403),
+        (c.post(&cancel).header("content-type", "text/plain").body("{}"), 415),
+    ];
+    for (request, expected) in refused {
+        let request = request.build().unwrap();
+        let described = format!("{:?} {:?}", request.headers(), request.body().and_then(|b| b.as_bytes()));
+        let url = request.url().to_string();
+        let (status, error) = checked("post", &url, c.execute(request).await.unwrap()).await;
+        assert_eq!(status, expected, "{described}: {error}");
+        let code = if expected == 403 { "forbidden" } else { "unsupported_media_type" };
+        assert_eq!(error["error"]["code"], code, "{error}");
+    }
+    let (_, list) = get(&c, s.url("/v1/jobs")).await;
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 1, "a refused write queued a job: {list}");
+    let (_, job) = get(&c, s.url(&format!("/v1/jobs/{running}"))).await;
+    assert_eq!(job["status"], "running", "a refused cancel cancelled: {job}");
+
+    // This server's own origin, a JSON type with parameters, and an empty cancel are fine.
+    let r = c
+        .post(&jobs)
+        .header("content-type", "application/json; charset=utf-8")
+        .header("origin", format!("http://{host}"))
+        .header("sec-fetch-site", "same-origin")
+        .body(json!({"kind": "train", "params": {"episodes": 5}}).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+    let r = c.post(&cancel).header("origin", format!("http://{host}")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 202);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sign_in_redirects_only_to_paths_of_this_server() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[("PEGQ_API_TOKEN", "s3cret")]);
+    let c = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
+    for (next, expected) in [
+        ("/%09/evil.example/", "/"),
+        ("/%0A/evil.example/", "/"),
+        ("/%0D%0ASet-Cookie:%20x=1", "/"),
+        ("//evil.example/", "/"),
+        ("/%5Cevil.example", "/"),
+        ("https://evil.example/", "/"),
+        ("/ui/studies/1?x=fixed", "/ui/studies/1?x=fixed"),
+    ] {
+        let r = c
+            .post(s.url("/ui/login"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("token=s3cret&next={next}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 303, "next={next}");
+        assert_eq!(r.headers()["location"], expected, "next={next}");
+        assert_eq!(r.headers().get_all("set-cookie").iter().count(), 1, "next={next}");
+    }
+}

@@ -404,3 +404,69 @@ async fn protected_pages_ask_for_the_token_and_cookies_never_write() {
     assert_eq!(r.status().as_u16(), 401);
     browser.client.clone().close().await.unwrap();
 }
+
+/// A page of another origin (`localhost` against the server's `127.0.0.1`) that tries what a
+/// hostile site would: a `no-cors` fetch with a text/plain JSON body, a plain form post, and a
+/// cancel, all against a server without a token.
+fn attacker_page(target: &str, running: i64) -> String {
+    format!(
+        r#"<!doctype html><html><body><main>
+<form id="f" method="post" action="{target}/v1/jobs" enctype="text/plain" target="sink">
+<input name='{{"kind":"train","params":{{"episodes":10,"ignore":"' value='"}}}}'></form>
+<iframe name="sink"></iframe>
+<script>
+fetch("{target}/v1/jobs", {{method: "POST", mode: "no-cors", headers: {{"Content-Type": "text/plain"}},
+  body: JSON.stringify({{kind: "train", params: {{episodes: 10}}}})}});
+fetch("{target}/v1/jobs/{running}/cancel", {{method: "POST", mode: "no-cors"}});
+document.getElementById("f").submit();
+</script></main></body></html>"#
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_page_of_another_origin_cannot_submit_or_cancel() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-concurrent-jobs", "1"], &[]);
+    let c = client();
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 3000000}})).await;
+    let running = job["id"].as_i64().unwrap();
+
+    // The hostile site, served on another origin of this machine.
+    let page = attacker_page(&s.base, running);
+    let app = axum::Router::new().route("/", axum::routing::get(move || async move { axum::response::Html(page) }));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    browser.client.goto(&format!("http://localhost:{port}/")).await.unwrap();
+    browser.client.wait().for_element(Locator::Css("main")).await.unwrap();
+    // The requests have gone out (and the form's answer loaded in its frame) by now.
+    tokio::time::sleep(Duration::from_secs(2)).await;
+
+    let (_, jobs) = get(&c, s.url("/v1/jobs")).await;
+    assert_eq!(jobs["jobs"].as_array().unwrap().len(), 1, "another site submitted a job: {jobs}");
+    let (_, job) = get(&c, s.url(&format!("/v1/jobs/{running}"))).await;
+    assert_eq!(job["status"], "running", "another site cancelled a job: {job}");
+    post(&c, s.url(&format!("/v1/jobs/{running}/cancel")), &json!({})).await;
+    browser.client.clone().close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn signing_in_never_leads_to_another_origin() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("PEGQ_API_TOKEN", "write-secret")];
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &env);
+    let server = url::Url::parse(&s.base).unwrap();
+    for next in ["/%09/evil.example/", "/%0A/evil.example/", "//evil.example/", "/%5Cevil.example/"] {
+        browser.client.goto(&s.url(&format!("/ui/login?next={next}"))).await.unwrap();
+        let token = browser.client.wait().for_element(Locator::Css("input[name=token]")).await.unwrap();
+        token.send_keys("write-secret").await.unwrap();
+        browser.client.find(Locator::Css("form.login button")).await.unwrap().click().await.unwrap();
+        browser.client.wait().for_element(Locator::Css("form.filters")).await.unwrap();
+        let here = browser.client.current_url().await.unwrap();
+        assert_eq!((here.host_str(), here.port()), (server.host_str(), server.port()), "next={next} led to {here}");
+        assert_eq!(here.path(), "/", "next={next}");
+    }
+    browser.client.clone().close().await.unwrap();
+}

@@ -160,6 +160,7 @@ pub fn router(state: AppState) -> Router {
         }
     });
     api.layer(middleware::from_fn_with_state(state.clone(), authorize))
+        .layer(middleware::from_fn(same_origin_writes))
         .layer(middleware::from_fn_with_state(state.clone(), count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
@@ -180,6 +181,59 @@ async fn count_requests(State(state): State<AppState>, request: Request, next: N
     let response = next.run(request).await;
     state.metrics.count_request(&method, response.status().as_u16());
     response
+}
+
+/// Writes come from this server's own pages or from programs, never from another site's: a
+/// write whose `Origin` is another origin, or that the browser marks `Sec-Fetch-Site:
+/// cross-site` or `same-site`, is refused (403), and an API write with a body must say
+/// `Content-Type: application/json` (415), which a page of another origin cannot send without
+/// asking first (CORS preflight, which this server never grants). Callers that send neither
+/// header (curl, scripts) are unaffected. Checked before the token: so even a server without
+/// one takes no writes from other sites.
+async fn same_origin_writes(request: Request, next: Next) -> Response {
+    if matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD | HttpMethod::OPTIONS) {
+        return next.run(request).await;
+    }
+    let headers = request.headers();
+    if let Some(site) = headers.get("sec-fetch-site") {
+        if !matches!(site.to_str(), Ok("same-origin" | "none")) {
+            return ApiError::forbidden("writes from another site are refused (Sec-Fetch-Site)").into_response();
+        }
+    }
+    if let Some(origin) = headers.get(header::ORIGIN) {
+        let host = headers.get(header::HOST).and_then(|h| h.to_str().ok());
+        if !origin.to_str().is_ok_and(|o| host.is_some_and(|h| same_origin(o, h))) {
+            return ApiError::forbidden("writes from another origin are refused (Origin is not this server)")
+                .into_response();
+        }
+    }
+    let has_body = headers.get(header::CONTENT_LENGTH).is_some_and(|n| n.as_bytes() != b"0")
+        || headers.contains_key(header::TRANSFER_ENCODING);
+    if has_body && !pages::is_page(request.uri().path()) && !is_json(headers.get(header::CONTENT_TYPE)) {
+        return ApiError::unsupported_media_type("a request body must be JSON: send Content-Type: application/json")
+            .into_response();
+    }
+    next.run(request).await
+}
+
+/// Whether an `Origin` (`scheme://host[:port]`) names the host a request was sent to.
+fn same_origin(origin: &str, host: &str) -> bool {
+    let Some((scheme, authority)) = origin.split_once("://") else { return false };
+    let default_port = match scheme {
+        "http" => ":80",
+        "https" => ":443",
+        _ => return false,
+    };
+    let authority = authority.strip_suffix(default_port).unwrap_or(authority);
+    let host = host.strip_suffix(default_port).unwrap_or(host);
+    authority.eq_ignore_ascii_case(host)
+}
+
+/// Whether a Content-Type is JSON (`application/json`, with parameters such as a charset).
+fn is_json(content_type: Option<&axum::http::HeaderValue>) -> bool {
+    let Some(value) = content_type.and_then(|v| v.to_str().ok()) else { return false };
+    let essence = value.split(';').next().unwrap_or("").trim();
+    essence.eq_ignore_ascii_case("application/json")
 }
 
 /// The bearer token of a request (the scheme is case-insensitive, RFC 7235).

@@ -110,9 +110,22 @@ pub struct LoginQuery {
     next: Option<String>,
 }
 
-/// Where to go after signing in: a path on this server, never another site.
+/// Where to go after signing in: a path on this server, never another site; anything else
+/// goes to `/`.
 fn local_path(next: Option<String>) -> String {
-    next.filter(|n| n.starts_with('/') && !n.starts_with("//") && !n.contains('\\')).unwrap_or_else(|| "/".into())
+    next.filter(|n| is_local_path(n)).unwrap_or_else(|| "/".into())
+}
+
+/// Whether `target` is a path of this origin and nothing a browser could read as another
+/// origin: it starts with one `/`, holds no backslash (read as `/`), no control character or
+/// space (browsers drop tabs and newlines, so `/\t/evil.example` becomes `//evil.example`), and
+/// parses as a path with an optional query.
+fn is_local_path(target: &str) -> bool {
+    let mut chars = target.chars();
+    chars.next() == Some('/')
+        && !matches!(chars.next(), Some('/' | '\\'))
+        && !target.chars().any(|c| c == '\\' || c.is_control() || c.is_whitespace())
+        && target.parse::<axum::http::uri::PathAndQuery>().is_ok_and(|p| p.as_str() == target)
 }
 
 pub async fn login_page(Query(q): Query<LoginQuery>) -> Page {
@@ -191,6 +204,28 @@ mod tests {
         assert_eq!(local_path(Some("/ui/weights/3".into())), "/ui/weights/3");
         for elsewhere in ["//evil.example/", "https://evil.example/", "/\\evil.example", "ui"] {
             assert_eq!(local_path(Some(elsewhere.into())), "/", "{elsewhere}");
+        }
+        assert_eq!(local_path(None), "/");
+    }
+
+    #[test]
+    fn only_paths_of_this_origin_are_followed_after_sign_in() {
+        for good in ["/", "/ui/studies/3", "/ui/evaluations/1?method=m1&outcome=captured"] {
+            assert_eq!(local_path(Some(good.into())), good);
+        }
+        for bad in [
+            "//evil.example/",
+            "/\t/evil.example/",
+            "/\n/evil.example/",
+            "/\\evil.example",
+            "\\/evil.example",
+            "/ /evil.example",
+            "https://evil.example/",
+            "evil.example",
+            "/\u{7f}/evil.example",
+            "",
+        ] {
+            assert_eq!(local_path(Some(bad.into())), "/", "{bad:?}");
         }
         assert_eq!(local_path(None), "/");
     }
