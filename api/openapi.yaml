@@ -62,6 +62,7 @@ paths:
                     vary: { pursuers: [4, 5], evader_speed: [0.9, 1.0], pursuit: [relay, relay_intercept] }
                     train: { seeds: 5 }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "400": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -82,6 +83,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of jobs
@@ -100,6 +102,7 @@ paths:
       summary: One job, with progress refreshed live while it runs
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The job, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -109,6 +112,7 @@ paths:
       summary: Cancel a queued or running job (what it stored is kept)
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "403": { $ref: "#/components/responses/Error" }
         "202": { description: Cancelled or cancelling, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -149,6 +153,7 @@ paths:
       summary: Learned weight vectors, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of weight vectors
@@ -166,6 +171,7 @@ paths:
       summary: One weight vector with its training parameters and log summary
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The weights, content: { application/json: { schema: { $ref: "#/components/schemas/Weights" } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -178,6 +184,7 @@ paths:
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
         - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of the log
@@ -200,6 +207,7 @@ paths:
         log stores no per-episode weights, so they are not drawn.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -216,6 +224,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of evaluations
@@ -234,6 +243,7 @@ paths:
       summary: An evaluation's parameters and per-method statistics
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The evaluation, content: { application/json: { schema: { $ref: "#/components/schemas/Evaluation" } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -248,6 +258,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of episodes
@@ -278,6 +289,7 @@ paths:
         - { name: stride, in: query, description: Record every stride-th stage (and the last), schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, description: Most positions in the response, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -288,6 +300,7 @@ paths:
       summary: Studies, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
           description: A page of studies
@@ -306,6 +319,7 @@ paths:
       summary: A study's cells with per-method statistics, the target-dominated share and paired tests
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The study, content: { application/json: { schema: { $ref: "#/components/schemas/Study" } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -320,6 +334,7 @@ paths:
         mean_stages, mean_time_to_target, target_dominated_rate.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
@@ -338,6 +353,7 @@ paths:
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -348,6 +364,7 @@ paths:
       summary: Each method's captured, reached and timeout rates as bars with 95% intervals
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -361,6 +378,7 @@ paths:
         - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -379,6 +397,7 @@ paths:
         - { name: y, in: query, description: "Another varied parameter [the second in name order]", schema: { type: string } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
@@ -392,6 +411,7 @@ paths:
         newest first. A worker holds each job it runs under a lease that its heartbeat extends;
         a job whose lease expired (its worker died) is taken over by another from what it stored.
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "200":
           description: The live workers
           content:
@@ -423,6 +443,7 @@ paths:
                 matrix: { type: array, items: { type: array, items: { type: number } } }
             example: { matrix: [[3, 1], [0, 2]] }
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "403": { $ref: "#/components/responses/Error" }
         "200": { description: The solution, content: { application/json: { schema: { $ref: "#/components/schemas/Solution" } } } }
         "400": { $ref: "#/components/responses/Error" }
@@ -442,6 +463,7 @@ paths:
       operationId: metrics
       summary: Prometheus metrics (jobs by status, episodes simulated, HTTP requests)
       responses:
+        "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: Prometheus text format, content: { text/plain: { schema: { type: string } } } }
   /:
@@ -458,6 +480,7 @@ paths:
         - { name: status, in: query, schema: { type: string, enum: ["", queued, running, succeeded, failed, cancelled] } }
         - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string } }
       responses:
+        "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first, headers: { Location: { schema: { type: string } } } }
         "422": { $ref: "#/components/responses/Page" }
@@ -472,6 +495,7 @@ paths:
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
         - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string } }
       responses:
+        "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
         "404": { $ref: "#/components/responses/Page" }
@@ -488,6 +512,7 @@ paths:
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000 } }
       responses:
+        "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
         "404": { $ref: "#/components/responses/Page" }
@@ -500,6 +525,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
+        "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
         "404": { $ref: "#/components/responses/Page" }
@@ -513,6 +539,7 @@ paths:
         - { $ref: "#/components/parameters/id" }
         - { name: outcome, in: query, schema: { type: string, enum: [captured, reached, timeout] } }
       responses:
+        "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
         "404": { $ref: "#/components/responses/Page" }

@@ -3,7 +3,8 @@
 //! Starts the real server (library entry point, real SQLite file) and measures
 //! 1. per-episode rows stored per second through the store's batched writes, on SQLite and
 //!    (where `PEGQ_TEST_POSTGRES` or the local default answers) PostgreSQL, and
-//! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy.
+//! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy, and
+//! 3. GET /healthz latency with 2000 event streams open (`PEGQ_BENCH_STREAMS_ONLY=1`: only this).
 
 use std::time::{Duration, Instant};
 
@@ -110,6 +111,7 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
         max_concurrent_jobs: 2,
         max_queued_jobs: 10_000,
         max_episodes: 100_000_000,
+        max_job_work: u64::MAX,
         max_database_bytes: None,
         api_token: None,
         read_token: None,
@@ -188,6 +190,55 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
     latencies
 }
 
+/// `pegq serve` in its own process with `streams` event streams of /v1/events open and a job
+/// running (so the streams have progress to send): the latency of /healthz.
+async fn healthz_with_open_streams(dir: &std::path::Path, streams: usize) -> Vec<Duration> {
+    use std::io::BufRead;
+    let db = dir.join("streams.db");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2"])
+        .args(["--database", &format!("sqlite://{}", db.display())])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let base = line.trim().strip_prefix("pegq listening on ").unwrap().to_string();
+    let client = reqwest::Client::builder().pool_max_idle_per_host(streams + 16).build().unwrap();
+    let job = json!({"kind": "evaluate", "params": {"methods": ["m3"], "episodes": 10_000_000}});
+    let response = client.post(format!("{base}/v1/jobs")).json(&job).send().await.unwrap();
+    assert_eq!(response.status().as_u16(), 202);
+    let mut open = Vec::with_capacity(streams);
+    for _ in 0..streams {
+        let response = client.get(format!("{base}/v1/events")).send().await.unwrap();
+        assert_eq!(response.status().as_u16(), 200);
+        // Read them as a dashboard would, so the server's writes never block.
+        open.push(tokio::spawn(async move {
+            let mut response = response;
+            while let Ok(Some(_)) = response.chunk().await {}
+        }));
+    }
+    eprintln!("{streams} event streams open; measuring");
+    let health = reqwest::Client::new();
+    let mut latencies = Vec::with_capacity(REQUESTS);
+    for _ in 0..REQUESTS {
+        let start = Instant::now();
+        let response = health.get(format!("{base}/healthz")).send().await.unwrap();
+        assert_eq!(response.status().as_u16(), 200);
+        let _ = response.bytes().await.unwrap();
+        latencies.push(start.elapsed());
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    for task in open {
+        task.abort();
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    latencies.sort();
+    latencies
+}
+
 fn main() {
     // `cargo test --benches` runs bench targets with --bench absent; do nothing then.
     if !std::env::args().any(|a| a == "--bench") {
@@ -196,20 +247,42 @@ fn main() {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let dir = tempfile::tempdir().unwrap();
     runtime.block_on(async {
+        if std::env::var("PEGQ_BENCH_STREAMS_ONLY").is_err() {
+            rows_and_requests(dir.path()).await;
+        }
+        if std::env::var("PEGQ_BENCH_STORE_ONLY").is_ok() {
+            return;
+        }
+        let streams = 2000;
+        let latencies = healthz_with_open_streams(dir.path(), streams).await;
+        println!(
+            "GET /healthz with {streams} /v1/events streams open and a job running ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            latencies.len(),
+            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
+            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
+            latencies.last().unwrap().as_secs_f64() * 1e3,
+        );
+    });
+}
+
+async fn rows_and_requests(dir: &std::path::Path) {
+    {
         eprintln!("storing {ROWS} rows");
-        let rows_per_s = store_throughput(&format!("sqlite://{}", dir.path().join("rows.db").display())).await;
+        let rows_per_s = store_throughput(&format!("sqlite://{}", dir.join("rows.db").display())).await;
         println!("episode rows stored, SQLite: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
         match bench_postgres().await {
             Some(url) => {
                 let rows_per_s = store_throughput(&url).await;
-                println!("episode rows stored, PostgreSQL: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})");
+                println!(
+                    "episode rows stored, PostgreSQL: {rows_per_s:.0} rows/s ({ROWS} rows in batches of {BATCH_ROWS})"
+                );
             }
             None => println!("episode rows stored, PostgreSQL: skipped (no server at PEGQ_TEST_POSTGRES)"),
         }
         if std::env::var("PEGQ_BENCH_STORE_ONLY").is_ok() {
             return;
         }
-        let latencies = latency_under_load(dir.path()).await;
+        let latencies = latency_under_load(dir).await;
         println!(
             "GET /v1/jobs/{{id}} under load ({REQUESTS} requests, 2 evaluation jobs on 2 workers): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
             percentile(&latencies, 0.50).as_secs_f64() * 1e3,
@@ -217,7 +290,7 @@ fn main() {
             latencies.last().unwrap().as_secs_f64() * 1e3,
         );
         for nice in [0, 10] {
-            let latencies = latency_with_64_connections(dir.path(), nice).await;
+            let latencies = latency_with_64_connections(dir, nice).await;
             println!(
                 "GET /v1/jobs/{{id}}, 64 connections, `pegq serve --worker-nice {nice}` busy with 2 jobs ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
                 latencies.len(),
@@ -226,5 +299,5 @@ fn main() {
                 latencies.last().unwrap().as_secs_f64() * 1e3,
             );
         }
-    });
+    }
 }

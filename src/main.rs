@@ -259,6 +259,10 @@ struct ServeArgs {
     /// Most episodes one evaluation (or training, as max_episodes) may request.
     #[arg(long, default_value_t = 10_000_000)]
     max_episodes: u64,
+    /// Most games one job may play in all (episodes x methods over every cell and M-1 run of
+    /// a study, plus training episodes); a larger job gets 422.
+    #[arg(long, default_value_t = pegq::domain::DEFAULT_MAX_JOB_WORK, value_parser = clap::value_parser!(u64).range(1..))]
+    max_job_work: u64,
     /// Largest size, in MiB, the database may grow to; a job that would grow it further fails
     /// with a clear error, and the server and every earlier result stay [no limit].
     #[arg(long)]
@@ -479,6 +483,7 @@ fn serve(args: ServeArgs) -> Result<(), Failure> {
             max_concurrent_jobs: args.max_concurrent_jobs,
             max_queued_jobs: args.max_queued_jobs,
             max_episodes: args.max_episodes,
+            max_job_work: args.max_job_work,
             max_database_bytes: args.max_database_mib.map(|m| m.saturating_mul(1 << 20)),
             api_token,
             read_token,
@@ -534,6 +539,7 @@ fn worker(args: WorkerArgs) -> Result<(), Failure> {
             // Submissions go through the API, which checks them; a worker only runs jobs.
             max_queued_jobs: u64::MAX,
             max_episodes: u64::MAX,
+            max_job_work: u64::MAX,
         };
         pegq::jobs::run_worker(store, config, pegq::server::shutdown_signal())
             .await

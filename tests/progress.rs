@@ -77,7 +77,8 @@ async fn cancel_keeps_every_computed_episode(c: &reqwest::Client, s: &ServerProc
     assert_eq!(status, 202, "{job}");
     let id = job["id"].as_i64().unwrap();
     let mut seen = ProgressSeen::default();
-    let before = follow(c, s, id, &mut seen, |j| j["progress"]["done"].as_u64().unwrap() >= 5000).await;
+    // Early, while the first shards are still being computed (one is 8,192 episodes).
+    let before = follow(c, s, id, &mut seen, |j| j["progress"]["done"].as_u64().unwrap() >= 2000).await;
     assert_eq!(before["status"], "running", "{before}");
     let (status, _) = post(c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
     assert_eq!(status, 202);

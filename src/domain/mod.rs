@@ -174,12 +174,57 @@ impl JobSpec {
         }
     }
 
+    /// Games the job plays at most (an episode of one method, or a training episode, is
+    /// one): what a server's `--max-job-work` bounds.
+    pub fn work(&self) -> u64 {
+        match self {
+            JobSpec::Train(p) => p.max_episodes,
+            JobSpec::Evaluate(p) => p.episodes.saturating_mul(p.methods.len() as u64),
+            JobSpec::Study(p) => p.work(),
+        }
+    }
+
+    /// Check what a server bounds in a job besides its parameters' own ranges: its work (at
+    /// most `max_work` games) and the size of its resolved parameters, which every listing
+    /// and event repeats (at most [`MAX_RESOLVED_PARAMS_BYTES`]).
+    pub fn check_bounds(&self, max_work: u64) -> Result<(), crate::engine::params::ParamError> {
+        use crate::engine::params::ParamError;
+        let work = self.work();
+        if work > max_work {
+            return Err(ParamError::new(
+                "params",
+                format!(
+                    "the job would play {work} games (episodes x methods over every cell and M-1 run, plus \
+                     training episodes), more than this server's --max-job-work of {max_work}"
+                ),
+            ));
+        }
+        let bytes = serde_json::to_vec(self).map(|v| v.len()).unwrap_or(usize::MAX);
+        if bytes > MAX_RESOLVED_PARAMS_BYTES {
+            return Err(ParamError::new(
+                "params",
+                format!(
+                    "the resolved parameters take {bytes} bytes, more than {MAX_RESOLVED_PARAMS_BYTES}: a study \
+                     repeats its game for every M-1 run (training seed x evader speed); use fewer of them"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The parameters alone, as the API shows them under `params`.
     pub fn params_json(&self) -> serde_json::Value {
         let mut tagged = serde_json::to_value(self).expect("job specs serialize");
         tagged.get_mut("params").map(serde_json::Value::take).unwrap_or_default()
     }
 }
+
+/// Largest resolved job parameters a server stores (JSON bytes): listings and events repeat
+/// them, so one request cannot make every listing huge.
+pub const MAX_RESOLVED_PARAMS_BYTES: usize = 256 * 1024;
+
+/// Default of a server's `--max-job-work`: the games one job may play.
+pub const DEFAULT_MAX_JOB_WORK: u64 = 1_000_000_000;
 
 /// A job as a user submits it: the kind's input, every field optional. The runner resolves it
 /// into a [`JobSpec`] (looking up stored weights it names).

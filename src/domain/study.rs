@@ -277,10 +277,17 @@ impl StudyInput {
             m1_runs: Vec::new(),
             cells,
         };
-        // The cells' evaluations, checked once without M-1 to learn their evader speeds.
+        // The cells' evaluations, checked once without M-1 to learn their evader speeds (a
+        // study of M-1 alone checks its games with a method that needs no weights).
         let mut speeds = Vec::with_capacity(cells);
         for i in 0..cells {
-            let cell = params.cell_input(i).and_then(|input| input.resolve(None, episode_cap));
+            let cell = params.cell_input(i).and_then(|input| {
+                let input = match input.methods().is_empty() {
+                    true => EvaluateInput { methods: Some(vec![Method::Seek]), ..input },
+                    false => input,
+                };
+                input.resolve(None, episode_cap)
+            });
             speeds.push(cell.map_err(|e| in_cell(&params, i, e))?.game.evader_speed);
         }
         if with_m1 {
@@ -428,6 +435,26 @@ impl StudyParams {
     }
 
     /// Progress units: training episodes (as configured) plus every evaluation's episodes.
+    /// Games the study plays at most: every method's episodes in every cell (each M-1 run
+    /// its own method) and every training run's episodes up to its `max_episodes`.
+    pub fn work(&self) -> u64 {
+        let training = self
+            .m1_runs
+            .iter()
+            .map(|r| match r {
+                M1Run::Trained { params, .. } => params.max_episodes,
+                M1Run::Stored { .. } => 0,
+            })
+            .fold(0u64, u64::saturating_add);
+        (0..self.cells).fold(training, |work, i| {
+            let plays = self.cell(i).map_or(0, |c| {
+                let methods = c.base.as_ref().map_or(0, |b| b.methods.len()) + c.m1_runs.len();
+                self.episodes.saturating_mul(methods as u64)
+            });
+            work.saturating_add(plays)
+        })
+    }
+
     pub fn progress_total(&self) -> u64 {
         let training: u64 = self
             .m1_runs

@@ -24,7 +24,7 @@ use tokio::sync::{watch, Notify, OwnedSemaphorePermit, Semaphore};
 use crate::domain::{JobId, JobInput, JobSpec, JobStatus};
 use crate::engine::params::ParamError;
 use crate::engine::policy::QWeights;
-use crate::store::{CancelOutcome, Job, Lease, Store, StoreError, WorkerId, WorkerInfo};
+use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, WorkerId, WorkerInfo};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -78,6 +78,8 @@ pub struct RunnerConfig {
     pub max_queued_jobs: u64,
     /// Most episodes one evaluation (or training, as max_episodes) may ask for.
     pub max_episodes: u64,
+    /// Most games one job may play (see [`JobSpec::work`]).
+    pub max_job_work: u64,
     /// Nice value of the simulation threads (Linux; 0 leaves them at the server's priority),
     /// so that the API answers promptly while simulations keep every core busy.
     pub worker_nice: i32,
@@ -168,6 +170,8 @@ impl JobContext {
 #[derive(Clone)]
 pub struct JobRunner {
     inner: Arc<Inner>,
+    /// The store submissions and cancels go to (see [`JobRunner::answering_through`]).
+    requests: Store,
 }
 
 impl JobRunner {
@@ -229,17 +233,21 @@ impl JobRunner {
             tokio::spawn(dispatch(inner.clone(), worker));
             tokio::spawn(heartbeat(inner.clone(), worker));
         }
-        Ok(JobRunner { inner })
+        let requests = inner.store.clone();
+        Ok(JobRunner { inner, requests })
+    }
+
+    /// This runner with submissions and cancels going through `store` (the same database
+    /// with a shorter wait for a connection: a request is answered promptly).
+    pub fn answering_through(mut self, store: Store) -> JobRunner {
+        self.requests = store;
+        self
     }
 
     /// Resolve a submitted job (defaults, checks, the stored weights it names), queue it and
     /// wake the dispatcher.
     pub async fn submit(&self, input: JobInput) -> Result<Job, SubmitError> {
-        let store = &self.inner.store;
-        let queued = store.job_counts().await?.into_iter().find(|(s, _)| *s == JobStatus::Queued).map_or(0, |c| c.1);
-        if queued >= self.inner.config.max_queued_jobs {
-            return Err(SubmitError::QueueFull(queued));
-        }
+        let store = &self.requests;
         let cap = self.inner.config.max_episodes;
         let spec = match input {
             JobInput::Train(input) => JobSpec::Train(input.resolve(cap)?),
@@ -268,7 +276,12 @@ impl JobRunner {
                 JobSpec::Study(input.resolve(&stored, cap)?)
             }
         };
-        let job = store.insert_job(&spec).await?;
+        // Checked before the queue is: a request that is wrong gets 422 even when it is full.
+        spec.check_bounds(self.inner.config.max_job_work)?;
+        let job = match store.submit_job(&spec, self.inner.config.max_queued_jobs).await? {
+            Admission::Queued(job) => job,
+            Admission::QueueFull(waiting) => return Err(SubmitError::QueueFull(waiting)),
+        };
         self.inner.wake.notify_one();
         tracing::info!(job = %job.id, kind = %job.kind(), "job queued");
         Ok(job)
@@ -277,7 +290,7 @@ impl JobRunner {
     /// Cancel a job: a queued one at once, a running one within an episode (what it stored
     /// is kept).
     pub async fn cancel(&self, id: JobId) -> Result<CancelOutcome, StoreError> {
-        let outcome = self.inner.store.request_cancel(id).await?;
+        let outcome = self.requests.request_cancel(id).await?;
         if outcome == CancelOutcome::Requested {
             // Here at once; a worker of another process hears it by notification or heartbeat.
             self.inner.stop_cancelled(id);

@@ -89,6 +89,10 @@ impl ApiError {
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
+        if e.is_unavailable() {
+            tracing::warn!(error = %e, "the database does not answer");
+            return ApiError::unavailable("the database does not answer; try again later");
+        }
         ApiError::internal(e)
     }
 }

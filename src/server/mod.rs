@@ -38,6 +38,9 @@ pub struct ServerConfig {
     pub max_queued_jobs: u64,
     /// Most episodes one job may ask for (evaluation episodes, training max_episodes).
     pub max_episodes: u64,
+    /// Most games one job may play in all: episodes x methods over every cell and M-1 run,
+    /// plus training episodes ([`crate::domain::JobSpec::work`]).
+    pub max_job_work: u64,
     /// Largest size the database may grow to (SQLite's max_page_count); a job that would
     /// grow it further fails, and the server and every earlier result stay.
     pub max_database_bytes: Option<u64>,
@@ -317,10 +320,15 @@ impl Server {
         let listener = tokio::net::TcpListener::bind(config.addr)
             .await
             .map_err(|source| ServerError::Bind { addr: config.addr, source })?;
-        let store = Store::open(&config.database_url, config.max_database_bytes)
-            .await
-            .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })?
-            .with_unit_episodes(config.unit_episodes);
+        let opened = |patience| async move {
+            Store::open_waiting(&config.database_url, config.max_database_bytes, patience)
+                .await
+                .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })
+                .map(|store| store.with_unit_episodes(config.unit_episodes))
+        };
+        // Jobs wait out a busy moment; requests answer 503 promptly when the database is down.
+        let store = opened(crate::store::JOB_PATIENCE).await?;
+        let requests_store = opened(crate::store::REQUEST_PATIENCE).await?;
         let metrics = Arc::new(Metrics::default());
         let runner = JobRunner::start(
             store.clone(),
@@ -333,18 +341,20 @@ impl Server {
                 max_concurrent_jobs: config.max_concurrent_jobs,
                 max_queued_jobs: config.max_queued_jobs,
                 max_episodes: config.max_episodes,
+                max_job_work: config.max_job_work,
             },
             metrics.clone(),
         )
-        .await?;
+        .await?
+        .answering_through(requests_store.clone());
         let addr = listener.local_addr()?;
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");
         }
         let (stopping, stopping_seen) = tokio::sync::watch::channel(false);
-        let events = handlers::EventHub::start(store.clone(), config.max_streams, stopping_seen);
+        let events = handlers::EventHub::start(requests_store.clone(), config.max_streams, stopping_seen);
         let state = AppState {
-            store,
+            store: requests_store,
             runner: runner.clone(),
             metrics,
             events,

@@ -72,6 +72,26 @@ fn job_from_row(row: &DbRow) -> Result<Job, StoreError> {
     })
 }
 
+/// Where a job stands, without its parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct JobState {
+    pub id: JobId,
+    pub status: JobStatus,
+    pub progress_done: u64,
+    pub progress_total: u64,
+}
+
+/// The key of the PostgreSQL advisory lock submissions take in turn.
+const SUBMISSION_LOCK: i64 = 0x7065_6771_5375_626d; // "pegqSubm"
+
+/// What a submission found.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Admission {
+    Queued(Job),
+    /// The queue already holds this many jobs (at least the limit); nothing was stored.
+    QueueFull(u64),
+}
+
 /// What a cancellation request found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CancelOutcome {
@@ -93,9 +113,24 @@ pub struct JobFilter {
 
 impl Store {
     /// Queue a job, with its evaluation or study row, in one transaction.
+    /// Queue a job, however many wait.
     pub async fn insert_job(&self, spec: &JobSpec) -> Result<Job, StoreError> {
+        match self.submit_job(spec, u64::MAX).await? {
+            Admission::Queued(job) => Ok(job),
+            Admission::QueueFull(n) => Err(StoreError::Corrupt(format!("{n} jobs wait, more than any queue holds"))),
+        }
+    }
+
+    /// Queue a job unless `max_queued` jobs already wait: the count and the insert are one
+    /// atomic step, so concurrent submissions never overfill the queue.
+    pub async fn submit_job(&self, spec: &JobSpec, max_queued: u64) -> Result<Admission, StoreError> {
         let now = self.db.dialect().now;
         let mut tx = self.db.begin().await?;
+        // Submissions take turns: on PostgreSQL by a lock held to the commit; on SQLite the
+        // insert comes first and takes the database's one write lock.
+        if let Tx::Postgres(_) = tx {
+            tx.execute("SELECT pg_advisory_xact_lock($1)", args![SUBMISSION_LOCK]).await?;
+        }
         let sql = format!(
             "INSERT INTO jobs (kind, status, spec, progress_total, created_at) VALUES ($1, 'queued', $2, $3, {now}) RETURNING id"
         );
@@ -103,6 +138,12 @@ impl Store {
             .fetch_one(&sql, vec![spec.kind().as_str().into(), Arg::json(spec)?, (spec.progress_total() as i64).into()])
             .await?;
         let id = JobId(row.get("id")?);
+        let waiting = tx.fetch_one("SELECT COUNT(*) AS n FROM jobs WHERE status = 'queued'", Vec::new()).await?;
+        let before = waiting.count("n")?.saturating_sub(1);
+        if before >= max_queued {
+            // Dropped uncommitted: rolled back.
+            return Ok(Admission::QueueFull(before));
+        }
         match spec {
             JobSpec::Train(_) => {}
             JobSpec::Evaluate(params) => {
@@ -122,13 +163,30 @@ impl Store {
         // Idle workers of other processes wake at once (PostgreSQL delivers on commit).
         self.notify(&mut tx, super::postgres::JOBS_CHANNEL, "").await?;
         tx.commit().await?;
-        Ok(job)
+        Ok(Admission::Queued(job))
     }
 
     pub async fn job(&self, id: JobId) -> Result<Option<Job>, StoreError> {
         let sql = format!("SELECT {} FROM jobs j WHERE j.id = $1", job_columns(self.db.dialect()));
         let row = self.db.fetch_optional(&sql, args![id.0]).await?;
         row.as_ref().map(job_from_row).transpose()
+    }
+
+    /// Where the newest `limit` jobs stand, newest first: a light read (no parameters) for
+    /// those who follow them closely.
+    pub async fn job_states(&self, limit: u32) -> Result<Vec<JobState>, StoreError> {
+        let sql = "SELECT id, status, progress_done, progress_total FROM jobs ORDER BY id DESC LIMIT $1";
+        let rows = self.db.fetch_all(sql, args![i64::from(limit)]).await?;
+        rows.iter()
+            .map(|row| {
+                Ok(JobState {
+                    id: JobId(row.get("id")?),
+                    status: row.parsed("status")?,
+                    progress_done: row.count("progress_done")?,
+                    progress_total: row.count("progress_total")?,
+                })
+            })
+            .collect()
     }
 
     /// Jobs newest first, after the cursor id.

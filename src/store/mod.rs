@@ -18,15 +18,23 @@ mod training;
 mod units;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
-pub use jobs::{CancelOutcome, Job, JobFilter};
+pub use jobs::{Admission, CancelOutcome, Job, JobFilter, JobState};
 pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
 pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
 
+use std::time::Duration;
+
 use db::{args, Db, Tx};
 
 use crate::domain::JobId;
+
+/// How long a job's store operation waits for a connection before it fails.
+pub const JOB_PATIENCE: Duration = Duration::from_secs(30);
+
+/// How long a request's store operation waits for a connection before the server answers 503.
+pub const REQUEST_PATIENCE: Duration = Duration::from_secs(1);
 
 /// Rows per multi-row insert: within SQLite's 32766 and PostgreSQL's 65535 bound parameters.
 const ROWS_PER_INSERT: usize = 1_000;
@@ -45,6 +53,19 @@ pub enum StoreError {
     Unsupported(String),
     #[error("job {0}: this worker's lease expired and another worker holds the job now")]
     LeaseLost(JobId),
+}
+
+impl StoreError {
+    /// Whether the database did not answer (down, unreachable, or no connection free in
+    /// time), rather than answering with an error: worth trying again later.
+    pub fn is_unavailable(&self) -> bool {
+        matches!(
+            self,
+            StoreError::Database(
+                sqlx::Error::PoolTimedOut | sqlx::Error::PoolClosed | sqlx::Error::Io(_) | sqlx::Error::Tls(_)
+            )
+        )
+    }
 }
 
 /// Mark a job succeeded with `done` units of work, which is then also its total (a training
@@ -113,14 +134,21 @@ impl Store {
     /// `postgres://USER@HOST/DB`, which must exist) and migrate it. `max_bytes` caps the size
     /// a SQLite file may grow to; PostgreSQL's space is its administrator's to bound.
     pub async fn open(url: &str, max_bytes: Option<u64>) -> Result<Store, StoreError> {
+        Self::open_waiting(url, max_bytes, JOB_PATIENCE).await
+    }
+
+    /// Like [`Store::open`], with operations that fail ([`StoreError::is_unavailable`]) after waiting
+    /// `patience` for a connection: short for answering requests, so a database that is down
+    /// gets a prompt 503; long for running jobs, so a busy moment fails none of them.
+    pub async fn open_waiting(url: &str, max_bytes: Option<u64>, patience: Duration) -> Result<Store, StoreError> {
         let db = match Backend::of_url(url) {
-            Some(Backend::Sqlite) => sqlite::open(url, max_bytes).await?,
+            Some(Backend::Sqlite) => sqlite::open(url, max_bytes, patience).await?,
             Some(Backend::Postgres) if max_bytes.is_some() => {
                 return Err(StoreError::Unsupported(
                     "a database size cap (--max-database-mib) applies to SQLite only".into(),
                 ))
             }
-            Some(Backend::Postgres) => postgres::open(url).await?,
+            Some(Backend::Postgres) => postgres::open(url, patience).await?,
             None => return Err(StoreError::Unsupported(format!("'{url}' is neither sqlite:// nor postgres://"))),
         };
         Ok(Store { db, unit_episodes: UnitEpisodes::DEFAULT })

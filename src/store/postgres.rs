@@ -38,13 +38,12 @@ pub(super) static DIALECT: Dialect = Dialect {
 
 /// Connect and migrate (the database must exist). A server-side `max_bytes` is not PostgreSQL's
 /// to enforce per client: it is refused by the caller.
-pub(super) async fn open(url: &str) -> Result<Db, StoreError> {
+pub(super) async fn open(url: &str, patience: Duration) -> Result<Db, StoreError> {
     let options = PgConnectOptions::from_str(url)?.application_name("pegq");
     // One connection first: a server that is down or refuses us fails at once with its own
     // error, instead of the pool retrying until its acquire timeout.
     sqlx::Connection::close(<sqlx::PgConnection as sqlx::Connection>::connect_with(&options).await?).await?;
-    let pool =
-        PgPoolOptions::new().max_connections(16).acquire_timeout(Duration::from_secs(30)).connect_with(options).await?;
+    let pool = PgPoolOptions::new().max_connections(16).acquire_timeout(patience).connect_with(options).await?;
     sqlx::migrate!("./migrations/postgres").run(&pool).await?;
     Ok(Db::Postgres(pool))
 }

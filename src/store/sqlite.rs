@@ -33,7 +33,7 @@ pub(super) static DIALECT: Dialect = Dialect {
 };
 
 /// Open (creating if needed) and migrate; `max_bytes` caps the size the file may grow to.
-pub(super) async fn open(url: &str, max_bytes: Option<u64>) -> Result<Db, StoreError> {
+pub(super) async fn open(url: &str, max_bytes: Option<u64>, patience: Duration) -> Result<Db, StoreError> {
     let mut options = SqliteConnectOptions::from_str(url)?
         .create_if_missing(true)
         .journal_mode(SqliteJournalMode::Wal)
@@ -44,7 +44,7 @@ pub(super) async fn open(url: &str, max_bytes: Option<u64>) -> Result<Db, StoreE
         // SQLite's default page size; the cap is per connection, so every one sets it.
         options = options.pragma("max_page_count", (bytes / 4096).max(1).to_string());
     }
-    let pool = SqlitePoolOptions::new().max_connections(8).connect_with(options).await?;
+    let pool = SqlitePoolOptions::new().max_connections(8).acquire_timeout(patience).connect_with(options).await?;
     sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
     Ok(Db::Sqlite(pool))
 }

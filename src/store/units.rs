@@ -125,6 +125,20 @@ fn unit_from_row(row: &DbRow) -> Result<Unit, StoreError> {
     Ok(Unit { id, job: JobId(row.get("job_id")?), part, start: row.count("start")?, stop: row.count("stop")? })
 }
 
+/// Most units one job has: its units are inserted with it in one short transaction, so no
+/// request can hold the database for long (a huge job gets larger shards instead).
+pub const MAX_UNITS_PER_JOB: u64 = 4096;
+
+/// The shard size of a job with `parts` parts of `episodes` episodes each (an evaluation, or a
+/// study's cells) and `others` units besides: `size`, or the least multiple of it that keeps
+/// the job within [`MAX_UNITS_PER_JOB`].
+fn shard_size(episodes: u64, parts: u64, others: u64, size: UnitEpisodes) -> UnitEpisodes {
+    let per_part = (MAX_UNITS_PER_JOB.saturating_sub(others) / parts.max(1)).max(1);
+    let needed = episodes.div_ceil(per_part);
+    let multiple = needed.div_ceil(size.get()).max(1);
+    UnitEpisodes::new(multiple.saturating_mul(size.get()).min(UnitEpisodes::MAX)).unwrap_or(size)
+}
+
 /// Aligned shards of `episodes` episodes.
 fn shards(episodes: u64, size: UnitEpisodes) -> impl Iterator<Item = (u64, u64)> {
     let size = size.get();
@@ -141,6 +155,7 @@ pub(super) async fn create_evaluation_units(
     if episodes <= size.get() {
         return Ok(());
     }
+    let size = shard_size(episodes, 1, 0, size);
     let units: Vec<_> = shards(episodes, size).map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
     insert_units(tx, job, &units).await
 }
@@ -159,6 +174,7 @@ pub(super) async fn create_study_units(
             units.push((UnitPart::Training(run), 0, params.episodes));
         }
     }
+    let size = shard_size(study.episodes, study.cells as u64, units.len() as u64, size);
     for cell in 0..study.cells {
         units.extend(shards(study.episodes, size).map(|(start, stop)| (UnitPart::Cell(cell), start, stop)));
     }
@@ -416,6 +432,18 @@ mod tests {
         for bad in ["0", "1000", "8193", "-8192", "lots", &(UnitEpisodes::MAX + UNIT_EPISODES).to_string()] {
             let error = bad.parse::<UnitEpisodes>().unwrap_err();
             assert!(error.contains(bad) || error.contains("multiple"), "{bad}: {error}");
+        }
+    }
+
+    #[test]
+    fn a_job_has_at_most_its_units_in_shards_of_whole_pages() {
+        let size = UnitEpisodes::DEFAULT;
+        assert_eq!(shard_size(100_000, 1, 0, size), size, "a job within the bound keeps the server's size");
+        for (episodes, parts, others) in [(10_000_000, 1000, 200), (1 << 40, 1, 0), (8192 * 4096 + 1, 1, 0)] {
+            let shard = shard_size(episodes, parts, others, size);
+            assert_eq!(shard.get() % UNIT_EPISODES, 0);
+            let units = parts * episodes.div_ceil(shard.get()) + others;
+            assert!(units <= MAX_UNITS_PER_JOB || shard.get() == UnitEpisodes::MAX, "{episodes} x {parts}: {units}");
         }
     }
 

@@ -27,6 +27,11 @@ impl ServerProcess {
         Self::start_on(&pg.url, log, args, env, Path::new(""))
     }
 
+    /// Start `pegq serve` on port 0 with the database at `url`; its log goes to `log`.
+    pub fn start_on_url(url: &str, log: &Path, args: &[&str], env: &[(&str, &str)]) -> ServerProcess {
+        Self::start_on(url, log, args, env, Path::new(""))
+    }
+
     fn start_on(url: &str, log: &Path, args: &[&str], env: &[(&str, &str)], db: &Path) -> ServerProcess {
         let log = std::fs::OpenOptions::new().create(true).append(true).open(log).expect("server log file");
         let mut child = Command::new(env!("CARGO_BIN_EXE_pegq"))

@@ -32,18 +32,26 @@ const TICK: Duration = Duration::from_millis(250);
 /// Jobs the shared poller follows: the newest ones.
 const FOLLOWED_JOBS: u32 = 200;
 
-/// A job as the streams see it: where it stands, and its JSON (built once per poll).
+/// A job as the streams see it: where it stands, and its JSON as of its last change of
+/// status (what a `status` event sends; `progress` events need only the numbers).
 #[derive(Clone, Debug)]
 struct JobView {
     id: JobId,
     status: JobStatus,
     done: u64,
+    total: u64,
     json: Arc<Value>,
 }
 
 impl JobView {
     fn of(job: &Job) -> JobView {
-        JobView { id: job.id, status: job.status, done: job.progress_done, json: Arc::new(job_json(job)) }
+        JobView {
+            id: job.id,
+            status: job.status,
+            done: job.progress_done,
+            total: job.progress_total,
+            json: Arc::new(job_json(job)),
+        }
     }
 }
 
@@ -95,7 +103,8 @@ impl EventHub {
     }
 }
 
-/// Read the newest jobs every tick while a stream is open.
+/// Read where the newest jobs stand every tick while a stream is open; a job's whole record
+/// (its parameters can be large) only when it is new or its status changed.
 async fn poll(
     store: Store,
     sender: watch::Sender<Snapshot>,
@@ -103,11 +112,12 @@ async fn poll(
     max_streams: usize,
     mut shutdown: watch::Receiver<bool>,
 ) {
+    let mut known: HashMap<JobId, (JobStatus, Arc<Value>)> = HashMap::new();
     loop {
         if streams.available_permits() < max_streams {
-            match store.jobs(&JobFilter::default(), FOLLOWED_JOBS, None).await {
-                Ok(jobs) => {
-                    sender.send_replace(Arc::new(jobs.iter().map(JobView::of).collect()));
+            match snapshot(&store, &mut known).await {
+                Ok(views) => {
+                    sender.send_replace(Arc::new(views));
                 }
                 Err(e) => tracing::warn!(error = %e, "event streams: cannot read the jobs"),
             }
@@ -119,11 +129,38 @@ async fn poll(
     }
 }
 
+/// The followed jobs now, reusing the records of those whose status did not change.
+async fn snapshot(
+    store: &Store,
+    known: &mut HashMap<JobId, (JobStatus, Arc<Value>)>,
+) -> Result<Vec<JobView>, crate::store::StoreError> {
+    let states = store.job_states(FOLLOWED_JOBS).await?;
+    let mut views = Vec::with_capacity(states.len());
+    for state in &states {
+        let json = match known.get(&state.id) {
+            Some((status, json)) if *status == state.status => json.clone(),
+            _ => match store.job(state.id).await? {
+                Some(job) => Arc::new(job_json(&job)),
+                None => continue,
+            },
+        };
+        known.insert(state.id, (state.status, json.clone()));
+        views.push(JobView {
+            id: state.id,
+            status: state.status,
+            done: state.progress_done,
+            total: state.progress_total,
+            json,
+        });
+    }
+    known.retain(|id, _| states.iter().any(|s| s.id == *id));
+    Ok(views)
+}
+
 fn progress_event(job: &JobView) -> Event {
-    let total = &job.json["progress"]["total"];
     Event::default()
         .event("progress")
-        .json_data(json!({"id": job.id, "done": job.done, "total": total}))
+        .json_data(json!({"id": job.id, "done": job.done, "total": job.total}))
         .expect("progress serializes")
 }
 
