@@ -279,7 +279,7 @@ impl JobRunner {
         // Checked before the queue is: a request that is wrong gets 422 even when it is full.
         spec.check_bounds(self.inner.config.max_job_work)?;
         let job = match store.submit_job(&spec, self.inner.config.max_queued_jobs).await? {
-            Admission::Queued(job) => job,
+            Admission::Queued(job) => *job,
             Admission::QueueFull(waiting) => return Err(SubmitError::QueueFull(waiting)),
         };
         self.inner.wake.notify_one();

@@ -87,7 +87,7 @@ const SUBMISSION_LOCK: i64 = 0x7065_6771_5375_626d; // "pegqSubm"
 /// What a submission found.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Admission {
-    Queued(Job),
+    Queued(Box<Job>),
     /// The queue already holds this many jobs (at least the limit); nothing was stored.
     QueueFull(u64),
 }
@@ -116,7 +116,7 @@ impl Store {
     /// Queue a job, however many wait.
     pub async fn insert_job(&self, spec: &JobSpec) -> Result<Job, StoreError> {
         match self.submit_job(spec, u64::MAX).await? {
-            Admission::Queued(job) => Ok(job),
+            Admission::Queued(job) => Ok(*job),
             Admission::QueueFull(n) => Err(StoreError::Corrupt(format!("{n} jobs wait, more than any queue holds"))),
         }
     }
@@ -163,7 +163,7 @@ impl Store {
         // Idle workers of other processes wake at once (PostgreSQL delivers on commit).
         self.notify(&mut tx, super::postgres::JOBS_CHANNEL, "").await?;
         tx.commit().await?;
-        Ok(Admission::Queued(job))
+        Ok(Admission::Queued(Box::new(job)))
     }
 
     pub async fn job(&self, id: JobId) -> Result<Option<Job>, StoreError> {
