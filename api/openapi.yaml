@@ -11,7 +11,8 @@ info:
     missing or wrong token, 403 for the read token on a POST and for a write from another site,
     404 for unknown ids and routes, 409 for cancelling a finished job, 413 for bodies over 1 MiB,
     415 for an API write whose body is not `Content-Type: application/json`, 422 for invalid
-    parameters (with `field` naming the parameter; input quoted back is cut to a short prefix),
+    parameters (with `field` naming the parameter; input quoted back is cut to a short prefix;
+    a query parameter that a route does not take, or one given twice, is invalid too),
     429 with `Retry-After` when the queue is full, 503 when the database does not answer or
     too many event streams are open.
 
@@ -153,6 +154,7 @@ paths:
       summary: Learned weight vectors, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "422": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
@@ -184,6 +186,7 @@ paths:
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
         - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
       responses:
+        "422": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":

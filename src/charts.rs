@@ -88,7 +88,7 @@ pub fn trajectories_svg(panels: &[TrajectoryPanel<'_>]) -> Result<String, ChartE
         }
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
 }
 
 fn trajectory_panel(
@@ -220,7 +220,7 @@ pub fn rates_svg(title: &str, methods: &[(String, MethodStats)]) -> Result<Strin
         drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
 }
 
 /// The per-stage decision cost against the number of pursuers, one line per method, log
@@ -260,7 +260,7 @@ pub fn cost_svg(timings: &[DecisionTiming]) -> Result<String, ChartError> {
         drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
 }
 
 /// The moving average of `values` over `window` (shorter at the start).
@@ -393,7 +393,7 @@ pub fn training_curve_svg(
         }
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
 }
 
 /// One line of a study plot: a method in the cells that share the other varied values.
@@ -439,7 +439,7 @@ pub fn study_plot_svg(title: &str, x_label: &str, outcome: &str, lines: &[StudyL
         drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
 }
 
 /// One method's rates over a grid of two varied parameters, for [`study_heatmap_svg`].
@@ -526,7 +526,21 @@ pub fn study_heatmap_svg(
         }
         drawn(root.present())?;
     }
-    Ok(svg)
+    Ok(xml_safe(svg))
+}
+
+/// The SVG with every character XML cannot hold removed (control characters but tab, line
+/// feed and carriage return), so that text from a stored name never breaks the document;
+/// plotters escapes the markup characters itself.
+fn xml_safe(svg: String) -> String {
+    if !svg.chars().any(is_unfit_for_xml) {
+        return svg;
+    }
+    svg.chars().filter(|&c| !is_unfit_for_xml(c)).collect()
+}
+
+fn is_unfit_for_xml(c: char) -> bool {
+    c.is_control() && !matches!(c, '\t' | '\n' | '\r')
 }
 
 #[cfg(test)]
@@ -686,5 +700,19 @@ mod tests {
         let svg = cost_svg(&timings).unwrap();
         assert!(svg.matches("<polyline").count() >= 2, "{svg}");
         assert!(svg.contains("M-1") && svg.contains("M-2"));
+    }
+
+    #[test]
+    fn text_with_control_characters_still_makes_valid_xml() {
+        let stats: MethodStats = serde_json::from_value(serde_json::json!({
+            "episodes": 10, "mean_stages": 3.0, "mean_time_to_target": null,
+            "captured": {"count": 2, "rate": 0.2, "ci95": [0.05, 0.5]},
+            "reached": {"count": 8, "rate": 0.8, "ci95": [0.5, 0.95]},
+            "timeout": {"count": 0, "rate": 0.0, "ci95": [0.0, 0.3]}
+        }))
+        .unwrap();
+        let svg = rates_svg("Study 1 (a\u{0}b\u{1}<c>&)", &[("m2".into(), stats)]).unwrap();
+        roxmltree::Document::parse(&svg).expect("valid XML");
+        assert!(svg.contains("ab&lt;c&gt;&amp;") || svg.contains("ab&lt;c>&amp;"), "{svg}");
     }
 }

@@ -560,6 +560,14 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
         .map_err(|e| Failure::Runtime(format!("cannot start the worker pool: {e}")))
 }
 
+/// Whether two paths name the same existing file (through links and relative parts).
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
 /// Refuse an output path before spending a run on it: it must be creatable and writable.
 /// (The file is created empty now and written when the run ends.)
 fn writable(path: &std::path::Path, flag: &str) -> Result<(), Failure> {
@@ -844,6 +852,12 @@ fn study(args: StudyArgs) -> Result<(), Failure> {
     }
     let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
     if let Some(path) = &args.csv {
+        if same_file(path, &args.spec) {
+            return Err(Failure::Usage(format!(
+                "--csv: {} is the study's --spec; writing the table there would destroy the spec",
+                path.display()
+            )));
+        }
         writable(path, "--csv")?;
     }
     let pool = thread_pool(args.threads)?;

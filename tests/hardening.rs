@@ -421,3 +421,101 @@ async fn sign_in_redirects_only_to_paths_of_this_server() {
         assert_eq!(r.headers().get_all("set-cookie").iter().count(), 1, "next={next}");
     }
 }
+
+#[test]
+fn a_study_csv_never_overwrites_its_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("study.json");
+    let text = r#"{"episodes": 20, "methods": ["seek"], "vary": {"pursuers": [2, 3]}}"#;
+    std::fs::write(&spec, text).unwrap();
+    let spec_arg = spec.to_str().unwrap();
+    let same = dir.path().join(".").join("study.json");
+    for csv in [spec_arg, same.to_str().unwrap()] {
+        let out = pegq(&["study", "--spec", spec_arg, "--csv", csv, "--quiet"], &[]);
+        assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--csv"));
+        assert_eq!(std::fs::read_to_string(&spec).unwrap(), text, "the spec is untouched");
+    }
+    let csv = dir.path().join("cells.csv");
+    let out = pegq(&["study", "--spec", spec_arg, "--csv", csv.to_str().unwrap(), "--quiet"], &[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(&csv).unwrap().lines().count() > 2);
+}
+
+async fn names_cursors_and_query_parameters(s: &ServerProcess) {
+    let c = client();
+    // Names the store or a picture cannot hold.
+    for name in ["a\u{0}b", "tab\there", "bell\u{7}"] {
+        let study = json!({"kind": "study", "params": {"name": name, "episodes": 10, "methods": ["seek"]}});
+        let (status, error) = post(&c, s.url("/v1/jobs"), &study).await;
+        assert_eq!((status, error["error"]["field"].as_str()), (422, Some("name")), "{name:?}: {error}");
+    }
+    let study = json!({"kind": "study", "params": {"name": "a <b> & \"c\"", "episodes": 20, "methods": ["seek", "m3"],
+                       "vary": {"pursuers": [2, 3], "grid": [3, 4]}}});
+    let (status, job) = post(&c, s.url("/v1/jobs"), &study).await;
+    assert_eq!(status, 202, "{job}");
+    let job = wait_finished(&c, s, job["id"].as_i64().unwrap()).await;
+    let study_id = job["result"]["study_id"].as_i64().unwrap();
+    for picture in ["plot.svg", "heatmap.svg"] {
+        let r = c.get(s.url(&format!("/v1/studies/{study_id}/{picture}"))).send().await.unwrap();
+        assert_eq!(r.status().as_u16(), 200, "{picture}");
+        let svg = r.text().await.unwrap();
+        roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{picture} is not XML: {e}"));
+    }
+    // An M-1-only study is a study.
+    let alone =
+        json!({"kind": "study", "params": {"episodes": 10, "methods": ["m1"], "train": {"seeds": 1, "episodes": 5}}});
+    assert_eq!(post(&c, s.url("/v1/jobs"), &alone).await.0, 202);
+    // vary without nulls or repeats; weights pooled once.
+    for (params, field) in [
+        (json!({"methods": ["seek"], "vary": {"pursuers": [2, null]}}), "vary.pursuers"),
+        (json!({"methods": ["seek"], "vary": {"grid": [3, 3]}}), "vary.grid"),
+    ] {
+        let (status, error) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": params})).await;
+        assert_eq!((status, error["error"]["field"].as_str()), (422, Some(field)), "{error}");
+    }
+    let (_, training) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 20}})).await;
+    let training = wait_finished(&c, s, training["id"].as_i64().unwrap()).await;
+    let w = training["result"]["weights_id"].as_i64().unwrap();
+    let pooled = json!({"kind": "study", "params": {"episodes": 10, "methods": ["m1"], "weights_ids": [w, w]}});
+    let (status, error) = post(&c, s.url("/v1/jobs"), &pooled).await;
+    assert_eq!((status, error["error"]["field"].as_str()), (422, Some("weights_ids")), "{error}");
+
+    // Cursors beyond what any id or index can be; parameters given twice.
+    let (_, evaluation) =
+        post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": {"methods": ["seek"], "episodes": 30}}))
+            .await;
+    let evaluation = wait_finished(&c, s, evaluation["id"].as_i64().unwrap()).await;
+    let e = evaluation["result"]["evaluation_id"].as_i64().unwrap();
+    for path in [
+        format!("/v1/evaluations/{e}/episodes?cursor=9223372036854775808:seek"),
+        format!("/v1/evaluations/{e}/episodes?cursor=18446744073709551615:seek"),
+        "/v1/jobs?cursor=9223372036854775808".to_string(),
+        "/v1/evaluations?cursor=18446744073709551616".to_string(),
+    ] {
+        let (status, body) = get(&c, s.url(&path)).await;
+        assert_eq!((status, body["error"]["field"].as_str()), (422, Some("cursor")), "{path}: {body}");
+    }
+    for path in [
+        format!("/v1/evaluations/{e}/episodes?limit=5&limit=6"),
+        format!("/v1/evaluations/{e}/episodes?outcome=captured&outcome=reached"),
+        "/v1/jobs?status=queued&status=running".to_string(),
+        "/v1/weights?limit=1&limit=2".to_string(),
+    ] {
+        let (status, body) = get(&c, s.url(&path)).await;
+        assert_eq!(status, 422, "{path}: {body}");
+        assert!(body["error"]["message"].as_str().unwrap().contains("more than once"), "{path}: {body}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn names_cursors_and_query_parameters_are_checked() {
+    let db = TestDb::sqlite();
+    names_cursors_and_query_parameters(&db.start(&[], &[])).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn names_cursors_and_query_parameters_are_checked_on_postgres() {
+    let Some(db) = TestDb::postgres().await else { return };
+    names_cursors_and_query_parameters(&db.start(&[], &[])).await;
+}

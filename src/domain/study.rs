@@ -191,6 +191,17 @@ impl StudyInput {
             }
             match values {
                 Value::Array(list) if !list.is_empty() => {
+                    // A null would mean "the default" in one cell and be shown as null; a value
+                    // twice would make two identical cells.
+                    if list.iter().any(Value::is_null) {
+                        return Err(ParamError::new(format!("vary.{key}"), "values must not be null"));
+                    }
+                    if let Some(twice) = list.iter().enumerate().find_map(|(i, v)| list[..i].contains(v).then_some(v)) {
+                        return Err(ParamError::new(
+                            format!("vary.{key}"),
+                            format!("{twice} is listed more than once"),
+                        ));
+                    }
                     vary.insert(key, list);
                 }
                 _ => return Err(ParamError::new(format!("vary.{key}"), "must be a non-empty list of values")),
@@ -252,6 +263,14 @@ impl StudyInput {
         if name.len() > 200 {
             return Err(ParamError::new("name", "must be at most 200 bytes"));
         }
+        // Names are shown in pages, pictures (XML has no place for control characters) and
+        // CSV files, and stored on both backends (PostgreSQL's text refuses NUL).
+        if let Some(c) = name.chars().find(|c| c.is_control()) {
+            return Err(ParamError::new(
+                "name",
+                format!("must not hold control characters (found U+{:04X})", c as u32),
+            ));
+        }
         let cells = self.vary.values().try_fold(1usize, |n, v| n.checked_mul(v.len())).unwrap_or(usize::MAX);
         if cells > MAX_STUDY_CELLS {
             return Err(ParamError::new(
@@ -294,6 +313,11 @@ impl StudyInput {
             params.m1_runs = if given_weights {
                 if self.weights_ids().is_empty() {
                     return Err(ParamError::new("weights_ids", "name at least one weight vector"));
+                }
+                let ids = self.weights_ids();
+                if let Some(twice) = ids.iter().enumerate().find_map(|(i, id)| ids[..i].contains(id).then_some(id)) {
+                    // Pooled twice, it would count its games twice in M-1's pooled rates.
+                    return Err(ParamError::new("weights_ids", format!("{twice} is listed more than once")));
                 }
                 stored.iter().map(|&(weights_id, w, train_seed)| M1Run::Stored { weights_id, w, train_seed }).collect()
             } else {
@@ -721,6 +745,29 @@ mod tests {
             let err = input(value.clone()).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
             assert_eq!(err.field, field, "{value}: {err}");
         }
+    }
+
+    #[test]
+    fn studies_the_store_or_the_results_cannot_hold_are_refused() {
+        let cases = [
+            (json!({"vary": {"pursuers": [3, null]}, "methods": ["m2"]}), "vary.pursuers"),
+            (json!({"vary": {"grid": [4, 5, 4]}, "methods": ["m2"]}), "vary.grid"),
+            (json!({"vary": {"pursuit": ["relay", "relay"]}, "methods": ["m2"]}), "vary.pursuit"),
+            (json!({"name": "a\u{0}b", "methods": ["m2"]}), "name"),
+            (json!({"name": "line\nbreak", "methods": ["m2"]}), "name"),
+        ];
+        for (value, field) in cases {
+            let err = input(value.clone()).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
+            assert_eq!(err.field, field, "{value}: {err}");
+        }
+        let twice = input(json!({"methods": ["m1", "m2"], "weights_ids": [3, 3], "episodes": 10})).unwrap();
+        let stored = [(WeightsId(3), QWeights([1.0; 4]), Some(0)), (WeightsId(3), QWeights([1.0; 4]), Some(0))];
+        assert_eq!(twice.resolve(&stored, u64::MAX).unwrap_err().field, "weights_ids");
+        // M-1 alone is a study too.
+        let alone = input(json!({"methods": ["m1"], "episodes": 10, "train": {"seeds": 2}})).unwrap();
+        let params = alone.resolve(&[], u64::MAX).unwrap();
+        assert_eq!((params.methods.clone(), params.m1_runs.len()), (vec![Method::M1], 2));
+        assert!(params.cell(0).unwrap().base.is_none());
     }
 
     #[test]

@@ -5,7 +5,9 @@ use std::str::FromStr;
 
 use super::error::ApiError;
 
-/// Query parameters, each taken at most once; whatever is left over is an error.
+/// Query parameters, each taken at most once; whatever is left over is an error. As an
+/// extractor it refuses a parameter given twice (422): a silent choice between two values
+/// would answer a question the caller did not ask.
 pub struct QueryParams {
     params: HashMap<String, String>,
 }
@@ -13,6 +15,22 @@ pub struct QueryParams {
 impl QueryParams {
     pub fn new(params: HashMap<String, String>) -> Self {
         Self { params }
+    }
+
+    /// Parse a raw query string (percent-decoded, `+` as space).
+    pub fn parse(raw: &str) -> Result<Self, ApiError> {
+        let pairs: Vec<(String, String)> = serde_urlencoded::from_str(raw)
+            .map_err(|e| ApiError::malformed(format!("the query string is not valid: {e}")))?;
+        let mut params = HashMap::with_capacity(pairs.len());
+        for (name, value) in pairs {
+            if params.insert(name.clone(), value).is_some() {
+                return Err(ApiError::invalid(
+                    name.clone(),
+                    format!("query parameter '{name}' is given more than once"),
+                ));
+            }
+        }
+        Ok(Self { params })
     }
 
     pub fn take<T: FromStr>(&mut self, name: &str) -> Result<Option<T>, ApiError>
@@ -49,4 +67,35 @@ where
     T::Err: std::fmt::Display,
 {
     raw.parse::<T>().map_err(|e| ApiError::not_found(format!("no such id: {e}")))
+}
+
+impl<S: Send + Sync> axum::extract::FromRequestParts<S> for QueryParams {
+    /// JSON for the API, a page for the dashboard's pages.
+    type Rejection = axum::response::Response;
+
+    async fn from_request_parts(parts: &mut axum::http::request::Parts, _: &S) -> Result<Self, Self::Rejection> {
+        use axum::response::IntoResponse;
+        QueryParams::parse(parts.uri.query().unwrap_or("")).map_err(|e| {
+            if super::pages::is_page(parts.uri.path()) {
+                super::pages::PageError::from(e).into_response()
+            } else {
+                e.into_response()
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_parameter_given_twice_is_refused() {
+        let error = QueryParams::parse("method=m1&limit=5&method=m2").err().expect("refused");
+        assert_eq!(error.field.as_deref(), Some("method"));
+        let mut q = QueryParams::parse("method=m1&outcome=captured&x=a%20b+c").unwrap();
+        assert_eq!(q.take::<String>("x").unwrap().as_deref(), Some("a b c"));
+        assert_eq!(q.take::<String>("method").unwrap().as_deref(), Some("m1"));
+        assert!(q.finish().is_err(), "outcome was not taken");
+    }
 }

@@ -1,9 +1,7 @@
 //! `/v1/evaluations`: statistics, stored episodes and replayed trajectories.
 
-use std::collections::HashMap;
-
 use axum::body::{Body, Bytes};
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -29,11 +27,7 @@ const MAX_TRAJECTORY_POINTS: usize = 1_000_000;
 /// Most player-stages one replay may simulate (the bound of its work, known before it runs).
 const MAX_REPLAY_POSITIONS: u64 = 200_000_000;
 
-pub async fn list_evaluations(
-    State(state): State<AppState>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
-    let mut q = QueryParams::new(q);
+pub async fn list_evaluations(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
     let filter = EvaluationFilter {
         method: q.take::<Method>("method")?,
         pursuers: q.take::<u64>("pursuers")?,
@@ -72,16 +66,17 @@ pub(in crate::server) fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluat
 pub(in crate::server) fn parse_cursor(raw: &str) -> ApiResult<(u64, Method)> {
     let invalid = || ApiError::invalid("cursor", format!("'{raw}' is not a cursor returned by this endpoint"));
     let (idx, method) = raw.split_once(':').ok_or_else(invalid)?;
-    Ok((idx.parse().map_err(|_| invalid())?, method.parse().map_err(|_| invalid())?))
+    // Indices are stored as signed 64-bit integers: a larger one is no index of ours.
+    let idx = idx.parse::<u64>().ok().filter(|&i| i64::try_from(i).is_ok()).ok_or_else(invalid)?;
+    Ok((idx, method.parse().map_err(|_| invalid())?))
 }
 
 pub async fn list_episodes(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    mut q: QueryParams,
 ) -> ApiResult<Json<Value>> {
     let e = find_evaluation(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let method = q.take::<Method>("method")?;
     if let Some(m) = method {
         if !e.methods.contains(&m) {
@@ -128,11 +123,10 @@ async fn replay_request(
     state: &AppState,
     id: &str,
     index: &str,
-    q: HashMap<String, String>,
+    mut q: QueryParams,
     all_methods_by_default: bool,
 ) -> ApiResult<Replay> {
     let e = find_evaluation(state, id).await?;
-    let mut q = QueryParams::new(q);
     let methods = match q.take::<Method>("method")? {
         Some(m) if e.methods.contains(&m) => vec![m],
         Some(m) => return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id))),
@@ -216,7 +210,7 @@ async fn replayed(r: &Replay) -> ApiResult<Vec<(Method, EpisodeResult)>> {
 pub async fn trajectory(
     State(state): State<AppState>,
     Path((id, index)): Path<(String, String)>,
-    Query(q): Query<HashMap<String, String>>,
+    q: QueryParams,
 ) -> ApiResult<Response> {
     let request = replay_request(&state, &id, &index, q, false).await?;
     let (method, episode) = replayed(&request).await?.remove(0);
@@ -241,7 +235,7 @@ pub async fn trajectory(
 pub async fn trajectory_svg(
     State(state): State<AppState>,
     Path((id, index)): Path<(String, String)>,
-    Query(q): Query<HashMap<String, String>>,
+    q: QueryParams,
 ) -> ApiResult<Response> {
     let (_, _, svg) = trajectory_picture(&state, &id, &index, q).await?;
     Ok(svg_response(svg))
@@ -252,7 +246,7 @@ pub(in crate::server) async fn trajectory_picture(
     state: &AppState,
     id: &str,
     index: &str,
-    q: HashMap<String, String>,
+    q: QueryParams,
 ) -> ApiResult<(EvaluationRecord, Vec<(Method, EpisodeResult)>, String)> {
     let request = replay_request(state, id, index, q, true).await?;
     let played = replayed(&request).await?;
@@ -271,12 +265,8 @@ pub(in crate::server) async fn trajectory_picture(
 }
 
 /// Each method's outcome rates as bars with their 95% intervals.
-pub async fn rates_svg(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Response> {
-    QueryParams::new(q).finish()?;
+pub async fn rates_svg(State(state): State<AppState>, Path(id): Path<String>, q: QueryParams) -> ApiResult<Response> {
+    q.finish()?;
     let e = find_evaluation(&state, &id).await?;
     Ok(svg_response(rates_picture(&state, &e).await?))
 }

@@ -1,11 +1,9 @@
 //! `/v1/jobs`: submit, list, read and cancel jobs (submission and cancellation belong to the
 //! runner; these handlers parse and answer).
 
-use std::collections::HashMap;
-
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -69,11 +67,7 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
     Ok((StatusCode::ACCEPTED, Json(job_json(&job))).into_response())
 }
 
-pub async fn list_jobs(
-    State(state): State<AppState>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
-    let mut q = QueryParams::new(q);
+pub async fn list_jobs(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
     let filter = JobFilter { status: q.take::<JobStatus>("status")?, kind: q.take::<JobKind>("kind")? };
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
     let before = cursor_id::<JobId>(&mut q)?;

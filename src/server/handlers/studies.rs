@@ -1,8 +1,8 @@
 //! `/v1/studies`: a study's cells with their statistics and paired tests, as JSON and CSV.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -31,11 +31,7 @@ fn study_summary(s: &StudyRecord) -> Value {
     })
 }
 
-pub async fn list_studies(
-    State(state): State<AppState>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
-    let mut q = QueryParams::new(q);
+pub async fn list_studies(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
     let before = cursor_id::<StudyId>(&mut q)?;
     q.finish()?;
@@ -131,10 +127,9 @@ fn varied_parameter(study: &StudyRecord, q: &mut QueryParams, key: &str, default
 pub async fn plot_svg(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    mut q: QueryParams,
 ) -> ApiResult<Response> {
     let study = find_study(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let x = varied_parameter(&study, &mut q, "x", 0)?;
     let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
     q.finish()?;
@@ -186,10 +181,9 @@ fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
 pub async fn heatmap_svg(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    mut q: QueryParams,
 ) -> ApiResult<Response> {
     let study = find_study(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let x = varied_parameter(&study, &mut q, "x", 0)?;
     let y = varied_parameter(&study, &mut q, "y", 1)?;
     if x == y {

@@ -1,8 +1,6 @@
 //! `/v1/weights`: learned weight vectors and their training logs.
 
-use std::collections::HashMap;
-
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use axum::Json;
 use serde_json::{json, Value};
 
@@ -29,11 +27,7 @@ pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
     })
 }
 
-pub async fn list_weights(
-    State(state): State<AppState>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
-    let mut q = QueryParams::new(q);
+pub async fn list_weights(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
     let before = cursor_id::<WeightsId>(&mut q)?;
     q.finish()?;
@@ -54,10 +48,9 @@ pub async fn get_weights(State(state): State<AppState>, Path(id): Path<String>) 
 pub async fn weights_log(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    mut q: QueryParams,
 ) -> ApiResult<Json<Value>> {
     let weights = find_weights(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let limit = q.limit(500, 10_000)?;
     let from = q.take::<u64>("cursor")?.unwrap_or(0);
     q.finish()?;
@@ -86,10 +79,10 @@ const CURVE_EPISODES: u64 = 100_000;
 pub async fn curve_svg(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    q: QueryParams,
 ) -> ApiResult<axum::response::Response> {
     use axum::response::IntoResponse;
-    QueryParams::new(q).finish()?;
+    q.finish()?;
     let weights = find_weights(&state, &id).await?;
     let svg = curve_picture(&state, &weights).await?;
     Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())

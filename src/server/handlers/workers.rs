@@ -1,9 +1,7 @@
 //! `/v1/workers`: the live processes that run jobs (this server, unless `--api-only`, and every
 //! `pegq worker` on the same database).
 
-use std::collections::HashMap;
-
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::Json;
 use serde_json::{json, Value};
 
@@ -20,11 +18,8 @@ pub(in crate::server) async fn live_workers(state: &AppState) -> ApiResult<Vec<W
     Ok(state.store.live_workers(LIVE_WORKER_SECONDS).await?)
 }
 
-pub async fn list_workers(
-    State(state): State<AppState>,
-    Query(q): Query<HashMap<String, String>>,
-) -> ApiResult<Json<Value>> {
-    QueryParams::new(q).finish()?;
+pub async fn list_workers(State(state): State<AppState>, q: QueryParams) -> ApiResult<Json<Value>> {
+    q.finish()?;
     let workers = live_workers(&state).await?;
     Ok(Json(json!({ "workers": workers })))
 }

@@ -1,9 +1,9 @@
 //! One handler per page: read what the API reads, shape it for its template.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use askama::Template;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, State};
 use serde_json::Value;
 
 use super::{Page, PageResult};
@@ -116,8 +116,7 @@ struct IndexPage {
 }
 
 /// `/`: every job, newest first, filtered by kind and status; and the live workers.
-pub async fn index_page(State(state): State<AppState>, Query(q): Query<HashMap<String, String>>) -> PageResult {
-    let mut q = QueryParams::new(q);
+pub async fn index_page(State(state): State<AppState>, mut q: QueryParams) -> PageResult {
     let kind = chosen::<JobKind>(&mut q, "kind")?;
     let status = chosen::<JobStatus>(&mut q, "status")?;
     let before = chosen::<JobId>(&mut q, "cursor")?;
@@ -182,13 +181,8 @@ struct EvaluationPage {
 }
 
 /// `/ui/evaluations/{id}`: the setting, the rates with their intervals, and the episodes.
-pub async fn evaluation_page(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
-) -> PageResult {
+pub async fn evaluation_page(State(state): State<AppState>, Path(id): Path<String>, mut q: QueryParams) -> PageResult {
     let e = pictures::find_evaluation(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let method = chosen::<Method>(&mut q, "method")?;
     if let Some(m) = method.filter(|m| !e.methods.contains(m)) {
         return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)).into());
@@ -276,7 +270,7 @@ struct EpisodePage {
 pub async fn episode_page(
     State(state): State<AppState>,
     Path((id, index)): Path<(String, String)>,
-    Query(q): Query<HashMap<String, String>>,
+    q: QueryParams,
 ) -> PageResult {
     let (e, played, svg) = pictures::trajectory_picture(&state, &id, &index, q).await?;
     let index = index.parse().map_err(ApiError::internal)?;
@@ -318,12 +312,8 @@ struct WeightsPage {
 }
 
 /// `/ui/weights/{id}`: the learned weights and their training curves.
-pub async fn weights_page(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
-) -> PageResult {
-    QueryParams::new(q).finish()?;
+pub async fn weights_page(State(state): State<AppState>, Path(id): Path<String>, q: QueryParams) -> PageResult {
+    q.finish()?;
     let w = pictures::find_weights(&state, &id).await?;
     let page = WeightsPage {
         id: w.id.0,
@@ -377,13 +367,8 @@ struct StudyPage {
 
 /// `/ui/studies/{id}`: an outcome rate against each varied parameter, a heatmap over the first
 /// two, the cells, and the paired tests.
-pub async fn study_page(
-    State(state): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
-) -> PageResult {
+pub async fn study_page(State(state): State<AppState>, Path(id): Path<String>, mut q: QueryParams) -> PageResult {
     let study = pictures::find_study(&state, &id).await?;
-    let mut q = QueryParams::new(q);
     let outcome = chosen::<Outcome>(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
     q.finish()?;
     let cells = pictures::study_cells(&state, &study).await?;
