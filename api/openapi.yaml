@@ -131,7 +131,12 @@ paths:
         alive meanwhile.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
-        "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
+        "200":
+          description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
+          content:
+            text/event-stream:
+              schema: { type: string }
+              x-itemSchema: { $ref: "#/components/schemas/JobEvent" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -145,7 +150,12 @@ paths:
         while jobs run, at most four a second. The stream ends only when the server stops.
         At most --max-streams event streams (of both routes) are open at once; beyond, 503.
       responses:
-        "200": { description: An event stream, content: { text/event-stream: { schema: { type: string } } } }
+        "200":
+          description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
+          content:
+            text/event-stream:
+              schema: { type: string }
+              x-itemSchema: { $ref: "#/components/schemas/JobEvent" }
         "401": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
   /v1/weights:
@@ -620,6 +630,30 @@ components:
         units_held: { type: integer, description: "Units (shards of episodes, study training runs) it computes under an unexpired lease, of the jobs it holds and of others' jobs it helps with" }
         jobs_done: { type: integer, description: Jobs it finished (succeeded) }
         episodes_stored: { type: integer, description: Episode rows it stored }
+    ProgressEvent:
+      type: object
+      required: [id, done, total]
+      additionalProperties: false
+      properties:
+        id: { type: integer }
+        done: { type: integer, minimum: 0, description: Units of work done (as the job's progress.done); never lower than in an earlier event }
+        total: { type: integer, minimum: 0 }
+    JobEvent:
+      description: |
+        One server-sent event: `progress` with a ProgressEvent, or `status` with the whole job
+        (as GET /v1/jobs/{id} answers it). Lines starting with `:` keep the connection alive
+        and carry no event.
+      oneOf:
+        - type: object
+          required: [event, data]
+          properties:
+            event: { const: progress }
+            data: { type: string, contentMediaType: application/json, contentSchema: { $ref: "#/components/schemas/ProgressEvent" } }
+        - type: object
+          required: [event, data]
+          properties:
+            event: { const: status }
+            data: { type: string, contentMediaType: application/json, contentSchema: { $ref: "#/components/schemas/Job" } }
     ErrorBody:
       type: object
       required: [error]
@@ -915,6 +949,7 @@ components:
                     methods: { type: array, items: { $ref: "#/components/schemas/Method" } }
                     weights_id: { type: integer }
                     train_seed: { type: integer }
+                    trained_evader_speed: { type: number, description: "Present when stored weights (weights_ids) were trained for another evader speed than this cell's: that speed" }
               methods:
                 type: object
                 description: "Statistics by method; m1 pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"

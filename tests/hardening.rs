@@ -519,3 +519,27 @@ async fn names_cursors_and_query_parameters_are_checked_on_postgres() {
     let Some(db) = TestDb::postgres().await else { return };
     names_cursors_and_query_parameters(&db.start(&[], &[])).await;
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn stored_weights_of_another_evader_speed_are_named_in_the_cell() {
+    let db = TestDb::sqlite();
+    let s = db.start(&[], &[]);
+    let c = client();
+    let train = json!({"kind": "train", "params": {"episodes": 20, "evader_speed": 1.0}});
+    let (_, training) = post(&c, s.url("/v1/jobs"), &train).await;
+    let training = wait_finished(&c, &s, training["id"].as_i64().unwrap()).await;
+    let w = training["result"]["weights_id"].as_i64().unwrap();
+    let study = json!({"kind": "study", "params": {"episodes": 20, "methods": ["m1", "seek"], "weights_ids": [w],
+                       "vary": {"evader_speed": [0.9, 1.0]}}});
+    let (status, job) = post(&c, s.url("/v1/jobs"), &study).await;
+    assert_eq!(status, 202, "{job}");
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    let (_, study) = get(&c, s.url(&format!("/v1/studies/{}", job["result"]["study_id"]))).await;
+    for cell in study["cells"].as_array().unwrap() {
+        let speed = cell["setting"]["evader_speed"].as_f64().unwrap();
+        let m1 =
+            cell["evaluations"].as_array().unwrap().iter().find(|e| e["weights_id"] == w).expect("M-1's evaluation");
+        let expected = if speed == 1.0 { Value::Null } else { json!(1.0) };
+        assert_eq!(m1["trained_evader_speed"], expected, "cell at speed {speed}: {m1}");
+    }
+}

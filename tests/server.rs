@@ -422,7 +422,9 @@ async fn read_events(
             let name = block.lines().find_map(|l| l.strip_prefix("event: ")).map(str::to_string);
             let data = block.lines().find_map(|l| l.strip_prefix("data: "));
             if let (Some(name), Some(data)) = (name, data) {
-                events.push((name, serde_json::from_str(data).expect("event data is JSON")));
+                let data: Value = serde_json::from_str(data).expect("event data is JSON");
+                contract::check_event(response.url().as_str(), &name, &data);
+                events.push((name, data));
             }
         }
     }

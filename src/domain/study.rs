@@ -64,8 +64,15 @@ pub enum M1Run {
     /// Trained by the study; used by the cells with this evader speed (all cells when
     /// `for_evader_speed` is null, i.e. the training speed was given).
     Trained { train_seed: u64, for_evader_speed: Option<f64>, params: TrainParams },
-    /// A stored weight vector, used by every cell.
-    Stored { weights_id: WeightsId, w: QWeights, train_seed: Option<u64> },
+    /// A stored weight vector, used by every cell; `evader_speed` is the one it was trained
+    /// for (cells of another speed say so: `trained_evader_speed`).
+    Stored {
+        weights_id: WeightsId,
+        w: QWeights,
+        train_seed: Option<u64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        evader_speed: Option<f64>,
+    },
 }
 
 impl M1Run {
@@ -73,6 +80,14 @@ impl M1Run {
         match self {
             M1Run::Trained { train_seed, .. } => Some(*train_seed),
             M1Run::Stored { train_seed, .. } => *train_seed,
+        }
+    }
+
+    /// The evader speed stored weights were trained for, when it is not `cell_speed`.
+    pub fn trained_for_other_speed(&self, cell_speed: f64) -> Option<f64> {
+        match self {
+            M1Run::Stored { evader_speed: Some(v), .. } if *v != cell_speed => Some(*v),
+            _ => None,
         }
     }
 
@@ -163,10 +178,23 @@ impl StudyParams {
                 methods: params.methods.clone(),
                 weights_id: m1_run.and_then(|r| weights[r].0),
                 train_seed: m1_run.and_then(|r| self.m1_runs[r].train_seed()),
+                trained_evader_speed: m1_run
+                    .and_then(|r| self.m1_runs[r].trained_for_other_speed(params.game.evader_speed)),
                 m1_run: *m1_run,
                 stats,
             })
             .collect()
+    }
+}
+
+impl StudyParams {
+    /// Record the evader speed each stored weight vector was trained for (`speeds` by id).
+    pub fn note_trained_speeds(&mut self, speeds: &[(WeightsId, Option<f64>)]) {
+        for run in &mut self.m1_runs {
+            if let M1Run::Stored { weights_id, evader_speed, .. } = run {
+                *evader_speed = speeds.iter().find(|(id, _)| id == weights_id).and_then(|(_, v)| *v);
+            }
+        }
     }
 }
 
@@ -319,7 +347,10 @@ impl StudyInput {
                     // Pooled twice, it would count its games twice in M-1's pooled rates.
                     return Err(ParamError::new("weights_ids", format!("{twice} is listed more than once")));
                 }
-                stored.iter().map(|&(weights_id, w, train_seed)| M1Run::Stored { weights_id, w, train_seed }).collect()
+                stored
+                    .iter()
+                    .map(|&(weights_id, w, train_seed)| M1Run::Stored { weights_id, w, train_seed, evader_speed: None })
+                    .collect()
             } else {
                 self.trainings(&speeds, episode_cap)?
             };
@@ -503,6 +534,9 @@ pub struct CellEvaluation {
     pub weights_id: Option<WeightsId>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub train_seed: Option<u64>,
+    /// For stored M-1 weights trained for another evader speed than the cell's: that speed.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub trained_evader_speed: Option<f64>,
     /// Index into the study's M-1 runs (None for the base evaluation).
     #[serde(skip)]
     pub m1_run: Option<usize>,
@@ -784,6 +818,7 @@ mod tests {
             methods: vec![Method::M2],
             weights_id: None,
             train_seed: None,
+            trained_evader_speed: None,
             m1_run: None,
             stats: [(Method::M2, stats)].into_iter().collect(),
         }];

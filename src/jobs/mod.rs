@@ -265,15 +265,18 @@ impl JobRunner {
                 JobSpec::Evaluate(input.resolve(weights, cap)?)
             }
             JobInput::Study(input) => {
-                let mut stored = Vec::new();
+                let (mut stored, mut speeds) = (Vec::new(), Vec::new());
                 for &id in input.weights_ids() {
                     let record = store
                         .weights(id)
                         .await?
                         .ok_or_else(|| ParamError::new("weights_ids", format!("no weights with id {id}")))?;
                     stored.push((id, QWeights(record.w), record.train_seed()));
+                    speeds.push((id, record.params.get("evader_speed").and_then(serde_json::Value::as_f64)));
                 }
-                JobSpec::Study(input.resolve(&stored, cap)?)
+                let mut params = input.resolve(&stored, cap)?;
+                params.note_trained_speeds(&speeds);
+                JobSpec::Study(params)
             }
         };
         // Checked before the queue is: a request that is wrong gets 422 even when it is full.

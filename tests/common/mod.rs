@@ -344,6 +344,29 @@ pub mod contract {
             .cloned()
     }
 
+    /// Check one server-sent event of the stream at `url` against the event schema its route
+    /// documents (`x-itemSchema`): its name is one the schema lists, and its data matches the
+    /// `contentSchema` for that name.
+    pub fn check_event(url: &str, name: &str, data: &Value) {
+        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
+        let path = &path[path.find('/').unwrap_or(path.len())..];
+        let path = path.split('?').next().unwrap_or(path);
+        let template = template(path).unwrap_or_else(|| panic!("{path} is not in the spec"));
+        let item = inline(
+            &spec()["paths"][&template]["get"]["responses"]["200"]["content"]["text/event-stream"]["x-itemSchema"],
+        );
+        let variants = item["oneOf"].as_array().unwrap_or_else(|| panic!("{template}: no x-itemSchema of events"));
+        let variant = variants
+            .iter()
+            .find(|v| v["properties"]["event"]["const"] == name)
+            .unwrap_or_else(|| panic!("{template}: event '{name}' is not in the spec"));
+        let schema = &variant["properties"]["data"]["contentSchema"];
+        let validator = jsonschema::validator_for(schema).expect("the spec's schema compiles");
+        let errors: Vec<String> =
+            validator.iter_errors(data).map(|e| format!("{} at {}", e, e.instance_path)).collect();
+        assert!(errors.is_empty(), "{template} event '{name}' breaks the spec: {errors:#?}\n{data}");
+    }
+
     pub fn check(method: &str, url: &str, status: u16, body: Option<&Value>) {
         let path = url.split_once("://").map_or(url, |(_, rest)| rest);
         let path = &path[path.find('/').unwrap_or(path.len())..];

@@ -66,6 +66,10 @@ pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> A
                 methods: e.methods.clone(),
                 weights_id: e.weights_id,
                 train_seed: e.m1_run.and_then(|r| study.params.m1_runs.get(r)).and_then(|r| r.train_seed()),
+                trained_evader_speed: e
+                    .m1_run
+                    .and_then(|r| study.params.m1_runs.get(r))
+                    .and_then(|r| r.trained_for_other_speed(e.params.game.evader_speed)),
                 m1_run: e.m1_run,
                 stats,
             });
