@@ -175,7 +175,9 @@ async fn bad_input_is_rejected_with_the_field_named() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-episodes", "5000"], &[]);
     let c = client();
-    let raw = c.post(s.url("/v1/jobs")).body("{not json").send().await.unwrap();
+    // Said to be JSON (a body of another type is 415 now), but not JSON.
+    let raw =
+        c.post(s.url("/v1/jobs")).header("content-type", "application/json").body("{not json").send().await.unwrap();
     assert_eq!(raw.status().as_u16(), 400);
     let body: Value = raw.json().await.unwrap();
     assert_eq!(body["error"]["code"], "malformed_request");
