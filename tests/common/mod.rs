@@ -236,6 +236,14 @@ impl WorkerProcess {
         kill(self.child.take());
     }
 
+    /// Send `signal` (SIGSTOP, SIGCONT, ...) and go on.
+    pub fn signal(&self, signal: i32) {
+        let child = self.child.as_ref().expect("running");
+        unsafe {
+            libc::kill(child.id() as i32, signal);
+        }
+    }
+
     /// SIGTERM, then wait for a clean exit.
     pub fn terminate(mut self) -> std::process::ExitStatus {
         terminate(self.child.take().expect("running"))
