@@ -388,27 +388,37 @@ async fn a_worker_paused_past_its_lease_says_it_lost_the_job_and_requeues_nothin
     let c = client();
     let log = dir.path().join("paused.log");
     let paused = WorkerProcess::start(&pg.url, "paused", &log, &worker_args());
-    let evaluation = json!({"methods": ["m3"], "pursuers": 3, "grid": 4, "episodes": 60000, "seed": 8});
-    let id = submit(&c, &api, "evaluate", &evaluation).await;
-    wait_for(&c, &api, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() > 0).await;
+    // An episode of this game takes minutes: the paused worker is inside one when it resumes,
+    // so its heartbeat, not a write, finds the lease gone.
+    let huge = json!({"methods": ["m2"], "pursuers": 1000, "episodes": 2});
+    let id = submit(&c, &api, "evaluate", &huge).await;
+    wait_for(&c, &api, id, |j| j["status"] == "running").await;
+    tokio::time::sleep(std::time::Duration::from_secs(1)).await;
     paused.signal(libc::SIGSTOP);
     let other = WorkerProcess::start(&pg.url, "other", &dir.path().join("other.log"), &worker_args());
     // Its lease (1 s) expires and the other worker takes the job over.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-    while pg.scalar(&format!("SELECT COALESCE(worker_id, 0) FROM jobs WHERE id = {id}")).await
-        == pg.scalar("SELECT id FROM workers WHERE name = 'paused'").await
-    {
+    let paused_id = pg.scalar("SELECT id FROM workers WHERE name = 'paused'").await;
+    while pg.scalar(&format!("SELECT COALESCE(worker_id, 0) FROM jobs WHERE id = {id}")).await == paused_id {
         assert!(std::time::Instant::now() < deadline, "the job was not taken over");
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
     paused.signal(libc::SIGCONT);
-    let job = wait_finished(&c, &api, id).await;
-    assert_eq!(job["status"], "succeeded", "{job}");
-    let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
-    assert_eq!(e["methods"], cli_eval(&evaluation)["methods"]);
-    assert_eq!(pg.count("episodes").await, 60000, "every episode stored once");
-    assert!(paused.terminate().success() && other.terminate().success());
-    let text = std::fs::read_to_string(&log).unwrap();
+    // The paused worker hears it lost the job, stops its run within a stage and says so.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(15);
+    let text = loop {
+        let text = std::fs::read_to_string(&log).unwrap();
+        if text.contains(&format!("job ended job={id}")) {
+            break text;
+        }
+        assert!(std::time::Instant::now() < deadline, "the paused worker's run did not end:\n{text}");
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
     assert!(text.contains("lease was lost"), "the paused worker did not say it lost the job:\n{text}");
     assert!(!text.contains("job requeued"), "the paused worker claims to have requeued a job it lost:\n{text}");
+    let (_, job) = get(&c, api.url(&format!("/v1/jobs/{id}"))).await;
+    assert_eq!(job["status"], "running", "the other worker runs it on: {job}");
+    post(&c, api.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+    assert_eq!(wait_finished(&c, &api, id).await["status"], "cancelled");
+    assert!(paused.terminate().success() && other.terminate().success());
 }
