@@ -213,10 +213,7 @@ async fn run_range(
                 if ctx.handles.cancelled.load(Ordering::SeqCst) {
                     (records, live)
                 } else {
-                    let prefix = records.iter().map(|r| contiguous_from(r, first)).min().unwrap_or(first);
-                    let kept =
-                        records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
-                    (kept, live)
+                    (shared_prefix(records, first).0, live)
                 }
             }
         };
@@ -249,8 +246,17 @@ enum CellBatch {
     Stopped { start: u64, records: Vec<Vec<EpisodeRecord>> },
 }
 
+/// What an interrupted run keeps of the records (per evaluation) it finished from `first`
+/// on: the episodes every evaluation has from `first` without a gap, which a resumed run
+/// continues from. Returns them and the first episode not kept.
+pub(super) fn shared_prefix(records: Vec<Vec<EpisodeRecord>>, first: u64) -> (Vec<Vec<EpisodeRecord>>, u64) {
+    let prefix = records.iter().map(|r| contiguous_from(r, first)).min().unwrap_or(first);
+    let kept = records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
+    (kept, prefix)
+}
+
 /// The first index from `start` on that `records` (ordered by index) lacks.
-pub(super) fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
+fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
     let mut next = start;
     for r in records {
         if r.index == next {

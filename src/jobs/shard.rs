@@ -149,10 +149,7 @@ async fn store_shard(
         let work = records.iter().map(|r| super::pipeline::finished_episodes(r)).sum();
         (records, work)
     } else {
-        let prefix =
-            records.iter().map(|r| super::pipeline::contiguous_from(r, unit.start)).min().unwrap_or(unit.start);
-        let kept: Vec<Vec<EpisodeRecord>> =
-            records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
+        let (kept, prefix) = super::pipeline::shared_prefix(records, unit.start);
         (kept, (prefix - unit.start) * ids.len() as u64)
     };
     let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =

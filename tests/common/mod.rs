@@ -74,19 +74,7 @@ impl ServerProcess {
     /// SIGTERM, then wait at most `limit` for the process to exit; None if it is still running
     /// then (it is killed).
     pub fn terminate_within(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
-        let mut child = self.child.take().expect("running");
-        unsafe {
-            libc::kill(child.id() as i32, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + limit;
-        while Instant::now() < deadline {
-            if let Some(status) = child.try_wait().expect("try_wait") {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        kill(Some(child));
-        None
+        terminate_within(self.child.take().expect("running"), limit)
     }
 }
 
@@ -95,6 +83,22 @@ fn kill(child: Option<Child>) {
         child.kill().expect("kill");
         child.wait().expect("wait");
     }
+}
+
+/// SIGTERM, then wait at most `limit` for the process to exit; None (and SIGKILL) if it has not.
+fn terminate_within(mut child: Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    kill(Some(child));
+    None
 }
 
 /// SIGTERM, then wait (at most a minute) for the process to exit.
@@ -252,19 +256,7 @@ impl WorkerProcess {
     /// SIGTERM, then wait at most `limit` for the process to exit; None if it is still running
     /// then (it is killed).
     pub fn terminate_within(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
-        let mut child = self.child.take().expect("running");
-        unsafe {
-            libc::kill(child.id() as i32, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + limit;
-        while Instant::now() < deadline {
-            if let Some(status) = child.try_wait().expect("try_wait") {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        kill(Some(child));
-        None
+        terminate_within(self.child.take().expect("running"), limit)
     }
 }
 
