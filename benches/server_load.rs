@@ -146,15 +146,14 @@ async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
     latencies
 }
 
-/// `pegq serve` in its own process, two evaluation jobs keeping both cores busy, and 64
-/// connections asking for a job as fast as they can: the latency the API keeps while it
-/// simulates, with the simulation threads at nice `nice`.
-async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Duration> {
+/// `pegq serve` in its own process on a SQLite file with 2 simulation threads and `args`, and
+/// the base URL it listens on.
+fn serve_process(db: &std::path::Path, args: &[&str]) -> (std::process::Child, String) {
     use std::io::BufRead;
-    let db = dir.join(format!("load-nice{nice}.db"));
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2", "--worker-nice", &nice.to_string()])
+        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2"])
         .args(["--database", &format!("sqlite://{}", db.display())])
+        .args(args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -162,6 +161,15 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
     let mut line = String::new();
     std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
     let base = line.trim().strip_prefix("pegq listening on ").unwrap().to_string();
+    (child, base)
+}
+
+/// `pegq serve` in its own process, two evaluation jobs keeping both cores busy, and 64
+/// connections asking for a job as fast as they can: the latency the API keeps while it
+/// simulates, with the simulation threads at nice `nice`.
+async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Duration> {
+    let (mut child, base) =
+        serve_process(&dir.join(format!("load-nice{nice}.db")), &["--worker-nice", &nice.to_string()]);
     let client = reqwest::Client::new();
     let ids = two_running_jobs(&client, &base).await;
     let tasks: Vec<_> = (0..64)
@@ -193,18 +201,7 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
 /// `pegq serve` in its own process with `streams` event streams of /v1/events open and a job
 /// running (so the streams have progress to send): the latency of /healthz.
 async fn healthz_with_open_streams(dir: &std::path::Path, streams: usize) -> Vec<Duration> {
-    use std::io::BufRead;
-    let db = dir.join("streams.db");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2"])
-        .args(["--database", &format!("sqlite://{}", db.display())])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let base = line.trim().strip_prefix("pegq listening on ").unwrap().to_string();
+    let (mut child, base) = serve_process(&dir.join("streams.db"), &[]);
     let client = reqwest::Client::builder().pool_max_idle_per_host(streams + 16).build().unwrap();
     let job = json!({"kind": "evaluate", "params": {"methods": ["m3"], "episodes": 10_000_000}});
     let response = client.post(format!("{base}/v1/jobs")).json(&job).send().await.unwrap();

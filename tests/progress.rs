@@ -192,14 +192,20 @@ fn huge_game() -> Value {
     json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 1000, "episodes": 4}})
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_cancel_stops_a_huge_game_inside_its_stage() {
-    let db = TestDb::sqlite();
+/// A server on `db` running [`huge_game`], a client, and the job's id.
+async fn running_huge_game(db: &TestDb) -> (ServerProcess, reqwest::Client, i64) {
     let s = db.start(&["--workers", "2"], &[]);
     let c = client();
     let (_, job) = post(&c, s.url("/v1/jobs"), &huge_game()).await;
     let id = job["id"].as_i64().unwrap();
     wait_for(&c, &s, id, |j| j["status"] == "running").await;
+    (s, c, id)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cancel_stops_a_huge_game_inside_its_stage() {
+    let db = TestDb::sqlite();
+    let (s, c, id) = running_huge_game(&db).await;
     // Inside its first stage games by now.
     tokio::time::sleep(Duration::from_secs(2)).await;
     post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
@@ -218,11 +224,7 @@ async fn a_cancel_stops_a_huge_game_inside_its_stage() {
 #[tokio::test(flavor = "multi_thread")]
 async fn sigterm_ends_event_streams_and_a_huge_game_within_the_grace_period() {
     let db = TestDb::sqlite();
-    let s = db.start(&["--workers", "2"], &[]);
-    let c = client();
-    let (_, job) = post(&c, s.url("/v1/jobs"), &huge_game()).await;
-    let id = job["id"].as_i64().unwrap();
-    wait_for(&c, &s, id, |j| j["status"] == "running").await;
+    let (s, c, id) = running_huge_game(&db).await;
     // Streams that would never end by themselves.
     let mut streams = Vec::new();
     for path in ["/v1/events".to_string(), format!("/v1/jobs/{id}/events")] {
