@@ -218,14 +218,9 @@ async fn run_range(
             }
         };
         let stored: u64 = records.iter().map(|r| r.len() as u64).sum();
-        let unit_work = unit.map(|u| {
-            let finished: u64 = if whole {
-                (done - u.start) * per_episode
-            } else {
-                (done - u.start) * per_episode + records.iter().map(|r| finished_episodes(r)).sum::<u64>()
-            };
-            (u.id, finished)
-        });
+        // The unit's whole batches, and what a stopped batch kept of each evaluation.
+        let stopped_part: u64 = if whole { 0 } else { records.iter().map(|r| finished_episodes(r)).sum() };
+        let unit_work = unit.map(|u| (u.id, (done - u.start) * per_episode + stopped_part));
         let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
             ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
         if let Err(e) = ctx.store().store_episodes(&ctx.lease, &pairs, progress, unit_work).await {
