@@ -13,6 +13,7 @@ use pegq::domain::JobSpec;
 use pegq::engine::dynamics::Outcome;
 use pegq::engine::evaluation::EpisodeRecord;
 use pegq::engine::policy::Method;
+use pegq::jobs::{RunnerConfig, SubmissionLimits, Threads};
 use pegq::server::{Server, ServerConfig};
 use pegq::store::{Store, WorkerInfo};
 use serde_json::{json, Value};
@@ -100,22 +101,12 @@ async fn two_running_jobs(client: &reqwest::Client, base: &str) -> Vec<i64> {
 
 async fn latency_under_load(dir: &std::path::Path) -> Vec<Duration> {
     let config = ServerConfig {
-        addr: "127.0.0.1:0".parse().unwrap(),
-        database_url: format!("sqlite://{}", dir.join("load.db").display()),
-        api_only: false,
-        worker_name: None,
-        lease_seconds: 10.0,
-        unit_episodes: pegq::store::UnitEpisodes::DEFAULT,
-        workers: 2,
-        worker_nice: 10,
-        max_concurrent_jobs: 2,
-        max_queued_jobs: 10_000,
-        max_episodes: 100_000_000,
-        max_job_work: u64::MAX,
-        max_database_bytes: None,
-        api_token: None,
-        read_token: None,
-        max_streams: pegq::server::DEFAULT_MAX_STREAMS,
+        runner: RunnerConfig {
+            threads: Threads::new(2).unwrap(),
+            limits: SubmissionLimits { max_episodes: 100_000_000, max_job_work: u64::MAX, ..Default::default() },
+            ..Default::default()
+        },
+        ..ServerConfig::new("127.0.0.1:0".parse().unwrap(), format!("sqlite://{}", dir.join("load.db").display()))
     };
     let server = Server::start(&config).await.unwrap();
     let base = format!("http://{}", server.addr);

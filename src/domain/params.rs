@@ -3,6 +3,8 @@
 //! default resolved). Defaults live here alone. Conversion to the engine's specs is lossless,
 //! so a stored job reruns exactly.
 
+use std::sync::LazyLock;
+
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -15,34 +17,48 @@ use crate::engine::policy::{Method, QWeights};
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::training::TrainingSpec;
 
-/// Game fields shared by both kinds of job; `None` takes the kind's default.
-#[derive(Clone, Debug, Default, Deserialize)]
+/// Game fields shared by every kind of job; `None` takes the kind's default. The same struct
+/// is the command line's game flags (`--pursuers`, `--evader-speed`, ...), so the fields are
+/// listed here alone; [`GAME_FIELDS`] is read off it.
+#[derive(Clone, Debug, Default, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields)]
 pub struct GameInput {
+    /// Number of pursuers N [eval: 5, train: 3].
+    #[arg(long)]
     pub pursuers: Option<usize>,
+    /// Speed of every pursuer [1].
+    #[arg(long, allow_negative_numbers = true)]
     pub pursuer_speed: Option<f64>,
+    /// Per-pursuer speeds (comma separated), overriding --pursuer-speed.
+    #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
     pub pursuer_speeds: Option<Vec<f64>>,
+    /// Evader speed [eval: 0.9, train: 1].
+    #[arg(long, allow_negative_numbers = true)]
     pub evader_speed: Option<f64>,
+    /// Side of the square arena in which initial conditions are drawn [eval: 10, train: 1].
+    #[arg(long, allow_negative_numbers = true)]
     pub grid: Option<f64>,
+    /// Sampling period, in game time units (distance over speed) [0.01].
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
+    /// Capture radius ell [0.01].
+    #[arg(long, allow_negative_numbers = true)]
     pub capture_radius: Option<f64>,
+    /// Target radius epsilon [0.01].
+    #[arg(long, allow_negative_numbers = true)]
     pub target_radius: Option<f64>,
+    /// Time bound T_f, in game time units [twice the evader's time to cross the arena
+    /// diagonal].
+    #[arg(long, allow_negative_numbers = true)]
     pub max_time: Option<f64>,
+    /// When capture and arrival are detected: continuous (anywhere along each step) or
+    /// sampled (at the stages k dt only, the paper's letter) [continuous].
+    #[arg(long)]
     pub capture_check: Option<CaptureCheck>,
 }
 
-pub const GAME_FIELDS: [&str; 10] = [
-    "pursuers",
-    "pursuer_speed",
-    "pursuer_speeds",
-    "evader_speed",
-    "grid",
-    "dt",
-    "capture_radius",
-    "target_radius",
-    "max_time",
-    "capture_check",
-];
+/// The names of [`GameInput`]'s fields, as the API takes them.
+pub static GAME_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<GameInput>);
 
 /// Split a params object into its game fields and the rest (serde cannot combine
 /// `flatten` with `deny_unknown_fields`, so the two parts are deserialized one by one).
@@ -114,6 +130,43 @@ pub fn strict_json(text: &[u8]) -> Result<Value, serde_json::Error> {
     serde_json::from_slice::<Strict>(text).map(|s| s.0)
 }
 
+/// The field names of a struct that derives `Deserialize`, as serde knows them, so that a
+/// list of a struct's fields is read off the struct and cannot drift from it. (The derived
+/// code hands its field list to `deserialize_struct`; this deserializer keeps it and stops.)
+pub fn serde_fields<T: DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{self, Deserializer, Visitor};
+
+    struct FieldNames<'a>(&'a mut &'static [&'static str]);
+
+    impl<'de> Deserializer<'de> for FieldNames<'_> {
+        type Error = de::value::Error;
+
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(de::Error::custom("not a struct"))
+        }
+
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _name: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = fields;
+            Err(de::Error::custom("field names read"))
+        }
+
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
+            option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
+            ignored_any
+        }
+    }
+
+    let mut fields: &'static [&'static str] = &[];
+    let _ = T::deserialize(FieldNames(&mut fields));
+    fields
+}
+
 /// Refuse keys that are in none of the `allowed` lists.
 pub fn reject_unknown_keys(object: &Map<String, Value>, allowed: &[&[&str]]) -> Result<(), ParamError> {
     match object.keys().find(|key| !allowed.iter().any(|list| list.contains(&key.as_str()))) {
@@ -150,31 +203,50 @@ impl GameInput {
     }
 }
 
-/// `POST /v1/jobs` params of a training job.
-#[derive(Clone, Debug, Default, Deserialize)]
+/// `POST /v1/jobs` params of a training job, and the flags of `pegq train`.
+#[derive(Clone, Debug, Default, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields)]
 pub struct TrainInput {
     /// The game fields, deserialized separately (see [`split_game_fields`]).
     #[serde(skip)]
+    #[command(flatten)]
     pub game: GameInput,
+    /// Training episodes N_tr [2000].
+    #[arg(long)]
     pub episodes: Option<u64>,
+    /// Hard cap on episodes while |delta w| > tol [twice --episodes].
+    #[arg(long)]
     pub max_episodes: Option<u64>,
+    /// Seed of the initial weights, the training games and the action samples [0].
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Discount factor [0.9].
+    #[arg(long, allow_negative_numbers = true)]
     pub gamma: Option<f64>,
+    /// Initial learning rate [0.1].
+    #[arg(long, allow_negative_numbers = true)]
     pub alpha: Option<f64>,
+    /// Learning-rate decay per episode [0.9].
+    #[arg(long, allow_negative_numbers = true)]
     pub alpha_decay: Option<f64>,
+    /// Initial exploration probability [0.9].
+    #[arg(long, allow_negative_numbers = true)]
     pub beta: Option<f64>,
+    /// Final exploration probability, reached linearly after --episodes [0.01].
+    #[arg(long, allow_negative_numbers = true)]
     pub beta_final: Option<f64>,
+    /// Convergence tolerance on |delta w| per episode [1e-6].
+    #[arg(long, allow_negative_numbers = true)]
     pub tol: Option<f64>,
 }
 
-pub const TRAIN_FIELDS: [&str; 9] =
-    ["episodes", "max_episodes", "seed", "gamma", "alpha", "alpha_decay", "beta", "beta_final", "tol"];
+/// The names of [`TrainInput`]'s own fields (the game's are in [`GAME_FIELDS`]).
+pub static TRAIN_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<TrainInput>);
 
 impl TrainInput {
     /// The `params` object of a training job.
     pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
-        reject_unknown_keys(&params, &[&GAME_FIELDS, &TRAIN_FIELDS])?;
+        reject_unknown_keys(&params, &[*GAME_FIELDS, *TRAIN_FIELDS])?;
         let (game, rest) = split_game_fields(params);
         Ok(TrainInput { game: from_json(Value::Object(game))?, ..from_json(Value::Object(rest))? })
     }
@@ -275,7 +347,8 @@ pub struct EvaluateInput {
     pub initial_conditions: Option<InitialConditions>,
 }
 
-pub const EVALUATE_FIELDS: [&str; 6] = ["methods", "weights_id", "episodes", "seed", "pursuit", "initial_conditions"];
+/// The names of [`EvaluateInput`]'s own fields (the game's are in [`GAME_FIELDS`]).
+pub static EVALUATE_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<EvaluateInput>);
 
 /// Episodes of an evaluation that does not say: 1000 random games, or one game from given
 /// initial conditions (the episodes would differ only in the mixed strategies' samples).
@@ -284,7 +357,7 @@ pub const DEFAULT_EVALUATION_EPISODES: u64 = 1000;
 impl EvaluateInput {
     /// The `params` object of an evaluation job.
     pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
-        reject_unknown_keys(&params, &[&GAME_FIELDS, &EVALUATE_FIELDS])?;
+        reject_unknown_keys(&params, &[*GAME_FIELDS, *EVALUATE_FIELDS])?;
         let (game, rest) = split_game_fields(params);
         Ok(EvaluateInput { game: from_json(Value::Object(game))?, ..from_json(Value::Object(rest))? })
     }
@@ -402,6 +475,20 @@ mod tests {
         assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
         let stray = EvaluateInput { weights_id: Some(WeightsId(1)), ..Default::default() };
         assert_eq!(stray.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
+    }
+
+    #[test]
+    fn field_lists_are_the_structs_fields() {
+        assert_eq!(GAME_FIELDS.len(), 10);
+        // The game input takes exactly the fields of the game spec it fills.
+        assert_eq!(*GAME_FIELDS, serde_fields::<GameSpec>());
+        assert!(TRAIN_FIELDS.contains(&"alpha_decay") && !TRAIN_FIELDS.contains(&"game"));
+        assert!(EVALUATE_FIELDS.contains(&"initial_conditions") && !EVALUATE_FIELDS.contains(&"game"));
+        // A training job's resolved params name every input field, game fields flat.
+        let resolved = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
+        for field in GAME_FIELDS.iter().chain(TRAIN_FIELDS.iter()).filter(|f| **f != "pursuer_speeds") {
+            assert!(resolved.get(field).is_some(), "{field} missing from {resolved}");
+        }
     }
 
     #[test]

@@ -208,7 +208,7 @@ impl StudyInput {
             Some(_) => Err(ParamError::new(key, "must be an object")),
         };
         let game = object(&mut params, "game")?;
-        reject_unknown_keys(&game, &[&GAME_FIELDS, &["pursuit"]]).map_err(|e| e.within("game"))?;
+        reject_unknown_keys(&game, &[*GAME_FIELDS, &["pursuit"]]).map_err(|e| e.within("game"))?;
         let mut vary = BTreeMap::new();
         for (key, values) in object(&mut params, "vary")? {
             if !can_vary(&key) {
@@ -243,7 +243,7 @@ impl StudyInput {
                     .map_err(|_| ParamError::new("train.seeds", "must be a count (at least 1) or a list of seeds"))?,
             ),
         };
-        reject_unknown_keys(&train, &[&GAME_FIELDS, &TRAIN_FIELDS]).map_err(|e| e.within("train"))?;
+        reject_unknown_keys(&train, &[*GAME_FIELDS, *TRAIN_FIELDS]).map_err(|e| e.within("train"))?;
         #[derive(Deserialize)]
         #[serde(deny_unknown_fields)]
         struct Rest {

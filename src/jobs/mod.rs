@@ -10,6 +10,7 @@
 //! of order in `shard`, and the loops of a process that runs jobs (dispatch, heartbeat, the run
 //! of one job) in `worker`.
 
+pub mod config;
 mod evaluate;
 mod pipeline;
 mod shard;
@@ -22,6 +23,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use tokio::sync::{watch, Notify, Semaphore};
+
+pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads};
 
 use crate::domain::{JobId, JobInput, JobSpec};
 use crate::engine::params::ParamError;
@@ -61,30 +64,6 @@ impl Metrics {
         let mut map = self.http_requests.lock().expect("metrics lock");
         *map.entry((method.to_string(), status)).or_default() += 1;
     }
-}
-
-#[derive(Clone, Debug)]
-pub struct RunnerConfig {
-    /// Whether this process runs jobs (a worker) or only takes and answers them (`--api-only`).
-    pub runs_jobs: bool,
-    /// The name this process registers under as a worker (default: host and process id).
-    pub worker_name: Option<String>,
-    /// How long a claimed job stays this process's without a heartbeat; a job whose lease
-    /// expired is taken over by another worker from what it stored.
-    pub lease_seconds: f64,
-    /// Threads of the rayon pool that runs the engine.
-    pub workers: usize,
-    /// Jobs running at once; the rest wait in the queue, in order.
-    pub max_concurrent_jobs: usize,
-    /// Jobs that may wait in the queue.
-    pub max_queued_jobs: u64,
-    /// Most episodes one evaluation (or training, as max_episodes) may ask for.
-    pub max_episodes: u64,
-    /// Most games one job may play (see [`JobSpec::work`]).
-    pub max_job_work: u64,
-    /// Nice value of the simulation threads (Linux; 0 leaves them at the server's priority),
-    /// so that the API answers promptly while simulations keep every core busy.
-    pub worker_nice: i32,
 }
 
 /// Flags and counters of a job running in this process (its holder's run, or a unit of it).
@@ -181,8 +160,8 @@ impl JobRunner {
     /// and jobs whose lease expired, keep the leases held by a heartbeat, and follow the
     /// store's notifications. Jobs other live workers hold are never touched.
     pub async fn start(store: Store, config: RunnerConfig, metrics: Arc<Metrics>) -> Result<JobRunner, JobError> {
-        let nice = config.worker_nice;
-        let threads = if config.runs_jobs { config.workers } else { 1 };
+        let nice = config.worker_nice.get();
+        let threads = if config.runs_jobs { config.threads.get() } else { 1 };
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("pegq-worker-{i}"))
@@ -197,7 +176,7 @@ impl JobRunner {
                     .unwrap_or_else(|| format!("{}-{}", worker::host_name(), std::process::id())),
                 host: worker::host_name(),
                 pid: std::process::id(),
-                threads: config.workers,
+                threads: config.threads.get(),
             };
             let id = store.register_worker(&info).await?;
             tracing::info!(worker = %id, name = %info.name, threads = info.threads, "registered as a worker");
@@ -210,7 +189,7 @@ impl JobRunner {
             store,
             worker,
             pool,
-            slots: Arc::new(Semaphore::new(config.max_concurrent_jobs)),
+            slots: Arc::new(Semaphore::new(config.max_concurrent_jobs.get())),
             config,
             wake: Notify::new(),
             shutdown,
@@ -253,7 +232,8 @@ impl JobRunner {
     /// wake the dispatcher.
     pub async fn submit(&self, input: JobInput) -> Result<Job, SubmitError> {
         let store = &self.requests;
-        let cap = self.inner.config.max_episodes;
+        let limits = self.inner.config.limits;
+        let cap = limits.max_episodes;
         let spec = match input {
             JobInput::Train(input) => JobSpec::Train(input.resolve(cap)?),
             JobInput::Evaluate(input) => {
@@ -285,8 +265,8 @@ impl JobRunner {
             }
         };
         // Checked before the queue is: a request that is wrong gets 422 even when it is full.
-        spec.check_bounds(self.inner.config.max_job_work)?;
-        let job = match store.submit_job(&spec, self.inner.config.max_queued_jobs).await? {
+        spec.check_bounds(limits.max_job_work)?;
+        let job = match store.submit_job(&spec, limits.max_queued_jobs).await? {
             Admission::Queued(job) => *job,
             Admission::QueueFull(waiting) => return Err(SubmitError::QueueFull(waiting)),
         };
@@ -313,7 +293,7 @@ impl JobRunner {
         for job in self.inner.running.lock().expect("running lock").values() {
             job.stop.store(true, Ordering::SeqCst);
         }
-        let all = u32::try_from(self.inner.config.max_concurrent_jobs).unwrap_or(u32::MAX);
+        let all = u32::try_from(self.inner.config.max_concurrent_jobs.get()).unwrap_or(u32::MAX);
         let _ = self.inner.slots.acquire_many(all).await;
         if let Some(worker) = self.inner.worker {
             if let Err(e) = self.inner.store.stop_worker(worker).await {

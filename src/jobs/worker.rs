@@ -31,7 +31,7 @@ fn heartbeat_interval(lease_seconds: f64) -> Duration {
 /// cancel was requested.
 pub(super) async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
     let mut shutdown = inner.shutdown.subscribe();
-    let interval = heartbeat_interval(inner.config.lease_seconds);
+    let interval = heartbeat_interval(inner.config.lease.get());
     loop {
         let leases: Vec<(Lease, u64)> = inner
             .running
@@ -40,7 +40,7 @@ pub(super) async fn heartbeat(inner: Arc<Inner>, worker: WorkerId) {
             .values()
             .map(|j| (j.lease.clone(), j.progress.load(Ordering::Relaxed)))
             .collect();
-        match inner.store.heartbeat(worker, &leases, inner.config.lease_seconds).await {
+        match inner.store.heartbeat(worker, &leases, inner.config.lease.get()).await {
             Ok(held) => {
                 let running = inner.running.lock().expect("running lock");
                 for (lease, _) in &leases {
@@ -94,7 +94,7 @@ const HELPERS_POLL: Duration = Duration::from_millis(50);
 /// an episode, store and let go). A helper that neither stops nor beats loses its lease, which
 /// bounds the wait.
 async fn wait_for_helpers(inner: &Inner, lease: &Lease) {
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(inner.config.lease_seconds + 1.0);
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(inner.config.lease.get() + 1.0);
     while tokio::time::Instant::now() < deadline {
         match inner.store.helpers_busy(lease).await {
             Ok(false) => return,
@@ -125,12 +125,12 @@ pub(super) async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
         if *shutdown.borrow() {
             return;
         }
-        match inner.store.claim_job(worker, inner.config.lease_seconds).await {
+        match inner.store.claim_job(worker, inner.config.lease.get()).await {
             Ok(Some((job, lease))) => {
                 tokio::spawn(run_job(inner.clone(), job, lease, permit));
             }
             // Nothing to take whole: help a running evaluation with one of its units.
-            Ok(None) => match inner.store.claim_unit(worker, inner.config.lease_seconds).await {
+            Ok(None) => match inner.store.claim_unit(worker, inner.config.lease.get()).await {
                 Ok(Some((job, unit, lease))) => {
                     tokio::spawn(shard::run_unit(inner.clone(), job, unit, lease, permit));
                 }

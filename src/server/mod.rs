@@ -30,26 +30,12 @@ pub struct ServerConfig {
     pub addr: SocketAddr,
     /// `sqlite://PATH` or `postgres://USER@HOST/DB`.
     pub database_url: String,
-    pub workers: usize,
-    /// Nice value of the simulation threads (0: the server's own priority).
-    pub worker_nice: i32,
-    pub max_concurrent_jobs: usize,
-    /// Jobs that may wait in the queue; beyond, submissions get 429.
-    pub max_queued_jobs: u64,
-    /// Most episodes one job may ask for (evaluation episodes, training max_episodes).
-    pub max_episodes: u64,
-    /// Most games one job may play in all: episodes x methods over every cell and M-1 run,
-    /// plus training episodes ([`crate::domain::JobSpec::work`]).
-    pub max_job_work: u64,
+    /// The job runner of this process; `runs_jobs: false` serves the API only (workers
+    /// elsewhere run the jobs).
+    pub runner: RunnerConfig,
     /// Largest size the database may grow to (SQLite's max_page_count); a job that would
     /// grow it further fails, and the server and every earlier result stay.
     pub max_database_bytes: Option<u64>,
-    /// Serve the API without running jobs (workers elsewhere run them).
-    pub api_only: bool,
-    /// The name this server registers under as a worker.
-    pub worker_name: Option<String>,
-    /// Seconds a claimed job stays this process's without a heartbeat.
-    pub lease_seconds: f64,
     /// Episodes per shard of the evaluations and study cells submitted here.
     pub unit_episodes: UnitEpisodes,
     /// When set, every route but /healthz needs `Authorization: Bearer <token>`.
@@ -58,6 +44,22 @@ pub struct ServerConfig {
     pub read_token: Option<String>,
     /// Event streams open at once; beyond, `/v1/events` and `/v1/jobs/{id}/events` get 503.
     pub max_streams: usize,
+}
+
+impl ServerConfig {
+    /// A server on `addr` over `database_url` with every other setting at its default.
+    pub fn new(addr: SocketAddr, database_url: impl Into<String>) -> Self {
+        ServerConfig {
+            addr,
+            database_url: database_url.into(),
+            runner: RunnerConfig::default(),
+            max_database_bytes: None,
+            unit_episodes: UnitEpisodes::DEFAULT,
+            api_token: None,
+            read_token: None,
+            max_streams: DEFAULT_MAX_STREAMS,
+        }
+    }
 }
 
 /// Default of [`ServerConfig::max_streams`]: a dashboard tab holds one or two.
@@ -330,23 +332,9 @@ impl Server {
         let store = opened(crate::store::JOB_PATIENCE).await?;
         let requests_store = opened(crate::store::REQUEST_PATIENCE).await?;
         let metrics = Arc::new(Metrics::default());
-        let runner = JobRunner::start(
-            store.clone(),
-            RunnerConfig {
-                runs_jobs: !config.api_only,
-                worker_name: config.worker_name.clone(),
-                lease_seconds: config.lease_seconds,
-                workers: config.workers,
-                worker_nice: config.worker_nice,
-                max_concurrent_jobs: config.max_concurrent_jobs,
-                max_queued_jobs: config.max_queued_jobs,
-                max_episodes: config.max_episodes,
-                max_job_work: config.max_job_work,
-            },
-            metrics.clone(),
-        )
-        .await?
-        .answering_through(requests_store.clone());
+        let runner = JobRunner::start(store.clone(), config.runner.clone(), metrics.clone())
+            .await?
+            .answering_through(requests_store.clone());
         let addr = listener.local_addr()?;
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");

@@ -1,0 +1,93 @@
+//! `pegq reproduce`: the paper's Tables I and II (and, with --readings, under every pursuit
+//! law).
+
+use clap::Args;
+use pegq::engine::params::{CaptureCheck, ParamError};
+use pegq::experiments::{paper_tables, reproduce_readings, reproduce_table, ReproduceSpec};
+use pegq::jobs::Threads;
+use pegq::report;
+
+use super::{print_json, thread_pool, Failure, Progress};
+
+#[derive(Args)]
+pub struct ReproduceArgs {
+    /// Evaluation episodes per table.
+    #[arg(long, default_value_t = 1000)]
+    episodes: u64,
+    /// Evaluation seed; training run k uses seed + k.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Independent M-1 training runs per table (M-1 rates are reported as mean and spread).
+    #[arg(long, default_value_t = 1)]
+    train_seeds: u64,
+    /// Episodes per training run.
+    #[arg(long, default_value_t = 2000)]
+    training_episodes: u64,
+    /// Worker threads [all cores; at most 1024].
+    #[arg(long)]
+    threads: Option<Threads>,
+    /// How training and evaluation games detect capture and arrival: continuous or sampled.
+    #[arg(long, default_value = "continuous")]
+    capture_check: CaptureCheck,
+    /// Read both tables under each pursuit law (relay, all_pursue, relay_intercept,
+    /// all_intercept), with every method plus seek, the target-dominated share and paired tests
+    /// of M-1 against M-2.
+    #[arg(long)]
+    readings: bool,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The flag of a reproduction parameter (the training ones are nested under `train`).
+fn reproduce_failure(e: ParamError) -> Failure {
+    let flag = match e.field.as_ref() {
+        "train.episodes" => "training-episodes".to_string(),
+        "train.seeds" | "train_seeds" => "train-seeds".to_string(),
+        other => other.trim_start_matches("train.").replace('_', "-"),
+    };
+    Failure::Usage(format!("--{flag}: {}", e.message))
+}
+
+pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
+    let spec = ReproduceSpec {
+        episodes: args.episodes,
+        seed: args.seed,
+        train_seeds: args.train_seeds,
+        training_episodes: args.training_episodes,
+        capture_check: args.capture_check,
+    };
+    let pool = thread_pool(args.threads)?;
+    let progress = Progress::new(args.quiet);
+    if args.readings {
+        let readings = pool
+            .install(|| reproduce_readings(&spec, |name, done, total| progress.set(done, total, name.to_string())))
+            .map_err(reproduce_failure)?;
+        progress.finish();
+        if args.json {
+            return print_json(&readings);
+        }
+        for r in &readings {
+            println!("{}", report::readings_table(r));
+        }
+        return Ok(());
+    }
+    let mut results = Vec::new();
+    for table in paper_tables() {
+        progress.set(0, 1, table.name);
+        let result = pool.install(|| reproduce_table(&table, &spec)).map_err(reproduce_failure)?;
+        if !args.json {
+            progress.finish();
+            println!("{}", report::reproduced_table(&result, &spec));
+        }
+        results.push(result);
+    }
+    progress.finish();
+    if args.json {
+        print_json(&results)?;
+    }
+    Ok(())
+}

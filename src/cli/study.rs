@@ -1,0 +1,71 @@
+//! `pegq study`: a grid of settings with M-1 over training seeds and paired tests, from the
+//! same spec `POST /v1/jobs {"kind":"study"}` takes.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pegq::domain::params::strict_json;
+use pegq::domain::study::{cells_csv, StudyInput};
+use pegq::experiments::run_study;
+use pegq::jobs::Threads;
+use pegq::report;
+
+use super::{print_json, same_file, thread_pool, writable, write_file, Failure, Progress};
+
+#[derive(Args)]
+pub struct StudyArgs {
+    /// The study as JSON, e.g. {"vary":{"pursuers":[4,5]},"train":{"seeds":3},"episodes":1000}.
+    #[arg(long)]
+    spec: PathBuf,
+    /// Print the results as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Also write one CSV row per cell and method (and training seed for M-1) to this file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Worker threads [all cores; at most 1024].
+    #[arg(long)]
+    threads: Option<Threads>,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(args: StudyArgs) -> Result<(), Failure> {
+    let text = std::fs::read_to_string(&args.spec)
+        .map_err(|e| Failure::Usage(format!("--spec: cannot read {}: {e}", args.spec.display())))?;
+    let value: serde_json::Value = strict_json(text.as_bytes())
+        .map_err(|e| Failure::Usage(format!("--spec: {} is not JSON: {e}", args.spec.display())))?;
+    let serde_json::Value::Object(object) = value else {
+        return Err(Failure::Usage("--spec: the study must be a JSON object".into()));
+    };
+    let input = StudyInput::from_json(object).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    if !input.weights_ids().is_empty() {
+        return Err(Failure::Usage("--spec: weights_ids name stored weights, which only the server has".into()));
+    }
+    let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    if let Some(path) = &args.csv {
+        if same_file(path, &args.spec) {
+            return Err(Failure::Usage(format!(
+                "--csv: {} is the study's --spec; writing the table there would destroy the spec",
+                path.display()
+            )));
+        }
+        writable(path, "--csv")?;
+    }
+    let pool = thread_pool(args.threads)?;
+    let progress = Progress::new(args.quiet);
+    let cells = pool
+        .install(|| run_study(&params, |done, total| progress.set(done, total, "study")))
+        .map_err(Failure::runtime)?;
+    progress.finish();
+    if let Some(path) = &args.csv {
+        write_file(path, cells_csv(&params.vary, &cells))?;
+    }
+    if args.json {
+        print_json(&serde_json::json!({ "spec": params, "cells": cells }))
+    } else {
+        print!("{}", report::study_tables(&params, &cells));
+        Ok(())
+    }
+}

@@ -1,0 +1,60 @@
+//! `pegq train`: learn M-1's weights by min-max Q-learning (Algorithm 2).
+
+use std::path::PathBuf;
+
+use clap::Args;
+use pegq::domain::params::TrainInput;
+use pegq::engine::training::{train, TrainingSummary};
+use pegq::files::write_json;
+use pegq::report;
+
+use super::{print_json, writable, Failure, Progress};
+
+#[derive(Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    training: TrainInput,
+    /// Write the weights, parameters and per-episode log to this JSON file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar (it shows only when stderr is a terminal anyway).
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(args: TrainArgs) -> Result<(), Failure> {
+    let spec = args.training.resolve(u64::MAX)?.to_spec();
+    if let Some(path) = &args.out {
+        writable(path, "--out")?;
+    }
+    let progress = Progress::new(args.quiet);
+    let result = train(&spec, |log| {
+        if log.episode % 50 == 0 {
+            let total = spec.episodes.max(log.episode + 1);
+            progress.set(log.episode + 1, total, format!("train |delta w| {:.1e}", log.delta_w));
+        }
+    })?;
+    progress.finish();
+    if let Some(path) = &args.out {
+        write_json(path, &result)?;
+    }
+    let summary = TrainingSummary::of(&result.log);
+    if args.json {
+        print_json(&serde_json::json!({
+            "w": result.w,
+            "converged": result.converged,
+            "episodes": result.episodes,
+            "last_delta_w": result.last_delta_w,
+            "summary": summary,
+        }))
+    } else {
+        print!("{}", report::training_summary(&result, &summary));
+        if let Some(path) = &args.out {
+            println!("wrote {}", path.display());
+        }
+        Ok(())
+    }
+}
