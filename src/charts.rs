@@ -62,7 +62,7 @@ impl<'a> TrajectoryPanel<'a> {
             capture_radius: evaluator.game().capture_radius(),
             outcome: episode.outcome,
             final_time: episode.final_time,
-            active: crate::engine::pursuit::active_pursuers_along(evaluator.game(), evaluator.pursuit(), trajectory),
+            active: trajectory.active_pursuers(evaluator.game(), evaluator.pursuit()),
         }
     }
 }

@@ -10,6 +10,7 @@ pub mod engine;
 pub mod experiments;
 pub mod files;
 pub mod jobs;
+pub mod metrics;
 pub mod report;
 pub mod server;
 pub mod store;

@@ -64,6 +64,16 @@ id_type!(
     StudyId,
     "study"
 );
+id_type!(
+    /// A unit's id: one shard of a job's episodes, or one of a study's training runs.
+    UnitId,
+    "unit"
+);
+id_type!(
+    /// A registered worker process's id.
+    WorkerId,
+    "worker"
+);
 
 /// What a job computes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use super::dynamics::{GameState, Outcome, StepEnd};
 use super::geometry::Vec2;
 use super::params::{Game, ParamError, COORDINATE_LIMIT};
 use super::policy::EvaderPolicy;
-use super::pursuit::{pursuer_inputs, PursuitPolicy};
+use super::pursuit::{active_pursuer, pursuer_inputs, PursuitPolicy};
 use super::rng::{stream, EngineRng, Stream};
 
 /// Draws after which initial conditions are given up on (the arena is too small for the radii).
@@ -100,6 +100,25 @@ pub struct Trajectory {
     /// Index of the evader's pure strategy (column of the stage game) at the recorded stages
     /// before the last.
     pub actions: Vec<usize>,
+}
+
+impl Trajectory {
+    /// The active pursuer at each recorded frame under `policy`, for the relay laws (one
+    /// pursuer moves); `None` under the laws where every pursuer moves.
+    pub fn active_pursuers(&self, game: &Game, policy: PursuitPolicy) -> Vec<Option<usize>> {
+        match policy {
+            PursuitPolicy::Relay | PursuitPolicy::RelayIntercept => self
+                .evader
+                .iter()
+                .zip(&self.pursuers)
+                .map(|(e, frame)| {
+                    let pursuers: Vec<Vec2> = frame.iter().map(|p| Vec2::new(p[0], p[1])).collect();
+                    Some(active_pursuer(game, Vec2::new(e[0], e[1]), &pursuers))
+                })
+                .collect(),
+            PursuitPolicy::AllPursue | PursuitPolicy::AllIntercept => vec![None; self.evader.len()],
+        }
+    }
 }
 
 fn one() -> u32 {

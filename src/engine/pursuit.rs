@@ -65,23 +65,6 @@ impl std::str::FromStr for PursuitPolicy {
     }
 }
 
-/// The active pursuer at each recorded frame of a trajectory under `policy`, for the relay
-/// laws (one pursuer moves); `None` under the laws where every pursuer moves.
-pub fn active_pursuers_along(game: &Game, policy: PursuitPolicy, t: &super::episode::Trajectory) -> Vec<Option<usize>> {
-    match policy {
-        PursuitPolicy::Relay | PursuitPolicy::RelayIntercept => t
-            .evader
-            .iter()
-            .zip(&t.pursuers)
-            .map(|(e, frame)| {
-                let pursuers: Vec<Vec2> = frame.iter().map(|p| Vec2::new(p[0], p[1])).collect();
-                Some(active_pursuer(game, Vec2::new(e[0], e[1]), &pursuers))
-            })
-            .collect(),
-        PursuitPolicy::AllPursue | PursuitPolicy::AllIntercept => vec![None; t.evader.len()],
-    }
-}
-
 /// Index of the relay's active pursuer: least phi_c (clamped to T_f); among pursuers whose
 /// clamped times tie (typically all of them at T_f when no pursuer is faster than the evader)
 /// the nearest one, then the lowest index.

@@ -13,6 +13,8 @@
 pub mod config;
 mod evaluate;
 mod pipeline;
+mod records;
+mod runs;
 mod shard;
 mod study;
 mod train;
@@ -26,10 +28,11 @@ use tokio::sync::{watch, Notify, Semaphore};
 
 pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads};
 
-use crate::domain::{JobId, JobInput, JobSpec};
+use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
 use crate::engine::policy::QWeights;
-use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, WorkerId, WorkerInfo};
+use crate::metrics::Metrics;
+use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, WorkerInfo};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -50,20 +53,6 @@ pub enum SubmitError {
     QueueFull(u64),
     #[error(transparent)]
     Store(#[from] StoreError),
-}
-
-/// Counters exported at /metrics.
-#[derive(Debug, Default)]
-pub struct Metrics {
-    pub episodes_simulated: AtomicU64,
-    pub http_requests: Mutex<std::collections::BTreeMap<(String, u16), u64>>,
-}
-
-impl Metrics {
-    pub fn count_request(&self, method: &str, status: u16) {
-        let mut map = self.http_requests.lock().expect("metrics lock");
-        *map.entry((method.to_string(), status)).or_default() += 1;
-    }
 }
 
 /// Flags and counters of a job running in this process (its holder's run, or a unit of it).
@@ -93,7 +82,7 @@ impl RunningJob {
 }
 
 /// A job held whole (None) or one of its units computed by a helper.
-type RunKey = (JobId, Option<i64>);
+type RunKey = (JobId, Option<UnitId>);
 
 /// How a job's run ended, when it did not fail.
 enum JobEnd {
@@ -303,7 +292,50 @@ impl JobRunner {
     }
 }
 
+/// A run entered in [`Inner::running`] for as long as this lives: the heartbeat keeps its
+/// lease and records its progress, and a cancel or shutdown reaches its flags.
+struct Registration {
+    inner: Arc<Inner>,
+    key: RunKey,
+    handles: Arc<RunningJob>,
+}
+
+impl Drop for Registration {
+    fn drop(&mut self) {
+        // Only this run's entry: a later run of the same job may have registered since.
+        let mut running = self.inner.running.lock().expect("running lock");
+        if running.get(&self.key).is_some_and(|j| Arc::ptr_eq(j, &self.handles)) {
+            running.remove(&self.key);
+        }
+    }
+}
+
 impl Inner {
+    /// Enter a run under `lease` (stopped from the start when `stopped`).
+    fn register(self: &Arc<Self>, lease: Lease, stopped: bool) -> Registration {
+        let key = (lease.job, lease.unit);
+        let handles = Arc::new(RunningJob::new(lease, stopped));
+        self.running.lock().expect("running lock").insert(key, handles.clone());
+        Registration { inner: self.clone(), key, handles }
+    }
+
+    /// Engine work on a blocking thread (never on the async runtime); it enters the pool
+    /// itself, with [`Inner::on_pool`].
+    async fn blocking<R: Send + 'static>(
+        self: &Arc<Self>,
+        work: impl FnOnce(&Inner) -> R + Send + 'static,
+    ) -> Result<R, JobError> {
+        let inner = self.clone();
+        tokio::task::spawn_blocking(move || work(&inner)).await.map_err(|e| JobError::Engine(e.to_string()))
+    }
+
+    /// Run `work` as one task of the simulation pool. Long runs enter it a batch at a time,
+    /// so that the jobs of this process take turns on it instead of the first one starving
+    /// the others.
+    fn on_pool<R: Send>(&self, work: impl FnOnce() -> R + Send) -> R {
+        self.pool.install(work)
+    }
+
     /// Stop a job running in this process because its cancel was requested.
     fn stop_cancelled(&self, id: JobId) {
         for (key, job) in self.running.lock().expect("running lock").iter() {
@@ -311,6 +343,22 @@ impl Inner {
                 job.cancelled.store(true, Ordering::SeqCst);
                 job.stop.store(true, Ordering::SeqCst);
             }
+        }
+    }
+}
+
+/// Log how recording the end of a job's run (unit None) or of one of its units went.
+fn log_end(job: JobId, unit: Option<UnitId>, recorded: Result<(), StoreError>) {
+    match (recorded, unit) {
+        (Ok(()), _) => {}
+        // Another worker holds the job (or unit) now and continues from what this one stored.
+        (Err(StoreError::LeaseLost(_)), None) => tracing::warn!(job = %job, "stopped: the job's lease was lost"),
+        (Err(StoreError::LeaseLost(_)), Some(unit)) => {
+            tracing::warn!(job = %job, unit = %unit, "a unit's lease was lost")
+        }
+        (Err(e), None) => tracing::error!(job = %job, error = %e, "cannot record the end of a job"),
+        (Err(e), Some(unit)) => {
+            tracing::error!(job = %job, unit = %unit, error = %e, "cannot record the end of a unit")
         }
     }
 }

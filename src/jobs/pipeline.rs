@@ -7,6 +7,8 @@ use std::sync::Arc;
 
 use tokio::sync::mpsc;
 
+use super::records::{finished_episodes, methods_in, shared_prefix};
+use super::shard::compute_ahead;
 use super::{Inner, JobContext, JobError, RunningJob};
 use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
@@ -152,7 +154,7 @@ pub(super) async fn run_cell(
                 ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
             }
             UnitState::Busy(busy) => {
-                if !super::shard::compute_ahead(ctx, &busy).await? {
+                if !compute_ahead(ctx, &busy).await? {
                     return Ok((cell, false));
                 }
             }
@@ -180,7 +182,7 @@ async fn run_range(
         let mut next = start;
         while next < total {
             let end = (next + BATCH_EPISODES).min(total);
-            let batch = inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &handles.progress));
+            let batch = inner.on_pool(|| cell.run_batch_finished(next..end, &handles.stop, &handles.progress));
             if !cell.is_whole(&batch, &(next..end)) {
                 // Stopped inside the batch: hand on what finished; the run ends here.
                 let _ = sender.blocking_send(CellBatch::Stopped { start: next, records: batch });
@@ -227,7 +229,7 @@ async fn run_range(
             write_error = Some(e);
             break;
         }
-        ctx.inner.metrics.episodes_simulated.fetch_add(stored, Ordering::Relaxed);
+        ctx.inner.metrics.count_episodes(stored);
     }
     let (cell, reached_end) = stream.finish(write_error).await?;
     Ok((cell, reached_end && done == total))
@@ -239,47 +241,6 @@ enum CellBatch {
     Whole(Vec<Vec<EpisodeRecord>>),
     /// What finished of the batch starting at `start` before the job was stopped.
     Stopped { start: u64, records: Vec<Vec<EpisodeRecord>> },
-}
-
-/// What an interrupted run keeps of the records (per evaluation) it finished from `first`
-/// on: the episodes every evaluation has from `first` without a gap, which a resumed run
-/// continues from. Returns them and the first episode not kept.
-pub(super) fn shared_prefix(records: Vec<Vec<EpisodeRecord>>, first: u64) -> (Vec<Vec<EpisodeRecord>>, u64) {
-    let prefix = records.iter().map(|r| contiguous_from(r, first)).min().unwrap_or(first);
-    let kept = records.into_iter().map(|r| r.into_iter().filter(|e| e.index < prefix).collect()).collect();
-    (kept, prefix)
-}
-
-/// The first index from `start` on that `records` (ordered by index) lacks.
-fn contiguous_from(records: &[EpisodeRecord], start: u64) -> u64 {
-    let mut next = start;
-    for r in records {
-        if r.index == next {
-            next += 1;
-        } else if r.index > next {
-            break;
-        }
-    }
-    next
-}
-
-/// How many episodes `records` (one evaluation's, ordered by index) hold.
-pub(super) fn finished_episodes(records: &[EpisodeRecord]) -> u64 {
-    let mut count = 0;
-    let mut last = None;
-    for r in records {
-        if last != Some(r.index) {
-            count += 1;
-            last = Some(r.index);
-        }
-    }
-    count
-}
-
-/// Methods per episode in one evaluation's records of a batch (at least 1).
-fn methods_in(records: &[EpisodeRecord]) -> u64 {
-    let Some(first) = records.first() else { return 1 };
-    records.iter().take_while(|r| r.index == first.index).count() as u64
 }
 
 /// The share of target-dominated games of a cell (computed on the pool the first time and
@@ -294,11 +255,9 @@ pub(super) async fn target_dominated(
         return Ok(Some(rate));
     }
     let evaluator = cell.evaluators()[0].clone();
-    let (inner, handles) = (ctx.inner.clone(), ctx.handles.clone());
+    let handles = ctx.handles.clone();
     let rate =
-        tokio::task::spawn_blocking(move || inner.pool.install(|| evaluator.target_dominated_unless(&handles.stop)))
-            .await
-            .map_err(|e| JobError::Engine(e.to_string()))?;
+        ctx.inner.blocking(move |inner| inner.on_pool(|| evaluator.target_dominated_unless(&handles.stop))).await?;
     let Some(rate) = rate else { return Ok(None) };
     for e in evaluations {
         ctx.store().set_target_dominated(&ctx.lease, e.id, &rate).await?;

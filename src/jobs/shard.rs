@@ -9,6 +9,8 @@ use std::sync::Arc;
 
 use tokio::sync::OwnedSemaphorePermit;
 
+use super::records::{finished_episodes, shared_prefix};
+use super::runs::{store_run, train_run, trained_weights};
 use super::{Inner, JobContext, JobError, RunningJob};
 use crate::domain::study::M1Run;
 use crate::domain::{EvaluationId, JobSpec};
@@ -21,10 +23,9 @@ const HELPER_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// A helper's run of a unit it claimed.
 pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lease, _permit: OwnedSemaphorePermit) {
-    let handles = Arc::new(RunningJob::new(lease.clone(), *inner.shutdown.borrow()));
-    let key = (job.id, Some(unit.id));
-    inner.running.lock().expect("running lock").insert(key, handles.clone());
-    tracing::debug!(job = %job.id, unit = unit.id, part = ?unit.part, start = unit.start, stop = unit.stop, "unit started");
+    let registration = inner.register(lease.clone(), *inner.shutdown.borrow());
+    let handles = registration.handles.clone();
+    tracing::debug!(job = %job.id, unit = %unit.id, part = ?unit.part, start = unit.start, stop = unit.stop, "unit started");
     let counter = handles.progress.clone();
     let outcome = match compute_unit(&inner, &handles, &job, &unit, &lease, counter).await {
         Ok(true) => Ok(()),
@@ -33,16 +34,11 @@ pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lea
         Ok(false) => inner.store.release(&lease).await,
         Err(JobError::Store(e @ StoreError::LeaseLost(_))) => Err(e),
         Err(e) => {
-            tracing::error!(job = %job.id, unit = unit.id, error = %e, "a unit failed; its job's holder computes it");
+            tracing::error!(job = %job.id, unit = %unit.id, error = %e, "a unit failed; its job's holder computes it");
             inner.store.leave_to_holder(&lease).await
         }
     };
-    match outcome {
-        Ok(()) => {}
-        Err(StoreError::LeaseLost(_)) => tracing::warn!(job = %job.id, unit = unit.id, "a unit's lease was lost"),
-        Err(e) => tracing::error!(job = %job.id, unit = unit.id, error = %e, "cannot record the end of a unit"),
-    }
-    inner.running.lock().expect("running lock").remove(&key);
+    super::log_end(job.id, Some(unit.id), outcome);
 }
 
 /// For a holder whose next unit `busy` a live helper computes: compute the first free unit
@@ -54,13 +50,10 @@ pub(super) async fn compute_ahead(ctx: &JobContext, busy: &Unit) -> Result<bool,
         tokio::time::sleep(HELPER_WAIT).await;
         return Ok(true);
     };
-    let lease = Lease { unit: Some(ahead.id), ..ctx.lease.clone() };
-    let entry = Arc::new(RunningJob::new(lease, false));
-    let key = (ctx.job.id, Some(ahead.id));
-    ctx.inner.running.lock().expect("running lock").insert(key, entry.clone());
-    let result = compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, entry.progress.clone()).await;
-    ctx.inner.running.lock().expect("running lock").remove(&key);
-    result
+    // Entered under the unit's own key, so the heartbeat records the unit's work as it goes.
+    let registration = ctx.inner.register(Lease { unit: Some(ahead.id), ..ctx.lease.clone() }, false);
+    let counter = registration.handles.progress.clone();
+    compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, counter).await
 }
 
 /// Compute a unit on the pool and store it whole under `lease` (a helper's on the unit, or
@@ -92,12 +85,12 @@ async fn compute_unit(
                 )));
             };
             let report = move |done| counter.store(done, Ordering::Relaxed);
-            let Some((trainer, log)) = super::study::train_run(inner, handles, params, report).await? else {
+            let Some((trainer, log)) = train_run(inner, handles, params, report).await? else {
                 return Ok(false);
             };
             // The job's progress is its holder's to set; it counts this run when it gets there.
-            super::study::store_run(&inner.store, lease, Some(unit.id), run, params, &trainer, &log, 0).await?;
-            inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+            store_run(&inner.store, lease, Some(unit.id), run, params, &trainer, &log, 0).await?;
+            inner.metrics.count_episodes(log.len() as u64);
             Ok(true)
         }
         (JobSpec::Study(study), UnitPart::Cell(index)) => {
@@ -106,7 +99,7 @@ async fn compute_unit(
                 .study_of_job(job.id)
                 .await?
                 .ok_or_else(|| JobError::Params("the job has no study row".into()))?;
-            let weights = super::study::trained_weights(&inner.store, study, job).await?.ok_or_else(|| {
+            let weights = trained_weights(&inner.store, study, job).await?.ok_or_else(|| {
                 JobError::Params(format!(
                     "unit {} of cell {index} was claimed before the study's trainings ended",
                     unit.id
@@ -146,10 +139,10 @@ async fn store_shard(
         let work = (unit.stop - unit.start) * ids.len() as u64;
         (records, work)
     } else if handles.cancelled.load(Ordering::SeqCst) {
-        let work = records.iter().map(|r| super::pipeline::finished_episodes(r)).sum();
+        let work = records.iter().map(|r| finished_episodes(r)).sum();
         (records, work)
     } else {
-        let (kept, prefix) = super::pipeline::shared_prefix(records, unit.start);
+        let (kept, prefix) = shared_prefix(records, unit.start);
         (kept, (prefix - unit.start) * ids.len() as u64)
     };
     let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
@@ -160,7 +153,7 @@ async fn store_shard(
     } else if stored > 0 && !handles.lease_lost.load(Ordering::SeqCst) {
         inner.store.store_unit_part(lease, unit, &pairs, work).await?;
     }
-    inner.metrics.episodes_simulated.fetch_add(stored as u64, Ordering::Relaxed);
+    inner.metrics.count_episodes(stored as u64);
     Ok(whole)
 }
 
@@ -174,27 +167,27 @@ async fn unit_records(
     unit: &Unit,
     counter: Arc<AtomicU64>,
 ) -> Result<(Vec<Vec<EpisodeRecord>>, bool), JobError> {
-    let (pool_inner, range) = (inner.clone(), unit.start..unit.stop);
-    tokio::task::spawn_blocking(move || {
-        let mut records: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); cell.evaluators().len()];
-        let mut next = range.start;
-        while next < range.end {
-            let end = (next + BATCH_EPISODES).min(range.end);
-            // One pool task per batch, so that the jobs of this process take turns.
-            let batch = pool_inner.pool.install(|| cell.run_batch_finished(next..end, &handles.stop, &counter));
-            let whole = cell.is_whole(&batch, &(next..end));
-            for (all, part) in records.iter_mut().zip(batch) {
-                all.extend(part);
+    let range = unit.start..unit.stop;
+    inner
+        .blocking(move |inner| {
+            let mut records: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); cell.evaluators().len()];
+            let mut next = range.start;
+            while next < range.end {
+                let end = (next + BATCH_EPISODES).min(range.end);
+                // One pool task per batch, so that the jobs of this process take turns.
+                let batch = inner.on_pool(|| cell.run_batch_finished(next..end, &handles.stop, &counter));
+                let whole = cell.is_whole(&batch, &(next..end));
+                for (all, part) in records.iter_mut().zip(batch) {
+                    all.extend(part);
+                }
+                if !whole {
+                    return (records, false);
+                }
+                next = end;
             }
-            if !whole {
-                return (records, false);
-            }
-            next = end;
-        }
-        (records, true)
-    })
-    .await
-    .map_err(|e| JobError::Engine(e.to_string()))
+            (records, true)
+        })
+        .await
 }
 
 fn params_error(e: impl std::fmt::Display) -> JobError {

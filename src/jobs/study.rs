@@ -6,24 +6,21 @@
 //! shards ahead of the holder (`shard.rs`), and the holder uses what they stored.
 
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
 
 use super::pipeline::{run_cell, target_dominated};
-use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
+use super::runs::{store_run, train_run, RunWeights};
+use super::shard::compute_ahead;
+use super::{JobContext, JobEnd, JobError, JobWork};
 use crate::domain::params::TrainParams;
 use crate::domain::study::{paired_tests, M1Run, StudyParams};
 use crate::domain::WeightsId;
 use crate::engine::policy::QWeights;
 use crate::engine::study::CellRunner;
-use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
-use crate::store::{Job, Lease, NewWeights, Store, StoreError, UnitPart, UnitState};
+use crate::store::{StoreError, UnitPart, UnitState};
 
 fn params_error(e: impl std::fmt::Display) -> JobError {
     JobError::Params(e.to_string())
 }
-
-/// Each M-1 run's weights, with the id of the stored vector.
-type RunWeights = Vec<(Option<WeightsId>, QWeights)>;
 
 impl JobWork for StudyParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
@@ -123,7 +120,7 @@ async fn holder_run(
                 return Err(JobError::Params(format!("unit {} of run {run} is done but stored no weights", unit.id)))
             }
             UnitState::Busy(busy) => {
-                if !super::shard::compute_ahead(ctx, &busy).await? {
+                if !compute_ahead(ctx, &busy).await? {
                     return Ok(None);
                 }
                 continue;
@@ -138,85 +135,7 @@ async fn holder_run(
         };
         let done = progress + params.episodes;
         let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trainer, &log, done).await?;
-        ctx.inner.metrics.episodes_simulated.fetch_add(log.len() as u64, Ordering::Relaxed);
+        ctx.inner.metrics.count_episodes(log.len() as u64);
         return Ok(Some((Some(id), QWeights(trainer.state().weights))));
     }
-}
-
-/// Train one of a study's runs whole on the pool; `report` hears the episodes done. None when
-/// the job was stopped first (a study keeps no partial training).
-pub(super) async fn train_run(
-    inner: &Arc<Inner>,
-    handles: &Arc<RunningJob>,
-    params: &TrainParams,
-    report: impl Fn(u64) + Send + Sync + 'static,
-) -> Result<Option<(Trainer, Vec<EpisodeLog>)>, JobError> {
-    let spec = params.to_spec();
-    let (inner, handles) = (inner.clone(), handles.clone());
-    tokio::task::spawn_blocking(move || {
-        inner.pool.install(|| {
-            let mut trainer = Trainer::new(&spec)?;
-            let mut log = Vec::new();
-            while !trainer.is_done() {
-                if handles.stop.load(Ordering::Relaxed) {
-                    return Ok::<_, crate::engine::params::ParamError>(None);
-                }
-                log.push(trainer.train_episode());
-                report(trainer.state().episodes_done.min(spec.episodes));
-            }
-            Ok(Some((trainer, log)))
-        })
-    })
-    .await
-    .map_err(|e| JobError::Engine(e.to_string()))?
-    .map_err(params_error)
-}
-
-/// Store a trained run under `lease` (marking its unit done), with the job's progress after
-/// it (a holder's; a helper leaves the progress alone).
-#[allow(clippy::too_many_arguments)]
-pub(super) async fn store_run(
-    store: &Store,
-    lease: &Lease,
-    unit: Option<i64>,
-    run: usize,
-    params: &TrainParams,
-    trainer: &Trainer,
-    log: &[EpisodeLog],
-    progress: u64,
-) -> Result<WeightsId, JobError> {
-    let state = trainer.state();
-    let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
-    let summary = serde_json::to_value(TrainingSummary::of(log)).map_err(StoreError::from)?;
-    let new = NewWeights {
-        run: run as u32,
-        w: state.weights,
-        params: &params_json,
-        converged: trainer.converged(),
-        partial: false,
-        episodes: state.episodes_done,
-        last_delta_w: state.last_delta_w.unwrap_or_default(),
-        summary: &summary,
-    };
-    Ok(store.store_study_training(lease, unit, &new, log, progress).await?)
-}
-
-/// Every M-1 run's weights once all the study's trainings are stored; None before.
-pub(super) async fn trained_weights(
-    store: &Store,
-    study: &StudyParams,
-    job: &Job,
-) -> Result<Option<RunWeights>, JobError> {
-    let stored = store.weights_of_job(job.id).await?;
-    let mut weights = Vec::with_capacity(study.m1_runs.len());
-    for (run, m1) in study.m1_runs.iter().enumerate() {
-        match m1 {
-            M1Run::Stored { weights_id, w, .. } => weights.push((Some(*weights_id), *w)),
-            M1Run::Trained { .. } => match stored.iter().find(|r| r.run as usize == run) {
-                Some(record) => weights.push((Some(record.id), QWeights(record.w))),
-                None => return Ok(None),
-            },
-        }
-    }
-    Ok(Some(weights))
 }

@@ -44,7 +44,7 @@ impl JobWork for TrainParams {
             4,
             move |inner, handles, sender: &mpsc::Sender<(Vec<EpisodeLog>, TrainerState)>| {
                 loop {
-                    let logs = inner.pool.install(|| {
+                    let logs = inner.on_pool(|| {
                         let started = Instant::now();
                         let mut logs = Vec::new();
                         while !trainer.is_done()
@@ -73,7 +73,7 @@ impl JobWork for TrainParams {
                 write_error = Some(e);
                 break;
             }
-            ctx.inner.metrics.episodes_simulated.fetch_add(logs.len() as u64, Ordering::Relaxed);
+            ctx.inner.metrics.count_episodes(logs.len() as u64);
         }
         let trainer = stream.finish(write_error).await?;
         let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };

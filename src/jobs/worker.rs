@@ -8,9 +8,10 @@ use std::time::Duration;
 
 use tokio::sync::OwnedSemaphorePermit;
 
-use super::{shard, Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
+use super::{shard, Inner, JobContext, JobEnd, JobError, JobWork};
+use crate::domain::WorkerId;
 use crate::domain::{JobSpec, JobStatus};
-use crate::store::{Job, Lease, StoreError, WorkerId};
+use crate::store::{Job, Lease, StoreError};
 
 /// This machine's name, for the workers list.
 pub(super) fn host_name() -> String {
@@ -160,8 +161,8 @@ pub(super) async fn dispatch(inner: Arc<Inner>, worker: WorkerId) {
 async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaphorePermit) {
     // The holder's count starts at 0 and is raised to where the run resumes; the heartbeat
     // records it only ever upwards (`Store::heartbeat`), so the job's progress never goes back.
-    let handles = Arc::new(RunningJob::new(lease.clone(), false));
-    inner.running.lock().expect("running lock").insert((job.id, None), handles.clone());
+    let registration = inner.register(lease.clone(), false);
+    let handles = registration.handles.clone();
     // A cancellation recorded before this process registered the job.
     match inner.store.job(job.id).await {
         Ok(Some(current)) if current.cancel_requested => {
@@ -199,18 +200,7 @@ async fn run_job(inner: Arc<Inner>, job: Job, lease: Lease, _permit: OwnedSemaph
             inner.store.finish_job(&lease, JobStatus::Failed, Some(&e.to_string()), done).await
         }
     };
-    match outcome {
-        Ok(()) => {}
-        // Another worker holds the job now and continues it from what this one stored.
-        Err(StoreError::LeaseLost(_)) => tracing::warn!(job = %id, "stopped: the job's lease was lost"),
-        Err(e) => tracing::error!(job = %id, error = %e, "cannot record the end of a job"),
-    }
-    {
-        // Only this run's entry: a later run of the same job may have registered since.
-        let mut running = inner.running.lock().expect("running lock");
-        if running.get(&(id, None)).is_some_and(|j| j.lease == lease) {
-            running.remove(&(id, None));
-        }
-    }
+    super::log_end(id, None, outcome);
+    drop(registration);
     tracing::info!(job = %id, "job ended");
 }

@@ -18,7 +18,8 @@ use axum::response::{IntoResponse, Response};
 use axum::Router;
 use subtle::ConstantTimeEq;
 
-use crate::jobs::{JobRunner, Metrics, RunnerConfig};
+use crate::jobs::{JobRunner, RunnerConfig};
+use crate::metrics::Metrics;
 use crate::store::{Store, UnitEpisodes};
 use error::ApiError;
 

@@ -38,6 +38,19 @@ pub(super) enum Arg {
     Json(Option<Value>),
 }
 
+/// Ids bind as their integers.
+impl From<crate::domain::UnitId> for Arg {
+    fn from(id: crate::domain::UnitId) -> Self {
+        Arg::from(id.0)
+    }
+}
+
+impl From<crate::domain::WorkerId> for Arg {
+    fn from(id: crate::domain::WorkerId) -> Self {
+        Arg::from(id.0)
+    }
+}
+
 impl From<i64> for Arg {
     fn from(v: i64) -> Self {
         Arg::Int(Some(v))

@@ -1,5 +1,6 @@
 //! Evaluations and their per-episode outcomes.
 
+use crate::domain::UnitId;
 use serde_json::Value;
 
 use super::db::{args, Arg, Db, DbRow, Dialect, Sql, Tx};
@@ -230,7 +231,7 @@ impl Store {
         lease: &Lease,
         batches: &[(EvaluationId, &[EpisodeRecord])],
         done: u64,
-        unit: Option<(i64, u64)>,
+        unit: Option<(UnitId, u64)>,
     ) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
         let stored: usize = batches.iter().map(|b| b.1.len()).sum();

@@ -10,18 +10,7 @@ use serde::Serialize;
 
 use super::db::{args, Db, DbRow, Dialect, Tx};
 use super::{Job, Store, StoreError};
-use crate::domain::JobId;
-
-/// A registered worker process.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-#[serde(transparent)]
-pub struct WorkerId(pub i64);
-
-impl std::fmt::Display for WorkerId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        self.0.fmt(f)
-    }
-}
+use crate::domain::{JobId, UnitId, WorkerId};
 
 /// A worker's hold on a running job: writes of the job must present it.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -29,7 +18,7 @@ pub struct Lease {
     pub job: JobId,
     pub token: String,
     /// A helper's lease is on one unit (shard) of the job; a holder's on the whole job.
-    pub unit: Option<i64>,
+    pub unit: Option<UnitId>,
 }
 
 /// Who a worker is, as it registers.
@@ -78,7 +67,7 @@ pub(super) fn new_token() -> String {
 /// transaction and then sees what it wrote.
 pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
     if let Some(unit) = lease.unit {
-        return super::units::check_unit_lease(tx, lease, unit, false).await;
+        return check_unit_lease(tx, lease, unit, false).await;
     }
     let sql = "UPDATE jobs SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running'";
     if tx.execute(sql, args![lease.job.0, lease.token.clone()]).await? == 1 {
@@ -86,6 +75,35 @@ pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreE
     } else {
         Err(StoreError::LeaseLost(lease.job))
     }
+}
+
+/// Fail with [`StoreError::LeaseLost`] unless a helper's `lease` still holds its unit, of a
+/// job still running and (unless `cancelling` is allowed) not being cancelled. A helper stopped
+/// by a cancel stores what it finished under `cancelling`: the holder ends the job only after
+/// its helpers have stopped (see `Store::helpers_busy`).
+pub(super) async fn check_unit_lease(
+    tx: &mut Tx,
+    lease: &Lease,
+    unit: UnitId,
+    cancelling: bool,
+) -> Result<(), StoreError> {
+    let sql = format!(
+        "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
+         AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running'{})",
+        if cancelling { "" } else { " AND NOT j.cancel_requested" }
+    );
+    if tx.execute(&sql, args![unit, lease.token.clone()]).await? == 1 {
+        Ok(())
+    } else {
+        Err(StoreError::LeaseLost(lease.job))
+    }
+}
+
+/// A write transaction of a running job: it fails at once unless `lease` still holds the job.
+pub(super) async fn leased(db: &Db, lease: &Lease) -> Result<Tx, StoreError> {
+    let mut tx = db.begin().await?;
+    check_lease(&mut tx, lease).await?;
+    Ok(tx)
 }
 
 fn worker_columns(d: &Dialect) -> String {

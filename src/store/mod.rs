@@ -19,7 +19,7 @@ mod units;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
 pub use jobs::{Admission, CancelOutcome, Job, JobFilter, JobState};
-pub use leases::{HeldLease, Lease, WorkerId, WorkerInfo, WorkerRecord};
+pub use leases::{HeldLease, Lease, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
 pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
@@ -27,6 +27,7 @@ pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
 use std::time::Duration;
 
 use db::{args, Db, Tx};
+use leases::leased;
 
 use crate::domain::JobId;
 
@@ -79,13 +80,6 @@ async fn mark_succeeded(tx: &mut Tx, db: &Db, lease: &Lease, done: u64) -> Resul
     );
     tx.execute(&sql, args![done as i64, lease.job.0]).await?;
     Ok(())
-}
-
-/// A write transaction of a running job: it fails at once unless `lease` still holds the job.
-async fn leased(db: &Db, lease: &Lease) -> Result<Tx, StoreError> {
-    let mut tx = db.begin().await?;
-    leases::check_lease(&mut tx, lease).await?;
-    Ok(tx)
 }
 
 /// Set a running job's progress (never backwards).

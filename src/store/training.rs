@@ -1,6 +1,7 @@
 //! Weight vectors and training logs. A training job stores run 0; a study stores one run per
 //! training it does.
 
+use crate::domain::UnitId;
 use serde::Serialize;
 use serde_json::Value;
 
@@ -173,7 +174,7 @@ impl Store {
     pub async fn store_study_training(
         &self,
         lease: &Lease,
-        unit: Option<i64>,
+        unit: Option<UnitId>,
         weights: &NewWeights<'_>,
         logs: &[EpisodeLog],
         progress_done: u64,

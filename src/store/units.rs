@@ -7,9 +7,10 @@
 //! a live helper has it.
 
 use super::db::{args, DbRow, Tx};
-use super::{leased, leases, Job, Lease, Store, StoreError, WorkerId};
+use super::{leased, leases, Job, Lease, Store, StoreError};
 use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::{EvaluationId, JobId};
+use crate::domain::{UnitId, WorkerId};
 use crate::engine::evaluation::EpisodeRecord;
 
 /// The granularity of units: a shard is a whole number of the pages a resuming evaluation
@@ -90,7 +91,7 @@ impl UnitPart {
 /// training run).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Unit {
-    pub id: i64,
+    pub id: UnitId,
     pub job: JobId,
     pub part: UnitPart,
     pub start: u64,
@@ -114,7 +115,7 @@ pub enum UnitState {
 const UNIT_COLUMNS: &str = "id, job_id, kind, part, start, stop";
 
 fn unit_from_row(row: &DbRow) -> Result<Unit, StoreError> {
-    let id = row.get("id")?;
+    let id = UnitId(row.get("id")?);
     let index = row.count("part")? as usize;
     let part = match row.get::<String>("kind")?.as_str() {
         "episodes" => UnitPart::Episodes,
@@ -200,28 +201,6 @@ const UNIT_READY: &str = "(u.kind <> 'cell' OR NOT EXISTS (SELECT 1 FROM units t
 pub(super) const UNITS_WORK: &str =
     "CAST((SELECT COALESCE(SUM(u.progress), 0) FROM units u WHERE u.job_id = jobs.id) AS BIGINT)";
 
-/// Fail with [`StoreError::LeaseLost`] unless a helper's `lease` still holds its unit, of a
-/// job still running and (unless `cancelling` is allowed) not being cancelled. A helper stopped
-/// by a cancel stores what it finished under `cancelling`: the holder ends the job only after
-/// its helpers have stopped (see `Store::helpers_busy`).
-pub(super) async fn check_unit_lease(
-    tx: &mut Tx,
-    lease: &Lease,
-    unit: i64,
-    cancelling: bool,
-) -> Result<(), StoreError> {
-    let sql = format!(
-        "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
-         AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running'{})",
-        if cancelling { "" } else { " AND NOT j.cancel_requested" }
-    );
-    if tx.execute(&sql, args![unit, lease.token.clone()]).await? == 1 {
-        Ok(())
-    } else {
-        Err(StoreError::LeaseLost(lease.job))
-    }
-}
-
 impl Store {
     /// For a worker with nothing else to do: the first queued (or abandoned) unit, ready to
     /// compute, of the oldest running job that has one, under a new lease of `lease_seconds`.
@@ -282,7 +261,7 @@ impl Store {
     ) -> Result<(), StoreError> {
         let mut tx = self.db.begin().await?;
         match lease.unit {
-            Some(id) => check_unit_lease(&mut tx, lease, id, true).await?,
+            Some(id) => leases::check_unit_lease(&mut tx, lease, id, true).await?,
             None => leases::check_lease(&mut tx, lease).await?,
         }
         replace_shard(&mut tx, unit, evaluations).await?;
@@ -393,7 +372,7 @@ async fn replace_shard(
 }
 
 /// Raise a unit's recorded work to `work` (never lower it).
-pub(super) async fn raise_progress(tx: &mut Tx, unit: i64, work: u64) -> Result<(), StoreError> {
+pub(super) async fn raise_progress(tx: &mut Tx, unit: UnitId, work: u64) -> Result<(), StoreError> {
     let sql = format!("UPDATE units SET progress = {}(progress, $1) WHERE id = $2", tx.dialect().greatest);
     tx.execute(&sql, args![work as i64, unit]).await?;
     Ok(())
@@ -405,7 +384,7 @@ const HELD_BY_JOB: &str = "status = 'running', worker_id = (SELECT worker_id FRO
                            lease_token = $2, lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1)";
 
 /// Count `episodes` stored by a unit to the worker whose lease it is under.
-pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: i64, episodes: usize) -> Result<(), StoreError> {
+pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: UnitId, episodes: usize) -> Result<(), StoreError> {
     let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM units WHERE id = $2)";
     tx.execute(sql, args![episodes as i64, unit]).await?;
     Ok(())
@@ -413,7 +392,7 @@ pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: i64, episodes: usize)
 
 /// Mark a unit done (inside the transaction that stored its results): all its work is done,
 /// its episodes for each of `per_episode` evaluations (1 for a training run).
-pub(super) async fn mark_done(tx: &mut Tx, unit: i64, per_episode: u64) -> Result<(), StoreError> {
+pub(super) async fn mark_done(tx: &mut Tx, unit: UnitId, per_episode: u64) -> Result<(), StoreError> {
     let sql = format!(
         "UPDATE units SET status = 'done', progress = (stop - start) * $2, {} WHERE id = $1",
         leases::lease_cleared()

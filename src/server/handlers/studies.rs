@@ -10,7 +10,7 @@ use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
-use crate::domain::study::{cell_methods, cells_csv, CellEvaluation, CellResult, PairedTest};
+use crate::domain::study::{cells_csv, CellResult, PairedTest};
 use crate::domain::StudyId;
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
@@ -61,32 +61,14 @@ pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> A
             let (stats, _, _) = evaluation_stats(state, &e).await?;
             let stats: BTreeMap<Method, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
             target_dominated = target_dominated.or(e.target_dominated.clone());
-            evaluations.push(CellEvaluation {
-                evaluation_id: Some(e.id),
-                methods: e.methods.clone(),
-                weights_id: e.weights_id,
-                train_seed: e.m1_run.and_then(|r| study.params.m1_runs.get(r)).and_then(|r| r.train_seed()),
-                trained_evader_speed: e
-                    .m1_run
-                    .and_then(|r| study.params.m1_runs.get(r))
-                    .and_then(|r| r.trained_for_other_speed(e.params.game.evader_speed)),
-                m1_run: e.m1_run,
-                stats,
-            });
+            evaluations.push(study.params.cell_evaluation(e.m1_run, &e.params, e.weights_id, Some(e.id), stats));
         }
         let paired: Vec<PairedTest> = match finished.get(&index) {
             Some(p) => serde_json::from_value(p.clone()).map_err(ApiError::internal)?,
             None => Vec::new(),
         };
-        cells.push(CellResult {
-            index,
-            setting: study.params.setting(index),
-            finished: finished.contains_key(&index),
-            methods: cell_methods(&evaluations),
-            evaluations,
-            target_dominated,
-            paired,
-        });
+        let done = finished.contains_key(&index);
+        cells.push(CellResult::new(index, study.params.setting(index), done, evaluations, target_dominated, paired));
     }
     Ok(cells)
 }

@@ -1,0 +1,140 @@
+//! A study cut into cells: each cell's setting and the evaluations that play its games.
+
+use serde_json::{json, Map, Value};
+
+use super::{M1Run, StudyParams};
+use crate::domain::params::{EvaluateInput, EvaluateParams};
+use crate::domain::WeightsId;
+use crate::engine::params::ParamError;
+use crate::engine::policy::{Method, QWeights};
+
+/// One cell: the values of the varied parameters and the evaluations that play its games.
+#[derive(Clone, Debug)]
+pub struct CellPlan {
+    pub index: usize,
+    /// Varied parameter to its value in this cell.
+    pub setting: Map<String, Value>,
+    /// The methods without weights (None when the study runs only m1).
+    pub base: Option<EvaluateParams>,
+    /// Indices into [`StudyParams::m1_runs`] of the weights this cell evaluates.
+    pub m1_runs: Vec<usize>,
+    /// M-1's evaluation, but for the weights.
+    m1_template: Option<EvaluateInput>,
+}
+
+impl CellPlan {
+    /// The evaluation of M-1 with run `run`'s weights.
+    pub fn m1_params(&self, weights_id: WeightsId, w: QWeights) -> Result<EvaluateParams, ParamError> {
+        let template = self.m1_template.as_ref().expect("m1 cells have a template");
+        EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(w), u64::MAX)
+    }
+
+    /// Evaluations of the cell: the base one (if any) first, then one per M-1 run.
+    pub fn evaluation_count(&self) -> usize {
+        usize::from(self.base.is_some()) + self.m1_runs.len()
+    }
+
+    /// The cell's evaluations in that order, each with its M-1 run (`None` for the base one).
+    /// `weights[r]` is run r's vector and its stored id (`None`: trained here, not stored).
+    pub fn evaluations(
+        &self,
+        weights: &[(Option<WeightsId>, QWeights)],
+    ) -> Result<Vec<(Option<usize>, EvaluateParams)>, ParamError> {
+        let mut planned = Vec::with_capacity(self.evaluation_count());
+        if let Some(base) = &self.base {
+            planned.push((None, base.clone()));
+        }
+        for &run in &self.m1_runs {
+            let (id, w) = weights[run];
+            // An unstored vector is named by no id; the id only labels the evaluation.
+            planned.push((Some(run), self.m1_params(id.unwrap_or(WeightsId(0)), w)?));
+        }
+        Ok(planned)
+    }
+}
+
+impl StudyParams {
+    /// The varied values of cell `index`: the cartesian product in parameter-name order, the
+    /// last name varying fastest.
+    pub fn setting(&self, index: usize) -> Map<String, Value> {
+        let mut rest = index;
+        let mut setting = Map::new();
+        for (key, values) in self.vary.iter().rev() {
+            setting.insert(key.clone(), values[rest % values.len()].clone());
+            rest /= values.len();
+        }
+        setting
+    }
+
+    pub(super) fn cell_input(&self, index: usize) -> Result<EvaluateInput, ParamError> {
+        let mut object = self.game.clone();
+        object.extend(self.setting(index));
+        object.insert("episodes".into(), json!(self.episodes));
+        object.insert("seed".into(), json!(self.seed));
+        let input = EvaluateInput::from_json(object)?;
+        Ok(EvaluateInput {
+            methods: Some(self.methods.iter().copied().filter(|m| *m != Method::M1).collect()),
+            ..input
+        })
+    }
+
+    /// Cell `index`, resolved.
+    pub fn cell(&self, index: usize) -> Result<CellPlan, ParamError> {
+        let input = self.cell_input(index)?;
+        let base_methods = input.methods();
+        let base = if base_methods.is_empty() { None } else { Some(input.resolve(None, u64::MAX)?) };
+        let evader_speed = match &base {
+            Some(b) => b.game.evader_speed,
+            None => {
+                EvaluateInput { methods: Some(vec![Method::Seek]), ..input.clone() }
+                    .resolve(None, u64::MAX)?
+                    .game
+                    .evader_speed
+            }
+        };
+        let m1_runs: Vec<usize> =
+            self.m1_runs.iter().enumerate().filter(|(_, r)| r.serves(evader_speed)).map(|(i, _)| i).collect();
+        let m1_template =
+            (!self.m1_runs.is_empty()).then(|| EvaluateInput { methods: Some(vec![Method::M1]), ..input });
+        let plan = CellPlan { index, setting: self.setting(index), base, m1_runs, m1_template };
+        if let Some(template) = &plan.m1_template {
+            // The weights only matter once trained; any valid vector checks the rest.
+            template.resolve(Some(QWeights([1.0; 4])), u64::MAX)?;
+        }
+        Ok(plan)
+    }
+
+    /// Progress units: training episodes (as configured) plus every evaluation's episodes.
+    /// Games the study plays at most: every method's episodes in every cell (each M-1 run
+    /// its own method) and every training run's episodes up to its `max_episodes`.
+    pub fn work(&self) -> u64 {
+        let training = self
+            .m1_runs
+            .iter()
+            .map(|r| match r {
+                M1Run::Trained { params, .. } => params.max_episodes,
+                M1Run::Stored { .. } => 0,
+            })
+            .fold(0u64, u64::saturating_add);
+        (0..self.cells).fold(training, |work, i| {
+            let plays = self.cell(i).map_or(0, |c| {
+                let methods = c.base.as_ref().map_or(0, |b| b.methods.len()) + c.m1_runs.len();
+                self.episodes.saturating_mul(methods as u64)
+            });
+            work.saturating_add(plays)
+        })
+    }
+
+    pub fn progress_total(&self) -> u64 {
+        let training: u64 = self
+            .m1_runs
+            .iter()
+            .map(|r| match r {
+                M1Run::Trained { params, .. } => params.episodes,
+                M1Run::Stored { .. } => 0,
+            })
+            .sum();
+        let evaluations: u64 = (0..self.cells).map(|i| self.cell(i).map_or(0, |c| c.evaluation_count() as u64)).sum();
+        training + evaluations * self.episodes
+    }
+}

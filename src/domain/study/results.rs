@@ -1,0 +1,271 @@
+//! What a study found: each cell's evaluations and statistics (M-1 pooled over its training
+//! seeds), paired tests, and the CSV of it all.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Map, Value};
+
+use super::StudyParams;
+use crate::domain::params::EvaluateParams;
+use crate::domain::{EvaluationId, WeightsId};
+use crate::engine::dynamics::Outcome;
+use crate::engine::policy::{Method, QWeights};
+use crate::engine::stats::{MethodStats, Rate, Spread};
+use crate::engine::study::{PairedCount, Variant};
+
+impl StudyParams {
+    /// A cell's evaluations as its results show them, from the plan, their stored ids (if
+    /// stored) and their statistics.
+    pub fn cell_evaluations(
+        &self,
+        planned: &[(Option<usize>, EvaluateParams)],
+        weights: &[(Option<WeightsId>, QWeights)],
+        ids: &[Option<EvaluationId>],
+        stats: Vec<BTreeMap<Method, MethodStats>>,
+    ) -> Vec<CellEvaluation> {
+        planned
+            .iter()
+            .zip(ids)
+            .zip(stats)
+            .map(|(((m1_run, params), &evaluation_id), stats)| {
+                let weights_id = m1_run.and_then(|r| weights[r].0);
+                self.cell_evaluation(*m1_run, params, weights_id, evaluation_id, stats)
+            })
+            .collect()
+    }
+
+    /// One evaluation of a cell as its results show it: `params` are the evaluation's, of M-1
+    /// run `m1_run` (None: the methods without weights) with `weights_id`.
+    pub fn cell_evaluation(
+        &self,
+        m1_run: Option<usize>,
+        params: &EvaluateParams,
+        weights_id: Option<WeightsId>,
+        evaluation_id: Option<EvaluationId>,
+        stats: BTreeMap<Method, MethodStats>,
+    ) -> CellEvaluation {
+        let run = m1_run.and_then(|r| self.m1_runs.get(r));
+        CellEvaluation {
+            evaluation_id,
+            methods: params.methods.clone(),
+            weights_id,
+            train_seed: run.and_then(|r| r.train_seed()),
+            trained_evader_speed: run.and_then(|r| r.trained_for_other_speed(params.game.evader_speed)),
+            m1_run,
+            stats,
+        }
+    }
+}
+
+/// An evaluation of a finished or running cell, as the results show it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellEvaluation {
+    pub evaluation_id: Option<EvaluationId>,
+    pub methods: Vec<Method>,
+    /// For M-1: its weights.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub weights_id: Option<WeightsId>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub train_seed: Option<u64>,
+    /// For stored M-1 weights trained for another evader speed than the cell's: that speed.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub trained_evader_speed: Option<f64>,
+    /// Index into the study's M-1 runs (None for the base evaluation).
+    #[serde(skip)]
+    pub m1_run: Option<usize>,
+    #[serde(skip)]
+    pub stats: BTreeMap<Method, MethodStats>,
+}
+
+/// One paired test of a cell.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairedTest {
+    pub a: Method,
+    pub b: Method,
+    pub outcome: Outcome,
+    pub a_only: u64,
+    pub b_only: u64,
+    pub p_value: f64,
+    /// The training seed of the M-1 side, when one side is M-1.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub train_seed: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub weights_id: Option<WeightsId>,
+}
+
+/// The paired tests of a cell from its runner's counts.
+pub fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<PairedTest> {
+    counts
+        .iter()
+        .map(|c| {
+            let m1_side: Option<Variant> = [c.a, c.b].into_iter().find(|v| v.method == Method::M1);
+            let m1_evaluation = m1_side.map(|v| &evaluations[v.evaluation]);
+            PairedTest {
+                a: c.a.method,
+                b: c.b.method,
+                outcome: c.outcome,
+                a_only: c.a_only,
+                b_only: c.b_only,
+                p_value: c.p_value(),
+                train_seed: m1_evaluation.and_then(|e| e.train_seed),
+                weights_id: m1_evaluation.and_then(|e| e.weights_id),
+            }
+        })
+        .collect()
+}
+
+/// A cell's results.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CellResult {
+    pub index: usize,
+    pub setting: Map<String, Value>,
+    /// `done` while every evaluation of the cell has finished.
+    pub finished: bool,
+    pub evaluations: Vec<CellEvaluation>,
+    /// Statistics by method; `m1` pools every training seed and adds `per_seed` and `spread`.
+    pub methods: Map<String, Value>,
+    pub target_dominated: Option<Rate>,
+    pub paired: Vec<PairedTest>,
+}
+
+impl CellResult {
+    /// A cell's result; its `methods` come from the evaluations' statistics.
+    pub fn new(
+        index: usize,
+        setting: Map<String, Value>,
+        finished: bool,
+        evaluations: Vec<CellEvaluation>,
+        target_dominated: Option<Rate>,
+        paired: Vec<PairedTest>,
+    ) -> Self {
+        CellResult {
+            index,
+            setting,
+            finished,
+            methods: cell_methods(&evaluations),
+            evaluations,
+            target_dominated,
+            paired,
+        }
+    }
+}
+
+/// Pool the statistics of several M-1 evaluations of the same games.
+fn pooled(stats: &[&MethodStats]) -> MethodStats {
+    let episodes: u64 = stats.iter().map(|s| s.episodes).sum();
+    let count = |pick: fn(&MethodStats) -> u64| stats.iter().map(|s| pick(s)).sum::<u64>();
+    let captured = count(|s| s.captured.count);
+    let reached = count(|s| s.reached.count);
+    let timeout = count(|s| s.timeout.count);
+    let stage_sum: f64 = stats.iter().map(|s| s.mean_stages * s.episodes as f64).sum();
+    let time_sum: f64 = stats.iter().map(|s| s.mean_time_to_target.unwrap_or(0.0) * s.reached.count as f64).sum();
+    MethodStats {
+        episodes,
+        captured: Rate::of(captured, episodes),
+        reached: Rate::of(reached, episodes),
+        timeout: Rate::of(timeout, episodes),
+        mean_stages: if episodes == 0 { 0.0 } else { stage_sum / episodes as f64 },
+        mean_time_to_target: (reached > 0).then(|| time_sum / reached as f64),
+    }
+}
+
+/// The `methods` object of a cell from its evaluations' statistics.
+fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
+    let mut methods = Map::new();
+    let mut m1: Vec<&CellEvaluation> = Vec::new();
+    for e in evaluations {
+        for (method, stats) in &e.stats {
+            if *method == Method::M1 {
+                m1.push(e);
+            } else {
+                methods.insert(method.as_str().into(), serde_json::to_value(stats).expect("stats serialize"));
+            }
+        }
+    }
+    if !m1.is_empty() {
+        let stats: Vec<&MethodStats> = m1.iter().map(|e| &e.stats[&Method::M1]).collect();
+        let mut value = serde_json::to_value(pooled(&stats)).expect("stats serialize");
+        let per_seed: Vec<Value> = m1
+            .iter()
+            .map(|e| {
+                let mut v = serde_json::to_value(&e.stats[&Method::M1]).expect("stats serialize");
+                v["train_seed"] = json!(e.train_seed);
+                v["weights_id"] = json!(e.weights_id);
+                v
+            })
+            .collect();
+        let spread = |pick: fn(&MethodStats) -> f64| Spread::of(&stats.iter().map(|s| pick(s)).collect::<Vec<_>>());
+        value["per_seed"] = Value::Array(per_seed);
+        value["spread"] = json!({
+            "captured": spread(|s| s.captured.rate),
+            "reached": spread(|s| s.reached.rate),
+            "timeout": spread(|s| s.timeout.rate),
+        });
+        methods.insert("m1".into(), value);
+    }
+    methods
+}
+
+/// Quote a CSV field when it needs it (RFC 4180).
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+fn csv_value(value: &Value) -> String {
+    match value {
+        Value::String(s) => csv_field(s),
+        Value::Null => String::new(),
+        other => csv_field(&other.to_string()),
+    }
+}
+
+/// One row per cell and method (and training seed for M-1): the setting as columns, then
+/// counts, rates and 95% interval bounds. Loads in pandas as is.
+pub fn cells_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> String {
+    let mut out = String::from("cell");
+    for key in vary.keys() {
+        let _ = write!(out, ",{}", csv_field(key));
+    }
+    out.push_str(",method,train_seed,weights_id,evaluation_id,episodes");
+    for outcome in Outcome::ALL {
+        let o = outcome.as_str();
+        let _ = write!(out, ",{o},{o}_rate,{o}_ci_low,{o}_ci_high");
+    }
+    out.push_str(",mean_stages,mean_time_to_target,target_dominated_rate\n");
+    for cell in cells {
+        for e in &cell.evaluations {
+            for (method, stats) in &e.stats {
+                let _ = write!(out, "{}", cell.index);
+                for key in vary.keys() {
+                    let _ = write!(out, ",{}", cell.setting.get(key).map(csv_value).unwrap_or_default());
+                }
+                let opt = |v: Option<String>| v.unwrap_or_default();
+                let _ = write!(
+                    out,
+                    ",{method},{},{},{},{}",
+                    opt(e.train_seed.map(|s| s.to_string())),
+                    opt(e.weights_id.map(|w| w.to_string())),
+                    opt(e.evaluation_id.map(|id| id.to_string())),
+                    stats.episodes
+                );
+                for rate in [&stats.captured, &stats.reached, &stats.timeout] {
+                    let _ = write!(out, ",{},{},{},{}", rate.count, rate.rate, rate.ci95[0], rate.ci95[1]);
+                }
+                let _ = writeln!(
+                    out,
+                    ",{},{},{}",
+                    stats.mean_stages,
+                    opt(stats.mean_time_to_target.map(|t| t.to_string())),
+                    opt(cell.target_dominated.as_ref().map(|r| r.rate.to_string()))
+                );
+            }
+        }
+    }
+    out
+}

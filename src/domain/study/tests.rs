@@ -1,0 +1,115 @@
+use super::*;
+use crate::domain::EvaluationId;
+use serde_json::json;
+
+fn input(value: Value) -> Result<StudyInput, ParamError> {
+    StudyInput::from_json(value.as_object().unwrap().clone())
+}
+
+#[test]
+fn the_issue_example_plans_eight_cells_and_ten_trainings() {
+    let study = input(json!({"name": "readings", "episodes": 1000, "seed": 7, "methods": ["m1", "m2", "m3", "seek"],
+        "game": {"grid": 10}, "vary": {"pursuers": [4, 5], "evader_speed": [0.9, 1.0],
+        "pursuit": ["relay", "relay_intercept"]}, "train": {"seeds": 5}}))
+    .unwrap();
+    let params = study.resolve(&[], u64::MAX).unwrap();
+    assert_eq!(params.cells, 8);
+    // Five seeds at each of the two evader speeds.
+    assert_eq!(params.m1_runs.len(), 10);
+    let cell = params.cell(5).unwrap();
+    // Name order, the last fastest: evader_speed, pursuers, pursuit.
+    assert_eq!(
+        Value::Object(cell.setting.clone()),
+        json!({"evader_speed": 1.0, "pursuers": 4, "pursuit": "relay_intercept"})
+    );
+    let base = cell.base.as_ref().unwrap();
+    assert_eq!(base.methods, vec![Method::M2, Method::M3, Method::Seek]);
+    assert_eq!((base.game.pursuers, base.game.evader_speed, base.game.grid), (4, 1.0, 10.0));
+    assert_eq!(base.game.max_time, Some(crate::engine::params::default_max_time(10.0, 1.0)));
+    assert_eq!((base.episodes, base.seed), (1000, 7));
+    assert_eq!(cell.m1_runs, vec![5, 6, 7, 8, 9]);
+    for &r in &cell.m1_runs {
+        match &params.m1_runs[r] {
+            M1Run::Trained { params, for_evader_speed, .. } => {
+                assert_eq!(params.game.evader_speed, 1.0);
+                assert_eq!(*for_evader_speed, Some(1.0));
+                assert_eq!((params.game.pursuers, params.game.grid, params.episodes), (3, 1.0, 2000));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(params.progress_total(), 10 * 2000 + 8 * 6 * 1000);
+    // The stored form round-trips.
+    let json = serde_json::to_value(&params).unwrap();
+    assert_eq!(serde_json::from_value::<StudyParams>(json).unwrap(), params);
+}
+
+#[test]
+fn bad_studies_name_the_field() {
+    let cases = [
+        (json!({"vary": {"methods": [["m2"]]}}), "vary.methods"),
+        (json!({"vary": {"pursuers": []}}), "vary.pursuers"),
+        (json!({"vary": {"pursuers": [3, 0]}, "methods": ["m2"]}), "vary.pursuers"),
+        (json!({"game": {"gird": 3}}), "game.gird"),
+        (json!({"train": {"gama": 0.5}}), "train.gama"),
+        (json!({"train": {"seeds": 0}}), "train.seeds"),
+        (json!({"train": {"gamma": 2}}), "train.gamma"),
+        (json!({"methods": ["m2"], "train": {"seeds": 2}}), "train"),
+        (json!({"weights_ids": [1], "train": {"seeds": 2}}), "weights_ids"),
+        (json!({"vary": {"grid": (1..=40).collect::<Vec<_>>(), "pursuers": (1..=30).collect::<Vec<_>>()}}), "vary"),
+        (json!({"colour": 1}), "colour"),
+    ];
+    for (value, field) in cases {
+        let err = input(value.clone()).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
+        assert_eq!(err.field, field, "{value}: {err}");
+    }
+}
+
+#[test]
+fn studies_the_store_or_the_results_cannot_hold_are_refused() {
+    let cases = [
+        (json!({"vary": {"pursuers": [3, null]}, "methods": ["m2"]}), "vary.pursuers"),
+        (json!({"vary": {"grid": [4, 5, 4]}, "methods": ["m2"]}), "vary.grid"),
+        (json!({"vary": {"pursuit": ["relay", "relay"]}, "methods": ["m2"]}), "vary.pursuit"),
+        (json!({"name": "a\u{0}b", "methods": ["m2"]}), "name"),
+        (json!({"name": "line\nbreak", "methods": ["m2"]}), "name"),
+    ];
+    for (value, field) in cases {
+        let err = input(value.clone()).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
+        assert_eq!(err.field, field, "{value}: {err}");
+    }
+    let twice = input(json!({"methods": ["m1", "m2"], "weights_ids": [3, 3], "episodes": 10})).unwrap();
+    let stored = [(WeightsId(3), QWeights([1.0; 4]), Some(0)), (WeightsId(3), QWeights([1.0; 4]), Some(0))];
+    assert_eq!(twice.resolve(&stored, u64::MAX).unwrap_err().field, "weights_ids");
+    // M-1 alone is a study too.
+    let alone = input(json!({"methods": ["m1"], "episodes": 10, "train": {"seeds": 2}})).unwrap();
+    let params = alone.resolve(&[], u64::MAX).unwrap();
+    assert_eq!((params.methods.clone(), params.m1_runs.len()), (vec![Method::M1], 2));
+    assert!(params.cell(0).unwrap().base.is_none());
+}
+
+#[test]
+fn stored_weights_serve_every_cell_and_csv_quotes_lists() {
+    let study = input(json!({"methods": ["m1", "m2"], "weights_ids": [3, 4], "episodes": 10,
+        "vary": {"pursuer_speeds": [[1.0, 1.2], [1.1, 1.1]], "pursuers": [2]}}))
+    .unwrap();
+    let stored = [(WeightsId(3), QWeights([1.0; 4]), Some(0)), (WeightsId(4), QWeights([2.0; 4]), Some(1))];
+    let params = study.resolve(&stored, u64::MAX).unwrap();
+    assert_eq!(params.cell(1).unwrap().m1_runs, vec![0, 1]);
+    let stats = crate::engine::stats::StatsAccumulator::default().stats();
+    let evaluations = vec![CellEvaluation {
+        evaluation_id: Some(EvaluationId(9)),
+        methods: vec![Method::M2],
+        weights_id: None,
+        train_seed: None,
+        trained_evader_speed: None,
+        m1_run: None,
+        stats: [(Method::M2, stats)].into_iter().collect(),
+    }];
+    let cell = CellResult::new(1, params.setting(1), true, evaluations, None, vec![]);
+    let csv = cells_csv(&params.vary, &[cell]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("cell,pursuer_speeds,pursuers,method,"), "{}", lines[0]);
+    assert!(lines[1].starts_with("1,\"[1.1,1.1]\",2,m2,,,9,0,"), "{}", lines[1]);
+    assert_eq!(lines[0].split(',').count(), lines[1].replace("\"[1.1,1.1]\"", "x").split(',').count());
+}

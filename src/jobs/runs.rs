@@ -1,0 +1,95 @@
+//! What every part of the runner needs of a study's M-1 training runs: train one whole on
+//! the pool, store it (marking its unit done), and read back every run's weights. The study
+//! kind (its holder) and units (a helper's run) both sit on this.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+use super::{Inner, JobError, RunningJob};
+use crate::domain::params::TrainParams;
+use crate::domain::study::{M1Run, StudyParams};
+use crate::domain::{UnitId, WeightsId};
+use crate::engine::policy::QWeights;
+use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
+use crate::store::{Job, Lease, NewWeights, Store, StoreError};
+
+/// Each M-1 run's weights, with the id of the stored vector.
+pub(super) type RunWeights = Vec<(Option<WeightsId>, QWeights)>;
+
+/// Train one of a study's runs whole on the pool; `report` hears the episodes done. None when
+/// the job was stopped first (a study keeps no partial training).
+pub(super) async fn train_run(
+    inner: &Arc<Inner>,
+    handles: &Arc<RunningJob>,
+    params: &TrainParams,
+    report: impl Fn(u64) + Send + Sync + 'static,
+) -> Result<Option<(Trainer, Vec<EpisodeLog>)>, JobError> {
+    let spec = params.to_spec();
+    let handles = handles.clone();
+    inner
+        .blocking(move |inner| {
+            inner.on_pool(|| {
+                let mut trainer = Trainer::new(&spec)?;
+                let mut log = Vec::new();
+                while !trainer.is_done() {
+                    if handles.stop.load(Ordering::Relaxed) {
+                        return Ok::<_, crate::engine::params::ParamError>(None);
+                    }
+                    log.push(trainer.train_episode());
+                    report(trainer.state().episodes_done.min(spec.episodes));
+                }
+                Ok(Some((trainer, log)))
+            })
+        })
+        .await?
+        .map_err(|e| JobError::Params(e.to_string()))
+}
+
+/// Store a trained run under `lease` (marking its unit done), with the job's progress after
+/// it (a holder's; a helper leaves the progress alone).
+#[allow(clippy::too_many_arguments)]
+pub(super) async fn store_run(
+    store: &Store,
+    lease: &Lease,
+    unit: Option<UnitId>,
+    run: usize,
+    params: &TrainParams,
+    trainer: &Trainer,
+    log: &[EpisodeLog],
+    progress: u64,
+) -> Result<WeightsId, JobError> {
+    let state = trainer.state();
+    let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
+    let summary = serde_json::to_value(TrainingSummary::of(log)).map_err(StoreError::from)?;
+    let new = NewWeights {
+        run: run as u32,
+        w: state.weights,
+        params: &params_json,
+        converged: trainer.converged(),
+        partial: false,
+        episodes: state.episodes_done,
+        last_delta_w: state.last_delta_w.unwrap_or_default(),
+        summary: &summary,
+    };
+    Ok(store.store_study_training(lease, unit, &new, log, progress).await?)
+}
+
+/// Every M-1 run's weights once all the study's trainings are stored; None before.
+pub(super) async fn trained_weights(
+    store: &Store,
+    study: &StudyParams,
+    job: &Job,
+) -> Result<Option<RunWeights>, JobError> {
+    let stored = store.weights_of_job(job.id).await?;
+    let mut weights = Vec::with_capacity(study.m1_runs.len());
+    for (run, m1) in study.m1_runs.iter().enumerate() {
+        match m1 {
+            M1Run::Stored { weights_id, w, .. } => weights.push((Some(*weights_id), *w)),
+            M1Run::Trained { .. } => match stored.iter().find(|r| r.run as usize == run) {
+                Some(record) => weights.push((Some(record.id), QWeights(record.w))),
+                None => return Ok(None),
+            },
+        }
+    }
+    Ok(Some(weights))
+}
