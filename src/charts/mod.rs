@@ -1,0 +1,58 @@
+//! Pictures as pure functions from data to SVG text (plotters' SVG backend; the viewer draws
+//! the text, so no font is needed). The server's SVG endpoints and the command line's `--svg`
+//! flags draw the same pictures from the same functions.
+//!
+//! Colours hold in greyscale: pursuers are a dark red, the evader a light green drawn thicker,
+//! the target black; outcome bars are dark, mid and light.
+
+mod cost;
+mod rates;
+mod study;
+#[cfg(test)]
+mod tests;
+mod training;
+mod trajectory;
+
+pub use cost::cost_svg;
+pub use rates::rates_svg;
+pub use study::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
+pub use training::{training_curve_svg, CURVE_WINDOW};
+pub use trajectory::{trajectories_svg, TrajectoryPanel};
+
+use plotters::prelude::*;
+
+/// A picture could not be drawn (plotters' error, as text).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw the picture: {0}")]
+pub struct ChartError(String);
+
+fn drawn<T, E: std::fmt::Debug>(result: Result<T, E>) -> Result<T, ChartError> {
+    result.map_err(|e| ChartError(format!("{e:?}")))
+}
+
+const PURSUER: RGBColor = RGBColor(178, 24, 43);
+const EVADER: RGBColor = RGBColor(77, 175, 74);
+/// Fill of the captured, reached and timeout bars: dark, mid and light in greyscale too.
+pub const OUTCOME_FILLS: [RGBColor; 3] = [RGBColor(178, 24, 43), RGBColor(90, 174, 97), RGBColor(200, 200, 200)];
+/// Stroke width of the active pursuer's stretch of path (others are drawn 1 wide).
+const ACTIVE_STROKE: u32 = 3;
+
+/// Capture disks drawn along a trajectory (and one at the end).
+const DISKS_ALONG: usize = 8;
+/// Smallest radius a capture disk is drawn with, in pixels: the paper's disks (ell = 0.01 in an
+/// arena of 10) would be invisible, so markers are enlarged, as in its figures.
+const MIN_DISK_PX: f64 = 3.0;
+
+/// The SVG with every character XML cannot hold removed (control characters but tab, line
+/// feed and carriage return), so that text from a stored name never breaks the document;
+/// plotters escapes the markup characters itself.
+fn xml_safe(svg: String) -> String {
+    if !svg.chars().any(is_unfit_for_xml) {
+        return svg;
+    }
+    svg.chars().filter(|&c| !is_unfit_for_xml(c)).collect()
+}
+
+fn is_unfit_for_xml(c: char) -> bool {
+    c.is_control() && !matches!(c, '\t' | '\n' | '\r')
+}

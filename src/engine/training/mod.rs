@@ -1,0 +1,227 @@
+//! Min-max Q-learning of the M-1 weights (paper Algorithm 2).
+//!
+//! Training is sequential. Episode n draws its initial conditions and its actions from streams
+//! named by (seed, n), and the learning-rate and exploration schedules are stored in the
+//! trainer's state, so a run is reproducible from its seed and can be resumed from any episode
+//! boundary with bit-identical results.
+//!
+//! This module holds what a run is (its spec, schedules, per-episode log and summary);
+//! `trainer` the learning rule and the run itself.
+
+#[cfg(test)]
+mod tests;
+mod trainer;
+
+pub use trainer::{reward, td_update, terminal_reward, train, Trainer};
+
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::Outcome;
+use super::params::{unit_interval, Game, GameSpec, ParamError};
+use super::policy::QWeights;
+
+/// Most training episodes one run may take (including the convergence extension).
+pub const MAX_TRAINING_EPISODES: u64 = 10_000_000;
+/// Largest convergence tolerance on |delta w| (larger would stop every run at once).
+pub const TOL_LIMIT: f64 = 1e6;
+
+/// A training run as a user specifies it; defaults are the paper's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingSpec {
+    pub game: GameSpec,
+    /// N_tr: episodes to train before convergence is checked.
+    pub episodes: u64,
+    /// Hard cap for a run that never meets `tol` (default: twice `episodes`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_episodes: Option<u64>,
+    pub seed: u64,
+    /// Discount factor gamma.
+    pub gamma: f64,
+    /// Initial learning rate alpha.
+    pub alpha: f64,
+    /// alpha is multiplied by this after every episode (the paper's delta-alpha).
+    pub alpha_decay: f64,
+    /// Initial exploration probability beta.
+    pub beta: f64,
+    /// beta falls linearly to this value over `episodes`.
+    pub beta_final: f64,
+    /// Convergence tolerance on |delta w| over one episode.
+    pub tol: f64,
+}
+
+impl TrainingSpec {
+    /// The paper's training setting: N = 3, unit speeds and arena, gamma 0.9, alpha 0.1 with
+    /// decay 0.9, beta 0.9 -> 0.01, 2000 episodes.
+    pub fn paper() -> Self {
+        Self {
+            game: GameSpec::paper_training(),
+            episodes: 2000,
+            max_episodes: None,
+            seed: 0,
+            gamma: 0.9,
+            alpha: 0.1,
+            alpha_decay: 0.9,
+            beta: 0.9,
+            beta_final: 0.01,
+            tol: 1e-6,
+        }
+    }
+
+    /// Check every parameter and resolve the defaults.
+    pub fn checked(&self) -> Result<(TrainingSpec, Game), ParamError> {
+        let game = self.game.build()?;
+        unit_interval("gamma", self.gamma)?;
+        unit_interval("alpha", self.alpha)?;
+        unit_interval("alpha_decay", self.alpha_decay)?;
+        unit_interval("beta", self.beta)?;
+        unit_interval("beta_final", self.beta_final)?;
+        if self.beta_final > self.beta {
+            return Err(ParamError::new(
+                "beta_final",
+                format!("must not exceed beta ({}), got {}", self.beta, self.beta_final),
+            ));
+        }
+        if !(0.0..=TOL_LIMIT).contains(&self.tol) {
+            return Err(ParamError::new("tol", format!("must be a number in [0, {TOL_LIMIT:e}], got {}", self.tol)));
+        }
+        if self.episodes == 0 || self.episodes > MAX_TRAINING_EPISODES {
+            return Err(ParamError::new(
+                "episodes",
+                format!("must be between 1 and {MAX_TRAINING_EPISODES}, got {}", self.episodes),
+            ));
+        }
+        // An explicit cap is checked like `episodes`; the default (twice the episodes) is cut
+        // to the limit.
+        let max_episodes = match self.max_episodes {
+            Some(m) if m > MAX_TRAINING_EPISODES => {
+                return Err(ParamError::new(
+                    "max_episodes",
+                    format!("must be at most {MAX_TRAINING_EPISODES}, got {m}"),
+                ))
+            }
+            Some(m) => m,
+            None => (2 * self.episodes).min(MAX_TRAINING_EPISODES),
+        };
+        if max_episodes < self.episodes {
+            return Err(ParamError::new(
+                "max_episodes",
+                format!("must be at least episodes ({}), got {max_episodes}", self.episodes),
+            ));
+        }
+        let resolved = TrainingSpec { game: game.spec().clone(), max_episodes: Some(max_episodes), ..self.clone() };
+        Ok((resolved, game))
+    }
+}
+
+/// One training episode, as logged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    /// 0-based episode number.
+    pub episode: u64,
+    pub outcome: Outcome,
+    pub stages: u32,
+    /// Undiscounted sum of the rewards of the episode.
+    #[serde(rename = "return")]
+    pub episode_return: f64,
+    /// Euclidean norm of the weight change over the episode.
+    pub delta_w: f64,
+    /// The weights after the episode (absent from logs stored before they were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<[f64; 4]>,
+}
+
+/// The learning rate and exploration probability of each episode of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    pub alpha: f64,
+    pub alpha_decay: f64,
+    pub beta: f64,
+    pub beta_final: f64,
+    pub episodes: u64,
+}
+
+impl Schedule {
+    /// Learning rate of episode n: alpha times alpha_decay^n (the trainer multiplies once per
+    /// episode, so this equals its value up to rounding).
+    pub fn alpha(&self, n: u64) -> f64 {
+        self.alpha * self.alpha_decay.powf(n as f64)
+    }
+
+    /// Exploration probability of episode n: linear from beta to beta_final over `episodes`.
+    pub fn beta(&self, n: u64) -> f64 {
+        if self.episodes <= 1 {
+            return self.beta_final;
+        }
+        let step = (self.beta - self.beta_final) / (self.episodes - 1) as f64;
+        (self.beta - step * n as f64).max(self.beta_final)
+    }
+}
+
+impl TrainingSpec {
+    pub fn schedule(&self) -> Schedule {
+        Schedule {
+            alpha: self.alpha,
+            alpha_decay: self.alpha_decay,
+            beta: self.beta,
+            beta_final: self.beta_final,
+            episodes: self.episodes,
+        }
+    }
+}
+
+/// Everything needed to continue a run at an episode boundary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerState {
+    pub weights: [f64; 4],
+    /// Learning rate of the next episode.
+    pub alpha: f64,
+    /// Episodes completed.
+    pub episodes_done: u64,
+    /// |delta w| of the last completed episode (`None` before the first).
+    pub last_delta_w: Option<f64>,
+}
+
+/// The result of a finished run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingResult {
+    /// The learned weights w.
+    pub w: QWeights,
+    /// The training parameters with defaults resolved.
+    pub params: TrainingSpec,
+    /// Whether the run stopped because |delta w| <= tol (not at the episode cap).
+    pub converged: bool,
+    pub episodes: u64,
+    pub last_delta_w: f64,
+    pub log: Vec<EpisodeLog>,
+}
+
+/// Outcome counts and returns of a training log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSummary {
+    pub episodes: u64,
+    pub captured: u64,
+    pub reached: u64,
+    pub timeout: u64,
+    pub mean_stages: f64,
+    pub mean_return: f64,
+    /// Mean return over the last (up to) 100 episodes.
+    pub mean_return_last_100: f64,
+}
+
+impl TrainingSummary {
+    pub fn of(log: &[EpisodeLog]) -> Self {
+        let count = |o| log.iter().filter(|e| e.outcome == o).count() as u64;
+        let mean = |xs: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { xs.sum::<f64>() / n as f64 };
+        let tail = &log[log.len().saturating_sub(100)..];
+        Self {
+            episodes: log.len() as u64,
+            captured: count(Outcome::Captured),
+            reached: count(Outcome::Reached),
+            timeout: count(Outcome::Timeout),
+            mean_stages: mean(&mut log.iter().map(|e| f64::from(e.stages)), log.len()),
+            mean_return: mean(&mut log.iter().map(|e| e.episode_return), log.len()),
+            mean_return_last_100: mean(&mut tail.iter().map(|e| e.episode_return), tail.len()),
+        }
+    }
+}

@@ -1,0 +1,110 @@
+use std::ops::ControlFlow;
+
+use super::*;
+
+fn small(episodes: u64, seed: u64) -> TrainingSpec {
+    TrainingSpec { episodes, seed, ..TrainingSpec::paper() }
+}
+
+#[test]
+fn td_update_on_a_hand_computed_transition() {
+    // w = [1, 0.5, 0.25, 2], zeta = [0.8, 0.4, 0.2, 0.6]:
+    // Q = 0.8 + 0.2 + 0.05 + 1.2 = 2.25; R = 0.5, V' = 2, gamma = 0.9:
+    // Delta = 0.5 + 1.8 - 2.25 = 0.05; with alpha = 0.1, w += 0.005 zeta.
+    let mut w = [1.0, 0.5, 0.25, 2.0];
+    let zeta = [0.8, 0.4, 0.2, 0.6];
+    let delta = td_update(&mut w, &zeta, 0.5, 2.0, 0.1, 0.9);
+    assert!((delta - 0.05).abs() < 1e-12);
+    let expected = [1.004, 0.502, 0.251, 2.003];
+    for (a, b) in w.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-12, "{w:?}");
+    }
+}
+
+#[test]
+fn reward_signs() {
+    assert_eq!(terminal_reward(Some(Outcome::Reached)), 1.0);
+    assert_eq!(terminal_reward(Some(Outcome::Captured)), -1.0);
+    assert_eq!(terminal_reward(Some(Outcome::Timeout)), 0.0);
+    assert_eq!(terminal_reward(None), 0.0);
+    // Heading toward the target and gaining safety are rewarded.
+    assert!(reward(1.0, 0.6, 0.5, None) > reward(-1.0, 0.6, 0.5, None));
+    assert!((reward(0.0, 0.6, 0.5, None) - 0.1).abs() < 1e-12);
+    assert!(reward(0.0, 0.4, 0.5, None) < 0.0);
+    assert_eq!(reward(0.5, 0.5, 0.5, Some(Outcome::Captured)), -0.5);
+}
+
+#[test]
+fn training_is_reproducible_and_seed_dependent() {
+    let a = train(&small(60, 3), |_| {}).unwrap();
+    let b = train(&small(60, 3), |_| {}).unwrap();
+    assert_eq!(a, b);
+    let c = train(&small(60, 4), |_| {}).unwrap();
+    assert_ne!(a.w, c.w);
+    assert!(a.w.0.iter().all(|v| v.is_finite()));
+    assert_eq!(a.log.len() as u64, a.episodes);
+    assert!(a.episodes >= 60 && a.episodes <= 120);
+}
+
+#[test]
+fn resuming_at_an_episode_boundary_is_exact() {
+    let spec = small(40, 9);
+    let whole = train(&spec, |_| {}).unwrap();
+    let mut first = Trainer::new(&spec).unwrap();
+    for _ in 0..17 {
+        first.train_episode();
+    }
+    let saved = serde_json::to_string(first.state()).unwrap();
+    let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
+    let _ = second.run(|_, _| ControlFlow::Continue(()));
+    assert_eq!(second.state().weights, whole.w.0);
+    assert_eq!(second.state().episodes_done, whole.episodes);
+}
+
+#[test]
+fn stops_at_the_cap_when_it_cannot_converge() {
+    // tol = 0 with a learning rate that never decays: |delta w| stays positive.
+    let spec = TrainingSpec { tol: 0.0, alpha_decay: 1.0, max_episodes: Some(12), ..small(10, 1) };
+    let r = train(&spec, |_| {}).unwrap();
+    assert_eq!(r.episodes, 12);
+    assert!(!r.converged);
+    // A generous tolerance converges as soon as the configured episodes are done.
+    let r = train(&TrainingSpec { tol: TOL_LIMIT, ..small(10, 1) }, |_| {}).unwrap();
+    assert_eq!(r.episodes, 10);
+    assert!(r.converged);
+}
+
+#[test]
+fn exploration_falls_linearly_to_its_final_value() {
+    let t = Trainer::new(&small(11, 0)).unwrap();
+    assert_eq!(t.beta(0), 0.9);
+    assert!((t.beta(5) - 0.455).abs() < 1e-12);
+    assert!((t.beta(10) - 0.01).abs() < 1e-12);
+    assert_eq!(t.beta(50), 0.01);
+}
+
+#[test]
+fn initial_weights_are_in_the_open_unit_interval() {
+    for seed in 0..50 {
+        let t = Trainer::new(&small(1, seed)).unwrap();
+        assert!(t.state().weights.iter().all(|&w| w > 0.0 && w < 1.0));
+    }
+}
+
+#[test]
+fn bad_parameters_name_their_field() {
+    let cases = [
+        (TrainingSpec { gamma: 1.5, ..TrainingSpec::paper() }, "gamma"),
+        (TrainingSpec { alpha: -0.1, ..TrainingSpec::paper() }, "alpha"),
+        (TrainingSpec { alpha_decay: f64::NAN, ..TrainingSpec::paper() }, "alpha_decay"),
+        (TrainingSpec { beta: 2.0, ..TrainingSpec::paper() }, "beta"),
+        (TrainingSpec { beta_final: 0.95, ..TrainingSpec::paper() }, "beta_final"),
+        (TrainingSpec { tol: -1.0, ..TrainingSpec::paper() }, "tol"),
+        (TrainingSpec { episodes: 0, ..TrainingSpec::paper() }, "episodes"),
+        (TrainingSpec { max_episodes: Some(10), ..TrainingSpec::paper() }, "max_episodes"),
+        (TrainingSpec { game: GameSpec { dt: 0.0, ..GameSpec::paper_training() }, ..TrainingSpec::paper() }, "dt"),
+    ];
+    for (spec, field) in cases {
+        assert_eq!(Trainer::new(&spec).unwrap_err().field, field);
+    }
+}
