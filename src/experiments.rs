@@ -254,7 +254,7 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
         .m1_runs
         .par_iter()
         .map(|run| match run {
-            StudyRun::Trained { params, .. } => Ok((None, train(&params.to_spec(), |_| {})?.w)),
+            StudyRun::Trained { params, .. } => Ok((None, train(params.spec(), |_| {})?.w)),
             StudyRun::Stored { weights_id, w, .. } => Ok((Some(*weights_id), *w)),
         })
         .collect::<Result<_, ParamError>>()?;
@@ -271,7 +271,7 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
     for index in 0..params.cells {
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
-        let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+        let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
         let mut runner = CellRunner::new(&specs)?;
         let never = AtomicBool::new(false);
         let counted = AtomicU64::new(0);

@@ -93,7 +93,7 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
         "weights_id" => Failure::Usage("--weights: required when --methods include m1".into()),
         _ => Failure::from(e),
     })?;
-    let spec = params.to_spec();
+    let spec = params.spec().clone();
     let evaluator = Evaluator::new(&spec)?;
     for (path, flag) in [(&args.trajectory, "--trajectory"), (&args.svg, "--svg")] {
         if let Some(path) = path {

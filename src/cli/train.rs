@@ -26,7 +26,7 @@ pub struct TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> Result<(), Failure> {
-    let spec = args.training.resolve(u64::MAX)?.to_spec();
+    let spec = args.training.resolve(u64::MAX)?.spec().clone();
     if let Some(path) = &args.out {
         writable(path, "--out")?;
     }

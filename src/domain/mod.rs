@@ -188,7 +188,7 @@ impl JobSpec {
     /// one): what a server's `--max-job-work` bounds.
     pub fn work(&self) -> u64 {
         match self {
-            JobSpec::Train(p) => p.max_episodes,
+            JobSpec::Train(p) => p.max_episodes(),
             JobSpec::Evaluate(p) => p.episodes.saturating_mul(p.methods.len() as u64),
             JobSpec::Study(p) => p.work(),
         }

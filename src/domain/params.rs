@@ -252,20 +252,32 @@ impl TrainInput {
     }
 }
 
-/// A training job's resolved parameters.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrainParams {
-    #[serde(flatten)]
-    pub game: GameSpec,
-    pub episodes: u64,
-    pub max_episodes: u64,
-    pub seed: u64,
-    pub gamma: f64,
-    pub alpha: f64,
-    pub alpha_decay: f64,
-    pub beta: f64,
-    pub beta_final: f64,
-    pub tol: f64,
+/// A training job's resolved parameters: the engine's [`TrainingSpec`] with every default
+/// filled (`max_episodes` set), stored flat (see [`flat_game`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainParams(TrainingSpec);
+
+impl std::ops::Deref for TrainParams {
+    type Target = TrainingSpec;
+    fn deref(&self) -> &TrainingSpec {
+        &self.0
+    }
+}
+
+impl Serialize for TrainParams {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        flat_game::serialize(&self.0, serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for TrainParams {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let spec: TrainingSpec = flat_game::deserialize(deserializer)?;
+        if spec.max_episodes.is_none() {
+            return Err(serde::de::Error::missing_field("max_episodes"));
+        }
+        Ok(TrainParams(spec))
+    }
 }
 
 impl TrainInput {
@@ -286,7 +298,7 @@ impl TrainInput {
             tol: self.tol.unwrap_or(paper.tol),
         };
         let (resolved, _) = spec.checked()?;
-        let max_episodes = resolved.max_episodes.expect("resolved");
+        let max_episodes = resolved.max_episodes.expect("checked() sets max_episodes");
         if max_episodes > episode_cap {
             let field = if self.max_episodes.is_some() { "max_episodes" } else { "episodes" };
             return Err(ParamError::new(
@@ -296,39 +308,19 @@ impl TrainInput {
                 ),
             ));
         }
-        Ok(TrainParams::from_spec(&resolved))
+        Ok(TrainParams(resolved))
     }
 }
 
 impl TrainParams {
-    fn from_spec(spec: &TrainingSpec) -> Self {
-        Self {
-            game: spec.game.clone(),
-            episodes: spec.episodes,
-            max_episodes: spec.max_episodes.expect("resolved"),
-            seed: spec.seed,
-            gamma: spec.gamma,
-            alpha: spec.alpha,
-            alpha_decay: spec.alpha_decay,
-            beta: spec.beta,
-            beta_final: spec.beta_final,
-            tol: spec.tol,
-        }
+    /// The engine's spec of the run.
+    pub fn spec(&self) -> &TrainingSpec {
+        &self.0
     }
 
-    pub fn to_spec(&self) -> TrainingSpec {
-        TrainingSpec {
-            game: self.game.clone(),
-            episodes: self.episodes,
-            max_episodes: Some(self.max_episodes),
-            seed: self.seed,
-            gamma: self.gamma,
-            alpha: self.alpha,
-            alpha_decay: self.alpha_decay,
-            beta: self.beta,
-            beta_final: self.beta_final,
-            tol: self.tol,
-        }
+    /// The most episodes the run may take (resolved: never unset).
+    pub fn max_episodes(&self) -> u64 {
+        self.0.max_episodes.expect("resolved params set max_episodes")
     }
 }
 
@@ -368,21 +360,78 @@ impl EvaluateInput {
     }
 }
 
-/// An evaluation job's resolved parameters (with M-1's weights copied in, so the job is
-/// self-contained).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// An evaluation job's resolved parameters: the engine's [`EvaluationSpec`] (with M-1's
+/// weights copied in, so the job is self-contained) and the id of the stored weights it
+/// names, stored flat (see [`flat_game`]).
+#[derive(Clone, Debug, PartialEq)]
 pub struct EvaluateParams {
-    pub methods: Vec<Method>,
     pub weights_id: Option<WeightsId>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub weights: Option<QWeights>,
-    #[serde(flatten)]
-    pub game: GameSpec,
-    pub episodes: u64,
-    pub seed: u64,
-    pub pursuit: PursuitPolicy,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub initial_conditions: Option<InitialConditions>,
+    spec: EvaluationSpec,
+}
+
+impl std::ops::Deref for EvaluateParams {
+    type Target = EvaluationSpec;
+    fn deref(&self) -> &EvaluationSpec {
+        &self.spec
+    }
+}
+
+impl Serialize for EvaluateParams {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut object = flat_game::flatten(&self.spec).map_err(serde::ser::Error::custom)?;
+        object.insert("weights_id".into(), serde_json::to_value(self.weights_id).map_err(serde::ser::Error::custom)?);
+        object.serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for EvaluateParams {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut object = Map::deserialize(deserializer)?;
+        let weights_id = match object.remove("weights_id") {
+            None | Some(Value::Null) => None,
+            Some(id) => Some(serde_json::from_value(id).map_err(serde::de::Error::custom)?),
+        };
+        let spec = flat_game::nest(object).map_err(serde::de::Error::custom)?;
+        Ok(EvaluateParams { weights_id, spec })
+    }
+}
+
+/// How jobs store an engine spec: the fields of its `game` at the top level beside its own,
+/// one flat object named like the command-line flags. The stored form is read off the spec
+/// itself, so it has no field list to keep in step.
+pub mod flat_game {
+    use serde::de::DeserializeOwned;
+    use serde::{Deserialize, Serialize};
+    use serde_json::{Map, Value};
+
+    use super::GAME_FIELDS;
+
+    /// `spec` as one object with its game's fields lifted out of `game`.
+    pub fn flatten(spec: &impl Serialize) -> Result<Map<String, Value>, serde_json::Error> {
+        let Value::Object(mut object) = serde_json::to_value(spec)? else {
+            return Err(serde::ser::Error::custom("a spec serializes as an object"));
+        };
+        if let Some(Value::Object(game)) = object.remove("game") {
+            object.extend(game);
+        }
+        Ok(object)
+    }
+
+    /// The spec from a flat object: its game fields go back into `game`.
+    pub fn nest<T: DeserializeOwned>(object: Map<String, Value>) -> Result<T, serde_json::Error> {
+        let (game, mut rest): (Map<String, Value>, Map<String, Value>) =
+            object.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()));
+        rest.insert("game".into(), Value::Object(game));
+        serde_json::from_value(Value::Object(rest))
+    }
+
+    pub fn serialize<S: serde::Serializer>(spec: &impl Serialize, serializer: S) -> Result<S::Ok, S::Error> {
+        flatten(spec).map_err(serde::ser::Error::custom)?.serialize(serializer)
+    }
+
+    pub fn deserialize<'de, T: DeserializeOwned, D: serde::Deserializer<'de>>(deserializer: D) -> Result<T, D::Error> {
+        nest(Map::deserialize(deserializer)?).map_err(serde::de::Error::custom)
+    }
 }
 
 impl EvaluateInput {
@@ -417,30 +466,17 @@ impl EvaluateInput {
             initial_conditions: self.initial_conditions.clone(),
         };
         let evaluator = Evaluator::new(&spec)?;
-        Ok(EvaluateParams {
-            methods: evaluator.methods().to_vec(),
-            weights_id: if needs_weights { self.weights_id } else { None },
-            weights: spec.weights,
-            game: evaluator.game().spec().clone(),
-            episodes,
-            seed: spec.seed,
-            pursuit: spec.pursuit,
-            initial_conditions: spec.initial_conditions,
-        })
+        // What the evaluator plays: methods without repeats, the game as checked.
+        let spec =
+            EvaluationSpec { methods: evaluator.methods().to_vec(), game: evaluator.game().spec().clone(), ..spec };
+        Ok(EvaluateParams { weights_id: if needs_weights { self.weights_id } else { None }, spec })
     }
 }
 
 impl EvaluateParams {
-    pub fn to_spec(&self) -> EvaluationSpec {
-        EvaluationSpec {
-            game: self.game.clone(),
-            methods: self.methods.clone(),
-            episodes: self.episodes,
-            seed: self.seed,
-            pursuit: self.pursuit,
-            weights: self.weights,
-            initial_conditions: self.initial_conditions.clone(),
-        }
+    /// The engine's spec of the evaluation.
+    pub fn spec(&self) -> &EvaluationSpec {
+        &self.spec
     }
 }
 
@@ -453,7 +489,7 @@ mod tests {
         let p = TrainInput::default().resolve(u64::MAX).unwrap();
         assert_eq!(p.game.pursuers, 3);
         assert_eq!(p.episodes, 2000);
-        assert_eq!(p.max_episodes, 4000);
+        assert_eq!(p.max_episodes(), 4000);
         assert_eq!((p.gamma, p.alpha, p.alpha_decay, p.beta, p.beta_final), (0.9, 0.1, 0.9, 0.9, 0.01));
         assert!(p.game.max_time.is_some());
         // The flat JSON round-trips and names fields like the CLI flags.
@@ -475,6 +511,34 @@ mod tests {
         assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
         let stray = EvaluateInput { weights_id: Some(WeightsId(1)), ..Default::default() };
         assert_eq!(stray.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
+    }
+
+    #[test]
+    fn resolved_params_are_stored_flat_with_every_field() {
+        let key_set = |v: &Value| v.as_object().unwrap().keys().cloned().collect::<std::collections::BTreeSet<_>>();
+        let train = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
+        let expected: std::collections::BTreeSet<String> = GAME_FIELDS
+            .iter()
+            .chain(TRAIN_FIELDS.iter())
+            .filter(|f| **f != "pursuer_speeds")
+            .map(|f| f.to_string())
+            .collect();
+        assert_eq!(key_set(&train), expected);
+        let evaluation = serde_json::to_value(EvaluateInput::default().resolve(None, u64::MAX).unwrap()).unwrap();
+        let expected: std::collections::BTreeSet<String> = GAME_FIELDS
+            .iter()
+            .chain(["methods", "weights_id", "episodes", "seed", "pursuit"].iter())
+            .filter(|f| **f != "pursuer_speeds")
+            .map(|f| f.to_string())
+            .collect();
+        assert_eq!(key_set(&evaluation), expected);
+        assert_eq!(evaluation["weights_id"], Value::Null);
+        let back: EvaluateParams = serde_json::from_value(evaluation).unwrap();
+        assert_eq!(back, EvaluateInput::default().resolve(None, u64::MAX).unwrap());
+        // A stored training without max_episodes is not a resolved one.
+        let mut partial = train.clone();
+        partial.as_object_mut().unwrap().remove("max_episodes");
+        assert!(serde_json::from_value::<TrainParams>(partial).unwrap_err().to_string().contains("max_episodes"));
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub(super) async fn train_run(
     params: &TrainParams,
     report: impl Fn(u64) + Send + Sync + 'static,
 ) -> Result<Option<(Trainer, Vec<EpisodeLog>)>, JobError> {
-    let spec = params.to_spec();
+    let spec = params.spec().clone();
     let handles = handles.clone();
     inner
         .blocking(move |inner| {

@@ -74,7 +74,7 @@ async fn compute_unit(
                 .evaluation_of_job(job.id)
                 .await?
                 .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
-            let cell = CellRunner::new(&[params.to_spec()]).map_err(params_error)?;
+            let cell = CellRunner::new(&[params.spec().clone()]).map_err(params_error)?;
             store_shard(inner, handles, cell, &[evaluation.id], unit, lease, counter).await
         }
         (JobSpec::Study(study), UnitPart::Training(run)) => {
@@ -107,7 +107,7 @@ async fn compute_unit(
             })?;
             let planned = study.cell(index).and_then(|plan| plan.evaluations(&weights)).map_err(params_error)?;
             let evaluations = inner.store.cell_evaluations(lease, record.id, index, &planned).await?;
-            let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+            let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
             let cell = CellRunner::new(&specs).map_err(params_error)?;
             let ids: Vec<_> = evaluations.iter().map(|e| e.id).collect();
             store_shard(inner, handles, cell, &ids, unit, lease, counter).await

@@ -57,7 +57,7 @@ impl JobWork for StudyParams {
                 progress += units;
                 continue;
             }
-            let specs: Vec<_> = planned.iter().map(|(_, p)| p.to_spec()).collect();
+            let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
             let cell = CellRunner::new(&specs).map_err(params_error)?;
             let Some(dominated) = target_dominated(ctx, &cell, &records).await? else {
                 return Ok(ctx.end_of_stopped_run());

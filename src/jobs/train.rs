@@ -18,7 +18,7 @@ const TRAINING_FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 
 impl JobWork for TrainParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
-        let spec = self.to_spec();
+        let spec = self.spec().clone();
         let job_id = ctx.job.id;
         let mut trainer = match &ctx.job.checkpoint {
             Some(checkpoint) => {

@@ -112,7 +112,7 @@ impl StudyParams {
             .m1_runs
             .iter()
             .map(|r| match r {
-                M1Run::Trained { params, .. } => params.max_episodes,
+                M1Run::Trained { params, .. } => params.max_episodes(),
                 M1Run::Stored { .. } => 0,
             })
             .fold(0u64, u64::saturating_add);
