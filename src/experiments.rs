@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::domain::study::{paired_tests, CellResult, M1Run as StudyRun, StudyParams};
+use crate::domain::study::{CellResult, M1Run as StudyRun, StudyParams};
 use crate::domain::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
@@ -285,11 +285,8 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
             next = end;
         }
         let dominated = runner.evaluators()[0].target_dominated();
-        let reports = runner.reports(&dominated);
-        let stats = reports.into_iter().map(|r| r.methods).collect();
-        let evaluations = params.cell_evaluations(&planned, &weights, &vec![None; planned.len()], stats);
-        let paired = paired_tests(runner.paired(), &evaluations);
-        cells.push(CellResult::new(index, plan.setting, true, evaluations, Some(dominated), paired));
+        let finished = params.finish_cell(&runner, &dominated, &planned, &weights, &vec![None; planned.len()]);
+        cells.push(CellResult::new(index, plan.setting, true, finished.evaluations, Some(dominated), finished.paired));
     }
     Ok(cells)
 }

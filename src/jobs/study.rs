@@ -12,7 +12,7 @@ use super::runs::{store_run, train_run, RunWeights};
 use super::shard::compute_ahead;
 use super::{JobContext, JobEnd, JobError, JobWork};
 use crate::domain::params::TrainParams;
-use crate::domain::study::{paired_tests, M1Run, StudyParams};
+use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::WeightsId;
 use crate::engine::policy::QWeights;
 use crate::engine::study::CellRunner;
@@ -67,13 +67,11 @@ impl JobWork for StudyParams {
             if !finished {
                 return Ok(ctx.end_of_stopped_run());
             }
-            let reports = cell.reports(&dominated);
             let ids: Vec<_> = records.iter().map(|r| Some(r.id)).collect();
-            let stats = reports.iter().map(|r| r.methods.clone()).collect();
-            let evaluations = self.cell_evaluations(&planned, &weights, &ids, stats);
-            let paired = serde_json::to_value(paired_tests(cell.paired(), &evaluations)).map_err(StoreError::from)?;
+            let finished = self.finish_cell(&cell, &dominated, &planned, &weights, &ids);
+            let paired = serde_json::to_value(&finished.paired).map_err(StoreError::from)?;
             let mut results = Vec::with_capacity(records.len());
-            for (record, report) in records.iter().zip(&reports) {
+            for (record, report) in records.iter().zip(&finished.reports) {
                 results.push((
                     record.id,
                     serde_json::to_value(&report.methods).map_err(StoreError::from)?,

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 pub use plan::CellPlan;
-pub use results::{cells_csv, paired_tests, CellEvaluation, CellResult, PairedTest};
+pub use results::{cells_csv, CellEvaluation, CellResult, FinishedCell, PairedTest};
 
 use super::params::{
     from_json, reject_unknown_keys, EvaluateInput, TrainInput, TrainParams, GAME_FIELDS, TRAIN_FIELDS,

@@ -11,14 +11,15 @@ use super::StudyParams;
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
+use crate::engine::evaluation::EvaluationReport;
 use crate::engine::policy::{Method, QWeights};
 use crate::engine::stats::{MethodStats, Rate, Spread};
-use crate::engine::study::{PairedCount, Variant};
+use crate::engine::study::{CellRunner, PairedCount, Variant};
 
 impl StudyParams {
     /// A cell's evaluations as its results show them, from the plan, their stored ids (if
     /// stored) and their statistics.
-    pub fn cell_evaluations(
+    fn cell_evaluations(
         &self,
         planned: &[(Option<usize>, EvaluateParams)],
         weights: &[(Option<WeightsId>, QWeights)],
@@ -34,6 +35,25 @@ impl StudyParams {
                 self.cell_evaluation(*m1_run, params, weights_id, evaluation_id, stats)
             })
             .collect()
+    }
+
+    /// What a finished cell found, from its runner (every episode folded) and the share of
+    /// target-dominated games: each evaluation's report (in `planned` order, as stored), the
+    /// evaluations as the results show them (`ids`: their stored ids, if stored), and the
+    /// paired tests. The server's runner and `pegq study` both finish a cell here.
+    pub fn finish_cell(
+        &self,
+        cell: &CellRunner,
+        target_dominated: &Rate,
+        planned: &[(Option<usize>, EvaluateParams)],
+        weights: &[(Option<WeightsId>, QWeights)],
+        ids: &[Option<EvaluationId>],
+    ) -> FinishedCell {
+        let reports = cell.reports(target_dominated);
+        let stats = reports.iter().map(|r| r.methods.clone()).collect();
+        let evaluations = self.cell_evaluations(planned, weights, ids, stats);
+        let paired = paired_tests(cell.paired(), &evaluations);
+        FinishedCell { reports, evaluations, paired }
     }
 
     /// One evaluation of a cell as its results show it: `params` are the evaluation's, of M-1
@@ -57,6 +77,13 @@ impl StudyParams {
             stats,
         }
     }
+}
+
+/// A finished cell: see [`StudyParams::finish_cell`].
+pub struct FinishedCell {
+    pub reports: Vec<EvaluationReport>,
+    pub evaluations: Vec<CellEvaluation>,
+    pub paired: Vec<PairedTest>,
 }
 
 /// An evaluation of a finished or running cell, as the results show it.
@@ -96,7 +123,7 @@ pub struct PairedTest {
 }
 
 /// The paired tests of a cell from its runner's counts.
-pub fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<PairedTest> {
+fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<PairedTest> {
     counts
         .iter()
         .map(|c| {
