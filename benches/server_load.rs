@@ -5,6 +5,8 @@
 //!    (where `PEGQ_TEST_POSTGRES` or the local default answers) PostgreSQL, and
 //! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy, and
 //! 3. GET /healthz latency with 2000 event streams open (`PEGQ_BENCH_STREAMS_ONLY=1`: only this).
+//!
+//! `PEGQ_BENCH_CONNECTIONS_ONLY=1` measures only GET /v1/jobs/{id} with 64 connections (nice 10).
 
 use std::time::{Duration, Instant};
 
@@ -163,12 +165,14 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
         serve_process(&dir.join(format!("load-nice{nice}.db")), &["--worker-nice", &nice.to_string()]);
     let client = reqwest::Client::new();
     let ids = two_running_jobs(&client, &base).await;
+    // Requests per connection (`PEGQ_BENCH_REQUESTS`, e.g. for a profile of the server).
+    let per_connection: usize = std::env::var("PEGQ_BENCH_REQUESTS").ok().and_then(|n| n.parse().ok()).unwrap_or(100);
     let tasks: Vec<_> = (0..64)
         .map(|k| {
             let (client, base, id) = (client.clone(), base.clone(), ids[k % 2]);
             tokio::spawn(async move {
-                let mut latencies = Vec::with_capacity(100);
-                for _ in 0..100 {
+                let mut latencies = Vec::with_capacity(per_connection);
+                for _ in 0..per_connection {
                     let start = Instant::now();
                     let response = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap();
                     assert_eq!(response.status().as_u16(), 200);
@@ -235,6 +239,10 @@ fn main() {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let dir = tempfile::tempdir().unwrap();
     runtime.block_on(async {
+        if std::env::var("PEGQ_BENCH_CONNECTIONS_ONLY").is_ok() {
+            print_64_connections(dir.path(), 10).await;
+            return;
+        }
         if std::env::var("PEGQ_BENCH_STREAMS_ONLY").is_err() {
             rows_and_requests(dir.path()).await;
         }
@@ -278,14 +286,18 @@ async fn rows_and_requests(dir: &std::path::Path) {
             latencies.last().unwrap().as_secs_f64() * 1e3,
         );
         for nice in [0, 10] {
-            let latencies = latency_with_64_connections(dir, nice).await;
-            println!(
-                "GET /v1/jobs/{{id}}, 64 connections, `pegq serve --worker-nice {nice}` busy with 2 jobs ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-                latencies.len(),
-                percentile(&latencies, 0.50).as_secs_f64() * 1e3,
-                percentile(&latencies, 0.99).as_secs_f64() * 1e3,
-                latencies.last().unwrap().as_secs_f64() * 1e3,
-            );
+            print_64_connections(dir, nice).await;
         }
     }
+}
+
+async fn print_64_connections(dir: &std::path::Path, nice: u32) {
+    let latencies = latency_with_64_connections(dir, nice).await;
+    println!(
+        "GET /v1/jobs/{{id}}, 64 connections, `pegq serve --worker-nice {nice}` busy with 2 jobs ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        latencies.len(),
+        percentile(&latencies, 0.50).as_secs_f64() * 1e3,
+        percentile(&latencies, 0.99).as_secs_f64() * 1e3,
+        latencies.last().unwrap().as_secs_f64() * 1e3,
+    );
 }

@@ -2,6 +2,7 @@
 //! never run simulations on the async runtime (trajectories and game solving go to blocking
 //! threads; jobs to the runner's rayon pool).
 
+mod coalesce;
 pub mod error;
 mod handlers;
 pub mod pages;
@@ -94,14 +95,27 @@ pub enum ServerError {
     Io(#[from] std::io::Error),
 }
 
-/// Shared state of the handlers.
+/// Shared state of the handlers: one reference, since axum clones it for every request and
+/// every layer (cloning the fields one by one cost a dozen contended atomic operations each
+/// time).
 #[derive(Clone)]
-pub struct AppState {
+pub struct AppState(Arc<SharedState>);
+
+impl std::ops::Deref for AppState {
+    type Target = SharedState;
+    fn deref(&self) -> &SharedState {
+        &self.0
+    }
+}
+
+pub struct SharedState {
     pub store: Store,
     pub runner: JobRunner,
     pub metrics: Arc<Metrics>,
     /// The shared poller of the event streams.
     pub events: handlers::EventHub,
+    /// Concurrent reads of one job share a database read (`GET /v1/jobs/{id}`).
+    job_reads: coalesce::CoalescedReads<crate::domain::JobId>,
     api_token: Option<Arc<str>>,
     read_token: Option<Arc<str>>,
 }
@@ -254,7 +268,7 @@ fn same_token(presented: &str, token: &str) -> bool {
     presented.as_bytes().ct_eq(token.as_bytes()).into()
 }
 
-impl AppState {
+impl SharedState {
     /// Whether `token` may read: the API token or the read token.
     fn reads_with(&self, token: &str) -> bool {
         let matches = |t: &Option<Arc<str>>| t.as_deref().is_some_and(|t| same_token(token, t));
@@ -342,14 +356,15 @@ impl Server {
         }
         let (stopping, stopping_seen) = tokio::sync::watch::channel(false);
         let events = handlers::EventHub::start(requests_store.clone(), config.max_streams, stopping_seen);
-        let state = AppState {
+        let state = AppState(Arc::new(SharedState {
             store: requests_store,
             runner: runner.clone(),
             metrics,
             events,
+            job_reads: coalesce::CoalescedReads::default(),
             api_token: config.api_token.as_deref().map(Arc::from),
             read_token: config.read_token.as_deref().map(Arc::from),
-        };
+        }));
         Ok(Server { addr, router: router(state), listener, runner, stopping })
     }
 

@@ -4,7 +4,7 @@
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, State};
-use axum::http::StatusCode;
+use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Map, Value};
@@ -78,14 +78,16 @@ pub async fn list_jobs(State(state): State<AppState>, mut q: QueryParams) -> Api
     Ok(page_json("jobs", items, next))
 }
 
-async fn find_job(state: &AppState, raw: &str) -> ApiResult<Job> {
-    let id: JobId = path_id(raw)?;
-    state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))
-}
-
-pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
-    let job = find_job(&state, &id).await?;
-    Ok(Json(job_json(&job)))
+pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let id: JobId = path_id(&id)?;
+    let body = state
+        .job_reads
+        .read(id, || async {
+            let job = state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+            serde_json::to_vec(&job_json(&job)).map(Bytes::from).map_err(ApiError::internal)
+        })
+        .await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
 }
 
 pub async fn cancel_job(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
