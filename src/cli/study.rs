@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use pegq::domain::params::strict_json;
+use pegq::domain::json::strict_json;
 use pegq::domain::study::{cells_csv, StudyInput};
 use pegq::experiments::run_study;
 use pegq::jobs::Threads;

@@ -17,9 +17,8 @@ use serde_json::{Map, Value};
 pub use plan::CellPlan;
 pub use results::{cells_csv, CellEvaluation, CellResult, FinishedCell, PairedTest};
 
-use super::params::{
-    from_json, reject_unknown_keys, EvaluateInput, TrainInput, TrainParams, GAME_FIELDS, TRAIN_FIELDS,
-};
+use super::json::{from_json, reject_unknown_keys};
+use super::params::{EvaluateInput, TrainInput, TrainParams, GAME_FIELDS, TRAIN_FIELDS};
 use super::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::{Method, QWeights};

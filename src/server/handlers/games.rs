@@ -6,7 +6,7 @@ use axum::Json;
 use serde_json::Value;
 
 use super::{json_body, ApiResult};
-use crate::domain::params::reject_unknown_keys;
+use crate::domain::json::reject_unknown_keys;
 use crate::engine::solver::{solve, PayoffMatrix};
 use crate::server::error::ApiError;
 

@@ -10,7 +10,7 @@ use axum::Json;
 use serde_json::{json, Map, Value};
 
 use super::{cursor_id, json_body, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
-use crate::domain::params::reject_unknown_keys;
+use crate::domain::json::reject_unknown_keys;
 use crate::domain::{JobId, JobInput, JobKind, JobSpec, JobStatus};
 use crate::jobs::SubmitError;
 use crate::server::error::ApiError;

@@ -60,7 +60,7 @@ pub(super) fn json_body(body: Result<Bytes, BytesRejection>) -> ApiResult<Value>
             ApiError::malformed(e.body_text())
         }
     })?;
-    crate::domain::params::strict_json(&bytes)
+    crate::domain::json::strict_json(&bytes)
         .map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
 }
 
