@@ -6,11 +6,13 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use pegq::engine::dynamics::GameState;
 use pegq::engine::geometry::Vec2;
 use pegq::engine::params::{Game, GameSpec};
-use pegq::engine::policy::{Method, QWeights};
+use pegq::engine::policy::m1::M1Policy;
+use pegq::engine::policy::{EvaderPolicy, Method, QWeights};
+use pegq::engine::q::{Activation, Mlp, MlpScratch, QFunction, QModel};
 use pegq::engine::rng::{stream, Stream};
 use pegq::engine::solver::{exact, lp, GameSolver, PayoffMatrix};
 use pegq::engine::time_metrics::{phi_a, phi_c};
-use pegq::engine::training::{train, TrainingSpec};
+use pegq::engine::training::{train, QFamily, TrainingSpec};
 
 /// Stage states sampled from real games in arena 10.
 fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
@@ -61,12 +63,57 @@ fn decisions(c: &mut Criterion) {
     }
 }
 
+/// A network of hidden [32, 32], as M-1 plays it.
+fn network_model(activation: Activation) -> QModel {
+    let net = Mlp::new(&[32, 32], activation, &mut stream(1, 1, Stream::Weights)).unwrap();
+    QModel { q: QFunction::Mlp(net), scaler: None, pursuers_in_env: false }
+}
+
+/// M-1 with a network: the decision per stage (8 forward passes and the 2 x 4 game), and one
+/// forward pass and one gradient alone.
+fn network(c: &mut Criterion) {
+    for activation in [Activation::Tanh, Activation::Relu] {
+        let name = format!("{activation:?}").to_lowercase();
+        for pursuers in [1, 5, 20] {
+            let (game, states) = real_states(pursuers);
+            let mut policy = M1Policy::with_model(network_model(activation));
+            let mut rng = stream(9, 0, Stream::Actions);
+            let mut k = 0;
+            c.bench_function(&format!("M-1 mlp[32,32] {name} decision N={pursuers}"), |b| {
+                b.iter(|| {
+                    k = (k + 1) % states.len();
+                    policy.decide(&game, black_box(&states[k]), &mut rng)
+                })
+            });
+        }
+        let QFunction::Mlp(net) = network_model(activation).q else { unreachable!() };
+        let mut scratch = MlpScratch::default();
+        let x = [0.3, 0.7, 0.2, 0.9];
+        c.bench_function(&format!("mlp[32,32] {name} forward"), |b| b.iter(|| net.value(black_box(&x), &mut scratch)));
+        let mut gradient = vec![0.0; net.params().len()];
+        c.bench_function(&format!("mlp[32,32] {name} forward and gradient"), |b| {
+            b.iter(|| net.value_and_gradient(black_box(&x), &mut scratch, &mut gradient))
+        });
+    }
+}
+
 fn training(c: &mut Criterion) {
     let mut group = c.benchmark_group("training");
     group.sample_size(10);
     group.bench_function("paper 2000 episodes", |b| {
         b.iter(|| train(black_box(&TrainingSpec { seed: 1, ..TrainingSpec::paper() }), |_| {}).unwrap())
     });
+    // 2000 episodes with a network (a learning rate that does not vanish at once, so the run
+    // does the work a network's would; capped at 2000, where |delta theta| has not met tol).
+    let mlp = TrainingSpec {
+        seed: 1,
+        q: QFamily::Mlp,
+        alpha: 0.01,
+        alpha_decay: 0.999,
+        max_episodes: Some(2000),
+        ..TrainingSpec::paper()
+    };
+    group.bench_function("mlp[32,32] 2000 episodes", |b| b.iter(|| train(black_box(&mlp), |_| {}).unwrap()));
     group.finish();
 }
 
@@ -116,5 +163,5 @@ fn study_cell(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, time_metric, solvers, decisions, training, study_cell);
+criterion_group!(benches, time_metric, solvers, decisions, network, training, study_cell);
 criterion_main!(benches);

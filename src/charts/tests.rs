@@ -117,6 +117,7 @@ fn curves_and_study_plots_draw() {
             episode_return: i as f64 * 0.01,
             delta_w: if i < 100 { 1.0 / (i + 1) as f64 } else { 0.0 },
             weights: Some([i as f64, 1.0, -1.0, 0.5]),
+            loss: None,
         })
         .collect();
     let svg = training_curve_svg("weights 1", &log, None).unwrap();

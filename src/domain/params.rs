@@ -177,6 +177,7 @@ impl TrainInput {
             beta: self.beta.unwrap_or(paper.beta),
             beta_final: self.beta_final.unwrap_or(paper.beta_final),
             tol: self.tol.unwrap_or(paper.tol),
+            ..paper
         };
         let (resolved, _) = spec.checked()?;
         let max_episodes = resolved.max_episodes.expect("checked() sets max_episodes");

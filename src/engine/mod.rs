@@ -12,6 +12,7 @@ pub mod learning_state;
 pub mod params;
 pub mod policy;
 pub mod pursuit;
+pub mod q;
 #[cfg(test)]
 pub(crate) mod reference;
 pub mod rng;

@@ -23,6 +23,8 @@ pub enum Stream {
     TrainingEpisodes = 4,
     /// Training: exploration and both players' action samples.
     TrainingActions = 5,
+    /// Training: the transitions a replayed update learns from.
+    TrainingReplay = 6,
 }
 
 /// SplitMix64's finaliser: a bijective mixer with good avalanche.

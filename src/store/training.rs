@@ -242,6 +242,8 @@ impl Store {
                         [Some(a), Some(b), Some(c), Some(d)] => Some([a, b, c, d]),
                         _ => None,
                     },
+                    // The store keeps the paper's learner's logs, which have no loss.
+                    loss: None,
                 })
             })
             .collect()

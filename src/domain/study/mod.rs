@@ -66,7 +66,7 @@ pub struct StudyInput {
 pub enum M1Run {
     /// Trained by the study; used by the cells with this evader speed (all cells when
     /// `for_evader_speed` is null, i.e. the training speed was given).
-    Trained { train_seed: u64, for_evader_speed: Option<f64>, params: TrainParams },
+    Trained { train_seed: u64, for_evader_speed: Option<f64>, params: Box<TrainParams> },
     /// A stored weight vector, used by every cell; `evader_speed` is the one it was trained
     /// for (cells of another speed say so: `trained_evader_speed`).
     Stored {
@@ -344,7 +344,7 @@ impl StudyInput {
                     input.game.evader_speed = Some(v);
                 }
                 let params = input.resolve(episode_cap).map_err(|e| e.within("train"))?;
-                runs.push(M1Run::Trained { train_seed, for_evader_speed: speed, params });
+                runs.push(M1Run::Trained { train_seed, for_evader_speed: speed, params: Box::new(params) });
                 if runs.len() > MAX_STUDY_RUNS {
                     return Ok(runs);
                 }

@@ -7,6 +7,7 @@ use super::{Decision, EvaderPolicy, Method};
 use crate::engine::dynamics::GameState;
 use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
 use crate::engine::params::{Game, ParamError};
+use crate::engine::q::{best_action, MlpScratch, QFunction, QModel};
 use crate::engine::rng::{sample_index, EngineRng};
 use crate::engine::solver::exact::solve_2xn;
 
@@ -50,13 +51,32 @@ pub fn q_matrix(weights: &QWeights, features: &StageFeatures) -> [[f64; 4]; 2] {
 
 #[derive(Debug)]
 pub struct M1Policy {
-    weights: QWeights,
+    q: M1Q,
     scratch: FeatureScratch,
+    mlp: MlpScratch,
+}
+
+/// The paper's linear weights (kept apart: their matrix is a handful of multiplications), or
+/// any other learned model.
+#[derive(Debug)]
+enum M1Q {
+    Paper(QWeights),
+    Model(QModel),
 }
 
 impl M1Policy {
     pub fn new(weights: QWeights) -> Self {
-        Self { weights, scratch: FeatureScratch::default() }
+        Self { q: M1Q::Paper(weights), scratch: FeatureScratch::default(), mlp: MlpScratch::default() }
+    }
+
+    /// M-1 playing a learned model: the 2 x 4 game of its Q-function, or (trained with the
+    /// pursuers in the environment) the best evader action against the relay row.
+    pub fn with_model(model: QModel) -> Self {
+        let q = match model {
+            QModel { q: QFunction::Linear(w), scaler: None, pursuers_in_env: false } => M1Q::Paper(w),
+            model => M1Q::Model(model),
+        };
+        Self { q, scratch: FeatureScratch::default(), mlp: MlpScratch::default() }
     }
 }
 
@@ -67,8 +87,17 @@ impl EvaderPolicy for M1Policy {
 
     fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Decision {
         let features = stage_features(game, state.evader, &state.pursuers, state.target, &mut self.scratch);
-        let solution = solve_2xn(&q_matrix(&self.weights, &features));
-        let action = sample_index(&solution.col_strategy, rng);
+        let action = match &self.q {
+            M1Q::Paper(weights) => sample_index(&solve_2xn(&q_matrix(weights, &features)).col_strategy, rng),
+            M1Q::Model(model) => {
+                let m = model.matrix(&features, &mut self.mlp);
+                if model.pursuers_in_env {
+                    best_action(&m[0])
+                } else {
+                    sample_index(&solve_2xn(&m).col_strategy, rng)
+                }
+            }
+        };
         Decision { direction: features.directions[action], action }
     }
 }
@@ -111,6 +140,39 @@ mod tests {
         let mut policy = M1Policy::new(QWeights([1.0, 0.0, 0.0, 0.0]));
         let d = policy.decide(&game, &state, &mut stream(0, 0, Stream::Actions));
         assert_eq!(d.action, 2);
+    }
+
+    #[test]
+    fn a_model_plays_its_q_functions_game() {
+        use crate::engine::q::{Activation, Mlp, QFunction, QModel};
+        let game = GameSpec::paper_training().build().unwrap();
+        let state = GameState {
+            evader: Vec2::new(0.5, 0.5),
+            pursuers: vec![Vec2::new(0.1, 0.9), Vec2::new(0.2, 0.1), Vec2::new(0.95, 0.95)],
+            target: Vec2::new(0.9, 0.2),
+            stage: 0,
+        };
+        // The paper's weights as a model play exactly as the weights do.
+        let w = QWeights([1.05, 4.1, 3.25, 1.47]);
+        let (mut a, mut b) = (M1Policy::new(w), M1Policy::with_model(w.into()));
+        for k in 0..20 {
+            let (da, db) = (
+                a.decide(&game, &state, &mut stream(k, 0, Stream::Actions)),
+                b.decide(&game, &state, &mut stream(k, 0, Stream::Actions)),
+            );
+            assert_eq!((da.action, da.direction), (db.action, db.direction));
+        }
+        // Heading-only weights against the relay row, in the environment: straight to the
+        // target, without sampling.
+        let env = QModel { q: QFunction::Linear(QWeights([1.0, 0.0, 0.0, 0.0])), scaler: None, pursuers_in_env: true };
+        let mut policy = M1Policy::with_model(env);
+        for k in 0..5 {
+            assert_eq!(policy.decide(&game, &state, &mut stream(k, 0, Stream::Actions)).action, 2);
+        }
+        // A network plays one of the four actions.
+        let net = Mlp::new(&[8], Activation::Relu, &mut stream(1, 1, Stream::Weights)).unwrap();
+        let mut policy = M1Policy::with_model(QModel { q: QFunction::Mlp(net), scaler: None, pursuers_in_env: false });
+        assert!(policy.decide(&game, &state, &mut stream(0, 0, Stream::Actions)).action < 4);
     }
 
     #[test]

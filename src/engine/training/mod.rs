@@ -8,10 +8,14 @@
 //! This module holds what a run is (its spec, schedules, per-episode log and summary);
 //! `trainer` the learning rule and the run itself.
 
+mod learner;
+pub mod options;
 #[cfg(test)]
 mod tests;
 mod trainer;
 
+pub use learner::LearnerState;
+pub use options::{InputScaling, Loss, Optimizer, QFamily, Replay};
 pub use trainer::{reward, td_update, terminal_reward, train, Trainer};
 
 use serde::{Deserialize, Serialize};
@@ -19,6 +23,8 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::Outcome;
 use super::params::{unit_interval, Game, GameSpec, ParamError};
 use super::policy::QWeights;
+use super::q::{Activation, QModel};
+use options::is_default;
 
 /// Most training episodes one run may take (including the convergence extension).
 pub const MAX_TRAINING_EPISODES: u64 = 10_000_000;
@@ -48,6 +54,35 @@ pub struct TrainingSpec {
     pub beta_final: f64,
     /// Convergence tolerance on |delta w| over one episode.
     pub tol: f64,
+    /// The family of the Q-function (see [`options`]; every option below defaults to the
+    /// paper's learner and is then left out of the stored spec).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub q: QFamily,
+    /// Widths of a network's hidden layers (default [32, 32]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<usize>>,
+    /// A network's hidden nonlinearity (default relu).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation: Option<Activation>,
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub optimizer: Optimizer,
+    /// Stages between copies of the online Q-function into the target one that computes
+    /// V(psi(k+1)); 0: no target network (V from the online one, as in the paper).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub target_sync: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<Replay>,
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub loss: Loss,
+    /// Clip each reward to [-c, c].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_clip: Option<f64>,
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub input_scaling: InputScaling,
+    /// Learn Q over the evader's 4 actions against the relay pursuers as they move (a max over
+    /// one row instead of the 2 x 4 matrix game).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub pursuers_in_env: bool,
 }
 
 impl TrainingSpec {
@@ -65,6 +100,16 @@ impl TrainingSpec {
             beta: 0.9,
             beta_final: 0.01,
             tol: 1e-6,
+            q: QFamily::Linear,
+            hidden: None,
+            activation: None,
+            optimizer: Optimizer::Sgd,
+            target_sync: 0,
+            replay: None,
+            loss: Loss::Squared,
+            reward_clip: None,
+            input_scaling: InputScaling::None,
+            pursuers_in_env: false,
         }
     }
 
@@ -109,7 +154,14 @@ impl TrainingSpec {
                 format!("must be at least episodes ({}), got {max_episodes}", self.episodes),
             ));
         }
-        let resolved = TrainingSpec { game: game.spec().clone(), max_episodes: Some(max_episodes), ..self.clone() };
+        let (hidden, activation) = self.checked_learner()?;
+        let resolved = TrainingSpec {
+            game: game.spec().clone(),
+            max_episodes: Some(max_episodes),
+            hidden,
+            activation,
+            ..self.clone()
+        };
         Ok((resolved, game))
     }
 }
@@ -126,9 +178,13 @@ pub struct EpisodeLog {
     pub episode_return: f64,
     /// Euclidean norm of the weight change over the episode.
     pub delta_w: f64,
-    /// The weights after the episode (absent from logs stored before they were recorded).
+    /// The linear weights after the episode (absent for a network, and from logs stored
+    /// before they were recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights: Option<[f64; 4]>,
+    /// Mean loss of the episode's updates (recorded for every learner but the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss: Option<f64>,
 }
 
 /// The learning rate and exploration probability of each episode of a run.
@@ -173,6 +229,8 @@ impl TrainingSpec {
 /// Everything needed to continue a run at an episode boundary.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainerState {
+    /// The linear weights (the paper's learner; zero for a network, whose parameters are in
+    /// `learner`).
     pub weights: [f64; 4],
     /// Learning rate of the next episode.
     pub alpha: f64,
@@ -180,13 +238,19 @@ pub struct TrainerState {
     pub episodes_done: u64,
     /// |delta w| of the last completed episode (`None` before the first).
     pub last_delta_w: Option<f64>,
+    /// Everything else a learner other than the paper's carries from episode to episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<LearnerState>,
 }
 
 /// The result of a finished run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainingResult {
-    /// The learned weights w.
+    /// The learned weights w (the linear ones; zero for a network, see `q`).
     pub w: QWeights,
+    /// The learned Q-function, for every learner but the paper's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q: Option<QModel>,
     /// The training parameters with defaults resolved.
     pub params: TrainingSpec,
     /// Whether the run stopped because |delta w| <= tol (not at the episode cap).

@@ -108,3 +108,114 @@ fn bad_parameters_name_their_field() {
         assert_eq!(Trainer::new(&spec).unwrap_err().field, field);
     }
 }
+
+fn mlp(episodes: u64, seed: u64) -> TrainingSpec {
+    TrainingSpec { q: QFamily::Mlp, hidden: Some(vec![8, 8]), alpha: 0.01, alpha_decay: 0.99, ..small(episodes, seed) }
+}
+
+#[test]
+fn the_general_learner_with_the_papers_options_is_the_papers_update() {
+    let spec = small(30, 5);
+    let mut papers = Trainer::new(&spec).unwrap();
+    let mut general = Trainer::with_general_learner(&spec).unwrap();
+    for _ in 0..30 {
+        let (a, b) = (papers.train_episode(), general.train_episode());
+        assert_eq!(
+            (a.outcome, a.stages, a.episode_return, a.delta_w, a.weights),
+            (b.outcome, b.stages, b.episode_return, b.delta_w, b.weights)
+        );
+        assert!(b.loss.is_some_and(f64::is_finite) && a.loss.is_none());
+    }
+    assert_eq!(papers.state().weights, general.state().weights);
+}
+
+#[test]
+fn a_network_trains_reproducibly_and_resumes_exactly() {
+    let spec = mlp(12, 2);
+    let a = train(&spec, |_| {}).unwrap();
+    let b = train(&spec, |_| {}).unwrap();
+    assert_eq!(a, b);
+    let model = a.q.as_ref().expect("a network's result carries its model");
+    assert!(matches!(model.q, crate::engine::q::QFunction::Mlp(_)));
+    assert!(a.log.iter().all(|e| e.weights.is_none() && e.loss.is_some_and(f64::is_finite)));
+    assert!(a.log[0].delta_w > 0.0, "the first episode moves the parameters");
+    assert_ne!(train(&mlp(12, 3), |_| {}).unwrap().q, a.q);
+    // Stopped after 5 episodes, saved as JSON and resumed: the same network at the end.
+    let mut first = Trainer::new(&spec).unwrap();
+    for _ in 0..5 {
+        first.train_episode();
+    }
+    let saved = serde_json::to_string(first.state()).unwrap();
+    let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
+    let _ = second.run(|_, _| ControlFlow::Continue(()));
+    assert_eq!(second.model(), a.q.as_ref());
+    // The model round-trips through its stored form.
+    let stored = serde_json::to_value(model).unwrap();
+    assert_eq!(stored["kind"], "mlp");
+    assert_eq!(stored["layers"].as_array().unwrap().len(), 3);
+    assert_eq!(&serde_json::from_value::<crate::engine::q::QModel>(stored).unwrap(), model);
+}
+
+#[test]
+fn every_option_trains_and_resumes_exactly() {
+    let variants = [
+        TrainingSpec { optimizer: Optimizer::Adam, ..mlp(6, 1) },
+        TrainingSpec { target_sync: 25, loss: Loss::Huber, ..mlp(6, 1) },
+        TrainingSpec { replay: Some(Replay { capacity: 200, batch: 8 }), ..mlp(6, 1) },
+        TrainingSpec { reward_clip: Some(0.5), input_scaling: InputScaling::Standardize, ..mlp(6, 1) },
+        TrainingSpec { pursuers_in_env: true, ..mlp(6, 1) },
+        TrainingSpec { pursuers_in_env: true, optimizer: Optimizer::Adam, ..small(6, 1) },
+    ];
+    let plain = train(&mlp(6, 1), |_| {}).unwrap();
+    for spec in variants {
+        let whole = train(&spec, |_| {}).unwrap();
+        assert!(whole.log.iter().all(|e| e.delta_w.is_finite() && e.loss.is_some_and(f64::is_finite)), "{spec:?}");
+        assert_ne!(whole.q, plain.q, "{spec:?} changed nothing");
+        let mut first = Trainer::new(&spec).unwrap();
+        for _ in 0..3 {
+            first.train_episode();
+        }
+        let saved = serde_json::to_string(first.state()).unwrap();
+        let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
+        let _ = second.run(|_, _| ControlFlow::Continue(()));
+        assert_eq!(second.model(), whole.q.as_ref(), "{spec:?}");
+        assert_eq!(second.state(), &Trainer::resume(&spec, second.state().clone()).unwrap().state().clone());
+    }
+}
+
+#[test]
+fn bad_learner_options_name_their_field() {
+    let cases = [
+        (TrainingSpec { hidden: Some(vec![8]), ..small(5, 0) }, "hidden"),
+        (TrainingSpec { hidden: Some(vec![]), ..mlp(5, 0) }, "hidden"),
+        (TrainingSpec { hidden: Some(vec![300]), ..mlp(5, 0) }, "hidden"),
+        (TrainingSpec { activation: Some(crate::engine::q::Activation::Relu), ..small(5, 0) }, "activation"),
+        (TrainingSpec { replay: Some(Replay { capacity: 0, batch: 1 }), ..mlp(5, 0) }, "replay"),
+        (TrainingSpec { replay: Some(Replay { capacity: 10, batch: 11 }), ..mlp(5, 0) }, "replay"),
+        (TrainingSpec { reward_clip: Some(-1.0), ..mlp(5, 0) }, "reward_clip"),
+        (TrainingSpec { reward_clip: Some(f64::NAN), ..mlp(5, 0) }, "reward_clip"),
+        (TrainingSpec { target_sync: u64::MAX, ..mlp(5, 0) }, "target_sync"),
+    ];
+    for (spec, field) in cases {
+        assert_eq!(spec.checked().unwrap_err().field, field, "{spec:?}");
+    }
+    // A network's resolved spec names its layers and activation.
+    let (resolved, _) = TrainingSpec { q: QFamily::Mlp, ..small(5, 0) }.checked().unwrap();
+    assert_eq!((resolved.hidden, resolved.activation), (Some(vec![32, 32]), Some(crate::engine::q::Activation::Relu)));
+    // The paper's spec is stored without any of the options.
+    let json = serde_json::to_value(TrainingSpec::paper()).unwrap();
+    for option in [
+        "q",
+        "hidden",
+        "activation",
+        "optimizer",
+        "target_sync",
+        "replay",
+        "loss",
+        "reward_clip",
+        "input_scaling",
+        "pursuers_in_env",
+    ] {
+        assert!(json.get(option).is_none(), "{option} stored at its default");
+    }
+}

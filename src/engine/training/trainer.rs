@@ -4,6 +4,7 @@ use std::ops::ControlFlow;
 
 use rand::Rng;
 
+use super::learner::Learner;
 use super::{EpisodeLog, TrainerState, TrainingResult, TrainingSpec};
 use crate::engine::actions::GapScratch;
 use crate::engine::dynamics::Outcome;
@@ -14,6 +15,7 @@ use crate::engine::params::{Game, ParamError};
 use crate::engine::policy::m1::q_matrix;
 use crate::engine::policy::QWeights;
 use crate::engine::pursuit::{pursuer_inputs, PursuitPolicy};
+use crate::engine::q::QModel;
 use crate::engine::rng::{sample_index, stream, EngineRng, Stream};
 use crate::engine::solver::exact::solve_2xn;
 
@@ -43,7 +45,7 @@ pub fn td_update(w: &mut [f64; 4], zeta: &[f64; 4], reward: f64, next_value: f64
 }
 
 /// V(psi) = min_i row_i(M) pi_e: the value the evader's equilibrium strategy guarantees.
-fn stage_value(m: &[[f64; 4]; 2], pi_e: &[f64; 4]) -> f64 {
+pub(super) fn stage_value(m: &[[f64; 4]; 2], pi_e: &[f64; 4]) -> f64 {
     let row = |r: &[f64; 4]| r.iter().zip(pi_e).map(|(a, b)| a * b).sum::<f64>();
     row(&m[0]).min(row(&m[1]))
 }
@@ -57,6 +59,8 @@ pub struct Trainer {
     scratch: FeatureScratch,
     gap: GapScratch,
     inputs: Vec<Vec2>,
+    /// Any learner but the paper's (whose update is the code below, exactly).
+    learner: Option<Learner>,
 }
 
 impl Trainer {
@@ -72,19 +76,66 @@ impl Trainer {
             }
         };
         let weights = [weight(), weight(), weight(), weight()];
-        let state = TrainerState { weights, alpha: spec.alpha, episodes_done: 0, last_delta_w: None };
-        Ok(Self::with_state(spec, game, state))
+        let mut state =
+            TrainerState { weights, alpha: spec.alpha, episodes_done: 0, last_delta_w: None, learner: None };
+        let learner = if spec.is_papers_learner() {
+            None
+        } else {
+            let (learner, learner_state) = Learner::new(&spec, weights)?;
+            state.weights = learner.linear_weights().unwrap_or([0.0; 4]);
+            state.learner = Some(learner_state);
+            Some(learner)
+        };
+        Ok(Self::with_state(spec, game, state, learner))
+    }
+
+    /// A new run through the general learner even for the paper's options (to pin that it
+    /// computes the paper's update).
+    #[cfg(test)]
+    pub(super) fn with_general_learner(spec: &TrainingSpec) -> Result<Self, ParamError> {
+        let mut trainer = Trainer::new(spec)?;
+        if trainer.learner.is_none() {
+            let (learner, learner_state) = Learner::new(&trainer.spec, trainer.state.weights)?;
+            trainer.state.learner = Some(learner_state);
+            trainer.learner = Some(learner);
+        }
+        Ok(trainer)
     }
 
     /// Continue a run from a saved state.
     pub fn resume(spec: &TrainingSpec, state: TrainerState) -> Result<Self, ParamError> {
         let (spec, game) = spec.checked()?;
         QWeights::checked(state.weights)?;
-        Ok(Self::with_state(spec, game, state))
+        let learner = match (&state.learner, spec.is_papers_learner()) {
+            (None, true) => None,
+            (Some(saved), false) => Some(Learner::resume(&spec, saved)?),
+            (Some(_), true) => {
+                return Err(ParamError::new(
+                    "checkpoint",
+                    "the saved state is a network's, but the spec is the paper's",
+                ))
+            }
+            (None, false) => return Err(ParamError::new("checkpoint", "the saved state lacks the learner's state")),
+        };
+        Ok(Self::with_state(spec, game, state, learner))
     }
 
-    fn with_state(spec: TrainingSpec, game: Game, state: TrainerState) -> Self {
-        Self { spec, game, state, scratch: FeatureScratch::default(), gap: GapScratch::default(), inputs: Vec::new() }
+    fn with_state(spec: TrainingSpec, game: Game, state: TrainerState, learner: Option<Learner>) -> Self {
+        Self {
+            spec,
+            game,
+            state,
+            scratch: FeatureScratch::default(),
+            gap: GapScratch::default(),
+            inputs: Vec::new(),
+            learner,
+        }
+    }
+
+    /// The Q-function learned so far, for every learner but the paper's (whose weights are
+    /// the state's `weights`).
+    pub fn model(&self) -> Option<&QModel> {
+        self.learner.as_ref().map(Learner::model)
     }
 
     pub fn spec(&self) -> &TrainingSpec {
@@ -116,6 +167,26 @@ impl Trainer {
 
     /// Play and learn from the next episode.
     pub fn train_episode(&mut self) -> EpisodeLog {
+        if let Some(learner) = &mut self.learner {
+            let n = self.state.episodes_done;
+            let beta = self.spec.schedule().beta(n);
+            let saved = self.state.learner.as_mut().expect("a learner keeps its state");
+            let log = learner.episode(
+                &self.spec,
+                saved,
+                &self.game,
+                n,
+                self.state.alpha,
+                beta,
+                &mut self.scratch,
+                &mut self.inputs,
+            );
+            self.state.weights = learner.linear_weights().unwrap_or([0.0; 4]);
+            self.state.alpha *= self.spec.alpha_decay;
+            self.state.episodes_done += 1;
+            self.state.last_delta_w = Some(log.delta_w);
+            return log;
+        }
         let n = self.state.episodes_done;
         let (seed, gamma) = (self.spec.seed, self.spec.gamma);
         let alpha = self.state.alpha;
@@ -178,7 +249,7 @@ impl Trainer {
         self.state.alpha *= self.spec.alpha_decay;
         self.state.episodes_done += 1;
         self.state.last_delta_w = Some(delta_w);
-        EpisodeLog { episode: n, outcome, stages: state.stage, episode_return, delta_w, weights: Some(w) }
+        EpisodeLog { episode: n, outcome, stages: state.stage, episode_return, delta_w, weights: Some(w), loss: None }
     }
 
     /// Train until done, handing each episode to `on_episode` (which may stop the run).
@@ -205,6 +276,7 @@ pub fn train(spec: &TrainingSpec, mut on_episode: impl FnMut(&EpisodeLog)) -> Re
     });
     Ok(TrainingResult {
         w: QWeights(trainer.state.weights),
+        q: trainer.model().cloned(),
         params: trainer.spec.clone(),
         converged: trainer.converged(),
         episodes: trainer.state.episodes_done,

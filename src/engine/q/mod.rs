@@ -1,0 +1,249 @@
+//! The Q-functions M-1 plays and learns: the paper's linear Q = w . zeta, or a small network
+//! over the same features (the paper's proposed next step). Either fills the 2 x 4 matrix of
+//! a stage, whose LP solution gives the mixed strategies exactly as in M-1; a model trained
+//! with the pursuers' play in the environment instead plays the best of the four evader
+//! actions against the relay row.
+
+pub mod mlp;
+
+use serde::{Deserialize, Serialize};
+
+use super::learning_state::StageFeatures;
+use super::policy::QWeights;
+pub use mlp::{Activation, Mlp, MlpScratch};
+
+/// A Q-function of the 4 features of an action pair.
+#[derive(Clone, Debug, PartialEq)]
+pub enum QFunction {
+    Linear(QWeights),
+    Mlp(Mlp),
+}
+
+impl QFunction {
+    /// Q(x).
+    #[inline]
+    pub fn value(&self, x: &[f64; 4], scratch: &mut MlpScratch) -> f64 {
+        match self {
+            QFunction::Linear(w) => w.q(x),
+            QFunction::Mlp(net) => net.value(x, scratch),
+        }
+    }
+
+    /// Q(x), with dQ/dtheta in `gradient` (one entry per parameter).
+    pub fn value_and_gradient(&self, x: &[f64; 4], scratch: &mut MlpScratch, gradient: &mut [f64]) -> f64 {
+        match self {
+            QFunction::Linear(w) => {
+                gradient.copy_from_slice(x);
+                w.q(x)
+            }
+            QFunction::Mlp(net) => net.value_and_gradient(x, scratch, gradient),
+        }
+    }
+
+    /// Every parameter, in the order of the gradient.
+    pub fn params(&self) -> &[f64] {
+        match self {
+            QFunction::Linear(w) => &w.0,
+            QFunction::Mlp(net) => net.params(),
+        }
+    }
+
+    pub fn params_mut(&mut self) -> &mut [f64] {
+        match self {
+            QFunction::Linear(w) => &mut w.0,
+            QFunction::Mlp(net) => net.params_mut(),
+        }
+    }
+}
+
+/// Running mean and variance of the features a learner saw (Welford's update, in the order
+/// they came), frozen with the weights: inputs are standardized by them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Scaler {
+    pub count: u64,
+    pub mean: [f64; 4],
+    /// Sum of squared deviations from the mean.
+    pub m2: [f64; 4],
+}
+
+/// A feature with (almost) no spread is centred but not divided: 0/0 must not become NaN.
+const MIN_SPREAD: f64 = 1e-9;
+
+impl Scaler {
+    pub fn observe(&mut self, x: &[f64; 4]) {
+        self.count += 1;
+        let n = self.count as f64;
+        for ((mean, m2), x) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
+            let delta = x - *mean;
+            *mean += delta / n;
+            *m2 += delta * (x - *mean);
+        }
+    }
+
+    /// Standard deviation of each feature (1 before two observations).
+    pub fn spread(&self) -> [f64; 4] {
+        std::array::from_fn(|k| {
+            if self.count < 2 {
+                return 1.0;
+            }
+            let sd = (self.m2[k] / self.count as f64).sqrt();
+            if sd < MIN_SPREAD {
+                1.0
+            } else {
+                sd
+            }
+        })
+    }
+
+    #[inline]
+    pub fn scale(&self, x: &[f64; 4]) -> [f64; 4] {
+        let spread = self.spread();
+        std::array::from_fn(|k| (x[k] - self.mean[k]) / spread[k])
+    }
+}
+
+/// What M-1 plays: a Q-function, the scaler of its inputs (if trained with one), and whether
+/// it was trained with the pursuers' play in the environment (then it plays the best evader
+/// action against the relay row instead of solving the 2 x 4 game).
+#[derive(Clone, Debug, PartialEq)]
+pub struct QModel {
+    pub q: QFunction,
+    pub scaler: Option<Scaler>,
+    pub pursuers_in_env: bool,
+}
+
+impl From<QWeights> for QModel {
+    /// The paper's M-1.
+    fn from(w: QWeights) -> Self {
+        QModel { q: QFunction::Linear(w), scaler: None, pursuers_in_env: false }
+    }
+}
+
+/// How a model is stored and served: `{"kind": "linear", "w": [..]}` or `{"kind": "mlp",
+/// "layers": [{"weights": [[..]], "bias": [..]}, ..], "activation"}`, with its scaler and
+/// whether it plays against the pursuers in the environment.
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+enum StoredQ {
+    Linear {
+        w: [f64; 4],
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        scaler: Option<Scaler>,
+        #[serde(default)]
+        pursuers_in_env: bool,
+    },
+    Mlp {
+        layers: Vec<mlp::Layer>,
+        activation: Activation,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        scaler: Option<Scaler>,
+        #[serde(default)]
+        pursuers_in_env: bool,
+    },
+}
+
+impl Serialize for QModel {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let (scaler, pursuers_in_env) = (self.scaler.clone(), self.pursuers_in_env);
+        match &self.q {
+            QFunction::Linear(w) => StoredQ::Linear { w: w.0, scaler, pursuers_in_env },
+            QFunction::Mlp(net) => {
+                StoredQ::Mlp { layers: net.layers(), activation: net.activation(), scaler, pursuers_in_env }
+            }
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for QModel {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        Ok(match StoredQ::deserialize(deserializer)? {
+            StoredQ::Linear { w, scaler, pursuers_in_env } => {
+                let w = QWeights::checked(w).map_err(serde::de::Error::custom)?;
+                QModel { q: QFunction::Linear(w), scaler, pursuers_in_env }
+            }
+            StoredQ::Mlp { layers, activation, scaler, pursuers_in_env } => {
+                let net = Mlp::from_layers(&layers, activation).map_err(serde::de::Error::custom)?;
+                QModel { q: QFunction::Mlp(net), scaler, pursuers_in_env }
+            }
+        })
+    }
+}
+
+/// Rows of the stage matrix a model fills: both pursuer actions, or the relay row alone.
+impl QModel {
+    pub fn rows(&self) -> usize {
+        if self.pursuers_in_env {
+            1
+        } else {
+            2
+        }
+    }
+
+    /// The network's input for features `zeta`.
+    #[inline]
+    pub fn input(&self, zeta: &[f64; 4]) -> [f64; 4] {
+        match &self.scaler {
+            Some(s) => s.scale(zeta),
+            None => *zeta,
+        }
+    }
+
+    /// The stage matrix M(i, j) = Q(psi, p_i, e_j) (row 1 left zero with the pursuers in the
+    /// environment).
+    pub fn matrix(&self, features: &StageFeatures, scratch: &mut MlpScratch) -> [[f64; 4]; 2] {
+        let mut m = [[0.0; 4]; 2];
+        let pairs = 4 * self.rows();
+        let xs: [[f64; 4]; 8] = std::array::from_fn(|k| self.input(&features.zeta(k / 4, k % 4)));
+        match &self.q {
+            QFunction::Linear(w) => {
+                for k in 0..pairs {
+                    m[k / 4][k % 4] = w.q(&xs[k]);
+                }
+            }
+            QFunction::Mlp(net) => {
+                let mut values = [0.0; 8];
+                net.values(&xs[..pairs], &mut values, scratch);
+                for (k, v) in values.iter().enumerate().take(pairs) {
+                    m[k / 4][k % 4] = *v;
+                }
+            }
+        }
+        m
+    }
+}
+
+/// The best evader action of a row: the greatest entry, the first of equal ones.
+#[inline]
+pub fn best_action(row: &[f64; 4]) -> usize {
+    let mut best = 0;
+    for (j, v) in row.iter().enumerate().skip(1) {
+        if *v > row[best] {
+            best = j;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scaler_standardizes_what_it_saw() {
+        let mut s = Scaler::default();
+        for x in [[1.0, 0.0, 5.0, 2.0], [3.0, 0.0, 5.0, 4.0]] {
+            s.observe(&x);
+        }
+        assert_eq!(s.mean, [2.0, 0.0, 5.0, 3.0]);
+        // Spread 1 on the first and last feature; none on the constant ones, which are centred.
+        assert_eq!(s.scale(&[3.0, 1.0, 5.0, 2.0]), [1.0, 1.0, 0.0, -1.0]);
+        assert_eq!(Scaler::default().scale(&[0.5; 4]), [0.5; 4]);
+    }
+
+    #[test]
+    fn the_best_action_is_the_first_greatest() {
+        assert_eq!(best_action(&[0.1, 0.3, 0.3, -1.0]), 1);
+        assert_eq!(best_action(&[2.0, 2.0, 2.0, 2.0]), 0);
+    }
+}

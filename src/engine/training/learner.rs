@@ -1,0 +1,361 @@
+//! Min-max Q-learning for any Q-function and options: Algorithm 2's stage loop with the TD
+//! target r + gamma V(psi(k+1)) taken from a target network (when `target_sync` > 0), learned
+//! online or from replayed transitions, by SGD or Adam on the squared or Huber loss. With
+//! the paper's options it computes what the paper's update does (a test pins the two equal).
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::options::{InputScaling, Optimizer, QFamily};
+use super::trainer::{reward, stage_value};
+use super::{EpisodeLog, TrainingSpec};
+use crate::engine::dynamics::Outcome;
+use crate::engine::episode::InitialConditions;
+use crate::engine::geometry::Vec2;
+use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
+use crate::engine::params::{Game, ParamError};
+use crate::engine::policy::QWeights;
+use crate::engine::pursuit::{pursuer_inputs, PursuitPolicy};
+use crate::engine::q::{best_action, Mlp, MlpScratch, QFunction, QModel, Scaler};
+use crate::engine::rng::{sample_index, stream, EngineRng, Stream};
+use crate::engine::solver::exact::solve_2xn;
+
+const ADAM_BETA1: f64 = 0.9;
+const ADAM_BETA2: f64 = 0.999;
+const ADAM_EPSILON: f64 = 1e-8;
+
+/// What a learner other than the paper's carries from episode to episode, so that a run
+/// resumed at an episode boundary continues bit-identically.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// The online Q-function's parameters.
+    pub online: Vec<f64>,
+    /// The target network's parameters (with `target_sync` > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adam: Option<AdamState>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scaler: Option<Scaler>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplayBuffer>,
+    /// Updates made (one per stage played), which times the target network's copies.
+    pub updates: u64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamState {
+    pub m: Vec<f64>,
+    pub v: Vec<f64>,
+    pub steps: u64,
+}
+
+/// The last `capacity` transitions, oldest overwritten first.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReplayBuffer {
+    pub transitions: Vec<Transition>,
+    /// Where the next transition goes once the buffer is full.
+    pub next: usize,
+}
+
+/// One stage as replayed: the features of the pair played, the reward, and the next stage's
+/// features of every pair (None when the stage was absorbing: capture or arrival).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    pub zeta: [f64; 4],
+    pub reward: f64,
+    pub next: Option<[[f64; 4]; 8]>,
+}
+
+fn all_zetas(features: &StageFeatures) -> [[f64; 4]; 8] {
+    std::array::from_fn(|k| features.zeta(k / 4, k % 4))
+}
+
+/// A learner's working parts, rebuilt from the spec and its [`LearnerState`].
+#[derive(Debug)]
+pub(super) struct Learner {
+    model: QModel,
+    /// The shape of the Q-function (for the target network), its parameters from the state.
+    target: Option<QFunction>,
+    scratch: MlpScratch,
+    gradient: Vec<f64>,
+    step: Vec<f64>,
+}
+
+impl Learner {
+    /// A new run's learner: linear weights as the paper draws them, or a network from the
+    /// same stream.
+    pub(super) fn new(spec: &TrainingSpec, linear: [f64; 4]) -> Result<(Learner, LearnerState), ParamError> {
+        let q = match spec.q {
+            QFamily::Linear => QFunction::Linear(QWeights(linear)),
+            QFamily::Mlp => {
+                let hidden = spec.hidden.as_deref().expect("resolved in checked()");
+                let activation = spec.activation.expect("resolved in checked()");
+                QFunction::Mlp(Mlp::new(hidden, activation, &mut stream(spec.seed, 1, Stream::Weights))?)
+            }
+        };
+        let online = q.params().to_vec();
+        let state = LearnerState {
+            target: (spec.target_sync > 0).then(|| online.clone()),
+            adam: (spec.optimizer == Optimizer::Adam).then(|| AdamState {
+                m: vec![0.0; online.len()],
+                v: vec![0.0; online.len()],
+                steps: 0,
+            }),
+            scaler: (spec.input_scaling == InputScaling::Standardize).then(Scaler::default),
+            replay: spec.replay.map(|_| ReplayBuffer::default()),
+            online,
+            updates: 0,
+        };
+        Ok((Self::resume(spec, &state)?, state))
+    }
+
+    /// A learner continuing from `state`.
+    pub(super) fn resume(spec: &TrainingSpec, state: &LearnerState) -> Result<Learner, ParamError> {
+        let mut q = match spec.q {
+            QFamily::Linear => QFunction::Linear(QWeights([0.0; 4])),
+            QFamily::Mlp => {
+                let hidden = spec.hidden.as_deref().expect("resolved in checked()");
+                let activation = spec.activation.expect("resolved in checked()");
+                QFunction::Mlp(Mlp::new(hidden, activation, &mut stream(spec.seed, 1, Stream::Weights))?)
+            }
+        };
+        let count = q.params().len();
+        let fits = |p: &Vec<f64>| p.len() == count && p.iter().all(|v| v.is_finite());
+        if !fits(&state.online) || state.target.as_ref().is_some_and(|t| !fits(t)) {
+            return Err(ParamError::new("checkpoint", format!("the saved learner does not fit {count} parameters")));
+        }
+        q.params_mut().copy_from_slice(&state.online);
+        let target = state.target.as_ref().map(|t| {
+            let mut target = q.clone();
+            target.params_mut().copy_from_slice(t);
+            target
+        });
+        let model = QModel { q, scaler: state.scaler.clone(), pursuers_in_env: spec.pursuers_in_env };
+        Ok(Learner {
+            model,
+            target,
+            scratch: MlpScratch::default(),
+            gradient: vec![0.0; count],
+            step: vec![0.0; count],
+        })
+    }
+
+    /// The model as it plays now (its scaler frozen where it stands).
+    pub(super) fn model(&self) -> &QModel {
+        &self.model
+    }
+
+    /// The linear weights, when the Q-function is linear.
+    pub(super) fn linear_weights(&self) -> Option<[f64; 4]> {
+        match &self.model.q {
+            QFunction::Linear(w) => Some(w.0),
+            QFunction::Mlp(_) => None,
+        }
+    }
+
+    /// The value of the stage whose pairs have features `zetas`, under the target network
+    /// (or the online one): the matrix game's value, or the best of the relay row.
+    fn next_value(&mut self, zetas: &[[f64; 4]; 8]) -> f64 {
+        let scaler = self.model.scaler.as_ref();
+        let q = self.target.as_ref().unwrap_or(&self.model.q);
+        let rows = self.model.rows();
+        let mut m = [[0.0; 4]; 2];
+        for (i, row) in m.iter_mut().enumerate().take(rows) {
+            for (j, entry) in row.iter_mut().enumerate() {
+                let x = match scaler {
+                    Some(s) => s.scale(&zetas[i * 4 + j]),
+                    None => zetas[i * 4 + j],
+                };
+                *entry = q.value(&x, &mut self.scratch);
+            }
+        }
+        if self.model.pursuers_in_env {
+            m[0][best_action(&m[0])]
+        } else {
+            stage_value(&m, &solve_2xn(&m).col_strategy)
+        }
+    }
+
+    /// The TD error of a transition and the gradient of Q at it (into `self.gradient`).
+    fn td_error(&mut self, zeta: &[f64; 4], reward: f64, next: Option<&[[f64; 4]; 8]>, gamma: f64) -> f64 {
+        let next_value = match next {
+            Some(zetas) => self.next_value(zetas),
+            None => 0.0,
+        };
+        let x = self.model.input(zeta);
+        let q = self.model.q.value_and_gradient(&x, &mut self.scratch, &mut self.gradient);
+        reward + gamma * next_value - q
+    }
+
+    /// Learn from the transition just played (or from a replayed batch including it), at
+    /// learning rate `alpha`. Returns the loss of the update.
+    fn update(
+        &mut self,
+        spec: &TrainingSpec,
+        st: &mut LearnerState,
+        transition: Transition,
+        alpha: f64,
+        rng: &mut EngineRng,
+    ) -> f64 {
+        let mut loss = 0.0;
+        // Online: the step is `scale` grad Q, applied as alpha scale g (the paper's order of
+        // operations); replayed: the mean of the batch's steps.
+        let mut online_scale = None;
+        self.step.iter_mut().for_each(|s| *s = 0.0);
+        match (spec.replay, st.replay.take()) {
+            (Some(replay), Some(mut buffer)) => {
+                if buffer.transitions.len() < replay.capacity {
+                    buffer.transitions.push(transition);
+                } else {
+                    buffer.transitions[buffer.next] = transition;
+                    buffer.next = (buffer.next + 1) % replay.capacity;
+                }
+                let batch = replay.batch.min(buffer.transitions.len());
+                for _ in 0..batch {
+                    let t = &buffer.transitions[rng.random_range(0..buffer.transitions.len())];
+                    let delta = self.td_error(&t.zeta, t.reward, t.next.as_ref(), spec.gamma);
+                    loss += spec.loss.of(delta) / batch as f64;
+                    let scale = spec.loss.step(delta) / batch as f64;
+                    for (s, g) in self.step.iter_mut().zip(&self.gradient) {
+                        *s += scale * g;
+                    }
+                }
+                st.replay = Some(buffer);
+            }
+            _ => {
+                let delta = self.td_error(&transition.zeta, transition.reward, transition.next.as_ref(), spec.gamma);
+                loss = spec.loss.of(delta);
+                let scale = spec.loss.step(delta);
+                online_scale = Some(scale);
+                for (s, g) in self.step.iter_mut().zip(&self.gradient) {
+                    *s = scale * g;
+                }
+            }
+        }
+        let params = self.model.q.params_mut();
+        match (&mut st.adam, online_scale) {
+            (None, Some(scale)) => {
+                for (p, g) in params.iter_mut().zip(&self.gradient) {
+                    *p += alpha * scale * g;
+                }
+            }
+            (None, None) => {
+                for (p, s) in params.iter_mut().zip(&self.step) {
+                    *p += alpha * s;
+                }
+            }
+            (Some(adam), _) => {
+                adam.steps += 1;
+                let t = adam.steps as i32;
+                let (c1, c2) = (1.0 - ADAM_BETA1.powi(t), 1.0 - ADAM_BETA2.powi(t));
+                for (k, p) in params.iter_mut().enumerate() {
+                    // The step ascends delta grad Q: the loss's gradient is its negative.
+                    let g = -self.step[k];
+                    adam.m[k] = ADAM_BETA1 * adam.m[k] + (1.0 - ADAM_BETA1) * g;
+                    adam.v[k] = ADAM_BETA2 * adam.v[k] + (1.0 - ADAM_BETA2) * g * g;
+                    *p -= alpha * (adam.m[k] / c1) / ((adam.v[k] / c2).sqrt() + ADAM_EPSILON);
+                }
+            }
+        }
+        st.online.copy_from_slice(self.model.q.params());
+        st.updates += 1;
+        if spec.target_sync > 0 && st.updates % spec.target_sync == 0 {
+            let target = self.target.as_mut().expect("a target network with target_sync > 0");
+            target.params_mut().copy_from_slice(self.model.q.params());
+            st.target = Some(st.online.clone());
+        }
+        loss
+    }
+
+    /// Play and learn from training episode `n` at learning rate `alpha` and exploration
+    /// probability `beta`. Returns its log entry (|delta theta| as `delta_w`).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn episode(
+        &mut self,
+        spec: &TrainingSpec,
+        st: &mut LearnerState,
+        game: &Game,
+        n: u64,
+        alpha: f64,
+        beta: f64,
+        features_scratch: &mut FeatureScratch,
+        inputs: &mut Vec<Vec2>,
+    ) -> EpisodeLog {
+        let init = InitialConditions::draw_with(game, &mut stream(spec.seed, n, Stream::TrainingEpisodes));
+        let mut rng: EngineRng = stream(spec.seed, n, Stream::TrainingActions);
+        let mut replay_rng: EngineRng = stream(spec.seed, n, Stream::TrainingReplay);
+        let mut state = init.to_state();
+        let start = st.online.clone();
+        let (mut episode_return, mut loss_sum, mut updates) = (0.0, 0.0, 0u32);
+        let mut psi = crate::engine::learning_state::learning_state(
+            game,
+            state.evader,
+            &state.pursuers,
+            state.target,
+            &mut crate::engine::actions::GapScratch::default(),
+        );
+        let mut features = stage_features(game, state.evader, &state.pursuers, state.target, features_scratch);
+        let mut ended = state.outcome(game);
+        let outcome = loop {
+            if let Some(outcome) = ended {
+                break outcome;
+            }
+            if let Some(scaler) = &mut st.scaler {
+                for zeta in all_zetas(&features).iter().take(4 * self.model.rows()) {
+                    scaler.observe(zeta);
+                }
+                self.model.scaler = Some(scaler.clone());
+            }
+            let m = self.model.matrix(&features, &mut self.scratch);
+            let explore = rng.random::<f64>() < beta;
+            let (pursuer_action, evader_action) = if self.model.pursuers_in_env {
+                let action = if explore { rng.random_range(0..4) } else { best_action(&m[0]) };
+                (0, action)
+            } else {
+                let solution = solve_2xn(&m);
+                let action =
+                    if explore { rng.random_range(0..4) } else { sample_index(&solution.col_strategy, &mut rng) };
+                (sample_index(&solution.row_strategy, &mut rng), action)
+            };
+            let zeta = features.zeta(pursuer_action, evader_action);
+            let next_psi = features.next[pursuer_action][evader_action];
+            pursuer_inputs(
+                game,
+                PursuitPolicy::ACTIONS[pursuer_action],
+                state.evader,
+                Vec2::zeros(),
+                &state.pursuers,
+                inputs,
+            );
+            let outcome = state.step(game, features.directions[evader_action], inputs).map(|end| end.outcome);
+            let mut r = reward(features.heading[evader_action], next_psi[2], psi[2], outcome);
+            episode_return += r;
+            if let Some(c) = spec.reward_clip {
+                r = r.clamp(-c, c);
+            }
+            // Capture and arrival are absorbing (value 0); a timeout only truncates.
+            let next = match outcome {
+                Some(Outcome::Captured | Outcome::Reached) => None,
+                Some(Outcome::Timeout) | None => {
+                    features = stage_features(game, state.evader, &state.pursuers, state.target, features_scratch);
+                    Some(all_zetas(&features))
+                }
+            };
+            loss_sum += self.update(spec, st, Transition { zeta, reward: r, next }, alpha, &mut replay_rng);
+            updates += 1;
+            psi = next_psi;
+            ended = outcome;
+        };
+        let delta = st.online.iter().zip(&start).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        EpisodeLog {
+            episode: n,
+            outcome,
+            stages: state.stage,
+            episode_return,
+            delta_w: delta,
+            weights: self.linear_weights(),
+            loss: Some(if updates == 0 { 0.0 } else { loss_sum / f64::from(updates) }),
+        }
+    }
+}
