@@ -43,7 +43,7 @@ fn solvers(c: &mut Criterion) {
 }
 
 fn decisions(c: &mut Criterion) {
-    let weights = QWeights([1.05, 4.1, 3.25, 1.47]);
+    let weights: QModel = QWeights([1.05, 4.1, 3.25, 1.47]).into();
     for pursuers in [1, 5, 20] {
         let (game, states) = real_states(pursuers);
         for method in [Method::M1, Method::M2, Method::M3] {
@@ -138,7 +138,7 @@ fn study_cell(c: &mut Criterion) {
     };
     let specs = [
         spec(vec![Method::M2, Method::M3, Method::Seek], None),
-        spec(vec![Method::M1], Some(QWeights([1.05, 4.1, 3.25, 1.47]))),
+        spec(vec![Method::M1], Some(QWeights([1.05, 4.1, 3.25, 1.47]).into())),
     ];
     let evaluators: Vec<Evaluator> = specs.iter().map(|s| Evaluator::new(s).unwrap()).collect();
     let mut group = c.benchmark_group("study cell, one batch of 1024 games");

@@ -68,7 +68,7 @@ fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes:
         episodes,
         seed: spec.seed,
         pursuit: PursuitPolicy::Relay,
-        weights: Some(spec.weights),
+        weights: Some(spec.weights.into()),
         initial_conditions: None,
     }
 }
@@ -108,7 +108,7 @@ pub fn decision_timings(spec: &BenchSpec) -> Result<Vec<DecisionTiming>, ParamEr
         let (evaluator, states) =
             real_states(GameSpec { pursuers: n, ..GameSpec::paper_table1() }, spec.decisions, spec.seed)?;
         for &method in &spec.methods {
-            let mut policy = method.policy(Some(&spec.weights))?;
+            let mut policy = method.policy(Some(&spec.weights.into()))?;
             let mut rng = stream(spec.seed, 0, Stream::Actions);
             // Warm caches and branch predictors.
             for s in states.iter().take(200) {

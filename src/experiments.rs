@@ -170,7 +170,7 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
         .into_iter()
         .enumerate()
         .map(|(k, result)| {
-            let evaluator = Evaluator::new(&evaluation(vec![Method::M1], Some(result.w)))?;
+            let evaluator = Evaluator::new(&evaluation(vec![Method::M1], Some(result.w.into())))?;
             let report = evaluator.run(|_| ControlFlow::Continue(()));
             Ok(M1Run {
                 training_seed: spec.seed + k as u64,

@@ -7,6 +7,7 @@ use serde::Deserialize;
 
 use crate::engine::episode::InitialConditions;
 use crate::engine::policy::QWeights;
+use crate::engine::q::QModel;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
@@ -22,22 +23,26 @@ fn read(path: &Path) -> Result<String, FileError> {
     std::fs::read_to_string(path).map_err(|source| FileError::Read { path: path.to_owned(), source })
 }
 
-/// Read a weight vector: a training result (`{"w": [...], ...}`, as `pegq train --out` writes)
-/// or a bare array of four numbers.
-pub fn read_weights(path: &Path) -> Result<QWeights, FileError> {
+/// Read what M-1 plays: a training result (`{"w": [...], ...}` for the paper's learner, or
+/// `{"q": {...}, ...}` for any other, as `pegq train --out` writes them), a bare model
+/// (`{"kind": "mlp", ...}`), or a bare array of four weights.
+pub fn read_weights(path: &Path) -> Result<QModel, FileError> {
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum WeightsFile {
+        Learned { q: QModel },
         Result { w: [f64; 4] },
-        Bare([f64; 4]),
+        Model(QModel),
     }
     let text = read(path)?;
     let invalid = |message: String| FileError::Invalid { path: path.to_owned(), message };
-    let w = match serde_json::from_str::<WeightsFile>(&text) {
-        Ok(WeightsFile::Result { w } | WeightsFile::Bare(w)) => w,
-        Err(e) => return Err(invalid(format!("expected {{\"w\": [four numbers], ...}} or [four numbers] ({e})"))),
-    };
-    QWeights::checked(w).map_err(|e| invalid(e.to_string()))
+    match serde_json::from_str::<WeightsFile>(&text) {
+        Ok(WeightsFile::Learned { q } | WeightsFile::Model(q)) => q.checked().map_err(|e| invalid(e.to_string())),
+        Ok(WeightsFile::Result { w }) => QWeights::checked(w).map(QModel::from).map_err(|e| invalid(e.to_string())),
+        Err(e) => Err(invalid(format!(
+            "expected {{\"w\": [four numbers], ...}}, {{\"q\": {{\"kind\": ...}}, ...}} or [four numbers] ({e})"
+        ))),
+    }
 }
 
 /// Read initial conditions `{"evader": [x, y], "pursuers": [[x, y], ...], "target": [x, y]}`.
@@ -64,9 +69,9 @@ mod tests {
     #[test]
     fn weights_in_both_shapes() {
         let a = temp_file("a.json", r#"{"w":[1,2,3,4],"converged":true}"#);
-        assert_eq!(read_weights(&a).unwrap(), QWeights([1.0, 2.0, 3.0, 4.0]));
+        assert_eq!(read_weights(&a).unwrap(), QWeights([1.0, 2.0, 3.0, 4.0]).into());
         let b = temp_file("b.json", "[0.5, 0.25, 0, -1]");
-        assert_eq!(read_weights(&b).unwrap(), QWeights([0.5, 0.25, 0.0, -1.0]));
+        assert_eq!(read_weights(&b).unwrap(), QWeights([0.5, 0.25, 0.0, -1.0]).into());
         let c = temp_file("c.json", "[1, 2]");
         assert!(matches!(read_weights(&c), Err(FileError::Invalid { .. })));
         assert!(matches!(read_weights(Path::new("/nonexistent/w.json")), Err(FileError::Read { .. })));

@@ -65,13 +65,30 @@ pub fn training_summary(
     result: &crate::engine::training::TrainingResult,
     summary: &crate::engine::training::TrainingSummary,
 ) -> String {
-    let w = result.w.0;
+    use crate::engine::q::QFunction;
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "weights w = [{:.6}, {:.6}, {:.6}, {:.6}]  (heading, psi'_1, psi'_2, psi'_3)",
-        w[0], w[1], w[2], w[3]
-    );
+    let w = match result.q.as_ref().map(|m| &m.q) {
+        Some(QFunction::Mlp(net)) => {
+            let _ = writeln!(
+                out,
+                "network q = mlp {:?} {:?}, {} parameters{}",
+                net.hidden(),
+                net.activation(),
+                net.params().len(),
+                if result.q.as_ref().is_some_and(|m| m.pursuers_in_env) { ", pursuers in the environment" } else { "" }
+            );
+            None
+        }
+        Some(QFunction::Linear(w)) => Some(w.0),
+        None => Some(result.w.0),
+    };
+    if let Some(w) = w {
+        let _ = writeln!(
+            out,
+            "weights w = [{:.6}, {:.6}, {:.6}, {:.6}]  (heading, psi'_1, psi'_2, psi'_3)",
+            w[0], w[1], w[2], w[3]
+        );
+    }
     let _ = writeln!(
         out,
         "{} after {} episodes, last |delta w| = {:.3e} (tol {:.1e})",

@@ -414,3 +414,49 @@ fn progress_bars_show_on_a_terminal_only() {
     assert!(!quiet.contains("/5,000 episodes"), "{quiet}");
     assert!(quiet.contains("Outcome of games"));
 }
+
+#[test]
+fn a_network_trains_reproducibly_and_m1_plays_it_from_the_file() {
+    let dir = temp_dir("mlp");
+    let (a, b) = (dir.join("a.json"), dir.join("b.json"));
+    let args =
+        ["train", "--q", "mlp", "--hidden", "8,8", "--target-sync", "50", "--optimizer", "adam", "--alpha", "0.01"];
+    for path in [&a, &b] {
+        let out = pegq(&[&args[..], &["--episodes", "20", "--seed", "4", "--out", path.to_str().unwrap()]].concat());
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(stdout(&out).contains("network q = mlp [8, 8]"), "{}", stdout(&out));
+    }
+    let file: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&a).unwrap()).unwrap();
+    assert_eq!(file["q"]["kind"], "mlp");
+    assert_eq!(file["q"]["layers"].as_array().unwrap().len(), 3);
+    assert_eq!(file["params"]["q"], "mlp");
+    assert_eq!(file["params"]["target_sync"], 50);
+    assert!(file["log"].as_array().unwrap().iter().all(|e| e["loss"].is_number() && e.get("weights").is_none()));
+    // The same seed writes the same network.
+    assert_eq!(std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap());
+
+    let out = pegq(&[
+        "eval",
+        "--methods",
+        "m1,m2",
+        "--weights",
+        a.to_str().unwrap(),
+        "--episodes",
+        "20",
+        "--grid",
+        "3",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(v["methods"]["m1"]["episodes"], 20);
+
+    for (flag, value) in
+        [("--hidden", "0"), ("--replay", "10,20"), ("--reward-clip", "-1"), ("--activation", "sigmoid")]
+    {
+        let out = pegq(&["train", "--q", "mlp", flag, value]);
+        assert!(!out.status.success(), "{flag} {value}");
+        assert!(stderr(&out).contains(flag), "{flag}: {}", stderr(&out));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -84,7 +84,7 @@ proptest! {
             episodes: 1,
             seed: 1,
             pursuit: PursuitPolicy::RelayIntercept,
-            weights: Some(QWeights(w)),
+            weights: Some(QWeights(w).into()),
             initial_conditions: None,
         };
         PLAYED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);

@@ -19,7 +19,7 @@ fn trained_weights_play_legal_finite_games_for_1_to_10_pursuers() {
             episodes: 8,
             seed: 100 + pursuers as u64,
             pursuit: PursuitPolicy::Relay,
-            weights: Some(trained.w),
+            weights: Some(trained.w.into()),
             initial_conditions: None,
         };
         let evaluator = Evaluator::new(&spec).unwrap();
@@ -60,7 +60,7 @@ fn m1_shares_the_episodes_of_the_other_methods() {
         episodes: 20,
         seed: 8,
         pursuit: PursuitPolicy::Relay,
-        weights: Some(trained.w),
+        weights: Some(trained.w.into()),
         initial_conditions: None,
     };
     let evaluator = Evaluator::new(&spec).unwrap();

@@ -33,7 +33,9 @@ pub struct BenchArgs {
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let weights = match &args.weights {
-        Some(path) => read_weights(path)?,
+        Some(path) => read_weights(path)?.papers_weights().ok_or_else(|| {
+            Failure::Usage(format!("--weights: {} holds a network; pegq bench times the paper's linear M-1 (networks: cargo bench --bench engine -- mlp)", path.display()))
+        })?,
         None => train(&TrainingSpec::paper(), |_| {})?.w,
     };
     let spec = BenchSpec {

@@ -13,8 +13,9 @@ use super::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
 use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::q::QModel;
 use crate::engine::training::TrainingSpec;
 
 /// Game fields shared by every kind of job; `None` takes the kind's default. The same struct
@@ -281,7 +282,7 @@ impl<'de> Deserialize<'de> for EvaluateParams {
 impl EvaluateInput {
     /// Fill the defaults (Table I's setting, methods m2 and m3, 1000 episodes) and check
     /// everything. `weights` is the stored vector of `weights_id`, looked up by the caller.
-    pub fn resolve(&self, weights: Option<QWeights>, episode_cap: u64) -> Result<EvaluateParams, ParamError> {
+    pub fn resolve(&self, weights: Option<QModel>, episode_cap: u64) -> Result<EvaluateParams, ParamError> {
         let methods = self.methods();
         let needs_weights = methods.iter().any(|m| m.needs_weights());
         if needs_weights && self.weights_id.is_none() && weights.is_none() {

@@ -253,7 +253,8 @@ mod tests {
     fn episodes_end_and_trajectories_are_consistent() {
         let game = GameSpec::paper_table1().build().unwrap();
         for method in Method::ALL {
-            let mut policy = method.policy(Some(&crate::engine::policy::QWeights([1.0, 0.5, 0.5, 0.5]))).unwrap();
+            let mut policy =
+                method.policy(Some(&crate::engine::policy::QWeights([1.0, 0.5, 0.5, 0.5]).into())).unwrap();
             for i in 0..5 {
                 let init = InitialConditions::draw(&game, 3, i);
                 let mut rng = stream(3, i, Stream::Actions);

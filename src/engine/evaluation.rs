@@ -14,8 +14,9 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::Outcome;
 use super::episode::{run_episode, EpisodeResult, EpisodeScratch, InitialConditions};
 use super::params::{Game, GameSpec, ParamError};
-use super::policy::{EvaderPolicy, Method, QWeights};
+use super::policy::{EvaderPolicy, Method};
 use super::pursuit::{target_dominated, PursuitPolicy};
+use super::q::QModel;
 use super::rng::{stream, Stream};
 use super::stats::{MethodStats, Rate, StatsAccumulator};
 
@@ -36,7 +37,7 @@ pub struct EvaluationSpec {
     pub pursuit: PursuitPolicy,
     /// M-1's learned weights (required when `methods` contains m1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub weights: Option<QWeights>,
+    pub weights: Option<QModel>,
     /// Play every episode from these positions instead of random draws (the episodes then
     /// differ only in the mixed strategies' random samples).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -77,7 +78,7 @@ pub struct Evaluator {
     episodes: u64,
     seed: u64,
     pursuit: PursuitPolicy,
-    weights: Option<QWeights>,
+    weights: Option<QModel>,
     initial_conditions: Option<InitialConditions>,
 }
 
@@ -108,7 +109,7 @@ impl Evaluator {
             episodes: spec.episodes,
             seed: spec.seed,
             pursuit: spec.pursuit,
-            weights: spec.weights,
+            weights: spec.weights.clone(),
             initial_conditions: spec.initial_conditions.clone(),
         })
     }
@@ -312,6 +313,7 @@ pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>, target_dominate
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::policy::QWeights;
 
     fn spec(episodes: u64) -> EvaluationSpec {
         EvaluationSpec {
@@ -446,9 +448,9 @@ mod tests {
         assert_eq!(Evaluator::new(&spec(0)).unwrap_err().field, "episodes");
         let m1 = EvaluationSpec { methods: vec![Method::M1], ..spec(1) };
         assert_eq!(Evaluator::new(&m1).unwrap_err().field, "weights");
-        let nan = EvaluationSpec { weights: Some(QWeights([f64::NAN, 0.0, 0.0, 0.0])), ..m1.clone() };
+        let nan = EvaluationSpec { weights: Some(QWeights([f64::NAN, 0.0, 0.0, 0.0]).into()), ..m1.clone() };
         assert_eq!(Evaluator::new(&nan).unwrap_err().field, "weights");
-        assert!(Evaluator::new(&EvaluationSpec { weights: Some(QWeights([1.0; 4])), ..m1 }).is_ok());
+        assert!(Evaluator::new(&EvaluationSpec { weights: Some(QWeights([1.0; 4]).into()), ..m1 }).is_ok());
         let dup = Evaluator::new(&EvaluationSpec { methods: vec![Method::M2, Method::M2], ..spec(1) }).unwrap();
         assert_eq!(dup.methods(), &[Method::M2]);
     }

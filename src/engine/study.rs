@@ -186,6 +186,7 @@ mod tests {
     use crate::engine::pursuit::PursuitPolicy;
 
     fn spec(methods: Vec<Method>, weights: Option<QWeights>) -> EvaluationSpec {
+        let weights = weights.map(Into::into);
         EvaluationSpec {
             game: GameSpec { pursuers: 3, grid: 3.0, ..GameSpec::paper_table1() },
             methods,

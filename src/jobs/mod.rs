@@ -232,7 +232,7 @@ impl JobRunner {
                             .weights(id)
                             .await?
                             .ok_or_else(|| ParamError::new("weights_id", format!("no weights with id {id}")))?;
-                        Some(QWeights(record.w))
+                        Some(QWeights(record.w).into())
                     }
                     _ => None,
                 };

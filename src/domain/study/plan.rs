@@ -26,7 +26,7 @@ impl CellPlan {
     /// The evaluation of M-1 with run `run`'s weights.
     pub fn m1_params(&self, weights_id: WeightsId, w: QWeights) -> Result<EvaluateParams, ParamError> {
         let template = self.m1_template.as_ref().expect("m1 cells have a template");
-        EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(w), u64::MAX)
+        EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(w.into()), u64::MAX)
     }
 
     /// Evaluations of the cell: the base one (if any) first, then one per M-1 run.
@@ -99,7 +99,7 @@ impl StudyParams {
         let plan = CellPlan { index, setting: self.setting(index), base, m1_runs, m1_template };
         if let Some(template) = &plan.m1_template {
             // The weights only matter once trained; any valid vector checks the rest.
-            template.resolve(Some(QWeights([1.0; 4])), u64::MAX)?;
+            template.resolve(Some(QWeights([1.0; 4]).into()), u64::MAX)?;
         }
         Ok(plan)
     }

@@ -14,6 +14,8 @@ use super::params::{Game, ParamError};
 use super::rng::EngineRng;
 pub use m1::QWeights;
 
+use super::q::QModel;
+
 /// A named evader method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -57,11 +59,12 @@ impl Method {
 
     /// A fresh policy for this method (policies hold only scratch buffers, no game state).
     /// M-1 needs `weights`; the other methods ignore them.
-    pub fn policy(self, weights: Option<&QWeights>) -> Result<Box<dyn EvaderPolicy>, ParamError> {
+    pub fn policy(self, weights: Option<&QModel>) -> Result<Box<dyn EvaderPolicy>, ParamError> {
         Ok(match self {
             Method::M1 => {
-                let w = weights.ok_or_else(|| ParamError::new("weights", "method m1 needs a trained weight vector"))?;
-                Box::new(m1::M1Policy::new(QWeights::checked(w.0)?))
+                let model =
+                    weights.ok_or_else(|| ParamError::new("weights", "method m1 needs a trained weight vector"))?;
+                Box::new(m1::M1Policy::with_model(model.clone().checked()?))
             }
             Method::M2 => Box::new(m2::M2Policy::default()),
             Method::M3 => Box::new(m3::M3Policy::default()),
@@ -132,7 +135,8 @@ mod reference_tests {
     /// fed through the same payoff, solver and random stream, on states of real games.
     #[test]
     fn m1_and_m3_decide_like_the_reference() {
-        let weights = QWeights([1.05, 4.1, 3.25, 1.47]);
+        let linear = QWeights([1.05, 4.1, 3.25, 1.47]);
+        let weights: QModel = linear.into();
         for pursuers in [1, 3, 5, 12] {
             let spec = EvaluationSpec {
                 game: GameSpec { pursuers, ..GameSpec::paper_table1() },
@@ -153,7 +157,7 @@ mod reference_tests {
                     let f = reference::stage_features(game, state.evader, &state.pursuers, state.target);
                     for method in [Method::M1, Method::M3] {
                         let m = match method {
-                            Method::M1 => m1::q_matrix(&weights, &f),
+                            Method::M1 => m1::q_matrix(&linear, &f),
                             _ => m3::m3_matrix(&f),
                         };
                         let expected =

@@ -142,8 +142,31 @@ enum StoredQ {
     },
 }
 
+impl QModel {
+    /// The paper's linear weights, when that is all the model is.
+    pub fn papers_weights(&self) -> Option<QWeights> {
+        match self {
+            QModel { q: QFunction::Linear(w), scaler: None, pursuers_in_env: false } => Some(*w),
+            _ => None,
+        }
+    }
+
+    /// Every parameter finite (a diverged run is not a policy).
+    pub fn checked(self) -> Result<Self, crate::engine::params::ParamError> {
+        if let QFunction::Linear(w) = &self.q {
+            QWeights::checked(w.0)?;
+        }
+        Ok(self)
+    }
+}
+
 impl Serialize for QModel {
+    /// The paper's weights as their four numbers (as every spec stored them before networks);
+    /// any other model as its tagged form.
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        if let Some(w) = self.papers_weights() {
+            return w.serialize(serializer);
+        }
         let (scaler, pursuers_in_env) = (self.scaler.clone(), self.pursuers_in_env);
         match &self.q {
             QFunction::Linear(w) => StoredQ::Linear { w: w.0, scaler, pursuers_in_env },
@@ -157,7 +180,17 @@ impl Serialize for QModel {
 
 impl<'de> Deserialize<'de> for QModel {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        Ok(match StoredQ::deserialize(deserializer)? {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Either {
+            Papers([f64; 4]),
+            Stored(StoredQ),
+        }
+        let stored = match Either::deserialize(deserializer)? {
+            Either::Papers(w) => return QWeights::checked(w).map(QModel::from).map_err(serde::de::Error::custom),
+            Either::Stored(stored) => stored,
+        };
+        Ok(match stored {
             StoredQ::Linear { w, scaler, pursuers_in_env } => {
                 let w = QWeights::checked(w).map_err(serde::de::Error::custom)?;
                 QModel { q: QFunction::Linear(w), scaler, pursuers_in_env }
