@@ -97,6 +97,13 @@ pub fn training_summary(
         result.last_delta_w,
         result.params.tol
     );
+    if let Some(n) = result.step_size_vanished_at {
+        let _ = writeln!(
+            out,
+            "learning rate below {:.0e} from episode {n}: |delta w| after it reflects the vanished step, not convergence",
+            crate::engine::training::STEP_SIZE_FLOOR
+        );
+    }
     let _ = writeln!(
         out,
         "training games: {} captured, {} reached, {} timeout; mean stages {:.1}; mean return {:.3} (last 100: {:.3})",

@@ -116,6 +116,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
             "w": result.w,
             "q": result.q,
             "converged": result.converged,
+            "step_size_vanished_at": result.step_size_vanished_at,
             "episodes": result.episodes,
             "last_delta_w": result.last_delta_w,
             "summary": summary,

@@ -197,7 +197,24 @@ pub struct Schedule {
     pub episodes: u64,
 }
 
+/// The learning rate below which a run has stopped learning in effect: from then on a small
+/// |delta w| says only that the step size vanished, not that the weights converged.
+pub const STEP_SIZE_FLOOR: f64 = 1e-6;
+
 impl Schedule {
+    /// The first of the `episodes` whose learning rate is below `floor`, by the trainer's own
+    /// recurrence (alpha multiplied by alpha_decay after each episode); None if none is.
+    pub fn first_below(&self, floor: f64, episodes: u64) -> Option<u64> {
+        let mut alpha = self.alpha;
+        for n in 0..episodes {
+            if alpha < floor {
+                return Some(n);
+            }
+            alpha *= self.alpha_decay;
+        }
+        None
+    }
+
     /// Learning rate of episode n: alpha times alpha_decay^n (the trainer multiplies once per
     /// episode, so this equals its value up to rounding).
     pub fn alpha(&self, n: u64) -> f64 {
@@ -255,6 +272,10 @@ pub struct TrainingResult {
     pub params: TrainingSpec,
     /// Whether the run stopped because |delta w| <= tol (not at the episode cap).
     pub converged: bool,
+    /// The first episode whose learning rate was below [`STEP_SIZE_FLOOR`] (None: it never
+    /// was): with the paper's decay of 0.9 per episode this comes long before `converged`.
+    #[serde(default)]
+    pub step_size_vanished_at: Option<u64>,
     pub episodes: u64,
     pub last_delta_w: f64,
     pub log: Vec<EpisodeLog>,

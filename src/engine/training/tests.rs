@@ -219,3 +219,15 @@ fn bad_learner_options_name_their_field() {
         assert!(json.get(option).is_none(), "{option} stored at its default");
     }
 }
+
+#[test]
+fn the_episode_where_the_step_size_vanished_is_recorded() {
+    // The paper's alpha 0.1 decays by 0.9 per episode: 0.1 * 0.9^109 >= 1e-6 > 0.1 * 0.9^110.
+    let r = train(&small(300, 2), |_| {}).unwrap();
+    assert!(0.1 * 0.9f64.powi(109) >= STEP_SIZE_FLOOR && 0.1 * 0.9f64.powi(110) < STEP_SIZE_FLOOR);
+    assert_eq!(r.step_size_vanished_at, Some(110));
+    // A run too short to get there, and a rate that never decays, have none.
+    assert_eq!(train(&small(50, 2), |_| {}).unwrap().step_size_vanished_at, None);
+    let steady = TrainingSpec { alpha_decay: 1.0, max_episodes: Some(300), ..small(300, 2) };
+    assert_eq!(train(&steady, |_| {}).unwrap().step_size_vanished_at, None);
+}

@@ -279,6 +279,7 @@ pub fn train(spec: &TrainingSpec, mut on_episode: impl FnMut(&EpisodeLog)) -> Re
         q: trainer.model().cloned(),
         params: trainer.spec.clone(),
         converged: trainer.converged(),
+        step_size_vanished_at: trainer.spec.schedule().first_below(super::STEP_SIZE_FLOOR, trainer.state.episodes_done),
         episodes: trainer.state.episodes_done,
         last_delta_w: trainer.state.last_delta_w.unwrap_or(f64::INFINITY),
         log,
