@@ -1,7 +1,7 @@
 //! Min-max Q-learning for any Q-function and options: Algorithm 2's stage loop with the TD
 //! target r + gamma V(psi(k+1)) taken from a target network (when `target_sync` > 0), learned
 //! online or from replayed transitions, by SGD or Adam on the squared or Huber loss. With
-//! the paper's options it computes what the paper's update does (a test pins the two equal).
+//! the paper's options it is the paper's update, w += alpha delta zeta.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -41,6 +41,13 @@ pub struct LearnerState {
     pub replay: Option<ReplayBuffer>,
     /// Updates made (one per stage played), which times the target network's copies.
     pub updates: u64,
+}
+
+impl LearnerState {
+    /// The state of the paper's learner, which is its weights alone.
+    pub fn papers(weights: [f64; 4]) -> Self {
+        LearnerState { online: weights.to_vec(), target: None, adam: None, scaler: None, replay: None, updates: 0 }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -357,5 +364,40 @@ impl Learner {
             weights: self.linear_weights(),
             loss: Some(if updates == 0 { 0.0 } else { loss_sum / f64::from(updates) }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_papers_update_on_a_hand_computed_transition() {
+        // w = [1, 0.5, 0.25, 2], zeta = [0.8, 0.4, 0.2, 0.6]: Q = 0.8 + 0.2 + 0.05 + 1.2 = 2.25.
+        // Every next pair has zeta' = [0, 0, 0, 1], so every entry of the next matrix and its
+        // value V' are w . zeta' = 2. With R = 0.5 and gamma = 0.9: Delta = 0.5 + 1.8 - 2.25 =
+        // 0.05, and with alpha = 0.1 the update is w += 0.005 zeta.
+        let spec = TrainingSpec::paper().checked().unwrap().0;
+        let mut st = LearnerState::papers([1.0, 0.5, 0.25, 2.0]);
+        let mut learner = Learner::resume(&spec, &st).unwrap();
+        let transition = Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: Some([[0.0, 0.0, 0.0, 1.0]; 8]) };
+        let loss = learner.update(&spec, &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay));
+        assert!((loss - 0.5 * 0.05 * 0.05).abs() < 1e-15, "{loss}");
+        let expected = [1.004, 0.502, 0.251, 2.003];
+        for (a, b) in st.online.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-12, "{:?}", st.online);
+        }
+        assert_eq!(learner.linear_weights().unwrap().to_vec(), st.online);
+        // An absorbing next stage has value 0: Delta = 0.5 - Q.
+        let q = QWeights(learner.linear_weights().unwrap()).q(&[0.8, 0.4, 0.2, 0.6]);
+        let before = st.online.clone();
+        learner.update(
+            &spec,
+            &mut st,
+            Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: None },
+            0.1,
+            &mut stream(0, 0, Stream::TrainingReplay),
+        );
+        assert!((st.online[0] - (before[0] + 0.1 * (0.5 - q) * 0.8)).abs() < 1e-12);
     }
 }

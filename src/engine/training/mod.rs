@@ -16,7 +16,7 @@ mod trainer;
 
 pub use learner::LearnerState;
 pub use options::{InputScaling, Loss, Optimizer, QFamily, Replay};
-pub use trainer::{reward, td_update, terminal_reward, train, Trainer};
+pub use trainer::{reward, terminal_reward, train, Trainer};
 
 use serde::{Deserialize, Serialize};
 

@@ -7,21 +7,6 @@ fn small(episodes: u64, seed: u64) -> TrainingSpec {
 }
 
 #[test]
-fn td_update_on_a_hand_computed_transition() {
-    // w = [1, 0.5, 0.25, 2], zeta = [0.8, 0.4, 0.2, 0.6]:
-    // Q = 0.8 + 0.2 + 0.05 + 1.2 = 2.25; R = 0.5, V' = 2, gamma = 0.9:
-    // Delta = 0.5 + 1.8 - 2.25 = 0.05; with alpha = 0.1, w += 0.005 zeta.
-    let mut w = [1.0, 0.5, 0.25, 2.0];
-    let zeta = [0.8, 0.4, 0.2, 0.6];
-    let delta = td_update(&mut w, &zeta, 0.5, 2.0, 0.1, 0.9);
-    assert!((delta - 0.05).abs() < 1e-12);
-    let expected = [1.004, 0.502, 0.251, 2.003];
-    for (a, b) in w.iter().zip(expected) {
-        assert!((a - b).abs() < 1e-12, "{w:?}");
-    }
-}
-
-#[test]
 fn reward_signs() {
     assert_eq!(terminal_reward(Some(Outcome::Reached)), 1.0);
     assert_eq!(terminal_reward(Some(Outcome::Captured)), -1.0);
@@ -111,22 +96,6 @@ fn bad_parameters_name_their_field() {
 
 fn mlp(episodes: u64, seed: u64) -> TrainingSpec {
     TrainingSpec { q: QFamily::Mlp, hidden: Some(vec![8, 8]), alpha: 0.01, alpha_decay: 0.99, ..small(episodes, seed) }
-}
-
-#[test]
-fn the_general_learner_with_the_papers_options_is_the_papers_update() {
-    let spec = small(30, 5);
-    let mut papers = Trainer::new(&spec).unwrap();
-    let mut general = Trainer::with_general_learner(&spec).unwrap();
-    for _ in 0..30 {
-        let (a, b) = (papers.train_episode(), general.train_episode());
-        assert_eq!(
-            (a.outcome, a.stages, a.episode_return, a.delta_w, a.weights),
-            (b.outcome, b.stages, b.episode_return, b.delta_w, b.weights)
-        );
-        assert!(b.loss.is_some_and(f64::is_finite) && a.loss.is_none());
-    }
-    assert_eq!(papers.state().weights, general.state().weights);
 }
 
 #[test]
