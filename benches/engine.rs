@@ -13,6 +13,7 @@ use pegq::engine::rng::{stream, Stream};
 use pegq::engine::solver::{exact, lp, GameSolver, PayoffMatrix};
 use pegq::engine::time_metrics::{phi_a, phi_c};
 use pegq::engine::training::{train, QFamily, TrainingSpec};
+use rand::Rng;
 
 /// Stage states sampled from real games in arena 10.
 fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
@@ -97,6 +98,30 @@ fn network(c: &mut Criterion) {
     }
 }
 
+/// The same [32, 32] forward pass by nalgebra's dynamic matrices (preallocated, `gemv`), as a
+/// measured alternative to the hand-written loops (docs/performance.md).
+fn network_by_nalgebra(c: &mut Criterion) {
+    use nalgebra::{DMatrix, DVector};
+    let mut rng = stream(1, 1, Stream::Weights);
+    let mut uniform = |rows: usize, cols: usize| DMatrix::from_fn(rows, cols, |_, _| rng.random_range(-0.3..0.3));
+    let (w1, w2, w3) = (uniform(32, 4), uniform(32, 32), uniform(1, 32));
+    let (b1, b2) = (DVector::<f64>::zeros(32), DVector::<f64>::zeros(32));
+    let x = DVector::from_vec(vec![0.3, 0.7, 0.2, 0.9]);
+    let (mut h1, mut h2, mut out) = (DVector::<f64>::zeros(32), DVector::<f64>::zeros(32), DVector::<f64>::zeros(1));
+    c.bench_function("mlp[32,32] relu forward, nalgebra gemv", |b| {
+        b.iter(|| {
+            h1.copy_from(&b1);
+            h1.gemv(1.0, &w1, black_box(&x), 1.0);
+            h1.apply(|v| *v = v.max(0.0));
+            h2.copy_from(&b2);
+            h2.gemv(1.0, &w2, &h1, 1.0);
+            h2.apply(|v| *v = v.max(0.0));
+            out.gemv(1.0, &w3, &h2, 0.0);
+            out[0]
+        })
+    });
+}
+
 fn training(c: &mut Criterion) {
     let mut group = c.benchmark_group("training");
     group.sample_size(10);
@@ -163,5 +188,5 @@ fn study_cell(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, time_metric, solvers, decisions, network, training, study_cell);
+criterion_group!(benches, time_metric, solvers, decisions, network, network_by_nalgebra, training, study_cell);
 criterion_main!(benches);

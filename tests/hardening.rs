@@ -346,6 +346,8 @@ async fn writes_need_json_and_a_caller_of_this_origin() {
     let (status, job) = post(&c, s.url("/v1/jobs"), &train).await;
     assert_eq!(status, 202, "a plain JSON client (curl, a script) writes as before");
     let running = job["id"].as_i64().unwrap();
+    // Running before the refused cancels, so that one taking effect would show.
+    wait_for(&c, &s, running, |j| j["status"] == "running").await;
     let host = s.base.strip_prefix("http://").unwrap().to_string();
     let body = train.to_string();
     let cancel = s.url(&format!("/v1/jobs/{running}/cancel"));
