@@ -132,6 +132,20 @@ impl Learner {
         if !fits(&state.online) || state.target.as_ref().is_some_and(|t| !fits(t)) {
             return Err(ParamError::new("checkpoint", format!("the saved learner does not fit {count} parameters")));
         }
+        // Each part of the state is there exactly when the spec asks for it.
+        let parts = [
+            ("a target network", state.target.is_some(), spec.target_sync > 0),
+            ("Adam's moments", state.adam.is_some(), spec.optimizer == Optimizer::Adam),
+            ("a scaler", state.scaler.is_some(), spec.input_scaling == InputScaling::Standardize),
+            ("a replay buffer", state.replay.is_some(), spec.replay.is_some()),
+        ];
+        if let Some((part, saved, _)) = parts.iter().find(|(_, saved, wanted)| saved != wanted) {
+            let has = if *saved { "has" } else { "lacks" };
+            return Err(ParamError::new("checkpoint", format!("the saved learner {has} {part}, unlike its spec")));
+        }
+        if state.adam.as_ref().is_some_and(|a| a.m.len() != count || a.v.len() != count) {
+            return Err(ParamError::new("checkpoint", format!("the saved Adam moments do not fit {count} parameters")));
+        }
         q.params_mut().copy_from_slice(&state.online);
         let target = state.target.as_ref().map(|t| {
             let mut target = q.clone();
@@ -399,5 +413,16 @@ mod tests {
             &mut stream(0, 0, Stream::TrainingReplay),
         );
         assert!((st.online[0] - (before[0] + 0.1 * (0.5 - q) * 0.8)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_saved_state_must_fit_its_spec() {
+        let spec = TrainingSpec { target_sync: 10, ..TrainingSpec::paper() }.checked().unwrap().0;
+        let (_, state) = Learner::new(&spec, [0.5; 4]).unwrap();
+        assert!(Learner::resume(&spec, &state).is_ok());
+        let without_target = LearnerState { target: None, ..state.clone() };
+        assert!(Learner::resume(&spec, &without_target).unwrap_err().message.contains("lacks a target network"));
+        let short = LearnerState { online: vec![0.5; 3], ..state };
+        assert_eq!(Learner::resume(&spec, &short).unwrap_err().field, "checkpoint");
     }
 }
