@@ -258,14 +258,7 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
             StudyRun::Stored { weights_id, w, .. } => Ok((Some(*weights_id), *w)),
         })
         .collect::<Result<_, ParamError>>()?;
-    let mut done: u64 = params
-        .m1_runs
-        .iter()
-        .map(|r| match r {
-            StudyRun::Trained { params, .. } => params.episodes,
-            StudyRun::Stored { .. } => 0,
-        })
-        .sum();
+    let mut done = params.training_progress();
     on_progress(done, total);
     let mut cells = Vec::with_capacity(params.cells);
     for index in 0..params.cells {

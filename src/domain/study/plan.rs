@@ -126,15 +126,18 @@ impl StudyParams {
     }
 
     pub fn progress_total(&self) -> u64 {
-        let training: u64 = self
-            .m1_runs
+        let evaluations: u64 = (0..self.cells).map(|i| self.cell(i).map_or(0, |c| c.evaluation_count() as u64)).sum();
+        self.training_progress() + evaluations * self.episodes
+    }
+
+    /// The progress units of the study's trainings: each trained run's configured episodes.
+    pub fn training_progress(&self) -> u64 {
+        self.m1_runs
             .iter()
             .map(|r| match r {
                 M1Run::Trained { params, .. } => params.episodes,
                 M1Run::Stored { .. } => 0,
             })
-            .sum();
-        let evaluations: u64 = (0..self.cells).map(|i| self.cell(i).map_or(0, |c| c.evaluation_count() as u64)).sum();
-        training + evaluations * self.episodes
+            .sum()
     }
 }

@@ -128,15 +128,20 @@ mod tests {
         assert!(m3_matrix(&f).iter().flatten().all(|v| (-1.0..=2.0).contains(v)));
     }
 
-    #[test]
-    fn heading_only_weights_seek_the_target() {
-        let game = GameSpec::paper_training().build().unwrap();
-        let state = GameState {
+    /// A stage of a training game with the target to the lower right of the evader.
+    fn a_stage() -> GameState {
+        GameState {
             evader: Vec2::new(0.5, 0.5),
             pursuers: vec![Vec2::new(0.1, 0.9), Vec2::new(0.2, 0.1), Vec2::new(0.95, 0.95)],
             target: Vec2::new(0.9, 0.2),
             stage: 0,
-        };
+        }
+    }
+
+    #[test]
+    fn heading_only_weights_seek_the_target() {
+        let game = GameSpec::paper_training().build().unwrap();
+        let state = a_stage();
         let mut policy = M1Policy::new(QWeights([1.0, 0.0, 0.0, 0.0]));
         let d = policy.decide(&game, &state, &mut stream(0, 0, Stream::Actions));
         assert_eq!(d.action, 2);
@@ -146,12 +151,7 @@ mod tests {
     fn a_model_plays_its_q_functions_game() {
         use crate::engine::q::{Activation, Mlp, QFunction, QModel};
         let game = GameSpec::paper_training().build().unwrap();
-        let state = GameState {
-            evader: Vec2::new(0.5, 0.5),
-            pursuers: vec![Vec2::new(0.1, 0.9), Vec2::new(0.2, 0.1), Vec2::new(0.95, 0.95)],
-            target: Vec2::new(0.9, 0.2),
-            stage: 0,
-        };
+        let state = a_stage();
         // The paper's weights as a model play exactly as the weights do.
         let w = QWeights([1.05, 4.1, 3.25, 1.47]);
         let (mut a, mut b) = (M1Policy::new(w), M1Policy::with_model(w.into()));
