@@ -710,6 +710,60 @@ components:
             beta: { type: number, minimum: 0, maximum: 1, default: 0.9 }
             beta_final: { type: number, minimum: 0, maximum: 1, default: 0.01 }
             tol: { type: number, minimum: 0, maximum: 1.0e6, default: 1.0e-6 }
+            q: { type: string, enum: [linear, mlp], default: linear, description: "M-1's Q-function: linear (the paper's) or a multilayer perceptron over the same 4 features of each action pair. The options below default to the paper's learner and are then left out of the resolved params" }
+            hidden: { type: array, items: { type: integer, minimum: 1, maximum: 256 }, minItems: 1, maxItems: 4, description: "A network's hidden layer widths (default [32, 32]; only with q mlp)" }
+            activation: { type: string, enum: [relu, tanh], description: "A network's hidden nonlinearity (default relu; only with q mlp)" }
+            optimizer: { type: string, enum: [sgd, adam], default: sgd, description: "sgd: theta += alpha delta grad Q (the paper's); adam: Adam at learning rate alpha (beta1 0.9, beta2 0.999, eps 1e-8)" }
+            target_sync: { type: integer, minimum: 0, maximum: 1000000000, default: 0, description: "Stages between copies of the online Q-function into the target one that computes V(psi(k+1)); 0: no target network" }
+            replay:
+              type: object
+              additionalProperties: false
+              required: [capacity, batch]
+              description: "Experience replay: learn from batch transitions drawn from the last capacity at every stage (absent: online updates, as in Algorithm 2). A run with replay restarts from its seed after a crash or shutdown (same bits); every other run resumes from its checkpoint"
+              properties:
+                capacity: { type: integer, minimum: 1, maximum: 1000000 }
+                batch: { type: integer, minimum: 1, maximum: 1024, description: at most the capacity }
+            loss: { type: string, enum: [squared, huber], default: squared, description: "huber: the TD error clipped to [-1, 1] in the update" }
+            reward_clip: { type: number, exclusiveMinimum: 0, description: "Clip every reward to [-c, c] (absent: no clipping)" }
+            input_scaling: { type: string, enum: [none, standardize], default: none, description: "standardize: features scaled by their running mean and variance, frozen with the weights" }
+            pursuers_in_env: { type: boolean, default: false, description: "Learn Q over the evader's 4 actions against the relay pursuers as they move (a max over one row) instead of the 2 x 4 matrix game" }
+    QModel:
+      description: "A learned Q-function other than the paper's linear one"
+      oneOf:
+        - type: object
+          required: [kind, w]
+          additionalProperties: false
+          properties:
+            kind: { const: linear }
+            w: { type: array, items: { type: number }, minItems: 4, maxItems: 4 }
+            scaler: { $ref: "#/components/schemas/Scaler" }
+            pursuers_in_env: { type: boolean }
+        - type: object
+          required: [kind, layers, activation]
+          additionalProperties: false
+          properties:
+            kind: { const: mlp }
+            layers:
+              type: array
+              minItems: 2
+              description: "Input to output; weights[i][j] multiplies input j of the layer for output i; the last layer has one output, the pair's payoff"
+              items:
+                type: object
+                required: [weights, bias]
+                additionalProperties: false
+                properties:
+                  weights: { type: array, items: { type: array, items: { type: number } } }
+                  bias: { type: array, items: { type: number } }
+            activation: { type: string, enum: [relu, tanh] }
+            scaler: { $ref: "#/components/schemas/Scaler" }
+            pursuers_in_env: { type: boolean }
+    Scaler:
+      type: object
+      description: "Running statistics of the features (Welford), frozen with the weights: each feature is standardized by its mean and sample standard deviation"
+      properties:
+        count: { type: integer }
+        mean: { type: array, items: { type: number }, minItems: 4, maxItems: 4 }
+        m2: { type: array, items: { type: number }, minItems: 4, maxItems: 4 }
     EvaluateParams:
       allOf:
         - { $ref: "#/components/schemas/GameParams" }
@@ -752,14 +806,24 @@ components:
         game: { type: object, description: "Evaluation parameters shared by every cell (game fields and pursuit)" }
         vary:
           type: object
-          description: "Parameter name to a non-empty list of values: any game field or pursuit"
+          description: "Parameter name to a non-empty list of distinct values: any game field or pursuit (the cells' games), or train.NAME for any training parameter but the seed (each cell then plays the M-1 trained with its value, e.g. train.capture_radius, train.episodes, train.hidden)"
           additionalProperties: { type: array, minItems: 1 }
         train:
           type: object
           description: "Training parameters for M-1 (defaults: the paper's, N = 3, unit arena, 2000 episodes) and seeds: a count or a list"
           properties:
             seeds: { oneOf: [{ type: integer, minimum: 1 }, { type: array, items: { type: integer, minimum: 0 }, minItems: 1 }] }
+        learners:
+          type: object
+          maxProperties: 16
+          description: "Named learners, each training parameters over train (any but seed). Each is trained per training seed (and evader speed and training setting) and plays in every cell as its own method, m1:NAME; learners are compared with each other seed by seed. Without learners M-1 is the single learner train describes, method m1"
+          propertyNames: { pattern: "^[A-Za-z0-9_.-]{1,40}$" }
+          additionalProperties: { $ref: "#/components/schemas/TrainParams" }
         weights_ids: { type: array, items: { type: integer }, description: Stored weights to use instead of training }
+    MethodLabel:
+      type: string
+      pattern: "^(m1|m2|m3|seek|m1:[A-Za-z0-9_.-]{1,40})$"
+      description: "A method in a study's results: m1:NAME is the M-1 of learner NAME"
     Job:
       type: object
       required: [id, kind, status, progress, params, error, created_at, started_at, finished_at, result]
@@ -786,12 +850,16 @@ components:
       properties:
         id: { type: integer }
         job_id: { type: integer }
-        w: { type: array, items: { type: number }, minItems: 4, maxItems: 4, description: "weights of [heading, psi'_1, psi'_2, psi'_3]" }
+        w: { type: array, items: { type: number }, minItems: 4, maxItems: 4, description: "weights of [heading, psi'_1, psi'_2, psi'_3]; present when the Q-function is linear" }
+        q: { $ref: "#/components/schemas/QModel" }
         params: { $ref: "#/components/schemas/TrainParams" }
-        converged: { type: boolean }
+        converged: { type: boolean, description: "|delta w| of the last episode met tol; with a decaying learning rate this may say only that the step size vanished (see step_size_vanished_at)" }
+        step_size_vanished_at: { type: [integer, "null"], description: "The first episode whose learning rate alpha was below step_size_floor (null: none was)" }
+        step_size_floor: { type: number }
         partial: { type: boolean, description: "true for the last weights of a cancelled training" }
         episodes: { type: integer }
         last_delta_w: { type: number }
+        seconds: { type: [number, "null"], description: "Seconds the training computed (null for weights stored before it was recorded)" }
         summary:
           type: object
           properties:
@@ -810,9 +878,10 @@ components:
         outcome: { $ref: "#/components/schemas/Outcome" }
         stages: { type: integer }
         return: { type: number }
-        delta_w: { type: number }
+        delta_w: { type: number, description: "Euclidean norm of the change of the Q-function's parameters over the episode" }
+        loss: { type: number, description: "Mean loss of the episode's updates; absent for the paper's learner" }
         weights:
-          description: The weights after the episode; absent from logs stored before version 0.1 recorded them.
+          description: The linear weights after the episode; absent for a network, and from logs stored before version 0.1 recorded them.
           type: array
           items: { type: number }
           minItems: 4
@@ -913,14 +982,15 @@ components:
       required: [a, b, outcome, a_only, b_only, p_value]
       description: Exact two-sided McNemar test on the same games; a_only counts games where a had the outcome and b did not
       properties:
-        a: { $ref: "#/components/schemas/Method" }
-        b: { $ref: "#/components/schemas/Method" }
+        a: { $ref: "#/components/schemas/MethodLabel" }
+        b: { $ref: "#/components/schemas/MethodLabel" }
         outcome: { type: string, enum: [captured, reached] }
         a_only: { type: integer }
         b_only: { type: integer }
         p_value: { type: number, minimum: 0, maximum: 1 }
-        train_seed: { type: integer, description: The M-1 side's training seed }
-        weights_id: { type: integer, description: The M-1 side's weights }
+        train_seed: { type: integer, description: "The M-1 side's training seed (both sides', when two learners are compared)" }
+        weights_id: { type: integer, description: "The M-1 side's weights (a's, when both sides are M-1)" }
+        b_weights_id: { type: integer, description: "b's weights, when both sides are M-1" }
     Study:
       type: object
       required: [id, job_id, name, status, spec, cells, created_at]
@@ -948,14 +1018,28 @@ components:
                     evaluation_id: { type: [integer, "null"] }
                     methods: { type: array, items: { $ref: "#/components/schemas/Method" } }
                     weights_id: { type: integer }
+                    learner: { type: string, description: "The named learner of an M-1 evaluation" }
                     train_seed: { type: integer }
                     trained_evader_speed: { type: number, description: "Present when stored weights (weights_ids) were trained for another evader speed than this cell's: that speed" }
               methods:
                 type: object
-                description: "Statistics by method; m1 pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"
+                description: "Statistics by method label; m1 (or m1:NAME for each learner) pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"
                 additionalProperties: { $ref: "#/components/schemas/MethodStats" }
               target_dominated:
                 oneOf:
                   - { type: "null" }
                   - { $ref: "#/components/schemas/Rate" }
               paired: { type: array, items: { $ref: "#/components/schemas/PairedTest" } }
+              training:
+                type: array
+                description: "The cost of each M-1 training the cell plays (absent without trained M-1)"
+                items:
+                  type: object
+                  required: [method, episodes, seconds, converged]
+                  properties:
+                    method: { $ref: "#/components/schemas/MethodLabel" }
+                    train_seed: { type: integer }
+                    weights_id: { type: integer }
+                    episodes: { type: integer, description: Training episodes run }
+                    seconds: { type: [number, "null"], description: Seconds the training computed }
+                    converged: { type: boolean }

@@ -10,15 +10,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::domain::study::{CellResult, M1Run as StudyRun, StudyParams};
-use crate::domain::WeightsId;
+use crate::domain::study::{CellResult, M1Run as StudyRun, RunCost, RunModel, StudyParams};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
 use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::stats::{MethodStats, Spread};
-use crate::engine::study::CellRunner;
 use crate::engine::training::{train, TrainingSpec};
 
 /// A named initial configuration from the paper.
@@ -250,22 +248,33 @@ pub fn reproduce_readings(
 /// them. `on_progress(done, total)` is called after every training and batch.
 pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) -> Result<Vec<CellResult>, ParamError> {
     let total = params.progress_total();
-    let weights: Vec<(Option<WeightsId>, QWeights)> = params
+    let trained: Vec<(RunModel, Option<RunCost>)> = params
         .m1_runs
         .par_iter()
         .map(|run| match run {
-            StudyRun::Trained { params, .. } => Ok((None, train(params.spec(), |_| {})?.w)),
-            StudyRun::Stored { weights_id, w, .. } => Ok((Some(*weights_id), *w)),
+            StudyRun::Trained { params, .. } => {
+                let started = std::time::Instant::now();
+                let result = train(params.spec(), |_| {})?;
+                let cost = RunCost {
+                    episodes: result.episodes,
+                    seconds: Some(started.elapsed().as_secs_f64()),
+                    converged: result.converged,
+                };
+                Ok(((None, result.q.unwrap_or_else(|| result.w.into())), Some(cost)))
+            }
+            StudyRun::Stored { .. } => {
+                Ok((run.stored_model().map(|(id, q)| (Some(id), q)).expect("a stored run"), None))
+            }
         })
         .collect::<Result<_, ParamError>>()?;
+    let (weights, costs): (Vec<_>, Vec<_>) = trained.into_iter().unzip();
     let mut done = params.training_progress();
     on_progress(done, total);
     let mut cells = Vec::with_capacity(params.cells);
     for index in 0..params.cells {
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
-        let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
-        let mut runner = CellRunner::new(&specs)?;
+        let mut runner = params.cell_runner(&planned)?;
         let never = AtomicBool::new(false);
         let counted = AtomicU64::new(0);
         let mut next = 0;
@@ -279,7 +288,8 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
         }
         let dominated = runner.evaluators()[0].target_dominated();
         let finished = params.finish_cell(&runner, &dominated, &planned, &weights, &vec![None; planned.len()]);
-        cells.push(CellResult::new(index, plan.setting, true, finished.evaluations, Some(dominated), finished.paired));
+        let cell = CellResult::new(index, plan.setting, true, finished.evaluations, Some(dominated), finished.paired);
+        cells.push(cell.with_training(|run| costs[run]));
     }
     Ok(cells)
 }

@@ -61,6 +61,25 @@ pub fn evaluation_table(
 }
 
 /// The end-of-run summary of `pegq train`.
+/// A learned Q-function in one line: its family and shape, and what it was trained with
+/// beyond the paper (input scaling, the pursuers in the environment).
+pub fn describe_q(model: &crate::engine::q::QModel) -> String {
+    use crate::engine::q::QFunction;
+    let mut text = match &model.q {
+        QFunction::Mlp(net) => {
+            format!("mlp {:?} {:?}, {} parameters", net.hidden(), net.activation(), net.params().len()).to_lowercase()
+        }
+        QFunction::Linear(w) => format!("linear [{:.6}, {:.6}, {:.6}, {:.6}]", w.0[0], w.0[1], w.0[2], w.0[3]),
+    };
+    if model.scaler.is_some() {
+        text.push_str(", standardized inputs");
+    }
+    if model.pursuers_in_env {
+        text.push_str(", pursuers in the environment");
+    }
+    text
+}
+
 pub fn training_summary(
     result: &crate::engine::training::TrainingResult,
     summary: &crate::engine::training::TrainingSummary,
@@ -68,15 +87,8 @@ pub fn training_summary(
     use crate::engine::q::QFunction;
     let mut out = String::new();
     let w = match result.q.as_ref().map(|m| &m.q) {
-        Some(QFunction::Mlp(net)) => {
-            let _ = writeln!(
-                out,
-                "network q = mlp {:?} {:?}, {} parameters{}",
-                net.hidden(),
-                net.activation(),
-                net.params().len(),
-                if result.q.as_ref().is_some_and(|m| m.pursuers_in_env) { ", pursuers in the environment" } else { "" }
-            );
+        Some(QFunction::Mlp(_)) => {
+            let _ = writeln!(out, "network q = {}", describe_q(result.q.as_ref().expect("a network")));
             None
         }
         Some(QFunction::Linear(w)) => Some(w.0),
@@ -310,22 +322,14 @@ pub fn readings_table(readings: &crate::experiments::ReadingsTable) -> String {
                 .paired
                 .iter()
                 .filter(|t| {
-                    t.outcome.as_str() == outcome
-                        && matches!((t.a, t.b), (Method::M1, Method::M2) | (Method::M2, Method::M1))
+                    t.outcome.as_str() == outcome && matches!((t.a.as_str(), t.b.as_str()), ("m1", "m2") | ("m2", "m1"))
                 })
                 .collect();
             // (M-1 only, M-2 only) of each training seed.
-            let counts: Vec<(u64, u64, f64)> =
-                tests
-                    .iter()
-                    .map(|t| {
-                        if t.a == Method::M1 {
-                            (t.a_only, t.b_only, t.p_value)
-                        } else {
-                            (t.b_only, t.a_only, t.p_value)
-                        }
-                    })
-                    .collect();
+            let counts: Vec<(u64, u64, f64)> = tests
+                .iter()
+                .map(|t| if t.a == "m1" { (t.a_only, t.b_only, t.p_value) } else { (t.b_only, t.a_only, t.p_value) })
+                .collect();
             // Capture is bad for the evader, reaching the target good.
             let m1_better = |m1: u64, m2: u64| if outcome == "captured" { m1 < m2 } else { m1 > m2 };
             let better = counts.iter().filter(|&&(m1, m2, p)| p < 0.05 && m1_better(m1, m2)).count();

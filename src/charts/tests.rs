@@ -127,6 +127,17 @@ fn curves_and_study_plots_draw() {
     let with_rates = training_curve_svg("weights 1", &log, Some(&schedule)).unwrap();
     assert!(with_rates.contains("alpha, beta") && with_rates.contains(">\nbeta\n<"));
     assert!(with_rates.matches("<polyline").count() > svg.matches("<polyline").count());
+    // The paper's alpha falls below the floor at episode 110, marked on two panels.
+    assert!(!svg.contains("alpha &lt; 1e-6"), "no schedule, no mark");
+    assert_eq!(with_rates.matches("alpha &lt; 1e-6 from episode 110").count(), 2, "{with_rates}");
+    // A network's log has a loss and no weights: a loss panel instead of the weights one.
+    let network: Vec<EpisodeLog> = log
+        .iter()
+        .map(|e| EpisodeLog { weights: None, loss: Some(1.0 / (e.episode + 1) as f64), ..e.clone() })
+        .collect();
+    let svg = training_curve_svg("weights 2", &network, Some(&schedule)).unwrap();
+    assert!(svg.contains("loss (50-ep. mean)") && !svg.contains(">\nw1\n<"));
+    assert!(!with_rates.contains("loss (50-ep. mean)"));
     let lines = vec![StudyLine { label: "M-2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }];
     let svg = study_plot_svg("study", "pursuers", "captured", &lines).unwrap();
     assert!(svg.contains("M-2") && svg.contains("pursuers"));

@@ -5,6 +5,7 @@ use plotters::prelude::*;
 
 use super::*;
 use crate::engine::dynamics::Outcome;
+use crate::engine::training::STEP_SIZE_FLOOR;
 
 /// The moving average of `values` over `window` (shorter at the start).
 pub(super) fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
@@ -48,10 +49,30 @@ fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
+/// Colour of the mark where the step size vanished.
+const VANISHED_COLOUR: RGBColor = RGBColor(230, 97, 1);
+
+/// A vertical mark at episode `x` over a panel's whole height, in its legend as `label`.
+fn mark_episode<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+    x: f64,
+    (lo, hi): (f64, f64),
+    label: &str,
+) -> Result<(), ChartError> {
+    let style = VANISHED_COLOUR.stroke_width(2);
+    drawn(chart.draw_series(LineSeries::new([(x, lo), (x, hi)], style)))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
+    Ok(())
+}
+
 /// A training run from its log, in panels sharing the episode axis: the return and the
 /// captured and reached shares (moving averages over [`CURVE_WINDOW`] episodes), the four
-/// weights after each episode (where the log has them), |delta w| (log scale), and the
-/// learning rate alpha and exploration probability beta of each episode from `schedule`.
+/// weights after each episode (where the log has them), the loss (where the log has it: every
+/// learner but the paper's), |delta w| (log scale), and the learning rate alpha and
+/// exploration probability beta of each episode from `schedule`. The episode from which
+/// alpha is below [`STEP_SIZE_FLOOR`] is marked on the |delta w| and alpha panels: past it,
+/// a small |delta w| says only that the step size vanished.
 pub fn training_curve_svg(
     title: &str,
     log: &[crate::engine::training::EpisodeLog],
@@ -59,7 +80,13 @@ pub fn training_curve_svg(
 ) -> Result<String, ChartError> {
     const PANEL_HEIGHT: u32 = 190;
     let weighted: Vec<(f64, [f64; 4])> = log.iter().filter_map(|e| e.weights.map(|w| (e.episode as f64, w))).collect();
-    let panels = 3 + u32::from(!weighted.is_empty()) + u32::from(schedule.is_some());
+    let losses: Vec<(f64, f64)> = log.iter().filter_map(|e| e.loss.map(|l| (e.episode as f64, l))).collect();
+    let panels = 3 + u32::from(!weighted.is_empty()) + u32::from(!losses.is_empty()) + u32::from(schedule.is_some());
+    let vanished = schedule.and_then(|s| {
+        let episodes = log.last().map_or(0, |e| e.episode + 1);
+        s.first_below(STEP_SIZE_FLOOR, episodes)
+            .map(|n| (n as f64, format!("alpha < {STEP_SIZE_FLOOR:e} from episode {n}")))
+    });
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (660, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
@@ -108,6 +135,18 @@ pub fn training_curve_svg(
             drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
         }
 
+        if !losses.is_empty() {
+            let area = next_area();
+            let floor = 1e-12;
+            let smooth = moving_average(&losses.iter().map(|l| l.1.max(floor)).collect::<Vec<_>>(), CURVE_WINDOW);
+            let top = smooth.iter().copied().fold(floor * 10.0, f64::max) * 2.0;
+            let least = smooth.iter().copied().fold(top / 10.0, f64::min).max(floor) / 2.0;
+            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), (least..top).log_scale()))?;
+            drawn(chart.configure_mesh().y_desc(format!("loss ({CURVE_WINDOW}-ep. mean)")).draw())?;
+            let series = losses.iter().zip(smooth).map(|(l, v)| (l.0, v));
+            drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
+        }
+
         let floor = 1e-12;
         let deltas: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, e.delta_w.max(floor))).collect();
         let top_delta = deltas.iter().map(|d| d.1).fold(floor * 10.0, f64::max) * 2.0;
@@ -116,6 +155,10 @@ pub fn training_curve_svg(
         let last_desc = if schedule.is_some() { "" } else { "episode" };
         drawn(chart.configure_mesh().x_desc(last_desc).y_desc("|delta w|").draw())?;
         drawn(chart.draw_series(LineSeries::new(deltas, BLACK.stroke_width(1))))?;
+        if let Some((x, label)) = &vanished {
+            mark_episode(&mut chart, *x, (floor, top_delta), label)?;
+            drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        }
 
         if let Some(schedule) = schedule {
             let area = next_area();
@@ -131,6 +174,9 @@ pub fn training_curve_svg(
                 drawn(chart.draw_series(LineSeries::new(series, color.stroke_width(2))))?
                     .label(name)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+            }
+            if let Some((x, label)) = &vanished {
+                mark_episode(&mut chart, *x, (floor, 1.0), label)?;
             }
             drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
         }

@@ -15,8 +15,8 @@ use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
 use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
-use crate::engine::q::QModel;
-use crate::engine::training::TrainingSpec;
+use crate::engine::q::{Activation, QModel};
+use crate::engine::training::{InputScaling, Loss, Optimizer, QFamily, Replay, TrainingSpec};
 
 /// Game fields shared by every kind of job; `None` takes the kind's default. The same struct
 /// is the command line's game flags (`--pursuers`, `--evader-speed`, ...), so the fields are
@@ -120,7 +120,66 @@ pub struct TrainInput {
     /// Convergence tolerance on |delta w| per episode [1e-6].
     #[arg(long, allow_negative_numbers = true)]
     pub tol: Option<f64>,
+    /// The Q-function: linear (the paper's) or mlp [linear].
+    #[arg(long, value_enum)]
+    pub q: Option<QFamily>,
+    /// A network's hidden layer widths, 1 to 4 layers of 1 to 256 units [32,32].
+    #[arg(long, value_delimiter = ',')]
+    pub hidden: Option<Vec<usize>>,
+    /// A network's hidden nonlinearity [relu].
+    #[arg(long, value_enum)]
+    pub activation: Option<Activation>,
+    /// sgd (the paper's update) or adam, at learning rate --alpha [sgd].
+    #[arg(long, value_enum)]
+    pub optimizer: Option<Optimizer>,
+    /// Stages between copies into the target network that computes V(psi(k+1)); 0: none [0].
+    #[arg(long)]
+    pub target_sync: Option<u64>,
+    /// Experience replay as CAPACITY,BATCH (transitions kept, transitions per update)
+    /// [none: online updates].
+    #[arg(long, value_parser = parse_replay)]
+    pub replay: Option<Replay>,
+    /// squared (the paper's) or huber [squared].
+    #[arg(long, value_enum)]
+    pub loss: Option<Loss>,
+    /// Clip every reward to [-C, C] [none].
+    #[arg(long, allow_negative_numbers = true)]
+    pub reward_clip: Option<f64>,
+    /// none, or standardize the features by their running mean and variance [none].
+    #[arg(long, value_enum)]
+    pub input_scaling: Option<InputScaling>,
+    /// Learn against the relay pursuers as they move (a max over the evader's 4 actions)
+    /// instead of the 2 x 4 matrix game [false].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    pub pursuers_in_env: Option<bool>,
 }
+
+/// `--replay CAPACITY,BATCH`.
+fn parse_replay(text: &str) -> Result<Replay, String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    match parts[..] {
+        [capacity, batch] => match (capacity.parse(), batch.parse()) {
+            (Ok(capacity), Ok(batch)) => Ok(Replay { capacity, batch }),
+            _ => Err(format!("expected CAPACITY,BATCH (two whole numbers), got '{text}'")),
+        },
+        _ => Err(format!("expected CAPACITY,BATCH, got '{text}'")),
+    }
+}
+
+/// The fields of [`TrainInput`] that choose the learner; a stored run of the paper's learner
+/// leaves them out, so its params read as they did before other learners existed.
+pub const LEARNER_FIELDS: [&str; 10] = [
+    "q",
+    "hidden",
+    "activation",
+    "optimizer",
+    "target_sync",
+    "replay",
+    "loss",
+    "reward_clip",
+    "input_scaling",
+    "pursuers_in_env",
+];
 
 /// The names of [`TrainInput`]'s own fields (the game's are in [`GAME_FIELDS`]).
 pub static TRAIN_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<TrainInput>);
@@ -178,7 +237,16 @@ impl TrainInput {
             beta: self.beta.unwrap_or(paper.beta),
             beta_final: self.beta_final.unwrap_or(paper.beta_final),
             tol: self.tol.unwrap_or(paper.tol),
-            ..paper
+            q: self.q.unwrap_or(paper.q),
+            hidden: self.hidden.clone(),
+            activation: self.activation,
+            optimizer: self.optimizer.unwrap_or(paper.optimizer),
+            target_sync: self.target_sync.unwrap_or(paper.target_sync),
+            replay: self.replay,
+            loss: self.loss.unwrap_or(paper.loss),
+            reward_clip: self.reward_clip,
+            input_scaling: self.input_scaling.unwrap_or(paper.input_scaling),
+            pursuers_in_env: self.pursuers_in_env.unwrap_or(paper.pursuers_in_env),
         };
         let (resolved, _) = spec.checked()?;
         let max_episodes = resolved.max_episodes.expect("checked() sets max_episodes");
@@ -365,10 +433,30 @@ mod tests {
         let expected: std::collections::BTreeSet<String> = GAME_FIELDS
             .iter()
             .chain(TRAIN_FIELDS.iter())
-            .filter(|f| **f != "pursuer_speeds")
+            .filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
             .map(|f| f.to_string())
             .collect();
         assert_eq!(key_set(&train), expected);
+        // A network's run names every learner field but those it leaves unset.
+        let mlp = TrainInput {
+            q: Some(QFamily::Mlp),
+            optimizer: Some(Optimizer::Adam),
+            target_sync: Some(100),
+            replay: Some(Replay { capacity: 1000, batch: 8 }),
+            loss: Some(Loss::Huber),
+            reward_clip: Some(1.0),
+            input_scaling: Some(InputScaling::Standardize),
+            pursuers_in_env: Some(true),
+            ..Default::default()
+        };
+        let resolved = mlp.resolve(u64::MAX).unwrap();
+        let json = serde_json::to_value(&resolved).unwrap();
+        for field in LEARNER_FIELDS {
+            assert!(json.get(field).is_some(), "{field} missing from {json}");
+        }
+        assert_eq!(json["hidden"], serde_json::json!([32, 32]));
+        assert_eq!(json["replay"], serde_json::json!({"capacity": 1000, "batch": 8}));
+        assert_eq!(serde_json::from_value::<TrainParams>(json).unwrap(), resolved);
         let evaluation = serde_json::to_value(EvaluateInput::default().resolve(None, u64::MAX).unwrap()).unwrap();
         let expected: std::collections::BTreeSet<String> = GAME_FIELDS
             .iter()
@@ -392,10 +480,15 @@ mod tests {
         // The game input takes exactly the fields of the game spec it fills.
         assert_eq!(*GAME_FIELDS, serde_fields::<GameSpec>());
         assert!(TRAIN_FIELDS.contains(&"alpha_decay") && !TRAIN_FIELDS.contains(&"game"));
+        assert!(LEARNER_FIELDS.iter().all(|f| TRAIN_FIELDS.contains(f)));
         assert!(EVALUATE_FIELDS.contains(&"initial_conditions") && !EVALUATE_FIELDS.contains(&"game"));
         // A training job's resolved params name every input field, game fields flat.
         let resolved = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
-        for field in GAME_FIELDS.iter().chain(TRAIN_FIELDS.iter()).filter(|f| **f != "pursuer_speeds") {
+        for field in GAME_FIELDS
+            .iter()
+            .chain(TRAIN_FIELDS.iter())
+            .filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
+        {
             assert!(resolved.get(field).is_some(), "{field} missing from {resolved}");
         }
     }

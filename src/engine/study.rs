@@ -60,6 +60,12 @@ impl CellRunner {
     /// compared, except two M-1 variants of different weights (each training seed is compared
     /// with the other methods on its own).
     pub fn new(specs: &[EvaluationSpec]) -> Result<Self, ParamError> {
+        Self::comparing(specs, &[])
+    }
+
+    /// [`Self::new`], also comparing the M-1 variants of the evaluations in each of `m1_pairs`
+    /// (indices into `specs`, the lower first): two learners trained with the same seed.
+    pub fn comparing(specs: &[EvaluationSpec], m1_pairs: &[(usize, usize)]) -> Result<Self, ParamError> {
         let evaluators = specs.iter().map(Evaluator::new).collect::<Result<Vec<_>, _>>()?;
         let Some(first) = specs.first() else {
             return Err(ParamError::new("methods", "a cell needs at least one evaluation"));
@@ -82,7 +88,8 @@ impl CellRunner {
         let mut pair_slots = Vec::new();
         for (i, &a) in variants.iter().enumerate() {
             for (j, &b) in variants.iter().enumerate().skip(i + 1) {
-                if a.method == Method::M1 && b.method == Method::M1 {
+                if a.method == Method::M1 && b.method == Method::M1 && !m1_pairs.contains(&(a.evaluation, b.evaluation))
+                {
                     continue;
                 }
                 for outcome in PAIRED_OUTCOMES {
@@ -239,6 +246,34 @@ mod tests {
         assert_eq!((count.a_only, count.b_only), by_hand);
         assert!(by_hand.0 + by_hand.1 > 0, "the methods differ on some games");
         assert_eq!(count.p_value(), mcnemar_exact(by_hand.0, by_hand.1));
+    }
+
+    #[test]
+    fn named_m1_pairs_are_compared_game_by_game() {
+        let specs = [
+            spec(vec![Method::M1], Some(QWeights([1.0, 4.0, 3.0, 1.5]))),
+            spec(vec![Method::M1], Some(QWeights([1.0, 0.5, 0.5, 0.5]))),
+        ];
+        assert!(CellRunner::new(&specs).unwrap().paired().is_empty());
+        let mut cell = CellRunner::comparing(&specs, &[(0, 1)]).unwrap();
+        assert_eq!(cell.paired().len(), 2);
+        let (never, progress) = (AtomicBool::new(false), AtomicU64::new(0));
+        let batch = cell.run_batch_unless(0..600, &never, &progress).unwrap();
+        cell.fold(&batch);
+        let (a, b) = (Evaluator::new(&specs[0]).unwrap(), Evaluator::new(&specs[1]).unwrap());
+        let mut by_hand = (0, 0);
+        for i in 0..600 {
+            let hit = |e: &Evaluator| e.play(Method::M1, i, false).outcome == Outcome::Reached;
+            match (hit(&a), hit(&b)) {
+                (true, false) => by_hand.0 += 1,
+                (false, true) => by_hand.1 += 1,
+                _ => {}
+            }
+        }
+        let count = &cell.paired()[1];
+        assert_eq!((count.a.evaluation, count.b.evaluation, count.outcome), (0, 1, Outcome::Reached));
+        assert_eq!((count.a_only, count.b_only), by_hand);
+        assert!(by_hand.0 + by_hand.1 > 0, "the two weight vectors differ on some games");
     }
 
     #[test]

@@ -30,7 +30,6 @@ pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, T
 
 use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
-use crate::engine::policy::QWeights;
 use crate::metrics::Metrics;
 use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, WorkerInfo};
 
@@ -232,7 +231,7 @@ impl JobRunner {
                             .weights(id)
                             .await?
                             .ok_or_else(|| ParamError::new("weights_id", format!("no weights with id {id}")))?;
-                        Some(QWeights(record.w).into())
+                        Some(record.model())
                     }
                     _ => None,
                 };
@@ -245,7 +244,7 @@ impl JobRunner {
                         .weights(id)
                         .await?
                         .ok_or_else(|| ParamError::new("weights_ids", format!("no weights with id {id}")))?;
-                    stored.push((id, QWeights(record.w), record.train_seed()));
+                    stored.push((id, record.model(), record.train_seed()));
                     speeds.push((id, record.params.get("evader_speed").and_then(serde_json::Value::as_f64)));
                 }
                 let mut params = input.resolve(&stored, cap)?;

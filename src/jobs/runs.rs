@@ -4,17 +4,34 @@
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
+use std::time::Instant;
 
 use super::{Inner, JobError, RunningJob};
 use crate::domain::params::TrainParams;
-use crate::domain::study::{M1Run, StudyParams};
+use crate::domain::study::{M1Run, RunModel, StudyParams};
 use crate::domain::{UnitId, WeightsId};
 use crate::engine::policy::QWeights;
+use crate::engine::q::QModel;
 use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
 use crate::store::{Job, Lease, NewWeights, Store, StoreError};
 
 /// Each M-1 run's weights, with the id of the stored vector.
-pub(super) type RunWeights = Vec<(Option<WeightsId>, QWeights)>;
+pub(super) type RunWeights = Vec<RunModel>;
+
+/// A study's training run, trained whole.
+pub(super) struct TrainedRun {
+    pub trainer: Trainer,
+    pub log: Vec<EpisodeLog>,
+    /// Seconds it computed.
+    pub seconds: f64,
+}
+
+impl TrainedRun {
+    /// What M-1 plays with it.
+    pub fn model(&self) -> QModel {
+        self.trainer.model().cloned().unwrap_or_else(|| QWeights(self.trainer.state().weights).into())
+    }
+}
 
 /// Train one of a study's runs whole on the pool; `report` hears the episodes done. None when
 /// the job was stopped first (a study keeps no partial training).
@@ -23,12 +40,13 @@ pub(super) async fn train_run(
     handles: &Arc<RunningJob>,
     params: &TrainParams,
     report: impl Fn(u64) + Send + Sync + 'static,
-) -> Result<Option<(Trainer, Vec<EpisodeLog>)>, JobError> {
+) -> Result<Option<TrainedRun>, JobError> {
     let spec = params.spec().clone();
     let handles = handles.clone();
     inner
         .blocking(move |inner| {
             inner.on_pool(|| {
+                let started = Instant::now();
                 let mut trainer = Trainer::new(&spec)?;
                 let mut log = Vec::new();
                 while !trainer.is_done() {
@@ -38,7 +56,7 @@ pub(super) async fn train_run(
                     log.push(trainer.train_episode());
                     report(trainer.state().episodes_done.min(spec.episodes));
                 }
-                Ok(Some((trainer, log)))
+                Ok(Some(TrainedRun { trainer, log, seconds: started.elapsed().as_secs_f64() }))
             })
         })
         .await?
@@ -47,28 +65,29 @@ pub(super) async fn train_run(
 
 /// Store a trained run under `lease` (marking its unit done), with the job's progress after
 /// it (a holder's; a helper leaves the progress alone).
-#[allow(clippy::too_many_arguments)]
 pub(super) async fn store_run(
     store: &Store,
     lease: &Lease,
     unit: Option<UnitId>,
     run: usize,
     params: &TrainParams,
-    trainer: &Trainer,
-    log: &[EpisodeLog],
+    trained: &TrainedRun,
     progress: u64,
 ) -> Result<WeightsId, JobError> {
+    let TrainedRun { trainer, log, seconds } = trained;
     let state = trainer.state();
     let params_json = serde_json::to_value(params).map_err(StoreError::from)?;
     let summary = serde_json::to_value(TrainingSummary::of(log)).map_err(StoreError::from)?;
     let new = NewWeights {
         run: run as u32,
         w: state.weights,
+        q: trainer.model(),
         params: &params_json,
         converged: trainer.converged(),
         partial: false,
         episodes: state.episodes_done,
         last_delta_w: state.last_delta_w.unwrap_or_default(),
+        seconds: *seconds,
         summary: &summary,
     };
     Ok(store.store_study_training(lease, unit, &new, log, progress).await?)
@@ -84,9 +103,9 @@ pub(super) async fn trained_weights(
     let mut weights = Vec::with_capacity(study.m1_runs.len());
     for (run, m1) in study.m1_runs.iter().enumerate() {
         match m1 {
-            M1Run::Stored { weights_id, w, .. } => weights.push((Some(*weights_id), *w)),
+            M1Run::Stored { .. } => weights.extend(m1.stored_model().map(|(id, q)| (Some(id), q))),
             M1Run::Trained { .. } => match stored.iter().find(|r| r.run as usize == run) {
-                Some(record) => weights.push((Some(record.id), QWeights(record.w))),
+                Some(record) => weights.push((Some(record.id), record.model())),
                 None => return Ok(None),
             },
         }

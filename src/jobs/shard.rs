@@ -85,12 +85,12 @@ async fn compute_unit(
                 )));
             };
             let report = move |done| counter.store(done, Ordering::Relaxed);
-            let Some((trainer, log)) = train_run(inner, handles, params, report).await? else {
+            let Some(trained) = train_run(inner, handles, params, report).await? else {
                 return Ok(false);
             };
             // The job's progress is its holder's to set; it counts this run when it gets there.
-            store_run(&inner.store, lease, Some(unit.id), run, params, &trainer, &log, 0).await?;
-            inner.metrics.count_episodes(log.len() as u64);
+            store_run(&inner.store, lease, Some(unit.id), run, params, &trained, 0).await?;
+            inner.metrics.count_episodes(trained.log.len() as u64);
             Ok(true)
         }
         (JobSpec::Study(study), UnitPart::Cell(index)) => {
@@ -107,8 +107,7 @@ async fn compute_unit(
             })?;
             let planned = study.cell(index).and_then(|plan| plan.evaluations(&weights)).map_err(params_error)?;
             let evaluations = inner.store.cell_evaluations(lease, record.id, index, &planned).await?;
-            let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
-            let cell = CellRunner::new(&specs).map_err(params_error)?;
+            let cell = study.cell_runner(&planned).map_err(params_error)?;
             let ids: Vec<_> = evaluations.iter().map(|e| e.id).collect();
             store_shard(inner, handles, cell, &ids, unit, lease, counter).await
         }

@@ -12,10 +12,7 @@ use super::runs::{store_run, train_run, RunWeights};
 use super::shard::compute_ahead;
 use super::{JobContext, JobEnd, JobError, JobWork};
 use crate::domain::params::TrainParams;
-use crate::domain::study::{M1Run, StudyParams};
-use crate::domain::WeightsId;
-use crate::engine::policy::QWeights;
-use crate::engine::study::CellRunner;
+use crate::domain::study::{M1Run, RunModel, StudyParams};
 use crate::store::{StoreError, UnitPart, UnitState};
 
 fn params_error(e: impl std::fmt::Display) -> JobError {
@@ -34,8 +31,8 @@ impl JobWork for StudyParams {
         let mut weights: RunWeights = Vec::with_capacity(self.m1_runs.len());
         for (run, m1) in self.m1_runs.iter().enumerate() {
             let params = match m1 {
-                M1Run::Stored { weights_id, w, .. } => {
-                    weights.push((Some(*weights_id), *w));
+                M1Run::Stored { .. } => {
+                    weights.extend(m1.stored_model().map(|(id, q)| (Some(id), q)));
                     continue;
                 }
                 M1Run::Trained { params, .. } => params,
@@ -57,8 +54,7 @@ impl JobWork for StudyParams {
                 progress += units;
                 continue;
             }
-            let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
-            let cell = CellRunner::new(&specs).map_err(params_error)?;
+            let cell = self.cell_runner(&planned).map_err(params_error)?;
             let Some(dominated) = target_dominated(ctx, &cell, &records).await? else {
                 return Ok(ctx.end_of_stopped_run());
             };
@@ -94,12 +90,12 @@ async fn holder_run(
     run: usize,
     params: &TrainParams,
     progress: u64,
-) -> Result<Option<(Option<WeightsId>, QWeights)>, JobError> {
+) -> Result<Option<RunModel>, JobError> {
     let mut seen_done = false;
     loop {
         let stored = ctx.store().weights_of_job(ctx.job.id).await?;
         if let Some(record) = stored.iter().find(|r| r.run as usize == run) {
-            return Ok(Some((Some(record.id), QWeights(record.w))));
+            return Ok(Some((Some(record.id), record.model())));
         }
         if ctx.handles.stop.load(Ordering::SeqCst) {
             return Ok(None);
@@ -128,12 +124,12 @@ async fn holder_run(
         let report = move |done| {
             handles.progress.fetch_max(progress + done, Ordering::Relaxed);
         };
-        let Some((trainer, log)) = train_run(&ctx.inner, &ctx.handles, params, report).await? else {
+        let Some(trained) = train_run(&ctx.inner, &ctx.handles, params, report).await? else {
             return Ok(None);
         };
         let done = progress + params.episodes;
-        let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trainer, &log, done).await?;
-        ctx.inner.metrics.count_episodes(log.len() as u64);
-        return Ok(Some((Some(id), QWeights(trainer.state().weights))));
+        let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trained, done).await?;
+        ctx.inner.metrics.count_episodes(trained.log.len() as u64);
+        return Ok(Some((Some(id), trained.model())));
     }
 }

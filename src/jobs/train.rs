@@ -3,6 +3,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::pipeline::EngineStream;
@@ -15,35 +16,71 @@ use crate::store::{NewWeights, Store, StoreError};
 /// Training episodes stored per transaction (at most; a slow run flushes every half second).
 const TRAINING_FLUSH_EPISODES: usize = 500;
 const TRAINING_FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// Least time between two checkpoints of a learner whose state holds more than
+/// [`SMALL_STATE_NUMBERS`] numbers: a large network's state with Adam's moments runs to
+/// megabytes. A smaller state (the paper's four weights, a [32, 32] network with Adam and a
+/// target network: about 5,000) is checkpointed with every flush, and a stopping run
+/// checkpoints at once.
+const LEARNER_CHECKPOINT_INTERVAL: Duration = Duration::from_secs(5);
+const SMALL_STATE_NUMBERS: usize = 20_000;
+
+/// When a run's state is checkpointed. A run with experience replay never is: its buffer
+/// (up to a million transitions) is too large to store every few seconds, so such a run
+/// restarts from its seed after a crash or shutdown, which gives the same bits as an
+/// uninterrupted run (training is a function of its seed). Every other run resumes from its
+/// last checkpoint, at an episode boundary, bit-identically too.
+/// A training job's checkpoint: the trainer's state and the seconds computed up to it (the
+/// engine keeps no clock). Checkpoints stored before `seconds` existed read as 0.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct Checkpoint {
+    #[serde(flatten)]
+    state: TrainerState,
+    #[serde(default)]
+    seconds: f64,
+}
+
+fn checkpoint_due(trainer: &Trainer, since_last: Duration, stopping: bool) -> bool {
+    if trainer.spec().replay.is_some() {
+        return false;
+    }
+    let numbers = trainer.state().learner.as_ref().map_or(4, |l| {
+        l.online.len() + l.target.as_ref().map_or(0, Vec::len) + l.adam.as_ref().map_or(0, |a| a.m.len() + a.v.len())
+    });
+    numbers <= SMALL_STATE_NUMBERS || stopping || since_last >= LEARNER_CHECKPOINT_INTERVAL
+}
 
 impl JobWork for TrainParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
         let spec = self.spec().clone();
         let job_id = ctx.job.id;
-        let mut trainer = match &ctx.job.checkpoint {
+        let checkpoint = ctx.job.checkpoint.as_ref().filter(|_| spec.replay.is_none());
+        let (trainer, seconds_before) = match checkpoint {
             Some(checkpoint) => {
-                let state: TrainerState =
+                let Checkpoint { state, seconds } =
                     serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
                 ctx.store().truncate_training_log(&ctx.lease, 0, state.episodes_done).await?;
-                Trainer::resume(&spec, state)
+                (Trainer::resume(&spec, state), seconds)
             }
             None => {
                 ctx.store().truncate_training_log(&ctx.lease, 0, 0).await?;
-                Trainer::new(&spec)
+                (Trainer::new(&spec), 0.0)
             }
-        }
-        .map_err(|e| JobError::Params(e.to_string()))?;
-        ctx.handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
+        };
+        let mut trainer = trainer.map_err(|e| JobError::Params(e.to_string()))?;
+        ctx.handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
 
         // Training is sequential: it runs on the pool a slice at a time (at most
         // TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is
-        // stored with the trainer state after it, which is the checkpoint a resumed run
-        // starts from.
+        // stored, with the trainer state after it when a checkpoint is due (see
+        // `checkpoint_due`): the state a resumed run starts from.
         let mut stream = EngineStream::start(
             ctx,
             4,
-            move |inner, handles, sender: &mpsc::Sender<(Vec<EpisodeLog>, TrainerState)>| {
+            move |inner, handles, sender: &mpsc::Sender<(Vec<EpisodeLog>, Option<Checkpoint>)>| {
+                let mut last_checkpoint = Instant::now();
+                let mut seconds = seconds_before;
                 loop {
+                    let slice = Instant::now();
                     let logs = inner.on_pool(|| {
                         let started = Instant::now();
                         let mut logs = Vec::new();
@@ -53,29 +90,37 @@ impl JobWork for TrainParams {
                             && started.elapsed() < TRAINING_FLUSH_INTERVAL
                         {
                             logs.push(trainer.train_episode());
-                            handles.progress.store(trainer.state().episodes_done, Ordering::Relaxed);
+                            handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
                         }
                         logs
                     });
-                    if !logs.is_empty() && sender.blocking_send((logs, trainer.state().clone())).is_err() {
+                    seconds += slice.elapsed().as_secs_f64();
+                    let stopping = trainer.is_done() || handles.stop.load(Ordering::Relaxed);
+                    let state = checkpoint_due(&trainer, last_checkpoint.elapsed(), stopping)
+                        .then(|| Checkpoint { state: trainer.state().clone(), seconds });
+                    if state.is_some() {
+                        last_checkpoint = Instant::now();
+                    }
+                    if !logs.is_empty() && sender.blocking_send((logs, state)).is_err() {
                         break;
                     }
-                    if trainer.is_done() || handles.stop.load(Ordering::Relaxed) {
+                    if stopping {
                         break;
                     }
                 }
-                trainer
+                (trainer, seconds)
             },
         );
         let mut write_error = None;
         while let Some((logs, state)) = stream.next().await {
-            if let Err(e) = ctx.store().save_training_progress(&ctx.lease, &logs, &state).await {
+            let episodes_done = logs.last().map_or(0, |l| l.episode + 1);
+            if let Err(e) = ctx.store().save_training_progress(&ctx.lease, &logs, state.as_ref(), episodes_done).await {
                 write_error = Some(e);
                 break;
             }
             ctx.inner.metrics.count_episodes(logs.len() as u64);
         }
-        let trainer = stream.finish(write_error).await?;
+        let (trainer, seconds) = stream.finish(write_error).await?;
         let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };
         let Some(last_delta_w) = trainer.state().last_delta_w else {
             // Stopped before its first episode: nothing learned to keep.
@@ -93,12 +138,14 @@ impl JobWork for TrainParams {
         let weights = NewWeights {
             run: 0,
             w: state.weights,
+            q: trainer.model(),
             params: &params,
             // A cancelled run never met its stopping rule, whatever its last |delta w|.
             converged: trainer.is_done() && trainer.converged(),
             partial: !trainer.is_done(),
             episodes: state.episodes_done,
             last_delta_w,
+            seconds,
             summary: &summary,
         };
         match end {

@@ -8,7 +8,9 @@ use serde_json::Value;
 use super::db::{args, Arg, Db, DbRow, Dialect, Tx};
 use super::{leased, mark_succeeded, set_progress, Lease, Store, StoreError};
 use crate::domain::{JobId, WeightsId};
-use crate::engine::training::{EpisodeLog, TrainerState};
+use crate::engine::policy::QWeights;
+use crate::engine::q::QModel;
+use crate::engine::training::EpisodeLog;
 
 /// A stored weight vector.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -18,18 +20,28 @@ pub struct WeightsRecord {
     /// Which training of its job (0 for a training job).
     #[serde(skip)]
     pub run: u32,
+    /// The paper's linear weights (zeros when `q` holds a network).
     pub w: [f64; 4],
+    /// The learned Q-function of every learner but the paper's.
+    pub q: Option<QModel>,
     pub params: Value,
     pub converged: bool,
     /// The weights of a cancelled training, after its last finished episode.
     pub partial: bool,
     pub episodes: u64,
     pub last_delta_w: f64,
+    /// Seconds the training computed (None in rows stored before it was recorded).
+    pub seconds: Option<f64>,
     pub summary: Value,
     pub created_at: String,
 }
 
 impl WeightsRecord {
+    /// What M-1 plays with these weights.
+    pub fn model(&self) -> QModel {
+        self.q.clone().unwrap_or_else(|| QWeights(self.w).into())
+    }
+
     /// The training seed in its parameters.
     pub fn train_seed(&self) -> Option<u64> {
         self.params.get("seed").and_then(Value::as_u64)
@@ -38,7 +50,7 @@ impl WeightsRecord {
 
 fn weights_columns(d: &Dialect) -> String {
     format!(
-        "id, job_id, run, w, params, converged, partial, episodes, last_delta_w, summary, {}",
+        "id, job_id, run, w, q, params, converged, partial, episodes, last_delta_w, seconds, summary, {}",
         (d.timestamp_text)("created_at")
     )
 }
@@ -50,11 +62,17 @@ fn weights_from_row(row: &DbRow) -> Result<WeightsRecord, StoreError> {
         job_id: JobId(row.get("job_id")?),
         run: row.count("run")? as u32,
         w: row.json("w", format!("weights {id}"))?,
+        q: row
+            .json_opt("q")?
+            .map(serde_json::from_value)
+            .transpose()
+            .map_err(|e| StoreError::Corrupt(format!("weights {id}: column q: {e}")))?,
         params: row.json("params", format!("weights {id}"))?,
         converged: row.get("converged")?,
         partial: row.get("partial")?,
         episodes: row.count("episodes")?,
         last_delta_w: row.get("last_delta_w")?,
+        seconds: row.get("seconds")?,
         summary: row.json("summary", format!("weights {id}"))?,
         created_at: row.get("created_at")?,
     })
@@ -65,16 +83,18 @@ fn weights_from_row(row: &DbRow) -> Result<WeightsRecord, StoreError> {
 pub struct NewWeights<'a> {
     pub run: u32,
     pub w: [f64; 4],
+    pub q: Option<&'a QModel>,
     pub params: &'a Value,
     pub converged: bool,
     pub partial: bool,
     pub episodes: u64,
     pub last_delta_w: f64,
+    pub seconds: f64,
     pub summary: &'a Value,
 }
 
 async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -> Result<(), StoreError> {
-    let columns = ["job_id", "run", "episode", "outcome", "stages", "ret", "delta_w", "w0", "w1", "w2", "w3"];
+    let columns = ["job_id", "run", "episode", "outcome", "stages", "ret", "delta_w", "w0", "w1", "w2", "w3", "loss"];
     tx.insert_rows("training_log", &columns, logs, |log| {
         let w = log.weights.map_or([None; 4], |w| w.map(Some));
         args![
@@ -89,6 +109,7 @@ async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -
             w[1],
             w[2],
             w[3],
+            log.loss,
         ]
     })
     .await
@@ -96,42 +117,53 @@ async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -
 
 async fn insert_weights(tx: &mut Tx, db: &Db, job_id: JobId, w: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
     let sql = format!(
-        "INSERT INTO weights (job_id, run, w, params, converged, partial, episodes, last_delta_w, summary, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {}) RETURNING id",
+        "INSERT INTO weights (job_id, run, w, q, params, converged, partial, episodes, last_delta_w, seconds, summary, \
+         created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, {}) RETURNING id",
         db.dialect().now
     );
     let args = vec![
         job_id.0.into(),
         i64::from(w.run).into(),
         Arg::json(&w.w)?,
+        match w.q {
+            Some(q) => Arg::json(q)?,
+            None => Arg::Json(None),
+        },
         Arg::json(w.params)?,
         w.converged.into(),
         w.partial.into(),
         (w.episodes as i64).into(),
         w.last_delta_w.into(),
+        w.seconds.into(),
         Arg::json(w.summary)?,
     ];
     Ok(WeightsId(tx.fetch_one(&sql, args).await?.get("id")?))
 }
 
 impl Store {
-    /// Store a run of a training job's episodes and the trainer state after them, atomically.
+    /// Store a run of a training job's episodes (the last of them `episodes_done` - 1) and,
+    /// when given, the job's checkpoint after them (the trainer's state), atomically.
     pub async fn save_training_progress(
         &self,
         lease: &Lease,
         logs: &[EpisodeLog],
-        state: &TrainerState,
+        checkpoint: Option<&impl Serialize>,
+        episodes_done: u64,
     ) -> Result<(), StoreError> {
         let job_id = lease.job;
         let mut tx = leased(&self.db, lease).await?;
         insert_log(&mut tx, job_id, 0, logs).await?;
+        if let Some(checkpoint) = checkpoint {
+            tx.execute("UPDATE jobs SET checkpoint = $1 WHERE id = $2", vec![Arg::json(checkpoint)?, job_id.0.into()])
+                .await?;
+        }
         // A run past its configured episodes (not yet converged) grows its total with it.
         let sql = format!(
-            "UPDATE jobs SET checkpoint = $1, progress_done = {max}(progress_done, $2), progress_total = {max}(progress_total, $2) \
-             WHERE id = $3",
+            "UPDATE jobs SET progress_done = {max}(progress_done, $1), progress_total = {max}(progress_total, $1) \
+             WHERE id = $2",
             max = self.db.dialect().greatest
         );
-        tx.execute(&sql, vec![Arg::json(state)?, (state.episodes_done as i64).into(), job_id.0.into()]).await?;
+        tx.execute(&sql, vec![(episodes_done as i64).into(), job_id.0.into()]).await?;
         tx.commit().await
     }
 
@@ -227,7 +259,7 @@ impl Store {
         from: u64,
         limit: u32,
     ) -> Result<Vec<EpisodeLog>, StoreError> {
-        let sql = "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3 FROM training_log \
+        let sql = "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3, loss FROM training_log \
                    WHERE job_id = $1 AND run = $2 AND episode >= $3 ORDER BY episode LIMIT $4";
         let rows = self.db.fetch_all(sql, args![job_id.0, i64::from(run), from as i64, i64::from(limit)]).await?;
         rows.iter()
@@ -242,8 +274,7 @@ impl Store {
                         [Some(a), Some(b), Some(c), Some(d)] => Some([a, b, c, d]),
                         _ => None,
                     },
-                    // The store keeps the paper's learner's logs, which have no loss.
-                    loss: None,
+                    loss: r.get("loss")?,
                 })
             })
             .collect()

@@ -414,7 +414,7 @@ pub fn without_ids(value: &Value) -> Value {
     match value {
         Value::Object(map) => Value::Object(
             map.iter()
-                .filter(|(k, _)| *k != "weights_id" && *k != "evaluation_id" && *k != "evaluations")
+                .filter(|(k, _)| !["weights_id", "b_weights_id", "evaluation_id", "evaluations"].contains(&k.as_str()))
                 .map(|(k, v)| (k.clone(), without_ids(v)))
                 .collect(),
         ),

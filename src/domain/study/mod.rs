@@ -1,6 +1,7 @@
 //! Studies: a grid of evaluation settings (the cartesian product of the `vary` lists), M-1
-//! trained once per training seed and per evader speed of the cells (or stored weights), every
-//! method on the same games in every cell, and paired tests. This module takes and resolves a
+//! trained once per learner, training seed, training setting (`train.*` in `vary`) and evader
+//! speed of the cells (or stored weights), every method on the same games in every cell, and
+//! paired tests. This module takes and resolves a
 //! study; `plan` cuts it into cells and their evaluations, and `results` assembles what they
 //! found (cell statistics, paired tests, CSV). The job runner and the command line run it.
 
@@ -15,24 +16,42 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 pub use plan::CellPlan;
-pub use results::{cells_csv, CellEvaluation, CellResult, FinishedCell, PairedTest};
+pub use results::{
+    cells_csv, display_label, method_label, CellEvaluation, CellResult, FinishedCell, PairedTest, RunCost, TrainingCost,
+};
 
 use super::json::{from_json, reject_unknown_keys};
 use super::params::{EvaluateInput, TrainInput, TrainParams, GAME_FIELDS, TRAIN_FIELDS};
 use super::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::{Method, QWeights};
+use crate::engine::q::QModel;
+/// What one M-1 run plays: its Q-function, and the id of its stored weights (None: trained
+/// here and not stored, as `pegq study` trains).
+pub type RunModel = (Option<WeightsId>, QModel);
+
 /// Most cells one study may have.
 pub const MAX_STUDY_CELLS: usize = 1_000;
 /// Most M-1 weight vectors one study may train or use (training seeds times evader speeds).
 pub const MAX_STUDY_RUNS: usize = 200;
+/// Most learners one study may compare.
+pub const MAX_STUDY_LEARNERS: usize = 16;
+/// The prefix of a varied training parameter (`train.capture_radius`).
+pub const TRAIN_PREFIX: &str = "train.";
+
 /// Whether a study may vary `field`: any evaluation parameter but methods, episodes, seed,
-/// weights and initial conditions, that is every game field and the pursuit law.
+/// weights and initial conditions, that is every game field and the pursuit law; or a training
+/// parameter of M-1 as `train.NAME` (any of `pegq train`'s but the seed: seeds are
+/// `train.seeds`).
 pub fn can_vary(field: &str) -> bool {
-    GAME_FIELDS.contains(&field) || field == "pursuit"
+    match field.strip_prefix(TRAIN_PREFIX) {
+        Some(name) => (GAME_FIELDS.contains(&name) || TRAIN_FIELDS.contains(&name)) && name != "seed",
+        None => GAME_FIELDS.contains(&field) || field == "pursuit",
+    }
 }
 
-const STUDY_FIELDS: [&str; 8] = ["name", "episodes", "seed", "methods", "game", "vary", "train", "weights_ids"];
+const STUDY_FIELDS: [&str; 9] =
+    ["name", "episodes", "seed", "methods", "game", "vary", "train", "learners", "weights_ids"];
 const DEFAULT_METHODS: [Method; 3] = [Method::M1, Method::M2, Method::M3];
 
 /// The training seeds of a study: a count (seeds `train.seed` + 0..K) or the seeds themselves.
@@ -57,6 +76,9 @@ pub struct StudyInput {
     /// Training parameters for M-1 (any of `pegq train`'s), without `seeds`.
     pub train: Map<String, Value>,
     pub seeds: Option<SeedsInput>,
+    /// Named learners, each training parameters over `train` (the learner `NAME` plays as
+    /// method `m1:NAME`); none: the single learner `train` describes, method `m1`.
+    pub learners: BTreeMap<String, Map<String, Value>>,
     pub weights_ids: Option<Vec<WeightsId>>,
 }
 
@@ -65,13 +87,27 @@ pub struct StudyInput {
 #[serde(rename_all = "snake_case", tag = "source")]
 pub enum M1Run {
     /// Trained by the study; used by the cells with this evader speed (all cells when
-    /// `for_evader_speed` is null, i.e. the training speed was given).
-    Trained { train_seed: u64, for_evader_speed: Option<f64>, params: Box<TrainParams> },
+    /// `for_evader_speed` is null, i.e. the training speed was given) and these values of the
+    /// varied training parameters (`train.*` to its value).
+    Trained {
+        train_seed: u64,
+        for_evader_speed: Option<f64>,
+        /// The learner's name (None: the study's single learner).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        learner: Option<String>,
+        #[serde(default, skip_serializing_if = "Map::is_empty")]
+        train_setting: Map<String, Value>,
+        params: Box<TrainParams>,
+    },
     /// A stored weight vector, used by every cell; `evader_speed` is the one it was trained
     /// for (cells of another speed say so: `trained_evader_speed`).
     Stored {
         weights_id: WeightsId,
+        /// The paper's linear weights (zeros when `q` is set).
         w: QWeights,
+        /// Any other learned Q-function.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        q: Option<QModel>,
         train_seed: Option<u64>,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         evader_speed: Option<f64>,
@@ -79,6 +115,31 @@ pub enum M1Run {
 }
 
 impl M1Run {
+    /// A stored Q-function as a run.
+    pub fn stored(weights_id: WeightsId, model: &QModel, train_seed: Option<u64>) -> Self {
+        let (w, q) = match model.papers_weights() {
+            Some(w) => (w, None),
+            None => (QWeights([0.0; 4]), Some(model.clone())),
+        };
+        M1Run::Stored { weights_id, w, q, train_seed, evader_speed: None }
+    }
+
+    /// What M-1 plays with stored weights (None for a run trained by the study).
+    pub fn stored_model(&self) -> Option<(WeightsId, QModel)> {
+        match self {
+            M1Run::Stored { weights_id, w, q, .. } => Some((*weights_id, q.clone().unwrap_or_else(|| (*w).into()))),
+            M1Run::Trained { .. } => None,
+        }
+    }
+
+    /// The learner the run trains (None: the study's single learner, or stored weights).
+    pub fn learner(&self) -> Option<&str> {
+        match self {
+            M1Run::Trained { learner, .. } => learner.as_deref(),
+            M1Run::Stored { .. } => None,
+        }
+    }
+
     pub fn train_seed(&self) -> Option<u64> {
         match self {
             M1Run::Trained { train_seed, .. } => Some(*train_seed),
@@ -94,9 +155,13 @@ impl M1Run {
         }
     }
 
-    fn serves(&self, evader_speed: f64) -> bool {
+    /// Whether the run plays in a cell of this evader speed and setting.
+    fn serves(&self, evader_speed: f64, setting: &Map<String, Value>) -> bool {
         match self {
-            M1Run::Trained { for_evader_speed, .. } => for_evader_speed.is_none_or(|v| v == evader_speed),
+            M1Run::Trained { for_evader_speed, train_setting, .. } => {
+                for_evader_speed.is_none_or(|v| v == evader_speed)
+                    && train_setting.iter().all(|(k, v)| setting.get(k) == Some(v))
+            }
             M1Run::Stored { .. } => true,
         }
     }
@@ -144,7 +209,10 @@ impl StudyInput {
             if !can_vary(&key) {
                 return Err(ParamError::new(
                     format!("vary.{key}"),
-                    format!("cannot vary '{key}' (vary takes {} and pursuit)", GAME_FIELDS.join(", ")),
+                    format!(
+                        "cannot vary '{key}' (vary takes {}, pursuit, and train.NAME for a training parameter)",
+                        GAME_FIELDS.join(", ")
+                    ),
                 ));
             }
             match values {
@@ -164,6 +232,30 @@ impl StudyInput {
                 }
                 _ => return Err(ParamError::new(format!("vary.{key}"), "must be a non-empty list of values")),
             }
+        }
+        let mut learners = BTreeMap::new();
+        for (name, value) in object(&mut params, "learners")? {
+            let field = format!("learners.{name}");
+            let valid = !name.is_empty()
+                && name.len() <= 40
+                && name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
+            if !valid {
+                return Err(ParamError::new(
+                    field,
+                    "a learner's name is 1 to 40 letters, digits, '_', '-' or '.' (it names method m1:NAME)",
+                ));
+            }
+            let Value::Object(options) = value else {
+                return Err(ParamError::new(field, "must be an object of training parameters"));
+            };
+            if options.contains_key("seed") || options.contains_key("seeds") {
+                return Err(ParamError::new(field, "every learner trains with the study's seeds (train.seeds)"));
+            }
+            reject_unknown_keys(&options, &[*GAME_FIELDS, *TRAIN_FIELDS]).map_err(|e| e.within(&field))?;
+            learners.insert(name, options);
+        }
+        if learners.len() > MAX_STUDY_LEARNERS {
+            return Err(ParamError::new("learners", format!("at most {MAX_STUDY_LEARNERS} learners")));
         }
         let mut train = object(&mut params, "train")?;
         let seeds = match train.remove("seeds") {
@@ -193,6 +285,7 @@ impl StudyInput {
             vary,
             train,
             seeds,
+            learners,
             weights_ids: rest.weights_ids,
         })
     }
@@ -207,7 +300,7 @@ impl StudyInput {
     /// of each evaluation and training.
     pub fn resolve(
         &self,
-        stored: &[(WeightsId, QWeights, Option<u64>)],
+        stored: &[(WeightsId, QModel, Option<u64>)],
         episode_cap: u64,
     ) -> Result<StudyParams, ParamError> {
         let mut methods = self.methods.clone().unwrap_or_else(|| DEFAULT_METHODS.to_vec());
@@ -237,12 +330,33 @@ impl StudyInput {
             ));
         }
         let given_weights = self.weights_ids.is_some();
-        if !with_m1 && (given_weights || self.seeds.is_some() || !self.train.is_empty()) {
-            let field = if given_weights { "weights_ids" } else { "train" };
+        let varies_training = self.vary.keys().any(|k| k.starts_with(TRAIN_PREFIX));
+        if !with_m1
+            && (given_weights
+                || self.seeds.is_some()
+                || !self.train.is_empty()
+                || !self.learners.is_empty()
+                || varies_training)
+        {
+            let field = if given_weights {
+                "weights_ids"
+            } else if !self.learners.is_empty() {
+                "learners"
+            } else if varies_training {
+                "vary"
+            } else {
+                "train"
+            };
             return Err(ParamError::new(field, "only used with method m1"));
         }
         if given_weights && (self.seeds.is_some() || !self.train.is_empty()) {
             return Err(ParamError::new("weights_ids", "give either weights_ids or train, not both"));
+        }
+        if given_weights && (!self.learners.is_empty() || varies_training) {
+            return Err(ParamError::new(
+                "weights_ids",
+                "stored weights are not trained: learners and train.* need training",
+            ));
         }
         let mut params = StudyParams {
             name,
@@ -256,7 +370,7 @@ impl StudyInput {
         };
         // The cells' evaluations, checked once without M-1 to learn their evader speeds (a
         // study of M-1 alone checks its games with a method that needs no weights).
-        let mut speeds = Vec::with_capacity(cells);
+        let mut cell_trainings = Vec::with_capacity(cells);
         for i in 0..cells {
             let cell = params.cell_input(i).and_then(|input| {
                 let input = match input.methods().is_empty() {
@@ -265,7 +379,8 @@ impl StudyInput {
                 };
                 input.resolve(None, episode_cap)
             });
-            speeds.push(cell.map_err(|e| in_cell(&params, i, e))?.game.evader_speed);
+            let speed = cell.map_err(|e| in_cell(&params, i, e))?.game.evader_speed;
+            cell_trainings.push((speed, params.train_setting(i)));
         }
         if with_m1 {
             params.m1_runs = if given_weights {
@@ -277,12 +392,9 @@ impl StudyInput {
                     // Pooled twice, it would count its games twice in M-1's pooled rates.
                     return Err(ParamError::new("weights_ids", format!("{twice} is listed more than once")));
                 }
-                stored
-                    .iter()
-                    .map(|&(weights_id, w, train_seed)| M1Run::Stored { weights_id, w, train_seed, evader_speed: None })
-                    .collect()
+                stored.iter().map(|(weights_id, q, train_seed)| M1Run::stored(*weights_id, q, *train_seed)).collect()
             } else {
-                self.trainings(&speeds, episode_cap)?
+                self.trainings(&cell_trainings, episode_cap)?
             };
             if params.m1_runs.len() > MAX_STUDY_RUNS {
                 return Err(ParamError::new(
@@ -301,13 +413,16 @@ impl StudyInput {
         Ok(params)
     }
 
-    fn trainings(&self, speeds: &[f64], episode_cap: u64) -> Result<Vec<M1Run>, ParamError> {
-        let base = TrainInput::from_json(self.train.clone()).map_err(|e| e.within("train"))?;
+    /// The study's training runs: for each learner, each setting of the varied training
+    /// parameters, each evader speed it serves and each seed, in that order (the seed
+    /// fastest). `cells` holds each cell's evader speed and training setting.
+    fn trainings(&self, cells: &[(f64, Map<String, Value>)], episode_cap: u64) -> Result<Vec<M1Run>, ParamError> {
+        let seed_base = TrainInput::from_json(self.train.clone()).map_err(|e| e.within("train"))?;
         let seeds: Vec<u64> = match &self.seeds {
-            None => vec![base.seed.unwrap_or(0)],
+            None => vec![seed_base.seed.unwrap_or(0)],
             Some(SeedsInput::Count(0)) => return Err(ParamError::new("train.seeds", "must be at least 1")),
             Some(SeedsInput::Count(k)) => {
-                let first = base.seed.unwrap_or(0);
+                let first = seed_base.seed.unwrap_or(0);
                 (0..(*k).min(MAX_STUDY_RUNS as u64 + 1)).map(|i| first.wrapping_add(i)).collect()
             }
             Some(SeedsInput::List(list)) => {
@@ -323,30 +438,65 @@ impl StudyInput {
                 list.clone()
             }
         };
-        // The paper trains at the speed it evaluates: once per distinct speed of the cells,
-        // unless the training speed is given.
-        let mut for_speeds: Vec<Option<f64>> = Vec::new();
-        if base.game.evader_speed.is_some() {
-            for_speeds.push(None);
-        } else {
-            for &v in speeds {
-                if !for_speeds.contains(&Some(v)) {
-                    for_speeds.push(Some(v));
-                }
+        let mut settings: Vec<&Map<String, Value>> = Vec::new();
+        for (_, setting) in cells {
+            if !settings.contains(&setting) {
+                settings.push(setting);
             }
         }
+        let learners: Vec<(Option<&String>, Map<String, Value>)> = if self.learners.is_empty() {
+            vec![(None, Map::new())]
+        } else {
+            self.learners.iter().map(|(name, options)| (Some(name), options.clone())).collect()
+        };
         let mut runs = Vec::new();
-        for speed in for_speeds {
-            for &train_seed in &seeds {
-                let mut input = base.clone();
-                input.seed = Some(train_seed);
-                if let Some(v) = speed {
-                    input.game.evader_speed = Some(v);
+        for (learner, options) in &learners {
+            for &setting in &settings {
+                // The learner's options over `train`, and the varied values over both.
+                let mut object = self.train.clone();
+                object.extend(options.clone());
+                for (key, value) in setting {
+                    object.insert(key[TRAIN_PREFIX.len()..].to_string(), value.clone());
                 }
-                let params = input.resolve(episode_cap).map_err(|e| e.within("train"))?;
-                runs.push(M1Run::Trained { train_seed, for_evader_speed: speed, params: Box::new(params) });
-                if runs.len() > MAX_STUDY_RUNS {
-                    return Ok(runs);
+                let within = |e: ParamError| match learner {
+                    Some(name) if options.contains_key(e.field.as_ref()) => e.within(&format!("learners.{name}")),
+                    _ if setting.contains_key(&format!("{TRAIN_PREFIX}{}", e.field)) => {
+                        ParamError::new(format!("vary.{TRAIN_PREFIX}{}", e.field), e.message)
+                    }
+                    _ => e.within("train"),
+                };
+                let base = TrainInput::from_json(object).map_err(within)?;
+                // The paper trains at the speed it evaluates: once per distinct speed of the
+                // cells, unless the training speed is given.
+                let mut for_speeds: Vec<Option<f64>> = Vec::new();
+                if base.game.evader_speed.is_some() {
+                    for_speeds.push(None);
+                } else {
+                    for (v, _) in cells.iter().filter(|(_, s)| s == setting) {
+                        if !for_speeds.contains(&Some(*v)) {
+                            for_speeds.push(Some(*v));
+                        }
+                    }
+                }
+                for speed in for_speeds {
+                    for &train_seed in &seeds {
+                        let mut input = base.clone();
+                        input.seed = Some(train_seed);
+                        if let Some(v) = speed {
+                            input.game.evader_speed = Some(v);
+                        }
+                        let params = input.resolve(episode_cap).map_err(within)?;
+                        runs.push(M1Run::Trained {
+                            train_seed,
+                            for_evader_speed: speed,
+                            learner: learner.cloned(),
+                            train_setting: setting.clone(),
+                            params: Box::new(params),
+                        });
+                        if runs.len() > MAX_STUDY_RUNS {
+                            return Ok(runs);
+                        }
+                    }
                 }
             }
         }

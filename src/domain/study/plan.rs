@@ -2,11 +2,12 @@
 
 use serde_json::{json, Map, Value};
 
-use super::{M1Run, StudyParams};
+use super::{M1Run, RunModel, StudyParams, TRAIN_PREFIX};
 use crate::domain::params::{EvaluateInput, EvaluateParams};
 use crate::domain::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::{Method, QWeights};
+use crate::engine::q::QModel;
 
 /// One cell: the values of the varied parameters and the evaluations that play its games.
 #[derive(Clone, Debug)]
@@ -24,9 +25,9 @@ pub struct CellPlan {
 
 impl CellPlan {
     /// The evaluation of M-1 with run `run`'s weights.
-    pub fn m1_params(&self, weights_id: WeightsId, w: QWeights) -> Result<EvaluateParams, ParamError> {
+    pub fn m1_params(&self, weights_id: WeightsId, q: &QModel) -> Result<EvaluateParams, ParamError> {
         let template = self.m1_template.as_ref().expect("m1 cells have a template");
-        EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(w.into()), u64::MAX)
+        EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(q.clone()), u64::MAX)
     }
 
     /// Evaluations of the cell: the base one (if any) first, then one per M-1 run.
@@ -36,18 +37,15 @@ impl CellPlan {
 
     /// The cell's evaluations in that order, each with its M-1 run (`None` for the base one).
     /// `weights[r]` is run r's vector and its stored id (`None`: trained here, not stored).
-    pub fn evaluations(
-        &self,
-        weights: &[(Option<WeightsId>, QWeights)],
-    ) -> Result<Vec<(Option<usize>, EvaluateParams)>, ParamError> {
+    pub fn evaluations(&self, weights: &[RunModel]) -> Result<Vec<(Option<usize>, EvaluateParams)>, ParamError> {
         let mut planned = Vec::with_capacity(self.evaluation_count());
         if let Some(base) = &self.base {
             planned.push((None, base.clone()));
         }
         for &run in &self.m1_runs {
-            let (id, w) = weights[run];
+            let (id, q) = &weights[run];
             // An unstored vector is named by no id; the id only labels the evaluation.
-            planned.push((Some(run), self.m1_params(id.unwrap_or(WeightsId(0)), w)?));
+            planned.push((Some(run), self.m1_params(id.unwrap_or(WeightsId(0)), q)?));
         }
         Ok(planned)
     }
@@ -66,9 +64,14 @@ impl StudyParams {
         setting
     }
 
+    /// The varied training parameters of cell `index` (`train.*` to its value).
+    pub fn train_setting(&self, index: usize) -> Map<String, Value> {
+        self.setting(index).into_iter().filter(|(k, _)| k.starts_with(TRAIN_PREFIX)).collect()
+    }
+
     pub(super) fn cell_input(&self, index: usize) -> Result<EvaluateInput, ParamError> {
         let mut object = self.game.clone();
-        object.extend(self.setting(index));
+        object.extend(self.setting(index).into_iter().filter(|(k, _)| !k.starts_with(TRAIN_PREFIX)));
         object.insert("episodes".into(), json!(self.episodes));
         object.insert("seed".into(), json!(self.seed));
         let input = EvaluateInput::from_json(object)?;
@@ -92,8 +95,14 @@ impl StudyParams {
                     .evader_speed
             }
         };
-        let m1_runs: Vec<usize> =
-            self.m1_runs.iter().enumerate().filter(|(_, r)| r.serves(evader_speed)).map(|(i, _)| i).collect();
+        let train_setting = self.train_setting(index);
+        let m1_runs: Vec<usize> = self
+            .m1_runs
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.serves(evader_speed, &train_setting))
+            .map(|(i, _)| i)
+            .collect();
         let m1_template =
             (!self.m1_runs.is_empty()).then(|| EvaluateInput { methods: Some(vec![Method::M1]), ..input });
         let plan = CellPlan { index, setting: self.setting(index), base, m1_runs, m1_template };

@@ -7,22 +7,63 @@ use std::fmt::Write;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
-use super::StudyParams;
+use super::{RunModel, StudyParams};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::EvaluationReport;
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::params::ParamError;
+use crate::engine::policy::Method;
 use crate::engine::stats::{MethodStats, Rate, Spread};
 use crate::engine::study::{CellRunner, PairedCount, Variant};
 
+/// How a method is named in a study's results: `m1:NAME` for the M-1 of learner NAME, else
+/// the method's name.
+pub fn method_label(method: Method, learner: Option<&str>) -> String {
+    match (method, learner) {
+        (Method::M1, Some(name)) => format!("m1:{name}"),
+        _ => method.as_str().to_string(),
+    }
+}
+
+/// A method label as people read it: `M-1`, `M-1:NAME`, `M-2`, ...
+pub fn display_label(label: &str) -> String {
+    match label.strip_prefix("m1:") {
+        Some(name) => format!("M-1:{name}"),
+        None => label.parse::<Method>().map_or_else(|_| label.to_string(), |m| m.label().to_string()),
+    }
+}
+
 impl StudyParams {
+    /// The pairs of a cell's planned evaluations whose M-1s are compared with each other: two
+    /// learners trained with the same seed (indices into `planned`, the lower first).
+    pub fn m1_pairs(&self, planned: &[(Option<usize>, EvaluateParams)]) -> Vec<(usize, usize)> {
+        let run = |i: usize| planned[i].0.map(|r| &self.m1_runs[r]);
+        let mut pairs = Vec::new();
+        for i in 0..planned.len() {
+            for j in i + 1..planned.len() {
+                if let (Some(a), Some(b)) = (run(i), run(j)) {
+                    if a.learner().is_some() && a.learner() != b.learner() && a.train_seed() == b.train_seed() {
+                        pairs.push((i, j));
+                    }
+                }
+            }
+        }
+        pairs
+    }
+
+    /// The runner of a cell's planned evaluations, comparing learners seed by seed.
+    pub fn cell_runner(&self, planned: &[(Option<usize>, EvaluateParams)]) -> Result<CellRunner, ParamError> {
+        let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
+        CellRunner::comparing(&specs, &self.m1_pairs(planned))
+    }
+
     /// A cell's evaluations as its results show them, from the plan, their stored ids (if
     /// stored) and their statistics.
     fn cell_evaluations(
         &self,
         planned: &[(Option<usize>, EvaluateParams)],
-        weights: &[(Option<WeightsId>, QWeights)],
+        weights: &[RunModel],
         ids: &[Option<EvaluationId>],
         stats: Vec<BTreeMap<Method, MethodStats>>,
     ) -> Vec<CellEvaluation> {
@@ -46,7 +87,7 @@ impl StudyParams {
         cell: &CellRunner,
         target_dominated: &Rate,
         planned: &[(Option<usize>, EvaluateParams)],
-        weights: &[(Option<WeightsId>, QWeights)],
+        weights: &[RunModel],
         ids: &[Option<EvaluationId>],
     ) -> FinishedCell {
         let reports = cell.reports(target_dominated);
@@ -71,6 +112,7 @@ impl StudyParams {
             evaluation_id,
             methods: params.methods.clone(),
             weights_id,
+            learner: run.and_then(|r| r.learner()).map(str::to_string),
             train_seed: run.and_then(|r| r.train_seed()),
             trained_evader_speed: run.and_then(|r| r.trained_for_other_speed(params.game.evader_speed)),
             m1_run,
@@ -94,6 +136,9 @@ pub struct CellEvaluation {
     /// For M-1: its weights.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub weights_id: Option<WeightsId>,
+    /// For M-1 of a named learner: its name.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub learner: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub train_seed: Option<u64>,
     /// For stored M-1 weights trained for another evader speed than the cell's: that speed.
@@ -106,20 +151,32 @@ pub struct CellEvaluation {
     pub stats: BTreeMap<Method, MethodStats>,
 }
 
-/// One paired test of a cell.
+impl CellEvaluation {
+    /// How `method` of this evaluation is named in the results.
+    pub fn label(&self, method: Method) -> String {
+        method_label(method, self.learner.as_deref())
+    }
+}
+
+/// One paired test of a cell; `a` and `b` are method labels ([`method_label`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairedTest {
-    pub a: Method,
-    pub b: Method,
+    pub a: String,
+    pub b: String,
     pub outcome: Outcome,
     pub a_only: u64,
     pub b_only: u64,
     pub p_value: f64,
-    /// The training seed of the M-1 side, when one side is M-1.
+    /// The training seed of the M-1 side, when one side is M-1 (of both, when both are: two
+    /// learners are compared seed by seed).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub train_seed: Option<u64>,
+    /// The weights of the M-1 side (of `a`, when both sides are M-1).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub weights_id: Option<WeightsId>,
+    /// The weights of `b`, when both sides are M-1.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub b_weights_id: Option<WeightsId>,
 }
 
 /// The paired tests of a cell from its runner's counts.
@@ -129,15 +186,17 @@ fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<P
         .map(|c| {
             let m1_side: Option<Variant> = [c.a, c.b].into_iter().find(|v| v.method == Method::M1);
             let m1_evaluation = m1_side.map(|v| &evaluations[v.evaluation]);
+            let both_m1 = c.a.method == Method::M1 && c.b.method == Method::M1;
             PairedTest {
-                a: c.a.method,
-                b: c.b.method,
+                a: evaluations[c.a.evaluation].label(c.a.method),
+                b: evaluations[c.b.evaluation].label(c.b.method),
                 outcome: c.outcome,
                 a_only: c.a_only,
                 b_only: c.b_only,
                 p_value: c.p_value(),
                 train_seed: m1_evaluation.and_then(|e| e.train_seed),
                 weights_id: m1_evaluation.and_then(|e| e.weights_id),
+                b_weights_id: if both_m1 { evaluations[c.b.evaluation].weights_id } else { None },
             }
         })
         .collect()
@@ -155,9 +214,56 @@ pub struct CellResult {
     pub methods: Map<String, Value>,
     pub target_dominated: Option<Rate>,
     pub paired: Vec<PairedTest>,
+    /// What the M-1 trainings the cell plays cost, one per training run.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub training: Vec<TrainingCost>,
+}
+
+/// A training run's cost as stored with its weights (or measured by `pegq study`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunCost {
+    pub episodes: u64,
+    /// None for weights stored before training time was recorded.
+    pub seconds: Option<f64>,
+    pub converged: bool,
+}
+
+/// The cost of one M-1 training a cell plays.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingCost {
+    /// The method it plays as: `m1`, or `m1:NAME` for a named learner.
+    pub method: String,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub train_seed: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub weights_id: Option<WeightsId>,
+    pub episodes: u64,
+    pub seconds: Option<f64>,
+    pub converged: bool,
 }
 
 impl CellResult {
+    /// The result with the costs of its M-1 trainings; `cost_of(run)` gives run `run`'s cost
+    /// (None: not trained yet, or stored weights).
+    pub fn with_training(mut self, cost_of: impl Fn(usize) -> Option<RunCost>) -> Self {
+        self.training = self
+            .evaluations
+            .iter()
+            .filter_map(|e| {
+                let cost = cost_of(e.m1_run?)?;
+                Some(TrainingCost {
+                    method: e.label(Method::M1),
+                    train_seed: e.train_seed,
+                    weights_id: e.weights_id,
+                    episodes: cost.episodes,
+                    seconds: cost.seconds,
+                    converged: cost.converged,
+                })
+            })
+            .collect();
+        self
+    }
+
     /// A cell's result; its `methods` come from the evaluations' statistics.
     pub fn new(
         index: usize,
@@ -175,6 +281,7 @@ impl CellResult {
             evaluations,
             target_dominated,
             paired,
+            training: Vec::new(),
         }
     }
 }
@@ -198,23 +305,24 @@ fn pooled(stats: &[&MethodStats]) -> MethodStats {
     }
 }
 
-/// The `methods` object of a cell from its evaluations' statistics.
+/// The `methods` object of a cell from its evaluations' statistics: M-1 of each learner pools
+/// its training seeds (`m1`, or `m1:NAME`).
 fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
     let mut methods = Map::new();
-    let mut m1: Vec<&CellEvaluation> = Vec::new();
+    let mut m1: BTreeMap<String, Vec<&CellEvaluation>> = BTreeMap::new();
     for e in evaluations {
         for (method, stats) in &e.stats {
             if *method == Method::M1 {
-                m1.push(e);
+                m1.entry(e.label(Method::M1)).or_default().push(e);
             } else {
                 methods.insert(method.as_str().into(), serde_json::to_value(stats).expect("stats serialize"));
             }
         }
     }
-    if !m1.is_empty() {
-        let stats: Vec<&MethodStats> = m1.iter().map(|e| &e.stats[&Method::M1]).collect();
+    for (label, runs) in m1 {
+        let stats: Vec<&MethodStats> = runs.iter().map(|e| &e.stats[&Method::M1]).collect();
         let mut value = serde_json::to_value(pooled(&stats)).expect("stats serialize");
-        let per_seed: Vec<Value> = m1
+        let per_seed: Vec<Value> = runs
             .iter()
             .map(|e| {
                 let mut v = serde_json::to_value(&e.stats[&Method::M1]).expect("stats serialize");
@@ -230,7 +338,7 @@ fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
             "reached": spread(|s| s.reached.rate),
             "timeout": spread(|s| s.timeout.rate),
         });
-        methods.insert("m1".into(), value);
+        methods.insert(label, value);
     }
     methods
 }
@@ -275,7 +383,8 @@ pub fn cells_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> S
                 let opt = |v: Option<String>| v.unwrap_or_default();
                 let _ = write!(
                     out,
-                    ",{method},{},{},{},{}",
+                    ",{},{},{},{},{}",
+                    e.label(*method),
                     opt(e.train_seed.map(|s| s.to_string())),
                     opt(e.weights_id.map(|w| w.to_string())),
                     opt(e.evaluation_id.map(|id| id.to_string())),

@@ -79,7 +79,8 @@ fn studies_the_store_or_the_results_cannot_hold_are_refused() {
         assert_eq!(err.field, field, "{value}: {err}");
     }
     let twice = input(json!({"methods": ["m1", "m2"], "weights_ids": [3, 3], "episodes": 10})).unwrap();
-    let stored = [(WeightsId(3), QWeights([1.0; 4]), Some(0)), (WeightsId(3), QWeights([1.0; 4]), Some(0))];
+    let stored =
+        [(WeightsId(3), QWeights([1.0; 4]).into(), Some(0)), (WeightsId(3), QWeights([1.0; 4]).into(), Some(0))];
     assert_eq!(twice.resolve(&stored, u64::MAX).unwrap_err().field, "weights_ids");
     // M-1 alone is a study too.
     let alone = input(json!({"methods": ["m1"], "episodes": 10, "train": {"seeds": 2}})).unwrap();
@@ -93,11 +94,13 @@ fn stored_weights_serve_every_cell_and_csv_quotes_lists() {
     let study = input(json!({"methods": ["m1", "m2"], "weights_ids": [3, 4], "episodes": 10,
         "vary": {"pursuer_speeds": [[1.0, 1.2], [1.1, 1.1]], "pursuers": [2]}}))
     .unwrap();
-    let stored = [(WeightsId(3), QWeights([1.0; 4]), Some(0)), (WeightsId(4), QWeights([2.0; 4]), Some(1))];
+    let stored =
+        [(WeightsId(3), QWeights([1.0; 4]).into(), Some(0)), (WeightsId(4), QWeights([2.0; 4]).into(), Some(1))];
     let params = study.resolve(&stored, u64::MAX).unwrap();
     assert_eq!(params.cell(1).unwrap().m1_runs, vec![0, 1]);
     let stats = crate::engine::stats::StatsAccumulator::default().stats();
     let evaluations = vec![CellEvaluation {
+        learner: None,
         evaluation_id: Some(EvaluationId(9)),
         methods: vec![Method::M2],
         weights_id: None,
@@ -112,4 +115,61 @@ fn stored_weights_serve_every_cell_and_csv_quotes_lists() {
     assert!(lines[0].starts_with("cell,pursuer_speeds,pursuers,method,"), "{}", lines[0]);
     assert!(lines[1].starts_with("1,\"[1.1,1.1]\",2,m2,,,9,0,"), "{}", lines[1]);
     assert_eq!(lines[0].split(',').count(), lines[1].replace("\"[1.1,1.1]\"", "x").split(',').count());
+}
+
+#[test]
+fn learners_and_training_sweeps_plan_a_run_per_learner_setting_and_seed() {
+    let study = input(json!({"methods": ["m1", "m2"], "episodes": 10,
+        "learners": {"linear": {}, "mlp": {"q": "mlp", "hidden": [8]}},
+        "train": {"seeds": 2, "episodes": 20}, "vary": {"train.capture_radius": [0.01, 0.05], "pursuers": [2, 3]}}))
+    .unwrap();
+    let params = study.resolve(&[], u64::MAX).unwrap();
+    assert_eq!(params.cells, 4);
+    // 2 learners x 2 training settings x 2 seeds (one evader speed).
+    assert_eq!(params.m1_runs.len(), 8);
+    let cell = params.cell(1).unwrap();
+    assert_eq!(Value::Object(cell.setting.clone()), json!({"pursuers": 2, "train.capture_radius": 0.05}));
+    // The training setting trains M-1; the cell's games keep the evaluation's capture radius.
+    assert_eq!(cell.base.as_ref().unwrap().game.capture_radius, 0.01);
+    assert_eq!(cell.m1_runs.len(), 4);
+    for &r in &cell.m1_runs {
+        let M1Run::Trained { params: train, learner, train_seed, .. } = &params.m1_runs[r] else { panic!() };
+        assert_eq!(train.game.capture_radius, 0.05);
+        assert_eq!(train.episodes, 20);
+        let is_mlp = train.q == crate::engine::training::QFamily::Mlp;
+        assert_eq!(is_mlp, learner.as_deref() == Some("mlp"), "run {r}: {learner:?}");
+        assert!(*train_seed < 2);
+    }
+    // Each learner is compared with the other on the runs of the same seed.
+    let weights: Vec<_> = params.m1_runs.iter().map(|_| (None, QWeights([1.0; 4]).into())).collect();
+    let planned = cell.evaluations(&weights).unwrap();
+    let pairs = params.m1_pairs(&planned);
+    assert_eq!(pairs.len(), 2);
+    for (i, j) in pairs {
+        let run = |k: usize| &params.m1_runs[planned[k].0.unwrap()];
+        assert_eq!(run(i).train_seed(), run(j).train_seed());
+        assert_ne!(run(i).learner(), run(j).learner());
+    }
+    assert_eq!(method_label(Method::M1, Some("mlp")), "m1:mlp");
+    assert_eq!(display_label("m1:mlp"), "M-1:mlp");
+    let json = serde_json::to_value(&params).unwrap();
+    assert_eq!(serde_json::from_value::<StudyParams>(json).unwrap(), params);
+
+    let cases = [
+        (json!({"learners": {"a b": {}}}), "learners.a b"),
+        (json!({"learners": {"x": {"seed": 3}}}), "learners.x"),
+        (json!({"learners": {"x": {"hidden": [8]}}}), "learners.x.hidden"),
+        (json!({"learners": {"x": {"colour": 1}}}), "learners.x.colour"),
+        (json!({"learners": {"x": {}}, "methods": ["m2"]}), "learners"),
+        (json!({"vary": {"train.seed": [1, 2]}}), "vary.train.seed"),
+        (json!({"vary": {"train.gird": [1, 2]}}), "vary.train.gird"),
+        (json!({"vary": {"train.capture_radius": [0.01, -1.0]}}), "vary.train.capture_radius"),
+        (json!({"vary": {"train.episodes": [10]}, "methods": ["m2"]}), "vary"),
+        (json!({"vary": {"train.episodes": [10]}, "methods": ["m1"], "weights_ids": [3]}), "weights_ids"),
+    ];
+    for (value, field) in cases {
+        let stored = [(WeightsId(3), QWeights([1.0; 4]).into(), Some(0))];
+        let err = input(value.clone()).and_then(|s| s.resolve(&stored, u64::MAX)).unwrap_err();
+        assert_eq!(err.field, field, "{value}: {err}");
+    }
 }

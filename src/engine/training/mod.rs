@@ -281,6 +281,17 @@ pub struct TrainingResult {
     pub log: Vec<EpisodeLog>,
 }
 
+impl TrainingResult {
+    /// The linear weights, when the Q-function is linear (a network has none).
+    pub fn linear_weights(&self) -> Option<QWeights> {
+        match self.q.as_ref().map(|m| &m.q) {
+            None => Some(self.w),
+            Some(super::q::QFunction::Linear(w)) => Some(*w),
+            Some(super::q::QFunction::Mlp(_)) => None,
+        }
+    }
+}
+
 /// Outcome counts and returns of a training log.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainingSummary {

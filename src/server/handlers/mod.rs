@@ -25,7 +25,7 @@ pub(super) mod pictures {
         find_evaluation, parse_cursor as parse_episode_cursor, rates_picture, trajectory_picture,
     };
     pub(in crate::server) use super::studies::{cells as study_cells, find_study, heatmap_picture, plot_picture};
-    pub(in crate::server) use super::weights::{curve_picture, find_weights};
+    pub(in crate::server) use super::weights::{curve_picture, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
 }
 

@@ -10,7 +10,7 @@ use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
-use crate::domain::study::{cells_csv, CellResult, PairedTest};
+use crate::domain::study::{cells_csv, CellResult, PairedTest, RunCost};
 use crate::domain::StudyId;
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
@@ -53,6 +53,13 @@ pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> A
     }
     let finished: BTreeMap<usize, Value> =
         state.store.study_cells(study.id).await?.into_iter().map(|c| (c.cell, c.paired)).collect();
+    let costs: BTreeMap<usize, RunCost> = state
+        .store
+        .weights_of_job(study.job_id)
+        .await?
+        .into_iter()
+        .map(|w| (w.run as usize, RunCost { episodes: w.episodes, seconds: w.seconds, converged: w.converged }))
+        .collect();
     let mut cells = Vec::with_capacity(study.params.cells);
     for index in 0..study.params.cells {
         let mut evaluations = Vec::new();
@@ -68,7 +75,8 @@ pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> A
             None => Vec::new(),
         };
         let done = finished.contains_key(&index);
-        cells.push(CellResult::new(index, study.params.setting(index), done, evaluations, target_dominated, paired));
+        let cell = CellResult::new(index, study.params.setting(index), done, evaluations, target_dominated, paired);
+        cells.push(cell.with_training(|run| costs.get(&run).copied()));
     }
     Ok(cells)
 }

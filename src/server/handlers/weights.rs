@@ -6,25 +6,44 @@ use serde_json::{json, Value};
 
 use super::{cursor_id, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::WeightsId;
-use crate::engine::training::Schedule;
+use crate::engine::q::QFunction;
+use crate::engine::training::{Schedule, STEP_SIZE_FLOOR};
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::WeightsRecord;
 
+/// A weights record as the API serves it: `w` for a linear Q-function, `q` for every learner
+/// but the paper's, and the episode at which the step size vanished.
 pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
-    json!({
+    let mut object = json!({
         "id": w.id,
         "job_id": w.job_id,
-        "w": w.w,
         "params": w.params,
         "converged": w.converged,
+        "step_size_vanished_at": step_size_vanished_at(w),
+        "step_size_floor": STEP_SIZE_FLOOR,
         "partial": w.partial,
         "episodes": w.episodes,
         "last_delta_w": w.last_delta_w,
+        "seconds": w.seconds,
         "summary": w.summary,
         "created_at": w.created_at,
-    })
+    });
+    let model = w.model();
+    if let QFunction::Linear(linear) = model.q {
+        object["w"] = json!(linear.0);
+    }
+    if let Some(q) = &w.q {
+        object["q"] = serde_json::to_value(q).expect("models serialize");
+    }
+    object
+}
+
+/// The first episode of a stored run whose learning rate was below [`STEP_SIZE_FLOOR`], from
+/// its parameters (so rows stored before it was recorded have it too).
+pub(in crate::server) fn step_size_vanished_at(w: &WeightsRecord) -> Option<u64> {
+    schedule_of(&w.params)?.first_below(STEP_SIZE_FLOOR, w.episodes)
 }
 
 pub async fn list_weights(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {

@@ -7,6 +7,7 @@ use axum::extract::{Path, State};
 use serde_json::Value;
 
 use super::{Page, PageResult};
+use crate::domain::study::display_label;
 use crate::domain::{JobId, JobKind, JobSpec, JobStatus};
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
@@ -302,9 +303,13 @@ pub async fn episode_page(
 struct WeightsPage {
     id: i64,
     job: JobRow,
-    w: String,
+    /// The linear weights, or the learned Q-function in a line.
+    q_label: &'static str,
+    q: String,
     episodes: u64,
     converged: bool,
+    step_size_vanished_at: String,
+    seconds: String,
     partial: bool,
     last_delta_w: String,
     setting: Vec<(String, String)>,
@@ -318,9 +323,18 @@ pub async fn weights_page(State(state): State<AppState>, Path(id): Path<String>,
     let page = WeightsPage {
         id: w.id.0,
         job: job_row(&state, w.job_id).await?,
-        w: serde_json::to_string(&w.w).map_err(ApiError::internal)?,
+        q_label: if w.q.is_some() { "Q-function" } else { "w" },
+        q: match &w.q {
+            Some(model) => crate::report::describe_q(model),
+            None => serde_json::to_string(&w.w).map_err(ApiError::internal)?,
+        },
         episodes: w.episodes,
         converged: w.converged,
+        step_size_vanished_at: match pictures::step_size_vanished_at(&w) {
+            Some(n) => format!("episode {n} (alpha below {:e} from then on)", crate::engine::training::STEP_SIZE_FLOOR),
+            None => "never".into(),
+        },
+        seconds: w.seconds.map_or_else(|| "not recorded".into(), |s| format!("{s:.2} s")),
         partial: w.partial,
         last_delta_w: format!("{:.3e}", w.last_delta_w),
         setting: setting_of(&w.params),
@@ -339,8 +353,8 @@ struct CellRow {
 
 struct TestRow {
     cell: usize,
-    a: &'static str,
-    b: &'static str,
+    a: String,
+    b: String,
     outcome: &'static str,
     a_only: u64,
     b_only: u64,
@@ -409,8 +423,8 @@ pub async fn study_page(State(state): State<AppState>, Path(id): Path<String>, m
         .flat_map(|c| {
             c.paired.iter().map(|t| TestRow {
                 cell: c.index,
-                a: t.a.label(),
-                b: t.b.label(),
+                a: display_label(&t.a),
+                b: display_label(&t.b),
                 outcome: t.outcome.as_str(),
                 a_only: t.a_only,
                 b_only: t.b_only,
