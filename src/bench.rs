@@ -9,9 +9,11 @@ use serde::{Deserialize, Serialize};
 use crate::engine::dynamics::GameState;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator};
 use crate::engine::params::{GameSpec, ParamError};
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::q::{Activation, QModel};
 use crate::engine::rng::{stream, Stream};
+use crate::engine::training::{train, QFamily, TrainingSpec};
 
 /// What to measure.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,12 +24,15 @@ pub struct BenchSpec {
     pub decisions: usize,
     /// Episodes per throughput run (N = 5).
     pub episodes: u64,
-    pub weights: QWeights,
+    /// What M-1 plays in the cost study: the paper's weights, or any learned Q-function.
+    pub weights: QModel,
     pub seed: u64,
+    /// Training episodes of each learner in the learner comparison (0: no comparison).
+    pub learner_training_episodes: u64,
 }
 
 impl BenchSpec {
-    pub fn standard(weights: QWeights) -> Self {
+    pub fn standard(weights: QModel) -> Self {
         Self {
             pursuers: vec![1, 2, 3, 5, 10, 20, 50],
             methods: vec![Method::M1, Method::M2, Method::M3],
@@ -35,8 +40,28 @@ impl BenchSpec {
             episodes: 200,
             weights,
             seed: 1,
+            learner_training_episodes: 2000,
         }
     }
+}
+
+/// The learners compared: the paper's linear Q and a [32, 32] network of each activation.
+pub const BENCH_LEARNERS: [(&str, QFamily, Option<Activation>); 3] = [
+    ("linear", QFamily::Linear, None),
+    ("mlp [32, 32] relu", QFamily::Mlp, Some(Activation::Relu)),
+    ("mlp [32, 32] tanh", QFamily::Mlp, Some(Activation::Tanh)),
+];
+
+/// One learner's costs: its M-1 decision at N = 5 and a training run in the paper's setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LearnerTiming {
+    pub learner: String,
+    pub decision_median_us: f64,
+    pub decision_p90_us: f64,
+    pub training_episodes: u64,
+    pub training_s: f64,
+    /// The training time over the linear learner's.
+    pub training_vs_linear: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -59,6 +84,8 @@ pub struct Throughput {
 pub struct BenchReport {
     pub decision: Vec<DecisionTiming>,
     pub throughput: Vec<Throughput>,
+    #[serde(default)]
+    pub learners: Vec<LearnerTiming>,
 }
 
 fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes: u64) -> EvaluationSpec {
@@ -68,7 +95,7 @@ fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes:
         episodes,
         seed: spec.seed,
         pursuit: PursuitPolicy::Relay,
-        weights: Some(spec.weights.into()),
+        weights: Some(spec.weights.clone()),
         initial_conditions: None,
     }
 }
@@ -101,6 +128,33 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
+/// The median and 90th percentile of one decision of `method` (playing `weights`) on every
+/// state, in microseconds.
+fn time_decisions(
+    evaluator: &Evaluator,
+    states: &[GameState],
+    method: Method,
+    weights: &QModel,
+    seed: u64,
+) -> Result<(f64, f64), ParamError> {
+    let mut policy = method.policy(Some(weights))?;
+    let mut rng = stream(seed, 0, Stream::Actions);
+    // Warm caches and branch predictors.
+    for s in states.iter().take(200) {
+        policy.decide(evaluator.game(), s, &mut rng);
+    }
+    let mut micros: Vec<f64> = states
+        .iter()
+        .map(|s| {
+            let started = Instant::now();
+            std::hint::black_box(policy.decide(evaluator.game(), std::hint::black_box(s), &mut rng));
+            started.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    micros.sort_by(f64::total_cmp);
+    Ok((quantile(&micros, 0.5), quantile(&micros, 0.9)))
+}
+
 /// Time one decision of each method on every state, one core.
 pub fn decision_timings(spec: &BenchSpec) -> Result<Vec<DecisionTiming>, ParamError> {
     let mut out = Vec::new();
@@ -108,28 +162,45 @@ pub fn decision_timings(spec: &BenchSpec) -> Result<Vec<DecisionTiming>, ParamEr
         let (evaluator, states) =
             real_states(GameSpec { pursuers: n, ..GameSpec::paper_table1() }, spec.decisions, spec.seed)?;
         for &method in &spec.methods {
-            let mut policy = method.policy(Some(&spec.weights.into()))?;
-            let mut rng = stream(spec.seed, 0, Stream::Actions);
-            // Warm caches and branch predictors.
-            for s in states.iter().take(200) {
-                policy.decide(evaluator.game(), s, &mut rng);
-            }
-            let mut micros: Vec<f64> = states
-                .iter()
-                .map(|s| {
-                    let started = Instant::now();
-                    std::hint::black_box(policy.decide(evaluator.game(), std::hint::black_box(s), &mut rng));
-                    started.elapsed().as_secs_f64() * 1e6
-                })
-                .collect();
-            micros.sort_by(f64::total_cmp);
-            out.push(DecisionTiming {
-                method,
-                pursuers: n,
-                median_us: quantile(&micros, 0.5),
-                p90_us: quantile(&micros, 0.9),
-            });
+            let (median_us, p90_us) = time_decisions(&evaluator, &states, method, &spec.weights, spec.seed)?;
+            out.push(DecisionTiming { method, pursuers: n, median_us, p90_us });
         }
+    }
+    Ok(out)
+}
+
+/// Each of [`BENCH_LEARNERS`] trained in the paper's setting (seed 0, the paper's schedule)
+/// and timed, then its M-1 decision timed at N = 5, one core.
+pub fn learner_timings(spec: &BenchSpec) -> Result<Vec<LearnerTiming>, ParamError> {
+    if spec.learner_training_episodes == 0 {
+        return Ok(Vec::new());
+    }
+    let (evaluator, states) =
+        real_states(GameSpec { pursuers: 5, ..GameSpec::paper_table1() }, spec.decisions, spec.seed)?;
+    let mut out: Vec<LearnerTiming> = Vec::new();
+    for (name, q, activation) in BENCH_LEARNERS {
+        let training = TrainingSpec {
+            episodes: spec.learner_training_episodes,
+            max_episodes: Some(spec.learner_training_episodes),
+            q,
+            hidden: activation.map(|_| vec![32, 32]),
+            activation,
+            ..TrainingSpec::paper()
+        };
+        let started = Instant::now();
+        let result = train(&training, |_| {})?;
+        let training_s = started.elapsed().as_secs_f64();
+        let model = result.q.unwrap_or_else(|| result.w.into());
+        let (decision_median_us, decision_p90_us) = time_decisions(&evaluator, &states, Method::M1, &model, spec.seed)?;
+        let linear_s = out.first().map_or(training_s, |l| l.training_s);
+        out.push(LearnerTiming {
+            learner: name.to_string(),
+            decision_median_us,
+            decision_p90_us,
+            training_episodes: result.episodes,
+            training_s,
+            training_vs_linear: training_s / linear_s,
+        });
     }
     Ok(out)
 }
@@ -167,7 +238,11 @@ pub fn throughput(spec: &BenchSpec) -> Result<Vec<Throughput>, ParamError> {
 }
 
 pub fn run(spec: &BenchSpec) -> Result<BenchReport, ParamError> {
-    Ok(BenchReport { decision: decision_timings(spec)?, throughput: throughput(spec)? })
+    Ok(BenchReport {
+        decision: decision_timings(spec)?,
+        throughput: throughput(spec)?,
+        learners: learner_timings(spec)?,
+    })
 }
 
 /// The report as text tables.
@@ -209,12 +284,28 @@ pub fn render(report: &BenchReport) -> String {
         let _ =
             writeln!(out, "{:>8}{:>9}{:>14.0}{:>14.1}", t.method.label(), t.threads, t.stages_per_s, t.episodes_per_s);
     }
+    if let Some(first) = report.learners.first() {
+        let _ = writeln!(
+            out,
+            "\nLearners: M-1's decision at N = 5 (microseconds, one core) and a {}-episode training run in the paper's setting:",
+            first.training_episodes
+        );
+        let _ = writeln!(out, "{:>20}{:>10}{:>8}{:>12}{:>12}", "learner", "median", "p90", "training s", "vs linear");
+        for l in &report.learners {
+            let _ = writeln!(
+                out,
+                "{:>20}{:>10.2}{:>8.2}{:>12.3}{:>11.1}x",
+                l.learner, l.decision_median_us, l.decision_p90_us, l.training_s, l.training_vs_linear
+            );
+        }
+    }
     out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::policy::QWeights;
 
     #[test]
     fn a_small_bench_covers_every_method_and_size() {
@@ -223,15 +314,20 @@ mod tests {
             methods: vec![Method::M1, Method::M2, Method::M3],
             decisions: 50,
             episodes: 4,
-            weights: QWeights([1.0, 1.0, 1.0, 1.0]),
+            weights: QWeights([1.0, 1.0, 1.0, 1.0]).into(),
             seed: 0,
+            learner_training_episodes: 5,
         };
         let report = run(&spec).unwrap();
         assert_eq!(report.decision.len(), 6);
         assert!(report.decision.iter().all(|d| d.median_us > 0.0 && d.p90_us >= d.median_us));
         assert!(report.throughput.iter().all(|t| t.stages_per_s > 0.0 && t.episodes_per_s > 0.0));
+        assert_eq!(report.learners.len(), 3);
+        assert!(report.learners.iter().all(|l| l.decision_median_us > 0.0 && l.training_s > 0.0));
+        assert_eq!(report.learners[0].training_vs_linear, 1.0);
         let text = render(&report);
         assert!(text.contains("M-2 median") && text.contains("stages/s"), "{text}");
+        assert!(text.contains("mlp [32, 32] tanh") && text.contains("vs linear"), "{text}");
         let json = serde_json::to_value(&report).unwrap();
         assert_eq!(json["decision"][0]["method"], "m1");
         assert!(json["throughput"][0]["threads"].as_u64().unwrap() >= 1);

@@ -10,12 +10,14 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::domain::params::LearnerInput;
 use crate::domain::study::{CellResult, M1Run as StudyRun, RunCost, RunModel, StudyParams};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
 use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
+use crate::engine::q::QModel;
 use crate::engine::stats::{MethodStats, Spread};
 use crate::engine::training::{train, TrainingSpec};
 
@@ -94,6 +96,9 @@ pub struct ReproduceSpec {
     /// How training and evaluation games detect capture and arrival.
     #[serde(default)]
     pub capture_check: CaptureCheck,
+    /// M-1's learner (unset: the paper's).
+    #[serde(default, skip_serializing_if = "LearnerInput::is_unset")]
+    pub learner: LearnerInput,
 }
 
 impl Default for ReproduceSpec {
@@ -104,6 +109,7 @@ impl Default for ReproduceSpec {
             train_seeds: 1,
             training_episodes: 2000,
             capture_check: CaptureCheck::default(),
+            learner: LearnerInput::default(),
         }
     }
 }
@@ -112,7 +118,11 @@ impl Default for ReproduceSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct M1Run {
     pub training_seed: u64,
+    /// The linear weights (zeros for a network, see `q`).
     pub w: [f64; 4],
+    /// The learned Q-function of any learner but the paper's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q: Option<QModel>,
     pub converged: bool,
     pub training_episodes: u64,
     pub stats: MethodStats,
@@ -137,15 +147,17 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
     if spec.train_seeds == 0 {
         return Err(ParamError::new("train_seeds", "must be at least 1"));
     }
-    let training = |seed: u64| TrainingSpec {
-        game: GameSpec {
-            evader_speed: table.training_evader_speed,
-            capture_check: spec.capture_check,
-            ..GameSpec::paper_training()
-        },
-        episodes: spec.training_episodes,
-        seed,
-        ..TrainingSpec::paper()
+    let training = |seed: u64| {
+        spec.learner.over(TrainingSpec {
+            game: GameSpec {
+                evader_speed: table.training_evader_speed,
+                capture_check: spec.capture_check,
+                ..GameSpec::paper_training()
+            },
+            episodes: spec.training_episodes,
+            seed,
+            ..TrainingSpec::paper()
+        })
     };
     let evaluation = |methods: Vec<Method>, weights| EvaluationSpec {
         game: GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() },
@@ -168,11 +180,13 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
         .into_iter()
         .enumerate()
         .map(|(k, result)| {
-            let evaluator = Evaluator::new(&evaluation(vec![Method::M1], Some(result.w.into())))?;
+            let model = result.q.clone().unwrap_or_else(|| result.w.into());
+            let evaluator = Evaluator::new(&evaluation(vec![Method::M1], Some(model)))?;
             let report = evaluator.run(|_| ControlFlow::Continue(()));
             Ok(M1Run {
                 training_seed: spec.seed + k as u64,
                 w: result.w.0,
+                q: result.q,
                 converged: result.converged,
                 training_episodes: result.episodes,
                 stats: report.methods[&Method::M1].clone(),
@@ -224,8 +238,64 @@ pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyP
             "capture_check": spec.capture_check,
         },
     });
+    let mut input = input;
+    if let serde_json::Value::Object(learner) = serde_json::to_value(&spec.learner).expect("learners serialize") {
+        input["train"].as_object_mut().expect("an object").extend(learner);
+    }
     let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
     crate::domain::study::StudyInput::from_json(object)?.resolve(&[], u64::MAX)
+}
+
+/// The study that plays `table` with named `learners` (as a study's `learners` object): each
+/// trained `train_seeds` times at the table's training speed (with the reproduction's
+/// training episodes unless the learner says otherwise) and playing as `m1:NAME`, beside M-2
+/// and M-3 on the same games.
+pub fn learners_study(
+    table: &PaperTable,
+    spec: &ReproduceSpec,
+    learners: &serde_json::Map<String, serde_json::Value>,
+) -> Result<StudyParams, ParamError> {
+    if spec.train_seeds == 0 {
+        return Err(ParamError::new("train_seeds", "must be at least 1"));
+    }
+    if learners.is_empty() {
+        return Err(ParamError::new("learners", "name at least one learner"));
+    }
+    let game = serde_json::to_value(GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() })
+        .expect("game specs serialize");
+    let input = serde_json::json!({
+        "name": table.name,
+        "episodes": spec.episodes,
+        "seed": spec.seed,
+        "methods": ["m1", "m2", "m3"],
+        "game": game,
+        "learners": learners,
+        "train": {
+            "seeds": spec.train_seeds,
+            "seed": spec.seed,
+            "episodes": spec.training_episodes,
+            "evader_speed": table.training_evader_speed,
+            "capture_check": spec.capture_check,
+        },
+    });
+    let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
+    crate::domain::study::StudyInput::from_json(object)?.resolve(&[], u64::MAX)
+}
+
+/// Tables I and II with every learner beside the paper (`pegq reproduce --learners`).
+pub fn reproduce_learners(
+    spec: &ReproduceSpec,
+    learners: &serde_json::Map<String, serde_json::Value>,
+    mut on_progress: impl FnMut(&str, u64, u64),
+) -> Result<Vec<ReadingsTable>, ParamError> {
+    paper_tables()
+        .into_iter()
+        .map(|table| {
+            let study = learners_study(&table, spec, learners)?;
+            let cells = run_study(&study, |done, total| on_progress(table.name, done, total))?;
+            Ok(ReadingsTable { table, spec: study, cells })
+        })
+        .collect()
 }
 
 /// Tables I and II under every pursuit law (`pegq reproduce --readings`).

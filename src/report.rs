@@ -191,14 +191,14 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
         out.push('\n');
     }
     for run in &result.m1_runs {
+        let q = match &run.q {
+            Some(model) => describe_q(model),
+            None => format!("w = [{:.4}, {:.4}, {:.4}, {:.4}]", run.w[0], run.w[1], run.w[2], run.w[3]),
+        };
         let _ = writeln!(
             out,
-            "  M-1 training seed {}: w = [{:.4}, {:.4}, {:.4}, {:.4}], {} after {} episodes",
+            "  M-1 training seed {}: {q}, {} after {} episodes",
             run.training_seed,
-            run.w[0],
-            run.w[1],
-            run.w[2],
-            run.w[3],
             if run.converged { "converged" } else { "not converged" },
             run.training_episodes
         );
@@ -340,6 +340,89 @@ pub fn readings_table(readings: &crate::experiments::ReadingsTable) -> String {
                 "    {law:<17} {outcome:<9} M-1 better on {better}, worse on {worse} of {} seeds (p < 0.05; largest p {largest_p:.2e})",
                 counts.len()
             );
+        }
+    }
+    out
+}
+
+/// `pegq reproduce --learners`: for each table, the paper's figures, then M-2, M-3 and every
+/// learner's M-1 (pooled over its training seeds, with the spread over seeds and the training
+/// cost), then every pair of learners by the paired test, seed by seed.
+pub fn learners_table(readings: &crate::experiments::ReadingsTable) -> String {
+    use crate::domain::study::display_label;
+    let table = &readings.table;
+    let mut out = String::new();
+    let Some(cell) = readings.cells.first() else { return out };
+    let seeds = readings.spec.m1_runs.iter().filter_map(|r| r.train_seed()).collect::<std::collections::BTreeSet<_>>();
+    let _ = writeln!(
+        out,
+        "{} (arena {}, {} episodes, seed {}; each learner trained with {} seed(s) at v_e = {})",
+        table.name,
+        table.evaluation.grid,
+        readings.spec.episodes,
+        readings.spec.seed,
+        seeds.len(),
+        table.training_evader_speed
+    );
+    let paper: Vec<String> = table.paper.iter().map(|(m, c, r)| format!("{} {c:.2}% / {r:.2}%", m.label())).collect();
+    let _ = writeln!(out, "  paper, captured / reached: {}", paper.join(", "));
+    let _ = writeln!(
+        out,
+        "  {:<20}{:>26}{:>26}{:>24}  training",
+        "method", "captured [95% CI]", "reached [95% CI]", "per seed: sd capt/reach"
+    );
+    for (label, stats) in &cell.methods {
+        let rate =
+            |key: &str| serde_json::from_value::<Rate>(stats[key].clone()).map(|r| percent(&r)).unwrap_or_default();
+        let spread = |key: &str| stats["spread"][key]["sd"].as_f64().map(|sd| format!("{:.2}", 100.0 * sd));
+        let per_seed = match (spread("captured"), spread("reached")) {
+            (Some(c), Some(r)) => format!("{c} / {r}"),
+            _ => "-".into(),
+        };
+        let runs: Vec<_> = cell.training.iter().filter(|t| &t.method == label).collect();
+        let training = if runs.is_empty() {
+            String::new()
+        } else {
+            let episodes: u64 = runs.iter().map(|t| t.episodes).sum();
+            let seconds: f64 = runs.iter().filter_map(|t| t.seconds).sum();
+            let converged = runs.iter().filter(|t| t.converged).count();
+            format!(
+                "{} episodes/run, {seconds:.1} s in all, {converged}/{} converged",
+                episodes / runs.len() as u64,
+                runs.len()
+            )
+        };
+        let _ = writeln!(
+            out,
+            "  {:<20}{:>26}{:>26}{per_seed:>24}  {training}",
+            display_label(label),
+            rate("captured"),
+            rate("reached")
+        );
+    }
+    let learners: Vec<&String> = cell.methods.keys().filter(|k| k.starts_with("m1:")).collect();
+    if learners.len() > 1 {
+        let _ = writeln!(out, "  learner against learner on the same games, seed by seed (exact McNemar, p < 0.05):");
+    }
+    for (i, a) in learners.iter().enumerate() {
+        for b in &learners[i + 1..] {
+            for outcome in ["captured", "reached"] {
+                let tests: Vec<_> =
+                    cell.paired.iter().filter(|t| &&t.a == a && &&t.b == b && t.outcome.as_str() == outcome).collect();
+                let more = tests.iter().filter(|t| t.p_value < 0.05 && t.a_only > t.b_only).count();
+                let fewer = tests.iter().filter(|t| t.p_value < 0.05 && t.a_only < t.b_only).count();
+                let (a_only, b_only) = tests.iter().fold((0, 0), |(x, y), t| (x + t.a_only, y + t.b_only));
+                let _ = writeln!(
+                    out,
+                    "    {} vs {} {outcome}: {} more often in {more} of {} seeds, less often in {fewer}; games {} only {a_only}, {} only {b_only}",
+                    display_label(a),
+                    display_label(b),
+                    display_label(a),
+                    tests.len(),
+                    display_label(a),
+                    display_label(b),
+                );
+            }
         }
     }
     out

@@ -385,9 +385,21 @@ fn eval_and_bench_draw_their_pictures() {
         doc.descendants().filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some("#4DAF4A")).count();
     assert_eq!(evader_paths, 2, "one panel per method");
     let cost = dir.path().join("cost.svg");
-    let out =
-        pegq(&["bench", "--decisions", "20", "--episodes", "2", "--pursuers", "1,3", "--svg", cost.to_str().unwrap()]);
+    let out = pegq(&[
+        "bench",
+        "--decisions",
+        "20",
+        "--episodes",
+        "2",
+        "--pursuers",
+        "1,3",
+        "--learner-episodes",
+        "30",
+        "--svg",
+        cost.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("mlp [32, 32] relu") && stdout(&out).contains("vs linear"), "{}", stdout(&out));
     let text = std::fs::read_to_string(&cost).unwrap();
     roxmltree::Document::parse(&text).expect("an SVG document");
     assert!(text.contains("M-1") && text.contains("M-2") && text.contains("M-3"));
@@ -450,6 +462,12 @@ fn a_network_trains_reproducibly_and_m1_plays_it_from_the_file() {
     assert!(out.status.success(), "{}", stderr(&out));
     let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
     assert_eq!(v["methods"]["m1"]["episodes"], 20);
+    // pegq bench times M-1 playing the network.
+    let args = ["--decisions", "20", "--episodes", "2", "--pursuers", "3", "--learner-episodes", "0", "--json"];
+    let out = pegq(&[&["bench", "--weights", a.to_str().unwrap()][..], &args].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert!(v["decision"][0]["median_us"].as_f64().unwrap() > 0.0 && v["learners"] == serde_json::json!([]));
 
     for (flag, value) in
         [("--hidden", "0"), ("--replay", "10,20"), ("--reward-clip", "-1"), ("--activation", "sigmoid")]
@@ -458,5 +476,46 @@ fn a_network_trains_reproducibly_and_m1_plays_it_from_the_file() {
         assert!(!out.status.success(), "{flag} {value}");
         assert!(stderr(&out).contains(flag), "{flag}: {}", stderr(&out));
     }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn reproduce_plays_both_tables_with_every_learner_beside_the_paper() {
+    let dir = temp_dir("learners");
+    let file = dir.join("learners.json");
+    std::fs::write(&file, r#"{"learners": {"linear": {}, "mlp": {"q": "mlp", "hidden": [4], "alpha": 0.01}}}"#)
+        .unwrap();
+    let args = ["reproduce", "--learners", file.to_str().unwrap(), "--train-seeds", "2", "--episodes", "100"];
+    let args = [&args[..], &["--training-episodes", "20", "--quiet"]].concat();
+    let out = pegq(&[&args[..], &["--json"]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let tables: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(tables.as_array().unwrap().len(), 2);
+    for table in tables.as_array().unwrap() {
+        let cell = &table["cells"][0];
+        let methods: Vec<&String> = cell["methods"].as_object().unwrap().keys().collect();
+        assert_eq!(methods, ["m1:linear", "m1:mlp", "m2", "m3"]);
+        let learner_tests =
+            cell["paired"].as_array().unwrap().iter().filter(|t| t["a"] == "m1:linear" && t["b"] == "m1:mlp");
+        assert_eq!(learner_tests.count(), 4, "2 seeds x 2 outcomes");
+        assert_eq!(cell["training"].as_array().unwrap().len(), 4);
+    }
+    let out = pegq(&args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert!(text.contains("Table I") && text.contains("Table II") && text.contains("paper, captured / reached"));
+    assert!(text.contains("M-1:mlp") && text.contains("M-1:linear vs M-1:mlp captured"), "{text}");
+    // The file names the learners: no learner flags beside it; a file without learners is refused.
+    let out = pegq(&[&args[..], &["--q", "mlp"]].concat());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--learners"), "{}", stderr(&out));
+    std::fs::write(&file, "[1, 2]").unwrap();
+    let out = pegq(&args);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("object of named learners"), "{}", stderr(&out));
+    std::fs::write(&file, r#"{"x": {"hidden": [4]}}"#).unwrap();
+    let out = pegq(&args);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("learners.x.hidden"), "{}", stderr(&out));
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -20,9 +20,14 @@ pub struct BenchArgs {
     /// Numbers of pursuers (comma separated).
     #[arg(long, value_delimiter = ',', default_value = "1,2,3,5,10,20,50")]
     pursuers: Vec<usize>,
-    /// M-1's weights [trained with the paper's defaults, seed 0].
+    /// M-1's weights or network (as `pegq train --out` writes them) [trained with the
+    /// paper's defaults, seed 0].
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// Training episodes of each learner compared (linear, [32, 32] relu and tanh networks);
+    /// 0 skips the comparison.
+    #[arg(long, default_value_t = 2000)]
+    learner_episodes: u64,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -33,15 +38,14 @@ pub struct BenchArgs {
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let weights = match &args.weights {
-        Some(path) => read_weights(path)?.papers_weights().ok_or_else(|| {
-            Failure::Usage(format!("--weights: {} holds a network; pegq bench times the paper's linear M-1 (networks: cargo bench --bench engine -- mlp)", path.display()))
-        })?,
-        None => train(&TrainingSpec::paper(), |_| {})?.w,
+        Some(path) => read_weights(path)?,
+        None => train(&TrainingSpec::paper(), |_| {})?.w.into(),
     };
     let spec = BenchSpec {
         pursuers: args.pursuers,
         decisions: args.decisions,
         episodes: args.episodes,
+        learner_training_episodes: args.learner_episodes,
         ..BenchSpec::standard(weights)
     };
     if let Some(path) = &args.svg {

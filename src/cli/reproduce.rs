@@ -2,8 +2,9 @@
 //! law).
 
 use clap::Args;
+use pegq::domain::params::LearnerInput;
 use pegq::engine::params::{CaptureCheck, ParamError};
-use pegq::experiments::{paper_tables, reproduce_readings, reproduce_table, ReproduceSpec};
+use pegq::experiments::{paper_tables, reproduce_learners, reproduce_readings, reproduce_table, ReproduceSpec};
 use pegq::jobs::Threads;
 use pegq::report;
 
@@ -32,8 +33,18 @@ pub struct ReproduceArgs {
     /// Read both tables under each pursuit law (relay, all_pursue, relay_intercept,
     /// all_intercept), with every method plus seek, the target-dominated share and paired tests
     /// of M-1 against M-2.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "learners")]
     readings: bool,
+    /// Play both tables with these learners beside M-2 and M-3: a JSON file holding an object
+    /// of named learners (each training options over the paper's, as a study's `learners`),
+    /// or a study spec with a `learners` key (docs/studies/learners-table1.json). Every
+    /// learner is trained --train-seeds times and compared with the others seed by seed.
+    #[arg(long, value_name = "FILE")]
+    learners: Option<std::path::PathBuf>,
+    /// M-1's learner, as `pegq train` takes it (--q mlp --hidden 32,32 --target-sync 500 ...);
+    /// with --learners, learners come from the file instead.
+    #[command(flatten)]
+    learner: LearnerInput,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -47,9 +58,31 @@ fn reproduce_failure(e: ParamError) -> Failure {
     let flag = match e.field.as_ref() {
         "train.episodes" => "training-episodes".to_string(),
         "train.seeds" | "train_seeds" => "train-seeds".to_string(),
+        other if other.starts_with("learners") => {
+            return Failure::Usage(format!("--learners: {}: {}", e.field, e.message))
+        }
         other => other.trim_start_matches("train.").replace('_', "-"),
     };
     Failure::Usage(format!("--{flag}: {}", e.message))
+}
+
+/// The learners of `--learners FILE`: an object of named learners, or a study spec's.
+fn read_learners(path: &std::path::Path) -> Result<serde_json::Map<String, serde_json::Value>, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::Usage(format!("--learners: cannot read {}: {e}", path.display())))?;
+    let value: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Failure::Usage(format!("--learners: {} is not JSON: {e}", path.display())))?;
+    let learners = match value.get("learners") {
+        Some(inner) => inner.clone(),
+        None => value,
+    };
+    match learners {
+        serde_json::Value::Object(map) if !map.is_empty() => Ok(map),
+        _ => Err(Failure::Usage(format!(
+            "--learners: {} must hold an object of named learners, e.g. {{\"linear\": {{}}, \"mlp\": {{\"q\": \"mlp\"}}}}",
+            path.display()
+        ))),
+    }
 }
 
 pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
@@ -59,9 +92,31 @@ pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
         train_seeds: args.train_seeds,
         training_episodes: args.training_episodes,
         capture_check: args.capture_check,
+        learner: args.learner,
     };
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new(args.quiet);
+    if let Some(path) = &args.learners {
+        if !spec.learner.is_unset() {
+            return Err(Failure::Usage(
+                "--learners: the file names the learners; give no learner flags (--q, --hidden, ...) with it".into(),
+            ));
+        }
+        let learners = read_learners(path)?;
+        let tables = pool
+            .install(|| {
+                reproduce_learners(&spec, &learners, |name, done, total| progress.set(done, total, name.to_string()))
+            })
+            .map_err(reproduce_failure)?;
+        progress.finish();
+        if args.json {
+            return print_json(&tables);
+        }
+        for t in &tables {
+            println!("{}", report::learners_table(t));
+        }
+        return Ok(());
+    }
     if args.readings {
         let readings = pool
             .install(|| reproduce_readings(&spec, |name, done, total| progress.set(done, total, name.to_string())))

@@ -120,36 +120,58 @@ pub struct TrainInput {
     /// Convergence tolerance on |delta w| per episode [1e-6].
     #[arg(long, allow_negative_numbers = true)]
     pub tol: Option<f64>,
+    /// How M-1's Q-function is learned (deserialized separately, like the game fields).
+    #[serde(skip)]
+    #[command(flatten)]
+    pub learner: LearnerInput,
+}
+
+/// How M-1's Q-function is learned (docs/paper-notes.md, "Learners beyond the paper"): every
+/// field unset is the paper's learner. Part of [`TrainInput`], and the flags `pegq reproduce`
+/// takes to reproduce the tables with another learner.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerInput {
     /// The Q-function: linear (the paper's) or mlp [linear].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_enum)]
     pub q: Option<QFamily>,
     /// A network's hidden layer widths, 1 to 4 layers of 1 to 256 units [32,32].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_delimiter = ',')]
     pub hidden: Option<Vec<usize>>,
     /// A network's hidden nonlinearity [relu].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_enum)]
     pub activation: Option<Activation>,
     /// sgd (the paper's update) or adam, at learning rate --alpha [sgd].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_enum)]
     pub optimizer: Option<Optimizer>,
     /// Stages between copies into the target network that computes V(psi(k+1)); 0: none [0].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long)]
     pub target_sync: Option<u64>,
     /// Experience replay as CAPACITY,BATCH (transitions kept, transitions per update)
     /// [none: online updates].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_parser = parse_replay)]
     pub replay: Option<Replay>,
     /// squared (the paper's) or huber [squared].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_enum)]
     pub loss: Option<Loss>,
     /// Clip every reward to [-C, C] [none].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, allow_negative_numbers = true)]
     pub reward_clip: Option<f64>,
     /// none, or standardize the features by their running mean and variance [none].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, value_enum)]
     pub input_scaling: Option<InputScaling>,
     /// Learn against the relay pursuers as they move (a max over the evader's 4 actions)
     /// instead of the 2 x 4 matrix game [false].
+    #[serde(skip_serializing_if = "Option::is_none")]
     #[arg(long, num_args = 0..=1, default_missing_value = "true")]
     pub pursuers_in_env: Option<bool>,
 }
@@ -166,30 +188,54 @@ fn parse_replay(text: &str) -> Result<Replay, String> {
     }
 }
 
-/// The fields of [`TrainInput`] that choose the learner; a stored run of the paper's learner
-/// leaves them out, so its params read as they did before other learners existed.
-pub const LEARNER_FIELDS: [&str; 10] = [
-    "q",
-    "hidden",
-    "activation",
-    "optimizer",
-    "target_sync",
-    "replay",
-    "loss",
-    "reward_clip",
-    "input_scaling",
-    "pursuers_in_env",
-];
+/// The fields of [`LearnerInput`]; a stored run of the paper's learner leaves them out, so its
+/// params read as they did before other learners existed.
+pub static LEARNER_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<LearnerInput>);
 
-/// The names of [`TrainInput`]'s own fields (the game's are in [`GAME_FIELDS`]).
-pub static TRAIN_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<TrainInput>);
+/// The names of [`TrainInput`]'s own fields, learner fields included (the game's are in
+/// [`GAME_FIELDS`]).
+pub static TRAIN_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(|| {
+    let fields: Vec<&'static str> = serde_fields::<TrainInput>().iter().chain(LEARNER_FIELDS.iter()).copied().collect();
+    Box::leak(fields.into_boxed_slice())
+});
 
 impl TrainInput {
     /// The `params` object of a training job.
     pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
         reject_unknown_keys(&params, &[*GAME_FIELDS, *TRAIN_FIELDS])?;
         let (game, rest) = split_game_fields(params);
-        Ok(TrainInput { game: from_json(Value::Object(game))?, ..from_json(Value::Object(rest))? })
+        let (learner, rest): (Map<String, Value>, Map<String, Value>) =
+            rest.into_iter().partition(|(key, _)| LEARNER_FIELDS.contains(&key.as_str()));
+        Ok(TrainInput {
+            game: from_json(Value::Object(game))?,
+            learner: from_json(Value::Object(learner))?,
+            ..from_json(Value::Object(rest))?
+        })
+    }
+}
+
+impl LearnerInput {
+    /// `spec` with this learner (unset fields keep the paper's).
+    pub fn over(&self, spec: TrainingSpec) -> TrainingSpec {
+        let paper = TrainingSpec::paper();
+        TrainingSpec {
+            q: self.q.unwrap_or(paper.q),
+            hidden: self.hidden.clone(),
+            activation: self.activation,
+            optimizer: self.optimizer.unwrap_or(paper.optimizer),
+            target_sync: self.target_sync.unwrap_or(paper.target_sync),
+            replay: self.replay,
+            loss: self.loss.unwrap_or(paper.loss),
+            reward_clip: self.reward_clip,
+            input_scaling: self.input_scaling.unwrap_or(paper.input_scaling),
+            pursuers_in_env: self.pursuers_in_env.unwrap_or(paper.pursuers_in_env),
+            ..spec
+        }
+    }
+
+    /// Whether no field is set (the paper's learner).
+    pub fn is_unset(&self) -> bool {
+        *self == LearnerInput::default()
     }
 }
 
@@ -237,17 +283,9 @@ impl TrainInput {
             beta: self.beta.unwrap_or(paper.beta),
             beta_final: self.beta_final.unwrap_or(paper.beta_final),
             tol: self.tol.unwrap_or(paper.tol),
-            q: self.q.unwrap_or(paper.q),
-            hidden: self.hidden.clone(),
-            activation: self.activation,
-            optimizer: self.optimizer.unwrap_or(paper.optimizer),
-            target_sync: self.target_sync.unwrap_or(paper.target_sync),
-            replay: self.replay,
-            loss: self.loss.unwrap_or(paper.loss),
-            reward_clip: self.reward_clip,
-            input_scaling: self.input_scaling.unwrap_or(paper.input_scaling),
-            pursuers_in_env: self.pursuers_in_env.unwrap_or(paper.pursuers_in_env),
+            ..paper
         };
+        let spec = self.learner.over(spec);
         let (resolved, _) = spec.checked()?;
         let max_episodes = resolved.max_episodes.expect("checked() sets max_episodes");
         if max_episodes > episode_cap {
@@ -438,7 +476,7 @@ mod tests {
             .collect();
         assert_eq!(key_set(&train), expected);
         // A network's run names every learner field but those it leaves unset.
-        let mlp = TrainInput {
+        let learner = LearnerInput {
             q: Some(QFamily::Mlp),
             optimizer: Some(Optimizer::Adam),
             target_sync: Some(100),
@@ -449,9 +487,10 @@ mod tests {
             pursuers_in_env: Some(true),
             ..Default::default()
         };
+        let mlp = TrainInput { learner, ..Default::default() };
         let resolved = mlp.resolve(u64::MAX).unwrap();
         let json = serde_json::to_value(&resolved).unwrap();
-        for field in LEARNER_FIELDS {
+        for field in LEARNER_FIELDS.iter() {
             assert!(json.get(field).is_some(), "{field} missing from {json}");
         }
         assert_eq!(json["hidden"], serde_json::json!([32, 32]));
@@ -480,7 +519,8 @@ mod tests {
         // The game input takes exactly the fields of the game spec it fills.
         assert_eq!(*GAME_FIELDS, serde_fields::<GameSpec>());
         assert!(TRAIN_FIELDS.contains(&"alpha_decay") && !TRAIN_FIELDS.contains(&"game"));
-        assert!(LEARNER_FIELDS.iter().all(|f| TRAIN_FIELDS.contains(f)));
+        assert!(LEARNER_FIELDS.iter().all(|f| TRAIN_FIELDS.contains(f)) && !TRAIN_FIELDS.contains(&"learner"));
+        assert_eq!(LEARNER_FIELDS.len(), 10);
         assert!(EVALUATE_FIELDS.contains(&"initial_conditions") && !EVALUATE_FIELDS.contains(&"game"));
         // A training job's resolved params name every input field, game fields flat.
         let resolved = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
