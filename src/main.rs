@@ -35,6 +35,9 @@ enum Command {
     Study(cli::study::StudyArgs),
     /// Solve a zero-sum matrix game (rows minimize, columns maximize) and print JSON.
     SolveGame(cli::solve_game::SolveGameArgs),
+    /// Exit 0 when a server answers /healthz (or, with --database, when the database answers):
+    /// the containers' healthcheck, as the images have no curl.
+    Healthcheck(cli::healthcheck::HealthcheckArgs),
 }
 
 fn main() -> ExitCode {
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => cli::bench::run(args),
         Command::Study(args) => cli::study::run(args),
         Command::SolveGame(args) => cli::solve_game::run(args),
+        Command::Healthcheck(args) => cli::healthcheck::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

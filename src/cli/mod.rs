@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod eval;
+pub mod healthcheck;
 mod progress;
 pub mod reproduce;
 mod runner;

@@ -10,6 +10,12 @@ use super::runner::RunnerArgs;
 use super::Failure;
 
 #[derive(Args)]
+#[command(after_help = "Environment:
+  PEGQ_API_TOKEN   when set, every route but /healthz needs `Authorization: Bearer <token>`
+                   (set but empty is refused; unset, the server is open: keep it on loopback)
+  PEGQ_READ_TOKEN  with PEGQ_API_TOKEN: a second token that can only read (pages, GETs)
+  DATABASE_URL     the database when --database is not given
+  RUST_LOG         log filter (default info)")]
 pub struct ServeArgs {
     /// Address to listen on, HOST:PORT (a name such as localhost is resolved; port 0 picks a
     /// free port).

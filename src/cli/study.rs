@@ -14,8 +14,9 @@ use super::{print_json, same_file, thread_pool, writable, write_file, Failure, P
 
 #[derive(Args)]
 pub struct StudyArgs {
-    /// The study as JSON, e.g. {"vary":{"pursuers":[4,5]},"train":{"seeds":3},"episodes":1000}.
-    #[arg(long)]
+    /// A JSON file holding the study, e.g. {"vary":{"pursuers":[4,5]},"train":{"seeds":3},
+    /// "episodes":1000} (docs/studies/ has the paper's).
+    #[arg(long, value_name = "FILE")]
     spec: PathBuf,
     /// Print the results as JSON.
     #[arg(long)]

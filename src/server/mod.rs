@@ -340,7 +340,7 @@ impl Server {
         let opened = |patience| async move {
             Store::open_waiting(&config.database_url, config.max_database_bytes, patience)
                 .await
-                .map_err(|source| ServerError::Store { url: config.database_url.clone(), source })
+                .map_err(|source| ServerError::Store { url: crate::store::redacted(&config.database_url), source })
                 .map(|store| store.with_unit_episodes(config.unit_episodes))
         };
         // Jobs wait out a busy moment; requests answer 503 promptly when the database is down.

@@ -131,6 +131,16 @@ impl Store {
         Self::open_waiting(url, max_bytes, JOB_PATIENCE).await
     }
 
+    /// Whether the database at `url` answers: connect and `SELECT 1`, creating and migrating
+    /// nothing (a healthcheck).
+    pub async fn ping_url(url: &str) -> Result<(), StoreError> {
+        match Backend::of_url(url) {
+            Some(Backend::Sqlite) => sqlite::ping(url).await,
+            Some(Backend::Postgres) => postgres::ping(url).await,
+            None => Err(StoreError::Unsupported(format!("'{}' is neither sqlite:// nor postgres://", redacted(url)))),
+        }
+    }
+
     /// Like [`Store::open`], with operations that fail ([`StoreError::is_unavailable`]) after waiting
     /// `patience` for a connection: short for answering requests, so a database that is down
     /// gets a prompt 503; long for running jobs, so a busy moment fails none of them.
@@ -143,7 +153,12 @@ impl Store {
                 ))
             }
             Some(Backend::Postgres) => postgres::open(url, patience).await?,
-            None => return Err(StoreError::Unsupported(format!("'{url}' is neither sqlite:// nor postgres://"))),
+            None => {
+                return Err(StoreError::Unsupported(format!(
+                    "'{}' is neither sqlite:// nor postgres://",
+                    redacted(url)
+                )))
+            }
         };
         Ok(Store { db, unit_episodes: UnitEpisodes::DEFAULT })
     }
@@ -165,5 +180,34 @@ impl Store {
     pub async fn ping(&self) -> Result<(), StoreError> {
         self.db.execute("SELECT 1", Vec::new()).await?;
         Ok(())
+    }
+}
+
+/// A database URL fit to print: the password of `scheme://user:password@host/...` replaced by
+/// `***` (log lines and error messages never show it).
+pub fn redacted(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else { return url.to_string() };
+    let authority_end = rest.find(['/', '?']).unwrap_or(rest.len());
+    let (authority, tail) = rest.split_at(authority_end);
+    match authority.rsplit_once('@') {
+        Some((userinfo, host)) => match userinfo.split_once(':') {
+            Some((user, _password)) => format!("{scheme}://{user}:***@{host}{tail}"),
+            None => url.to_string(),
+        },
+        None => url.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod redaction_tests {
+    use super::redacted;
+
+    #[test]
+    fn passwords_never_print() {
+        assert_eq!(redacted("postgres://pegq:s3cret@db:5432/pegq"), "postgres://pegq:***@db:5432/pegq");
+        assert_eq!(redacted("postgres://a:b:c@db/x?sslmode=disable"), "postgres://a:***@db/x?sslmode=disable");
+        assert_eq!(redacted("postgres://pegq@db/pegq"), "postgres://pegq@db/pegq");
+        assert_eq!(redacted("sqlite:///data/pegq.db"), "sqlite:///data/pegq.db");
+        assert_eq!(redacted("pegq.db"), "pegq.db");
     }
 }

@@ -38,6 +38,14 @@ pub(super) static DIALECT: Dialect = Dialect {
 
 /// Connect and migrate (the database must exist). A server-side `max_bytes` is not PostgreSQL's
 /// to enforce per client: it is refused by the caller.
+/// Whether the server accepts us and answers (never migrating).
+pub(super) async fn ping(url: &str) -> Result<(), StoreError> {
+    let options = PgConnectOptions::from_str(url)?.application_name("pegq healthcheck");
+    let mut conn = <sqlx::PgConnection as sqlx::Connection>::connect_with(&options).await?;
+    sqlx::query("SELECT 1").execute(&mut conn).await?;
+    Ok(sqlx::Connection::close(conn).await?)
+}
+
 pub(super) async fn open(url: &str, patience: Duration) -> Result<Db, StoreError> {
     let options = PgConnectOptions::from_str(url)?.application_name("pegq");
     // One connection first: a server that is down or refuses us fails at once with its own

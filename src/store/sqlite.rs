@@ -32,6 +32,14 @@ pub(super) static DIALECT: Dialect = Dialect {
     later,
 };
 
+/// Whether the database file opens and answers (never creating it, never migrating).
+pub(super) async fn ping(url: &str) -> Result<(), StoreError> {
+    let options = SqliteConnectOptions::from_str(url)?.create_if_missing(false).read_only(true);
+    let mut conn = <sqlx::SqliteConnection as sqlx::Connection>::connect_with(&options).await?;
+    sqlx::query("SELECT 1").execute(&mut conn).await?;
+    Ok(sqlx::Connection::close(conn).await?)
+}
+
 /// Open (creating if needed) and migrate; `max_bytes` caps the size the file may grow to.
 pub(super) async fn open(url: &str, max_bytes: Option<u64>, patience: Duration) -> Result<Db, StoreError> {
     let mut options = SqliteConnectOptions::from_str(url)?
