@@ -292,7 +292,8 @@ pub fn reproduce_learners(
         .into_iter()
         .map(|table| {
             let study = learners_study(&table, spec, learners)?;
-            let cells = run_study(&study, |done, total| on_progress(table.name, done, total))?;
+            let cells =
+                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
             Ok(ReadingsTable { table, spec: study, cells })
         })
         .collect()
@@ -307,7 +308,8 @@ pub fn reproduce_readings(
         .into_iter()
         .map(|table| {
             let study = readings_study(&table, spec)?;
-            let cells = run_study(&study, |done, total| on_progress(table.name, done, total))?;
+            let cells =
+                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
             Ok(ReadingsTable { table, spec: study, cells })
         })
         .collect()
@@ -315,8 +317,12 @@ pub fn reproduce_readings(
 
 /// Run a whole study in this process (the command line's `pegq study`): M-1's trainings in
 /// parallel, then every cell on the pool. The cells come out exactly as the server stores
-/// them. `on_progress(done, total)` is called after every training and batch.
-pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) -> Result<Vec<CellResult>, ParamError> {
+/// them. `on_progress(done, total, phase)` is called after the trainings and every batch, with
+/// what is running ("training M-1", "cell 2/4 (pursuit = relay)").
+pub fn run_study(
+    params: &StudyParams,
+    mut on_progress: impl FnMut(u64, u64, &str),
+) -> Result<Vec<CellResult>, ParamError> {
     let total = params.progress_total();
     let trained: Vec<(RunModel, Option<RunCost>)> = params
         .m1_runs
@@ -339,12 +345,21 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
         .collect::<Result<_, ParamError>>()?;
     let (weights, costs): (Vec<_>, Vec<_>) = trained.into_iter().unzip();
     let mut done = params.training_progress();
-    on_progress(done, total);
+    on_progress(done, total, "training M-1");
     let mut cells = Vec::with_capacity(params.cells);
     for index in 0..params.cells {
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
         let mut runner = params.cell_runner(&planned)?;
+        let setting: Vec<String> = plan
+            .setting
+            .iter()
+            .map(|(k, v)| format!("{k} = {}", v.as_str().map_or_else(|| v.to_string(), str::to_string)))
+            .collect();
+        let phase = match setting.is_empty() {
+            true => format!("cell {}/{}", index + 1, params.cells),
+            false => format!("cell {}/{} ({})", index + 1, params.cells, setting.join(", ")),
+        };
         let never = AtomicBool::new(false);
         let counted = AtomicU64::new(0);
         let mut next = 0;
@@ -353,7 +368,7 @@ pub fn run_study(params: &StudyParams, mut on_progress: impl FnMut(u64, u64)) ->
             let batch = runner.run_batch_unless(next..end, &never, &counted).expect("never stopped");
             runner.fold(&batch);
             done += (end - next) * planned.len() as u64;
-            on_progress(done, total);
+            on_progress(done, total, &phase);
             next = end;
         }
         let dominated = runner.evaluators()[0].target_dominated();

@@ -57,7 +57,7 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new(args.quiet);
     let cells = pool
-        .install(|| run_study(&params, |done, total| progress.set(done, total, "study")))
+        .install(|| run_study(&params, |done, total, phase| progress.set(done, total, phase.to_string())))
         .map_err(Failure::runtime)?;
     progress.finish();
     if let Some(path) = &args.csv {

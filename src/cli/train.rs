@@ -34,7 +34,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     let result = train(&spec, |log| {
         if log.episode % 50 == 0 {
             let total = spec.episodes.max(log.episode + 1);
-            progress.set(log.episode + 1, total, format!("train |delta w| {:.1e}", log.delta_w));
+            progress.set_with(log.episode + 1, total, "train", Some(format!("|delta w| {:.1e}", log.delta_w)));
         }
     })?;
     progress.finish();
