@@ -206,7 +206,8 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
     })
 }
 
-/// One of the paper's tables read under every pursuit law: a study whose cells are the laws.
+/// One of the paper's tables as a study: its cells the pursuit laws (`--readings`), or one cell
+/// with named learners (`--learners`).
 #[derive(Clone, Debug, Serialize)]
 pub struct ReadingsTable {
     pub table: PaperTable,
@@ -214,36 +215,42 @@ pub struct ReadingsTable {
     pub cells: Vec<CellResult>,
 }
 
-/// The study that reads `table` under every pursuit law: M-1 trained `train_seeds` times at
-/// the table's training speed, every method plus `seek` on the same games.
-pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyParams, ParamError> {
+/// A study of `table`'s game (relay pursuit unless `extra` varies it) with M-1 trained
+/// `train_seeds` times at the table's training speed, as the reproduction sets it (its
+/// learner included); `extra` adds study fields (`methods`, `vary`, `learners`).
+fn table_study(table: &PaperTable, spec: &ReproduceSpec, extra: serde_json::Value) -> Result<StudyParams, ParamError> {
     if spec.train_seeds == 0 {
         return Err(ParamError::new("train_seeds", "must be at least 1"));
     }
     let game = serde_json::to_value(GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() })
         .expect("game specs serialize");
-    let laws: Vec<serde_json::Value> = PursuitPolicy::ALL.iter().map(|l| serde_json::json!(l)).collect();
-    let input = serde_json::json!({
-        "name": table.name,
-        "episodes": spec.episodes,
+    let mut train = serde_json::json!({
+        "seeds": spec.train_seeds,
         "seed": spec.seed,
-        "methods": ["m1", "m2", "m3", "seek"],
-        "game": game,
-        "vary": {"pursuit": laws},
-        "train": {
-            "seeds": spec.train_seeds,
-            "seed": spec.seed,
-            "episodes": spec.training_episodes,
-            "evader_speed": table.training_evader_speed,
-            "capture_check": spec.capture_check,
-        },
+        "episodes": spec.training_episodes,
+        "evader_speed": table.training_evader_speed,
+        "capture_check": spec.capture_check,
     });
-    let mut input = input;
     if let serde_json::Value::Object(learner) = serde_json::to_value(&spec.learner).expect("learners serialize") {
-        input["train"].as_object_mut().expect("an object").extend(learner);
+        train.as_object_mut().expect("an object").extend(learner);
     }
-    let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
+    let mut object = serde_json::Map::new();
+    object.insert("name".into(), table.name.into());
+    object.insert("episodes".into(), spec.episodes.into());
+    object.insert("seed".into(), spec.seed.into());
+    object.insert("game".into(), game);
+    object.insert("train".into(), train);
+    if let serde_json::Value::Object(extra) = extra {
+        object.extend(extra);
+    }
     crate::domain::study::StudyInput::from_json(object)?.resolve(&[], u64::MAX)
+}
+
+/// The study that reads `table` under every pursuit law: M-1 trained `train_seeds` times at
+/// the table's training speed, every method plus `seek` on the same games.
+pub fn readings_study(table: &PaperTable, spec: &ReproduceSpec) -> Result<StudyParams, ParamError> {
+    let laws: Vec<serde_json::Value> = PursuitPolicy::ALL.iter().map(|l| serde_json::json!(l)).collect();
+    table_study(table, spec, serde_json::json!({"methods": ["m1", "m2", "m3", "seek"], "vary": {"pursuit": laws}}))
 }
 
 /// The study that plays `table` with named `learners` (as a study's `learners` object): each
@@ -255,64 +262,43 @@ pub fn learners_study(
     spec: &ReproduceSpec,
     learners: &serde_json::Map<String, serde_json::Value>,
 ) -> Result<StudyParams, ParamError> {
-    if spec.train_seeds == 0 {
-        return Err(ParamError::new("train_seeds", "must be at least 1"));
-    }
     if learners.is_empty() {
         return Err(ParamError::new("learners", "name at least one learner"));
     }
-    let game = serde_json::to_value(GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() })
-        .expect("game specs serialize");
-    let input = serde_json::json!({
-        "name": table.name,
-        "episodes": spec.episodes,
-        "seed": spec.seed,
-        "methods": ["m1", "m2", "m3"],
-        "game": game,
-        "learners": learners,
-        "train": {
-            "seeds": spec.train_seeds,
-            "seed": spec.seed,
-            "episodes": spec.training_episodes,
-            "evader_speed": table.training_evader_speed,
-            "capture_check": spec.capture_check,
-        },
-    });
-    let serde_json::Value::Object(object) = input else { unreachable!("an object literal") };
-    crate::domain::study::StudyInput::from_json(object)?.resolve(&[], u64::MAX)
+    table_study(table, spec, serde_json::json!({"methods": ["m1", "m2", "m3"], "learners": learners}))
+}
+
+/// Both tables, each as the study `study_of` makes of it, run in this process.
+fn run_tables(
+    study_of: impl Fn(&PaperTable) -> Result<StudyParams, ParamError>,
+    mut on_progress: impl FnMut(&str, u64, u64),
+) -> Result<Vec<ReadingsTable>, ParamError> {
+    paper_tables()
+        .into_iter()
+        .map(|table| {
+            let study = study_of(&table)?;
+            let cells =
+                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
+            Ok(ReadingsTable { table, spec: study, cells })
+        })
+        .collect()
 }
 
 /// Tables I and II with every learner beside the paper (`pegq reproduce --learners`).
 pub fn reproduce_learners(
     spec: &ReproduceSpec,
     learners: &serde_json::Map<String, serde_json::Value>,
-    mut on_progress: impl FnMut(&str, u64, u64),
+    on_progress: impl FnMut(&str, u64, u64),
 ) -> Result<Vec<ReadingsTable>, ParamError> {
-    paper_tables()
-        .into_iter()
-        .map(|table| {
-            let study = learners_study(&table, spec, learners)?;
-            let cells =
-                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
-            Ok(ReadingsTable { table, spec: study, cells })
-        })
-        .collect()
+    run_tables(|table| learners_study(table, spec, learners), on_progress)
 }
 
 /// Tables I and II under every pursuit law (`pegq reproduce --readings`).
 pub fn reproduce_readings(
     spec: &ReproduceSpec,
-    mut on_progress: impl FnMut(&str, u64, u64),
+    on_progress: impl FnMut(&str, u64, u64),
 ) -> Result<Vec<ReadingsTable>, ParamError> {
-    paper_tables()
-        .into_iter()
-        .map(|table| {
-            let study = readings_study(&table, spec)?;
-            let cells =
-                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
-            Ok(ReadingsTable { table, spec: study, cells })
-        })
-        .collect()
+    run_tables(|table| readings_study(table, spec), on_progress)
 }
 
 /// Run a whole study in this process (the command line's `pegq study`): M-1's trainings in
