@@ -8,7 +8,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -111,20 +110,9 @@ fn spawn(args: &[String], env: &[(String, String)], log: &Path) -> Child {
         .expect("pegq starts")
 }
 
-/// The address a started server prints.
+/// The HOST:PORT a started server prints.
 fn listening(child: &mut Child) -> String {
-    let stdout = child.stdout.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx.recv_timeout(Duration::from_secs(60)).expect("the server prints its address");
-    line.trim()
-        .strip_prefix("pegq listening on http://")
-        .unwrap_or_else(|| panic!("not a listening line: {line}"))
-        .into()
+    listening_url(child).strip_prefix("http://").expect("an http URL").to_string()
 }
 
 /// A service's command with its port 8080 on `--addr` replaced by 0 (tests run side by side).

@@ -45,15 +45,7 @@ impl ServerProcess {
             .stderr(log)
             .spawn()
             .expect("pegq serve starts");
-        let stdout = child.stdout.take().expect("piped stdout");
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut line = String::new();
-            let _ = BufReader::new(stdout).read_line(&mut line);
-            let _ = tx.send(line);
-        });
-        let line = rx.recv_timeout(Duration::from_secs(60)).expect("the server prints its address");
-        let base = line.trim().strip_prefix("pegq listening on ").expect("listening line").to_string();
+        let base = listening_url(&mut child);
         ServerProcess { child: Some(child), base, db: db.to_owned() }
     }
 
@@ -76,6 +68,19 @@ impl ServerProcess {
     pub fn terminate_within(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
         terminate_within(self.child.take().expect("running"), limit)
     }
+}
+
+/// The `http://HOST:PORT` a started `pegq serve` (stdout piped) prints first.
+pub fn listening_url(child: &mut Child) -> String {
+    let stdout = child.stdout.take().expect("piped stdout");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx.recv_timeout(Duration::from_secs(60)).expect("the server prints its address");
+    line.trim().strip_prefix("pegq listening on ").expect("listening line").to_string()
 }
 
 fn kill(child: Option<Child>) {
