@@ -807,7 +807,7 @@ components:
         vary:
           type: object
           description: "Parameter name to a non-empty list of distinct values: any game field or pursuit (the cells' games), or train.NAME for any training parameter but the seed (each cell then plays the M-1 trained with its value, e.g. train.capture_radius, train.episodes, train.hidden)"
-          additionalProperties: { type: array, minItems: 1 }
+          additionalProperties: { type: array, minItems: 1, items: { description: "a value of the parameter (a number, a string, a list for pursuer_speeds or train.hidden)" } }
         train:
           type: object
           description: "Training parameters for M-1 (defaults: the paper's, N = 3, unit arena, 2000 episodes) and seeds: a count or a list"
