@@ -4,7 +4,9 @@
 use clap::Args;
 use pegq::domain::params::LearnerInput;
 use pegq::engine::params::{CaptureCheck, ParamError};
-use pegq::experiments::{paper_tables, reproduce_learners, reproduce_readings, reproduce_table, ReproduceSpec};
+use pegq::experiments::{
+    paper_tables, reproduce_learners, reproduce_readings, reproduce_table, ReadingsTable, ReproduceSpec,
+};
 use pegq::jobs::Threads;
 use pegq::report;
 
@@ -85,6 +87,24 @@ fn read_learners(path: &std::path::Path) -> Result<serde_json::Map<String, serde
     }
 }
 
+/// Both tables as studies (`--readings`, `--learners`): JSON, or each rendered by `render`.
+fn print_tables(
+    tables: Result<Vec<ReadingsTable>, ParamError>,
+    progress: &Progress,
+    json: bool,
+    render: fn(&ReadingsTable) -> String,
+) -> Result<(), Failure> {
+    let tables = tables.map_err(reproduce_failure)?;
+    progress.finish();
+    if json {
+        return print_json(&tables);
+    }
+    for t in &tables {
+        println!("{}", render(t));
+    }
+    Ok(())
+}
+
 pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
     let spec = ReproduceSpec {
         episodes: args.episodes,
@@ -103,32 +123,15 @@ pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
             ));
         }
         let learners = read_learners(path)?;
-        let tables = pool
-            .install(|| {
-                reproduce_learners(&spec, &learners, |name, done, total| progress.set(done, total, name.to_string()))
-            })
-            .map_err(reproduce_failure)?;
-        progress.finish();
-        if args.json {
-            return print_json(&tables);
-        }
-        for t in &tables {
-            println!("{}", report::learners_table(t));
-        }
-        return Ok(());
+        let tables = pool.install(|| {
+            reproduce_learners(&spec, &learners, |name, done, total| progress.set(done, total, name.to_string()))
+        });
+        return print_tables(tables, &progress, args.json, report::learners_table);
     }
     if args.readings {
-        let readings = pool
-            .install(|| reproduce_readings(&spec, |name, done, total| progress.set(done, total, name.to_string())))
-            .map_err(reproduce_failure)?;
-        progress.finish();
-        if args.json {
-            return print_json(&readings);
-        }
-        for r in &readings {
-            println!("{}", report::readings_table(r));
-        }
-        return Ok(());
+        let tables =
+            pool.install(|| reproduce_readings(&spec, |name, done, total| progress.set(done, total, name.to_string())));
+        return print_tables(tables, &progress, args.json, report::readings_table);
     }
     let mut results = Vec::new();
     for table in paper_tables() {
