@@ -210,6 +210,22 @@ paths:
                   log: { type: array, items: { $ref: "#/components/schemas/TrainingEpisode" } }
                   next_cursor: { type: [string, "null"] }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/weights/{id}/log.csv:
+    get:
+      operationId: getTrainingLogCsv
+      summary: The whole training log as CSV, one row per episode, streamed
+      description: |
+        Columns: episode, outcome, stages, return, delta_w, w0..w3 (the linear weights after the
+        episode; empty for a network) and loss (empty for the paper's learner). Sent with
+        `Content-Disposition: attachment`; gzip-compressed when the request says
+        `Accept-Encoding: gzip`.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/weights/{id}/curve.svg:
     get:
       operationId: getTrainingCurveSvg
@@ -283,6 +299,36 @@ paths:
                 properties:
                   episodes: { type: array, items: { $ref: "#/components/schemas/Episode" } }
                   next_cursor: { type: [string, "null"] }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/evaluations/{id}/episodes.csv:
+    get:
+      operationId: getEpisodesCsv
+      summary: Every game of an evaluation as one CSV row, with every method side by side
+      description: |
+        One row per game in index order, ready for a paired analysis: `index`, the initial
+        positions (`evader_x`, `evader_y`, `target_x`, `target_y`, `pursuer1_x`, `pursuer1_y`,
+        ...), then for each method `{method}_outcome`, `{method}_stages` and
+        `{method}_final_time`. A game a method has not played yet (a running or cancelled
+        evaluation) leaves that method's cells empty, and a game no listed method has played is
+        left out. Numbers read back as the same 64-bit floats. Streamed a chunk of games at a
+        time, so the server's memory does not grow with the evaluation; sent with
+        `Content-Disposition: attachment`, and gzip-compressed when the request says
+        `Accept-Encoding: gzip`.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - name: method
+          in: query
+          description: The methods whose columns to include, comma-separated, in this order (default every method the evaluation ran)
+          schema: { type: string, example: "m1,m3" }
+        - name: outcome
+          in: query
+          description: Only the games in which some included method ended so
+          schema: { $ref: "#/components/schemas/Outcome" }
+      responses:
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
   /v1/evaluations/{id}/episodes/{index}/trajectory:

@@ -158,6 +158,18 @@ async fn finished_job(c: &reqwest::Client, s: &ServerProcess, kind: &str, params
     job
 }
 
+/// Rows (after the header) of the CSV the page's download link `selector` leads to, as the
+/// browser fetches it.
+async fn download_rows(browser: &Browser, selector: &str) -> u64 {
+    let selector = serde_json::to_string(selector).unwrap();
+    let lines = browser
+        .eval(&format!(
+            "fetch(document.querySelector({selector}).href).then(r => r.text()).then(t => t.trim().split('\\n').length)"
+        ))
+        .await;
+    lines.as_u64().unwrap_or_else(|| panic!("no download at {selector}: {lines}")) - 1
+}
+
 /// The polylines inside `scope` stroked with `color` at `width` (the trajectory's paths).
 fn stroked(color: &str, width: u32, scope: &str) -> String {
     format!("{scope} polyline[stroke='{color}'][stroke-width='{width}']")
@@ -241,6 +253,8 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert_eq!(browser.count("table.rates tbody tr").await, methods.len());
     assert_eq!(browser.count("table.episodes tbody tr").await, 50, "the first page of episodes");
     assert!(browser.count("a[href*='/episodes/0?method=m1']").await >= 1);
+    // Every game in one download: the link's CSV has a row per game.
+    assert_eq!(download_rows(&browser, "a[download][href$='/episodes.csv']").await, 120);
     browser.screenshot("evaluation").await;
     // Filtered by method and outcome: only those rows.
     browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}?method=m2&outcome=captured"))).await;
@@ -272,6 +286,8 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     for label in ["w1", "w2", "w3", "w4", "|delta w|", "alpha, beta", "captured", "reached"] {
         assert!(texts.as_array().unwrap().iter().any(|t| t == label), "{label} in {texts}");
     }
+    let (_, weights) = get(&c, s.url(&format!("/v1/weights/{weights_id}"))).await;
+    assert_eq!(download_rows(&browser, "a[download][href$='/log.csv']").await, weights["episodes"].as_u64().unwrap());
     browser.screenshot("weights").await;
 
     // The study: a plot per varied parameter, a heatmap cell per pair of values and method,
@@ -284,6 +300,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert_eq!(heat_cells, json!(2 * 2 * 2), "2 x 2 values x 2 methods");
     assert_eq!(browser.count("table.cells tbody tr").await, 4);
     assert_eq!(browser.count("table.paired tbody tr").await, 4 * 2, "M-2 against seek, captured and reached");
+    assert_eq!(download_rows(&browser, "a[download][href$='/cells.csv']").await, 4 * 2, "a row per cell and method");
     browser.screenshot("study").await;
 
     // The console check can fail: a page answered 404 is an error in the browser's console.

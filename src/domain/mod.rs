@@ -2,6 +2,7 @@
 //! typed ids, job kinds and statuses, and job specs with their parameters (what users write,
 //! and the resolved form that is stored and rerun). No I/O.
 
+pub mod csv;
 pub mod json;
 pub mod params;
 pub mod study;

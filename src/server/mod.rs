@@ -143,10 +143,12 @@ routes! {
     get "/v1/weights" => handlers::list_weights,
     get "/v1/weights/{id}" => handlers::get_weights,
     get "/v1/weights/{id}/log" => handlers::weights_log,
+    get "/v1/weights/{id}/log.csv" => handlers::weights_log_csv,
     get "/v1/weights/{id}/curve.svg" => handlers::curve_svg,
     get "/v1/evaluations" => handlers::list_evaluations,
     get "/v1/evaluations/{id}" => handlers::get_evaluation,
     get "/v1/evaluations/{id}/episodes" => handlers::list_episodes,
+    get "/v1/evaluations/{id}/episodes.csv" => handlers::episodes_csv,
     get "/v1/evaluations/{id}/episodes/{index}/trajectory" => handlers::trajectory,
     get "/v1/evaluations/{id}/episodes/{index}/trajectory.svg" => handlers::trajectory_svg,
     get "/v1/evaluations/{id}/rates.svg" => handlers::rates_svg,
@@ -183,6 +185,9 @@ pub fn router(state: AppState) -> Router {
         .layer(middleware::from_fn(same_origin_writes))
         .layer(middleware::from_fn_with_state(state.clone(), count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        // gzip for clients that ask (Accept-Encoding), chunk by chunk for streamed downloads;
+        // pictures and event streams stay as they are (the default predicate).
+        .layer(tower_http::compression::CompressionLayer::new())
         .with_state(state)
 }
 

@@ -53,6 +53,11 @@ impl ServerProcess {
         format!("{}{}", self.base, path)
     }
 
+    /// The server's process id (to read its memory use from /proc).
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().expect("running").id()
+    }
+
     /// SIGKILL: no chance to checkpoint.
     pub fn kill(mut self) {
         kill(self.child.take());

@@ -343,20 +343,11 @@ fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
     methods
 }
 
-/// Quote a CSV field when it needs it (RFC 4180).
-fn csv_field(text: &str) -> String {
-    if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_string()
-    }
-}
-
 fn csv_value(value: &Value) -> String {
     match value {
-        Value::String(s) => csv_field(s),
+        Value::String(s) => crate::domain::csv::field(s),
         Value::Null => String::new(),
-        other => csv_field(&other.to_string()),
+        other => crate::domain::csv::field(&other.to_string()),
     }
 }
 
@@ -365,7 +356,7 @@ fn csv_value(value: &Value) -> String {
 pub fn cells_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> String {
     let mut out = String::from("cell");
     for key in vary.keys() {
-        let _ = write!(out, ",{}", csv_field(key));
+        let _ = write!(out, ",{}", crate::domain::csv::field(key));
     }
     out.push_str(",method,train_seed,weights_id,evaluation_id,episodes");
     for outcome in Outcome::ALL {

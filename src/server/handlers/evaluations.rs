@@ -7,8 +7,11 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Value};
 
-use super::{cursor_id, evaluation_json, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use super::{
+    csv_download, cursor_id, evaluation_json, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE,
+};
 use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
+use crate::domain::csv::EpisodesTable;
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::episode::{EpisodeResult, Trajectory};
@@ -105,6 +108,58 @@ pub async fn list_episodes(
         })
         .collect();
     Ok(page_json("episodes", items, next))
+}
+
+/// Games a chunk of `episodes.csv` reads from the store at a time.
+const CSV_CHUNK_GAMES: u64 = 4096;
+
+/// Every game of an evaluation as one wide CSV row, streamed a chunk of games at a time.
+pub async fn episodes_csv(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    mut q: QueryParams,
+) -> ApiResult<Response> {
+    let e = find_evaluation(&state, &id).await?;
+    let methods = match q.take::<String>("method")? {
+        None => e.methods.clone(),
+        Some(list) => {
+            let mut methods = Vec::new();
+            for name in list.split(',') {
+                let m: Method = name.parse().map_err(|why: String| ApiError::invalid("method", why))?;
+                if !e.methods.contains(&m) {
+                    return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)));
+                }
+                if !methods.contains(&m) {
+                    methods.push(m);
+                }
+            }
+            methods
+        }
+    };
+    let outcome = q.take::<Outcome>("outcome")?;
+    q.finish()?;
+    let evaluator = std::sync::Arc::new(evaluator_of(&e)?);
+    let table = std::sync::Arc::new(EpisodesTable::new(methods, evaluator.game().pursuers()));
+    let (store, evaluation_id, total) = (state.store.clone(), e.id, evaluator.episodes());
+    let header = table.header();
+    Ok(csv_download(&format!("evaluation-{}-episodes.csv", e.id), header, 0u64, move |from| {
+        let (store, evaluator, table) = (store.clone(), evaluator.clone(), table.clone());
+        async move {
+            if from >= total {
+                return Ok(None);
+            }
+            let to = (from + CSV_CHUNK_GAMES).min(total);
+            let episodes = store.episodes_in_range(evaluation_id, from, to).await?;
+            // Drawing each game's initial conditions is simulation work: off the runtime.
+            let chunk = tokio::task::spawn_blocking(move || {
+                let mut out = String::with_capacity(episodes.len() * 48);
+                table.write_rows(&mut out, &episodes, outcome, |i| evaluator.initial_conditions(i));
+                out
+            })
+            .await?;
+            Ok(Some((chunk, to)))
+        }
+    }))
 }
 
 /// Which replays a trajectory request asks for, and how finely to record them.

@@ -9,12 +9,14 @@ mod studies;
 mod weights;
 mod workers;
 
-pub use evaluations::{get_evaluation, list_episodes, list_evaluations, rates_svg, trajectory, trajectory_svg};
+pub use evaluations::{
+    episodes_csv, get_evaluation, list_episodes, list_evaluations, rates_svg, trajectory, trajectory_svg,
+};
 pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
-pub use weights::{curve_svg, get_weights, list_weights, weights_log};
+pub use weights::{curve_svg, get_weights, list_weights, weights_log, weights_log_csv};
 pub use workers::list_workers;
 
 /// What the dashboard pages share with the API handlers: lookups, statistics, pictures and
@@ -71,6 +73,32 @@ pub(super) fn svg_response(svg: String) -> Response {
 
 pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<Value> {
     Json(json!({ key: items, "next_cursor": next_cursor }))
+}
+
+/// Why a streamed download stopped early (the client sees a truncated body).
+pub(super) type StreamError = Box<dyn std::error::Error + Send + Sync>;
+
+/// A CSV download streamed a chunk at a time: `header`, then the chunks `next_chunk` makes
+/// from each cursor until it says None, so memory holds one chunk whatever the table's size.
+pub(super) fn csv_download<C, F, Fut>(filename: &str, header: String, start: C, next_chunk: F) -> Response
+where
+    C: Send + 'static,
+    F: FnMut(C) -> Fut + Send + 'static,
+    Fut: std::future::Future<Output = Result<Option<(String, C)>, StreamError>> + Send + 'static,
+{
+    use futures_util::StreamExt;
+    let rows = futures_util::stream::try_unfold(start, next_chunk)
+        .filter(|chunk| std::future::ready(!matches!(chunk, Ok(text) if text.is_empty())))
+        .map(|chunk| chunk.map(Bytes::from).inspect_err(|e| tracing::warn!("a CSV download stopped early: {e}")));
+    let body = futures_util::stream::once(std::future::ready(Ok(Bytes::from(header)))).chain(rows);
+    (
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+            (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{filename}\"")),
+        ],
+        axum::body::Body::from_stream(body),
+    )
+        .into_response()
 }
 
 /// The cursor of the page after `items`: a full page may have a successor, a short one has not.

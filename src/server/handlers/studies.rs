@@ -99,7 +99,12 @@ pub async fn study_cells_csv(State(state): State<AppState>, Path(id): Path<Strin
     let study = find_study(&state, &id).await?;
     let cells = cells(&state, &study).await?;
     let csv = cells_csv(&study.params.vary, &cells);
-    Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
+    let attachment = format!("attachment; filename=\"study-{}-cells.csv\"", study.id);
+    Ok((
+        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, attachment)],
+        csv,
+    )
+        .into_response())
 }
 
 /// A varied parameter named by query parameter `key`, or the `default`-th varied one.
