@@ -776,33 +776,41 @@ components:
     QModel:
       description: "A learned Q-function other than the paper's linear one"
       oneOf:
-        - type: object
-          required: [kind, w]
-          additionalProperties: false
-          properties:
-            kind: { const: linear }
-            w: { type: array, items: { type: number }, minItems: 4, maxItems: 4 }
-            scaler: { $ref: "#/components/schemas/Scaler" }
-            pursuers_in_env: { type: boolean }
-        - type: object
-          required: [kind, layers, activation]
-          additionalProperties: false
-          properties:
-            kind: { const: mlp }
-            layers:
-              type: array
-              minItems: 2
-              description: "Input to output; weights[i][j] multiplies input j of the layer for output i; the last layer has one output, the pair's payoff"
-              items:
-                type: object
-                required: [weights, bias]
-                additionalProperties: false
-                properties:
-                  weights: { type: array, items: { type: array, items: { type: number } } }
-                  bias: { type: array, items: { type: number } }
-            activation: { type: string, enum: [relu, tanh] }
-            scaler: { $ref: "#/components/schemas/Scaler" }
-            pursuers_in_env: { type: boolean }
+        - { $ref: "#/components/schemas/LinearQ" }
+        - { $ref: "#/components/schemas/MlpQ" }
+    LinearQ:
+      type: object
+      description: "The paper's linear Q-function w . psi' (with a scaler or pursuers in the environment)"
+      required: [kind, w]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [linear] }
+        w: { type: array, items: { type: number }, minItems: 4, maxItems: 4 }
+        scaler: { $ref: "#/components/schemas/Scaler" }
+        pursuers_in_env: { type: boolean }
+    MlpQ:
+      type: object
+      description: "A multilayer perceptron Q-function"
+      required: [kind, layers, activation]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [mlp] }
+        layers:
+          type: array
+          minItems: 2
+          description: "Input to output; the last layer has one output, the pair's payoff"
+          items: { $ref: "#/components/schemas/MlpLayer" }
+        activation: { type: string, enum: [relu, tanh] }
+        scaler: { $ref: "#/components/schemas/Scaler" }
+        pursuers_in_env: { type: boolean }
+    MlpLayer:
+      type: object
+      description: "One dense layer: weights[i][j] multiplies input j of the layer for output i"
+      required: [weights, bias]
+      additionalProperties: false
+      properties:
+        weights: { type: array, items: { type: array, items: { type: number } } }
+        bias: { type: array, items: { type: number } }
     Scaler:
       type: object
       description: "Running statistics of the features (Welford), frozen with the weights: each feature is standardized by its mean and sample standard deviation"
@@ -823,24 +831,30 @@ components:
             initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
     JobRequest:
       oneOf:
-        - type: object
-          required: [kind]
-          additionalProperties: false
-          properties:
-            kind: { const: train }
-            params: { $ref: "#/components/schemas/TrainParams" }
-        - type: object
-          required: [kind]
-          additionalProperties: false
-          properties:
-            kind: { const: evaluate }
-            params: { $ref: "#/components/schemas/EvaluateParams" }
-        - type: object
-          required: [kind]
-          additionalProperties: false
-          properties:
-            kind: { const: study }
-            params: { $ref: "#/components/schemas/StudyParams" }
+        - { $ref: "#/components/schemas/TrainJobRequest" }
+        - { $ref: "#/components/schemas/EvaluateJobRequest" }
+        - { $ref: "#/components/schemas/StudyJobRequest" }
+    TrainJobRequest:
+      type: object
+      required: [kind]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [train] }
+        params: { $ref: "#/components/schemas/TrainParams" }
+    EvaluateJobRequest:
+      type: object
+      required: [kind]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [evaluate] }
+        params: { $ref: "#/components/schemas/EvaluateParams" }
+    StudyJobRequest:
+      type: object
+      required: [kind]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [study] }
+        params: { $ref: "#/components/schemas/StudyParams" }
     StudyParams:
       type: object
       additionalProperties: false
@@ -888,9 +902,12 @@ components:
         result:
           oneOf:
             - { type: "null" }
-            - { type: object, required: [weights_id], additionalProperties: false, properties: { weights_id: { type: integer } } }
-            - { type: object, required: [evaluation_id], additionalProperties: false, properties: { evaluation_id: { type: integer } } }
-            - { type: object, required: [study_id], additionalProperties: false, properties: { study_id: { type: integer } } }
+            - { $ref: "#/components/schemas/TrainResult" }
+            - { $ref: "#/components/schemas/EvaluateResult" }
+            - { $ref: "#/components/schemas/StudyResult" }
+    TrainResult: { type: object, required: [weights_id], additionalProperties: false, properties: { weights_id: { type: integer } } }
+    EvaluateResult: { type: object, required: [evaluation_id], additionalProperties: false, properties: { evaluation_id: { type: integer } } }
+    StudyResult: { type: object, required: [study_id], additionalProperties: false, properties: { study_id: { type: integer } } }
     Weights:
       type: object
       properties:
