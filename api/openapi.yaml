@@ -397,6 +397,20 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/paired.csv:
+    get:
+      operationId: getStudyPairedCsv
+      summary: One CSV row per paired test of the study
+      description: |
+        Columns: cell, one column per varied parameter, a, b, outcome, a_only, b_only,
+        p_value (exact two-sided McNemar), p_holm (Holm-adjusted over every test of the
+        study), train_seed, weights_id, b_weights_id.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Error" }
   /v1/evaluations/{id}/episodes/{index}/trajectory.svg:
     get:
       operationId: getTrajectorySvg
@@ -448,13 +462,21 @@ paths:
       summary: An outcome rate over two varied parameters, one panel per method
       description: |
         One cell per pair of values, filled light (0) to dark (1) and labelled with the rate;
-        any further varied parameters are held at their first value. A cell not yet run is
-        white and labelled "-".
+        two panels a row. Every further varied parameter is held at the value a query parameter
+        of its own name gives (as the study lists it: `?pursuit=relay_intercept`,
+        `?evader_speed=0.9`), or at its first value; a value the study does not list is 422
+        naming the parameter. A cell not yet run is white and labelled "-".
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
         - { name: y, in: query, description: "Another varied parameter [the second in name order]", schema: { type: string } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
+        - name: at
+          in: query
+          style: form
+          explode: true
+          description: "The values of the varied parameters the heatmap does not show, each as its own query parameter"
+          schema: { type: object, additionalProperties: { type: string } }
       responses:
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
@@ -1054,6 +1076,7 @@ components:
         train_seed: { type: integer, description: "The M-1 side's training seed (both sides', when two learners are compared)" }
         weights_id: { type: integer, description: "The M-1 side's weights (a's, when both sides are M-1)" }
         b_weights_id: { type: integer, description: "b's weights, when both sides are M-1" }
+        p_holm: { type: number, minimum: 0, maximum: 1, description: "p_value adjusted by Holm's step-down method over every paired test of the study (its finished cells, while it runs)" }
     Study:
       type: object
       required: [id, job_id, name, status, spec, cells, created_at]

@@ -362,6 +362,7 @@ pub fn run_study(
         let cell = CellResult::new(index, plan.setting, true, finished.evaluations, Some(dominated), finished.paired);
         cells.push(cell.with_training(|run| costs[run]));
     }
+    crate::domain::study::adjust_holm(&mut cells);
     Ok(cells)
 }
 

@@ -67,7 +67,7 @@ async fn a_network_is_trained_served_and_played_as_the_command_line_does() {
     assert!(log.iter().all(|e| e["loss"].as_f64().is_some_and(|l| l >= 0.0) && e.get("weights").is_none()));
     let response = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
     let svg = response.text().await.unwrap();
-    assert!(svg.contains("loss (50-ep. mean)") && svg.contains("alpha &lt; 1e-6 from episode 88"));
+    assert!(svg.contains("loss (50-ep. mean)") && svg.contains("alpha &lt; 1e-6") && svg.contains("from episode 88"));
     let page = c.get(s.url(&format!("/ui/weights/{weights_id}"))).send().await.unwrap().text().await.unwrap();
     assert!(page.contains("mlp [8, 8] tanh") && page.contains("episode 88"), "{page}");
 

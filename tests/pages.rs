@@ -301,6 +301,35 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert_eq!(browser.count("table.cells tbody tr").await, 4);
     assert_eq!(browser.count("table.paired tbody tr").await, 4 * 2, "M-2 against seek, captured and reached");
     assert_eq!(download_rows(&browser, "a[download][href$='/cells.csv']").await, 4 * 2, "a row per cell and method");
+    // The paired tests: p-values in plain notation with a Holm-adjusted column over the study's
+    // tests, filtered by pair and outcome.
+    let headers =
+        browser.eval("Array.from(document.querySelectorAll('table.paired thead th')).map(t => t.textContent)").await;
+    assert!(headers.as_array().unwrap().iter().any(|h| h == "Holm p"), "{headers}");
+    let p_texts = browser
+        .eval("Array.from(document.querySelectorAll('table.paired tbody tr')).map(r => r.children[6].textContent)")
+        .await;
+    assert!(p_texts.as_array().unwrap().iter().all(|p| !p.as_str().unwrap().contains('e')), "plain: {p_texts}");
+    let pair = browser.eval("document.querySelector('select[name=pair] option:nth-child(2)').value").await;
+    let pair = pair.as_str().unwrap().to_string();
+    let query = format!(
+        "pair={}&test_outcome=captured",
+        url::form_urlencoded::byte_serialize(pair.as_bytes()).collect::<String>()
+    );
+    browser.visit(&s.url(&format!("/ui/studies/{study_id}?{query}"))).await;
+    let rows = browser
+        .eval("Array.from(document.querySelectorAll('table.paired tbody tr')).map(r => r.children[1].textContent + ' vs ' + r.children[2].textContent + ' ' + r.children[3].textContent)")
+        .await;
+    assert_eq!(rows.as_array().unwrap().len(), 4, "one test a cell: {rows}");
+    assert!(rows.as_array().unwrap().iter().all(|r| r == &json!(format!("{pair} captured"))), "{rows}");
+    let (_, api) = get(&c, s.url(&format!("/v1/studies/{study_id}"))).await;
+    let holm: Vec<f64> = api["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|cell| cell["paired"].as_array().unwrap().iter().map(|t| t["p_holm"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(holm.len(), 8, "every test has its Holm-adjusted p-value");
     browser.screenshot("study").await;
 
     // The console check can fail: a page answered 404 is an error in the browser's console.

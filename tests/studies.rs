@@ -89,6 +89,27 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         assert!(cell["target_dominated"]["count"].as_u64().unwrap() <= 1500);
     }
 
+    // Holm's adjustment over the study's 40 tests, worked here: sorted p_(i) x (m - i + 1),
+    // running maximum, capped at 1.
+    let tests: Vec<&Value> = cells.iter().flat_map(|c| c["paired"].as_array().unwrap()).collect();
+    let mut order: Vec<usize> = (0..tests.len()).collect();
+    order.sort_by(|&i, &j| tests[i]["p_value"].as_f64().unwrap().total_cmp(&tests[j]["p_value"].as_f64().unwrap()));
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((tests.len() - rank) as f64 * tests[i]["p_value"].as_f64().unwrap()).min(1.0));
+        assert_eq!(tests[i]["p_holm"].as_f64().unwrap(), running, "{}", tests[i]);
+    }
+    // ... and in the paired tests' CSV, a row per test.
+    let paired_csv = c.get(s.url(&format!("/v1/studies/{study_id}/paired.csv"))).send().await.unwrap();
+    let paired_csv = paired_csv.text().await.unwrap();
+    let lines: Vec<Vec<&str>> = paired_csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(lines[0][..7], ["cell", "pursuers", "pursuit", "a", "b", "outcome", "a_only"]);
+    assert_eq!(lines.len(), 1 + tests.len());
+    let holm_col = lines[0].iter().position(|h| *h == "p_holm").unwrap();
+    for (line, t) in lines[1..].iter().zip(&tests) {
+        assert_eq!(line[holm_col].parse::<f64>().unwrap(), t["p_holm"].as_f64().unwrap());
+    }
+
     // A cell is stored as evaluations: bit-identical to standalone evaluations of its setting.
     let cell = &cells[3];
     let evaluations = cell["evaluations"].as_array().unwrap();
@@ -157,10 +178,20 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
     let svg = r.text().await.unwrap();
     roxmltree::Document::parse(&svg).expect("the plot is XML");
-    // One line per method and pursuit law: m1, m2 and seek under relay and relay_intercept.
-    for label in ["m2 (pursuit = \"relay\")", "seek (pursuit = \"relay_intercept\")", "m1 (pursuit"] {
-        assert!(svg.contains(&label.replace('"', "&quot;")) || svg.contains(label), "{label} missing");
+    // A facet per pursuit law, a line per method in each (m1, m2 and seek), named once in the
+    // legend beside them.
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let texts: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .collect();
+    for label in ["pursuit = relay", "pursuit = relay_intercept", "m1", "m2", "seek"] {
+        assert_eq!(texts.iter().filter(|t| *t == label).count(), 1, "{label} once in {texts:?}");
     }
+    assert!(
+        texts.contains(&"2".to_string()) && texts.contains(&"3".to_string()) && !texts.contains(&"2.5".to_string())
+    );
     // The heatmap: per method (in name order), per pursuit law, per N, the rate written in its cell.
     let r = c.get(s.url(&format!("/v1/studies/{study_id}/heatmap.svg?outcome=reached"))).send().await.unwrap();
     assert_eq!(r.headers()["content-type"], "image/svg+xml");

@@ -8,6 +8,7 @@
 mod cost;
 mod rates;
 mod study;
+mod style;
 #[cfg(test)]
 mod tests;
 mod training;
@@ -15,11 +16,13 @@ mod trajectory;
 
 pub use cost::cost_svg;
 pub use rates::rates_svg;
-pub use study::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
+pub use study::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
+pub use style::{css_colour, method_colour};
 pub use training::{training_curve_svg, CURVE_WINDOW};
 pub use trajectory::{trajectories_svg, TrajectoryPanel};
 
 use plotters::prelude::*;
+use style::*;
 
 /// A picture could not be drawn (plotters' error, as text).
 #[derive(Debug, thiserror::Error)]

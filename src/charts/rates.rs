@@ -10,13 +10,14 @@ use crate::engine::stats::MethodStats;
 pub fn rates_svg(title: &str, methods: &[(String, MethodStats)]) -> Result<String, ChartError> {
     let mut svg = String::new();
     {
-        let width = (160 * methods.len().max(1) as u32 + 120).max(420);
+        let width = (160 * methods.len().max(1) as u32 + 80).max(380) + LEGEND_WIDTH;
         let root = SVGBackend::with_string(&mut svg, (width, 360)).into_drawing_area();
         drawn(root.fill(&WHITE))?;
+        let titled = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
+        let (plot, legend) = titled.split_horizontally(width - LEGEND_WIDTH);
         let groups = methods.len().max(1) as f64;
         let mut chart = drawn(
-            ChartBuilder::on(&root)
-                .caption(title, ("sans-serif", 16))
+            ChartBuilder::on(&plot)
                 .margin(12)
                 .x_label_area_size(30)
                 .y_label_area_size(50)
@@ -36,6 +37,10 @@ pub fn rates_svg(title: &str, methods: &[(String, MethodStats)]) -> Result<Strin
                         String::new()
                     }
                 })
+                .y_label_formatter(&|v| format!("{:.0}%", v * 100.0))
+                .x_label_style(("sans-serif", TICK_FONT))
+                .y_label_style(("sans-serif", TICK_FONT))
+                .axis_desc_style(("sans-serif", AXIS_FONT))
                 .y_desc("share of games")
                 .draw(),
         )?;
@@ -49,13 +54,12 @@ pub fn rates_svg(title: &str, methods: &[(String, MethodStats)]) -> Result<Strin
                 drawn(chart.draw_series(std::iter::once(whisker)))?;
             }
         }
-        for (k, name) in ["captured", "reached", "timeout"].into_iter().enumerate() {
-            let fill = OUTCOME_FILLS[k];
-            drawn(chart.draw_series(std::iter::empty::<Rectangle<(f64, f64)>>()))?
-                .label(name)
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], fill.filled()));
-        }
-        drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        let entries: Vec<LegendEntry> = ["captured", "reached", "timeout"]
+            .into_iter()
+            .zip(OUTCOME_FILLS)
+            .map(|(name, fill)| LegendEntry { label: name.into(), colour: fill, marker: Some(Marker::Square) })
+            .collect();
+        draw_legend(&legend.margin(20, 0, 6, 6), &entries)?;
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))

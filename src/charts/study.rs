@@ -4,47 +4,143 @@ use plotters::prelude::*;
 
 use super::*;
 
-/// One line of a study plot: a method in the cells that share the other varied values.
+/// One line of a study plot: a method's rate at each value of the x parameter.
 #[derive(Clone, Debug)]
 pub struct StudyLine {
-    pub label: String,
-    /// (x, rate, 95% interval) per cell, in x order.
+    /// The method's label (`m2`, `m1:net`, ...): it picks the colour and marker.
+    pub method: String,
+    /// (x, rate, 95% interval) per cell, in x order; x is the value, or for categories its
+    /// place in the list.
     pub points: Vec<(f64, f64, [f64; 2])>,
 }
 
-/// An outcome rate against a varied parameter, with interval bars, one line per method (and
-/// per value of the other varied parameters).
-pub fn study_plot_svg(title: &str, x_label: &str, outcome: &str, lines: &[StudyLine]) -> Result<String, ChartError> {
+/// One small multiple: the cells that share a setting of the other varied parameters.
+#[derive(Clone, Debug)]
+pub struct StudyFacet {
+    /// That setting ("evader_speed = 0.9, pursuit = relay"; empty when nothing else varies).
+    pub title: String,
+    pub lines: Vec<StudyLine>,
+}
+
+/// What the x parameter's values are: numbers at their value (integers get integer ticks),
+/// or categories, one tick each with its name.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StudyAxis {
+    Numbers,
+    Integers,
+    Categories(Vec<String>),
+}
+
+/// Facets a row holds.
+const FACET_COLUMNS: usize = 3;
+
+/// A number for a tick label: at most three decimals, no trailing zeros ("0.9", "2000").
+fn number_label(v: &f64) -> String {
+    let text = format!("{v:.3}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    if text == "-0" {
+        "0".into()
+    } else {
+        text.to_string()
+    }
+}
+
+/// An outcome rate against a varied parameter with its 95% intervals: a panel (facet) per
+/// setting of the other varied parameters, a line per method in the method's colour and
+/// marker, the legend in a column of its own to the right.
+pub fn study_plot_svg(
+    title: &str,
+    x_label: &str,
+    axis: &StudyAxis,
+    outcome: &str,
+    facets: &[StudyFacet],
+) -> Result<String, ChartError> {
+    let columns = match facets.len() {
+        0 => 1,
+        4 => 2,
+        n => n.min(FACET_COLUMNS),
+    };
+    let rows = facets.len().max(1).div_ceil(columns);
+    let panel: (u32, u32) = if facets.len() <= 1 { (520, 380) } else { (340, 280) };
+    let width = panel.0 * columns as u32 + LEGEND_WIDTH;
+    let height = 40 + panel.1 * rows as u32;
+    let mut methods: Vec<&str> = Vec::new();
+    for line in facets.iter().flat_map(|f| &f.lines) {
+        if !methods.contains(&line.method.as_str()) {
+            methods.push(&line.method);
+        }
+    }
+    let xs = facets.iter().flat_map(|f| &f.lines).flat_map(|l| l.points.iter().map(|p| p.0));
+    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    let (x0, x1) = match axis {
+        StudyAxis::Categories(names) => (-0.5, names.len().max(1) as f64 - 0.5),
+        _ if x0.is_finite() && x1 > x0 => {
+            let pad = if *axis == StudyAxis::Integers { 0.5_f64.max(0.05 * (x1 - x0)) } else { 0.05 * (x1 - x0) };
+            (x0 - pad, x1 + pad)
+        }
+        _ if x0.is_finite() => (x0 - 1.0, x1 + 1.0),
+        _ => (0.0, 1.0),
+    };
+    let x_ticks = match axis {
+        StudyAxis::Categories(names) => names.len().max(1),
+        StudyAxis::Integers => whole_step_labels(x0.ceil(), x1.floor(), 11),
+        StudyAxis::Numbers => 6,
+    };
+    let x_format = |v: &f64| match axis {
+        StudyAxis::Categories(names) => {
+            let k = v.round();
+            if (v - k).abs() < 1e-9 && k >= 0.0 {
+                names.get(k as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        }
+        StudyAxis::Integers => integer_label(v),
+        StudyAxis::Numbers => number_label(v),
+    };
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (640, 420)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
         drawn(root.fill(&WHITE))?;
-        let xs = lines.iter().flat_map(|l| l.points.iter().map(|p| p.0));
-        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
-        let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (x0.min(0.0) - 1.0, x1.max(0.0) + 1.0) };
-        let pad = 0.05 * (x1 - x0);
-        let mut chart = drawn(
-            ChartBuilder::on(&root)
-                .caption(title, ("sans-serif", 16))
-                .margin(12)
-                .x_label_area_size(35)
-                .y_label_area_size(55)
-                .build_cartesian_2d((x0 - pad)..(x1 + pad), 0.0..1.0),
-        )?;
-        drawn(chart.configure_mesh().x_desc(x_label).y_desc(format!("{outcome} (95% interval)")).draw())?;
-        let palette = [RGBColor(33, 102, 172), PURSUER, RGBColor(27, 120, 55), BLACK, RGBColor(118, 42, 131)];
-        for (i, line) in lines.iter().enumerate() {
-            let color = palette[i % palette.len()];
-            let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0, p.1)).collect();
-            drawn(chart.draw_series(LineSeries::new(points.clone(), color.stroke_width(2))))?
-                .label(line.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
-            drawn(chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, color.filled()))))?;
-            let whiskers =
-                line.points.iter().map(|p| PathElement::new(vec![(p.0, p.2[0]), (p.0, p.2[1])], color.stroke_width(1)));
-            drawn(chart.draw_series(whiskers))?;
+        let titled = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
+        let (plots, legend) = titled.split_horizontally(width - LEGEND_WIDTH);
+        let areas = plots.split_evenly((rows, columns));
+        for (area, facet) in areas.iter().zip(facets) {
+            let mut builder = ChartBuilder::on(area);
+            builder.margin(10).x_label_area_size(42).y_label_area_size(52);
+            if !facet.title.is_empty() {
+                builder.caption(&facet.title, ("sans-serif", CAPTION_FONT));
+            }
+            let mut chart = drawn(builder.build_cartesian_2d(x0..x1, 0.0..1.0))?;
+            drawn(
+                chart
+                    .configure_mesh()
+                    .x_labels(x_ticks)
+                    .x_label_formatter(&x_format)
+                    .y_label_formatter(&|v| format!("{:.0}%", v * 100.0))
+                    .x_label_style(("sans-serif", TICK_FONT))
+                    .y_label_style(("sans-serif", TICK_FONT))
+                    .axis_desc_style(("sans-serif", AXIS_FONT))
+                    .x_desc(x_label)
+                    .y_desc(format!("{outcome} (95% interval)"))
+                    .draw(),
+            )?;
+            for line in &facet.lines {
+                let colour = method_colour(&line.method);
+                let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0, p.1)).collect();
+                drawn(chart.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2))))?;
+                let whiskers = line
+                    .points
+                    .iter()
+                    .map(|p| PathElement::new(vec![(p.0, p.2[0]), (p.0, p.2[1])], colour.stroke_width(1)));
+                drawn(chart.draw_series(whiskers))?;
+                for p in &points {
+                    draw_marker(&root, chart.backend_coord(p), method_marker(&line.method), colour, 4)?;
+                }
+            }
         }
-        drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        let entries: Vec<LegendEntry> = methods.iter().map(|m| LegendEntry::method(m)).collect();
+        draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
@@ -73,26 +169,34 @@ pub fn study_heatmap_svg(
     (y_label, y_values): (&str, &[String]),
     maps: &[Heatmap],
 ) -> Result<String, ChartError> {
-    const PANEL: (u32, u32) = (420, 400);
+    // Two panels a row: each stays as wide as half a page, so its text reads at page width.
+    const PANEL: (u32, u32) = (480, 380);
+    let columns = maps.len().clamp(1, 2);
+    let rows = maps.len().max(1).div_ceil(columns);
     let mut svg = String::new();
     {
-        let width = PANEL.0 * maps.len().max(1) as u32;
-        let root = SVGBackend::with_string(&mut svg, (width, PANEL.1 + 30)).into_drawing_area();
+        let width = PANEL.0 * columns as u32;
+        let root = SVGBackend::with_string(&mut svg, (width, PANEL.1 * rows as u32 + 36)).into_drawing_area();
         drawn(root.fill(&WHITE))?;
-        let root = drawn(root.titled(title, ("sans-serif", 16)))?;
+        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
         let (nx, ny) = (x_values.len().max(1), y_values.len().max(1));
-        for (area, map) in root.split_evenly((1, maps.len().max(1))).iter().zip(maps) {
+        for (area, map) in root.split_evenly((rows, columns)).iter().zip(maps) {
             let mut chart = drawn(
                 ChartBuilder::on(area)
-                    .caption(&map.label, ("sans-serif", 14))
+                    .caption(&map.label, ("sans-serif", CAPTION_FONT).into_font().color(&method_colour(&map.label)))
                     .margin(10)
-                    .x_label_area_size(40)
-                    .y_label_area_size(60)
-                    .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented()),
+                    .x_label_area_size(48)
+                    .y_label_area_size(72)
+                    .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64),
             )?;
-            let label_of = |values: &[String], v: &SegmentValue<usize>| match v {
-                SegmentValue::CenterOf(i) => values.get(*i).cloned().unwrap_or_default(),
-                _ => String::new(),
+            // A value's label at the centre of its row or column, nothing elsewhere.
+            let label_of = |values: &[String], v: &f64| {
+                let i = (v - 0.5).round();
+                if (v - 0.5 - i).abs() < 1e-9 && i >= 0.0 {
+                    values.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
             };
             drawn(
                 chart
@@ -100,33 +204,35 @@ pub fn study_heatmap_svg(
                     .disable_mesh()
                     .x_desc(x_label)
                     .y_desc(y_label)
-                    .x_labels(nx)
-                    .y_labels(ny)
-                    .x_label_formatter(&|v| label_of(x_values, v))
-                    .y_label_formatter(&|v| label_of(y_values, v))
+                    .x_labels(2 * nx + 1)
+                    .y_labels(2 * ny + 1)
+                    .x_label_formatter(&|v| fit(&label_of(x_values, v), PANEL.0 / nx as u32))
+                    .y_label_formatter(&|v| fit(&label_of(y_values, v), 60))
+                    .x_label_style(("sans-serif", TICK_FONT))
+                    .y_label_style(("sans-serif", TICK_FONT))
+                    .axis_desc_style(("sans-serif", AXIS_FONT))
                     .draw(),
             )?;
             for (yi, row) in map.rates.iter().enumerate() {
                 for (xi, rate) in row.iter().enumerate() {
-                    let corners = [
-                        (SegmentValue::Exact(xi), SegmentValue::Exact(yi)),
-                        (SegmentValue::Exact(xi + 1), SegmentValue::Exact(yi + 1)),
-                    ];
+                    let corners = [(xi as f64, yi as f64), (xi as f64 + 1.0, yi as f64 + 1.0)];
                     let fill = rate.map_or(RGBColor(255, 255, 255), rate_fill);
-                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners.clone(), fill.filled()))))?;
+                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners, fill.filled()))))?;
                     drawn(chart.draw_series(std::iter::once(Rectangle::new(
                         corners,
                         RGBColor(120, 120, 120).stroke_width(1),
                     ))))?;
                     let text = rate.map_or_else(|| "-".to_string(), |r| format!("{:.1}%", 100.0 * r));
                     let ink = if rate.is_some_and(|r| r > 0.55) { WHITE } else { BLACK };
-                    let style = ("sans-serif", 12).into_font().color(&ink).pos(plotters::style::text_anchor::Pos::new(
-                        plotters::style::text_anchor::HPos::Center,
-                        plotters::style::text_anchor::VPos::Center,
-                    ));
+                    let style = ("sans-serif", LEGEND_FONT).into_font().color(&ink).pos(
+                        plotters::style::text_anchor::Pos::new(
+                            plotters::style::text_anchor::HPos::Center,
+                            plotters::style::text_anchor::VPos::Center,
+                        ),
+                    );
                     drawn(chart.draw_series(std::iter::once(Text::new(
                         text,
-                        (SegmentValue::CenterOf(xi), SegmentValue::CenterOf(yi)),
+                        (xi as f64 + 0.5, yi as f64 + 0.5),
                         style,
                     ))))?;
                 }

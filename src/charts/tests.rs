@@ -129,7 +129,8 @@ fn curves_and_study_plots_draw() {
     assert!(with_rates.matches("<polyline").count() > svg.matches("<polyline").count());
     // The paper's alpha falls below the floor at episode 110, marked on two panels.
     assert!(!svg.contains("alpha &lt; 1e-6"), "no schedule, no mark");
-    assert_eq!(with_rates.matches("alpha &lt; 1e-6 from episode 110").count(), 2, "{with_rates}");
+    assert_eq!(with_rates.matches("from episode 110").count(), 2, "{with_rates}");
+    assert_eq!(with_rates.matches(">\nalpha &lt; 1e-6\n<").count(), 2, "{with_rates}");
     // A network's log has a loss and no weights: a loss panel instead of the weights one.
     let network: Vec<EpisodeLog> = log
         .iter()
@@ -138,9 +139,12 @@ fn curves_and_study_plots_draw() {
     let svg = training_curve_svg("weights 2", &network, Some(&schedule)).unwrap();
     assert!(svg.contains("loss (50-ep. mean)") && !svg.contains(">\nw1\n<"));
     assert!(!with_rates.contains("loss (50-ep. mean)"));
-    let lines = vec![StudyLine { label: "M-2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }];
-    let svg = study_plot_svg("study", "pursuers", "captured", &lines).unwrap();
-    assert!(svg.contains("M-2") && svg.contains("pursuers"));
+    let facets = [StudyFacet {
+        title: String::new(),
+        lines: vec![StudyLine { method: "m2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }],
+    }];
+    let svg = study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets).unwrap();
+    assert!(svg.contains("m2") && svg.contains("pursuers"));
 
     let xs = ["1".to_string(), "2".to_string(), "3".to_string()];
     let ys = ["0.5".to_string(), "1".to_string()];
@@ -177,4 +181,222 @@ fn text_with_control_characters_still_makes_valid_xml() {
     let svg = rates_svg("Study 1 (a\u{0}b\u{1}<c>&)", &[("m2".into(), stats)]).unwrap();
     roxmltree::Document::parse(&svg).expect("valid XML");
     assert!(svg.contains("ab&lt;c&gt;&amp;") || svg.contains("ab&lt;c>&amp;"), "{svg}");
+}
+
+/// The text of every `<text>` element of an SVG.
+fn texts(svg: &str) -> Vec<String> {
+    let doc = roxmltree::Document::parse(svg).expect("valid XML");
+    doc.descendants().filter(|n| n.has_tag_name("text")).map(|n| n.text().unwrap_or("").trim().to_string()).collect()
+}
+
+/// The box (x0, y0, x1, y1) of every legend: the rectangles stroked with the legend frame's
+/// colour.
+fn legend_boxes(svg: &str) -> Vec<(f64, f64, f64, f64)> {
+    let doc = roxmltree::Document::parse(svg).unwrap();
+    let frame = style::css_colour(style::LEGEND_FRAME);
+    doc.descendants()
+        .filter(|n| n.has_tag_name("rect") && n.attribute("stroke") == Some(frame.as_str()))
+        .map(|n| {
+            let number = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
+            let (x, y) = (number("x"), number("y"));
+            (x, y, x + number("width"), y + number("height"))
+        })
+        .collect()
+}
+
+/// Every polyline stroked with `colour` but the legends' line samples (22 px, level) and the
+/// strokes of cross markers (short diagonals).
+fn data_lines(svg: &str, colour: RGBColor) -> Vec<Vec<(f64, f64)>> {
+    let doc = roxmltree::Document::parse(svg).unwrap();
+    let stroke = style::css_colour(colour);
+    doc.descendants()
+        .filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some(stroke.as_str()))
+        .map(|n| {
+            n.attribute("points")
+                .unwrap()
+                .split_whitespace()
+                .map(|p| {
+                    let (x, y) = p.split_once(',').unwrap();
+                    (x.parse::<f64>().unwrap(), y.parse::<f64>().unwrap())
+                })
+                .collect::<Vec<_>>()
+        })
+        .filter(|line| !matches!(line.as_slice(), [a, b] if a.1 == b.1 && (b.0 - a.0).abs() == 22.0))
+        .filter(|line| {
+            !matches!(line.as_slice(), [a, b] if (b.0 - a.0).abs() == (b.1 - a.1).abs() && (b.0 - a.0).abs() <= 10.0)
+        })
+        .collect()
+}
+
+fn line_points(svg: &str, colour: RGBColor) -> Vec<(f64, f64)> {
+    data_lines(svg, colour).concat()
+}
+
+/// No legend box holds a point of a data line drawn in any of `colours`.
+fn assert_legends_off_the_data(svg: &str, colours: &[RGBColor]) {
+    let boxes = legend_boxes(svg);
+    assert!(!boxes.is_empty(), "a legend is drawn");
+    for &colour in colours {
+        let points = line_points(svg, colour);
+        assert!(!points.is_empty(), "a line in {}", style::css_colour(colour));
+        for (x0, y0, x1, y1) in &boxes {
+            let inside = points.iter().filter(|(x, y)| x >= x0 && x <= x1 && y >= y0 && y <= y1).count();
+            assert_eq!(
+                inside,
+                0,
+                "{inside} points of {} inside the legend {:?}",
+                style::css_colour(colour),
+                (x0, y0, x1, y1)
+            );
+        }
+    }
+}
+
+/// Every `font-size` an SVG writes, in px.
+fn font_sizes(svg: &str) -> Vec<f64> {
+    svg.split("font-size=\"").skip(1).map(|rest| rest.split('"').next().unwrap().parse().unwrap()).collect()
+}
+
+fn study_facets() -> Vec<StudyFacet> {
+    ["evader_speed = 0.9", "evader_speed = 1"]
+        .iter()
+        .enumerate()
+        .map(|(k, title)| StudyFacet {
+            title: title.to_string(),
+            lines: ["m1", "m2", "m3", "seek", "m1:net"]
+                .iter()
+                .enumerate()
+                .map(|(i, m)| StudyLine {
+                    method: m.to_string(),
+                    // Rates near the top left, where a legend inside the plot would sit.
+                    points: vec![(0.0, 0.95 - 0.01 * i as f64, [0.9, 1.0]), (1.0, 0.1 * (k + i) as f64, [0.0, 0.6])],
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+#[test]
+fn study_plots_are_faceted_coloured_by_method_with_the_legend_beside_them() {
+    let axis = StudyAxis::Categories(vec!["relay".into(), "relay_intercept".into()]);
+    let svg = study_plot_svg("study", "pursuit", &axis, "captured", &study_facets()).unwrap();
+    let texts = texts(&svg);
+    // A facet per setting of the other parameters, each captioned with it.
+    assert!(texts.contains(&"evader_speed = 0.9".to_string()) && texts.contains(&"evader_speed = 1".to_string()));
+    // The categorical axis is labelled with the values' names, once per facet, and no number.
+    assert_eq!(texts.iter().filter(|t| *t == "relay").count(), 2, "{texts:?}");
+    assert_eq!(texts.iter().filter(|t| *t == "relay_intercept").count(), 2);
+    assert!(!texts.iter().any(|t| ["0", "0.5", "1", "-0.5", "1.5"].contains(&t.as_str())), "{texts:?}");
+    // A method has one colour on every facet; the legend lists each method once.
+    let colours: Vec<RGBColor> = ["m1", "m2", "m3", "seek", "m1:net"].iter().map(|m| method_colour(m)).collect();
+    let mut distinct = colours.clone();
+    distinct.dedup();
+    assert_eq!(distinct.len(), 5, "five methods, five colours");
+    for (m, &colour) in ["m1", "m2"].iter().zip(&colours) {
+        let lines: Vec<_> = data_lines(&svg, colour).into_iter().filter(|l| l[0].0 != l[l.len() - 1].0).collect();
+        assert_eq!(lines.len(), 2, "{m}: a line on each of two facets (and vertical interval bars)");
+        assert_eq!(texts.iter().filter(|t| t == m).count(), 1, "{m} once in the legend");
+    }
+    assert_legends_off_the_data(&svg, &colours);
+    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX), "{:?}", font_sizes(&svg));
+}
+
+#[test]
+fn integer_parameters_get_integer_ticks() {
+    let facets = [StudyFacet {
+        title: String::new(),
+        lines: vec![StudyLine { method: "m2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }],
+    }];
+    let svg = study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets).unwrap();
+    let texts = texts(&svg);
+    assert!(texts.contains(&"4".to_string()) && texts.contains(&"5".to_string()), "{texts:?}");
+    let fractional = texts.iter().filter(|t| t.parse::<f64>().is_ok_and(|v| v.fract() != 0.0)).collect::<Vec<_>>();
+    assert!(fractional.is_empty(), "no tick between integers: {fractional:?}");
+}
+
+/// A log axis' labels: each a power of ten ("1e-6", "0.01", "1", "10", "100").
+fn is_power_of_ten(label: &str) -> bool {
+    label.parse::<f64>().is_ok_and(|v| v > 0.0 && (v.log10() - v.log10().round()).abs() < 1e-12)
+}
+
+#[test]
+fn log_axes_have_decade_ticks_and_legends_stay_off_the_curves() {
+    use crate::engine::training::EpisodeLog;
+    let log: Vec<EpisodeLog> = (0..2000)
+        .map(|i| EpisodeLog {
+            episode: i,
+            outcome: if i % 3 == 0 { Outcome::Captured } else { Outcome::Reached },
+            stages: 10,
+            episode_return: (i as f64).sqrt(),
+            delta_w: 0.9f64.powi(i as i32 / 8),
+            weights: Some([1.0, 4.0 - 1.0 / (i + 1) as f64, 3.0, 2.0]),
+            loss: None,
+        })
+        .collect();
+    let schedule = crate::engine::training::TrainingSpec::paper().schedule();
+    let svg = training_curve_svg("weights 1", &log, Some(&schedule)).unwrap();
+    let texts = texts(&svg);
+    // The y labels of the log panels are the powers of ten, with nothing like "0.99999999998".
+    let decades: Vec<&String> = texts.iter().filter(|t| t.starts_with("1e")).collect();
+    assert!(decades.len() >= 6, "{texts:?}");
+    assert!(decades.iter().all(|t| is_power_of_ten(t)), "{decades:?}");
+    assert!(!texts.iter().any(|t| t.contains("9999") || t.contains("0000001") || t.ends_with('.')), "{texts:?}");
+    // Episode ticks are whole numbers.
+    assert!(texts.contains(&"2000".to_string()) || texts.contains(&"1500".to_string()), "{texts:?}");
+    assert_legends_off_the_data(&svg, &[OUTCOME_FILLS[0], OUTCOME_FILLS[1]]);
+    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX));
+}
+
+#[test]
+fn the_cost_plot_shows_every_method_with_its_own_marker_on_decades() {
+    use crate::engine::policy::Method;
+    // M-1 and M-3 cost the same: they must both stay visible.
+    let timings: Vec<DecisionTiming> = Method::ALL
+        .iter()
+        .flat_map(|&method| {
+            let base = if method == Method::M2 { 10.0 } else { 1.0 };
+            [1usize, 5, 20].map(|n| DecisionTiming { method, pursuers: n, median_us: base * n as f64, p90_us: 2.0 })
+        })
+        .collect();
+    let svg = cost_svg(&timings).unwrap();
+    let texts = texts(&svg);
+    let y_labels: Vec<&String> = texts.iter().filter(|t| is_power_of_ten(t) && t.contains(['e', '.'])).collect();
+    assert!(!y_labels.is_empty() || texts.contains(&"100".to_string()), "{texts:?}");
+    let colours: Vec<RGBColor> = Method::ALL.iter().map(|m| method_colour(m.as_str())).collect();
+    assert_legends_off_the_data(&svg, &colours);
+    // Distinct markers: M-1 circles, M-2 squares, M-3 triangles, seek diamonds.
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let filled = |tag: &str, colour: RGBColor| {
+        let fill = style::css_colour(colour);
+        doc.descendants().filter(|n| n.has_tag_name(tag) && n.attribute("fill") == Some(fill.as_str())).count()
+    };
+    assert_eq!(filled("circle", colours[0]), 3 + 1, "M-1: a circle per point and in the legend");
+    assert_eq!(filled("rect", colours[1]), 3 + 1, "M-2: squares");
+    assert_eq!(filled("polygon", colours[2]), 3 + 1, "M-3: triangles");
+    assert_eq!(filled("polygon", colours[3]), 3 + 1, "seek: diamonds");
+    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX));
+}
+
+#[test]
+fn every_picture_writes_text_of_at_least_the_least_font_size() {
+    let methods = vec![("m2".to_string(), stats(30, 60, 10))];
+    let xs = ["relay".to_string(), "relay_intercept".to_string()];
+    let ys = ["0.9".to_string(), "1".to_string()];
+    let map = Heatmap { label: "m2".into(), rates: vec![vec![Some(0.25), Some(0.5)], vec![Some(1.0), None]] };
+    let t = Trajectory {
+        dt: 0.01,
+        target: [5.0, 5.0],
+        stride: 1,
+        evader: (0..5).map(|k| [k as f64, 0.0]).collect(),
+        pursuers: (0..5).map(|_| vec![[0.0, 1.0]]).collect(),
+        actions: vec![0; 4],
+    };
+    for svg in [
+        rates_svg("rates", &methods).unwrap(),
+        study_heatmap_svg("study", ("pursuit", &xs), ("evader_speed", &ys), &[map.clone(), map]).unwrap(),
+        trajectories_svg(&[panel_of(&t)]).unwrap(),
+    ] {
+        let sizes = font_sizes(&svg);
+        assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
+    }
 }

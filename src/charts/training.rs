@@ -6,6 +6,7 @@ use plotters::prelude::*;
 use super::*;
 use crate::engine::dynamics::Outcome;
 use crate::engine::training::STEP_SIZE_FLOOR;
+use plotters::coord::types::RangedCoordf64;
 
 /// The moving average of `values` over `window` (shorter at the start).
 pub(super) fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
@@ -32,8 +33,17 @@ const WEIGHT_COLOURS: [RGBColor; 4] =
 
 fn panel_builder<'a, 'b>(area: &'a DrawingArea<SVGBackend<'b>, Shift>) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
     let mut b = ChartBuilder::on(area);
-    b.margin(8).x_label_area_size(30).y_label_area_size(60);
+    b.margin(8).margin_right(16).x_label_area_size(32).y_label_area_size(64);
     b
+}
+
+/// A panel's area split into its plot and, to the right, its legend's column.
+fn with_legend<'b>(
+    area: &DrawingArea<SVGBackend<'b>, Shift>,
+) -> (DrawingArea<SVGBackend<'b>, Shift>, DrawingArea<SVGBackend<'b>, Shift>) {
+    let (width, _) = area.dim_in_pixel();
+    let (plot, legend) = area.split_horizontally(width - LEGEND_WIDTH);
+    (plot, legend.margin(10, 0, 0, 4))
 }
 
 /// Range of `values` for an axis, widened when it is a single value (or empty).
@@ -52,18 +62,27 @@ fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// Colour of the mark where the step size vanished.
 const VANISHED_COLOUR: RGBColor = RGBColor(230, 97, 1);
 
-/// A vertical mark at episode `x` over a panel's whole height, in its legend as `label`.
+/// A vertical mark at episode `x` over a panel's whole height.
 fn mark_episode<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
     x: f64,
     (lo, hi): (f64, f64),
-    label: &str,
 ) -> Result<(), ChartError> {
-    let style = VANISHED_COLOUR.stroke_width(2);
-    drawn(chart.draw_series(LineSeries::new([(x, lo), (x, hi)], style)))?
-        .label(label)
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
+    drawn(chart.draw_series(LineSeries::new([(x, lo), (x, hi)], VANISHED_COLOUR.stroke_width(2))))?;
     Ok(())
+}
+
+/// A log panel's y axis: log10 of the values over whole decades, labelled with the powers of
+/// ten alone.
+fn decade_axis(values: impl Iterator<Item = f64>) -> (i32, i32) {
+    let (lo, hi) = values
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if lo.is_finite() {
+        decades(lo, hi)
+    } else {
+        (-12, 0)
+    }
 }
 
 /// A training run from its log, in panels sharing the episode axis: the return and the
@@ -79,106 +98,143 @@ pub fn training_curve_svg(
     schedule: Option<&crate::engine::training::Schedule>,
 ) -> Result<String, ChartError> {
     const PANEL_HEIGHT: u32 = 190;
+    const WIDTH: u32 = 640 + LEGEND_WIDTH;
     let weighted: Vec<(f64, [f64; 4])> = log.iter().filter_map(|e| e.weights.map(|w| (e.episode as f64, w))).collect();
     let losses: Vec<(f64, f64)> = log.iter().filter_map(|e| e.loss.map(|l| (e.episode as f64, l))).collect();
     let panels = 3 + u32::from(!weighted.is_empty()) + u32::from(!losses.is_empty()) + u32::from(schedule.is_some());
     let vanished = schedule.and_then(|s| {
         let episodes = log.last().map_or(0, |e| e.episode + 1);
         s.first_below(STEP_SIZE_FLOOR, episodes)
-            .map(|n| (n as f64, format!("alpha < {STEP_SIZE_FLOOR:e} from episode {n}")))
+            .map(|n| (n as f64, format!("alpha < {STEP_SIZE_FLOOR:e}\nfrom episode {n}")))
     });
+    let vanished_entry = |entries: &mut Vec<LegendEntry>| {
+        if let Some((_, label)) = &vanished {
+            entries.push(LegendEntry::line(label.clone(), VANISHED_COLOUR));
+        }
+    };
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (660, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
         drawn(root.fill(&WHITE))?;
-        let root = drawn(root.titled(title, ("sans-serif", 16)))?;
+        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
         let mut areas = root.split_evenly((panels as usize, 1)).into_iter();
-        let mut next_area = || areas.next().expect("one area per panel");
+        let mut next_area = || with_legend(&areas.next().expect("one area per panel"));
         let episodes = log.last().map_or(2.0, |e| (e.episode + 1).max(2) as f64);
         let x_axis = 0.0..episodes;
+        let mut panels_left = panels;
+        // Every panel's mesh: integer episode ticks, the fonts, and the x title on the last.
+        let mut mesh = |chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+                        y_desc: &str,
+                        y_format: &dyn Fn(&f64) -> String,
+                        y_labels: usize|
+         -> Result<(), ChartError> {
+            panels_left -= 1;
+            drawn(
+                chart
+                    .configure_mesh()
+                    .x_labels(6)
+                    .x_label_formatter(&integer_label)
+                    .y_labels(y_labels)
+                    .y_label_formatter(y_format)
+                    .x_label_style(("sans-serif", TICK_FONT))
+                    .y_label_style(("sans-serif", TICK_FONT))
+                    .axis_desc_style(("sans-serif", AXIS_FONT))
+                    .x_desc(if panels_left == 0 { "episode" } else { "" })
+                    .y_desc(y_desc)
+                    .draw(),
+            )
+        };
+        let plain = |v: &f64| {
+            let text = format!("{v:.2}");
+            text.trim_end_matches('0').trim_end_matches('.').to_string()
+        };
 
         let returns: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, e.episode_return)).collect();
         let smooth = moving_average(&returns.iter().map(|r| r.1).collect::<Vec<_>>(), CURVE_WINDOW);
-        let area = next_area();
-        let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), {
-            let (lo, hi) = value_range(smooth.iter().copied());
-            lo..hi
-        }))?;
-        drawn(chart.configure_mesh().y_desc(format!("return ({CURVE_WINDOW}-ep. mean)")).draw())?;
+        let (area, _) = next_area();
+        let (lo, hi) = value_range(smooth.iter().copied());
+        let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), lo..hi))?;
+        mesh(&mut chart, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
         let series = returns.iter().zip(&smooth).map(|(r, &v)| (r.0, v));
         drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
 
-        let area = next_area();
+        let (area, legend) = next_area();
         let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), 0.0..1.0))?;
-        drawn(chart.configure_mesh().y_desc("share of games").draw())?;
+        mesh(&mut chart, "share of games", &|v| format!("{:.0}%", v * 100.0), 6)?;
+        let mut entries = Vec::new();
         for (k, outcome) in [Outcome::Captured, Outcome::Reached].into_iter().enumerate() {
             let hits: Vec<f64> = log.iter().map(|e| f64::from(u8::from(e.outcome == outcome))).collect();
             let series = moving_average(&hits, CURVE_WINDOW).into_iter().zip(log).map(|(v, e)| (e.episode as f64, v));
-            let color = OUTCOME_FILLS[k];
-            drawn(chart.draw_series(LineSeries::new(series, color.stroke_width(2))))?
-                .label(outcome.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+            drawn(chart.draw_series(LineSeries::new(series, OUTCOME_FILLS[k].stroke_width(2))))?;
+            entries.push(LegendEntry::line(outcome.as_str(), OUTCOME_FILLS[k]));
         }
-        drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        draw_legend(&legend, &entries)?;
 
         if !weighted.is_empty() {
-            let area = next_area();
+            let (area, legend) = next_area();
             let (lo, hi) = value_range(weighted.iter().flat_map(|(_, w)| w.iter().copied()));
             let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), lo..hi))?;
-            drawn(chart.configure_mesh().y_desc("weights").draw())?;
-            for (i, color) in WEIGHT_COLOURS.into_iter().enumerate() {
+            mesh(&mut chart, "weights", &plain, 6)?;
+            let mut entries = Vec::new();
+            for (i, colour) in WEIGHT_COLOURS.into_iter().enumerate() {
                 let series = weighted.iter().map(|(x, w)| (*x, w[i]));
-                drawn(chart.draw_series(LineSeries::new(series, color.stroke_width(2))))?
-                    .label(format!("w{}", i + 1))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+                drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
+                entries.push(LegendEntry::line(format!("w{}", i + 1), colour));
             }
-            drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+            draw_legend(&legend, &entries)?;
         }
 
         if !losses.is_empty() {
-            let area = next_area();
-            let floor = 1e-12;
-            let smooth = moving_average(&losses.iter().map(|l| l.1.max(floor)).collect::<Vec<_>>(), CURVE_WINDOW);
-            let top = smooth.iter().copied().fold(floor * 10.0, f64::max) * 2.0;
-            let least = smooth.iter().copied().fold(top / 10.0, f64::min).max(floor) / 2.0;
-            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), (least..top).log_scale()))?;
-            drawn(chart.configure_mesh().y_desc(format!("loss ({CURVE_WINDOW}-ep. mean)")).draw())?;
-            let series = losses.iter().zip(smooth).map(|(l, v)| (l.0, v));
+            let (area, _) = next_area();
+            let smooth = moving_average(&losses.iter().map(|l| l.1).collect::<Vec<_>>(), CURVE_WINDOW);
+            let decades = decade_axis(smooth.iter().copied());
+            let y_axis = f64::from(decades.0)..f64::from(decades.1);
+            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), y_axis))?;
+            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+            mesh(&mut chart, &format!("loss ({CURVE_WINDOW}-ep. mean)"), &decade_label, ticks)?;
+            let series = losses.iter().zip(smooth).map(|(l, v)| (l.0, log10_clamped(v, decades)));
             drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
         }
 
-        let floor = 1e-12;
-        let deltas: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, e.delta_w.max(floor))).collect();
-        let top_delta = deltas.iter().map(|d| d.1).fold(floor * 10.0, f64::max) * 2.0;
-        let area = next_area();
-        let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), (floor..top_delta).log_scale()))?;
-        let last_desc = if schedule.is_some() { "" } else { "episode" };
-        drawn(chart.configure_mesh().x_desc(last_desc).y_desc("|delta w|").draw())?;
+        // |delta w| is exactly 0 once the weights stop moving: drawn at the axis' floor.
+        let (area, legend) = next_area();
+        let decades = decade_axis(log.iter().map(|e| e.delta_w));
+        let decades = (decades.0.max(decades.1 - 12), decades.1);
+        let mut chart =
+            drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), f64::from(decades.0)..f64::from(decades.1)))?;
+        let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+        mesh(&mut chart, "|delta w|", &decade_label, ticks)?;
+        let deltas = log.iter().map(|e| (e.episode as f64, log10_clamped(e.delta_w, decades)));
         drawn(chart.draw_series(LineSeries::new(deltas, BLACK.stroke_width(1))))?;
-        if let Some((x, label)) = &vanished {
-            mark_episode(&mut chart, *x, (floor, top_delta), label)?;
-            drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        let mut entries = vec![LegendEntry::line("|delta w|", BLACK)];
+        if let Some((x, _)) = &vanished {
+            mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
+            vanished_entry(&mut entries);
         }
+        draw_legend(&legend, &entries)?;
 
         if let Some(schedule) = schedule {
-            let area = next_area();
+            let (area, legend) = next_area();
             let rates: Vec<(f64, f64, f64)> =
                 log.iter().map(|e| (e.episode as f64, schedule.alpha(e.episode), schedule.beta(e.episode))).collect();
             // alpha decays geometrically, to far below beta: a log axis down to the least value.
-            let least = rates.iter().flat_map(|r| [r.1, r.2]).filter(|v| *v > 0.0).fold(1.0, f64::min);
-            let floor = (least / 2.0).max(f64::MIN_POSITIVE);
-            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis, (floor..1.0).log_scale()))?;
-            drawn(chart.configure_mesh().x_desc("episode").y_desc("alpha, beta").draw())?;
-            for (k, (name, color)) in [("alpha", RGBColor(33, 102, 172)), ("beta", BLACK)].into_iter().enumerate() {
-                let series = rates.iter().map(|r| (r.0, if k == 0 { r.1 } else { r.2 }.max(floor)));
-                drawn(chart.draw_series(LineSeries::new(series, color.stroke_width(2))))?
-                    .label(name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color.stroke_width(2)));
+            let decades = decade_axis(rates.iter().flat_map(|r| [r.1, r.2]));
+            let decades = (decades.0, decades.1.max(0));
+            let y_axis = f64::from(decades.0)..f64::from(decades.1);
+            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis, y_axis))?;
+            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+            mesh(&mut chart, "alpha, beta", &decade_label, ticks)?;
+            let mut entries = Vec::new();
+            for (k, (name, colour)) in [("alpha", RGBColor(33, 102, 172)), ("beta", BLACK)].into_iter().enumerate() {
+                let series = rates.iter().map(|r| (r.0, log10_clamped(if k == 0 { r.1 } else { r.2 }, decades)));
+                drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
+                entries.push(LegendEntry::line(name, colour));
             }
-            if let Some((x, label)) = &vanished {
-                mark_episode(&mut chart, *x, (floor, 1.0), label)?;
+            if let Some((x, _)) = &vanished {
+                mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
+                vanished_entry(&mut entries);
             }
-            drawn(chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+            draw_legend(&legend, &entries)?;
         }
         drawn(root.present())?;
     }

@@ -81,17 +81,27 @@ fn trajectory_panel(
     let span = ((x1 - x0).max(y1 - y0) * 1.1).max(4.0 * panel.capture_radius).max(1e-9);
     let (x0, x1) = widened(x0, x1, span);
     let (y0, y1) = widened(y0, y1, span);
-    let plot_px = f64::from(size.0 - 70);
+    let plot_px = f64::from(size.0 - 84);
     let caption = format!("{}: {} at t = {:.2}", panel.title, panel.outcome, panel.final_time);
     let mut chart = drawn(
         ChartBuilder::on(area)
-            .caption(caption, ("sans-serif", 16))
+            .caption(caption, ("sans-serif", CAPTION_FONT))
             .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
             .build_cartesian_2d(x0..x1, y0..y1),
     )?;
-    drawn(chart.configure_mesh().x_desc("x").y_desc("y").light_line_style(WHITE).draw())?;
+    drawn(
+        chart
+            .configure_mesh()
+            .x_desc("x")
+            .y_desc("y")
+            .x_label_style(("sans-serif", TICK_FONT))
+            .y_label_style(("sans-serif", TICK_FONT))
+            .axis_desc_style(("sans-serif", AXIS_FONT))
+            .light_line_style(WHITE)
+            .draw(),
+    )?;
     let pursuers = t.pursuers.first().map_or(0, Vec::len);
     let frames = t.pursuers.len();
     for i in 0..pursuers {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use pegq::domain::json::strict_json;
-use pegq::domain::study::{cells_csv, StudyInput};
+use pegq::domain::study::{cells_csv, paired_csv, StudyInput};
 use pegq::experiments::run_study;
 use pegq::jobs::Threads;
 use pegq::report;
@@ -24,6 +24,10 @@ pub struct StudyArgs {
     /// Also write one CSV row per cell and method (and training seed for M-1) to this file.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Also write one CSV row per paired test (McNemar p and its Holm adjustment over the
+    /// study's tests) to this file.
+    #[arg(long, value_name = "FILE")]
+    paired_csv: Option<PathBuf>,
     /// Worker threads [all cores; at most 1024].
     #[arg(long)]
     threads: Option<Threads>,
@@ -45,14 +49,15 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         return Err(Failure::Usage("--spec: weights_ids name stored weights, which only the server has".into()));
     }
     let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
-    if let Some(path) = &args.csv {
+    for (path, flag) in [(&args.csv, "--csv"), (&args.paired_csv, "--paired-csv")] {
+        let Some(path) = path else { continue };
         if same_file(path, &args.spec) {
             return Err(Failure::Usage(format!(
-                "--csv: {} is the study's --spec; writing the table there would destroy the spec",
+                "{flag}: {} is the study's --spec; writing the table there would destroy the spec",
                 path.display()
             )));
         }
-        writable(path, "--csv")?;
+        writable(path, flag)?;
     }
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new(args.quiet);
@@ -62,6 +67,9 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     progress.finish();
     if let Some(path) = &args.csv {
         write_file(path, cells_csv(&params.vary, &cells))?;
+    }
+    if let Some(path) = &args.paired_csv {
+        write_file(path, paired_csv(&params.vary, &cells))?;
     }
     if args.json {
         print_json(&serde_json::json!({ "spec": params, "cells": cells }))

@@ -179,8 +179,35 @@ fn ln_binomial(n: u64, k: u64) -> f64 {
     total
 }
 
+/// Holm's step-down adjustment of a family of p-values (controls the family-wise error rate
+/// under any dependence): with the p-values sorted, p_(i) becomes
+/// max over j <= i of min(1, (m - j + 1) p_(j)). Returned in the input's order; a test is
+/// significant at level a after adjustment when its adjusted value is at most a.
+pub fn holm_adjusted(p_values: &[f64]) -> Vec<f64> {
+    let m = p_values.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| p_values[a].total_cmp(&p_values[b]));
+    let mut adjusted = vec![0.0; m];
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p_values[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn holm_steps_down_and_stays_monotone() {
+        // Sorted: 0.005 x4 = 0.02, 0.01 x3 = 0.03, 0.03 x2 = 0.06, 0.04 x1 = 0.04 -> 0.06.
+        let adjusted = super::holm_adjusted(&[0.01, 0.04, 0.03, 0.005]);
+        let expected = [0.03, 0.06, 0.06, 0.02];
+        assert!(adjusted.iter().zip(expected).all(|(a, e)| (a - e).abs() < 1e-15), "{adjusted:?}");
+        assert_eq!(super::holm_adjusted(&[0.5, 0.9]), vec![1.0, 1.0], "capped at 1");
+        assert!(super::holm_adjusted(&[]).is_empty());
+    }
+
     use super::*;
 
     #[test]

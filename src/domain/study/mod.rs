@@ -17,7 +17,8 @@ use serde_json::{Map, Value};
 
 pub use plan::CellPlan;
 pub use results::{
-    cells_csv, display_label, method_label, CellEvaluation, CellResult, FinishedCell, PairedTest, RunCost, TrainingCost,
+    adjust_holm, cells_csv, display_label, method_label, paired_csv, CellEvaluation, CellResult, FinishedCell,
+    PairedTest, RunCost, TrainingCost,
 };
 
 use super::json::{from_json, reject_unknown_keys};

@@ -177,6 +177,56 @@ pub struct PairedTest {
     /// The weights of `b`, when both sides are M-1.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub b_weights_id: Option<WeightsId>,
+    /// `p_value` adjusted by Holm's method over every paired test of the study (of its
+    /// finished cells, while it runs): set by [`adjust_holm`] when a study's cells are read,
+    /// never stored with a cell.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub p_holm: Option<f64>,
+}
+
+/// Set every paired test's `p_holm`: Holm's adjustment over all the tests of `cells`, so that
+/// reading hundreds of tests at once does not find differences by the number of looks alone.
+pub fn adjust_holm(cells: &mut [CellResult]) {
+    let p: Vec<f64> = cells.iter().flat_map(|c| c.paired.iter().map(|t| t.p_value)).collect();
+    let mut adjusted = crate::engine::stats::holm_adjusted(&p).into_iter();
+    for test in cells.iter_mut().flat_map(|c| c.paired.iter_mut()) {
+        test.p_holm = adjusted.next();
+    }
+}
+
+/// One row per paired test: the cell and its setting, the two methods, the outcome, the
+/// discordant counts, the exact McNemar p-value and its Holm adjustment (call
+/// [`adjust_holm`] first), and the M-1 side's training seed and weights.
+pub fn paired_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> String {
+    let mut out = String::from("cell");
+    for key in vary.keys() {
+        let _ = write!(out, ",{}", crate::domain::csv::field(key));
+    }
+    out.push_str(",a,b,outcome,a_only,b_only,p_value,p_holm,train_seed,weights_id,b_weights_id\n");
+    let opt = |v: Option<String>| v.unwrap_or_default();
+    for cell in cells {
+        for t in &cell.paired {
+            let _ = write!(out, "{}", cell.index);
+            for key in vary.keys() {
+                let _ = write!(out, ",{}", cell.setting.get(key).map(csv_value).unwrap_or_default());
+            }
+            let _ = writeln!(
+                out,
+                ",{},{},{},{},{},{},{},{},{},{}",
+                crate::domain::csv::field(&t.a),
+                crate::domain::csv::field(&t.b),
+                t.outcome,
+                t.a_only,
+                t.b_only,
+                t.p_value,
+                opt(t.p_holm.map(|p| p.to_string())),
+                opt(t.train_seed.map(|s| s.to_string())),
+                opt(t.weights_id.map(|w| w.to_string())),
+                opt(t.b_weights_id.map(|w| w.to_string())),
+            );
+        }
+    }
+    out
 }
 
 /// The paired tests of a cell from its runner's counts.
@@ -197,6 +247,7 @@ fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<P
                 train_seed: m1_evaluation.and_then(|e| e.train_seed),
                 weights_id: m1_evaluation.and_then(|e| e.weights_id),
                 b_weights_id: if both_m1 { evaluations[c.b.evaluation].weights_id } else { None },
+                p_holm: None,
             }
         })
         .collect()

@@ -15,7 +15,7 @@ pub use evaluations::{
 pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
-pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv};
+pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log, weights_log_csv};
 pub use workers::list_workers;
 
@@ -26,7 +26,9 @@ pub(super) mod pictures {
     pub(in crate::server) use super::evaluations::{
         find_evaluation, parse_cursor as parse_episode_cursor, rates_picture, trajectory_picture,
     };
-    pub(in crate::server) use super::studies::{cells as study_cells, find_study, heatmap_picture, plot_picture};
+    pub(in crate::server) use super::studies::{
+        cells as study_cells, find_study, heatmap_picture, heatmap_slice, plot_picture,
+    };
     pub(in crate::server) use super::weights::{curve_picture, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
 }

@@ -9,8 +9,8 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
-use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyLine};
-use crate::domain::study::{cells_csv, CellResult, PairedTest, RunCost};
+use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
+use crate::domain::study::{adjust_holm, cells_csv, paired_csv, CellResult, PairedTest, RunCost};
 use crate::domain::StudyId;
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
@@ -78,6 +78,7 @@ pub(in crate::server) async fn cells(state: &AppState, study: &StudyRecord) -> A
         let cell = CellResult::new(index, study.params.setting(index), done, evaluations, target_dominated, paired);
         cells.push(cell.with_training(|run| costs.get(&run).copied()));
     }
+    adjust_holm(&mut cells);
     Ok(cells)
 }
 
@@ -100,6 +101,19 @@ pub async fn study_cells_csv(State(state): State<AppState>, Path(id): Path<Strin
     let cells = cells(&state, &study).await?;
     let csv = cells_csv(&study.params.vary, &cells);
     let attachment = format!("attachment; filename=\"study-{}-cells.csv\"", study.id);
+    Ok((
+        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, attachment)],
+        csv,
+    )
+        .into_response())
+}
+
+/// Every paired test of a study as one CSV row, with its Holm-adjusted p-value.
+pub async fn study_paired_csv(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let study = find_study(&state, &id).await?;
+    let cells = cells(&state, &study).await?;
+    let csv = paired_csv(&study.params.vary, &cells);
+    let attachment = format!("attachment; filename=\"study-{}-paired.csv\"", study.id);
     Ok((
         [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, attachment)],
         csv,
@@ -136,7 +150,8 @@ pub async fn plot_svg(
     Ok(svg_response(plot_picture(&study, &cells, &x, outcome)?))
 }
 
-/// The picture of [`plot_svg`] (`x` is a varied parameter).
+/// The picture of [`plot_svg`] (`x` is a varied parameter): a facet per setting of the other
+/// varied parameters, in the order of the cells.
 pub(in crate::server) fn plot_picture(
     study: &StudyRecord,
     cells: &[CellResult],
@@ -144,29 +159,56 @@ pub(in crate::server) fn plot_picture(
     outcome: Outcome,
 ) -> ApiResult<String> {
     let values = &study.params.vary[x];
+    let axis = if values.iter().all(|v| v.as_i64().is_some() || v.as_u64().is_some()) {
+        StudyAxis::Integers
+    } else if values.iter().all(Value::is_number) {
+        StudyAxis::Numbers
+    } else {
+        StudyAxis::Categories(values.iter().map(value_text).collect())
+    };
     // Numbers are plotted at their value, anything else at its place in the list.
-    let position = |v: &Value| v.as_f64().unwrap_or_else(|| values.iter().position(|w| w == v).unwrap_or(0) as f64);
-    let mut lines: BTreeMap<String, StudyLine> = BTreeMap::new();
+    let position = |v: &Value| match axis {
+        StudyAxis::Categories(_) => values.iter().position(|w| w == v).unwrap_or(0) as f64,
+        _ => v.as_f64().unwrap_or(0.0),
+    };
+    let mut facets: Vec<StudyFacet> = Vec::new();
     for cell in cells {
         let rest: Vec<String> =
-            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {v}")).collect();
+            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
+        let title = rest.join(", ");
+        let facet = match facets.iter().position(|f| f.title == title) {
+            Some(i) => &mut facets[i],
+            None => {
+                facets.push(StudyFacet { title, lines: Vec::new() });
+                facets.last_mut().expect("just pushed")
+            }
+        };
         let at = position(&cell.setting[x]);
         for (method, stats) in &cell.methods {
             let Some((r, lo, hi)) = rate_of(stats, outcome) else { continue };
-            let label = if rest.is_empty() { method.clone() } else { format!("{method} ({})", rest.join(", ")) };
-            lines.entry(label.clone()).or_insert_with(|| StudyLine { label, points: Vec::new() }).points.push((
-                at,
-                r,
-                [lo, hi],
-            ));
+            let line = match facet.lines.iter().position(|l| &l.method == method) {
+                Some(i) => &mut facet.lines[i],
+                None => {
+                    facet.lines.push(StudyLine { method: method.clone(), points: Vec::new() });
+                    facet.lines.last_mut().expect("just pushed")
+                }
+            };
+            line.points.push((at, r, [lo, hi]));
         }
     }
-    let mut lines: Vec<_> = lines.into_values().collect();
-    for line in &mut lines {
+    for line in facets.iter_mut().flat_map(|f| &mut f.lines) {
         line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
-    let title = format!("Study {} ({})", study.id, study.name);
-    study_plot_svg(&title, x, outcome.as_str(), &lines).map_err(ApiError::internal)
+    let title = format!("Study {} ({}): {} rate against {x}", study.id, study.name, outcome.as_str());
+    study_plot_svg(&title, x, &axis, outcome.as_str(), &facets).map_err(ApiError::internal)
+}
+
+/// A varied value as a label: strings without their quotes.
+fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
 }
 
 /// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
@@ -175,8 +217,8 @@ fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
     Some((rate["rate"].as_f64()?, rate["ci95"][0].as_f64()?, rate["ci95"][1].as_f64()?))
 }
 
-/// An outcome rate over two varied parameters, a panel per method (the other varied
-/// parameters, if any, at their first value).
+/// An outcome rate over two varied parameters, a panel per method; every other varied
+/// parameter at the value its query parameter names (default its first).
 pub async fn heatmap_svg(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -189,24 +231,49 @@ pub async fn heatmap_svg(
         return Err(ApiError::invalid("y", "must differ from x"));
     }
     let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
+    let at = heatmap_slice(&study, (&x, &y), &mut q)?;
     q.finish()?;
     let cells = cells(&state, &study).await?;
-    Ok(svg_response(heatmap_picture(&study, &cells, (&x, &y), outcome)?))
+    Ok(svg_response(heatmap_picture(&study, &cells, (&x, &y), outcome, &at)?))
 }
 
-/// The picture of [`heatmap_svg`] (`x` and `y` are two different varied parameters).
+/// The values of the varied parameters a heatmap over (x, y) does not show: each named by a
+/// query parameter of its own name (its value as the study lists it), or its first value.
+pub(in crate::server) fn heatmap_slice(
+    study: &StudyRecord,
+    (x, y): (&str, &str),
+    q: &mut QueryParams,
+) -> ApiResult<BTreeMap<String, Value>> {
+    let mut at = BTreeMap::new();
+    for (name, values) in study.params.vary.iter().filter(|(k, _)| *k != x && *k != y) {
+        let value = match q.take::<String>(name)? {
+            None => values.first().cloned().unwrap_or(Value::Null),
+            Some(text) => values.iter().find(|v| value_text(v) == text).cloned().ok_or_else(|| {
+                let listed: Vec<String> = values.iter().map(value_text).collect();
+                ApiError::invalid(
+                    name.clone(),
+                    format!("the study varies {name} over {}, not '{text}'", listed.join(", ")),
+                )
+            })?,
+        };
+        at.insert(name.clone(), value);
+    }
+    Ok(at)
+}
+
+/// The picture of [`heatmap_svg`] (`x` and `y` are two different varied parameters, `at` the
+/// values of the others).
 pub(in crate::server) fn heatmap_picture(
     study: &StudyRecord,
     cells: &[CellResult],
     (x, y): (&str, &str),
     outcome: Outcome,
+    at: &BTreeMap<String, Value>,
 ) -> ApiResult<String> {
     let vary = &study.params.vary;
     let (x_values, y_values) = (&vary[x], &vary[y]);
-    let mut maps: BTreeMap<String, Vec<Vec<Option<f64>>>> = BTreeMap::new();
-    // Cells where every other varied parameter is at its first value.
-    let shown =
-        cells.iter().filter(|c| vary.iter().all(|(k, values)| k == x || k == y || values.first() == c.setting.get(k)));
+    let mut maps: Vec<Heatmap> = Vec::new();
+    let shown = cells.iter().filter(|c| at.iter().all(|(k, v)| c.setting.get(k) == Some(v)));
     for cell in shown {
         let (Some(xi), Some(yi)) = (
             x_values.iter().position(|v| Some(v) == cell.setting.get(x)),
@@ -215,18 +282,20 @@ pub(in crate::server) fn heatmap_picture(
             continue;
         };
         for (method, stats) in &cell.methods {
-            let grid = maps.entry(method.clone()).or_insert_with(|| vec![vec![None; x_values.len()]; y_values.len()]);
-            grid[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
+            let map = match maps.iter().position(|m| &m.label == method) {
+                Some(i) => &mut maps[i],
+                None => {
+                    let rates = vec![vec![None; x_values.len()]; y_values.len()];
+                    maps.push(Heatmap { label: method.clone(), rates });
+                    maps.last_mut().expect("just pushed")
+                }
+            };
+            map.rates[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
         }
     }
-    let maps: Vec<Heatmap> = maps.into_iter().map(|(label, rates)| Heatmap { label, rates }).collect();
-    let labels = |values: &[Value]| values.iter().map(|v| v.to_string()).collect::<Vec<_>>();
+    let labels = |values: &[Value]| values.iter().map(value_text).collect::<Vec<_>>();
     let (xs, ys) = (labels(x_values), labels(y_values));
-    let rest: Vec<String> = vary
-        .iter()
-        .filter(|(k, _)| *k != x && *k != y)
-        .filter_map(|(k, values)| values.first().map(|v| format!("{k} = {v}")))
-        .collect();
+    let rest: Vec<String> = at.iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
     let title = format!(
         "Study {} ({}): {} rate{}",
         study.id,
