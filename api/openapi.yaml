@@ -81,6 +81,7 @@ paths:
       parameters:
         - { name: status, in: query, schema: { $ref: "#/components/schemas/JobStatus" } }
         - { name: kind, in: query, schema: { $ref: "#/components/schemas/JobKind" } }
+        - { name: name, in: query, description: "Jobs whose name contains this text (case-insensitive)", schema: { type: string } }
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
@@ -559,6 +560,7 @@ paths:
       parameters:
         - { name: kind, in: query, schema: { type: string, enum: ["", train, evaluate, study] } }
         - { name: status, in: query, schema: { type: string, enum: ["", queued, running, succeeded, failed, cancelled] } }
+        - { name: name, in: query, description: Jobs whose name contains this text, schema: { type: string } }
         - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string } }
       responses:
         "503": { $ref: "#/components/responses/Page" }
@@ -619,6 +621,51 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: outcome, in: query, schema: { type: string, enum: [captured, reached, timeout] } }
+        - { name: pair, in: query, description: "Paired tests of this pair only (\"M-2 vs seek\")", schema: { type: string } }
+        - { name: test_outcome, in: query, description: Paired tests of this outcome only, schema: { type: string, enum: ["", captured, reached, timeout] } }
+        - { name: significant, in: query, description: "Paired tests with Holm-adjusted p <= 0.05 only", schema: { type: string, enum: ["1", "on"] } }
+        - name: at
+          in: query
+          style: form
+          explode: true
+          description: The heatmap's values of the varied parameters it does not show, each as its own query parameter (as heatmap.svg takes them)
+          schema: { type: object, additionalProperties: { type: string } }
+      responses:
+        "503": { $ref: "#/components/responses/Page" }
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/compare:
+    get:
+      operationId: comparePage
+      tags: [dashboard]
+      summary: Runs side by side
+      description: |
+        Training runs' curves overlaid (return, captured share, |delta w| and the loss where
+        logged) and evaluations' rates side by side with their 95% intervals, each with a
+        table of parameters, those the runs differ in first and highlighted. At most 8 of
+        each; at least one run must be named (422).
+      parameters:
+        - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, example: "1,2,3" } }
+        - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, example: "4,5" } }
+      responses:
+        "503": { $ref: "#/components/responses/Page" }
+        "200": { $ref: "#/components/responses/Page" }
+        "303": { description: Sign in first }
+        "404": { $ref: "#/components/responses/Page" }
+        "422": { $ref: "#/components/responses/Page" }
+  /ui/jobs/{id}/rerun:
+    get:
+      operationId: rerunPage
+      tags: [dashboard]
+      summary: A form to submit a job again with changes, prefilled with its parameters as submitted
+      description: |
+        The form posts `{"kind", "name", "params"}` to `POST /v1/jobs` from the page's script,
+        with the API token as a bearer header when the server has one (asked for once; the
+        read cookie never writes). Jobs stored before submitted parameters were kept are
+        prefilled with their resolved parameters.
+      parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
@@ -856,11 +903,17 @@ components:
         - { $ref: "#/components/schemas/TrainJobRequest" }
         - { $ref: "#/components/schemas/EvaluateJobRequest" }
         - { $ref: "#/components/schemas/StudyJobRequest" }
+    JobName:
+      type: string
+      minLength: 1
+      maxLength: 200
+      description: "A name for the job (trimmed; no control characters), shown and searched by the job list"
     TrainJobRequest:
       type: object
       required: [kind]
       additionalProperties: false
       properties:
+        name: { $ref: "#/components/schemas/JobName" }
         kind: { type: string, enum: [train] }
         params: { $ref: "#/components/schemas/TrainParams" }
     EvaluateJobRequest:
@@ -868,6 +921,7 @@ components:
       required: [kind]
       additionalProperties: false
       properties:
+        name: { $ref: "#/components/schemas/JobName" }
         kind: { type: string, enum: [evaluate] }
         params: { $ref: "#/components/schemas/EvaluateParams" }
     StudyJobRequest:
@@ -875,6 +929,7 @@ components:
       required: [kind]
       additionalProperties: false
       properties:
+        name: { $ref: "#/components/schemas/JobName" }
         kind: { type: string, enum: [study] }
         params: { $ref: "#/components/schemas/StudyParams" }
     StudyParams:
@@ -908,9 +963,10 @@ components:
       description: "A method in a study's results: m1:NAME is the M-1 of learner NAME"
     Job:
       type: object
-      required: [id, kind, status, progress, params, error, created_at, started_at, finished_at, result]
+      required: [id, name, kind, status, progress, params, error, created_at, started_at, finished_at, result]
       properties:
         id: { type: integer }
+        name: { type: [string, "null"], description: "The name it was submitted with" }
         kind: { $ref: "#/components/schemas/JobKind" }
         status: { $ref: "#/components/schemas/JobStatus" }
         progress:

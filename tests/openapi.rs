@@ -64,7 +64,7 @@ async fn every_documented_operation_is_served() {
 
 #[test]
 fn the_contract_check_catches_bodies_statuses_and_routes_the_spec_does_not_allow() {
-    let job = serde_json::json!({"id": 1, "kind": "train", "status": "queued", "progress": {"done": 0, "total": 5},
+    let job = serde_json::json!({"id": 1, "name": null, "kind": "train", "status": "queued", "progress": {"done": 0, "total": 5},
         "params": {}, "error": null, "created_at": "x", "started_at": null, "finished_at": null, "result": null});
     contract::check("get", "http://h/v1/jobs/1", 200, Some(&job));
     let mut wrong = job.clone();

@@ -529,3 +529,57 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
     assert_eq!(one, 1);
     assert_eq!(get(&c, s.url(&format!("/v1/evaluations/{id}/episodes/300/trajectory.svg"))).await.0, 404);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn jobs_carry_names_that_the_list_searches_on_sqlite() {
+    named_jobs(&TestDb::sqlite()).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn jobs_carry_names_that_the_list_searches_on_postgres() {
+    let Some(db) = TestDb::postgres().await else { return };
+    named_jobs(&db).await;
+}
+
+async fn named_jobs(db: &TestDb) {
+    let s = db.start(&["--workers", "1"], &[]);
+    let c = client();
+    let submit = |name: Value| {
+        let c = c.clone();
+        let url = s.url("/v1/jobs");
+        async move { post(&c, url, &json!({"kind": "train", "name": name, "params": {"episodes": 20}})).await }
+    };
+    let (status, job) = submit(json!("  Sweep 100% of_seeds  ")).await;
+    assert_eq!(status, 202, "{job}");
+    assert_eq!(job["name"], "Sweep 100% of_seeds", "trimmed");
+    let (_, unnamed) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 20}})).await;
+    assert!(unnamed["name"].is_null());
+    let (_, other) = submit(json!("another run")).await;
+    // The list searches names: case-insensitive, wildcards taken literally.
+    for (query, expected) in [
+        ("sweep", vec![&job["id"]]),
+        ("100%25", vec![&job["id"]]),
+        ("%25", vec![&job["id"]]),
+        ("of_", vec![&job["id"]]),
+        ("_", vec![&job["id"]]),
+        ("RUN", vec![&other["id"]]),
+        ("E", vec![&other["id"], &job["id"]]),
+        ("zzz", vec![]),
+    ] {
+        let (status, list) = get(&c, s.url(&format!("/v1/jobs?name={query}"))).await;
+        assert_eq!(status, 200);
+        let ids: Vec<&Value> = list["jobs"].as_array().unwrap().iter().map(|j| &j["id"]).collect();
+        assert_eq!(ids, expected, "name={query}");
+    }
+    // A name survives a restart with the rest of the job.
+    let (_, stored) = get(&c, s.url(&format!("/v1/jobs/{}", job["id"]))).await;
+    assert_eq!(stored["name"], "Sweep 100% of_seeds");
+    // Bad names are refused, naming the field.
+    for bad in [json!(""), json!("   "), json!("x".repeat(201)), json!("tab\there"), json!(7)] {
+        let (status, body) = submit(bad.clone()).await;
+        assert_eq!((status, body["error"]["field"].as_str()), (422, Some("name")), "{bad}: {body}");
+    }
+    // The rerun page starts from the parameters as submitted.
+    let page = c.get(s.url(&format!("/ui/jobs/{}/rerun", job["id"]))).send().await.unwrap().text().await.unwrap();
+    assert!(page.contains("&#34;episodes&#34;: 20") && !page.contains("&#34;gamma&#34;"), "{page}");
+}

@@ -18,7 +18,7 @@ pub use cost::cost_svg;
 pub use rates::rates_svg;
 pub use study::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
 pub use style::{css_colour, method_colour};
-pub use training::{training_curve_svg, CURVE_WINDOW};
+pub use training::{training_comparison_svg, training_curve_svg, CURVE_WINDOW, RUN_COLOURS};
 pub use trajectory::{trajectories_svg, TrajectoryPanel};
 
 use plotters::prelude::*;

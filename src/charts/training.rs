@@ -240,3 +240,127 @@ pub fn training_curve_svg(
     }
     Ok(xml_safe(svg))
 }
+
+/// Colours of the runs a comparison overlays, distinct in hue and in greyscale lightness.
+pub const RUN_COLOURS: [RGBColor; 8] = [
+    RGBColor(33, 102, 172),
+    RGBColor(178, 24, 43),
+    RGBColor(27, 120, 55),
+    RGBColor(0, 0, 0),
+    RGBColor(230, 97, 1),
+    RGBColor(118, 42, 131),
+    RGBColor(1, 133, 113),
+    RGBColor(150, 150, 150),
+];
+
+/// Several training runs overlaid, one colour each, in panels sharing the episode axis: the
+/// return and the captured share (moving averages over [`CURVE_WINDOW`] episodes), |delta w|
+/// (decades), and the loss where some run logs one. The legend names the runs.
+pub fn training_comparison_svg(
+    title: &str,
+    runs: &[(String, Vec<crate::engine::training::EpisodeLog>)],
+) -> Result<String, ChartError> {
+    const PANEL_HEIGHT: u32 = 200;
+    const WIDTH: u32 = 640 + LEGEND_WIDTH + 40;
+    let with_loss = runs.iter().any(|(_, log)| log.iter().any(|e| e.loss.is_some()));
+    let panels = 3 + u32::from(with_loss);
+    let episodes =
+        runs.iter().filter_map(|(_, log)| log.last()).map(|e| e.episode + 1).max().unwrap_or(2).max(2) as f64;
+    let colour = |k: usize| RUN_COLOURS[k % RUN_COLOURS.len()];
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
+        drawn(root.fill(&WHITE))?;
+        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
+        let (plots, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH - 40);
+        let areas = plots.split_evenly((panels as usize, 1));
+        let x_axis = 0.0..episodes;
+        let mut panel = 0;
+        let mesh = |chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+                    last: bool,
+                    y_desc: &str,
+                    y_format: &dyn Fn(&f64) -> String,
+                    y_labels: usize| {
+            drawn(
+                chart
+                    .configure_mesh()
+                    .x_labels(6)
+                    .x_label_formatter(&integer_label)
+                    .y_labels(y_labels)
+                    .y_label_formatter(y_format)
+                    .x_label_style(("sans-serif", TICK_FONT))
+                    .y_label_style(("sans-serif", TICK_FONT))
+                    .axis_desc_style(("sans-serif", AXIS_FONT))
+                    .x_desc(if last { "episode" } else { "" })
+                    .y_desc(y_desc)
+                    .draw(),
+            )
+        };
+        let plain = |v: &f64| {
+            let text = format!("{v:.2}");
+            text.trim_end_matches('0').trim_end_matches('.').to_string()
+        };
+
+        let smooth_returns: Vec<Vec<(f64, f64)>> = runs
+            .iter()
+            .map(|(_, log)| {
+                let values: Vec<f64> = log.iter().map(|e| e.episode_return).collect();
+                log.iter().zip(moving_average(&values, CURVE_WINDOW)).map(|(e, v)| (e.episode as f64, v)).collect()
+            })
+            .collect();
+        let (lo, hi) = value_range(smooth_returns.iter().flatten().map(|p| p.1));
+        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), lo..hi))?;
+        panel += 1;
+        mesh(&mut chart, false, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
+        for (k, series) in smooth_returns.into_iter().enumerate() {
+            drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
+        }
+
+        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), 0.0..1.0))?;
+        panel += 1;
+        mesh(&mut chart, false, "captured share", &|v| format!("{:.0}%", v * 100.0), 6)?;
+        for (k, (_, log)) in runs.iter().enumerate() {
+            let hits: Vec<f64> = log.iter().map(|e| f64::from(u8::from(e.outcome == Outcome::Captured))).collect();
+            let series = moving_average(&hits, CURVE_WINDOW).into_iter().zip(log).map(|(v, e)| (e.episode as f64, v));
+            drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
+        }
+
+        let decades = decade_axis(runs.iter().flat_map(|(_, log)| log.iter().map(|e| e.delta_w)));
+        let decades = (decades.0.max(decades.1 - 12), decades.1);
+        let y_axis = f64::from(decades.0)..f64::from(decades.1);
+        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), y_axis))?;
+        panel += 1;
+        let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+        mesh(&mut chart, !with_loss, "|delta w|", &decade_label, ticks)?;
+        for (k, (_, log)) in runs.iter().enumerate() {
+            let series = log.iter().map(|e| (e.episode as f64, log10_clamped(e.delta_w, decades)));
+            drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(1))))?;
+        }
+
+        if with_loss {
+            let smooth: Vec<Vec<(f64, f64)>> = runs
+                .iter()
+                .map(|(_, log)| {
+                    let losses: Vec<(f64, f64)> =
+                        log.iter().filter_map(|e| e.loss.map(|l| (e.episode as f64, l))).collect();
+                    let values: Vec<f64> = losses.iter().map(|l| l.1).collect();
+                    losses.iter().zip(moving_average(&values, CURVE_WINDOW)).map(|(l, v)| (l.0, v)).collect()
+                })
+                .collect();
+            let decades = decade_axis(smooth.iter().flatten().map(|p| p.1));
+            let y_axis = f64::from(decades.0)..f64::from(decades.1);
+            let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis, y_axis))?;
+            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+            mesh(&mut chart, true, &format!("loss ({CURVE_WINDOW}-ep. mean)"), &decade_label, ticks)?;
+            for (k, series) in smooth.into_iter().enumerate() {
+                let series = series.into_iter().map(|(x, v)| (x, log10_clamped(v, decades)));
+                drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
+            }
+        }
+        let entries: Vec<LegendEntry> =
+            runs.iter().enumerate().map(|(k, (label, _))| LegendEntry::line(label.clone(), colour(k))).collect();
+        draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
+        drawn(root.present())?;
+    }
+    Ok(xml_safe(svg))
+}

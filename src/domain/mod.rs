@@ -158,6 +158,36 @@ impl FromStr for JobStatus {
     }
 }
 
+/// A name a user gives a job (`"name"` of `POST /v1/jobs`): its text trimmed, 1 to
+/// [`JobName::MAX_CHARS`] characters, no control characters.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct JobName(String);
+
+impl JobName {
+    pub const MAX_CHARS: usize = 200;
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl FromStr for JobName {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let name = s.trim();
+        if name.is_empty() {
+            return Err("must not be empty (leave it out for no name)".into());
+        }
+        if name.chars().count() > Self::MAX_CHARS {
+            return Err(format!("must be at most {} characters", Self::MAX_CHARS));
+        }
+        if name.chars().any(char::is_control) {
+            return Err("must not hold control characters".into());
+        }
+        Ok(Self(name.to_string()))
+    }
+}
+
 /// A job's resolved parameters, tagged by kind: a kind can never be paired with another
 /// kind's parameters. Stored as `{"kind": ..., "params": {...}}`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -31,7 +31,7 @@ pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, T
 use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
 use crate::metrics::Metrics;
-use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, WorkerInfo};
+use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, Submitted, WorkerInfo};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -216,9 +216,9 @@ impl JobRunner {
         self
     }
 
-    /// Resolve a submitted job (defaults, checks, the stored weights it names), queue it and
-    /// wake the dispatcher.
-    pub async fn submit(&self, input: JobInput) -> Result<Job, SubmitError> {
+    /// Resolve a submitted job (defaults, checks, the stored weights it names), queue it with
+    /// what was `submitted` (its name and parameters as sent) and wake the dispatcher.
+    pub async fn submit(&self, input: JobInput, submitted: &Submitted) -> Result<Job, SubmitError> {
         let store = &self.requests;
         let limits = self.inner.config.limits;
         let cap = limits.max_episodes;
@@ -254,7 +254,7 @@ impl JobRunner {
         };
         // Checked before the queue is: a request that is wrong gets 422 even when it is full.
         spec.check_bounds(limits.max_job_work)?;
-        let job = match store.submit_job(&spec, limits.max_queued_jobs).await? {
+        let job = match store.submit_job(&spec, submitted, limits.max_queued_jobs).await? {
             Admission::Queued(job) => *job,
             Admission::QueueFull(waiting) => return Err(SubmitError::QueueFull(waiting)),
         };

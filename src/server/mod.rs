@@ -167,6 +167,8 @@ routes! {
     get "/ui/evaluations/{id}/episodes/{index}" => pages::episode_page,
     get "/ui/weights/{id}" => pages::weights_page,
     get "/ui/studies/{id}" => pages::study_page,
+    get "/ui/compare" => pages::compare_page,
+    get "/ui/jobs/{id}/rerun" => pages::rerun_page,
     get "/ui/login" => pages::login_page,
     post "/ui/login" => pages::login,
     get "/ui/assets/{name}" => pages::asset,

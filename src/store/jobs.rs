@@ -10,6 +10,10 @@ use crate::domain::{EvaluationId, JobId, JobKind, JobSpec, JobStatus, StudyId, W
 #[derive(Clone, Debug, PartialEq)]
 pub struct Job {
     pub id: JobId,
+    /// The name it was submitted with, if any.
+    pub name: Option<String>,
+    /// Its parameters as submitted (None for jobs stored before they were kept).
+    pub input: Option<Value>,
     pub spec: JobSpec,
     pub status: JobStatus,
     pub progress_done: u64,
@@ -36,7 +40,7 @@ impl Job {
 
 fn job_columns(d: &Dialect) -> String {
     format!(
-        "j.id, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, j.cancel_requested, j.checkpoint, \
+        "j.id, j.name, j.input, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, j.cancel_requested, j.checkpoint, \
          {}, {}, {}, \
          (SELECT w.id FROM weights w WHERE w.job_id = j.id AND w.run = 0 AND j.kind = 'train') AS weights_id, \
          (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate') AS evaluation_id, \
@@ -56,6 +60,8 @@ fn job_from_row(row: &DbRow) -> Result<Job, StoreError> {
     }
     Ok(Job {
         id,
+        name: row.get("name")?,
+        input: row.json_opt("input")?,
         spec,
         status: row.parsed("status")?,
         progress_done: row.count("progress_done")?,
@@ -104,18 +110,27 @@ pub enum CancelOutcome {
     NotFound,
 }
 
+/// What a user submitted beside the resolved spec: the job's name and its parameters as sent.
+#[derive(Clone, Debug, Default)]
+pub struct Submitted {
+    pub name: Option<String>,
+    pub input: Option<Value>,
+}
+
 /// Filters of `GET /v1/jobs`.
 #[derive(Clone, Debug, Default)]
 pub struct JobFilter {
     pub status: Option<JobStatus>,
     pub kind: Option<JobKind>,
+    /// Jobs whose name contains this text (case-insensitive).
+    pub name: Option<String>,
 }
 
 impl Store {
     /// Queue a job, with its evaluation or study row, in one transaction.
     /// Queue a job, however many wait.
     pub async fn insert_job(&self, spec: &JobSpec) -> Result<Job, StoreError> {
-        match self.submit_job(spec, u64::MAX).await? {
+        match self.submit_job(spec, &Submitted::default(), u64::MAX).await? {
             Admission::Queued(job) => Ok(*job),
             Admission::QueueFull(n) => Err(StoreError::Corrupt(format!("{n} jobs wait, more than any queue holds"))),
         }
@@ -123,7 +138,12 @@ impl Store {
 
     /// Queue a job unless `max_queued` jobs already wait: the count and the insert are one
     /// atomic step, so concurrent submissions never overfill the queue.
-    pub async fn submit_job(&self, spec: &JobSpec, max_queued: u64) -> Result<Admission, StoreError> {
+    pub async fn submit_job(
+        &self,
+        spec: &JobSpec,
+        submitted: &Submitted,
+        max_queued: u64,
+    ) -> Result<Admission, StoreError> {
         let now = self.db.dialect().now;
         let mut tx = self.db.begin().await?;
         // Submissions take turns: on PostgreSQL by a lock held to the commit; on SQLite the
@@ -132,11 +152,17 @@ impl Store {
             tx.execute("SELECT pg_advisory_xact_lock($1)", args![SUBMISSION_LOCK]).await?;
         }
         let sql = format!(
-            "INSERT INTO jobs (kind, status, spec, progress_total, created_at) VALUES ($1, 'queued', $2, $3, {now}) RETURNING id"
+            "INSERT INTO jobs (kind, status, spec, progress_total, created_at, name, input) \
+             VALUES ($1, 'queued', $2, $3, {now}, $4, $5) RETURNING id"
         );
-        let row = tx
-            .fetch_one(&sql, vec![spec.kind().as_str().into(), Arg::json(spec)?, (spec.progress_total() as i64).into()])
-            .await?;
+        let args = vec![
+            spec.kind().as_str().into(),
+            Arg::json(spec)?,
+            (spec.progress_total() as i64).into(),
+            submitted.name.clone().into(),
+            Arg::Json(submitted.input.clone()),
+        ];
+        let row = tx.fetch_one(&sql, args).await?;
         let id = JobId(row.get("id")?);
         let waiting = tx.fetch_one("SELECT COUNT(*) AS n FROM jobs WHERE status = 'queued'", Vec::new()).await?;
         let before = waiting.count("n")?.saturating_sub(1);
@@ -197,6 +223,12 @@ impl Store {
         }
         if let Some(kind) = filter.kind {
             q.push(" AND j.kind = ").bind(kind.as_str());
+        }
+        if let Some(name) = &filter.name {
+            // A substring, its LIKE wildcards taken literally.
+            let pattern =
+                format!("%{}%", name.to_lowercase().replace('\\', "\\\\").replace('%', "\\%").replace('_', "\\_"));
+            q.push(" AND LOWER(j.name) LIKE ").bind(pattern).push(" ESCAPE '\\'");
         }
         if let Some(before) = before {
             q.push(" AND j.id < ").bind(before.0);

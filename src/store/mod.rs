@@ -18,7 +18,7 @@ mod training;
 mod units;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
-pub use jobs::{Admission, CancelOutcome, Job, JobFilter, JobState};
+pub use jobs::{Admission, CancelOutcome, Job, JobFilter, JobState, Submitted};
 pub use leases::{HeldLease, Lease, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};

@@ -11,12 +11,12 @@ use serde_json::{json, Map, Value};
 
 use super::{cursor_id, json_body, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::json::reject_unknown_keys;
-use crate::domain::{JobId, JobInput, JobKind, JobSpec, JobStatus};
+use crate::domain::{JobId, JobInput, JobKind, JobName, JobSpec, JobStatus};
 use crate::jobs::SubmitError;
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
-use crate::store::{CancelOutcome, Job, JobFilter};
+use crate::store::{CancelOutcome, Job, JobFilter, Submitted};
 
 pub(super) fn job_json(job: &Job) -> Value {
     let result = match &job.spec {
@@ -30,6 +30,7 @@ pub(super) fn job_json(job: &Job) -> Value {
     let done = job.progress_done;
     json!({
         "id": job.id,
+        "name": job.name,
         "kind": job.kind(),
         "status": job.status,
         "progress": { "done": done, "total": job.progress_total },
@@ -46,7 +47,12 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
     let Value::Object(mut request) = json_body(body)? else {
         return Err(ApiError::invalid("kind", "the body must be an object {\"kind\": ..., \"params\": {...}}"));
     };
-    reject_unknown_keys(&request, &[&["kind", "params"]])?;
+    reject_unknown_keys(&request, &[&["kind", "name", "params"]])?;
+    let name: Option<JobName> = match request.remove("name") {
+        None | Some(Value::Null) => None,
+        Some(Value::String(s)) => Some(s.parse().map_err(|e: String| ApiError::invalid("name", e))?),
+        Some(_) => return Err(ApiError::invalid("name", "must be a string")),
+    };
     let expected = "\"train\", \"evaluate\" or \"study\"";
     let kind: JobKind = match request.remove("kind") {
         Some(Value::String(s)) => s.parse().map_err(|e: String| ApiError::invalid("kind", e))?,
@@ -58,8 +64,10 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
         Some(Value::Object(m)) => m,
         Some(_) => return Err(ApiError::invalid("params", "must be an object")),
     };
+    let submitted =
+        Submitted { name: name.map(|n| n.as_str().to_string()), input: Some(Value::Object(params.clone())) };
     let input = JobInput::from_json(kind, params)?;
-    let job = state.runner.submit(input).await.map_err(|e| match e {
+    let job = state.runner.submit(input, &submitted).await.map_err(|e| match e {
         SubmitError::Invalid(e) => ApiError::from(e),
         e @ SubmitError::QueueFull(_) => ApiError::queue_full(e.to_string()),
         SubmitError::Store(e) => ApiError::from(e),
@@ -68,7 +76,11 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
 }
 
 pub async fn list_jobs(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
-    let filter = JobFilter { status: q.take::<JobStatus>("status")?, kind: q.take::<JobKind>("kind")? };
+    let filter = JobFilter {
+        status: q.take::<JobStatus>("status")?,
+        kind: q.take::<JobKind>("kind")?,
+        name: q.take::<String>("name")?.filter(|n| !n.trim().is_empty()).map(|n| n.trim().to_string()),
+    };
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
     let before = cursor_id::<JobId>(&mut q)?;
     q.finish()?;

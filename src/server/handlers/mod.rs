@@ -29,7 +29,7 @@ pub(super) mod pictures {
     pub(in crate::server) use super::studies::{
         cells as study_cells, find_study, heatmap_picture, heatmap_slice, plot_picture,
     };
-    pub(in crate::server) use super::weights::{curve_picture, find_weights, step_size_vanished_at};
+    pub(in crate::server) use super::weights::{curve_picture, drawn_log, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
 }
 

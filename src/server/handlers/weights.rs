@@ -8,7 +8,7 @@ use super::{csv_download, cursor_id, next_cursor, page_json, ApiResult, DEFAULT_
 use crate::domain::csv::{write_training_log_row, TRAINING_LOG_HEADER};
 use crate::domain::WeightsId;
 use crate::engine::q::QFunction;
-use crate::engine::training::{Schedule, STEP_SIZE_FLOOR};
+use crate::engine::training::{EpisodeLog, Schedule, STEP_SIZE_FLOOR};
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
@@ -134,8 +134,12 @@ pub async fn curve_svg(
     Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
 }
 
-/// The picture of [`curve_svg`].
-pub(in crate::server) async fn curve_picture(state: &AppState, weights: &WeightsRecord) -> ApiResult<String> {
+/// A run's training log as a curve draws it: every `every`-th episode, so that at most
+/// [`CURVE_EPISODES`] are drawn (and held in memory).
+pub(in crate::server) async fn drawn_log(
+    state: &AppState,
+    weights: &WeightsRecord,
+) -> ApiResult<(Vec<EpisodeLog>, u64)> {
     let every = weights.episodes.div_ceil(CURVE_EPISODES).max(1);
     let mut log = Vec::new();
     let mut from = 0;
@@ -145,6 +149,12 @@ pub(in crate::server) async fn curve_picture(state: &AppState, weights: &Weights
         from = last.episode + 1;
         log.extend(page.into_iter().filter(|e| e.episode % every == 0));
     }
+    Ok((log, every))
+}
+
+/// The picture of [`curve_svg`].
+pub(in crate::server) async fn curve_picture(state: &AppState, weights: &WeightsRecord) -> ApiResult<String> {
+    let (log, every) = drawn_log(state, weights).await?;
     let title = format!(
         "Weights {} ({} episodes{}{})",
         weights.id,

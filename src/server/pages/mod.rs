@@ -6,8 +6,10 @@
 //! Assets are embedded in the binary and every page is sent with a strict
 //! Content-Security-Policy: nothing but this server's own scripts, styles and connections.
 
+mod compare;
 mod views;
 
+pub use compare::{compare_page, rerun_page};
 pub use views::{episode_page, evaluation_page, index_page, study_page, weights_page};
 
 use askama::Template;
@@ -91,6 +93,7 @@ pub async fn asset(Path(name): Path<String>) -> Response {
     let (content_type, body): (&str, &'static str) = match name.as_str() {
         "pegq.css" => ("text/css; charset=utf-8", include_str!("assets/pegq.css")),
         "live.js" => ("text/javascript; charset=utf-8", include_str!("assets/live.js")),
+        "actions.js" => ("text/javascript; charset=utf-8", include_str!("assets/actions.js")),
         "favicon.svg" => ("image/svg+xml", include_str!("assets/favicon.svg")),
         _ => return PageError(ApiError::not_found(format!("no asset '{name}'"))).into_response(),
     };

@@ -23,15 +23,38 @@ const EPISODES_PER_PAGE: u32 = 50;
 
 /// A job as its progress bar and list row show it.
 pub struct JobRow {
-    id: JobId,
-    kind: &'static str,
-    status: &'static str,
-    done: u64,
-    total: u64,
-    created_at: String,
-    error: Option<String>,
+    pub(super) id: JobId,
+    pub(super) name: String,
+    pub(super) kind: &'static str,
+    pub(super) status: &'static str,
+    pub(super) done: u64,
+    pub(super) total: u64,
+    pub(super) created_at: String,
+    pub(super) started_at: String,
+    pub(super) finished_at: String,
+    pub(super) error: Option<String>,
     /// The job's result page and its name.
-    link: Option<(String, String)>,
+    pub(super) link: Option<(String, String)>,
+    /// The main parameters, in the list's columns ([`PARAM_COLUMNS`]).
+    pub(super) params: Vec<String>,
+    /// What the compare page takes: ("weights" or "evaluations", the id).
+    pub(super) compare: Option<(&'static str, i64)>,
+    pub(super) cancellable: bool,
+}
+
+/// The job list's parameter columns: (heading, the parameter's key in a train or evaluate
+/// job's params, in a study's `game`).
+const PARAM_COLUMNS: [(&str, &str); 4] =
+    [("N", "pursuers"), ("v_e", "evader_speed"), ("episodes", "episodes"), ("seed", "seed")];
+
+/// A parameter's value as a list cell: strings bare, lists comma-separated.
+fn cell_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        Value::Array(items) => items.iter().map(cell_text).collect::<Vec<_>>().join(", "),
+        Value::Null => "–".into(),
+        other => other.to_string(),
+    }
 }
 
 impl JobRow {
@@ -45,27 +68,69 @@ impl JobRow {
             }
             JobSpec::Study(_) => job.study_id.map(|id| (format!("/ui/studies/{id}"), format!("study {id}"))),
         };
+        let compare = match &job.spec {
+            JobSpec::Train(_) => job.weights_id.map(|id| ("weights", id.0)),
+            JobSpec::Evaluate(_) => job.evaluation_id.map(|id| ("evaluations", id.0)),
+            JobSpec::Study(_) => None,
+        };
+        let params = job.spec.params_json();
+        let mut columns: Vec<String> = PARAM_COLUMNS
+            .iter()
+            .map(|(_, key)| {
+                let value = match &job.spec {
+                    JobSpec::Study(p) if p.vary.contains_key(*key) => return "varied".into(),
+                    JobSpec::Study(_) if *key != "episodes" && *key != "seed" => &params["game"][*key],
+                    _ => &params[*key],
+                };
+                if value.is_null() {
+                    "–".into()
+                } else {
+                    cell_text(value)
+                }
+            })
+            .collect();
+        columns.push(match &job.spec {
+            JobSpec::Train(_) => match &params["q"] {
+                Value::Null => "q linear".into(),
+                q => format!("q {}", cell_text(q)),
+            },
+            JobSpec::Evaluate(_) => cell_text(&params["methods"]),
+            JobSpec::Study(p) => {
+                format!("{} cells; vary {}", p.cells, p.vary.keys().cloned().collect::<Vec<_>>().join(", "))
+            }
+        });
         JobRow {
             id: job.id,
+            name: job.name.clone().unwrap_or_default(),
             kind: job.kind().as_str(),
             status: job.status.as_str(),
             done,
             total: job.progress_total,
             created_at: job.created_at.clone(),
+            started_at: job.started_at.clone().unwrap_or_default(),
+            finished_at: job.finished_at.clone().unwrap_or_default(),
             error: job.error.clone(),
             link,
+            params: columns,
+            compare,
+            cancellable: !job.status.is_finished(),
         }
     }
 
     /// A `<progress>` needs a positive maximum.
-    fn total_or_one(&self) -> u64 {
+    pub(super) fn total_or_one(&self) -> u64 {
         self.total.max(1)
     }
 }
 
-async fn job_row(state: &AppState, id: JobId) -> Result<JobRow, ApiError> {
+pub(super) async fn job_row(state: &AppState, id: JobId) -> Result<JobRow, ApiError> {
     let job = state.store.job(id).await?.ok_or_else(|| ApiError::internal(format!("job {id} is missing")))?;
     Ok(JobRow::of(&job))
+}
+
+/// A query value percent-encoded (form encoding).
+fn url_encoded(text: &str) -> String {
+    serde_urlencoded::to_string([("", text)]).map(|s| s[1..].to_string()).unwrap_or_default()
 }
 
 /// A query parameter of a filter form, where the empty choice means "any".
@@ -80,7 +145,7 @@ where
 }
 
 /// `key=value` pairs of a setting, nested values as compact JSON.
-fn setting_of(value: &Value) -> Vec<(String, String)> {
+pub(super) fn setting_of(value: &Value) -> Vec<(String, String)> {
     let Value::Object(map) = value else { return Vec::new() };
     map.iter()
         .filter(|(_, v)| !v.is_null())
@@ -88,7 +153,7 @@ fn setting_of(value: &Value) -> Vec<(String, String)> {
         .collect()
 }
 
-fn percent(r: &Rate) -> String {
+pub(super) fn percent(r: &Rate) -> String {
     format!("{:.1}% [{:.1}, {:.1}]", 100.0 * r.rate, 100.0 * r.ci95[0], 100.0 * r.ci95[1])
 }
 
@@ -109,6 +174,9 @@ struct IndexPage {
     kinds: Vec<Choice>,
     statuses: Vec<Choice>,
     filtered: bool,
+    /// The name searched for ("" for none).
+    name: String,
+    param_columns: [&'static str; 4],
     /// The newest job on the page (live.js reloads the first page when a newer one starts).
     newest: i64,
     next: Option<String>,
@@ -116,13 +184,15 @@ struct IndexPage {
     workers: Vec<WorkerRecord>,
 }
 
-/// `/`: every job, newest first, filtered by kind and status; and the live workers.
+/// `/`: every job, newest first, filtered by kind, status and name; and the live workers.
 pub async fn index_page(State(state): State<AppState>, mut q: QueryParams) -> PageResult {
     let kind = chosen::<JobKind>(&mut q, "kind")?;
     let status = chosen::<JobStatus>(&mut q, "status")?;
+    let name = q.take::<String>("name")?.map(|n| n.trim().to_string()).filter(|n| !n.is_empty());
     let before = chosen::<JobId>(&mut q, "cursor")?;
     q.finish()?;
-    let jobs = state.store.jobs(&JobFilter { status, kind }, JOBS_PER_PAGE, before).await?;
+    let filter = JobFilter { status, kind, name: name.clone() };
+    let jobs = state.store.jobs(&filter, JOBS_PER_PAGE, before).await?;
     let next = (jobs.len() == JOBS_PER_PAGE as usize).then(|| {
         let last = jobs.last().expect("a full page").id;
         let mut query = format!("/?cursor={last}");
@@ -132,6 +202,9 @@ pub async fn index_page(State(state): State<AppState>, mut q: QueryParams) -> Pa
         if let Some(s) = status {
             query.push_str(&format!("&status={}", s.as_str()));
         }
+        if let Some(n) = &name {
+            query.push_str(&format!("&name={}", url_encoded(n)));
+        }
         query
     });
     let page = IndexPage {
@@ -139,7 +212,9 @@ pub async fn index_page(State(state): State<AppState>, mut q: QueryParams) -> Pa
         jobs: jobs.iter().map(JobRow::of).collect(),
         kinds: choices(JobKind::ALL.map(JobKind::as_str), kind.map(JobKind::as_str)),
         statuses: choices(JobStatus::ALL.map(JobStatus::as_str), status.map(JobStatus::as_str)),
-        filtered: kind.is_some() || status.is_some(),
+        filtered: kind.is_some() || status.is_some() || name.is_some(),
+        name: name.unwrap_or_default(),
+        param_columns: PARAM_COLUMNS.map(|(heading, _)| heading),
         next,
         workers: pictures::live_workers(&state).await?,
     };

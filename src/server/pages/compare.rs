@@ -1,0 +1,215 @@
+//! Runs side by side (`/ui/compare`), and a job rerun with changes (`/ui/jobs/{id}/rerun`).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use askama::Template;
+use axum::extract::{Path, State};
+use serde_json::Value;
+
+use super::views::{job_row, percent, JobRow};
+use super::{Page, PageResult};
+use crate::domain::{EvaluationId, JobId, JobSpec, WeightsId};
+use crate::engine::policy::Method;
+use crate::engine::stats::MethodStats;
+use crate::server::error::ApiError;
+use crate::server::handlers::pictures;
+use crate::server::query::{path_id, QueryParams};
+use crate::server::AppState;
+
+/// Most runs one comparison shows (its pictures stay legible).
+pub const MAX_COMPARED: usize = 8;
+
+/// A comma-separated list of ids from the query, at most [`MAX_COMPARED`].
+fn id_list<T: std::str::FromStr>(q: &mut QueryParams, key: &str) -> Result<Vec<T>, ApiError>
+where
+    T::Err: std::fmt::Display,
+{
+    let Some(list) = q.take::<String>(key)? else { return Ok(Vec::new()) };
+    let ids = list
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse::<T>().map_err(|e| ApiError::invalid(key, format!("'{s}': {e}"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    if ids.len() > MAX_COMPARED {
+        return Err(ApiError::invalid(key, format!("at most {MAX_COMPARED} runs compare at once, got {}", ids.len())));
+    }
+    Ok(ids)
+}
+
+/// A parameters table: a row per parameter any run has, a column per run, and whether the
+/// runs differ in it (those rows come first and are highlighted).
+struct ParamRow {
+    name: String,
+    values: Vec<String>,
+    differs: bool,
+}
+
+fn param_rows(params: &[&Value]) -> Vec<ParamRow> {
+    let names: BTreeSet<&String> = params.iter().filter_map(|p| p.as_object()).flat_map(|o| o.keys()).collect();
+    let text = |v: Option<&Value>| match v {
+        None | Some(Value::Null) => "–".to_string(),
+        Some(Value::String(s)) => s.clone(),
+        Some(other) => other.to_string(),
+    };
+    let mut rows: Vec<ParamRow> = names
+        .into_iter()
+        .map(|name| {
+            let values: Vec<String> = params.iter().map(|p| text(p.get(name))).collect();
+            let differs = values.iter().any(|v| v != &values[0]);
+            ParamRow { name: name.clone(), values, differs }
+        })
+        .collect();
+    rows.sort_by_key(|r| !r.differs);
+    rows
+}
+
+struct RunColumn {
+    label: String,
+    href: String,
+    colour: String,
+}
+
+struct RateRow {
+    run: String,
+    method: String,
+    episodes: u64,
+    captured: String,
+    reached: String,
+    timeout: String,
+}
+
+#[derive(Template)]
+#[template(path = "compare.html", config = "src/server/pages/askama.toml")]
+struct ComparePage {
+    trainings: Vec<RunColumn>,
+    training_params: Vec<ParamRow>,
+    curves: Option<String>,
+    evaluations: Vec<RunColumn>,
+    evaluation_params: Vec<ParamRow>,
+    rates: Option<String>,
+    rate_rows: Vec<RateRow>,
+}
+
+/// `/ui/compare?weights=1,2,3&evaluations=4,5`: training curves overlaid, and evaluations'
+/// rates side by side, each with the parameters they differ in first and highlighted.
+pub async fn compare_page(State(state): State<AppState>, mut q: QueryParams) -> PageResult {
+    let weights_ids = id_list::<WeightsId>(&mut q, "weights")?;
+    let evaluation_ids = id_list::<EvaluationId>(&mut q, "evaluations")?;
+    q.finish()?;
+    if weights_ids.is_empty() && evaluation_ids.is_empty() {
+        return Err(ApiError::invalid("weights", "name the runs to compare: ?weights=1,2 or ?evaluations=3,4").into());
+    }
+    let mut weights = Vec::new();
+    for id in &weights_ids {
+        weights.push(pictures::find_weights(&state, &id.to_string()).await?);
+    }
+    let mut runs = Vec::new();
+    for w in &weights {
+        let (log, _) = pictures::drawn_log(&state, w).await?;
+        let q = w.params.get("q").and_then(Value::as_str).unwrap_or("linear");
+        runs.push((format!("weights {}: {q}", w.id), log));
+    }
+    let trainings: Vec<RunColumn> = weights
+        .iter()
+        .enumerate()
+        .map(|(k, w)| RunColumn {
+            label: format!("weights {}", w.id),
+            href: format!("/ui/weights/{}", w.id),
+            colour: crate::charts::css_colour(crate::charts::RUN_COLOURS[k % crate::charts::RUN_COLOURS.len()]),
+        })
+        .collect();
+    let training_params = param_rows(&weights.iter().map(|w| &w.params).collect::<Vec<_>>());
+    let curves = if runs.is_empty() {
+        None
+    } else {
+        let title =
+            format!("Training runs {}", weights_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
+        Some(
+            tokio::task::spawn_blocking(move || crate::charts::training_comparison_svg(&title, &runs))
+                .await
+                .map_err(ApiError::internal)?
+                .map_err(ApiError::internal)?,
+        )
+    };
+
+    let mut evaluations = Vec::new();
+    let mut bars: Vec<(String, MethodStats)> = Vec::new();
+    let mut rate_rows = Vec::new();
+    let mut evaluation_params = Vec::new();
+    for id in &evaluation_ids {
+        let e = pictures::find_evaluation(&state, &id.to_string()).await?;
+        let (stats, partial, _) = pictures::evaluation_stats(&state, &e).await?;
+        let stats: BTreeMap<Method, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
+        let run = format!("E{}{}", e.id, if partial { " (partial)" } else { "" });
+        for (m, s) in &stats {
+            bars.push((format!("E{} {}", e.id, m.label()), s.clone()));
+            rate_rows.push(RateRow {
+                run: run.clone(),
+                method: m.label().to_string(),
+                episodes: s.episodes,
+                captured: percent(&s.captured),
+                reached: percent(&s.reached),
+                timeout: percent(&s.timeout),
+            });
+        }
+        evaluations.push(RunColumn {
+            label: format!("evaluation {}", e.id),
+            href: format!("/ui/evaluations/{}", e.id),
+            colour: String::new(),
+        });
+        evaluation_params.push(serde_json::to_value(&e.params).map_err(ApiError::internal)?);
+    }
+    let evaluation_params = param_rows(&evaluation_params.iter().collect::<Vec<_>>());
+    let rates = if bars.is_empty() {
+        None
+    } else {
+        let title =
+            format!("Evaluations {}", evaluation_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
+        Some(
+            tokio::task::spawn_blocking(move || crate::charts::rates_svg(&title, &bars))
+                .await
+                .map_err(ApiError::internal)?
+                .map_err(ApiError::internal)?,
+        )
+    };
+    Ok(Page::ok(&ComparePage { trainings, training_params, curves, evaluations, evaluation_params, rates, rate_rows }))
+}
+
+#[derive(Template)]
+#[template(path = "rerun.html", config = "src/server/pages/askama.toml")]
+struct RerunPage {
+    job: JobRow,
+    kind: &'static str,
+    name: String,
+    params: String,
+    /// The job was stored before submitted parameters were kept: the form holds its resolved
+    /// ones.
+    resolved: bool,
+}
+
+/// `/ui/jobs/{id}/rerun`: a form prefilled with the job's parameters as submitted (its
+/// resolved ones for older jobs), posted to `POST /v1/jobs` by actions.js.
+pub async fn rerun_page(State(state): State<AppState>, Path(id): Path<String>, q: QueryParams) -> PageResult {
+    q.finish()?;
+    let id: JobId = path_id(&id)?;
+    let job = state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;
+    let (params, resolved) = match &job.input {
+        Some(input) => (input.clone(), false),
+        None => {
+            let mut params = job.spec.params_json();
+            // What resolution derived from a study's input is not input.
+            if let (JobSpec::Study(_), Some(object)) = (&job.spec, params.as_object_mut()) {
+                object.remove("cells");
+                object.remove("m1_runs");
+            }
+            (params, true)
+        }
+    };
+    Ok(Page::ok(&RerunPage {
+        job: job_row(&state, id).await?,
+        kind: job.kind().as_str(),
+        name: job.name.clone().unwrap_or_default(),
+        params: serde_json::to_string_pretty(&params).map_err(ApiError::internal)?,
+        resolved,
+    }))
+}
