@@ -331,7 +331,6 @@ async fn every_page_renders_its_jobs_without_console_errors() {
         .flat_map(|cell| cell["paired"].as_array().unwrap().iter().map(|t| t["p_holm"].as_f64().unwrap()))
         .collect();
     assert_eq!(holm.len(), 8, "every test has its Holm-adjusted p-value");
-    browser.screenshot("study").await;
 
     // The console check can fail: a page answered 404 is an error in the browser's console.
     browser.client.goto(&s.url("/ui/evaluations/999")).await.unwrap();
@@ -639,6 +638,7 @@ async fn the_job_list_names_searches_sorts_compares_cancels_and_reruns() {
     assert_eq!(differing, json!(["seed"]), "only the seed differs");
     let legend = browser.eval("Array.from(document.querySelectorAll('figure.compare-curves svg text')).map(t => t.textContent.trim()).filter(t => t.startsWith('weights '))").await;
     assert_eq!(legend.as_array().unwrap().len(), 2, "{legend}");
+    browser.screenshot("compare").await;
     // Evaluations side by side: a rate row per evaluation and method, the pursuers differing.
     let (x1, x2) = (e1["result"]["evaluation_id"].as_i64().unwrap(), e2["result"]["evaluation_id"].as_i64().unwrap());
     browser.visit(&s.url(&format!("/ui/compare?evaluations={x1},{x2}"))).await;
@@ -694,5 +694,128 @@ async fn the_job_list_names_searches_sorts_compares_cancels_and_reruns() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let _ = browser.console_errors().await; // the refused POST's 422 is logged by the browser
+    browser.client.clone().close().await.unwrap();
+}
+
+/// The boxes (x0, y0, x1, y1, in page pixels) of what a figure's script selector finds.
+async fn boxes(browser: &Browser, figure: &str, selector: &str) -> Vec<[f64; 4]> {
+    let script = format!(
+        "Array.from(document.querySelectorAll({})).map(e => {{ const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }})",
+        serde_json::to_string(&format!("{figure} {selector}")).unwrap()
+    );
+    let found = browser.eval(&script).await;
+    found
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| {
+            let v: Vec<f64> = b.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            [v[0], v[1], v[2], v[3]]
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_beside_the_data() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
+    let c = client();
+    // The README's study (three varied parameters, one of them categorical), on fewer games.
+    let study = finished_job(
+        &c,
+        &s,
+        "study",
+        json!({"name": "readings", "episodes": 40, "seed": 7, "methods": ["m1", "m2", "m3", "seek"], "game": {"grid": 10},
+               "vary": {"pursuers": [4, 5], "evader_speed": [0.9, 1.0], "pursuit": ["relay", "relay_intercept"]},
+               "train": {"seeds": 1, "episodes": 200}}),
+    )
+    .await;
+    let study_id = study["result"]["study_id"].as_i64().unwrap();
+    browser.visit(&s.url(&format!("/ui/studies/{study_id}?pursuit=relay_intercept"))).await;
+    assert_eq!(browser.count("figure.study-plot").await, 3, "a plot per varied parameter");
+    for param in ["evader_speed", "pursuers", "pursuit"] {
+        let figure = format!("figure.study-plot[data-param='{param}']");
+        let texts = browser
+            .eval(&format!(
+                "Array.from(document.querySelectorAll(\"{figure} svg text\")).map(t => t.textContent.trim())"
+            ))
+            .await;
+        let texts: Vec<String> = texts.as_array().unwrap().iter().map(|t| t.as_str().unwrap().to_string()).collect();
+        // Four facets: one per setting of the two other parameters.
+        assert_eq!(texts.iter().filter(|t| t.contains(" = ") && t.contains(", ")).count(), 4, "{param}: {texts:?}");
+        // Each method named once, in the legend.
+        for m in ["m1", "m2", "m3", "seek"] {
+            assert_eq!(texts.iter().filter(|t| *t == m).count(), 1, "{param}: {m} in {texts:?}");
+        }
+        match param {
+            "pursuit" => {
+                assert_eq!(texts.iter().filter(|t| *t == "relay").count(), 4, "category names as ticks");
+                assert_eq!(texts.iter().filter(|t| *t == "relay_intercept").count(), 4);
+            }
+            "pursuers" => assert!(
+                !texts.iter().any(|t| t.parse::<f64>().is_ok_and(|v| v.fract() != 0.0 && v > 3.0)),
+                "integer ticks only: {texts:?}"
+            ),
+            _ => {}
+        }
+        // Every text at least 11 px as drawn, and the legend's box clear of every data line.
+        let smallest =
+            browser.eval(&format!("Math.min(...Array.from(document.querySelectorAll(\"{figure} svg text\")).map(t => parseFloat(getComputedStyle(t).fontSize)))")).await;
+        assert!(smallest.as_f64().unwrap() >= 11.0, "{param}: {smallest}");
+        let legend = boxes(&browser, &figure, "rect[stroke='#A0A0A0']").await;
+        assert_eq!(legend.len(), 1, "one legend");
+        let [lx0, ly0, lx1, ly1] = legend[0];
+        for [x0, y0, x1, y1] in boxes(&browser, &figure, "polyline[stroke-width='2']").await {
+            let inside = x0 >= lx0 - 0.5 && x1 <= lx1 + 0.5 && y0 >= ly0 - 0.5 && y1 <= ly1 + 0.5;
+            let overlaps = x0 < lx1 && x1 > lx0 && y0 < ly1 && y1 > ly0;
+            assert!(
+                inside || !overlaps,
+                "{param}: a line at {:?} crosses the legend {:?}",
+                [x0, y0, x1, y1],
+                legend[0]
+            );
+        }
+    }
+    // The same method in the same colour on every plot, and in the page's key.
+    let colours = browser
+        .eval("Array.from(new Set(Array.from(document.querySelectorAll('figure.study-plot polyline[stroke-width=\"2\"]')).map(p => p.getAttribute('stroke'))))")
+        .await;
+    assert_eq!(colours.as_array().unwrap().len(), 4, "four methods, four colours: {colours}");
+    let key = browser
+        .eval("Array.from(document.querySelectorAll('p.legend .swatch rect')).map(r => r.getAttribute('fill'))")
+        .await;
+    let mut key: Vec<String> = key.as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    let mut drawn: Vec<String> = colours.as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
+    key.sort();
+    drawn.sort();
+    assert_eq!(key, drawn);
+    // The heatmap at the chosen pursuit law, which its selector shows.
+    let heat_title = browser.eval("document.querySelector('figure.heatmap svg text').textContent").await;
+    assert!(heat_title.as_str().unwrap().contains("pursuit = relay_intercept"), "{heat_title}");
+    assert_eq!(
+        browser.eval("document.querySelector('select[data-slice=pursuit]').value").await,
+        json!("relay_intercept")
+    );
+    browser.screenshot("study").await;
+
+    // The weights page: log panels labelled with powers of ten only, integer episode ticks.
+    let (_, list) = get(&c, s.url("/v1/weights")).await;
+    let weights_id = list["weights"][0]["id"].as_i64().unwrap();
+    browser.visit(&s.url(&format!("/ui/weights/{weights_id}"))).await;
+    let texts =
+        browser.eval("Array.from(document.querySelectorAll('#curve svg text')).map(t => t.textContent.trim())").await;
+    let texts: Vec<String> = texts.as_array().unwrap().iter().map(|t| t.as_str().unwrap().to_string()).collect();
+    let decades: Vec<&String> = texts.iter().filter(|t| t.starts_with("1e")).collect();
+    assert!(decades.len() >= 4, "{texts:?}");
+    for t in &decades {
+        let v: f64 = t.parse().unwrap();
+        assert_eq!(v.log10(), v.log10().round(), "{t} is a power of ten");
+    }
+    assert!(!texts.iter().any(|t| t.contains("9999") || t.ends_with('.')), "{texts:?}");
+    let smallest = browser
+        .eval("Math.min(...Array.from(document.querySelectorAll('#curve svg text')).map(t => parseFloat(getComputedStyle(t).fontSize)))")
+        .await;
+    assert!(smallest.as_f64().unwrap() >= 11.0, "{smallest}");
     browser.client.clone().close().await.unwrap();
 }
