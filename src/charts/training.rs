@@ -72,6 +72,34 @@ fn mark_episode<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
     Ok(())
 }
 
+/// A panel of a training picture: episodes against a linear axis (log panels draw log10).
+type PanelChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A panel's mesh: integer episode ticks, the fonts, `y_labels` labels formatted by
+/// `y_format`, and the x title when it is the `last` panel.
+fn draw_mesh(
+    chart: &mut PanelChart<'_, '_>,
+    last: bool,
+    y_desc: &str,
+    y_format: &dyn Fn(&f64) -> String,
+    y_labels: usize,
+) -> Result<(), ChartError> {
+    drawn(
+        chart
+            .configure_mesh()
+            .x_labels(6)
+            .x_label_formatter(&integer_label)
+            .y_labels(y_labels)
+            .y_label_formatter(y_format)
+            .x_label_style(("sans-serif", TICK_FONT))
+            .y_label_style(("sans-serif", TICK_FONT))
+            .axis_desc_style(("sans-serif", AXIS_FONT))
+            .x_desc(if last { "episode" } else { "" })
+            .y_desc(y_desc)
+            .draw(),
+    )
+}
+
 /// A log panel's y axis: log10 of the values over whole decades, labelled with the powers of
 /// ten alone.
 fn decade_axis(values: impl Iterator<Item = f64>) -> (i32, i32) {
@@ -122,28 +150,12 @@ pub fn training_curve_svg(
         let episodes = log.last().map_or(2.0, |e| (e.episode + 1).max(2) as f64);
         let x_axis = 0.0..episodes;
         let mut panels_left = panels;
-        // Every panel's mesh: integer episode ticks, the fonts, and the x title on the last.
-        let mut mesh = |chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-                        y_desc: &str,
-                        y_format: &dyn Fn(&f64) -> String,
-                        y_labels: usize|
-         -> Result<(), ChartError> {
-            panels_left -= 1;
-            drawn(
-                chart
-                    .configure_mesh()
-                    .x_labels(6)
-                    .x_label_formatter(&integer_label)
-                    .y_labels(y_labels)
-                    .y_label_formatter(y_format)
-                    .x_label_style(("sans-serif", TICK_FONT))
-                    .y_label_style(("sans-serif", TICK_FONT))
-                    .axis_desc_style(("sans-serif", AXIS_FONT))
-                    .x_desc(if panels_left == 0 { "episode" } else { "" })
-                    .y_desc(y_desc)
-                    .draw(),
-            )
-        };
+        // The x title goes on the last panel.
+        let mut mesh =
+            |chart: &mut PanelChart<'_, '_>, y_desc: &str, y_format: &dyn Fn(&f64) -> String, y_labels: usize| {
+                panels_left -= 1;
+                draw_mesh(chart, panels_left == 0, y_desc, y_format, y_labels)
+            };
         let plain = |v: &f64| {
             let text = format!("{v:.2}");
             text.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -276,26 +288,7 @@ pub fn training_comparison_svg(
         let areas = plots.split_evenly((panels as usize, 1));
         let x_axis = 0.0..episodes;
         let mut panel = 0;
-        let mesh = |chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-                    last: bool,
-                    y_desc: &str,
-                    y_format: &dyn Fn(&f64) -> String,
-                    y_labels: usize| {
-            drawn(
-                chart
-                    .configure_mesh()
-                    .x_labels(6)
-                    .x_label_formatter(&integer_label)
-                    .y_labels(y_labels)
-                    .y_label_formatter(y_format)
-                    .x_label_style(("sans-serif", TICK_FONT))
-                    .y_label_style(("sans-serif", TICK_FONT))
-                    .axis_desc_style(("sans-serif", AXIS_FONT))
-                    .x_desc(if last { "episode" } else { "" })
-                    .y_desc(y_desc)
-                    .draw(),
-            )
-        };
+        let mesh = draw_mesh;
         let plain = |v: &f64| {
             let text = format!("{v:.2}");
             text.trim_end_matches('0').trim_end_matches('.').to_string()

@@ -77,6 +77,18 @@ pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String
     Json(json!({ key: items, "next_cursor": next_cursor }))
 }
 
+/// A CSV file as a download (`Content-Disposition: attachment`).
+pub(super) fn csv_attachment(filename: &str, csv: String) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+            (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{filename}\"")),
+        ],
+        csv,
+    )
+        .into_response()
+}
+
 /// Why a streamed download stopped early (the client sees a truncated body).
 pub(super) type StreamError = Box<dyn std::error::Error + Send + Sync>;
 

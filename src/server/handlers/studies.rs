@@ -3,12 +3,14 @@
 use std::collections::BTreeMap;
 
 use axum::extract::{Path, State};
-use axum::http::header;
-use axum::response::{IntoResponse, Response};
+use axum::response::Response;
 use axum::Json;
 use serde_json::{json, Value};
 
-use super::{cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use super::{
+    csv_attachment, cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE,
+    MAX_PAGE,
+};
 use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
 use crate::domain::study::{adjust_holm, cells_csv, paired_csv, CellResult, PairedTest, RunCost};
 use crate::domain::StudyId;
@@ -99,26 +101,14 @@ pub async fn get_study(State(state): State<AppState>, Path(id): Path<String>) ->
 pub async fn study_cells_csv(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
     let study = find_study(&state, &id).await?;
     let cells = cells(&state, &study).await?;
-    let csv = cells_csv(&study.params.vary, &cells);
-    let attachment = format!("attachment; filename=\"study-{}-cells.csv\"", study.id);
-    Ok((
-        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, attachment)],
-        csv,
-    )
-        .into_response())
+    Ok(csv_attachment(&format!("study-{}-cells.csv", study.id), cells_csv(&study.params.vary, &cells)))
 }
 
 /// Every paired test of a study as one CSV row, with its Holm-adjusted p-value.
 pub async fn study_paired_csv(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
     let study = find_study(&state, &id).await?;
     let cells = cells(&state, &study).await?;
-    let csv = paired_csv(&study.params.vary, &cells);
-    let attachment = format!("attachment; filename=\"study-{}-paired.csv\"", study.id);
-    Ok((
-        [(header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()), (header::CONTENT_DISPOSITION, attachment)],
-        csv,
-    )
-        .into_response())
+    Ok(csv_attachment(&format!("study-{}-paired.csv", study.id), paired_csv(&study.params.vary, &cells)))
 }
 
 /// A varied parameter named by query parameter `key`, or the `default`-th varied one.

@@ -127,11 +127,9 @@ pub async fn curve_svg(
     Path(id): Path<String>,
     q: QueryParams,
 ) -> ApiResult<axum::response::Response> {
-    use axum::response::IntoResponse;
     q.finish()?;
     let weights = find_weights(&state, &id).await?;
-    let svg = curve_picture(&state, &weights).await?;
-    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    Ok(super::svg_response(curve_picture(&state, &weights).await?))
 }
 
 /// A run's training log as a curve draws it: every `every`-th episode, so that at most
