@@ -221,6 +221,7 @@ async fn episodes_csv_streams_in_flat_memory() {
     conn.close().await.unwrap();
 
     let (rss_before, _) = memory_kib(s.pid());
+    let started = std::time::Instant::now();
     let mut r = c.get(s.url(&format!("/v1/evaluations/{id}/episodes.csv"))).send().await.unwrap();
     assert_eq!(r.status(), 200);
     let (mut bytes, mut lines) = (0u64, 0u64);
@@ -234,8 +235,9 @@ async fn episodes_csv_streams_in_flat_memory() {
     assert_eq!(lines, games + 1, "every game and the header");
     let growth_mib = (hwm_after.max(peak).saturating_sub(rss_before)) / 1024;
     eprintln!(
-        "episodes.csv: {games} games, {} MiB sent; server RSS {} MiB before, peak {} MiB",
+        "episodes.csv: {games} games, {} MiB sent in {:.1} s; server RSS {} MiB before, peak {} MiB",
         bytes >> 20,
+        started.elapsed().as_secs_f64(),
         rss_before / 1024,
         hwm_after / 1024
     );
