@@ -118,17 +118,47 @@ fn study_runs_from_a_spec_file_and_writes_csv() {
     let spec = dir.path().join("study.json");
     std::fs::write(
         &spec,
-        r#"{"episodes": 200, "methods": ["m2", "seek"], "vary": {"pursuers": [1, 2]}, "game": {"grid": 3}}"#,
+        r#"{"episodes": 200, "methods": ["m2", "seek"], "vary": {"pursuers": [1, 2], "pursuit": ["relay", "all_pursue"]},
+            "game": {"grid": 3}}"#,
     )
     .unwrap();
     let csv = dir.path().join("cells.csv");
-    let out = pegq(&["study", "--spec", spec.to_str().unwrap(), "--csv", csv.to_str().unwrap()]);
+    let paired = dir.path().join("paired.csv");
+    let pictures = dir.path().join("pictures");
+    let out = pegq(&[
+        "study",
+        "--spec",
+        spec.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--paired-csv",
+        paired.to_str().unwrap(),
+        "--svg",
+        pictures.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = stdout(&out);
-    assert!(text.contains("Cell 1: pursuers = 2"), "{text}");
+    assert!(text.contains("Cell 1: pursuers = 1, pursuit = \"all_pursue\""), "{text}");
     assert!(text.contains("m2 vs seek captured"), "{text}");
     let rows = std::fs::read_to_string(&csv).unwrap();
-    assert_eq!(rows.lines().count(), 1 + 2 * 2);
+    assert_eq!(rows.lines().count(), 1 + 4 * 2);
+    // A paired test a row: m2 against seek, captured and reached, in each of 4 cells.
+    let tests = std::fs::read_to_string(&paired).unwrap();
+    assert_eq!(tests.lines().count(), 1 + 4 * 2);
+    assert!(tests.lines().next().unwrap().contains(",p_value,p_holm,"));
+    // The pictures the server draws: a plot per varied parameter and outcome, and heatmaps.
+    for (file, must) in [
+        ("pursuit-captured.svg", vec!["relay", "all_pursue", "pursuers = 2", "seek"]),
+        ("pursuers-reached.svg", vec!["pursuit = relay", "m2"]),
+        ("heatmap-captured.svg", vec!["pursuers", "pursuit"]),
+    ] {
+        let svg = std::fs::read_to_string(pictures.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let doc = roxmltree::Document::parse(&svg).expect("valid SVG");
+        let texts: Vec<&str> = doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()).collect();
+        for m in must {
+            assert!(texts.iter().any(|t| t.trim() == m), "{file}: {m} in {texts:?}");
+        }
+    }
     // Bad specs exit 2 naming the field.
     std::fs::write(&spec, r#"{"vary": {"pursuers": 3}}"#).unwrap();
     let out = pegq(&["study", "--spec", spec.to_str().unwrap()]);

@@ -16,7 +16,10 @@ mod trajectory;
 
 pub use cost::cost_svg;
 pub use rates::rates_svg;
-pub use study::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
+pub use study::{
+    study_heatmap_svg, study_plot_svg, study_rate_heatmap, study_rate_plot, value_text, Heatmap, StudyAxis, StudyFacet,
+    StudyLine,
+};
 pub use style::{css_colour, method_colour};
 pub use training::{training_comparison_svg, training_curve_svg, CURVE_WINDOW, RUN_COLOURS};
 pub use trajectory::{trajectories_svg, TrajectoryPanel};

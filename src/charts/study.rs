@@ -1,8 +1,13 @@
 //! A study's outcome rates against its varied parameters: lines, and heatmaps over two.
 
+use std::collections::BTreeMap;
+
 use plotters::prelude::*;
+use serde_json::Value;
 
 use super::*;
+use crate::domain::study::CellResult;
+use crate::engine::dynamics::Outcome;
 
 /// One line of a study plot: a method's rate at each value of the x parameter.
 #[derive(Clone, Debug)]
@@ -241,4 +246,117 @@ pub fn study_heatmap_svg(
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
+}
+
+/// A study's `outcome` rate against its varied parameter `x`, from its cells: a facet per
+/// setting of the other varied parameters (in the order of the cells), a line per method.
+/// `title` names the study. The server's `plot.svg` and `pegq study --svg` draw this.
+pub fn study_rate_plot(
+    title: &str,
+    vary: &BTreeMap<String, Vec<Value>>,
+    cells: &[CellResult],
+    x: &str,
+    outcome: Outcome,
+) -> Result<String, ChartError> {
+    let values = vary.get(x).map(Vec::as_slice).unwrap_or_default();
+    let axis = if values.iter().all(|v| v.as_i64().is_some() || v.as_u64().is_some()) {
+        StudyAxis::Integers
+    } else if values.iter().all(Value::is_number) {
+        StudyAxis::Numbers
+    } else {
+        StudyAxis::Categories(values.iter().map(value_text).collect())
+    };
+    // Numbers are plotted at their value, anything else at its place in the list.
+    let position = |v: &Value| match axis {
+        StudyAxis::Categories(_) => values.iter().position(|w| w == v).unwrap_or(0) as f64,
+        _ => v.as_f64().unwrap_or(0.0),
+    };
+    let mut facets: Vec<StudyFacet> = Vec::new();
+    for cell in cells {
+        let rest: Vec<String> =
+            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
+        let title = rest.join(", ");
+        let facet = match facets.iter().position(|f| f.title == title) {
+            Some(i) => &mut facets[i],
+            None => {
+                facets.push(StudyFacet { title, lines: Vec::new() });
+                facets.last_mut().expect("just pushed")
+            }
+        };
+        let at = position(&cell.setting[x]);
+        for (method, stats) in &cell.methods {
+            let Some((r, lo, hi)) = rate_of(stats, outcome) else { continue };
+            let line = match facet.lines.iter().position(|l| &l.method == method) {
+                Some(i) => &mut facet.lines[i],
+                None => {
+                    facet.lines.push(StudyLine { method: method.clone(), points: Vec::new() });
+                    facet.lines.last_mut().expect("just pushed")
+                }
+            };
+            line.points.push((at, r, [lo, hi]));
+        }
+    }
+    for line in facets.iter_mut().flat_map(|f| &mut f.lines) {
+        line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let title = format!("{title}: {} rate against {x}", outcome.as_str());
+    study_plot_svg(&title, x, &axis, outcome.as_str(), &facets)
+}
+
+/// A varied value as a label: strings without their quotes.
+pub fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
+fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
+    let rate = &stats[outcome.as_str()];
+    Some((rate["rate"].as_f64()?, rate["ci95"][0].as_f64()?, rate["ci95"][1].as_f64()?))
+}
+
+/// A study's `outcome` rate over two varied parameters `x` and `y`, from its cells: a panel
+/// per method, the other varied parameters at their values in `at`. `title` names the study.
+pub fn study_rate_heatmap(
+    title: &str,
+    vary: &BTreeMap<String, Vec<Value>>,
+    cells: &[CellResult],
+    (x, y): (&str, &str),
+    outcome: Outcome,
+    at: &BTreeMap<String, Value>,
+) -> Result<String, ChartError> {
+    let none = Vec::new();
+    let (x_values, y_values) = (vary.get(x).unwrap_or(&none), vary.get(y).unwrap_or(&none));
+    let mut maps: Vec<Heatmap> = Vec::new();
+    let shown = cells.iter().filter(|c| at.iter().all(|(k, v)| c.setting.get(k) == Some(v)));
+    for cell in shown {
+        let (Some(xi), Some(yi)) = (
+            x_values.iter().position(|v| Some(v) == cell.setting.get(x)),
+            y_values.iter().position(|v| Some(v) == cell.setting.get(y)),
+        ) else {
+            continue;
+        };
+        for (method, stats) in &cell.methods {
+            let map = match maps.iter().position(|m| &m.label == method) {
+                Some(i) => &mut maps[i],
+                None => {
+                    let rates = vec![vec![None; x_values.len()]; y_values.len()];
+                    maps.push(Heatmap { label: method.clone(), rates });
+                    maps.last_mut().expect("just pushed")
+                }
+            };
+            map.rates[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
+        }
+    }
+    let labels = |values: &[Value]| values.iter().map(value_text).collect::<Vec<_>>();
+    let (xs, ys) = (labels(x_values), labels(y_values));
+    let rest: Vec<String> = at.iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
+    let title = format!(
+        "{title}: {} rate{}",
+        outcome.as_str(),
+        if rest.is_empty() { String::new() } else { format!(" at {}", rest.join(", ")) }
+    );
+    study_heatmap_svg(&title, (x, &xs), (y, &ys), &maps)
 }

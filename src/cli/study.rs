@@ -1,11 +1,13 @@
 //! `pegq study`: a grid of settings with M-1 over training seeds and paired tests, from the
 //! same spec `POST /v1/jobs {"kind":"study"}` takes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
+use pegq::charts::{study_rate_heatmap, study_rate_plot};
 use pegq::domain::json::strict_json;
-use pegq::domain::study::{cells_csv, paired_csv, StudyInput};
+use pegq::domain::study::{cells_csv, paired_csv, CellResult, StudyInput, StudyParams};
+use pegq::engine::dynamics::Outcome;
 use pegq::experiments::run_study;
 use pegq::jobs::Threads;
 use pegq::report;
@@ -28,6 +30,11 @@ pub struct StudyArgs {
     /// study's tests) to this file.
     #[arg(long, value_name = "FILE")]
     paired_csv: Option<PathBuf>,
+    /// Also draw the study's pictures into this directory (created if missing), as the server
+    /// draws them: `{parameter}-{outcome}.svg` per varied parameter and `heatmap-{outcome}.svg`
+    /// over the first two (the others at their first value), for captured and reached.
+    #[arg(long, value_name = "DIR")]
+    svg: Option<PathBuf>,
     /// Worker threads [all cores; at most 1024].
     #[arg(long)]
     threads: Option<Threads>,
@@ -59,6 +66,10 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         }
         writable(path, flag)?;
     }
+    if let Some(dir) = &args.svg {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Usage(format!("--svg: cannot make the directory {}: {e}", dir.display())))?;
+    }
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new(args.quiet);
     let cells = pool
@@ -71,10 +82,32 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     if let Some(path) = &args.paired_csv {
         write_file(path, paired_csv(&params.vary, &cells))?;
     }
+    if let Some(dir) = &args.svg {
+        draw_pictures(dir, &params, &cells)?;
+    }
     if args.json {
         print_json(&serde_json::json!({ "spec": params, "cells": cells }))
     } else {
         print!("{}", report::study_tables(&params, &cells));
         Ok(())
     }
+}
+
+/// The study's plots and heatmaps into `dir` (see `--svg`).
+fn draw_pictures(dir: &Path, params: &StudyParams, cells: &[CellResult]) -> Result<(), Failure> {
+    let title = format!("Study {}", params.name);
+    let varied: Vec<&String> = params.vary.keys().collect();
+    for outcome in [Outcome::Captured, Outcome::Reached] {
+        for x in &varied {
+            let svg = study_rate_plot(&title, &params.vary, cells, x, outcome).map_err(Failure::runtime)?;
+            write_file(&dir.join(format!("{x}-{outcome}.svg")), svg)?;
+        }
+        if let [x, y, rest @ ..] = varied.as_slice() {
+            let at = rest.iter().filter_map(|k| Some(((*k).clone(), params.vary[*k].first()?.clone()))).collect();
+            let svg =
+                study_rate_heatmap(&title, &params.vary, cells, (x, y), outcome, &at).map_err(Failure::runtime)?;
+            write_file(&dir.join(format!("heatmap-{outcome}.svg")), svg)?;
+        }
+    }
+    Ok(())
 }

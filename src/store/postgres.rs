@@ -46,8 +46,17 @@ pub(super) async fn ping(url: &str) -> Result<(), StoreError> {
     Ok(sqlx::Connection::close(conn).await?)
 }
 
+/// How long PostgreSQL lets one of our sessions sit idle inside a transaction before ending
+/// it. Our transactions never wait on anything but their own statements, so only a process
+/// that was frozen mid-transaction (SIGSTOP, a suspended machine) reaches it: its row locks
+/// would otherwise keep every other worker from taking its jobs over (claims skip locked
+/// rows) for as long as it stays frozen.
+const IDLE_IN_TRANSACTION_TIMEOUT: &str = "10s";
+
 pub(super) async fn open(url: &str, patience: Duration) -> Result<Db, StoreError> {
-    let options = PgConnectOptions::from_str(url)?.application_name("pegq");
+    let options = PgConnectOptions::from_str(url)?
+        .application_name("pegq")
+        .options([("idle_in_transaction_session_timeout", IDLE_IN_TRANSACTION_TIMEOUT)]);
     // One connection first: a server that is down or refuses us fails at once with its own
     // error, instead of the pool retrying until its acquire timeout.
     sqlx::Connection::close(<sqlx::PgConnection as sqlx::Connection>::connect_with(&options).await?).await?;

@@ -11,7 +11,7 @@ use super::{
     csv_attachment, cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE,
     MAX_PAGE,
 };
-use crate::charts::{study_heatmap_svg, study_plot_svg, Heatmap, StudyAxis, StudyFacet, StudyLine};
+use crate::charts::{study_rate_heatmap, study_rate_plot, value_text};
 use crate::domain::study::{adjust_holm, cells_csv, paired_csv, CellResult, PairedTest, RunCost};
 use crate::domain::StudyId;
 use crate::engine::dynamics::Outcome;
@@ -140,71 +140,15 @@ pub async fn plot_svg(
     Ok(svg_response(plot_picture(&study, &cells, &x, outcome)?))
 }
 
-/// The picture of [`plot_svg`] (`x` is a varied parameter): a facet per setting of the other
-/// varied parameters, in the order of the cells.
+/// The picture of [`plot_svg`] (`x` is a varied parameter).
 pub(in crate::server) fn plot_picture(
     study: &StudyRecord,
     cells: &[CellResult],
     x: &str,
     outcome: Outcome,
 ) -> ApiResult<String> {
-    let values = &study.params.vary[x];
-    let axis = if values.iter().all(|v| v.as_i64().is_some() || v.as_u64().is_some()) {
-        StudyAxis::Integers
-    } else if values.iter().all(Value::is_number) {
-        StudyAxis::Numbers
-    } else {
-        StudyAxis::Categories(values.iter().map(value_text).collect())
-    };
-    // Numbers are plotted at their value, anything else at its place in the list.
-    let position = |v: &Value| match axis {
-        StudyAxis::Categories(_) => values.iter().position(|w| w == v).unwrap_or(0) as f64,
-        _ => v.as_f64().unwrap_or(0.0),
-    };
-    let mut facets: Vec<StudyFacet> = Vec::new();
-    for cell in cells {
-        let rest: Vec<String> =
-            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
-        let title = rest.join(", ");
-        let facet = match facets.iter().position(|f| f.title == title) {
-            Some(i) => &mut facets[i],
-            None => {
-                facets.push(StudyFacet { title, lines: Vec::new() });
-                facets.last_mut().expect("just pushed")
-            }
-        };
-        let at = position(&cell.setting[x]);
-        for (method, stats) in &cell.methods {
-            let Some((r, lo, hi)) = rate_of(stats, outcome) else { continue };
-            let line = match facet.lines.iter().position(|l| &l.method == method) {
-                Some(i) => &mut facet.lines[i],
-                None => {
-                    facet.lines.push(StudyLine { method: method.clone(), points: Vec::new() });
-                    facet.lines.last_mut().expect("just pushed")
-                }
-            };
-            line.points.push((at, r, [lo, hi]));
-        }
-    }
-    for line in facets.iter_mut().flat_map(|f| &mut f.lines) {
-        line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    }
-    let title = format!("Study {} ({}): {} rate against {x}", study.id, study.name, outcome.as_str());
-    study_plot_svg(&title, x, &axis, outcome.as_str(), &facets).map_err(ApiError::internal)
-}
-
-/// A varied value as a label: strings without their quotes.
-fn value_text(v: &Value) -> String {
-    match v {
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
-}
-
-/// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
-fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
-    let rate = &stats[outcome.as_str()];
-    Some((rate["rate"].as_f64()?, rate["ci95"][0].as_f64()?, rate["ci95"][1].as_f64()?))
+    let title = format!("Study {} ({})", study.id, study.name);
+    study_rate_plot(&title, &study.params.vary, cells, x, outcome).map_err(ApiError::internal)
 }
 
 /// An outcome rate over two varied parameters, a panel per method; every other varied
@@ -260,38 +204,6 @@ pub(in crate::server) fn heatmap_picture(
     outcome: Outcome,
     at: &BTreeMap<String, Value>,
 ) -> ApiResult<String> {
-    let vary = &study.params.vary;
-    let (x_values, y_values) = (&vary[x], &vary[y]);
-    let mut maps: Vec<Heatmap> = Vec::new();
-    let shown = cells.iter().filter(|c| at.iter().all(|(k, v)| c.setting.get(k) == Some(v)));
-    for cell in shown {
-        let (Some(xi), Some(yi)) = (
-            x_values.iter().position(|v| Some(v) == cell.setting.get(x)),
-            y_values.iter().position(|v| Some(v) == cell.setting.get(y)),
-        ) else {
-            continue;
-        };
-        for (method, stats) in &cell.methods {
-            let map = match maps.iter().position(|m| &m.label == method) {
-                Some(i) => &mut maps[i],
-                None => {
-                    let rates = vec![vec![None; x_values.len()]; y_values.len()];
-                    maps.push(Heatmap { label: method.clone(), rates });
-                    maps.last_mut().expect("just pushed")
-                }
-            };
-            map.rates[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
-        }
-    }
-    let labels = |values: &[Value]| values.iter().map(value_text).collect::<Vec<_>>();
-    let (xs, ys) = (labels(x_values), labels(y_values));
-    let rest: Vec<String> = at.iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
-    let title = format!(
-        "Study {} ({}): {} rate{}",
-        study.id,
-        study.name,
-        outcome.as_str(),
-        if rest.is_empty() { String::new() } else { format!(" at {}", rest.join(", ")) }
-    );
-    study_heatmap_svg(&title, (x, &xs), (y, &ys), &maps).map_err(ApiError::internal)
+    let title = format!("Study {} ({})", study.id, study.name);
+    study_rate_heatmap(&title, &study.params.vary, cells, (x, y), outcome, at).map_err(ApiError::internal)
 }
