@@ -252,6 +252,11 @@ async fn every_page_renders_its_jobs_without_console_errors() {
         }
     }
     assert_eq!(browser.count("table.rates tbody tr").await, methods.len());
+    // Each method keyed in the colour its lines have in every picture.
+    let swatches = browser
+        .eval("Array.from(document.querySelectorAll('table.rates .swatch rect')).map(r => r.getAttribute('fill'))")
+        .await;
+    assert_eq!(swatches, json!(["#2166AC", "#B2182B", "#1B7837", "#404040"]), "M-1, M-2, M-3, seek");
     assert_eq!(browser.count("table.episodes tbody tr").await, 50, "the first page of episodes");
     assert!(browser.count("a[href*='/episodes/0?method=m1']").await >= 1);
     // Every game in one download: the link's CSV has a row per game.

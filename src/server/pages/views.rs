@@ -223,6 +223,8 @@ pub async fn index_page(State(state): State<AppState>, mut q: QueryParams) -> Pa
 
 struct RateRow {
     label: &'static str,
+    /// The method's colour, as its lines are drawn in every picture.
+    colour: String,
     episodes: u64,
     captured: String,
     reached: String,
@@ -275,6 +277,7 @@ pub async fn evaluation_page(State(state): State<AppState>, Path(id): Path<Strin
         .iter()
         .map(|(m, s)| RateRow {
             label: m.label(),
+            colour: crate::charts::css_colour(crate::charts::method_colour(m.as_str())),
             episodes: s.episodes,
             captured: percent(&s.captured),
             reached: percent(&s.reached),
