@@ -117,6 +117,13 @@ impl JobRow {
         }
     }
 
+    /// The creation time to the second, as the list shows it ("2026-12-15 15:31:52"; the
+    /// `<time>` element keeps the exact one).
+    pub(super) fn created_short(&self) -> String {
+        let text = self.created_at.replacen('T', " ", 1);
+        text.split('.').next().unwrap_or(&text).trim_end_matches('Z').to_string()
+    }
+
     /// A `<progress>` needs a positive maximum.
     pub(super) fn total_or_one(&self) -> u64 {
         self.total.max(1)
