@@ -252,6 +252,11 @@ async fn every_page_renders_its_jobs_without_console_errors() {
         }
     }
     assert_eq!(browser.count("table.rates tbody tr").await, methods.len());
+    // M-1's weights are described in a line, not listed number by number.
+    let weights = browser
+        .eval("Array.from(document.querySelectorAll('.setting div')).filter(d => d.querySelector('.k').textContent === 'weights').map(d => d.querySelector('.v').textContent)")
+        .await;
+    assert!(weights[0].as_str().is_some_and(|w| w.starts_with("linear [") && !w.contains('{')), "{weights}");
     // Each method keyed in the colour its lines have in every picture.
     let swatches = browser
         .eval("Array.from(document.querySelectorAll('table.rates .swatch rect')).map(r => r.getAttribute('fill'))")

@@ -6,7 +6,7 @@ use askama::Template;
 use axum::extract::{Path, State};
 use serde_json::Value;
 
-use super::views::{job_row, percent, JobRow};
+use super::views::{job_row, percent, shown_params, JobRow};
 use super::{Page, PageResult};
 use crate::domain::{EvaluationId, JobId, JobSpec, WeightsId};
 use crate::engine::policy::Method;
@@ -157,7 +157,7 @@ pub async fn compare_page(State(state): State<AppState>, mut q: QueryParams) -> 
             href: format!("/ui/evaluations/{}", e.id),
             colour: String::new(),
         });
-        evaluation_params.push(serde_json::to_value(&e.params).map_err(ApiError::internal)?);
+        evaluation_params.push(shown_params(&e.params)?);
     }
     let evaluation_params = param_rows(&evaluation_params.iter().collect::<Vec<_>>());
     let rates = if bars.is_empty() {

@@ -152,6 +152,16 @@ where
 }
 
 /// `key=value` pairs of a setting, nested values as compact JSON.
+/// An evaluation's parameters as the pages show them: M-1's weights (a network may hold
+/// thousands of numbers) described in a line rather than listed.
+pub(super) fn shown_params(params: &crate::domain::params::EvaluateParams) -> Result<Value, ApiError> {
+    let mut value = serde_json::to_value(params).map_err(ApiError::internal)?;
+    if let (Some(model), Some(object)) = (&params.weights, value.as_object_mut()) {
+        object.insert("weights".into(), Value::String(crate::report::describe_q(model)));
+    }
+    Ok(value)
+}
+
 pub(super) fn setting_of(value: &Value) -> Vec<(String, String)> {
     let Value::Object(map) = value else { return Vec::new() };
     map.iter()
@@ -310,7 +320,7 @@ pub async fn evaluation_page(State(state): State<AppState>, Path(id): Path<Strin
         partial,
         weights_id: e.weights_id.map(|w| w.0),
         study: e.study_id.map(|s| (s.0, e.cell.unwrap_or_default())),
-        setting: setting_of(&serde_json::to_value(&e.params).map_err(ApiError::internal)?),
+        setting: setting_of(&shown_params(&e.params)?),
         rates_svg: pictures::rates_picture(&state, &e).await?,
         rates,
         target_dominated: e.target_dominated.as_ref().map(percent),
