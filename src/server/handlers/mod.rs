@@ -22,7 +22,6 @@ pub use workers::list_workers;
 /// What the dashboard pages share with the API handlers: lookups, statistics, pictures and
 /// the live workers.
 pub(super) mod pictures {
-    pub(in crate::server) use super::evaluation_stats;
     pub(in crate::server) use super::evaluations::{
         find_evaluation, parse_cursor as parse_episode_cursor, rates_picture, trajectory_picture,
     };
@@ -31,6 +30,7 @@ pub(super) mod pictures {
     };
     pub(in crate::server) use super::weights::{curve_picture, drawn_log, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
+    pub(in crate::server) use super::{drawn_off_runtime, evaluation_stats};
 }
 
 use std::fmt::Write;
@@ -68,6 +68,13 @@ pub(super) fn json_body(body: Result<Bytes, BytesRejection>) -> ApiResult<Value>
         .map_err(|e| ApiError::malformed(format!("the body is not valid JSON: {e}")))
 }
 
+/// Draw a picture on the blocking pool (drawing is CPU work the async runtime must not do).
+pub(in crate::server) async fn drawn_off_runtime(
+    draw: impl FnOnce() -> Result<String, crate::charts::ChartError> + Send + 'static,
+) -> ApiResult<String> {
+    tokio::task::spawn_blocking(draw).await.map_err(ApiError::internal)?.map_err(ApiError::internal)
+}
+
 /// An SVG picture as a response.
 pub(super) fn svg_response(svg: String) -> Response {
     ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
@@ -78,13 +85,13 @@ pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String
 }
 
 /// A CSV file as a download (`Content-Disposition: attachment`).
-pub(super) fn csv_attachment(filename: &str, csv: String) -> Response {
+pub(super) fn csv_attachment(filename: &str, csv: impl Into<axum::body::Body>) -> Response {
     (
         [
             (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
             (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{filename}\"")),
         ],
-        csv,
+        csv.into(),
     )
         .into_response()
 }
@@ -105,14 +112,7 @@ where
         .filter(|chunk| std::future::ready(!matches!(chunk, Ok(text) if text.is_empty())))
         .map(|chunk| chunk.map(Bytes::from).inspect_err(|e| tracing::warn!("a CSV download stopped early: {e}")));
     let body = futures_util::stream::once(std::future::ready(Ok(Bytes::from(header)))).chain(rows);
-    (
-        [
-            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
-            (header::CONTENT_DISPOSITION, format!("attachment; filename=\"{filename}\"")),
-        ],
-        axum::body::Body::from_stream(body),
-    )
-        .into_response()
+    csv_attachment(filename, axum::body::Body::from_stream(body))
 }
 
 /// The cursor of the page after `items`: a full page may have a successor, a short one has not.

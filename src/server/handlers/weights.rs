@@ -161,8 +161,5 @@ pub(in crate::server) async fn curve_picture(state: &AppState, weights: &Weights
         if weights.partial { ", cancelled" } else { "" }
     );
     let schedule = schedule_of(&weights.params);
-    tokio::task::spawn_blocking(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref()))
-        .await
-        .map_err(ApiError::internal)?
-        .map_err(ApiError::internal)
+    super::drawn_off_runtime(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref())).await
 }

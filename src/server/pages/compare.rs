@@ -48,8 +48,7 @@ fn param_rows(params: &[&Value]) -> Vec<ParamRow> {
     let names: BTreeSet<&String> = params.iter().filter_map(|p| p.as_object()).flat_map(|o| o.keys()).collect();
     let text = |v: Option<&Value>| match v {
         None | Some(Value::Null) => "–".to_string(),
-        Some(Value::String(s)) => s.clone(),
-        Some(other) => other.to_string(),
+        Some(value) => crate::charts::value_text(value),
     };
     let mut rows: Vec<ParamRow> = names
         .into_iter()
@@ -124,12 +123,7 @@ pub async fn compare_page(State(state): State<AppState>, mut q: QueryParams) -> 
     } else {
         let title =
             format!("Training runs {}", weights_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
-        Some(
-            tokio::task::spawn_blocking(move || crate::charts::training_comparison_svg(&title, &runs))
-                .await
-                .map_err(ApiError::internal)?
-                .map_err(ApiError::internal)?,
-        )
+        Some(pictures::drawn_off_runtime(move || crate::charts::training_comparison_svg(&title, &runs)).await?)
     };
 
     let mut evaluations = Vec::new();
@@ -165,12 +159,7 @@ pub async fn compare_page(State(state): State<AppState>, mut q: QueryParams) -> 
     } else {
         let title =
             format!("Evaluations {}", evaluation_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
-        Some(
-            tokio::task::spawn_blocking(move || crate::charts::rates_svg(&title, &bars))
-                .await
-                .map_err(ApiError::internal)?
-                .map_err(ApiError::internal)?,
-        )
+        Some(pictures::drawn_off_runtime(move || crate::charts::rates_svg(&title, &bars)).await?)
     };
     Ok(Page::ok(&ComparePage { trainings, training_params, curves, evaluations, evaluation_params, rates, rate_rows }))
 }

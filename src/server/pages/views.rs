@@ -164,10 +164,7 @@ pub(super) fn shown_params(params: &crate::domain::params::EvaluateParams) -> Re
 
 pub(super) fn setting_of(value: &Value) -> Vec<(String, String)> {
     let Value::Object(map) = value else { return Vec::new() };
-    map.iter()
-        .filter(|(_, v)| !v.is_null())
-        .map(|(k, v)| (k.clone(), v.as_str().map_or_else(|| v.to_string(), str::to_string)))
-        .collect()
+    map.iter().filter(|(_, v)| !v.is_null()).map(|(k, v)| (k.clone(), crate::charts::value_text(v))).collect()
 }
 
 pub(super) fn percent(r: &Rate) -> String {
@@ -528,7 +525,7 @@ pub async fn study_page(State(state): State<AppState>, Path(id): Path<String>, m
         [x, y, ..] => Some(pictures::heatmap_picture(&study, &cells, (x, y), outcome, &at)?),
         _ => None,
     };
-    let text = |v: &Value| v.as_str().map_or_else(|| v.to_string(), str::to_string);
+    let text = crate::charts::value_text;
     let slices = at
         .iter()
         .map(|(name, value)| Select {
