@@ -305,7 +305,7 @@ pub fn render(report: &BenchReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::policy::QWeights;
+    use crate::engine::q::QWeights;
 
     #[test]
     fn a_small_bench_covers_every_method_and_size() {

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::engine::episode::InitialConditions;
-use crate::engine::policy::QWeights;
 use crate::engine::q::QModel;
+use crate::engine::q::QWeights;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {

@@ -6,7 +6,7 @@
 pub mod bench;
 pub mod charts;
 pub mod domain;
-pub mod engine;
+pub use pegq_engine as engine;
 pub mod experiments;
 pub mod files;
 pub mod jobs;

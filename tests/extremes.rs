@@ -5,8 +5,9 @@ use std::ops::ControlFlow;
 
 use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq::engine::params::{CaptureCheck, GameSpec};
-use pegq::engine::policy::{Method, QWeights};
+use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
+use pegq::engine::q::QWeights;
 use pegq::engine::training::{train, TrainingSpec};
 use proptest::prelude::*;
 

@@ -10,8 +10,8 @@ use super::{Inner, JobError, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::study::{M1Run, RunModel, StudyParams};
 use crate::domain::{UnitId, WeightsId};
-use crate::engine::policy::QWeights;
 use crate::engine::q::QModel;
+use crate::engine::q::QWeights;
 use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
 use crate::store::{Job, Lease, NewWeights, Store, StoreError};
 

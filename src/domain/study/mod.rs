@@ -25,8 +25,9 @@ use super::json::{from_json, reject_unknown_keys};
 use super::params::{EvaluateInput, TrainInput, TrainParams, GAME_FIELDS, TRAIN_FIELDS};
 use super::WeightsId;
 use crate::engine::params::ParamError;
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::Method;
 use crate::engine::q::QModel;
+use crate::engine::q::QWeights;
 /// What one M-1 run plays: its Q-function, and the id of its stored weights (None: trained
 /// here and not stored, as `pegq study` trains).
 pub type RunModel = (Option<WeightsId>, QModel);

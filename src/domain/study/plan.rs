@@ -6,8 +6,9 @@ use super::{M1Run, RunModel, StudyParams, TRAIN_PREFIX};
 use crate::domain::params::{EvaluateInput, EvaluateParams};
 use crate::domain::WeightsId;
 use crate::engine::params::ParamError;
-use crate::engine::policy::{Method, QWeights};
+use crate::engine::policy::Method;
 use crate::engine::q::QModel;
+use crate::engine::q::QWeights;
 
 /// One cell: the values of the varied parameters and the evaluations that play its games.
 #[derive(Clone, Debug)]

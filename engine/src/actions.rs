@@ -207,8 +207,8 @@ mod tests {
 
     #[test]
     fn e2_matches_the_polar_angle_reference() {
-        use crate::engine::reference;
-        let mut rng = crate::engine::rng::stream(3, 0, crate::engine::rng::Stream::Actions);
+        use crate::reference;
+        let mut rng = crate::rng::stream(3, 0, crate::rng::Stream::Actions);
         let mut scratch = GapScratch::default();
         let mut coord = || rand::Rng::random::<f64>(&mut rng) * 10.0;
         for trial in 0..20_000 {

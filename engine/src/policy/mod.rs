@@ -11,10 +11,8 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::GameState;
 use super::geometry::Vec2;
 use super::params::{Game, ParamError};
-use super::rng::EngineRng;
-pub use m1::QWeights;
-
 use super::q::QModel;
+use super::rng::EngineRng;
 
 /// A named evader method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -124,12 +122,13 @@ mod tests {
 #[cfg(test)]
 mod reference_tests {
     use super::*;
-    use crate::engine::evaluation::{EvaluationSpec, Evaluator};
-    use crate::engine::params::GameSpec;
-    use crate::engine::pursuit::PursuitPolicy;
-    use crate::engine::reference;
-    use crate::engine::rng::{sample_index, stream, Stream};
-    use crate::engine::solver::exact::solve_2xn;
+    use crate::evaluation::{EvaluationSpec, Evaluator};
+    use crate::params::GameSpec;
+    use crate::pursuit::PursuitPolicy;
+    use crate::q::QWeights;
+    use crate::reference;
+    use crate::rng::{sample_index, stream, Stream};
+    use crate::solver::exact::solve_2xn;
 
     /// The optimised M-1 and M-3 decisions pick the same actions as the reference features
     /// fed through the same payoff, solver and random stream, on states of real games.
@@ -157,7 +156,7 @@ mod reference_tests {
                     let f = reference::stage_features(game, state.evader, &state.pursuers, state.target);
                     for method in [Method::M1, Method::M3] {
                         let m = match method {
-                            Method::M1 => m1::q_matrix(&linear, &f),
+                            Method::M1 => crate::q::q_matrix(&linear, &f),
                             _ => m3::m3_matrix(&f),
                         };
                         let expected =

@@ -231,8 +231,8 @@ pub fn run_episode(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::params::GameSpec;
-    use crate::engine::policy::Method;
+    use crate::params::GameSpec;
+    use crate::policy::Method;
 
     #[test]
     fn draws_are_reproducible_inside_the_arena_and_undecided() {
@@ -253,8 +253,7 @@ mod tests {
     fn episodes_end_and_trajectories_are_consistent() {
         let game = GameSpec::paper_table1().build().unwrap();
         for method in Method::ALL {
-            let mut policy =
-                method.policy(Some(&crate::engine::policy::QWeights([1.0, 0.5, 0.5, 0.5]).into())).unwrap();
+            let mut policy = method.policy(Some(&crate::q::QWeights([1.0, 0.5, 0.5, 0.5]).into())).unwrap();
             for i in 0..5 {
                 let init = InitialConditions::draw(&game, 3, i);
                 let mut rng = stream(3, i, Stream::Actions);

@@ -7,34 +7,12 @@ use rand::Rng;
 
 use super::learner::{Learner, LearnerState};
 use super::{EpisodeLog, TrainerState, TrainingResult, TrainingSpec};
-use crate::engine::dynamics::Outcome;
-use crate::engine::geometry::Vec2;
-use crate::engine::learning_state::FeatureScratch;
-use crate::engine::params::{Game, ParamError};
-use crate::engine::policy::QWeights;
-use crate::engine::q::QModel;
-use crate::engine::rng::{stream, Stream};
-
-/// The terminal part g of the reward: +1 on reaching the target, -1 on capture, decided in
-/// position space.
-pub fn terminal_reward(outcome: Option<Outcome>) -> f64 {
-    match outcome {
-        Some(Outcome::Reached) => 1.0,
-        Some(Outcome::Captured) => -1.0,
-        Some(Outcome::Timeout) | None => 0.0,
-    }
-}
-
-/// R = H(e) + (psi'_3 - psi_3) + g.
-pub fn reward(heading: f64, next_psi_s: f64, psi_s: f64, outcome: Option<Outcome>) -> f64 {
-    heading + (next_psi_s - psi_s) + terminal_reward(outcome)
-}
-
-/// V(psi) = min_i row_i(M) pi_e: the value the evader's equilibrium strategy guarantees.
-pub(super) fn stage_value(m: &[[f64; 4]; 2], pi_e: &[f64; 4]) -> f64 {
-    let row = |r: &[f64; 4]| r.iter().zip(pi_e).map(|(a, b)| a * b).sum::<f64>();
-    row(&m[0]).min(row(&m[1]))
-}
+use crate::geometry::Vec2;
+use crate::learning_state::FeatureScratch;
+use crate::params::{Game, ParamError};
+use crate::q::QModel;
+use crate::q::QWeights;
+use crate::rng::{stream, Stream};
 
 /// A training run that can be advanced one episode at a time.
 #[derive(Debug)]

@@ -7,18 +7,18 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::options::{InputScaling, Optimizer, QFamily};
-use super::trainer::{reward, stage_value};
+use super::reward::{reward, stage_value};
 use super::{EpisodeLog, TrainingSpec};
-use crate::engine::dynamics::Outcome;
-use crate::engine::episode::InitialConditions;
-use crate::engine::geometry::Vec2;
-use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
-use crate::engine::params::{Game, ParamError};
-use crate::engine::policy::QWeights;
-use crate::engine::pursuit::{pursuer_inputs, PursuitPolicy};
-use crate::engine::q::{best_action, Mlp, MlpScratch, QFunction, QModel, Scaler};
-use crate::engine::rng::{sample_index, stream, EngineRng, Stream};
-use crate::engine::solver::exact::solve_2xn;
+use crate::dynamics::Outcome;
+use crate::episode::InitialConditions;
+use crate::geometry::Vec2;
+use crate::learning_state::{stage_features, FeatureScratch, StageFeatures};
+use crate::params::{Game, ParamError};
+use crate::pursuit::{pursuer_inputs, PursuitPolicy};
+use crate::q::QWeights;
+use crate::q::{best_action, Mlp, MlpScratch, QFunction, QModel, Scaler};
+use crate::rng::{sample_index, stream, EngineRng, Stream};
+use crate::solver::exact::solve_2xn;
 
 const ADAM_BETA1: f64 = 0.9;
 const ADAM_BETA2: f64 = 0.999;
@@ -309,12 +309,12 @@ impl Learner {
         let mut state = init.to_state();
         let start = st.online.clone();
         let (mut episode_return, mut loss_sum, mut updates) = (0.0, 0.0, 0u32);
-        let mut psi = crate::engine::learning_state::learning_state(
+        let mut psi = crate::learning_state::learning_state(
             game,
             state.evader,
             &state.pursuers,
             state.target,
-            &mut crate::engine::actions::GapScratch::default(),
+            &mut crate::actions::GapScratch::default(),
         );
         let mut features = stage_features(game, state.evader, &state.pursuers, state.target, features_scratch);
         let mut ended = state.outcome(game);

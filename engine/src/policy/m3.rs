@@ -2,11 +2,11 @@
 //! first three learning-state coordinates one step ahead under (p_i, e_j).
 
 use super::{Decision, EvaderPolicy, Method};
-use crate::engine::dynamics::GameState;
-use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
-use crate::engine::params::Game;
-use crate::engine::rng::{sample_index, EngineRng};
-use crate::engine::solver::exact::solve_2xn;
+use crate::dynamics::GameState;
+use crate::learning_state::{stage_features, FeatureScratch, StageFeatures};
+use crate::params::Game;
+use crate::rng::{sample_index, EngineRng};
+use crate::solver::exact::solve_2xn;
 
 /// The M-3 payoff matrix of a stage.
 pub fn m3_matrix(features: &StageFeatures) -> [[f64; 4]; 2] {
@@ -41,9 +41,9 @@ impl EvaderPolicy for M3Policy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::geometry::Vec2;
-    use crate::engine::params::GameSpec;
-    use crate::engine::rng::{stream, Stream};
+    use crate::geometry::Vec2;
+    use crate::params::GameSpec;
+    use crate::rng::{stream, Stream};
 
     #[test]
     fn a_clear_path_to_the_target_is_taken() {

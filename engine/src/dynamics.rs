@@ -172,7 +172,7 @@ impl GameState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::params::GameSpec;
+    use crate::params::GameSpec;
 
     fn state(evader: (f64, f64), pursuers: &[(f64, f64)], target: (f64, f64)) -> GameState {
         GameState {

@@ -188,9 +188,9 @@ mod tests {
     use std::ops::ControlFlow;
 
     use super::*;
-    use crate::engine::params::GameSpec;
-    use crate::engine::policy::QWeights;
-    use crate::engine::pursuit::PursuitPolicy;
+    use crate::params::GameSpec;
+    use crate::pursuit::PursuitPolicy;
+    use crate::q::QWeights;
 
     fn spec(methods: Vec<Method>, weights: Option<QWeights>) -> EvaluationSpec {
         let weights = weights.map(Into::into);

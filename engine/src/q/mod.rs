@@ -4,12 +4,13 @@
 //! with the pursuers' play in the environment instead plays the best of the four evader
 //! actions against the relay row.
 
+mod linear;
 pub mod mlp;
 
 use serde::{Deserialize, Serialize};
 
 use super::learning_state::StageFeatures;
-use super::policy::QWeights;
+pub use linear::{q_matrix, QWeights};
 pub use mlp::{Activation, Mlp, MlpScratch};
 
 /// A Q-function of the 4 features of an action pair.
@@ -152,7 +153,7 @@ impl QModel {
     }
 
     /// Every parameter finite (a diverged run is not a policy).
-    pub fn checked(self) -> Result<Self, crate::engine::params::ParamError> {
+    pub fn checked(self) -> Result<Self, crate::params::ParamError> {
         if let QFunction::Linear(w) = &self.q {
             QWeights::checked(w.0)?;
         }

@@ -2,11 +2,11 @@
 //! Useful as the control of a paired comparison ("how much does evasion buy?").
 
 use super::{Decision, EvaderPolicy, Method};
-use crate::engine::actions::EvaderAction;
-use crate::engine::dynamics::GameState;
-use crate::engine::geometry::unit_or_zero;
-use crate::engine::params::Game;
-use crate::engine::rng::EngineRng;
+use crate::actions::EvaderAction;
+use crate::dynamics::GameState;
+use crate::geometry::unit_or_zero;
+use crate::params::Game;
+use crate::rng::EngineRng;
 
 #[derive(Debug, Default)]
 pub struct SeekPolicy;

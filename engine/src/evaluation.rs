@@ -230,7 +230,7 @@ impl Evaluator {
                         return None;
                     }
                     // Watched inside its stages too: one episode of a large game takes minutes.
-                    let records = crate::engine::interrupt::unless_stopped(stop, || {
+                    let records = crate::interrupt::unless_stopped(stop, || {
                         let init = self.initial_conditions(index);
                         self.methods
                             .iter()
@@ -313,7 +313,7 @@ pub fn report(accumulators: &BTreeMap<Method, StatsAccumulator>, target_dominate
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::policy::QWeights;
+    use crate::q::QWeights;
 
     fn spec(episodes: u64) -> EvaluationSpec {
         EvaluationSpec {

@@ -6,12 +6,13 @@
 use serde::{Deserialize, Serialize};
 
 use super::TrainingSpec;
-use crate::engine::params::ParamError;
-use crate::engine::q::mlp::check_hidden;
-use crate::engine::q::Activation;
+use crate::params::ParamError;
+use crate::q::mlp::check_hidden;
+use crate::q::Activation;
 
 /// The family of M-1's Q-function.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum QFamily {
     /// Q = w . zeta (the paper's).
@@ -21,7 +22,8 @@ pub enum QFamily {
     Mlp,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Optimizer {
     /// theta += alpha delta grad Q (the paper's update).
@@ -33,7 +35,8 @@ pub enum Optimizer {
 
 /// The loss of a TD error delta: its gradient step uses delta itself (squared, the paper's) or
 /// delta clipped to [-1, 1] (Huber with threshold 1).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Loss {
     #[default]
@@ -60,7 +63,8 @@ impl Loss {
     }
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum InputScaling {
     #[default]

@@ -105,7 +105,7 @@ fn a_network_trains_reproducibly_and_resumes_exactly() {
     let b = train(&spec, |_| {}).unwrap();
     assert_eq!(a, b);
     let model = a.q.as_ref().expect("a network's result carries its model");
-    assert!(matches!(model.q, crate::engine::q::QFunction::Mlp(_)));
+    assert!(matches!(model.q, crate::q::QFunction::Mlp(_)));
     assert!(a.log.iter().all(|e| e.weights.is_none() && e.loss.is_some_and(f64::is_finite)));
     assert!(a.log[0].delta_w > 0.0, "the first episode moves the parameters");
     assert_ne!(train(&mlp(12, 3), |_| {}).unwrap().q, a.q);
@@ -122,7 +122,7 @@ fn a_network_trains_reproducibly_and_resumes_exactly() {
     let stored = serde_json::to_value(model).unwrap();
     assert_eq!(stored["kind"], "mlp");
     assert_eq!(stored["layers"].as_array().unwrap().len(), 3);
-    assert_eq!(&serde_json::from_value::<crate::engine::q::QModel>(stored).unwrap(), model);
+    assert_eq!(&serde_json::from_value::<crate::q::QModel>(stored).unwrap(), model);
 }
 
 #[test]
@@ -158,7 +158,7 @@ fn bad_learner_options_name_their_field() {
         (TrainingSpec { hidden: Some(vec![8]), ..small(5, 0) }, "hidden"),
         (TrainingSpec { hidden: Some(vec![]), ..mlp(5, 0) }, "hidden"),
         (TrainingSpec { hidden: Some(vec![300]), ..mlp(5, 0) }, "hidden"),
-        (TrainingSpec { activation: Some(crate::engine::q::Activation::Relu), ..small(5, 0) }, "activation"),
+        (TrainingSpec { activation: Some(crate::q::Activation::Relu), ..small(5, 0) }, "activation"),
         (TrainingSpec { replay: Some(Replay { capacity: 0, batch: 1 }), ..mlp(5, 0) }, "replay"),
         (TrainingSpec { replay: Some(Replay { capacity: 10, batch: 11 }), ..mlp(5, 0) }, "replay"),
         (TrainingSpec { reward_clip: Some(-1.0), ..mlp(5, 0) }, "reward_clip"),
@@ -170,7 +170,7 @@ fn bad_learner_options_name_their_field() {
     }
     // A network's resolved spec names its layers and activation.
     let (resolved, _) = TrainingSpec { q: QFamily::Mlp, ..small(5, 0) }.checked().unwrap();
-    assert_eq!((resolved.hidden, resolved.activation), (Some(vec![32, 32]), Some(crate::engine::q::Activation::Relu)));
+    assert_eq!((resolved.hidden, resolved.activation), (Some(vec![32, 32]), Some(crate::q::Activation::Relu)));
     // The paper's spec is stored without any of the options.
     let json = serde_json::to_value(TrainingSpec::paper()).unwrap();
     for option in [

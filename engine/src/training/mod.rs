@@ -10,19 +10,21 @@
 
 mod learner;
 pub mod options;
+mod reward;
 #[cfg(test)]
 mod tests;
 mod trainer;
 
 pub use learner::LearnerState;
 pub use options::{InputScaling, Loss, Optimizer, QFamily, Replay};
-pub use trainer::{reward, terminal_reward, train, Trainer};
+pub use reward::{reward, terminal_reward};
+pub use trainer::{train, Trainer};
 
 use serde::{Deserialize, Serialize};
 
 use super::dynamics::Outcome;
 use super::params::{unit_interval, Game, GameSpec, ParamError};
-use super::policy::QWeights;
+use super::q::QWeights;
 use super::q::{Activation, QModel};
 use options::is_default;
 

@@ -73,7 +73,7 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
         .map_err(|e| SolveError::Lp(format!("could not set up the LP: {e:?}")))?;
     // A large game takes seconds: a job's stop is heard between iterations.
-    solver.set_termination_callback(|_: &DefaultInfo<f64>| crate::engine::interrupt::requested());
+    solver.set_termination_callback(|_: &DefaultInfo<f64>| crate::interrupt::requested());
     solver.solve();
     let solution = &solver.solution;
     match solution.status {

@@ -3,12 +3,12 @@
 //! to the target. Entry = min(phi_a, T_f) / (largest such entry) + cos(angle to the target).
 
 use super::{Decision, EvaderPolicy, Method};
-use crate::engine::dynamics::GameState;
-use crate::engine::geometry::{cos_to, unit_or_zero, Vec2};
-use crate::engine::params::Game;
-use crate::engine::rng::{sample_index, EngineRng};
-use crate::engine::solver::{GameSolver, PayoffMatrix, Solution};
-use crate::engine::time_metrics::phi_a;
+use crate::dynamics::GameState;
+use crate::geometry::{cos_to, unit_or_zero, Vec2};
+use crate::params::Game;
+use crate::rng::{sample_index, EngineRng};
+use crate::solver::{GameSolver, PayoffMatrix, Solution};
+use crate::time_metrics::phi_a;
 
 /// Build the M-2 matrix (row-major, N rows, N+1 columns) and the evader direction of every
 /// column.
@@ -81,7 +81,7 @@ impl EvaderPolicy for M2Policy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::params::GameSpec;
+    use crate::params::GameSpec;
 
     #[test]
     fn matrix_follows_algorithm_1() {

@@ -160,7 +160,7 @@ pub fn target_dominated(game: &Game, evader: Vec2, pursuers: &[Vec2], target: Ve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::params::GameSpec;
+    use crate::params::GameSpec;
 
     #[test]
     fn relay_moves_only_the_quickest_pursuer() {

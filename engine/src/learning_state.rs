@@ -165,7 +165,7 @@ pub fn stage_features(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::params::GameSpec;
+    use crate::params::GameSpec;
 
     #[test]
     fn squash_is_tanh() {
@@ -199,9 +199,9 @@ mod tests {
 
     #[test]
     fn optimised_features_match_the_reference_on_real_and_random_states() {
-        use crate::engine::reference;
+        use crate::reference;
         use rand::Rng;
-        let mut rng = crate::engine::rng::stream(8, 0, crate::engine::rng::Stream::Actions);
+        let mut rng = crate::rng::stream(8, 0, crate::rng::Stream::Actions);
         let mut scratch = FeatureScratch::default();
         for trial in 0..3000 {
             let n = 1 + trial % 9;
@@ -243,10 +243,9 @@ mod tests {
         let active = active_pursuer(&game, evader, &pursuers);
         for (i, policy) in PursuitPolicy::ACTIONS.into_iter().enumerate() {
             for j in 0..4 {
-                let mut state =
-                    crate::engine::dynamics::GameState { evader, pursuers: pursuers.to_vec(), target, stage: 0 };
+                let mut state = crate::dynamics::GameState { evader, pursuers: pursuers.to_vec(), target, stage: 0 };
                 let mut inputs = Vec::new();
-                crate::engine::pursuit::pursuer_inputs(&game, policy, evader, Vec2::zeros(), &pursuers, &mut inputs);
+                crate::pursuit::pursuer_inputs(&game, policy, evader, Vec2::zeros(), &pursuers, &mut inputs);
                 assert_eq!(inputs.iter().filter(|u| u.norm() > 0.0).count(), if i == 0 { 1 } else { 3 });
                 assert!(inputs[active].norm() > 0.0);
                 state.step(&game, f.directions[j], &inputs);

@@ -6,8 +6,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::engine::params::ParamError;
-use crate::engine::rng::EngineRng;
+use crate::params::ParamError;
+use crate::rng::EngineRng;
 
 /// Features of one (pursuer action, evader action) pair: the network's input.
 pub const INPUTS: usize = 4;
@@ -17,7 +17,8 @@ pub const MAX_HIDDEN_LAYERS: usize = 4;
 pub const MAX_HIDDEN_UNITS: usize = 256;
 
 /// The nonlinearity of the hidden layers.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Activation {
     Tanh,
@@ -349,7 +350,7 @@ pub struct Layer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::rng::{stream, Stream};
+    use crate::rng::{stream, Stream};
 
     fn network(hidden: &[usize], activation: Activation, seed: u64) -> Mlp {
         let mut net = Mlp::new(hidden, activation, &mut stream(seed, 0, Stream::Weights)).unwrap();

@@ -1,53 +1,13 @@
 //! M-1: the fixed 2 x 4 game whose entries are a learned Q-function,
 //! Q(psi, p_i, e_j) = w . zeta(psi, p_i, e_j), zeta = [H(e_j), psi'_1, psi'_2, psi'_3].
 
-use serde::{Deserialize, Serialize};
-
 use super::{Decision, EvaderPolicy, Method};
-use crate::engine::dynamics::GameState;
-use crate::engine::learning_state::{stage_features, FeatureScratch, StageFeatures};
-use crate::engine::params::{Game, ParamError};
-use crate::engine::q::{best_action, MlpScratch, QFunction, QModel};
-use crate::engine::rng::{sample_index, EngineRng};
-use crate::engine::solver::exact::solve_2xn;
-
-/// Weights of the linear Q-function, in the order of zeta: heading, psi'_1, psi'_2, psi'_3.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct QWeights(pub [f64; 4]);
-
-impl QWeights {
-    /// Weights must be finite numbers (a diverged training run is not a policy).
-    pub fn checked(w: [f64; 4]) -> Result<Self, ParamError> {
-        use crate::engine::params::WEIGHT_LIMIT;
-        if w.iter().all(|v| v.abs() <= WEIGHT_LIMIT) {
-            Ok(Self(w))
-        } else {
-            Err(ParamError::new(
-                "weights",
-                format!("every weight must be a number in [-{WEIGHT_LIMIT:e}, {WEIGHT_LIMIT:e}], got {w:?}"),
-            ))
-        }
-    }
-
-    /// Q = w . zeta.
-    #[inline]
-    pub fn q(&self, zeta: &[f64; 4]) -> f64 {
-        self.0[0] * zeta[0] + self.0[1] * zeta[1] + self.0[2] * zeta[2] + self.0[3] * zeta[3]
-    }
-}
-
-/// The M-1 payoff matrix M_k(i, j) = Q(psi(k), p_i, e_j).
-#[inline]
-pub fn q_matrix(weights: &QWeights, features: &StageFeatures) -> [[f64; 4]; 2] {
-    let mut m = [[0.0; 4]; 2];
-    for (i, row) in m.iter_mut().enumerate() {
-        for (j, entry) in row.iter_mut().enumerate() {
-            *entry = weights.q(&features.zeta(i, j));
-        }
-    }
-    m
-}
+use crate::dynamics::GameState;
+use crate::learning_state::{stage_features, FeatureScratch};
+use crate::params::Game;
+use crate::q::{best_action, q_matrix, MlpScratch, QFunction, QModel, QWeights};
+use crate::rng::{sample_index, EngineRng};
+use crate::solver::exact::solve_2xn;
 
 #[derive(Debug)]
 pub struct M1Policy {
@@ -105,10 +65,10 @@ impl EvaderPolicy for M1Policy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::geometry::Vec2;
-    use crate::engine::params::GameSpec;
-    use crate::engine::policy::m3::m3_matrix;
-    use crate::engine::rng::{stream, Stream};
+    use crate::geometry::Vec2;
+    use crate::params::GameSpec;
+    use crate::policy::m3::m3_matrix;
+    use crate::rng::{stream, Stream};
 
     #[test]
     fn the_q_matrix_is_the_weighted_features() {
@@ -149,7 +109,7 @@ mod tests {
 
     #[test]
     fn a_model_plays_its_q_functions_game() {
-        use crate::engine::q::{Activation, Mlp, QFunction, QModel};
+        use crate::q::{Activation, Mlp, QFunction, QModel};
         let game = GameSpec::paper_training().build().unwrap();
         let state = a_stage();
         // The paper's weights as a model play exactly as the weights do.
