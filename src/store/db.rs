@@ -9,161 +9,8 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::types::Json;
 use sqlx::{PgPool, Postgres, Sqlite, SqlitePool};
 
+pub(super) use super::sql::{args, Arg, Dialect, Notice, Sql};
 use super::StoreError;
-
-/// What differs in the SQL of the two backends.
-pub(super) struct Dialect {
-    /// The current time, as a timestamp column's value.
-    pub now: &'static str,
-    /// A timestamp column read back as RFC 3339 text in UTC with milliseconds.
-    pub timestamp_text: fn(&str) -> String,
-    /// The larger of two values (a scalar function).
-    pub greatest: &'static str,
-    /// Appended to the subquery that picks a row to claim: skip rows other transactions hold.
-    pub skip_locked: &'static str,
-    /// Whether a JSON array column holds a string parameter.
-    pub array_contains: fn(column: &str, param: &str) -> String,
-    /// The time a number of seconds (a parameter) from now, as a timestamp column's value.
-    pub later: fn(seconds_param: &str) -> String,
-}
-
-/// A bound value.
-#[derive(Clone, Debug)]
-pub(super) enum Arg {
-    Int(Option<i64>),
-    Real(Option<f64>),
-    Str(&'static str),
-    Text(Option<String>),
-    Bool(bool),
-    Json(Option<Value>),
-}
-
-/// Ids bind as their integers.
-impl From<crate::domain::UnitId> for Arg {
-    fn from(id: crate::domain::UnitId) -> Self {
-        Arg::from(id.0)
-    }
-}
-
-impl From<crate::domain::WorkerId> for Arg {
-    fn from(id: crate::domain::WorkerId) -> Self {
-        Arg::from(id.0)
-    }
-}
-
-impl From<i64> for Arg {
-    fn from(v: i64) -> Self {
-        Arg::Int(Some(v))
-    }
-}
-impl From<Option<i64>> for Arg {
-    fn from(v: Option<i64>) -> Self {
-        Arg::Int(v)
-    }
-}
-impl From<f64> for Arg {
-    fn from(v: f64) -> Self {
-        Arg::Real(Some(v))
-    }
-}
-impl From<Option<f64>> for Arg {
-    fn from(v: Option<f64>) -> Self {
-        Arg::Real(v)
-    }
-}
-impl From<&'static str> for Arg {
-    fn from(v: &'static str) -> Self {
-        Arg::Str(v)
-    }
-}
-impl From<String> for Arg {
-    fn from(v: String) -> Self {
-        Arg::Text(Some(v))
-    }
-}
-impl From<Option<String>> for Arg {
-    fn from(v: Option<String>) -> Self {
-        Arg::Text(v)
-    }
-}
-impl From<bool> for Arg {
-    fn from(v: bool) -> Self {
-        Arg::Bool(v)
-    }
-}
-
-impl Arg {
-    /// A value stored as JSON (jsonb on PostgreSQL, text on SQLite).
-    pub fn json<T: serde::Serialize + ?Sized>(value: &T) -> Result<Arg, StoreError> {
-        Ok(Arg::Json(Some(serde_json::to_value(value)?)))
-    }
-
-    /// The value as a field of PostgreSQL's `COPY` text format. Reals are written in the
-    /// shortest form that parses back to the same double, so they are stored bit for bit.
-    pub(super) fn write_copy_text(&self, out: &mut String) -> Result<(), StoreError> {
-        use std::fmt::Write;
-        const NULL: &str = "\\N";
-        match self {
-            Arg::Int(Some(v)) => write!(out, "{v}").expect("writing to a String"),
-            Arg::Real(Some(v)) if v.is_nan() => out.push_str("NaN"),
-            Arg::Real(Some(v)) if v.is_infinite() => out.push_str(if *v > 0.0 { "Infinity" } else { "-Infinity" }),
-            Arg::Real(Some(v)) => write!(out, "{v:e}").expect("writing to a String"),
-            Arg::Str(v) => escape_copy_text(v, out),
-            Arg::Text(Some(v)) => escape_copy_text(v, out),
-            Arg::Bool(v) => out.push(if *v { 't' } else { 'f' }),
-            Arg::Json(Some(v)) => escape_copy_text(&serde_json::to_string(v)?, out),
-            Arg::Int(None) | Arg::Real(None) | Arg::Text(None) | Arg::Json(None) => out.push_str(NULL),
-        }
-        Ok(())
-    }
-}
-
-/// Rows from which a PostgreSQL insert goes by `COPY`: below, one multi-row `INSERT` (one
-/// round trip) beats `COPY`'s two.
-const COPY_FROM_ROWS: usize = 32;
-
-/// `text` as a `COPY` text field: backslash, tab, newline and carriage return escaped.
-fn escape_copy_text(text: &str, out: &mut String) {
-    for c in text.chars() {
-        match c {
-            '\\' => out.push_str("\\\\"),
-            '\t' => out.push_str("\\t"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            c => out.push(c),
-        }
-    }
-}
-
-/// `args![a, b, ...]`: the bound values of a query, in `$1, $2, ...` order.
-macro_rules! args {
-    ($($value:expr),* $(,)?) => { vec![$($crate::store::db::Arg::from($value)),*] };
-}
-pub(super) use args;
-
-/// SQL text with its arguments; `bind` appends the next `$n`.
-#[derive(Debug, Default)]
-pub(super) struct Sql {
-    pub text: String,
-    pub args: Vec<Arg>,
-}
-
-impl Sql {
-    pub fn new(text: impl Into<String>) -> Self {
-        Sql { text: text.into(), args: Vec::new() }
-    }
-
-    pub fn push(&mut self, text: &str) -> &mut Self {
-        self.text.push_str(text);
-        self
-    }
-
-    pub fn bind(&mut self, arg: impl Into<Arg>) -> &mut Self {
-        self.args.push(arg.into());
-        self.text.push_str(&format!("${}", self.args.len()));
-        self
-    }
-}
 
 /// Decodes from a column of either backend.
 pub(super) trait Field: Sized {
@@ -313,6 +160,23 @@ impl Db {
     pub async fn run(&self, sql: &Sql) -> Result<Vec<DbRow>, StoreError> {
         self.fetch_all(&sql.text, sql.args.clone()).await
     }
+
+    /// Follow the other processes' [`Notice`]s for as long as this one runs: `on_job` when a
+    /// job is queued, `on_cancel` with the id of a job whose cancel was requested. False on a
+    /// backend that carries none (SQLite: one process, woken in-process).
+    pub async fn listen(
+        &self,
+        on_job: impl Fn() + Send + 'static,
+        on_cancel: impl Fn(crate::domain::JobId) + Send + 'static,
+    ) -> Result<bool, StoreError> {
+        match self {
+            Db::Sqlite(_) => Ok(false),
+            Db::Postgres(pool) => {
+                super::postgres::listen(pool, on_job, on_cancel).await?;
+                Ok(true)
+            }
+        }
+    }
 }
 
 impl Tx {
@@ -320,6 +184,23 @@ impl Tx {
         match self {
             Tx::Sqlite(_) => &super::sqlite::DIALECT,
             Tx::Postgres(_) => &super::postgres::DIALECT,
+        }
+    }
+
+    /// Make this transaction the only submission in flight until it ends, so the queue bound
+    /// it checks cannot be passed by a concurrent one.
+    pub async fn serialize_submissions(&mut self) -> Result<(), StoreError> {
+        match self {
+            Tx::Sqlite(_) => super::sqlite::serialize_submissions(),
+            Tx::Postgres(tx) => super::postgres::serialize_submissions(tx).await,
+        }
+    }
+
+    /// Send `notice` to the other processes when this transaction commits.
+    pub async fn notify(&mut self, notice: Notice) -> Result<(), StoreError> {
+        match self {
+            Tx::Sqlite(_) => super::sqlite::notify(notice),
+            Tx::Postgres(tx) => super::postgres::notify(tx, notice).await,
         }
     }
 
@@ -360,23 +241,11 @@ impl Tx {
     ) -> Result<(), StoreError> {
         let columns = columns.join(", ");
         if let Tx::Postgres(tx) = self {
-            if rows.len() >= COPY_FROM_ROWS {
-                let mut data = String::with_capacity(rows.len() * 64);
-                for r in rows {
-                    for (j, value) in row(r).iter().enumerate() {
-                        if j > 0 {
-                            data.push('\t');
-                        }
-                        value.write_copy_text(&mut data)?;
-                    }
-                    data.push('\n');
-                }
-                return super::postgres::copy_in(tx, table, &columns, data).await;
+            if rows.len() >= super::postgres::COPY_FROM_ROWS {
+                return super::postgres::copy_rows(tx, table, &columns, rows, row).await;
             }
         }
-        // SQLite looks a numbered parameter's name up by a linear scan, so thousands of `$n` in
-        // one statement cost quadratic time: there, bulk inserts bind by position (`?`).
-        let positional = matches!(self, Tx::Sqlite(_));
+        let positional = self.dialect().bulk_binds_by_position;
         for chunk in rows.chunks(super::ROWS_PER_INSERT) {
             let mut sql = Sql::new(format!("INSERT INTO {table} ({columns})"));
             sql.push(" VALUES ");
@@ -398,34 +267,5 @@ impl Tx {
             self.execute(&sql.text, sql.args).await?;
         }
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn copy_text(arg: Arg) -> String {
-        let mut out = String::new();
-        arg.write_copy_text(&mut out).unwrap();
-        out
-    }
-
-    #[test]
-    fn reals_are_copied_in_a_form_that_parses_back_to_the_same_bits() {
-        for v in [0.0, -0.0, 0.1, 1.0 / 3.0, 5e-324, 2.2250738585072014e-308, f64::MAX, -1e300, 123456.789e-7] {
-            let text = copy_text(Arg::from(v));
-            assert_eq!(text.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{v} as {text}");
-        }
-        assert_eq!(copy_text(Arg::from(f64::NEG_INFINITY)), "-Infinity");
-        assert_eq!(copy_text(Arg::Real(None)), "\\N");
-    }
-
-    #[test]
-    fn text_fields_escape_what_copy_reads_as_separators() {
-        assert_eq!(copy_text(Arg::from("a\tb\nc\\d\re".to_string())), "a\\tb\\nc\\\\d\\re");
-        assert_eq!(copy_text(Arg::Json(Some(serde_json::json!({"k": "tab\there"})))), r#"{"k":"tab\\there"}"#);
-        assert_eq!(copy_text(Arg::from(true)), "t");
-        assert_eq!(copy_text(Arg::from(-7i64)), "-7");
     }
 }

@@ -4,7 +4,8 @@ use crate::domain::UnitId;
 use serde_json::Value;
 
 use super::db::{args, Arg, Db, DbRow, Dialect, Sql, Tx};
-use super::{leased, leases, mark_succeeded, set_progress, Lease, Store, StoreError};
+use super::writes::{count_episodes, insert_episodes, leased, mark_succeeded, raise_progress, set_progress, Lease};
+use super::{Store, StoreError};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, JobId, JobStatus, StudyId, WeightsId};
 use crate::engine::dynamics::Outcome;
@@ -139,26 +140,6 @@ pub struct OutcomeCounts {
     pub totals: StatsAccumulator,
 }
 
-pub(super) async fn insert_episodes(
-    tx: &mut Tx,
-    evaluation_id: EvaluationId,
-    records: &[EpisodeRecord],
-) -> Result<(), StoreError> {
-    let columns = ["evaluation_id", "idx", "method", "outcome", "stages", "final_time", "decision_ns"];
-    tx.insert_rows("episodes", &columns, records, |r| {
-        args![
-            evaluation_id.0,
-            r.index as i64,
-            r.method.as_str(),
-            r.outcome.as_str(),
-            i64::from(r.stages),
-            r.final_time,
-            r.decision_ns as i64,
-        ]
-    })
-    .await
-}
-
 async fn set_results(
     tx: &mut Tx,
     evaluation_id: EvaluationId,
@@ -235,13 +216,13 @@ impl Store {
     ) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
         let stored: usize = batches.iter().map(|b| b.1.len()).sum();
-        leases::count_episodes(&mut tx, lease, stored as u64).await?;
+        count_episodes(&mut tx, lease, stored as u64).await?;
         for &(evaluation_id, records) in batches {
             insert_episodes(&mut tx, evaluation_id, records).await?;
         }
         set_progress(&mut tx, &self.db, lease.job, done).await?;
         if let Some((unit, work)) = unit {
-            super::units::raise_progress(&mut tx, unit, work).await?;
+            raise_progress(&mut tx, unit, work).await?;
         }
         tx.commit().await
     }

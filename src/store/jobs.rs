@@ -2,81 +2,11 @@
 
 use serde_json::Value;
 
-use super::db::{args, Arg, DbRow, Dialect, Sql, Tx};
-use super::{Lease, Store, StoreError};
-use crate::domain::{EvaluationId, JobId, JobKind, JobSpec, JobStatus, StudyId, WeightsId};
-
-/// A job as stored.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Job {
-    pub id: JobId,
-    /// The name it was submitted with, if any.
-    pub name: Option<String>,
-    /// Its parameters as submitted (None for jobs stored before they were kept).
-    pub input: Option<Value>,
-    pub spec: JobSpec,
-    pub status: JobStatus,
-    pub progress_done: u64,
-    pub progress_total: u64,
-    pub error: Option<String>,
-    pub cancel_requested: bool,
-    pub checkpoint: Option<Value>,
-    pub created_at: String,
-    pub started_at: Option<String>,
-    pub finished_at: Option<String>,
-    /// A training job's weights, once it succeeded.
-    pub weights_id: Option<WeightsId>,
-    /// An evaluation job's evaluation (from submission on).
-    pub evaluation_id: Option<EvaluationId>,
-    /// A study job's study (from submission on).
-    pub study_id: Option<StudyId>,
-}
-
-impl Job {
-    pub fn kind(&self) -> JobKind {
-        self.spec.kind()
-    }
-}
-
-fn job_columns(d: &Dialect) -> String {
-    format!(
-        "j.id, j.name, j.input, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, j.cancel_requested, j.checkpoint, \
-         {}, {}, {}, \
-         (SELECT w.id FROM weights w WHERE w.job_id = j.id AND w.run = 0 AND j.kind = 'train') AS weights_id, \
-         (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate') AS evaluation_id, \
-         (SELECT s.id FROM studies s WHERE s.job_id = j.id) AS study_id",
-        (d.timestamp_text)("j.created_at"),
-        (d.timestamp_text)("j.started_at"),
-        (d.timestamp_text)("j.finished_at"),
-    )
-}
-
-fn job_from_row(row: &DbRow) -> Result<Job, StoreError> {
-    let id = JobId(row.get("id")?);
-    let spec: JobSpec = row.json("spec", format!("job {id}"))?;
-    let kind: JobKind = row.parsed("kind")?;
-    if kind != spec.kind() {
-        return Err(StoreError::Corrupt(format!("job {id}: kind {kind} but a {} spec", spec.kind())));
-    }
-    Ok(Job {
-        id,
-        name: row.get("name")?,
-        input: row.json_opt("input")?,
-        spec,
-        status: row.parsed("status")?,
-        progress_done: row.count("progress_done")?,
-        progress_total: row.count("progress_total")?,
-        error: row.get("error")?,
-        cancel_requested: row.get("cancel_requested")?,
-        checkpoint: row.json_opt("checkpoint")?,
-        created_at: row.get("created_at")?,
-        started_at: row.get("started_at")?,
-        finished_at: row.get("finished_at")?,
-        weights_id: row.get::<Option<i64>>("weights_id")?.map(WeightsId),
-        evaluation_id: row.get::<Option<i64>>("evaluation_id")?.map(EvaluationId),
-        study_id: row.get::<Option<i64>>("study_id")?.map(StudyId),
-    })
-}
+use super::db::{args, Arg, Notice, Sql};
+use super::job_row::{job_columns, job_from_row, Job};
+use super::writes::{lease_cleared, leased, mark_succeeded, Lease, UNITS_WORK};
+use super::{Store, StoreError};
+use crate::domain::{JobId, JobKind, JobSpec, JobStatus};
 
 /// Where a job stands, without its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,9 +16,6 @@ pub struct JobState {
     pub progress_done: u64,
     pub progress_total: u64,
 }
-
-/// The key of the PostgreSQL advisory lock submissions take in turn.
-const SUBMISSION_LOCK: i64 = 0x7065_6771_5375_626d; // "pegqSubm"
 
 /// What a submission found.
 #[derive(Clone, Debug, PartialEq)]
@@ -146,11 +73,8 @@ impl Store {
     ) -> Result<Admission, StoreError> {
         let now = self.db.dialect().now;
         let mut tx = self.db.begin().await?;
-        // Submissions take turns: on PostgreSQL by a lock held to the commit; on SQLite the
-        // insert comes first and takes the database's one write lock.
-        if let Tx::Postgres(_) = tx {
-            tx.execute("SELECT pg_advisory_xact_lock($1)", args![SUBMISSION_LOCK]).await?;
-        }
+        // Submissions take turns (each backend's way), so the bound checked below holds.
+        tx.serialize_submissions().await?;
         let sql = format!(
             "INSERT INTO jobs (kind, status, spec, progress_total, created_at, name, input) \
              VALUES ($1, 'queued', $2, $3, {now}, $4, $5) RETURNING id"
@@ -187,7 +111,7 @@ impl Store {
         let sql = format!("SELECT {} FROM jobs j WHERE j.id = $1", job_columns(self.db.dialect()));
         let job = tx.fetch_one(&sql, args![id.0]).await.and_then(|row| job_from_row(&row))?;
         // Idle workers of other processes wake at once (PostgreSQL delivers on commit).
-        self.notify(&mut tx, super::postgres::JOBS_CHANNEL, "").await?;
+        tx.notify(Notice::JobQueued).await?;
         tx.commit().await?;
         Ok(Admission::Queued(Box::new(job)))
     }
@@ -249,7 +173,7 @@ impl Store {
         let mut tx = self.db.begin().await?;
         if tx.execute(sql, args![id.0]).await? == 1 {
             // The worker holding it, in whatever process, stops at once.
-            self.notify(&mut tx, super::postgres::CANCEL_CHANNEL, &id.to_string()).await?;
+            tx.notify(Notice::CancelRequested(id)).await?;
             tx.commit().await?;
             return Ok(CancelOutcome::Requested);
         }
@@ -270,28 +194,21 @@ impl Store {
         error: Option<&str>,
         done: u64,
     ) -> Result<(), StoreError> {
-        let mut tx = super::leased(&self.db, lease).await?;
+        let mut tx = leased(&self.db, lease).await?;
         let d = self.db.dialect();
         let sql = format!(
             "UPDATE jobs SET status = $1, error = $2, finished_at = {now}, {cleared}, \
                  progress_done = {max}(progress_done, $4, {units_work}) WHERE id = $3",
             now = d.now,
-            cleared = super::leases::lease_cleared(),
+            cleared = lease_cleared(),
             max = d.greatest,
-            units_work = super::units::UNITS_WORK,
+            units_work = UNITS_WORK,
         );
         tx.execute(&sql, args![status.as_str(), error.map(str::to_string), lease.job.0, done as i64]).await?;
         tx.commit().await
     }
 
     /// Notify other processes on PostgreSQL (delivered when `tx` commits); nothing on SQLite.
-    async fn notify(&self, tx: &mut Tx, channel: &'static str, payload: &str) -> Result<(), StoreError> {
-        if let Tx::Postgres(_) = tx {
-            tx.execute("SELECT pg_notify($1, $2)", args![channel, payload.to_string()]).await?;
-        }
-        Ok(())
-    }
-
     pub async fn job_counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError> {
         let rows = self.db.fetch_all("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status", Vec::new()).await?;
         rows.iter().map(|r| Ok((r.parsed("status")?, r.count("n")?))).collect()
@@ -299,8 +216,8 @@ impl Store {
 
     /// Mark a job succeeded whose results are already stored.
     pub async fn complete_job(&self, lease: &Lease, done: u64) -> Result<(), StoreError> {
-        let mut tx = super::leased(&self.db, lease).await?;
-        super::mark_succeeded(&mut tx, &self.db, lease, done).await?;
+        let mut tx = leased(&self.db, lease).await?;
+        mark_succeeded(&mut tx, &self.db, lease, done).await?;
         tx.commit().await
     }
 }

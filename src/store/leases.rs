@@ -8,18 +8,10 @@
 
 use serde::Serialize;
 
-use super::db::{args, Db, DbRow, Dialect, Tx};
+use super::db::{args, DbRow, Dialect};
+use super::writes::{lease_cleared, new_token, Lease, UNITS_WORK};
 use super::{Job, Store, StoreError};
-use crate::domain::{JobId, UnitId, WorkerId};
-
-/// A worker's hold on a running job: writes of the job must present it.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Lease {
-    pub job: JobId,
-    pub token: String,
-    /// A helper's lease is on one unit (shard) of the job; a holder's on the whole job.
-    pub unit: Option<UnitId>,
-}
+use crate::domain::{JobId, WorkerId};
 
 /// Who a worker is, as it registers.
 #[derive(Clone, Debug)]
@@ -56,56 +48,6 @@ pub struct HeldLease {
     pub cancel_requested: bool,
 }
 
-/// A new lease token: 128 random bits.
-pub(super) fn new_token() -> String {
-    format!("{:032x}", rand::random::<u128>())
-}
-
-/// Fail with [`StoreError::LeaseLost`] unless `lease` still holds its job (running, same
-/// token), or its unit for a helper's lease. Called first in every write transaction of a
-/// running job; the update locks the job's (or the unit's) row, so a takeover waits for this
-/// transaction and then sees what it wrote.
-pub(super) async fn check_lease(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
-    if let Some(unit) = lease.unit {
-        return check_unit_lease(tx, lease, unit, false).await;
-    }
-    let sql = "UPDATE jobs SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running'";
-    if tx.execute(sql, args![lease.job.0, lease.token.clone()]).await? == 1 {
-        Ok(())
-    } else {
-        Err(StoreError::LeaseLost(lease.job))
-    }
-}
-
-/// Fail with [`StoreError::LeaseLost`] unless a helper's `lease` still holds its unit, of a
-/// job still running and (unless `cancelling` is allowed) not being cancelled. A helper stopped
-/// by a cancel stores what it finished under `cancelling`: the holder ends the job only after
-/// its helpers have stopped (see `Store::helpers_busy`).
-pub(super) async fn check_unit_lease(
-    tx: &mut Tx,
-    lease: &Lease,
-    unit: UnitId,
-    cancelling: bool,
-) -> Result<(), StoreError> {
-    let sql = format!(
-        "UPDATE units SET lease_token = lease_token WHERE id = $1 AND lease_token = $2 AND status = 'running' \
-         AND EXISTS (SELECT 1 FROM jobs j WHERE j.id = units.job_id AND j.status = 'running'{})",
-        if cancelling { "" } else { " AND NOT j.cancel_requested" }
-    );
-    if tx.execute(&sql, args![unit, lease.token.clone()]).await? == 1 {
-        Ok(())
-    } else {
-        Err(StoreError::LeaseLost(lease.job))
-    }
-}
-
-/// A write transaction of a running job: it fails at once unless `lease` still holds the job.
-pub(super) async fn leased(db: &Db, lease: &Lease) -> Result<Tx, StoreError> {
-    let mut tx = db.begin().await?;
-    check_lease(&mut tx, lease).await?;
-    Ok(tx)
-}
-
 fn worker_columns(d: &Dialect) -> String {
     format!(
         "w.id, w.name, w.host, w.pid, w.threads, {}, {}, w.jobs_done, w.episodes, \
@@ -131,25 +73,6 @@ fn worker_from_row(row: &DbRow) -> Result<WorkerRecord, StoreError> {
         jobs_done: row.count("jobs_done")?,
         episodes_stored: row.count("episodes")?,
     })
-}
-
-/// Count a worker's stored episodes (in the transaction that stores them).
-pub(super) async fn count_episodes(tx: &mut Tx, lease: &Lease, episodes: u64) -> Result<(), StoreError> {
-    let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM jobs WHERE id = $2)";
-    tx.execute(sql, args![episodes as i64, lease.job.0]).await?;
-    Ok(())
-}
-
-/// Count a finished job for the worker that held it.
-pub(super) async fn count_job_done(tx: &mut Tx, lease: &Lease) -> Result<(), StoreError> {
-    let sql = "UPDATE workers SET jobs_done = jobs_done + 1 WHERE id = (SELECT worker_id FROM jobs WHERE id = $1)";
-    tx.execute(sql, args![lease.job.0]).await?;
-    Ok(())
-}
-
-/// End a lease (the job finished, or went back to the queue).
-pub(super) fn lease_cleared() -> &'static str {
-    "lease_token = NULL, lease_expires_at = NULL"
 }
 
 impl Store {
@@ -229,7 +152,7 @@ impl Store {
              RETURNING cancel_requested",
             later = (d.later)("$1"),
             max = d.greatest,
-            units_work = super::units::UNITS_WORK,
+            units_work = UNITS_WORK,
         );
         // A job's units held under its token, and helpers' units, after the job rows.
         let job_units = format!(
@@ -280,7 +203,7 @@ impl Store {
                  WHERE id = $1 AND lease_token = $2 AND status = 'running'",
                 lease_cleared(),
                 self.db.dialect().greatest,
-                super::units::UNITS_WORK,
+                UNITS_WORK,
             );
             tx.execute(&sql, args![lease.job.0, lease.token.clone()]).await?;
         }
@@ -299,21 +222,12 @@ impl Store {
         let rows = self.db.fetch_all(&sql, args![-within_seconds]).await?;
         rows.iter().map(worker_from_row).collect()
     }
-
-    /// The backend's change notifications, where it has them (PostgreSQL's LISTEN): `on_job`
-    /// runs when a job is queued, `on_cancel` with the id of a job whose cancel was requested.
-    /// Returns false where there are none (SQLite: one process, woken in-process).
+    /// The other processes' notices (see [`Db::listen`]): false where the backend carries none.
     pub async fn listen(
         &self,
         on_job: impl Fn() + Send + 'static,
         on_cancel: impl Fn(JobId) + Send + 'static,
     ) -> Result<bool, StoreError> {
-        match &self.db {
-            Db::Sqlite(_) => Ok(false),
-            Db::Postgres(pool) => {
-                super::postgres::listen(pool, on_job, on_cancel).await?;
-                Ok(true)
-            }
-        }
+        self.db.listen(on_job, on_cancel).await
     }
 }

@@ -9,25 +9,29 @@
 
 mod db;
 mod evaluations;
+mod job_row;
 mod jobs;
 mod leases;
 mod postgres;
+mod sql;
 mod sqlite;
 mod studies;
 mod training;
 mod units;
+mod writes;
 
 pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, OutcomeCounts};
-pub use jobs::{Admission, CancelOutcome, Job, JobFilter, JobState, Submitted};
-pub use leases::{HeldLease, Lease, WorkerInfo, WorkerRecord};
+pub use job_row::Job;
+pub use jobs::{Admission, CancelOutcome, JobFilter, JobState, Submitted};
+pub use leases::{HeldLease, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsRecord};
 pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
+pub use writes::Lease;
 
 use std::time::Duration;
 
-use db::{args, Db, Tx};
-use leases::leased;
+use db::Db;
 
 use crate::domain::JobId;
 
@@ -67,26 +71,6 @@ impl StoreError {
             )
         )
     }
-}
-
-/// Mark a job succeeded with `done` units of work, which is then also its total (a training
-/// run may end past its configured episodes).
-async fn mark_succeeded(tx: &mut Tx, db: &Db, lease: &Lease, done: u64) -> Result<(), StoreError> {
-    leases::count_job_done(tx, lease).await?;
-    let sql = format!(
-        "UPDATE jobs SET status = 'succeeded', progress_done = $1, progress_total = $1, finished_at = {}, {} WHERE id = $2",
-        db.dialect().now,
-        leases::lease_cleared()
-    );
-    tx.execute(&sql, args![done as i64, lease.job.0]).await?;
-    Ok(())
-}
-
-/// Set a running job's progress (never backwards).
-async fn set_progress(tx: &mut Tx, db: &Db, job_id: JobId, done: u64) -> Result<(), StoreError> {
-    let sql = format!("UPDATE jobs SET progress_done = {}(progress_done, $1) WHERE id = $2", db.dialect().greatest);
-    tx.execute(&sql, args![done as i64, job_id.0]).await?;
-    Ok(())
 }
 
 /// Which database a URL names.
@@ -146,13 +130,13 @@ impl Store {
     /// gets a prompt 503; long for running jobs, so a busy moment fails none of them.
     pub async fn open_waiting(url: &str, max_bytes: Option<u64>, patience: Duration) -> Result<Store, StoreError> {
         let db = match Backend::of_url(url) {
-            Some(Backend::Sqlite) => sqlite::open(url, max_bytes, patience).await?,
+            Some(Backend::Sqlite) => Db::Sqlite(sqlite::open(url, max_bytes, patience).await?),
             Some(Backend::Postgres) if max_bytes.is_some() => {
                 return Err(StoreError::Unsupported(
                     "a database size cap (--max-database-mib) applies to SQLite only".into(),
                 ))
             }
-            Some(Backend::Postgres) => postgres::open(url, patience).await?,
+            Some(Backend::Postgres) => Db::Postgres(postgres::open(url, patience).await?),
             None => {
                 return Err(StoreError::Unsupported(format!(
                     "'{}' is neither sqlite:// nor postgres://",

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
-use super::db::{Db, Dialect};
+use super::sql::{Dialect, Notice};
 use super::StoreError;
 
 /// Timestamps are stored as RFC 3339 text already.
@@ -30,7 +30,22 @@ pub(super) static DIALECT: Dialect = Dialect {
     skip_locked: "",
     array_contains,
     later,
+    // SQLite looks a numbered parameter's name up by a linear scan, so thousands of `$n` in one
+    // statement cost quadratic time: bulk inserts bind by position (`?`).
+    bulk_binds_by_position: true,
 };
+
+/// Nothing to take: a submission's insert takes SQLite's one write lock first, so submissions
+/// are already serialized.
+pub(super) fn serialize_submissions() -> Result<(), StoreError> {
+    Ok(())
+}
+
+/// One process shares an SQLite file: it wakes its own dispatcher in-process, so no notice
+/// goes anywhere.
+pub(super) fn notify(_notice: Notice) -> Result<(), StoreError> {
+    Ok(())
+}
 
 /// Whether the database file opens and answers (never creating it, never migrating).
 pub(super) async fn ping(url: &str) -> Result<(), StoreError> {
@@ -41,7 +56,11 @@ pub(super) async fn ping(url: &str) -> Result<(), StoreError> {
 }
 
 /// Open (creating if needed) and migrate; `max_bytes` caps the size the file may grow to.
-pub(super) async fn open(url: &str, max_bytes: Option<u64>, patience: Duration) -> Result<Db, StoreError> {
+pub(super) async fn open(
+    url: &str,
+    max_bytes: Option<u64>,
+    patience: Duration,
+) -> Result<sqlx::SqlitePool, StoreError> {
     let mut options = SqliteConnectOptions::from_str(url)?
         .create_if_missing(true)
         .journal_mode(SqliteJournalMode::Wal)
@@ -54,5 +73,5 @@ pub(super) async fn open(url: &str, max_bytes: Option<u64>, patience: Duration) 
     }
     let pool = SqlitePoolOptions::new().max_connections(8).acquire_timeout(patience).connect_with(options).await?;
     sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
-    Ok(Db::Sqlite(pool))
+    Ok(pool)
 }

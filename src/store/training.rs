@@ -6,10 +6,11 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::db::{args, Arg, Db, DbRow, Dialect, Tx};
-use super::{leased, mark_succeeded, set_progress, Lease, Store, StoreError};
+use super::writes::{lease_cleared, leased, mark_done, mark_succeeded, set_progress, Lease};
+use super::{Store, StoreError};
 use crate::domain::{JobId, WeightsId};
-use crate::engine::policy::QWeights;
 use crate::engine::q::QModel;
+use crate::engine::q::QWeights;
 use crate::engine::training::EpisodeLog;
 
 /// A stored weight vector.
@@ -193,7 +194,7 @@ impl Store {
         let sql = format!(
             "UPDATE jobs SET status = 'cancelled', finished_at = {}, {} WHERE id = $1",
             self.db.dialect().now,
-            super::leases::lease_cleared()
+            lease_cleared()
         );
         tx.execute(&sql, args![lease.job.0]).await?;
         tx.commit().await?;
@@ -223,7 +224,7 @@ impl Store {
             set_progress(&mut tx, &self.db, job_id, progress_done).await?;
         }
         if let Some(unit) = unit {
-            super::units::mark_done(&mut tx, unit, 1).await?;
+            mark_done(&mut tx, unit, 1).await?;
         }
         tx.commit().await?;
         Ok(id)

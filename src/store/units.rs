@@ -7,7 +7,11 @@
 //! a live helper has it.
 
 use super::db::{args, DbRow, Tx};
-use super::{leased, leases, Job, Lease, Store, StoreError};
+use super::writes::{
+    check_lease, check_unit_lease, count_unit_episodes, insert_episodes, lease_cleared, leased, mark_done, new_token,
+    raise_progress, Lease,
+};
+use super::{Job, Store, StoreError};
 use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::{EvaluationId, JobId};
 use crate::domain::{UnitId, WorkerId};
@@ -197,10 +201,6 @@ async fn insert_units(tx: &mut Tx, job: JobId, units: &[(UnitPart, u64, u64)]) -
 const UNIT_READY: &str = "(u.kind <> 'cell' OR NOT EXISTS (SELECT 1 FROM units t WHERE t.job_id = u.job_id \
                           AND t.kind = 'training' AND t.status <> 'done'))";
 
-/// The sum of the work the units of job `jobs.id` have done (in an `UPDATE jobs`).
-pub(super) const UNITS_WORK: &str =
-    "CAST((SELECT COALESCE(SUM(u.progress), 0) FROM units u WHERE u.job_id = jobs.id) AS BIGINT)";
-
 impl Store {
     /// For a worker with nothing else to do: the first queued (or abandoned) unit, ready to
     /// compute, of the oldest running job that has one, under a new lease of `lease_seconds`.
@@ -210,7 +210,7 @@ impl Store {
         lease_seconds: f64,
     ) -> Result<Option<(Job, Unit, Lease)>, StoreError> {
         let d = self.db.dialect();
-        let token = leases::new_token();
+        let token = new_token();
         let sql = format!(
             "UPDATE units SET status = 'running', worker_id = $1, lease_token = $2, lease_expires_at = {expiry} \
              WHERE id = (SELECT u.id FROM units u JOIN jobs j ON j.id = u.job_id \
@@ -261,8 +261,8 @@ impl Store {
     ) -> Result<(), StoreError> {
         let mut tx = self.db.begin().await?;
         match lease.unit {
-            Some(id) => leases::check_unit_lease(&mut tx, lease, id, true).await?,
-            None => leases::check_lease(&mut tx, lease).await?,
+            Some(id) => check_unit_lease(&mut tx, lease, id, true).await?,
+            None => check_lease(&mut tx, lease).await?,
         }
         replace_shard(&mut tx, unit, evaluations).await?;
         raise_progress(&mut tx, unit.id, work).await?;
@@ -339,7 +339,7 @@ impl Store {
         let unit = lease.unit.ok_or_else(|| StoreError::Corrupt("a job lease is not a unit's".into()))?;
         let sql = format!(
             "UPDATE units SET status = 'holder', worker_id = NULL, {} WHERE id = $1 AND lease_token = $2 AND status = 'running'",
-            leases::lease_cleared()
+            lease_cleared()
         );
         self.db.execute(&sql, args![unit, lease.token.clone()]).await?;
         Ok(())
@@ -365,41 +365,16 @@ async fn replace_shard(
     for &(evaluation, records) in evaluations {
         let sql = "DELETE FROM episodes WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3";
         tx.execute(sql, args![evaluation.0, unit.start as i64, unit.stop as i64]).await?;
-        super::evaluations::insert_episodes(tx, evaluation, records).await?;
+        insert_episodes(tx, evaluation, records).await?;
         stored += records.len();
     }
     count_unit_episodes(tx, unit.id, stored).await
-}
-
-/// Raise a unit's recorded work to `work` (never lower it).
-pub(super) async fn raise_progress(tx: &mut Tx, unit: UnitId, work: u64) -> Result<(), StoreError> {
-    let sql = format!("UPDATE units SET progress = {}(progress, $1) WHERE id = $2", tx.dialect().greatest);
-    tx.execute(&sql, args![work as i64, unit]).await?;
-    Ok(())
 }
 
 /// Assignments that put a unit under the lease of its job's holder (`$1` the job, `$2` its
 /// token): the heartbeat that keeps the job keeps the unit.
 const HELD_BY_JOB: &str = "status = 'running', worker_id = (SELECT worker_id FROM jobs WHERE id = $1), \
                            lease_token = $2, lease_expires_at = (SELECT lease_expires_at FROM jobs WHERE id = $1)";
-
-/// Count `episodes` stored by a unit to the worker whose lease it is under.
-pub(super) async fn count_unit_episodes(tx: &mut Tx, unit: UnitId, episodes: usize) -> Result<(), StoreError> {
-    let sql = "UPDATE workers SET episodes = episodes + $1 WHERE id = (SELECT worker_id FROM units WHERE id = $2)";
-    tx.execute(sql, args![episodes as i64, unit]).await?;
-    Ok(())
-}
-
-/// Mark a unit done (inside the transaction that stored its results): all its work is done,
-/// its episodes for each of `per_episode` evaluations (1 for a training run).
-pub(super) async fn mark_done(tx: &mut Tx, unit: UnitId, per_episode: u64) -> Result<(), StoreError> {
-    let sql = format!(
-        "UPDATE units SET status = 'done', progress = (stop - start) * $2, {} WHERE id = $1",
-        leases::lease_cleared()
-    );
-    tx.execute(&sql, args![unit, per_episode as i64]).await?;
-    Ok(())
-}
 
 #[cfg(test)]
 mod tests {
