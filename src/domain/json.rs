@@ -126,44 +126,6 @@ pub fn from_json<T: DeserializeOwned>(value: Value) -> Result<T, ParamError> {
     })
 }
 
-/// How jobs store an engine spec: the fields of its `game` at the top level beside its own,
-/// one flat object named like the command-line flags. The stored form is read off the spec
-/// itself, so it has no field list to keep in step.
-pub mod flat_game {
-    use serde::de::DeserializeOwned;
-    use serde::{Deserialize, Serialize};
-    use serde_json::{Map, Value};
-
-    use crate::domain::params::GAME_FIELDS;
-
-    /// `spec` as one object with its game's fields lifted out of `game`.
-    pub fn flatten(spec: &impl Serialize) -> Result<Map<String, Value>, serde_json::Error> {
-        let Value::Object(mut object) = serde_json::to_value(spec)? else {
-            return Err(serde::ser::Error::custom("a spec serializes as an object"));
-        };
-        if let Some(Value::Object(game)) = object.remove("game") {
-            object.extend(game);
-        }
-        Ok(object)
-    }
-
-    /// The spec from a flat object: its game fields go back into `game`.
-    pub fn nest<T: DeserializeOwned>(object: Map<String, Value>) -> Result<T, serde_json::Error> {
-        let (game, mut rest): (Map<String, Value>, Map<String, Value>) =
-            object.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()));
-        rest.insert("game".into(), Value::Object(game));
-        serde_json::from_value(Value::Object(rest))
-    }
-
-    pub fn serialize<S: serde::Serializer>(spec: &impl Serialize, serializer: S) -> Result<S::Ok, S::Error> {
-        flatten(spec).map_err(serde::ser::Error::custom)?.serialize(serializer)
-    }
-
-    pub fn deserialize<'de, T: DeserializeOwned, D: serde::Deserializer<'de>>(deserializer: D) -> Result<T, D::Error> {
-        nest(Map::deserialize(deserializer)?).map_err(serde::de::Error::custom)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,6 +3,7 @@
 //! and the resolved form that is stored and rerun). No I/O.
 
 pub mod csv;
+pub mod game;
 pub mod json;
 pub mod params;
 pub mod study;

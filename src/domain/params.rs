@@ -8,82 +8,17 @@ use std::sync::LazyLock;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use super::json::{flat_game, from_json, reject_unknown_keys, serde_fields};
+use super::game::flat_game;
+pub use super::game::{split_game_fields, GameInput, GAME_FIELDS};
+use super::json::{from_json, reject_unknown_keys, serde_fields};
 use super::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
-use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
+use crate::engine::params::{GameSpec, ParamError};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::q::{Activation, QModel};
 use crate::engine::training::{InputScaling, Loss, Optimizer, QFamily, Replay, TrainingSpec};
-
-/// Game fields shared by every kind of job; `None` takes the kind's default. The same struct
-/// is the command line's game flags (`--pursuers`, `--evader-speed`, ...), so the fields are
-/// listed here alone; [`GAME_FIELDS`] is read off it.
-#[derive(Clone, Debug, Default, Deserialize, clap::Args)]
-#[serde(deny_unknown_fields)]
-pub struct GameInput {
-    /// Number of pursuers N [eval: 5, train: 3].
-    #[arg(long)]
-    pub pursuers: Option<usize>,
-    /// Speed of every pursuer [1].
-    #[arg(long, allow_negative_numbers = true)]
-    pub pursuer_speed: Option<f64>,
-    /// Per-pursuer speeds (comma separated), overriding --pursuer-speed.
-    #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
-    pub pursuer_speeds: Option<Vec<f64>>,
-    /// Evader speed [eval: 0.9, train: 1].
-    #[arg(long, allow_negative_numbers = true)]
-    pub evader_speed: Option<f64>,
-    /// Side of the square arena in which initial conditions are drawn [eval: 10, train: 1].
-    #[arg(long, allow_negative_numbers = true)]
-    pub grid: Option<f64>,
-    /// Sampling period, in game time units (distance over speed) [0.01].
-    #[arg(long, allow_negative_numbers = true)]
-    pub dt: Option<f64>,
-    /// Capture radius ell [0.01].
-    #[arg(long, allow_negative_numbers = true)]
-    pub capture_radius: Option<f64>,
-    /// Target radius epsilon [0.01].
-    #[arg(long, allow_negative_numbers = true)]
-    pub target_radius: Option<f64>,
-    /// Time bound T_f, in game time units [twice the evader's time to cross the arena
-    /// diagonal].
-    #[arg(long, allow_negative_numbers = true)]
-    pub max_time: Option<f64>,
-    /// When capture and arrival are detected: continuous (anywhere along each step) or
-    /// sampled (at the stages k dt only, the paper's letter) [continuous].
-    #[arg(long)]
-    pub capture_check: Option<CaptureCheck>,
-}
-
-/// The names of [`GameInput`]'s fields, as the API takes them.
-pub static GAME_FIELDS: LazyLock<&'static [&'static str]> = LazyLock::new(serde_fields::<GameInput>);
-
-/// Split a params object into its game fields and the rest (serde cannot combine
-/// `flatten` with `deny_unknown_fields`, so the two parts are deserialized one by one).
-pub fn split_game_fields(params: Map<String, Value>) -> (Map<String, Value>, Map<String, Value>) {
-    params.into_iter().partition(|(key, _)| GAME_FIELDS.contains(&key.as_str()))
-}
-
-impl GameInput {
-    /// The spec with every unset field taken from `base`.
-    pub fn over(&self, base: GameSpec) -> GameSpec {
-        GameSpec {
-            pursuers: self.pursuers.unwrap_or(base.pursuers),
-            pursuer_speed: self.pursuer_speed.unwrap_or(base.pursuer_speed),
-            pursuer_speeds: self.pursuer_speeds.clone().or(base.pursuer_speeds),
-            evader_speed: self.evader_speed.unwrap_or(base.evader_speed),
-            grid: self.grid.unwrap_or(base.grid),
-            dt: self.dt.unwrap_or(base.dt),
-            capture_radius: self.capture_radius.unwrap_or(base.capture_radius),
-            target_radius: self.target_radius.unwrap_or(base.target_radius),
-            max_time: self.max_time.or(base.max_time),
-            capture_check: self.capture_check.unwrap_or(base.capture_check),
-        }
-    }
-}
 
 /// `POST /v1/jobs` params of a training job, and the flags of `pegq train`.
 #[derive(Clone, Debug, Default, Deserialize, clap::Args)]
