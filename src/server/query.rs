@@ -69,19 +69,13 @@ where
     raw.parse::<T>().map_err(|e| ApiError::not_found(format!("no such id: {e}")))
 }
 
+/// The API's handlers take their query as JSON errors; the pages wrap it (`pages::PageQuery`)
+/// to answer with a page.
 impl<S: Send + Sync> axum::extract::FromRequestParts<S> for QueryParams {
-    /// JSON for the API, a page for the dashboard's pages.
-    type Rejection = axum::response::Response;
+    type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut axum::http::request::Parts, _: &S) -> Result<Self, Self::Rejection> {
-        use axum::response::IntoResponse;
-        QueryParams::parse(parts.uri.query().unwrap_or("")).map_err(|e| {
-            if super::pages::is_page(parts.uri.path()) {
-                super::pages::PageError::from(e).into_response()
-            } else {
-                e.into_response()
-            }
-        })
+        QueryParams::parse(parts.uri.query().unwrap_or(""))
     }
 }
 

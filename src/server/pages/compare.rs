@@ -6,7 +6,9 @@ use askama::Template;
 use axum::extract::{Path, State};
 use serde_json::Value;
 
-use super::views::{job_row, percent, shown_params, JobRow};
+use super::common::{percent, shown_params};
+use super::jobs::{job_row, JobRow};
+use super::PageQuery;
 use super::{Page, PageResult};
 use crate::domain::{EvaluationId, JobId, JobSpec, WeightsId};
 use crate::engine::policy::Method;
@@ -91,7 +93,7 @@ struct ComparePage {
 
 /// `/ui/compare?weights=1,2,3&evaluations=4,5`: training curves overlaid, and evaluations'
 /// rates side by side, each with the parameters they differ in first and highlighted.
-pub async fn compare_page(State(state): State<AppState>, mut q: QueryParams) -> PageResult {
+pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQuery) -> PageResult {
     let weights_ids = id_list::<WeightsId>(&mut q, "weights")?;
     let evaluation_ids = id_list::<EvaluationId>(&mut q, "evaluations")?;
     q.finish()?;
@@ -178,7 +180,7 @@ struct RerunPage {
 
 /// `/ui/jobs/{id}/rerun`: a form prefilled with the job's parameters as submitted (its
 /// resolved ones for older jobs), posted to `POST /v1/jobs` by actions.js.
-pub async fn rerun_page(State(state): State<AppState>, Path(id): Path<String>, q: QueryParams) -> PageResult {
+pub async fn rerun_page(State(state): State<AppState>, Path(id): Path<String>, PageQuery(q): PageQuery) -> PageResult {
     q.finish()?;
     let id: JobId = path_id(&id)?;
     let job = state.store.job(id).await?.ok_or_else(|| ApiError::not_found(format!("no job with id {id}")))?;

@@ -6,11 +6,20 @@
 //! Assets are embedded in the binary and every page is sent with a strict
 //! Content-Security-Policy: nothing but this server's own scripts, styles and connections.
 
+mod common;
 mod compare;
-mod views;
+mod episode;
+mod evaluation;
+mod jobs;
+mod study;
+mod weights;
 
 pub use compare::{compare_page, rerun_page};
-pub use views::{episode_page, evaluation_page, index_page, study_page, weights_page};
+pub use episode::episode_page;
+pub use evaluation::evaluation_page;
+pub use jobs::index_page;
+pub use study::study_page;
+pub use weights::weights_page;
 
 use askama::Template;
 use axum::extract::{Form, Path, Query};
@@ -19,6 +28,7 @@ use axum::response::{IntoResponse, Redirect, Response};
 use serde::Deserialize;
 
 use super::error::ApiError;
+use super::query::QueryParams;
 
 /// Pages may load only this server's own scripts, styles and pictures, open event streams to
 /// it, and be framed by nobody.
@@ -74,6 +84,17 @@ pub struct PageError(ApiError);
 impl<E: Into<ApiError>> From<E> for PageError {
     fn from(e: E) -> Self {
         PageError(e.into())
+    }
+}
+
+/// A page's query parameters: refused with a page, like every other failure of a page.
+pub struct PageQuery(pub QueryParams);
+
+impl<S: Send + Sync> axum::extract::FromRequestParts<S> for PageQuery {
+    type Rejection = PageError;
+
+    async fn from_request_parts(parts: &mut axum::http::request::Parts, _: &S) -> Result<Self, Self::Rejection> {
+        Ok(PageQuery(QueryParams::parse(parts.uri.query().unwrap_or(""))?))
     }
 }
 

@@ -1,0 +1,197 @@
+//! `/ui/studies/{id}`: a study's plots, heatmap, cells and paired tests.
+
+use askama::Template;
+use axum::extract::{Path, State};
+use serde_json::Value;
+
+use super::common::{choices, chosen, percent, Choice};
+use super::jobs::{job_row, JobRow};
+use super::PageQuery;
+use super::{Page, PageResult};
+use crate::domain::study::{display_label, PairedTest};
+use crate::engine::dynamics::Outcome;
+use crate::engine::stats::Rate;
+use crate::server::error::ApiError;
+use crate::server::handlers::pictures;
+use crate::server::AppState;
+
+struct CellRow {
+    index: usize,
+    finished: bool,
+    values: Vec<String>,
+    rates: Vec<String>,
+    evaluations: Vec<i64>,
+}
+
+struct TestRow {
+    cell: usize,
+    a: String,
+    b: String,
+    outcome: &'static str,
+    a_only: u64,
+    b_only: u64,
+    p_value: String,
+    p_holm: String,
+    /// The exact values, for the cell's tooltip.
+    p_exact: String,
+    significant: bool,
+    seed: String,
+}
+
+/// A select of a filter form whose options are data (a study's values, its method pairs).
+struct Select {
+    name: String,
+    options: Vec<(String, bool)>,
+}
+
+/// The family-wise level the page marks Holm-adjusted p-values against.
+const SIGNIFICANCE: f64 = 0.05;
+
+/// A p-value in plain notation: four decimals, "< 0.0001" below (the exact value is in the
+/// JSON, the CSV and the cell's tooltip).
+fn plain_p(p: f64) -> String {
+    if p < 1e-4 {
+        "< 0.0001".into()
+    } else {
+        let text = format!("{p:.4}");
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+#[derive(Template)]
+#[template(path = "study.html", config = "src/server/pages/askama.toml")]
+struct StudyPage {
+    id: i64,
+    name: String,
+    job: JobRow,
+    outcomes: Vec<Choice>,
+    outcome: &'static str,
+    /// (varied parameter, its plot).
+    plots: Vec<(String, String)>,
+    heatmap: Option<String>,
+    /// A select per varied parameter the heatmap does not show.
+    slices: Vec<Select>,
+    varied: Vec<String>,
+    methods: Vec<(String, String)>,
+    cells: Vec<CellRow>,
+    pairs: Select,
+    test_outcomes: Vec<Choice>,
+    only_significant: bool,
+    tests_total: usize,
+    tests: Vec<TestRow>,
+}
+
+/// `/ui/studies/{id}`: an outcome rate against each varied parameter, a heatmap over the first
+/// two (at chosen values of the others), the cells, and the paired tests, filtered by method
+/// pair, outcome and Holm-adjusted significance.
+pub async fn study_page(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    PageQuery(mut q): PageQuery,
+) -> PageResult {
+    let study = pictures::find_study(&state, &id).await?;
+    let outcome = chosen::<Outcome>(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
+    let pair = q.take::<String>("pair")?.filter(|p| !p.is_empty());
+    let test_outcome = chosen::<Outcome>(&mut q, "test_outcome")?;
+    let only_significant = q.take::<String>("significant")?.is_some_and(|v| v == "1" || v == "on");
+    let varied: Vec<String> = study.params.vary.keys().cloned().collect();
+    let at = match varied.as_slice() {
+        [x, y, ..] => pictures::heatmap_slice(&study, (x, y), &mut q)?,
+        _ => Default::default(),
+    };
+    q.finish()?;
+    let cells = pictures::study_cells(&state, &study).await?;
+    let plots = varied
+        .iter()
+        .map(|x| Ok((x.clone(), pictures::plot_picture(&study, &cells, x, outcome)?)))
+        .collect::<Result<Vec<_>, ApiError>>()?;
+    let heatmap = match varied.as_slice() {
+        [x, y, ..] => Some(pictures::heatmap_picture(&study, &cells, (x, y), outcome, &at)?),
+        _ => None,
+    };
+    let text = crate::charts::value_text;
+    let slices = at
+        .iter()
+        .map(|(name, value)| Select {
+            name: name.clone(),
+            options: study.params.vary[name].iter().map(|v| (text(v), v == value)).collect(),
+        })
+        .collect();
+    let mut methods: Vec<(String, String)> = Vec::new();
+    for cell in &cells {
+        for m in cell.methods.keys() {
+            if !methods.iter().any(|(name, _)| name == m) {
+                methods.push((m.clone(), crate::charts::css_colour(crate::charts::method_colour(m))));
+            }
+        }
+    }
+    let rate_text = |stats: Option<&Value>| {
+        stats
+            .and_then(|s| serde_json::from_value::<Rate>(s[outcome.as_str()].clone()).ok())
+            .map_or_else(|| "–".to_string(), |r| percent(&r))
+    };
+    let rows = cells
+        .iter()
+        .map(|c| CellRow {
+            index: c.index,
+            finished: c.finished,
+            values: varied.iter().map(|k| c.setting.get(k).map_or_else(String::new, text)).collect(),
+            rates: methods.iter().map(|(m, _)| rate_text(c.methods.get(m))).collect(),
+            evaluations: c.evaluations.iter().filter_map(|e| e.evaluation_id.map(|id| id.0)).collect(),
+        })
+        .collect();
+    let pair_of = |t: &PairedTest| format!("{} vs {}", display_label(&t.a), display_label(&t.b));
+    let mut pair_names: Vec<String> = Vec::new();
+    for t in cells.iter().flat_map(|c| &c.paired) {
+        let name = pair_of(t);
+        if !pair_names.contains(&name) {
+            pair_names.push(name);
+        }
+    }
+    let all_tests: Vec<(usize, &PairedTest)> =
+        cells.iter().flat_map(|c| c.paired.iter().map(|t| (c.index, t))).collect();
+    let tests = all_tests
+        .iter()
+        .filter(|(_, t)| pair.as_ref().is_none_or(|p| &pair_of(t) == p))
+        .filter(|(_, t)| test_outcome.is_none_or(|o| t.outcome == o))
+        .filter(|(_, t)| !only_significant || t.p_holm.is_some_and(|p| p <= SIGNIFICANCE))
+        .map(|&(cell, t)| {
+            let holm = t.p_holm.unwrap_or(t.p_value);
+            TestRow {
+                cell,
+                a: display_label(&t.a),
+                b: display_label(&t.b),
+                outcome: t.outcome.as_str(),
+                a_only: t.a_only,
+                b_only: t.b_only,
+                p_value: plain_p(t.p_value),
+                p_holm: plain_p(holm),
+                p_exact: format!("p = {:e}, Holm-adjusted {holm:e}", t.p_value),
+                significant: holm <= SIGNIFICANCE,
+                seed: t.train_seed.map_or_else(|| "–".into(), |s| s.to_string()),
+            }
+        })
+        .collect();
+    let page = StudyPage {
+        id: study.id.0,
+        name: study.name.clone(),
+        job: job_row(&state, study.job_id).await?,
+        outcomes: choices(Outcome::ALL.map(Outcome::as_str), Some(outcome.as_str())),
+        outcome: outcome.as_str(),
+        plots,
+        heatmap,
+        slices,
+        varied,
+        methods,
+        cells: rows,
+        pairs: Select {
+            name: "pair".into(),
+            options: pair_names.into_iter().map(|p| (p.clone(), Some(&p) == pair.as_ref())).collect(),
+        },
+        test_outcomes: choices(Outcome::ALL.map(Outcome::as_str), test_outcome.map(Outcome::as_str)),
+        only_significant,
+        tests_total: all_tests.len(),
+        tests,
+    };
+    Ok(Page::ok(&page))
+}
