@@ -3,14 +3,10 @@
 //!
 //! See ARCHITECTURE.md for the code map.
 
-pub mod bench;
 pub mod charts;
 pub mod domain;
 pub use pegq_engine as engine;
-pub mod experiments;
-pub mod files;
 pub mod jobs;
-pub mod metrics;
-pub mod report;
+pub mod lab;
 pub mod server;
 pub mod store;

@@ -3,7 +3,18 @@
 use plotters::prelude::*;
 
 use super::*;
-use crate::bench::DecisionTiming;
+use serde::{Deserialize, Serialize};
+
+use crate::engine::policy::Method;
+
+/// One method's decision time at one N, as `pegq bench` measures it and the cost plot draws it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DecisionTiming {
+    pub method: Method,
+    pub pursuers: usize,
+    pub median_us: f64,
+    pub p90_us: f64,
+}
 
 /// The per-stage decision cost against the number of pursuers, one line per method in its
 /// colour and marker, on a log axis of whole decades (the paper's Fig. "matcompare"), from

@@ -14,7 +14,7 @@ mod tests;
 mod training;
 mod trajectory;
 
-pub use cost::cost_svg;
+pub use cost::{cost_svg, DecisionTiming};
 pub use rates::rates_svg;
 pub use study::{
     study_heatmap_svg, study_plot_svg, study_rate_heatmap, study_rate_plot, value_text, Heatmap, StudyAxis, StudyFacet,

@@ -1,6 +1,6 @@
 use super::training::moving_average;
+use super::DecisionTiming;
 use super::*;
-use crate::bench::DecisionTiming;
 use crate::engine::dynamics::Outcome;
 use crate::engine::episode::Trajectory;
 use crate::engine::stats::MethodStats;

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use pegq::bench::{render, BenchSpec};
 use pegq::engine::training::{train, TrainingSpec};
-use pegq::files::read_weights;
+use pegq::lab::bench::{render, BenchSpec};
+use pegq::lab::files::read_weights;
 
 use super::{print_json, writable, write_file, Failure};
 
@@ -51,7 +51,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     if let Some(path) = &args.svg {
         writable(path, "--svg")?;
     }
-    let report = pegq::bench::run(&spec)?;
+    let report = pegq::lab::bench::run(&spec)?;
     if let Some(path) = &args.svg {
         write_file(path, pegq::charts::cost_svg(&report.decision).map_err(Failure::runtime)?)?;
     }

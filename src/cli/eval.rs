@@ -11,10 +11,10 @@ use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::Evaluator;
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
-use pegq::experiments::Scenario;
-use pegq::files::{read_initial_conditions, read_weights, write_json};
 use pegq::jobs::Threads;
-use pegq::report;
+use pegq::lab::experiments::Scenario;
+use pegq::lab::files::{read_initial_conditions, read_weights, write_json};
+use pegq::lab::report;
 
 use super::{print_json, thread_pool, writable, write_file, Failure, Progress};
 

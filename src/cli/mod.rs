@@ -17,8 +17,8 @@ use std::io::IsTerminal;
 use std::path::Path;
 
 use pegq::engine::params::ParamError;
-use pegq::files::FileError;
 use pegq::jobs::Threads;
+use pegq::lab::files::FileError;
 
 pub use progress::Progress;
 

@@ -4,11 +4,11 @@
 use clap::Args;
 use pegq::domain::params::LearnerInput;
 use pegq::engine::params::{CaptureCheck, ParamError};
-use pegq::experiments::{
+use pegq::jobs::Threads;
+use pegq::lab::experiments::{
     paper_tables, reproduce_learners, reproduce_readings, reproduce_table, ReadingsTable, ReproduceSpec,
 };
-use pegq::jobs::Threads;
-use pegq::report;
+use pegq::lab::report;
 
 use super::{print_json, thread_pool, Failure, Progress};
 

@@ -8,9 +8,9 @@ use pegq::charts::{study_rate_heatmap, study_rate_plot};
 use pegq::domain::json::strict_json;
 use pegq::domain::study::{cells_csv, paired_csv, CellResult, StudyInput, StudyParams};
 use pegq::engine::dynamics::Outcome;
-use pegq::experiments::run_study;
 use pegq::jobs::Threads;
-use pegq::report;
+use pegq::lab::experiments::run_study;
+use pegq::lab::report;
 
 use super::{print_json, same_file, thread_pool, writable, write_file, Failure, Progress};
 

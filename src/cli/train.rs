@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use pegq::domain::params::TrainInput;
 use pegq::engine::training::{train, TrainingSummary};
-use pegq::files::write_json;
-use pegq::report;
+use pegq::lab::files::write_json;
+use pegq::lab::report;
 
 use super::{print_json, writable, Failure, Progress};
 

@@ -30,7 +30,6 @@ pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, T
 
 use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
-use crate::metrics::Metrics;
 use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, Submitted, WorkerInfo};
 
 #[derive(Debug, thiserror::Error)]
@@ -103,7 +102,8 @@ struct Inner {
     shutdown: watch::Sender<bool>,
     /// What runs here: a job (its holder, unit None) or a helper's unit of one.
     running: Mutex<HashMap<RunKey, Arc<RunningJob>>>,
-    metrics: Arc<Metrics>,
+    /// Episodes simulated and stored here (one per method), for `/metrics`.
+    episodes_simulated: AtomicU64,
 }
 
 /// What a job kind does when it runs: continue from what the job stored to the end, or until
@@ -144,10 +144,15 @@ pub struct JobRunner {
 }
 
 impl JobRunner {
+    /// Episodes this process has simulated and stored (one per method), since it started.
+    pub fn episodes_simulated(&self) -> u64 {
+        self.inner.episodes_simulated.load(Ordering::Relaxed)
+    }
+
     /// Start taking jobs (unless `runs_jobs` is off): register as a worker, claim queued jobs
     /// and jobs whose lease expired, keep the leases held by a heartbeat, and follow the
     /// store's notifications. Jobs other live workers hold are never touched.
-    pub async fn start(store: Store, config: RunnerConfig, metrics: Arc<Metrics>) -> Result<JobRunner, JobError> {
+    pub async fn start(store: Store, config: RunnerConfig) -> Result<JobRunner, JobError> {
         let nice = config.worker_nice.get();
         let threads = if config.runs_jobs { config.threads.get() } else { 1 };
         let pool = rayon::ThreadPoolBuilder::new()
@@ -182,7 +187,7 @@ impl JobRunner {
             wake: Notify::new(),
             shutdown,
             running: Mutex::new(HashMap::new()),
-            metrics,
+            episodes_simulated: AtomicU64::new(0),
         });
         if let Some(worker) = worker {
             let (on_job, on_cancel) = (Arc::downgrade(&inner), Arc::downgrade(&inner));
@@ -310,6 +315,11 @@ impl Drop for Registration {
 }
 
 impl Inner {
+    /// Count episodes simulated and stored (one per method).
+    fn count_episodes(&self, episodes: u64) {
+        self.episodes_simulated.fetch_add(episodes, Ordering::Relaxed);
+    }
+
     /// Enter a run under `lease` (stopped from the start when `stopped`).
     fn register(self: &Arc<Self>, lease: Lease, stopped: bool) -> Registration {
         let key = (lease.job, lease.unit);
@@ -369,7 +379,7 @@ pub async fn run_worker(
     config: RunnerConfig,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), JobError> {
-    let runner = JobRunner::start(store, config, Arc::new(Metrics::default())).await?;
+    let runner = JobRunner::start(store, config).await?;
     shutdown.await;
     tracing::info!("stopping: checkpointing running jobs and releasing their leases");
     runner.shutdown().await;

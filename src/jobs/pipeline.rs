@@ -229,7 +229,7 @@ async fn run_range(
             write_error = Some(e);
             break;
         }
-        ctx.inner.metrics.count_episodes(stored);
+        ctx.inner.count_episodes(stored);
     }
     let (cell, reached_end) = stream.finish(write_error).await?;
     Ok((cell, reached_end && done == total))

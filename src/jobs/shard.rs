@@ -90,7 +90,7 @@ async fn compute_unit(
             };
             // The job's progress is its holder's to set; it counts this run when it gets there.
             store_run(&inner.store, lease, Some(unit.id), run, params, &trained, 0).await?;
-            inner.metrics.count_episodes(trained.log.len() as u64);
+            inner.count_episodes(trained.log.len() as u64);
             Ok(true)
         }
         (JobSpec::Study(study), UnitPart::Cell(index)) => {
@@ -152,7 +152,7 @@ async fn store_shard(
     } else if stored > 0 && !handles.lease_lost.load(Ordering::SeqCst) {
         inner.store.store_unit_part(lease, unit, &pairs, work).await?;
     }
-    inner.metrics.count_episodes(stored as u64);
+    inner.count_episodes(stored as u64);
     Ok(whole)
 }
 

@@ -129,7 +129,7 @@ async fn holder_run(
         };
         let done = progress + params.episodes;
         let id = store_run(ctx.store(), &ctx.lease, unit, run, params, &trained, done).await?;
-        ctx.inner.metrics.count_episodes(trained.log.len() as u64);
+        ctx.inner.count_episodes(trained.log.len() as u64);
         return Ok(Some((Some(id), trained.model())));
     }
 }

@@ -118,7 +118,7 @@ impl JobWork for TrainParams {
                 write_error = Some(e);
                 break;
             }
-            ctx.inner.metrics.count_episodes(logs.len() as u64);
+            ctx.inner.count_episodes(logs.len() as u64);
         }
         let (trainer, seconds) = stream.finish(write_error).await?;
         let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };

@@ -5,6 +5,7 @@
 mod coalesce;
 pub mod error;
 mod handlers;
+mod metrics;
 pub mod pages;
 pub mod query;
 
@@ -20,9 +21,9 @@ use axum::Router;
 use subtle::ConstantTimeEq;
 
 use crate::jobs::{JobRunner, RunnerConfig};
-use crate::metrics::Metrics;
 use crate::store::{Store, UnitEpisodes};
 use error::ApiError;
+use metrics::RequestCounts;
 
 /// Request bodies larger than this are refused with 413.
 pub const MAX_BODY_BYTES: usize = 1 << 20;
@@ -111,7 +112,8 @@ impl std::ops::Deref for AppState {
 pub struct SharedState {
     pub store: Store,
     pub runner: JobRunner,
-    pub metrics: Arc<Metrics>,
+    /// Requests answered, by method and status, for `/metrics`.
+    pub requests: RequestCounts,
     /// The shared poller of the event streams.
     pub events: handlers::EventHub,
     /// Concurrent reads of one job share a database read (`GET /v1/jobs/{id}`).
@@ -207,7 +209,7 @@ async fn not_found(uri: axum::http::Uri) -> Response {
 async fn count_requests(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let method = request.method().as_str().to_string();
     let response = next.run(request).await;
-    state.metrics.count_request(&method, response.status().as_u16());
+    state.requests.count(&method, response.status().as_u16());
     response
 }
 
@@ -354,10 +356,8 @@ impl Server {
         // Jobs wait out a busy moment; requests answer 503 promptly when the database is down.
         let store = opened(crate::store::JOB_PATIENCE).await?;
         let requests_store = opened(crate::store::REQUEST_PATIENCE).await?;
-        let metrics = Arc::new(Metrics::default());
-        let runner = JobRunner::start(store.clone(), config.runner.clone(), metrics.clone())
-            .await?
-            .answering_through(requests_store.clone());
+        let runner =
+            JobRunner::start(store.clone(), config.runner.clone()).await?.answering_through(requests_store.clone());
         let addr = listener.local_addr()?;
         if config.api_token.is_none() && !addr.ip().is_loopback() {
             tracing::warn!(%addr, "PEGQ_API_TOKEN is not set but the server listens beyond loopback: anyone who can reach it can submit jobs");
@@ -367,7 +367,7 @@ impl Server {
         let state = AppState(Arc::new(SharedState {
             store: requests_store,
             runner: runner.clone(),
-            metrics,
+            requests: RequestCounts::default(),
             events,
             job_reads: coalesce::CoalescedReads::default(),
             api_token: config.api_token.as_deref().map(Arc::from),

@@ -1,5 +1,6 @@
 use super::*;
 use crate::domain::EvaluationId;
+use crate::engine::params::ParamError;
 use serde_json::json;
 
 fn input(value: Value) -> Result<StudyInput, ParamError> {

@@ -191,11 +191,11 @@ pub async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
         "# HELP pegq_episodes_simulated_total Episodes simulated and stored by this process (one per method).\n",
     );
     out.push_str("# TYPE pegq_episodes_simulated_total counter\n");
-    let episodes = state.metrics.episodes_simulated();
+    let episodes = state.runner.episodes_simulated();
     let _ = writeln!(out, "pegq_episodes_simulated_total {episodes}");
     out.push_str("# HELP pegq_http_requests_total HTTP requests served, by method and status.\n");
     out.push_str("# TYPE pegq_http_requests_total counter\n");
-    for ((method, status), n) in &state.metrics.requests() {
+    for ((method, status), n) in &state.requests.snapshot() {
         let _ = writeln!(out, "pegq_http_requests_total{{method=\"{method}\",status=\"{status}\"}} {n}");
     }
     let workers = workers::live_workers(&state).await?;

@@ -27,7 +27,7 @@ where
 pub(super) fn shown_params(params: &crate::domain::params::EvaluateParams) -> Result<Value, ApiError> {
     let mut value = serde_json::to_value(params).map_err(ApiError::internal)?;
     if let (Some(model), Some(object)) = (&params.weights, value.as_object_mut()) {
-        object.insert("weights".into(), Value::String(crate::report::describe_q(model)));
+        object.insert("weights".into(), Value::String(model.describe()));
     }
     Ok(value)
 }

@@ -42,7 +42,7 @@ pub async fn weights_page(
         job: job_row(&state, w.job_id).await?,
         q_label: if w.q.is_some() { "Q-function" } else { "w" },
         q: match &w.q {
-            Some(model) => crate::report::describe_q(model),
+            Some(model) => model.describe(),
             None => serde_json::to_string(&w.w).map_err(ApiError::internal)?,
         },
         episodes: w.episodes,

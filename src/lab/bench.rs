@@ -4,6 +4,7 @@
 use std::ops::ControlFlow;
 use std::time::Instant;
 
+pub use crate::charts::DecisionTiming;
 use serde::{Deserialize, Serialize};
 
 use crate::engine::dynamics::GameState;
@@ -62,14 +63,6 @@ pub struct LearnerTiming {
     pub training_s: f64,
     /// The training time over the linear learner's.
     pub training_vs_linear: f64,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct DecisionTiming {
-    pub method: Method,
-    pub pursuers: usize,
-    pub median_us: f64,
-    pub p90_us: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -61,25 +61,6 @@ pub fn evaluation_table(
 }
 
 /// The end-of-run summary of `pegq train`.
-/// A learned Q-function in one line: its family and shape, and what it was trained with
-/// beyond the paper (input scaling, the pursuers in the environment).
-pub fn describe_q(model: &crate::engine::q::QModel) -> String {
-    use crate::engine::q::QFunction;
-    let mut text = match &model.q {
-        QFunction::Mlp(net) => {
-            format!("mlp {:?} {:?}, {} parameters", net.hidden(), net.activation(), net.params().len()).to_lowercase()
-        }
-        QFunction::Linear(w) => format!("linear [{:.6}, {:.6}, {:.6}, {:.6}]", w.0[0], w.0[1], w.0[2], w.0[3]),
-    };
-    if model.scaler.is_some() {
-        text.push_str(", standardized inputs");
-    }
-    if model.pursuers_in_env {
-        text.push_str(", pursuers in the environment");
-    }
-    text
-}
-
 pub fn training_summary(
     result: &crate::engine::training::TrainingResult,
     summary: &crate::engine::training::TrainingSummary,
@@ -88,7 +69,7 @@ pub fn training_summary(
     let mut out = String::new();
     let w = match result.q.as_ref().map(|m| &m.q) {
         Some(QFunction::Mlp(_)) => {
-            let _ = writeln!(out, "network q = {}", describe_q(result.q.as_ref().expect("a network")));
+            let _ = writeln!(out, "network q = {}", result.q.as_ref().expect("a network").describe());
             None
         }
         Some(QFunction::Linear(w)) => Some(w.0),
@@ -133,7 +114,10 @@ pub fn training_summary(
 type RatePicker = fn(&crate::engine::stats::MethodStats) -> &Rate;
 
 /// A reproduced paper table: our rates with 95% intervals beside the paper's.
-pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::experiments::ReproduceSpec) -> String {
+pub fn reproduced_table(
+    result: &crate::lab::experiments::TableResult,
+    spec: &crate::lab::experiments::ReproduceSpec,
+) -> String {
     use crate::engine::policy::Method;
     let table = &result.table;
     let mut out = String::new();
@@ -192,7 +176,7 @@ pub fn reproduced_table(result: &crate::experiments::TableResult, spec: &crate::
     }
     for run in &result.m1_runs {
         let q = match &run.q {
-            Some(model) => describe_q(model),
+            Some(model) => model.describe(),
             None => format!("w = [{:.4}, {:.4}, {:.4}, {:.4}]", run.w[0], run.w[1], run.w[2], run.w[3]),
         };
         let _ = writeln!(
@@ -270,7 +254,7 @@ pub fn study_tables(params: &crate::domain::study::StudyParams, cells: &[crate::
 /// `pegq reproduce --readings`: for each table, one row per pursuit law with every method's
 /// captured and reached rates (M-1: mean over its training seeds), the target-dominated share,
 /// and the paper's figures; then M-1 against M-2 by the paired test.
-pub fn readings_table(readings: &crate::experiments::ReadingsTable) -> String {
+pub fn readings_table(readings: &crate::lab::experiments::ReadingsTable) -> String {
     use crate::engine::policy::Method;
     let table = &readings.table;
     let mut out = String::new();
@@ -348,7 +332,7 @@ pub fn readings_table(readings: &crate::experiments::ReadingsTable) -> String {
 /// `pegq reproduce --learners`: for each table, the paper's figures, then M-2, M-3 and every
 /// learner's M-1 (pooled over its training seeds, with the spread over seeds and the training
 /// cost), then every pair of learners by the paired test, seed by seed.
-pub fn learners_table(readings: &crate::experiments::ReadingsTable) -> String {
+pub fn learners_table(readings: &crate::lab::experiments::ReadingsTable) -> String {
     use crate::domain::study::display_label;
     let table = &readings.table;
     let mut out = String::new();
