@@ -18,7 +18,7 @@ use rand::Rng;
 /// Stage states sampled from real games in arena 10.
 fn real_states(pursuers: usize) -> (Game, Vec<GameState>) {
     let (evaluator, states) =
-        pegq::bench::real_states(GameSpec { pursuers, ..GameSpec::paper_table1() }, 400, 1).unwrap();
+        pegq::lab::bench::real_states(GameSpec { pursuers, ..GameSpec::paper_table1() }, 400, 1).unwrap();
     (evaluator.game().clone(), states)
 }
 

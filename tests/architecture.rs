@@ -433,7 +433,8 @@ fn every_path_the_code_map_names_exists() {
                 checked += 1;
                 // A bare file name (`mod.rs`, `tests.rs`) may stand for any such file below.
                 let bare = !path.trim_end_matches('/').contains('/');
-                if !candidates.iter().any(|c| c.exists()) && !(bare && found_below(&base, &path)) {
+                let found = candidates.iter().any(|c| c.exists()) || (bare && found_below(&base, &path));
+                if !found {
                     missing.push(format!("{path} (in {})", if folder.is_empty() { "the top" } else { &folder }));
                 }
             }

@@ -79,3 +79,35 @@ fn the_contract_check_catches_bodies_statuses_and_routes_the_spec_does_not_allow
         assert!(caught.is_err(), "{method} {url} {status} passed the contract check");
     }
 }
+
+/// The spec's enumerations are the code's own lists: the method table, and every named enum.
+#[test]
+fn the_specs_enumerations_are_the_method_table_and_the_named_enums() {
+    use pegq::domain::{JobKind, JobStatus};
+    use pegq::engine::dynamics::Outcome;
+    use pegq::engine::params::CaptureCheck;
+    use pegq::engine::policy::{Method, METHODS};
+    use pegq::engine::pursuit::PursuitPolicy;
+
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
+    let spec: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+    let schemas = &spec["components"]["schemas"];
+    let listed = |schema: &serde_yaml::Value| -> Vec<String> {
+        schema["enum"].as_sequence().expect("an enum").iter().map(|v| v.as_str().unwrap().to_string()).collect()
+    };
+    let names = |all: &[&str]| all.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    assert_eq!(listed(&schemas["Method"]), names(&METHODS.iter().map(|m| m.name).collect::<Vec<_>>()));
+    assert_eq!(listed(&schemas["Outcome"]), names(&Outcome::ALL.map(Outcome::as_str)));
+    assert_eq!(listed(&schemas["JobStatus"]), names(&JobStatus::ALL.map(JobStatus::as_str)));
+    assert_eq!(listed(&schemas["JobKind"]), names(&JobKind::ALL.map(JobKind::as_str)));
+    assert_eq!(listed(&schemas["Pursuit"]), names(&PursuitPolicy::ALL.map(PursuitPolicy::as_str)));
+    let check = &schemas["GameParams"]["properties"]["capture_check"];
+    assert_eq!(listed(check), names(&CaptureCheck::ALL.map(CaptureCheck::as_str)));
+    // A study's method labels: every method, and M-1's learners.
+    let pattern = schemas["MethodLabel"]["pattern"].as_str().unwrap();
+    let alternatives: Vec<&str> = pattern.trim_start_matches("^(").trim_end_matches(")$").split('|').collect();
+    for method in Method::ALL {
+        assert!(alternatives.contains(&method.as_str()), "MethodLabel's pattern leaves out {method}");
+    }
+    assert!(alternatives.iter().any(|a| a.starts_with(&format!("{}:", Method::M1))), "{pattern}");
+}

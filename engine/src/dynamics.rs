@@ -1,13 +1,10 @@
 //! Discrete-time single-integrator dynamics and the termination rule (paper section II).
 
-use serde::{Deserialize, Serialize};
-
 use super::geometry::Vec2;
 use super::params::{CaptureCheck, Game};
 
 /// How an episode ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Outcome {
     /// A pursuer came within the capture radius (this wins a tie with reaching the target).
     Captured,
@@ -17,33 +14,7 @@ pub enum Outcome {
     Timeout,
 }
 
-impl Outcome {
-    pub const ALL: [Outcome; 3] = [Outcome::Captured, Outcome::Reached, Outcome::Timeout];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Outcome::Captured => "captured",
-            Outcome::Reached => "reached",
-            Outcome::Timeout => "timeout",
-        }
-    }
-}
-
-impl std::fmt::Display for Outcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for Outcome {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Outcome::ALL
-            .into_iter()
-            .find(|o| o.as_str() == s)
-            .ok_or_else(|| format!("unknown outcome '{s}' (expected captured, reached or timeout)"))
-    }
-}
+crate::named_enum!(Outcome, "outcome", { Captured => "captured", Reached => "reached", Timeout => "timeout" });
 
 /// How a step ended the game: the outcome, and when, as a fraction of the step in (0, 1]
 /// (1 for the sampled check and for a timeout).

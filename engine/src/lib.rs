@@ -11,6 +11,7 @@ pub mod evaluation;
 pub mod geometry;
 pub mod interrupt;
 pub mod learning_state;
+pub mod names;
 pub mod params;
 pub mod policy;
 pub mod pursuit;

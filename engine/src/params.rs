@@ -70,8 +70,7 @@ pub fn unit_interval(field: &'static str, value: f64) -> Result<f64, ParamError>
 }
 
 /// When capture and arrival are detected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum CaptureCheck {
     /// Anywhere along each step: both players move in straight lines during a step, so the
     /// least distance over the step has a closed form. Right at any step size.
@@ -82,29 +81,13 @@ pub enum CaptureCheck {
     Sampled,
 }
 
-impl CaptureCheck {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            CaptureCheck::Continuous => "continuous",
-            CaptureCheck::Sampled => "sampled",
-        }
-    }
+crate::named_enum!(CaptureCheck, "capture check", { Continuous => "continuous", Sampled => "sampled" });
 
+impl CaptureCheck {
     /// What a stored spec without the field meant: specs before continuous checking existed
     /// were played sampled, so that is how they replay.
     fn stored_before_it_existed() -> Self {
         CaptureCheck::Sampled
-    }
-}
-
-impl std::str::FromStr for CaptureCheck {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "continuous" => Ok(CaptureCheck::Continuous),
-            "sampled" => Ok(CaptureCheck::Sampled),
-            _ => Err(format!("unknown capture check '{s}' (expected continuous or sampled)")),
-        }
     }
 }
 

@@ -1,15 +1,12 @@
 //! Pursuer group strategies: relay pursuit (p1) and all-pursue (p2), the paper's two pursuer
 //! actions, and two intercepting readings of eq. (purstrat) for evaluations.
 
-use serde::{Deserialize, Serialize};
-
 use super::geometry::{unit_or_zero, Vec2};
 use super::params::Game;
 use super::time_metrics::{phi_a, phi_c, CaptureTime};
 
 /// The pursuer group's action.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum PursuitPolicy {
     /// p1: only the pursuer with the least min-max time to capture moves, straight at the
     /// evader; the others stand still.
@@ -27,42 +24,11 @@ pub enum PursuitPolicy {
     AllIntercept,
 }
 
+crate::named_enum!(PursuitPolicy, "pursuit policy", { Relay => "relay" | "p1", AllPursue => "all_pursue" | "all-pursue" | "all" | "p2", RelayIntercept => "relay_intercept" | "relay-intercept", AllIntercept => "all_intercept" | "all-intercept" });
+
 impl PursuitPolicy {
     /// The two actions in row order of the 2 x 4 games (p1, p2).
     pub const ACTIONS: [PursuitPolicy; 2] = [PursuitPolicy::Relay, PursuitPolicy::AllPursue];
-    /// Every law an evaluation can play.
-    pub const ALL: [PursuitPolicy; 4] =
-        [PursuitPolicy::Relay, PursuitPolicy::AllPursue, PursuitPolicy::RelayIntercept, PursuitPolicy::AllIntercept];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            PursuitPolicy::Relay => "relay",
-            PursuitPolicy::AllPursue => "all_pursue",
-            PursuitPolicy::RelayIntercept => "relay_intercept",
-            PursuitPolicy::AllIntercept => "all_intercept",
-        }
-    }
-}
-
-impl std::fmt::Display for PursuitPolicy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for PursuitPolicy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "relay" | "p1" => Ok(PursuitPolicy::Relay),
-            "all_pursue" | "all-pursue" | "all" | "p2" => Ok(PursuitPolicy::AllPursue),
-            "relay_intercept" | "relay-intercept" => Ok(PursuitPolicy::RelayIntercept),
-            "all_intercept" | "all-intercept" => Ok(PursuitPolicy::AllIntercept),
-            _ => Err(format!(
-                "unknown pursuit policy '{s}' (expected relay, all_pursue, relay_intercept or all_intercept)"
-            )),
-        }
-    }
 }
 
 /// Index of the relay's active pursuer: least phi_c (clamped to T_f); among pursuers whose

@@ -21,73 +21,19 @@ pub const MIN_FONT_PX: f64 = 11.0;
 /// Width of the legend column to the right of a plot.
 pub const LEGEND_WIDTH: u32 = 170;
 
-/// The colours of the paper's methods, distinct in hue and in greyscale lightness.
-const M1: RGBColor = RGBColor(33, 102, 172);
-const M2: RGBColor = RGBColor(178, 24, 43);
-const M3: RGBColor = RGBColor(27, 120, 55);
-const SEEK: RGBColor = RGBColor(64, 64, 64);
-/// Learners beyond the paper (`m1:NAME`), chosen by their name.
-const LEARNERS: [RGBColor; 6] = [
-    RGBColor(118, 42, 131),
-    RGBColor(230, 97, 1),
-    RGBColor(1, 133, 113),
-    RGBColor(140, 81, 10),
-    RGBColor(197, 27, 125),
-    RGBColor(90, 174, 97),
-];
+pub use crate::engine::policy::Marker;
+use crate::engine::policy::{learner_colour, MethodLabel};
 
-/// A marker shape, so lines stay apart where colours do not (print, colour blindness).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Marker {
-    Circle,
-    Square,
-    Triangle,
-    Diamond,
-    Cross,
-}
-
-/// The method a label names: `m1`, `M-1`, `m1:NAME` or `M-1:NAME` (a learner), `m2`, ...
-fn method_key(label: &str) -> (&str, Option<&str>) {
-    let (method, learner) = match label.split_once(':') {
-        Some((m, name)) => (m, Some(name)),
-        None => (label, None),
-    };
-    let method = match method.trim().to_ascii_lowercase().replace('-', "").as_str() {
-        "m1" => "m1",
-        "m2" => "m2",
-        "m3" => "m3",
-        "seek" => "seek",
-        _ => "",
-    };
-    (method, learner)
-}
-
-/// A method's colour, the same wherever it is drawn. A learner's comes from its name (FNV-1a),
-/// so it holds across studies that name the same learner.
+/// A method's colour, the same wherever it is drawn: the method table's for a method, a
+/// learner's chosen by its name (any other text is coloured as a learner of that name).
 pub fn method_colour(label: &str) -> RGBColor {
-    match method_key(label) {
-        ("m1", None) => M1,
-        ("m2", None) => M2,
-        ("m3", None) => M3,
-        ("seek", None) => SEEK,
-        (_, learner) => {
-            let name = learner.unwrap_or(label);
-            let hash =
-                name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
-            LEARNERS[(hash % LEARNERS.len() as u64) as usize]
-        }
-    }
+    let [r, g, b] = MethodLabel::parse(label).map_or_else(|| learner_colour(label), |l| l.colour());
+    RGBColor(r, g, b)
 }
 
-/// A method's marker: the paper's four methods each their own, learners crosses.
+/// A method's marker: the method table's, learners (and any other text) crosses.
 pub fn method_marker(label: &str) -> Marker {
-    match method_key(label) {
-        ("m1", None) => Marker::Circle,
-        ("m2", None) => Marker::Square,
-        ("m3", None) => Marker::Triangle,
-        ("seek", None) => Marker::Diamond,
-        _ => Marker::Cross,
-    }
+    MethodLabel::parse(label).map_or(Marker::Cross, |l| l.marker())
 }
 
 /// The colour as CSS (`#RRGGBB`), for pages that key tables to the pictures.

@@ -23,22 +23,24 @@ impl ConfigError {
 /// machine this runs on, so a typo cannot hang start-up spawning a hundred thousand threads.
 pub const MAX_THREADS: usize = 1024;
 
-macro_rules! bounded_count {
-    ($(#[$doc:meta])* $name:ident, $expected:literal) => {
+/// A setting of type `$inner` that holds only values in `$range`: checked once where it is
+/// made (`new`) or parsed (`FromStr`, the command line's parser), printed as the number.
+macro_rules! bounded {
+    ($(#[$doc:meta])* $name:ident($inner:ty) in $range:expr, $expected:literal) => {
         $(#[$doc])*
-        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-        pub struct $name(usize);
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub struct $name($inner);
 
         impl $name {
-            pub fn new(n: usize) -> Result<Self, ConfigError> {
-                if (1..=MAX_THREADS).contains(&n) {
-                    Ok(Self(n))
+            pub fn new(value: $inner) -> Result<Self, ConfigError> {
+                if ($range).contains(&value) {
+                    Ok(Self(value))
                 } else {
-                    Err(ConfigError::new($expected, n))
+                    Err(ConfigError::new($expected, value))
                 }
             }
 
-            pub fn get(self) -> usize {
+            pub fn get(self) -> $inner {
                 self.0
             }
         }
@@ -46,7 +48,7 @@ macro_rules! bounded_count {
         impl FromStr for $name {
             type Err = ConfigError;
             fn from_str(s: &str) -> Result<Self, ConfigError> {
-                s.trim().parse::<usize>().map_err(|_| ConfigError::new($expected, s)).and_then(Self::new)
+                s.trim().parse::<$inner>().map_err(|_| ConfigError::new($expected, s)).and_then(Self::new)
             }
         }
 
@@ -58,16 +60,30 @@ macro_rules! bounded_count {
     };
 }
 
-bounded_count!(
+bounded!(
     /// Threads of a simulation pool: 1 to [`MAX_THREADS`].
-    Threads,
+    Threads(usize) in 1..=MAX_THREADS,
     "a whole number from 1 to 1024"
 );
 
-bounded_count!(
+bounded!(
     /// Jobs (or units) a process runs at once: 1 to [`MAX_THREADS`].
-    JobSlots,
+    JobSlots(usize) in 1..=MAX_THREADS,
     "a whole number from 1 to 1024"
+);
+
+bounded!(
+    /// How long a claimed job stays its holder's without a heartbeat: 0.1 s to a day. Shorter
+    /// would expire between the heartbeats of a busy process.
+    LeaseSeconds(f64) in 0.1..=86_400.0,
+    "a number of seconds from 0.1 to 86400"
+);
+
+bounded!(
+    /// Nice value of the simulation threads, 0 to 19 (Linux): raised so that the API answers
+    /// promptly while simulations keep every core busy; 0 leaves them at the process's priority.
+    Nice(i32) in 0..=19,
+    "a whole number from 0 to 19"
 );
 
 impl Threads {
@@ -81,74 +97,12 @@ impl JobSlots {
     pub const DEFAULT: JobSlots = JobSlots(2);
 }
 
-/// How long a claimed job stays its holder's without a heartbeat: 0.1 s to a day. Shorter
-/// would expire between the heartbeats of a busy process.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LeaseSeconds(f64);
-
 impl LeaseSeconds {
     pub const DEFAULT: LeaseSeconds = LeaseSeconds(10.0);
-    const EXPECTED: &'static str = "a number of seconds from 0.1 to 86400";
-
-    pub fn new(seconds: f64) -> Result<Self, ConfigError> {
-        if (0.1..=86_400.0).contains(&seconds) {
-            Ok(Self(seconds))
-        } else {
-            Err(ConfigError::new(Self::EXPECTED, seconds))
-        }
-    }
-
-    pub fn get(self) -> f64 {
-        self.0
-    }
 }
-
-impl FromStr for LeaseSeconds {
-    type Err = ConfigError;
-    fn from_str(s: &str) -> Result<Self, ConfigError> {
-        s.trim().parse::<f64>().map_err(|_| ConfigError::new(Self::EXPECTED, s)).and_then(Self::new)
-    }
-}
-
-impl fmt::Display for LeaseSeconds {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.0.fmt(f)
-    }
-}
-
-/// Nice value of the simulation threads, 0 to 19 (Linux): raised so that the API answers
-/// promptly while simulations keep every core busy; 0 leaves them at the process's priority.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Nice(i32);
 
 impl Nice {
     pub const DEFAULT: Nice = Nice(10);
-    const EXPECTED: &'static str = "a whole number from 0 to 19";
-
-    pub fn new(value: i32) -> Result<Self, ConfigError> {
-        if (0..=19).contains(&value) {
-            Ok(Self(value))
-        } else {
-            Err(ConfigError::new(Self::EXPECTED, value))
-        }
-    }
-
-    pub fn get(self) -> i32 {
-        self.0
-    }
-}
-
-impl FromStr for Nice {
-    type Err = ConfigError;
-    fn from_str(s: &str) -> Result<Self, ConfigError> {
-        s.trim().parse::<i32>().map_err(|_| ConfigError::new(Self::EXPECTED, s)).and_then(Self::new)
-    }
-}
-
-impl fmt::Display for Nice {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.0.fmt(f)
-    }
 }
 
 /// What a submission may ask for. A process that only runs jobs (`pegq worker`) takes

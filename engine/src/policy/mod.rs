@@ -1,10 +1,13 @@
 //! Evader policies behind one interface: each method builds its stage game, solves it and
 //! samples the evader's action from its equilibrium strategy.
 
+mod label;
 pub mod m1;
 pub mod m2;
 pub mod m3;
 pub mod seek;
+
+pub use label::{learner_colour, MethodLabel};
 
 use serde::{Deserialize, Serialize};
 
@@ -14,60 +17,113 @@ use super::params::{Game, ParamError};
 use super::q::QModel;
 use super::rng::EngineRng;
 
-/// A named evader method.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
+/// A marker shape, so a method's line stays apart where colours do not (print, colour
+/// blindness).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Marker {
+    Circle,
+    Square,
+    Triangle,
+    Diamond,
+    Cross,
+}
+
+/// Makes a method's policy, given the learned weights where it needs them.
+type NewPolicy = fn(Option<&QModel>) -> Result<Box<dyn EvaderPolicy>, ParamError>;
+
+/// Everything about a method but its play: how the API names it, how people read it, whether
+/// it needs learned weights, how every picture and page draws it, and the policy it plays.
+/// The engine draws nothing; the colour and marker are data that the charts and pages read,
+/// so that a method looks the same everywhere.
+#[derive(Debug)]
+pub struct MethodInfo {
+    pub method: Method,
+    /// The name in the API, the command line, the store and every CSV column.
+    pub name: &'static str,
+    /// The paper's label.
+    pub label: &'static str,
+    pub needs_weights: bool,
+    /// sRGB, distinct in hue and in greyscale lightness from the others.
+    pub colour: [u8; 3],
+    pub marker: Marker,
+    /// A fresh policy; given the learned weights when [`MethodInfo::needs_weights`].
+    new_policy: NewPolicy,
+}
+
+/// Declares [`Method`] and [`METHODS`] from one row per method, so that adding a method is a
+/// file of its own (its policy) and a row here.
+macro_rules! methods {
+    ($($(#[$doc:meta])* $variant:ident => { name: $name:literal, label: $label:literal, needs_weights: $weights:expr,
+        colour: $colour:expr, marker: $marker:ident, policy: $policy:expr $(,)? }),+ $(,)?) => {
+        /// A named evader method.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Method {
+            $($(#[$doc])* $variant,)+
+        }
+
+        /// Every method's row, in the order of [`Method::ALL`].
+        pub static METHODS: [MethodInfo; [$($name),+].len()] = [$(MethodInfo {
+            method: Method::$variant,
+            name: $name,
+            label: $label,
+            needs_weights: $weights,
+            colour: $colour,
+            marker: Marker::$marker,
+            new_policy: $policy,
+        }),+];
+
+        impl Method {
+            pub const ALL: [Method; [$($name),+].len()] = [$(Method::$variant),+];
+        }
+    };
+}
+
+methods! {
     /// Fixed 2 x 4 game of a learned Q-function (min-max Q-learning, Algorithm 2).
-    M1,
+    M1 => { name: "m1", label: "M-1", needs_weights: true, colour: [33, 102, 172], marker: Circle, policy: |weights| {
+        let model = weights.ok_or_else(|| ParamError::new("weights", "method m1 needs a trained weight vector"))?;
+        Ok(Box::new(m1::M1Policy::with_model(model.clone().checked()?)))
+    } },
     /// N x (N+1) game of time to capture and target heading (Algorithm 1).
-    M2,
+    M2 => { name: "m2", label: "M-2", needs_weights: false, colour: [178, 24, 43], marker: Square,
+        policy: |_| Ok(Box::new(m2::M2Policy::default())) },
     /// Fixed 2 x 4 game of heading reward plus the least next-state learning variable.
-    M3,
+    M3 => { name: "m3", label: "M-3", needs_weights: false, colour: [27, 120, 55], marker: Triangle,
+        policy: |_| Ok(Box::new(m3::M3Policy::default())) },
     /// Baseline: straight to the target, no game.
-    Seek,
+    Seek => { name: "seek", label: "Seek", needs_weights: false, colour: [64, 64, 64], marker: Diamond,
+        policy: |_| Ok(Box::new(seek::SeekPolicy)) },
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [Method::M1, Method::M2, Method::M3, Method::Seek];
+    /// Its row of [`METHODS`] (declared in the same order, so the discriminant indexes it).
+    pub fn info(self) -> &'static MethodInfo {
+        &METHODS[self as usize]
+    }
 
     pub fn as_str(self) -> &'static str {
-        match self {
-            Method::M1 => "m1",
-            Method::M2 => "m2",
-            Method::M3 => "m3",
-            Method::Seek => "seek",
-        }
+        self.info().name
     }
 
     /// The paper's label, "M-2" etc.
     pub fn label(self) -> &'static str {
-        match self {
-            Method::M1 => "M-1",
-            Method::M2 => "M-2",
-            Method::M3 => "M-3",
-            Method::Seek => "Seek",
-        }
+        self.info().label
     }
 
     /// Whether the method needs learned weights.
     pub fn needs_weights(self) -> bool {
-        self == Method::M1
+        self.info().needs_weights
     }
 
     /// A fresh policy for this method (policies hold only scratch buffers, no game state).
     /// M-1 needs `weights`; the other methods ignore them.
     pub fn policy(self, weights: Option<&QModel>) -> Result<Box<dyn EvaderPolicy>, ParamError> {
-        Ok(match self {
-            Method::M1 => {
-                let model =
-                    weights.ok_or_else(|| ParamError::new("weights", "method m1 needs a trained weight vector"))?;
-                Box::new(m1::M1Policy::with_model(model.clone().checked()?))
-            }
-            Method::M2 => Box::new(m2::M2Policy::default()),
-            Method::M3 => Box::new(m3::M3Policy::default()),
-            Method::Seek => Box::new(seek::SeekPolicy),
-        })
+        (self.info().new_policy)(weights)
+    }
+
+    fn unknown(s: &str) -> String {
+        let names: Vec<&str> = METHODS.iter().map(|m| m.name).collect();
+        format!("unknown method '{s}' (expected one of: {})", names.join(", "))
     }
 }
 
@@ -79,11 +135,27 @@ impl std::fmt::Display for Method {
 
 impl std::str::FromStr for Method {
     type Err = String;
+    /// Either spelling: the name (`m2`) or the label (`M-2`), in any case.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let lower = s.trim().to_ascii_lowercase().replace('-', "");
-        Method::ALL.into_iter().find(|m| m.as_str() == lower).ok_or_else(|| {
-            format!("unknown method '{s}' (expected one of: {})", Method::ALL.map(Method::as_str).join(", "))
-        })
+        Method::ALL.into_iter().find(|m| m.as_str() == lower).ok_or_else(|| Method::unknown(s))
+    }
+}
+
+impl Serialize for Method {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.as_str())
+    }
+}
+
+impl<'de> Deserialize<'de> for Method {
+    /// The name alone, as the API and the store write it.
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = std::borrow::Cow::<'de, str>::deserialize(deserializer)?;
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == name)
+            .ok_or_else(|| serde::de::Error::custom(Method::unknown(&name)))
     }
 }
 
@@ -109,6 +181,25 @@ pub trait EvaderPolicy: Send {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::q::QWeights;
+
+    #[test]
+    fn every_method_has_its_row_and_its_names_agree() {
+        assert_eq!(METHODS.len(), Method::ALL.len());
+        for (i, method) in Method::ALL.into_iter().enumerate() {
+            let row = method.info();
+            assert_eq!(row.method, method);
+            assert_eq!(METHODS[i].method, method);
+            assert_eq!(serde_json::to_value(method).unwrap(), row.name);
+            assert_eq!(serde_json::from_value::<Method>(row.name.into()).unwrap(), method);
+            assert_eq!(row.label.parse::<Method>().unwrap(), method);
+            assert_eq!(method.policy(Some(&QWeights([1.0, 0.0, 0.0, 0.0]).into())).unwrap().method(), method);
+            assert_eq!(method.policy(None).is_err(), row.needs_weights);
+        }
+        let colours: std::collections::BTreeSet<[u8; 3]> = METHODS.iter().map(|m| m.colour).collect();
+        assert_eq!(colours.len(), METHODS.len(), "every method has a colour of its own");
+        assert!(serde_json::from_value::<Method>("M-2".into()).is_err(), "the API takes names alone");
+    }
 
     #[test]
     fn methods_parse_in_either_spelling() {

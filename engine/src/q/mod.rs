@@ -152,6 +152,25 @@ impl QModel {
         }
     }
 
+    /// The model in one line: its family and shape, and what it was trained with beyond the
+    /// paper (input scaling, the pursuers in the environment).
+    pub fn describe(&self) -> String {
+        let mut text = match &self.q {
+            QFunction::Mlp(net) => {
+                format!("mlp {:?} {:?}, {} parameters", net.hidden(), net.activation(), net.params().len())
+                    .to_lowercase()
+            }
+            QFunction::Linear(w) => format!("linear [{:.6}, {:.6}, {:.6}, {:.6}]", w.0[0], w.0[1], w.0[2], w.0[3]),
+        };
+        if self.scaler.is_some() {
+            text.push_str(", standardized inputs");
+        }
+        if self.pursuers_in_env {
+            text.push_str(", pursuers in the environment");
+        }
+        text
+    }
+
     /// Every parameter finite (a diverged run is not a policy).
     pub fn checked(self) -> Result<Self, crate::params::ParamError> {
         if let QFunction::Linear(w) = &self.q {

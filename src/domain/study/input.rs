@@ -15,6 +15,10 @@ use crate::engine::params::ParamError;
 use crate::engine::policy::Method;
 use crate::engine::q::QModel;
 
+/// A cell's evader speed and its values of the varied training parameters: what decides which
+/// of M-1's runs play in it.
+type CellTraining = (f64, Map<String, Value>);
+
 const DEFAULT_METHODS: [Method; 3] = [Method::M1, Method::M2, Method::M3];
 
 /// A study's `params` as they are written: the scalar fields typed, the objects kept whole so
@@ -267,7 +271,7 @@ impl StudyInput {
     fn m1_runs(
         &self,
         stored: &[(WeightsId, QModel, Option<u64>)],
-        cells: &[(f64, Map<String, Value>)],
+        cells: &[CellTraining],
         episode_cap: u64,
     ) -> Result<Vec<M1Run>, ParamError> {
         let runs = if self.weights_ids.is_some() {
@@ -321,7 +325,7 @@ impl StudyInput {
     /// The study's training runs: for each learner, each setting of the varied training
     /// parameters, each evader speed it serves and each seed, in that order (the seed
     /// fastest). `cells` holds each cell's evader speed and training setting.
-    fn trainings(&self, cells: &[(f64, Map<String, Value>)], episode_cap: u64) -> Result<Vec<M1Run>, ParamError> {
+    fn trainings(&self, cells: &[CellTraining], episode_cap: u64) -> Result<Vec<M1Run>, ParamError> {
         let seed_base = TrainInput::from_json(self.train.clone()).map_err(|e| e.within("train"))?;
         let seeds = self.training_seeds(seed_base.seed.unwrap_or(0))?;
         let mut settings: Vec<&Map<String, Value>> = Vec::new();
@@ -372,7 +376,7 @@ impl LearnerSetting<'_> {
     fn runs(
         &self,
         study: &StudyInput,
-        cells: &[(f64, Map<String, Value>)],
+        cells: &[CellTraining],
         seeds: &[u64],
         episode_cap: u64,
         runs: &mut Vec<M1Run>,
@@ -423,7 +427,7 @@ impl LearnerSetting<'_> {
 /// The cells' evaluations, checked once without M-1 to learn their evader speeds (a study of
 /// M-1 alone checks its games with a method that needs no weights): each cell's evader speed
 /// and training setting.
-fn cell_trainings(params: &StudyParams, episode_cap: u64) -> Result<Vec<(f64, Map<String, Value>)>, ParamError> {
+fn cell_trainings(params: &StudyParams, episode_cap: u64) -> Result<Vec<CellTraining>, ParamError> {
     (0..params.cells)
         .map(|i| {
             let cell = params.cell_input(i).and_then(|input| {

@@ -13,25 +13,19 @@ use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::EvaluationReport;
 use crate::engine::params::ParamError;
-use crate::engine::policy::Method;
+use crate::engine::policy::{Method, MethodLabel};
 use crate::engine::stats::{MethodStats, Rate, Spread};
 use crate::engine::study::{CellRunner, PairedCount, Variant};
 
 /// How a method is named in a study's results: `m1:NAME` for the M-1 of learner NAME, else
 /// the method's name.
 pub fn method_label(method: Method, learner: Option<&str>) -> String {
-    match (method, learner) {
-        (Method::M1, Some(name)) => format!("m1:{name}"),
-        _ => method.as_str().to_string(),
-    }
+    MethodLabel::of(method, learner).to_string()
 }
 
 /// A method label as people read it: `M-1`, `M-1:NAME`, `M-2`, ...
 pub fn display_label(label: &str) -> String {
-    match label.strip_prefix("m1:") {
-        Some(name) => format!("M-1:{name}"),
-        None => label.parse::<Method>().map_or_else(|_| label.to_string(), |m| m.label().to_string()),
-    }
+    MethodLabel::parse(label).map_or_else(|| label.to_string(), |l| l.display())
 }
 
 impl StudyParams {
