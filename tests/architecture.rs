@@ -413,7 +413,7 @@ fn every_path_the_code_map_names_exists() {
     for line in map.lines() {
         if line.starts_with("### ") {
             // A section names its folder first: "### `src/store/` — ...".
-            folder = line.split('`').nth(1).filter(|f| f.ends_with('/')).unwrap_or("").to_string();
+            folder = line.split('`').skip(1).step_by(2).find(|f| f.ends_with('/')).unwrap_or("").to_string();
         }
         // A table row may name its folder first (`charts/`), then files in it.
         let mut row_folder = String::new();

@@ -7,10 +7,10 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
 use super::pipeline::EngineStream;
-use super::{JobContext, JobEnd, JobError, JobWork};
+use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::JobId;
-use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSummary};
+use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSpec, TrainingSummary};
 use crate::store::{NewWeights, Store, StoreError};
 
 /// Training episodes stored per transaction (at most; a slow run flushes every half second).
@@ -24,11 +24,6 @@ const TRAINING_FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 const LEARNER_CHECKPOINT_INTERVAL: Duration = Duration::from_secs(5);
 const SMALL_STATE_NUMBERS: usize = 20_000;
 
-/// When a run's state is checkpointed. A run with experience replay never is: its buffer
-/// (up to a million transitions) is too large to store every few seconds, so such a run
-/// restarts from its seed after a crash or shutdown, which gives the same bits as an
-/// uninterrupted run (training is a function of its seed). Every other run resumes from its
-/// last checkpoint, at an episode boundary, bit-identically too.
 /// A training job's checkpoint: the trainer's state and the seconds computed up to it (the
 /// engine keeps no clock). Checkpoints stored before `seconds` existed read as 0.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -39,6 +34,11 @@ struct Checkpoint {
     seconds: f64,
 }
 
+/// When a run's state is checkpointed. A run with experience replay never is: its buffer
+/// (up to a million transitions) is too large to store every few seconds, so such a run
+/// restarts from its seed after a crash or shutdown, which gives the same bits as an
+/// uninterrupted run (training is a function of its seed). Every other run resumes from its
+/// last checkpoint, at an episode boundary, bit-identically too.
 fn checkpoint_due(trainer: &Trainer, since_last: Duration, stopping: bool) -> bool {
     if trainer.spec().replay.is_some() {
         return false;
@@ -49,68 +49,76 @@ fn checkpoint_due(trainer: &Trainer, since_last: Duration, stopping: bool) -> bo
     numbers <= SMALL_STATE_NUMBERS || stopping || since_last >= LEARNER_CHECKPOINT_INTERVAL
 }
 
+/// What the producer hands the store: a slice of episodes, and the checkpoint after it when
+/// one is due.
+type Slice = (Vec<EpisodeLog>, Option<Checkpoint>);
+
+/// The trainer to continue from: the job's checkpoint (its log cut back to it), or a fresh
+/// run; and the seconds computed before.
+async fn resume(ctx: &JobContext, spec: &TrainingSpec) -> Result<(Trainer, f64), JobError> {
+    let checkpoint = ctx.job.checkpoint.as_ref().filter(|_| spec.replay.is_none());
+    let (trainer, seconds_before) = match checkpoint {
+        Some(checkpoint) => {
+            let Checkpoint { state, seconds } =
+                serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
+            ctx.store().truncate_training_log(&ctx.lease, 0, state.episodes_done).await?;
+            (Trainer::resume(spec, state), seconds)
+        }
+        None => {
+            ctx.store().truncate_training_log(&ctx.lease, 0, 0).await?;
+            (Trainer::new(spec), 0.0)
+        }
+    };
+    Ok((trainer.map_err(|e| JobError::Params(e.to_string()))?, seconds_before))
+}
+
+/// Training is sequential: it runs on the pool a slice at a time (at most
+/// TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is sent to be
+/// stored, with the trainer state after it when a checkpoint is due (see `checkpoint_due`):
+/// the state a resumed run starts from.
+fn train_slices(
+    mut trainer: Trainer,
+    mut seconds: f64,
+    inner: &Inner,
+    handles: &RunningJob,
+    sender: &mpsc::Sender<Slice>,
+) -> (Trainer, f64) {
+    let mut last_checkpoint = Instant::now();
+    loop {
+        let slice = Instant::now();
+        let logs = inner.on_pool(|| {
+            let started = Instant::now();
+            let mut logs = Vec::new();
+            while !trainer.is_done()
+                && !handles.stop.load(Ordering::Relaxed)
+                && logs.len() < TRAINING_FLUSH_EPISODES
+                && started.elapsed() < TRAINING_FLUSH_INTERVAL
+            {
+                logs.push(trainer.train_episode());
+                handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
+            }
+            logs
+        });
+        seconds += slice.elapsed().as_secs_f64();
+        let stopping = trainer.is_done() || handles.stop.load(Ordering::Relaxed);
+        let state = checkpoint_due(&trainer, last_checkpoint.elapsed(), stopping)
+            .then(|| Checkpoint { state: trainer.state().clone(), seconds });
+        if state.is_some() {
+            last_checkpoint = Instant::now();
+        }
+        if (!logs.is_empty() && sender.blocking_send((logs, state)).is_err()) || stopping {
+            return (trainer, seconds);
+        }
+    }
+}
+
 impl JobWork for TrainParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
-        let spec = self.spec().clone();
-        let job_id = ctx.job.id;
-        let checkpoint = ctx.job.checkpoint.as_ref().filter(|_| spec.replay.is_none());
-        let (trainer, seconds_before) = match checkpoint {
-            Some(checkpoint) => {
-                let Checkpoint { state, seconds } =
-                    serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
-                ctx.store().truncate_training_log(&ctx.lease, 0, state.episodes_done).await?;
-                (Trainer::resume(&spec, state), seconds)
-            }
-            None => {
-                ctx.store().truncate_training_log(&ctx.lease, 0, 0).await?;
-                (Trainer::new(&spec), 0.0)
-            }
-        };
-        let mut trainer = trainer.map_err(|e| JobError::Params(e.to_string()))?;
+        let (trainer, seconds_before) = resume(ctx, self.spec()).await?;
         ctx.handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
-
-        // Training is sequential: it runs on the pool a slice at a time (at most
-        // TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is
-        // stored, with the trainer state after it when a checkpoint is due (see
-        // `checkpoint_due`): the state a resumed run starts from.
-        let mut stream = EngineStream::start(
-            ctx,
-            4,
-            move |inner, handles, sender: &mpsc::Sender<(Vec<EpisodeLog>, Option<Checkpoint>)>| {
-                let mut last_checkpoint = Instant::now();
-                let mut seconds = seconds_before;
-                loop {
-                    let slice = Instant::now();
-                    let logs = inner.on_pool(|| {
-                        let started = Instant::now();
-                        let mut logs = Vec::new();
-                        while !trainer.is_done()
-                            && !handles.stop.load(Ordering::Relaxed)
-                            && logs.len() < TRAINING_FLUSH_EPISODES
-                            && started.elapsed() < TRAINING_FLUSH_INTERVAL
-                        {
-                            logs.push(trainer.train_episode());
-                            handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
-                        }
-                        logs
-                    });
-                    seconds += slice.elapsed().as_secs_f64();
-                    let stopping = trainer.is_done() || handles.stop.load(Ordering::Relaxed);
-                    let state = checkpoint_due(&trainer, last_checkpoint.elapsed(), stopping)
-                        .then(|| Checkpoint { state: trainer.state().clone(), seconds });
-                    if state.is_some() {
-                        last_checkpoint = Instant::now();
-                    }
-                    if !logs.is_empty() && sender.blocking_send((logs, state)).is_err() {
-                        break;
-                    }
-                    if stopping {
-                        break;
-                    }
-                }
-                (trainer, seconds)
-            },
-        );
+        let mut stream = EngineStream::start(ctx, 4, move |inner, handles, sender: &mpsc::Sender<Slice>| {
+            train_slices(trainer, seconds_before, inner, handles, sender)
+        });
         let mut write_error = None;
         while let Some((logs, state)) = stream.next().await {
             let episodes_done = logs.last().map_or(0, |l| l.episode + 1);
@@ -122,17 +130,28 @@ impl JobWork for TrainParams {
         }
         let (trainer, seconds) = stream.finish(write_error).await?;
         let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };
-        let Some(last_delta_w) = trainer.state().last_delta_w else {
-            // Stopped before its first episode: nothing learned to keep.
-            return Ok(end);
-        };
-        if matches!(end, JobEnd::Interrupted) {
+        if trainer.state().last_delta_w.is_none() || matches!(end, JobEnd::Interrupted) {
+            // Stopped before its first episode (nothing learned to keep), or to go on later.
             return Ok(end);
         }
-        // Done, or cancelled: a cancelled training keeps the weights of its last finished
-        // episode (the checkpoint just stored), marked partial.
+        self.store_weights(ctx, &trainer, seconds, end).await?;
+        // Either way the job's end is recorded with its weights.
+        Ok(JobEnd::Completed)
+    }
+}
+
+impl TrainParams {
+    /// Done, or cancelled: a cancelled training keeps the weights of its last finished episode
+    /// (the checkpoint just stored), marked partial.
+    async fn store_weights(
+        &self,
+        ctx: &JobContext,
+        trainer: &Trainer,
+        seconds: f64,
+        end: JobEnd,
+    ) -> Result<(), JobError> {
         let state = trainer.state();
-        let summary = training_summary(ctx.store(), job_id).await?;
+        let summary = training_summary(ctx.store(), ctx.job.id).await?;
         let params = serde_json::to_value(self).map_err(StoreError::from)?;
         let summary = serde_json::to_value(&summary).map_err(StoreError::from)?;
         let weights = NewWeights {
@@ -144,20 +163,15 @@ impl JobWork for TrainParams {
             converged: trainer.is_done() && trainer.converged(),
             partial: !trainer.is_done(),
             episodes: state.episodes_done,
-            last_delta_w,
+            last_delta_w: state.last_delta_w.expect("an episode was trained"),
             seconds,
             summary: &summary,
         };
         match end {
-            JobEnd::Completed => {
-                ctx.store().complete_training(&ctx.lease, &weights).await?;
-            }
-            _ => {
-                ctx.store().cancel_training(&ctx.lease, &weights).await?;
-            }
-        }
-        // Either way the job's end is recorded with its weights.
-        Ok(JobEnd::Completed)
+            JobEnd::Completed => ctx.store().complete_training(&ctx.lease, &weights).await?,
+            _ => ctx.store().cancel_training(&ctx.lease, &weights).await?,
+        };
+        Ok(())
     }
 }
 

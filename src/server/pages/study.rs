@@ -8,7 +8,7 @@ use super::common::{choices, chosen, percent, Choice};
 use super::jobs::{job_row, JobRow};
 use super::PageQuery;
 use super::{Page, PageResult};
-use crate::domain::study::{display_label, PairedTest};
+use crate::domain::study::{display_label, CellResult, PairedTest};
 use crate::engine::dynamics::Outcome;
 use crate::engine::stats::Rate;
 use crate::server::error::ApiError;
@@ -81,6 +81,92 @@ struct StudyPage {
     tests: Vec<TestRow>,
 }
 
+/// What the paired-test table shows: one method pair, one outcome, the significant ones.
+struct TestFilter {
+    pair: Option<String>,
+    outcome: Option<Outcome>,
+    only_significant: bool,
+}
+
+/// "M-2 vs seek": how the page names a test's pair.
+fn pair_of(t: &PairedTest) -> String {
+    format!("{} vs {}", display_label(&t.a), display_label(&t.b))
+}
+
+impl TestFilter {
+    fn keeps(&self, t: &PairedTest) -> bool {
+        self.pair.as_ref().is_none_or(|p| &pair_of(t) == p)
+            && self.outcome.is_none_or(|o| t.outcome == o)
+            && (!self.only_significant || t.p_holm.is_some_and(|p| p <= SIGNIFICANCE))
+    }
+}
+
+impl TestRow {
+    fn of(cell: usize, t: &PairedTest) -> TestRow {
+        let holm = t.p_holm.unwrap_or(t.p_value);
+        TestRow {
+            cell,
+            a: display_label(&t.a),
+            b: display_label(&t.b),
+            outcome: t.outcome.as_str(),
+            a_only: t.a_only,
+            b_only: t.b_only,
+            p_value: plain_p(t.p_value),
+            p_holm: plain_p(holm),
+            p_exact: format!("p = {:e}, Holm-adjusted {holm:e}", t.p_value),
+            significant: holm <= SIGNIFICANCE,
+            seed: t.train_seed.map_or_else(|| "–".into(), |s| s.to_string()),
+        }
+    }
+}
+
+/// Every method label of the cells, in the order first met, with its colour.
+fn method_keys(cells: &[CellResult]) -> Vec<(String, String)> {
+    let mut methods: Vec<(String, String)> = Vec::new();
+    for cell in cells {
+        for m in cell.methods.keys() {
+            if !methods.iter().any(|(name, _)| name == m) {
+                methods.push((m.clone(), crate::charts::css_colour(crate::charts::method_colour(m))));
+            }
+        }
+    }
+    methods
+}
+
+/// A row per cell: its varied values and each method's rate of `outcome`.
+fn cell_rows(cells: &[CellResult], varied: &[String], methods: &[(String, String)], outcome: Outcome) -> Vec<CellRow> {
+    let rate_text = |stats: Option<&Value>| {
+        stats
+            .and_then(|s| serde_json::from_value::<Rate>(s[outcome.as_str()].clone()).ok())
+            .map_or_else(|| "–".to_string(), |r| percent(&r))
+    };
+    cells
+        .iter()
+        .map(|c| CellRow {
+            index: c.index,
+            finished: c.finished,
+            values: varied
+                .iter()
+                .map(|k| c.setting.get(k).map_or_else(String::new, crate::charts::value_text))
+                .collect(),
+            rates: methods.iter().map(|(m, _)| rate_text(c.methods.get(m))).collect(),
+            evaluations: c.evaluations.iter().filter_map(|e| e.evaluation_id.map(|id| id.0)).collect(),
+        })
+        .collect()
+}
+
+/// The method pairs of the cells' tests, in the order first met.
+fn pair_names(cells: &[CellResult]) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for t in cells.iter().flat_map(|c| &c.paired) {
+        let name = pair_of(t);
+        if !names.contains(&name) {
+            names.push(name);
+        }
+    }
+    names
+}
+
 /// `/ui/studies/{id}`: an outcome rate against each varied parameter, a heatmap over the first
 /// two (at chosen values of the others), the cells, and the paired tests, filtered by method
 /// pair, outcome and Holm-adjusted significance.
@@ -91,9 +177,11 @@ pub async fn study_page(
 ) -> PageResult {
     let study = pictures::find_study(&state, &id).await?;
     let outcome = chosen::<Outcome>(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
-    let pair = q.take::<String>("pair")?.filter(|p| !p.is_empty());
-    let test_outcome = chosen::<Outcome>(&mut q, "test_outcome")?;
-    let only_significant = q.take::<String>("significant")?.is_some_and(|v| v == "1" || v == "on");
+    let filter = TestFilter {
+        pair: q.take::<String>("pair")?.filter(|p| !p.is_empty()),
+        outcome: chosen::<Outcome>(&mut q, "test_outcome")?,
+        only_significant: q.take::<String>("significant")?.is_some_and(|v| v == "1" || v == "on"),
+    };
     let varied: Vec<String> = study.params.vary.keys().cloned().collect();
     let at = match varied.as_slice() {
         [x, y, ..] => pictures::heatmap_slice(&study, (x, y), &mut q)?,
@@ -109,69 +197,17 @@ pub async fn study_page(
         [x, y, ..] => Some(pictures::heatmap_picture(&study, &cells, (x, y), outcome, &at)?),
         _ => None,
     };
-    let text = crate::charts::value_text;
     let slices = at
         .iter()
         .map(|(name, value)| Select {
             name: name.clone(),
-            options: study.params.vary[name].iter().map(|v| (text(v), v == value)).collect(),
+            options: study.params.vary[name].iter().map(|v| (crate::charts::value_text(v), v == value)).collect(),
         })
         .collect();
-    let mut methods: Vec<(String, String)> = Vec::new();
-    for cell in &cells {
-        for m in cell.methods.keys() {
-            if !methods.iter().any(|(name, _)| name == m) {
-                methods.push((m.clone(), crate::charts::css_colour(crate::charts::method_colour(m))));
-            }
-        }
-    }
-    let rate_text = |stats: Option<&Value>| {
-        stats
-            .and_then(|s| serde_json::from_value::<Rate>(s[outcome.as_str()].clone()).ok())
-            .map_or_else(|| "–".to_string(), |r| percent(&r))
-    };
-    let rows = cells
-        .iter()
-        .map(|c| CellRow {
-            index: c.index,
-            finished: c.finished,
-            values: varied.iter().map(|k| c.setting.get(k).map_or_else(String::new, text)).collect(),
-            rates: methods.iter().map(|(m, _)| rate_text(c.methods.get(m))).collect(),
-            evaluations: c.evaluations.iter().filter_map(|e| e.evaluation_id.map(|id| id.0)).collect(),
-        })
-        .collect();
-    let pair_of = |t: &PairedTest| format!("{} vs {}", display_label(&t.a), display_label(&t.b));
-    let mut pair_names: Vec<String> = Vec::new();
-    for t in cells.iter().flat_map(|c| &c.paired) {
-        let name = pair_of(t);
-        if !pair_names.contains(&name) {
-            pair_names.push(name);
-        }
-    }
+    let methods = method_keys(&cells);
     let all_tests: Vec<(usize, &PairedTest)> =
         cells.iter().flat_map(|c| c.paired.iter().map(|t| (c.index, t))).collect();
-    let tests = all_tests
-        .iter()
-        .filter(|(_, t)| pair.as_ref().is_none_or(|p| &pair_of(t) == p))
-        .filter(|(_, t)| test_outcome.is_none_or(|o| t.outcome == o))
-        .filter(|(_, t)| !only_significant || t.p_holm.is_some_and(|p| p <= SIGNIFICANCE))
-        .map(|&(cell, t)| {
-            let holm = t.p_holm.unwrap_or(t.p_value);
-            TestRow {
-                cell,
-                a: display_label(&t.a),
-                b: display_label(&t.b),
-                outcome: t.outcome.as_str(),
-                a_only: t.a_only,
-                b_only: t.b_only,
-                p_value: plain_p(t.p_value),
-                p_holm: plain_p(holm),
-                p_exact: format!("p = {:e}, Holm-adjusted {holm:e}", t.p_value),
-                significant: holm <= SIGNIFICANCE,
-                seed: t.train_seed.map_or_else(|| "–".into(), |s| s.to_string()),
-            }
-        })
-        .collect();
+    let tests = all_tests.iter().filter(|(_, t)| filter.keeps(t)).map(|&(cell, t)| TestRow::of(cell, t)).collect();
     let page = StudyPage {
         id: study.id.0,
         name: study.name.clone(),
@@ -181,15 +217,15 @@ pub async fn study_page(
         plots,
         heatmap,
         slices,
+        cells: cell_rows(&cells, &varied, &methods, outcome),
         varied,
         methods,
-        cells: rows,
         pairs: Select {
             name: "pair".into(),
-            options: pair_names.into_iter().map(|p| (p.clone(), Some(&p) == pair.as_ref())).collect(),
+            options: pair_names(&cells).into_iter().map(|p| (p.clone(), Some(&p) == filter.pair.as_ref())).collect(),
         },
-        test_outcomes: choices(Outcome::ALL.map(Outcome::as_str), test_outcome.map(Outcome::as_str)),
-        only_significant,
+        test_outcomes: choices(Outcome::ALL.map(Outcome::as_str), filter.outcome.map(Outcome::as_str)),
+        only_significant: filter.only_significant,
         tests_total: all_tests.len(),
         tests,
     };
