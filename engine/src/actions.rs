@@ -155,8 +155,14 @@ pub fn gap_direction(evader: Vec2, pursuers: &[Vec2], scratch: &mut GapScratch) 
     // `angle` is exact when candidates were compared, and otherwise only says which side of a
     // half turn the gap is on, which is all the bisector below needs.
     let (k, angle, _) = best.expect("the widest gap is a candidate");
-    let (a, b) = (sights[k].unit, sights[(k + 1) % n].unit);
-    // The bisector from whichever of a + b and a - b is better conditioned.
+    bisector(sights[k].unit, sights[(k + 1) % n].unit, angle)
+}
+
+/// The unit bisector of the gap from `a` counter-clockwise to `b`, which spans `angle`
+/// (exactly, or only on the right side of a half turn), from whichever of a + b and b - a is
+/// better conditioned.
+#[inline]
+fn bisector(a: Vec2, b: Vec2, angle: f64) -> Vec2 {
     let sum = a + b;
     let diff = b - a;
     if diff.norm_squared() >= sum.norm_squared() {

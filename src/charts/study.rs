@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
 
@@ -75,34 +76,8 @@ pub fn study_plot_svg(
             methods.push(&line.method);
         }
     }
-    let xs = facets.iter().flat_map(|f| &f.lines).flat_map(|l| l.points.iter().map(|p| p.0));
-    let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
-    let (x0, x1) = match axis {
-        StudyAxis::Categories(names) => (-0.5, names.len().max(1) as f64 - 0.5),
-        _ if x0.is_finite() && x1 > x0 => {
-            let pad = if *axis == StudyAxis::Integers { 0.5_f64.max(0.05 * (x1 - x0)) } else { 0.05 * (x1 - x0) };
-            (x0 - pad, x1 + pad)
-        }
-        _ if x0.is_finite() => (x0 - 1.0, x1 + 1.0),
-        _ => (0.0, 1.0),
-    };
-    let x_ticks = match axis {
-        StudyAxis::Categories(names) => names.len().max(1),
-        StudyAxis::Integers => whole_step_labels(x0.ceil(), x1.floor(), 11),
-        StudyAxis::Numbers => 6,
-    };
-    let x_format = |v: &f64| match axis {
-        StudyAxis::Categories(names) => {
-            let k = v.round();
-            if (v - k).abs() < 1e-9 && k >= 0.0 {
-                names.get(k as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        }
-        StudyAxis::Integers => integer_label(v),
-        StudyAxis::Numbers => number_label(v),
-    };
+    let x_range = axis.range(facets.iter().flat_map(|f| &f.lines).flat_map(|l| l.points.iter().map(|p| p.0)));
+    let texts = FacetTexts { x_label, y_label: format!("{outcome} (95% interval)") };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
@@ -111,44 +86,104 @@ pub fn study_plot_svg(
         let (plots, legend) = titled.split_horizontally(width - LEGEND_WIDTH);
         let areas = plots.split_evenly((rows, columns));
         for (area, facet) in areas.iter().zip(facets) {
-            let mut builder = ChartBuilder::on(area);
-            builder.margin(10).x_label_area_size(42).y_label_area_size(52);
-            if !facet.title.is_empty() {
-                builder.caption(&facet.title, ("sans-serif", CAPTION_FONT));
-            }
-            let mut chart = drawn(builder.build_cartesian_2d(x0..x1, 0.0..1.0))?;
-            drawn(
-                chart
-                    .configure_mesh()
-                    .x_labels(x_ticks)
-                    .x_label_formatter(&x_format)
-                    .y_label_formatter(&|v| format!("{:.0}%", v * 100.0))
-                    .x_label_style(("sans-serif", TICK_FONT))
-                    .y_label_style(("sans-serif", TICK_FONT))
-                    .axis_desc_style(("sans-serif", AXIS_FONT))
-                    .x_desc(x_label)
-                    .y_desc(format!("{outcome} (95% interval)"))
-                    .draw(),
-            )?;
-            for line in &facet.lines {
-                let colour = method_colour(&line.method);
-                let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0, p.1)).collect();
-                drawn(chart.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2))))?;
-                let whiskers = line
-                    .points
-                    .iter()
-                    .map(|p| PathElement::new(vec![(p.0, p.2[0]), (p.0, p.2[1])], colour.stroke_width(1)));
-                drawn(chart.draw_series(whiskers))?;
-                for p in &points {
-                    draw_marker(&root, chart.backend_coord(p), method_marker(&line.method), colour, 4)?;
-                }
-            }
+            draw_facet(&root, area, facet, axis, x_range, &texts)?;
         }
         let entries: Vec<LegendEntry> = methods.iter().map(|m| LegendEntry::method(m)).collect();
         draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
+}
+
+/// The axis titles every facet of a study plot shares.
+struct FacetTexts<'a> {
+    x_label: &'a str,
+    y_label: String,
+}
+
+impl StudyAxis {
+    /// The x range that shows every value of `xs`: categories at 0, 1, ... with half a step
+    /// either side, numbers padded by 5% (integers by at least half a step).
+    fn range(&self, xs: impl Iterator<Item = f64>) -> (f64, f64) {
+        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+        match self {
+            StudyAxis::Categories(names) => (-0.5, names.len().max(1) as f64 - 0.5),
+            _ if x0.is_finite() && x1 > x0 => {
+                let pad = if *self == StudyAxis::Integers { 0.5_f64.max(0.05 * (x1 - x0)) } else { 0.05 * (x1 - x0) };
+                (x0 - pad, x1 + pad)
+            }
+            _ if x0.is_finite() => (x0 - 1.0, x1 + 1.0),
+            _ => (0.0, 1.0),
+        }
+    }
+
+    /// How many x labels to ask for over `(x0, x1)`.
+    fn ticks(&self, (x0, x1): (f64, f64)) -> usize {
+        match self {
+            StudyAxis::Categories(names) => names.len().max(1),
+            StudyAxis::Integers => whole_step_labels(x0.ceil(), x1.floor(), 11),
+            StudyAxis::Numbers => 6,
+        }
+    }
+
+    /// The label at `v`: a category's name at its whole position (none between), an integer,
+    /// or a number.
+    fn label(&self, v: &f64) -> String {
+        match self {
+            StudyAxis::Categories(names) => {
+                let k = v.round();
+                if (v - k).abs() < 1e-9 && k >= 0.0 {
+                    names.get(k as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            }
+            StudyAxis::Integers => integer_label(v),
+            StudyAxis::Numbers => number_label(v),
+        }
+    }
+}
+
+/// One facet: its mesh, and each method's line with whiskers and markers.
+fn draw_facet(
+    root: &DrawingArea<SVGBackend<'_>, Shift>,
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    facet: &StudyFacet,
+    axis: &StudyAxis,
+    (x0, x1): (f64, f64),
+    texts: &FacetTexts<'_>,
+) -> Result<(), ChartError> {
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(10).x_label_area_size(42).y_label_area_size(52);
+    if !facet.title.is_empty() {
+        builder.caption(&facet.title, ("sans-serif", CAPTION_FONT));
+    }
+    let mut chart = drawn(builder.build_cartesian_2d(x0..x1, 0.0..1.0))?;
+    drawn(
+        chart
+            .configure_mesh()
+            .x_labels(axis.ticks((x0, x1)))
+            .x_label_formatter(&|v| axis.label(v))
+            .y_label_formatter(&|v| format!("{:.0}%", v * 100.0))
+            .x_label_style(("sans-serif", TICK_FONT))
+            .y_label_style(("sans-serif", TICK_FONT))
+            .axis_desc_style(("sans-serif", AXIS_FONT))
+            .x_desc(texts.x_label)
+            .y_desc(&texts.y_label)
+            .draw(),
+    )?;
+    for line in &facet.lines {
+        let colour = method_colour(&line.method);
+        let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0, p.1)).collect();
+        drawn(chart.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2))))?;
+        let whiskers =
+            line.points.iter().map(|p| PathElement::new(vec![(p.0, p.2[0]), (p.0, p.2[1])], colour.stroke_width(1)));
+        drawn(chart.draw_series(whiskers))?;
+        for p in &points {
+            draw_marker(root, chart.backend_coord(p), method_marker(&line.method), colour, 4)?;
+        }
+    }
+    Ok(())
 }
 
 /// One method's rates over a grid of two varied parameters, for [`study_heatmap_svg`].

@@ -135,122 +135,162 @@ pub fn training_curve_svg(
         s.first_below(STEP_SIZE_FLOOR, episodes)
             .map(|n| (n as f64, format!("alpha < {STEP_SIZE_FLOOR:e}\nfrom episode {n}")))
     });
-    let vanished_entry = |entries: &mut Vec<LegendEntry>| {
-        if let Some((_, label)) = &vanished {
-            entries.push(LegendEntry::line(label.clone(), VANISHED_COLOUR));
-        }
-    };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
         drawn(root.fill(&WHITE))?;
         let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
-        let mut areas = root.split_evenly((panels as usize, 1)).into_iter();
-        let mut next_area = || with_legend(&areas.next().expect("one area per panel"));
+        let areas = root.split_evenly((panels as usize, 1));
         let episodes = log.last().map_or(2.0, |e| (e.episode + 1).max(2) as f64);
-        let x_axis = 0.0..episodes;
-        let mut panels_left = panels;
-        // The x title goes on the last panel.
-        let mut mesh =
-            |chart: &mut PanelChart<'_, '_>, y_desc: &str, y_format: &dyn Fn(&f64) -> String, y_labels: usize| {
-                panels_left -= 1;
-                draw_mesh(chart, panels_left == 0, y_desc, y_format, y_labels)
-            };
-        let plain = |v: &f64| {
-            let text = format!("{v:.2}");
-            text.trim_end_matches('0').trim_end_matches('.').to_string()
-        };
-
-        let returns: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, e.episode_return)).collect();
-        let smooth = moving_average(&returns.iter().map(|r| r.1).collect::<Vec<_>>(), CURVE_WINDOW);
-        let (area, _) = next_area();
-        let (lo, hi) = value_range(smooth.iter().copied());
-        let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), lo..hi))?;
-        mesh(&mut chart, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
-        let series = returns.iter().zip(&smooth).map(|(r, &v)| (r.0, v));
-        drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
-
-        let (area, legend) = next_area();
-        let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), 0.0..1.0))?;
-        mesh(&mut chart, "share of games", &|v| format!("{:.0}%", v * 100.0), 6)?;
-        let mut entries = Vec::new();
-        for (k, outcome) in [Outcome::Captured, Outcome::Reached].into_iter().enumerate() {
-            let hits: Vec<f64> = log.iter().map(|e| f64::from(u8::from(e.outcome == outcome))).collect();
-            let series = moving_average(&hits, CURVE_WINDOW).into_iter().zip(log).map(|(v, e)| (e.episode as f64, v));
-            drawn(chart.draw_series(LineSeries::new(series, OUTCOME_FILLS[k].stroke_width(2))))?;
-            entries.push(LegendEntry::line(outcome.as_str(), OUTCOME_FILLS[k]));
-        }
-        draw_legend(&legend, &entries)?;
-
+        let mut stack = Stack { areas: areas.into_iter(), x_axis: 0.0..episodes };
+        return_panel(&mut stack, log)?;
+        outcome_panel(&mut stack, log)?;
         if !weighted.is_empty() {
-            let (area, legend) = next_area();
-            let (lo, hi) = value_range(weighted.iter().flat_map(|(_, w)| w.iter().copied()));
-            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), lo..hi))?;
-            mesh(&mut chart, "weights", &plain, 6)?;
-            let mut entries = Vec::new();
-            for (i, colour) in WEIGHT_COLOURS.into_iter().enumerate() {
-                let series = weighted.iter().map(|(x, w)| (*x, w[i]));
-                drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
-                entries.push(LegendEntry::line(format!("w{}", i + 1), colour));
-            }
-            draw_legend(&legend, &entries)?;
+            weights_panel(&mut stack, &weighted)?;
         }
-
         if !losses.is_empty() {
-            let (area, _) = next_area();
+            let (area, _, last) = stack.next();
             let smooth = moving_average(&losses.iter().map(|l| l.1).collect::<Vec<_>>(), CURVE_WINDOW);
             let decades = decade_axis(smooth.iter().copied());
-            let y_axis = f64::from(decades.0)..f64::from(decades.1);
-            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), y_axis))?;
-            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
-            mesh(&mut chart, &format!("loss ({CURVE_WINDOW}-ep. mean)"), &decade_label, ticks)?;
+            let mut chart = log_panel(&area, &stack.x_axis, decades, last, &format!("loss ({CURVE_WINDOW}-ep. mean)"))?;
             let series = losses.iter().zip(smooth).map(|(l, v)| (l.0, log10_clamped(v, decades)));
             drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
         }
-
-        // |delta w| is exactly 0 once the weights stop moving: drawn at the axis' floor.
-        let (area, legend) = next_area();
-        let decades = decade_axis(log.iter().map(|e| e.delta_w));
-        let decades = (decades.0.max(decades.1 - 12), decades.1);
-        let mut chart =
-            drawn(panel_builder(&area).build_cartesian_2d(x_axis.clone(), f64::from(decades.0)..f64::from(decades.1)))?;
-        let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
-        mesh(&mut chart, "|delta w|", &decade_label, ticks)?;
-        let deltas = log.iter().map(|e| (e.episode as f64, log10_clamped(e.delta_w, decades)));
-        drawn(chart.draw_series(LineSeries::new(deltas, BLACK.stroke_width(1))))?;
-        let mut entries = vec![LegendEntry::line("|delta w|", BLACK)];
-        if let Some((x, _)) = &vanished {
-            mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
-            vanished_entry(&mut entries);
-        }
-        draw_legend(&legend, &entries)?;
-
+        delta_panel(&mut stack, log, vanished.as_ref())?;
         if let Some(schedule) = schedule {
-            let (area, legend) = next_area();
-            let rates: Vec<(f64, f64, f64)> =
-                log.iter().map(|e| (e.episode as f64, schedule.alpha(e.episode), schedule.beta(e.episode))).collect();
-            // alpha decays geometrically, to far below beta: a log axis down to the least value.
-            let decades = decade_axis(rates.iter().flat_map(|r| [r.1, r.2]));
-            let decades = (decades.0, decades.1.max(0));
-            let y_axis = f64::from(decades.0)..f64::from(decades.1);
-            let mut chart = drawn(panel_builder(&area).build_cartesian_2d(x_axis, y_axis))?;
-            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
-            mesh(&mut chart, "alpha, beta", &decade_label, ticks)?;
-            let mut entries = Vec::new();
-            for (k, (name, colour)) in [("alpha", RGBColor(33, 102, 172)), ("beta", BLACK)].into_iter().enumerate() {
-                let series = rates.iter().map(|r| (r.0, log10_clamped(if k == 0 { r.1 } else { r.2 }, decades)));
-                drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
-                entries.push(LegendEntry::line(name, colour));
-            }
-            if let Some((x, _)) = &vanished {
-                mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
-                vanished_entry(&mut entries);
-            }
-            draw_legend(&legend, &entries)?;
+            rates_panel(&mut stack, log, schedule, vanished.as_ref())?;
         }
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
+}
+
+/// The panels of a training picture, top to bottom over one episode axis.
+struct Stack<'b> {
+    areas: std::vec::IntoIter<DrawingArea<SVGBackend<'b>, Shift>>,
+    x_axis: std::ops::Range<f64>,
+}
+
+impl<'b> Stack<'b> {
+    /// The next panel's plot and legend column, and whether it is the last (which carries the
+    /// x title).
+    fn next(&mut self) -> (DrawingArea<SVGBackend<'b>, Shift>, DrawingArea<SVGBackend<'b>, Shift>, bool) {
+        let area = self.areas.next().expect("one area per panel");
+        let (plot, legend) = with_legend(&area);
+        (plot, legend, self.areas.len() == 0)
+    }
+}
+
+/// A number with at most two decimals, trailing zeros dropped.
+fn plain(v: &f64) -> String {
+    let text = format!("{v:.2}");
+    text.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// A panel whose y axis is log10 of the values over whole `decades`, its mesh drawn.
+fn log_panel<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, Shift>,
+    x_axis: &std::ops::Range<f64>,
+    decades: (i32, i32),
+    last: bool,
+    y_desc: &str,
+) -> Result<PanelChart<'a, 'b>, ChartError> {
+    let y_axis = f64::from(decades.0)..f64::from(decades.1);
+    let mut chart = drawn(panel_builder(area).build_cartesian_2d(x_axis.clone(), y_axis))?;
+    let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
+    draw_mesh(&mut chart, last, y_desc, &decade_label, ticks)?;
+    Ok(chart)
+}
+
+/// The return per episode, as its moving average.
+fn return_panel(stack: &mut Stack<'_>, log: &[crate::engine::training::EpisodeLog]) -> Result<(), ChartError> {
+    let returns: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, e.episode_return)).collect();
+    let smooth = moving_average(&returns.iter().map(|r| r.1).collect::<Vec<_>>(), CURVE_WINDOW);
+    let (area, _, last) = stack.next();
+    let (lo, hi) = value_range(smooth.iter().copied());
+    let mut chart = drawn(panel_builder(&area).build_cartesian_2d(stack.x_axis.clone(), lo..hi))?;
+    draw_mesh(&mut chart, last, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
+    let series = returns.iter().zip(&smooth).map(|(r, &v)| (r.0, v));
+    drawn(chart.draw_series(LineSeries::new(series, RGBColor(33, 102, 172).stroke_width(2))))?;
+    Ok(())
+}
+
+/// The share of games captured and reached, as moving averages.
+fn outcome_panel(stack: &mut Stack<'_>, log: &[crate::engine::training::EpisodeLog]) -> Result<(), ChartError> {
+    let (area, legend, last) = stack.next();
+    let mut chart = drawn(panel_builder(&area).build_cartesian_2d(stack.x_axis.clone(), 0.0..1.0))?;
+    draw_mesh(&mut chart, last, "share of games", &|v| format!("{:.0}%", v * 100.0), 6)?;
+    let mut entries = Vec::new();
+    for (k, outcome) in [Outcome::Captured, Outcome::Reached].into_iter().enumerate() {
+        let hits: Vec<f64> = log.iter().map(|e| f64::from(u8::from(e.outcome == outcome))).collect();
+        let series = moving_average(&hits, CURVE_WINDOW).into_iter().zip(log).map(|(v, e)| (e.episode as f64, v));
+        drawn(chart.draw_series(LineSeries::new(series, OUTCOME_FILLS[k].stroke_width(2))))?;
+        entries.push(LegendEntry::line(outcome.as_str(), OUTCOME_FILLS[k]));
+    }
+    draw_legend(&legend, &entries)
+}
+
+/// The paper's four weights per episode.
+fn weights_panel(stack: &mut Stack<'_>, weighted: &[(f64, [f64; 4])]) -> Result<(), ChartError> {
+    let (area, legend, last) = stack.next();
+    let (lo, hi) = value_range(weighted.iter().flat_map(|(_, w)| w.iter().copied()));
+    let mut chart = drawn(panel_builder(&area).build_cartesian_2d(stack.x_axis.clone(), lo..hi))?;
+    draw_mesh(&mut chart, last, "weights", &plain, 6)?;
+    let mut entries = Vec::new();
+    for (i, colour) in WEIGHT_COLOURS.into_iter().enumerate() {
+        let series = weighted.iter().map(|(x, w)| (*x, w[i]));
+        drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
+        entries.push(LegendEntry::line(format!("w{}", i + 1), colour));
+    }
+    draw_legend(&legend, &entries)
+}
+
+/// |delta w| per episode, on a log axis of at most 12 decades; it is exactly 0 once the
+/// weights stop moving, and is then drawn at the axis' floor.
+fn delta_panel(
+    stack: &mut Stack<'_>,
+    log: &[crate::engine::training::EpisodeLog],
+    vanished: Option<&(f64, String)>,
+) -> Result<(), ChartError> {
+    let (area, legend, last) = stack.next();
+    let decades = decade_axis(log.iter().map(|e| e.delta_w));
+    let decades = (decades.0.max(decades.1 - 12), decades.1);
+    let mut chart = log_panel(&area, &stack.x_axis, decades, last, "|delta w|")?;
+    let deltas = log.iter().map(|e| (e.episode as f64, log10_clamped(e.delta_w, decades)));
+    drawn(chart.draw_series(LineSeries::new(deltas, BLACK.stroke_width(1))))?;
+    let mut entries = vec![LegendEntry::line("|delta w|", BLACK)];
+    if let Some((x, label)) = vanished {
+        mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
+        entries.push(LegendEntry::line(label.clone(), VANISHED_COLOUR));
+    }
+    draw_legend(&legend, &entries)
+}
+
+/// The step size alpha and the exploration probability beta of the schedule. alpha decays
+/// geometrically, to far below beta: a log axis down to the least value.
+fn rates_panel(
+    stack: &mut Stack<'_>,
+    log: &[crate::engine::training::EpisodeLog],
+    schedule: &crate::engine::training::Schedule,
+    vanished: Option<&(f64, String)>,
+) -> Result<(), ChartError> {
+    let (area, legend, last) = stack.next();
+    let rates: Vec<(f64, f64, f64)> =
+        log.iter().map(|e| (e.episode as f64, schedule.alpha(e.episode), schedule.beta(e.episode))).collect();
+    let decades = decade_axis(rates.iter().flat_map(|r| [r.1, r.2]));
+    let decades = (decades.0, decades.1.max(0));
+    let mut chart = log_panel(&area, &stack.x_axis, decades, last, "alpha, beta")?;
+    let mut entries = Vec::new();
+    for (k, (name, colour)) in [("alpha", RGBColor(33, 102, 172)), ("beta", BLACK)].into_iter().enumerate() {
+        let series = rates.iter().map(|r| (r.0, log10_clamped(if k == 0 { r.1 } else { r.2 }, decades)));
+        drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
+        entries.push(LegendEntry::line(name, colour));
+    }
+    if let Some((x, label)) = vanished {
+        mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
+        entries.push(LegendEntry::line(label.clone(), VANISHED_COLOUR));
+    }
+    draw_legend(&legend, &entries)
 }
 
 /// Colours of the runs a comparison overlays, distinct in hue and in greyscale lightness.
@@ -287,65 +327,36 @@ pub fn training_comparison_svg(
         let (plots, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH - 40);
         let areas = plots.split_evenly((panels as usize, 1));
         let x_axis = 0.0..episodes;
-        let mut panel = 0;
-        let mesh = draw_mesh;
-        let plain = |v: &f64| {
-            let text = format!("{v:.2}");
-            text.trim_end_matches('0').trim_end_matches('.').to_string()
-        };
 
-        let smooth_returns: Vec<Vec<(f64, f64)>> = runs
-            .iter()
-            .map(|(_, log)| {
-                let values: Vec<f64> = log.iter().map(|e| e.episode_return).collect();
-                log.iter().zip(moving_average(&values, CURVE_WINDOW)).map(|(e, v)| (e.episode as f64, v)).collect()
-            })
-            .collect();
-        let (lo, hi) = value_range(smooth_returns.iter().flatten().map(|p| p.1));
-        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), lo..hi))?;
-        panel += 1;
-        mesh(&mut chart, false, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
-        for (k, series) in smooth_returns.into_iter().enumerate() {
+        let returns: Vec<Vec<(f64, f64)>> =
+            runs.iter().map(|(_, log)| smoothed(log, |e| Some(e.episode_return))).collect();
+        let (lo, hi) = value_range(returns.iter().flatten().map(|p| p.1));
+        let mut chart = drawn(panel_builder(&areas[0]).build_cartesian_2d(x_axis.clone(), lo..hi))?;
+        draw_mesh(&mut chart, false, &format!("return ({CURVE_WINDOW}-ep. mean)"), &plain, 6)?;
+        for (k, series) in returns.into_iter().enumerate() {
             drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
         }
 
-        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), 0.0..1.0))?;
-        panel += 1;
-        mesh(&mut chart, false, "captured share", &|v| format!("{:.0}%", v * 100.0), 6)?;
+        let mut chart = drawn(panel_builder(&areas[1]).build_cartesian_2d(x_axis.clone(), 0.0..1.0))?;
+        draw_mesh(&mut chart, false, "captured share", &|v| format!("{:.0}%", v * 100.0), 6)?;
         for (k, (_, log)) in runs.iter().enumerate() {
-            let hits: Vec<f64> = log.iter().map(|e| f64::from(u8::from(e.outcome == Outcome::Captured))).collect();
-            let series = moving_average(&hits, CURVE_WINDOW).into_iter().zip(log).map(|(v, e)| (e.episode as f64, v));
+            let series = smoothed(log, |e| Some(f64::from(u8::from(e.outcome == Outcome::Captured))));
             drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
         }
 
         let decades = decade_axis(runs.iter().flat_map(|(_, log)| log.iter().map(|e| e.delta_w)));
         let decades = (decades.0.max(decades.1 - 12), decades.1);
-        let y_axis = f64::from(decades.0)..f64::from(decades.1);
-        let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis.clone(), y_axis))?;
-        panel += 1;
-        let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
-        mesh(&mut chart, !with_loss, "|delta w|", &decade_label, ticks)?;
+        let mut chart = log_panel(&areas[2], &x_axis, decades, !with_loss, "|delta w|")?;
         for (k, (_, log)) in runs.iter().enumerate() {
             let series = log.iter().map(|e| (e.episode as f64, log10_clamped(e.delta_w, decades)));
             drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(1))))?;
         }
 
         if with_loss {
-            let smooth: Vec<Vec<(f64, f64)>> = runs
-                .iter()
-                .map(|(_, log)| {
-                    let losses: Vec<(f64, f64)> =
-                        log.iter().filter_map(|e| e.loss.map(|l| (e.episode as f64, l))).collect();
-                    let values: Vec<f64> = losses.iter().map(|l| l.1).collect();
-                    losses.iter().zip(moving_average(&values, CURVE_WINDOW)).map(|(l, v)| (l.0, v)).collect()
-                })
-                .collect();
-            let decades = decade_axis(smooth.iter().flatten().map(|p| p.1));
-            let y_axis = f64::from(decades.0)..f64::from(decades.1);
-            let mut chart = drawn(panel_builder(&areas[panel]).build_cartesian_2d(x_axis, y_axis))?;
-            let ticks = whole_step_labels(f64::from(decades.0), f64::from(decades.1), 8);
-            mesh(&mut chart, true, &format!("loss ({CURVE_WINDOW}-ep. mean)"), &decade_label, ticks)?;
-            for (k, series) in smooth.into_iter().enumerate() {
+            let losses: Vec<Vec<(f64, f64)>> = runs.iter().map(|(_, log)| smoothed(log, |e| e.loss)).collect();
+            let decades = decade_axis(losses.iter().flatten().map(|p| p.1));
+            let mut chart = log_panel(&areas[3], &x_axis, decades, true, &format!("loss ({CURVE_WINDOW}-ep. mean)"))?;
+            for (k, series) in losses.into_iter().enumerate() {
                 let series = series.into_iter().map(|(x, v)| (x, log10_clamped(v, decades)));
                 drawn(chart.draw_series(LineSeries::new(series, colour(k).stroke_width(2))))?;
             }
@@ -356,4 +367,14 @@ pub fn training_comparison_svg(
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
+}
+
+/// The moving average of `value` over the episodes that have one, at their episode numbers.
+fn smoothed(
+    log: &[crate::engine::training::EpisodeLog],
+    value: impl Fn(&crate::engine::training::EpisodeLog) -> Option<f64>,
+) -> Vec<(f64, f64)> {
+    let points: Vec<(f64, f64)> = log.iter().filter_map(|e| value(e).map(|v| (e.episode as f64, v))).collect();
+    let values: Vec<f64> = points.iter().map(|p| p.1).collect();
+    points.iter().zip(moving_average(&values, CURVE_WINDOW)).map(|(p, v)| (p.0, v)).collect()
 }

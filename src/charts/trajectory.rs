@@ -63,6 +63,31 @@ pub fn trajectories_svg(panels: &[TrajectoryPanel<'_>]) -> Result<String, ChartE
     Ok(xml_safe(svg))
 }
 
+/// The paths of the stretches of frames in which a pursuer is the active one (a stretch
+/// shares its end frame with the next, so the thick line has no gaps).
+fn active_stretches(panel: &TrajectoryPanel<'_>, pursuers: usize) -> Vec<Vec<(f64, f64)>> {
+    let t = panel.trajectory;
+    let frames = t.pursuers.len();
+    let is_active = |k: usize, i: usize| panel.active.get(k).copied().flatten() == Some(i);
+    let mut stretches = Vec::new();
+    for i in 0..pursuers {
+        let mut k = 0;
+        while k < frames {
+            if !is_active(k, i) {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < frames && is_active(k, i) {
+                k += 1;
+            }
+            let end = k.min(frames - 1);
+            stretches.push((start..=end).map(|j| (t.pursuers[j][i][0], t.pursuers[j][i][1])).collect());
+        }
+    }
+    stretches
+}
+
 fn trajectory_panel(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     panel: &TrajectoryPanel<'_>,
@@ -104,28 +129,13 @@ fn trajectory_panel(
     )?;
     let pursuers = t.pursuers.first().map_or(0, Vec::len);
     let frames = t.pursuers.len();
+    let is_active = |k: usize, i: usize| panel.active.get(k).copied().flatten() == Some(i);
     for i in 0..pursuers {
         let path = t.pursuers.iter().map(|frame| (frame[i][0], frame[i][1]));
         drawn(chart.draw_series(LineSeries::new(path, PURSUER.stroke_width(1))))?;
     }
-    // Stretches of frames where pursuer i is the active one (a stretch shares its end frame
-    // with the next, so the thick line has no gaps).
-    let is_active = |k: usize, i: usize| panel.active.get(k).copied().flatten() == Some(i);
-    for i in 0..pursuers {
-        let mut k = 0;
-        while k < frames {
-            if !is_active(k, i) {
-                k += 1;
-                continue;
-            }
-            let start = k;
-            while k < frames && is_active(k, i) {
-                k += 1;
-            }
-            let end = k.min(frames - 1);
-            let stretch = (start..=end).map(|j| (t.pursuers[j][i][0], t.pursuers[j][i][1]));
-            drawn(chart.draw_series(LineSeries::new(stretch, PURSUER.stroke_width(ACTIVE_STROKE))))?;
-        }
+    for stretch in active_stretches(panel, pursuers) {
+        drawn(chart.draw_series(LineSeries::new(stretch, PURSUER.stroke_width(ACTIVE_STROKE))))?;
     }
     drawn(chart.draw_series(LineSeries::new(t.evader.iter().map(|p| (p[0], p[1])), EVADER.stroke_width(3))))?;
     let radius_px = (panel.capture_radius / span * plot_px).max(MIN_DISK_PX).round() as i32;

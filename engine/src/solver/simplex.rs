@@ -25,6 +25,29 @@ pub struct Simplex {
 }
 
 impl Simplex {
+    /// The ratio test for entering column `k`: the constraint row that leaves, and its ratio;
+    /// ties go to the lowest basic variable (Bland).
+    fn leaving(&self, k: usize, cols: usize, width: usize) -> Option<(usize, f64)> {
+        let rhs = width - 1;
+        let mut leave: Option<(usize, f64)> = None;
+        for j in 0..cols {
+            let a = self.tableau[j * width + k];
+            if a > EPS {
+                let ratio = self.tableau[j * width + rhs] / a;
+                let better = match leave {
+                    None => true,
+                    Some((best, best_ratio)) => {
+                        ratio < best_ratio - EPS || (ratio <= best_ratio + EPS && self.basis[j] < self.basis[best])
+                    }
+                };
+                if better {
+                    leave = Some((j, ratio));
+                }
+            }
+        }
+        leave
+    }
+
     /// Solve `m`; on success writes both strategies and returns the value.
     pub fn solve(&mut self, m: &PayoffMatrix, row_strategy: &mut Vec<f64>, col_strategy: &mut Vec<f64>) -> Option<f64> {
         let (rows, cols) = (m.rows(), m.cols());
@@ -69,25 +92,8 @@ impl Simplex {
             if pivots > max_pivots {
                 return None;
             }
-            // Ratio test; ties go to the lowest basic variable (Bland).
-            let mut leave: Option<(usize, f64)> = None;
-            for j in 0..cols {
-                let a = self.tableau[j * width + k];
-                if a > EPS {
-                    let ratio = self.tableau[j * width + rhs] / a;
-                    let better = match leave {
-                        None => true,
-                        Some((best, best_ratio)) => {
-                            ratio < best_ratio - EPS || (ratio <= best_ratio + EPS && self.basis[j] < self.basis[best])
-                        }
-                    };
-                    if better {
-                        leave = Some((j, ratio));
-                    }
-                }
-            }
             // The feasible set is bounded (A > 0), so an entering column always has a pivot.
-            let (r, ratio) = leave?;
+            let (r, ratio) = self.leaving(k, cols, width)?;
             bland = ratio <= EPS;
             self.pivot(r, k, width);
         }

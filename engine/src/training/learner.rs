@@ -289,6 +289,34 @@ impl Learner {
         loss
     }
 
+    /// Let a standardizing scaler see the stage's inputs (the rows the model reads), and
+    /// hand its new moments to the model.
+    fn observe(&mut self, st: &mut LearnerState, features: &StageFeatures) {
+        if let Some(scaler) = &mut st.scaler {
+            for zeta in all_zetas(features).iter().take(4 * self.model.rows()) {
+                scaler.observe(zeta);
+            }
+            self.model.scaler = Some(scaler.clone());
+        }
+    }
+
+    /// The stage's (pursuer, evader) actions: explore with probability `beta` (the evader's
+    /// action at random), else play the stage game's equilibrium (or, with the pursuers in
+    /// the environment, the evader's best action against the relay row). The draws come in
+    /// this order: explore, then the evader's action, then the pursuers'.
+    fn choose(&mut self, features: &StageFeatures, beta: f64, rng: &mut EngineRng) -> (usize, usize) {
+        let m = self.model.matrix(features, &mut self.scratch);
+        let explore = rng.random::<f64>() < beta;
+        if self.model.pursuers_in_env {
+            let action = if explore { rng.random_range(0..4) } else { best_action(&m[0]) };
+            (0, action)
+        } else {
+            let solution = solve_2xn(&m);
+            let action = if explore { rng.random_range(0..4) } else { sample_index(&solution.col_strategy, rng) };
+            (sample_index(&solution.row_strategy, rng), action)
+        }
+    }
+
     /// Play and learn from training episode `n` at learning rate `alpha` and exploration
     /// probability `beta`. Returns its log entry (|delta theta| as `delta_w`).
     #[allow(clippy::too_many_arguments)]
@@ -322,23 +350,8 @@ impl Learner {
             if let Some(outcome) = ended {
                 break outcome;
             }
-            if let Some(scaler) = &mut st.scaler {
-                for zeta in all_zetas(&features).iter().take(4 * self.model.rows()) {
-                    scaler.observe(zeta);
-                }
-                self.model.scaler = Some(scaler.clone());
-            }
-            let m = self.model.matrix(&features, &mut self.scratch);
-            let explore = rng.random::<f64>() < beta;
-            let (pursuer_action, evader_action) = if self.model.pursuers_in_env {
-                let action = if explore { rng.random_range(0..4) } else { best_action(&m[0]) };
-                (0, action)
-            } else {
-                let solution = solve_2xn(&m);
-                let action =
-                    if explore { rng.random_range(0..4) } else { sample_index(&solution.col_strategy, &mut rng) };
-                (sample_index(&solution.row_strategy, &mut rng), action)
-            };
+            self.observe(st, &features);
+            let (pursuer_action, evader_action) = self.choose(&features, beta, &mut rng);
             let zeta = features.zeta(pursuer_action, evader_action);
             let next_psi = features.next[pursuer_action][evader_action];
             pursuer_inputs(
