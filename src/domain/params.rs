@@ -18,7 +18,7 @@ use crate::engine::params::{GameSpec, ParamError};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::q::{Activation, QModel};
-use crate::engine::training::{InputScaling, Loss, Optimizer, QFamily, Replay, TrainingSpec};
+use crate::engine::training::{CheckedTraining, InputScaling, Loss, Optimizer, QFamily, Replay, TrainingSpec};
 
 /// `POST /v1/jobs` params of a training job, and the flags of `pegq train`.
 #[derive(Clone, Debug, Default, Deserialize, clap::Args)]
@@ -174,31 +174,33 @@ impl LearnerInput {
     }
 }
 
-/// A training job's resolved parameters: the engine's [`TrainingSpec`] with every default
-/// filled (`max_episodes` set), stored flat (see [`flat_game`]).
+/// A training job's resolved parameters: the engine's training checked once
+/// ([`CheckedTraining`]: every default filled, the game built), stored flat (see
+/// [`flat_game`]) as its resolved [`TrainingSpec`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct TrainParams(TrainingSpec);
+pub struct TrainParams(CheckedTraining);
 
 impl std::ops::Deref for TrainParams {
     type Target = TrainingSpec;
     fn deref(&self) -> &TrainingSpec {
-        &self.0
+        self.0.spec()
     }
 }
 
 impl Serialize for TrainParams {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        flat_game::serialize(&self.0, serializer)
+        flat_game::serialize(self.0.spec(), serializer)
     }
 }
 
 impl<'de> Deserialize<'de> for TrainParams {
+    /// A stored spec is checked as it is read: one that no longer checks is corrupt.
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let spec: TrainingSpec = flat_game::deserialize(deserializer)?;
         if spec.max_episodes.is_none() {
             return Err(serde::de::Error::missing_field("max_episodes"));
         }
-        Ok(TrainParams(spec))
+        spec.checked().map(TrainParams).map_err(serde::de::Error::custom)
     }
 }
 
@@ -221,8 +223,8 @@ impl TrainInput {
             ..paper
         };
         let spec = self.learner.over(spec);
-        let (resolved, _) = spec.checked()?;
-        let max_episodes = resolved.max_episodes.expect("checked() sets max_episodes");
+        let resolved = spec.checked()?;
+        let max_episodes = resolved.max_episodes();
         if max_episodes > episode_cap {
             let field = if self.max_episodes.is_some() { "max_episodes" } else { "episodes" };
             return Err(ParamError::new(
@@ -239,12 +241,17 @@ impl TrainInput {
 impl TrainParams {
     /// The engine's spec of the run.
     pub fn spec(&self) -> &TrainingSpec {
+        self.0.spec()
+    }
+
+    /// The run, checked: its game, episode cap and Q-function's shape.
+    pub fn training(&self) -> &CheckedTraining {
         &self.0
     }
 
-    /// The most episodes the run may take (resolved: never unset).
+    /// The most episodes the run may take.
     pub fn max_episodes(&self) -> u64 {
-        self.0.max_episodes.expect("resolved params set max_episodes")
+        self.0.max_episodes()
     }
 }
 

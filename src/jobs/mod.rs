@@ -250,7 +250,7 @@ impl JobRunner {
                         .await?
                         .ok_or_else(|| ParamError::new("weights_ids", format!("no weights with id {id}")))?;
                     stored.push((id, record.model(), record.train_seed()));
-                    speeds.push((id, record.params.get("evader_speed").and_then(serde_json::Value::as_f64)));
+                    speeds.push((id, record.training().ok().map(|t| t.game.evader_speed)));
                 }
                 let mut params = input.resolve(&stored, cap)?;
                 params.note_trained_speeds(&speeds);

@@ -10,7 +10,7 @@ use super::pipeline::EngineStream;
 use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::JobId;
-use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSpec, TrainingSummary};
+use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSummary};
 use crate::store::{NewWeights, Store, StoreError};
 
 /// Training episodes stored per transaction (at most; a slow run flushes every half second).
@@ -55,18 +55,18 @@ type Slice = (Vec<EpisodeLog>, Option<Checkpoint>);
 
 /// The trainer to continue from: the job's checkpoint (its log cut back to it), or a fresh
 /// run; and the seconds computed before.
-async fn resume(ctx: &JobContext, spec: &TrainingSpec) -> Result<(Trainer, f64), JobError> {
-    let checkpoint = ctx.job.checkpoint.as_ref().filter(|_| spec.replay.is_none());
+async fn resume(ctx: &JobContext, params: &TrainParams) -> Result<(Trainer, f64), JobError> {
+    let checkpoint = ctx.job.checkpoint.as_ref().filter(|_| params.replay.is_none());
     let (trainer, seconds_before) = match checkpoint {
         Some(checkpoint) => {
             let Checkpoint { state, seconds } =
                 serde_json::from_value(checkpoint.clone()).map_err(|e| JobError::Params(e.to_string()))?;
             ctx.store().truncate_training_log(&ctx.lease, 0, state.episodes_done).await?;
-            (Trainer::resume(spec, state), seconds)
+            (Trainer::resume_checked(params.training().clone(), state), seconds)
         }
         None => {
             ctx.store().truncate_training_log(&ctx.lease, 0, 0).await?;
-            (Trainer::new(spec), 0.0)
+            (Trainer::start(params.training().clone()), 0.0)
         }
     };
     Ok((trainer.map_err(|e| JobError::Params(e.to_string()))?, seconds_before))
@@ -114,7 +114,7 @@ fn train_slices(
 
 impl JobWork for TrainParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
-        let (trainer, seconds_before) = resume(ctx, self.spec()).await?;
+        let (trainer, seconds_before) = resume(ctx, self).await?;
         ctx.handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
         let mut stream = EngineStream::start(ctx, 4, move |inner, handles, sender: &mpsc::Sender<Slice>| {
             train_slices(trainer, seconds_before, inner, handles, sender)

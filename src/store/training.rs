@@ -1,6 +1,7 @@
 //! Weight vectors and training logs. A training job stores run 0; a study stores one run per
 //! training it does.
 
+use crate::domain::params::TrainParams;
 use crate::domain::UnitId;
 use serde::Serialize;
 use serde_json::Value;
@@ -43,9 +44,15 @@ impl WeightsRecord {
         self.q.clone().unwrap_or_else(|| QWeights(self.w).into())
     }
 
+    /// The training that made these weights, typed: its parameters as stored, checked.
+    pub fn training(&self) -> Result<TrainParams, StoreError> {
+        serde_json::from_value(self.params.clone())
+            .map_err(|e| StoreError::Corrupt(format!("weights {}: training parameters: {e}", self.id)))
+    }
+
     /// The training seed in its parameters.
     pub fn train_seed(&self) -> Option<u64> {
-        self.params.get("seed").and_then(Value::as_u64)
+        self.training().ok().map(|t| t.seed)
     }
 }
 

@@ -6,9 +6,9 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::options::{InputScaling, Optimizer, QFamily};
+use super::options::{InputScaling, Optimizer};
 use super::reward::{reward, stage_value};
-use super::{EpisodeLog, TrainingSpec};
+use super::{CheckedTraining, EpisodeLog, QShape, TrainingSpec};
 use crate::dynamics::Outcome;
 use crate::episode::InitialConditions;
 use crate::geometry::Vec2;
@@ -92,13 +92,12 @@ pub(super) struct Learner {
 impl Learner {
     /// A new run's learner: linear weights as the paper draws them, or a network from the
     /// same stream.
-    pub(super) fn new(spec: &TrainingSpec, linear: [f64; 4]) -> Result<(Learner, LearnerState), ParamError> {
-        let q = match spec.q {
-            QFamily::Linear => QFunction::Linear(QWeights(linear)),
-            QFamily::Mlp => {
-                let hidden = spec.hidden.as_deref().expect("resolved in checked()");
-                let activation = spec.activation.expect("resolved in checked()");
-                QFunction::Mlp(Mlp::new(hidden, activation, &mut stream(spec.seed, 1, Stream::Weights))?)
+    pub(super) fn new(training: &CheckedTraining, linear: [f64; 4]) -> Result<(Learner, LearnerState), ParamError> {
+        let spec = training.spec();
+        let q = match training.shape() {
+            QShape::Linear => QFunction::Linear(QWeights(linear)),
+            QShape::Mlp { hidden, activation } => {
+                QFunction::Mlp(Mlp::new(hidden, *activation, &mut stream(spec.seed, 1, Stream::Weights))?)
             }
         };
         let online = q.params().to_vec();
@@ -114,17 +113,16 @@ impl Learner {
             online,
             updates: 0,
         };
-        Ok((Self::resume(spec, &state)?, state))
+        Ok((Self::resume(training, &state)?, state))
     }
 
     /// A learner continuing from `state`.
-    pub(super) fn resume(spec: &TrainingSpec, state: &LearnerState) -> Result<Learner, ParamError> {
-        let mut q = match spec.q {
-            QFamily::Linear => QFunction::Linear(QWeights([0.0; 4])),
-            QFamily::Mlp => {
-                let hidden = spec.hidden.as_deref().expect("resolved in checked()");
-                let activation = spec.activation.expect("resolved in checked()");
-                QFunction::Mlp(Mlp::new(hidden, activation, &mut stream(spec.seed, 1, Stream::Weights))?)
+    pub(super) fn resume(training: &CheckedTraining, state: &LearnerState) -> Result<Learner, ParamError> {
+        let spec = training.spec();
+        let mut q = match training.shape() {
+            QShape::Linear => QFunction::Linear(QWeights([0.0; 4])),
+            QShape::Mlp { hidden, activation } => {
+                QFunction::Mlp(Mlp::new(hidden, *activation, &mut stream(spec.seed, 1, Stream::Weights))?)
             }
         };
         let count = q.params().len();
@@ -404,11 +402,11 @@ mod tests {
         // Every next pair has zeta' = [0, 0, 0, 1], so every entry of the next matrix and its
         // value V' are w . zeta' = 2. With R = 0.5 and gamma = 0.9: Delta = 0.5 + 1.8 - 2.25 =
         // 0.05, and with alpha = 0.1 the update is w += 0.005 zeta.
-        let spec = TrainingSpec::paper().checked().unwrap().0;
+        let spec = TrainingSpec::paper().checked().unwrap();
         let mut st = LearnerState::papers([1.0, 0.5, 0.25, 2.0]);
         let mut learner = Learner::resume(&spec, &st).unwrap();
         let transition = Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: Some([[0.0, 0.0, 0.0, 1.0]; 8]) };
-        let loss = learner.update(&spec, &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay));
+        let loss = learner.update(spec.spec(), &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay));
         assert!((loss - 0.5 * 0.05 * 0.05).abs() < 1e-15, "{loss}");
         let expected = [1.004, 0.502, 0.251, 2.003];
         for (a, b) in st.online.iter().zip(expected) {
@@ -419,7 +417,7 @@ mod tests {
         let q = QWeights(learner.linear_weights().unwrap()).q(&[0.8, 0.4, 0.2, 0.6]);
         let before = st.online.clone();
         learner.update(
-            &spec,
+            spec.spec(),
             &mut st,
             Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: None },
             0.1,
@@ -430,7 +428,7 @@ mod tests {
 
     #[test]
     fn a_saved_state_must_fit_its_spec() {
-        let spec = TrainingSpec { target_sync: 10, ..TrainingSpec::paper() }.checked().unwrap().0;
+        let spec = TrainingSpec { target_sync: 10, ..TrainingSpec::paper() }.checked().unwrap();
         let (_, state) = Learner::new(&spec, [0.5; 4]).unwrap();
         assert!(Learner::resume(&spec, &state).is_ok());
         let without_target = LearnerState { target: None, ..state.clone() };

@@ -115,8 +115,9 @@ impl TrainingSpec {
         }
     }
 
-    /// Check every parameter and resolve the defaults.
-    pub fn checked(&self) -> Result<(TrainingSpec, Game), ParamError> {
+    /// Check every parameter and resolve the defaults, once: what comes back holds no option
+    /// left to assume.
+    pub fn checked(&self) -> Result<CheckedTraining, ParamError> {
         let game = self.game.build()?;
         unit_interval("gamma", self.gamma)?;
         unit_interval("alpha", self.alpha)?;
@@ -157,14 +158,58 @@ impl TrainingSpec {
             ));
         }
         let (hidden, activation) = self.checked_learner()?;
-        let resolved = TrainingSpec {
+        let shape = match (self.q, &hidden, activation) {
+            (QFamily::Mlp, Some(hidden), Some(activation)) => QShape::Mlp { hidden: hidden.clone(), activation },
+            _ => QShape::Linear,
+        };
+        let spec = TrainingSpec {
             game: game.spec().clone(),
             max_episodes: Some(max_episodes),
             hidden,
             activation,
             ..self.clone()
         };
-        Ok((resolved, game))
+        Ok(CheckedTraining { spec, game, max_episodes, shape })
+    }
+}
+
+/// The shape of the Q-function a run learns.
+#[derive(Clone, Debug, PartialEq)]
+pub enum QShape {
+    /// The paper's w . zeta.
+    Linear,
+    /// A network over the same features.
+    Mlp { hidden: Vec<usize>, activation: Activation },
+}
+
+/// A training run checked once ([`TrainingSpec::checked`]): its spec with every default
+/// resolved (the form that is stored and reruns exactly), the game it plays, its episode cap
+/// and its Q-function's shape.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckedTraining {
+    spec: TrainingSpec,
+    game: Game,
+    max_episodes: u64,
+    shape: QShape,
+}
+
+impl CheckedTraining {
+    /// The resolved spec: `max_episodes`, and a network's `hidden` and `activation`, are set.
+    pub fn spec(&self) -> &TrainingSpec {
+        &self.spec
+    }
+
+    pub fn game(&self) -> &Game {
+        &self.game
+    }
+
+    /// The most episodes the run may take.
+    pub fn max_episodes(&self) -> u64 {
+        self.max_episodes
+    }
+
+    pub fn shape(&self) -> &QShape {
+        &self.shape
     }
 }
 

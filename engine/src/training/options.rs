@@ -11,9 +11,8 @@ use crate::q::mlp::check_hidden;
 use crate::q::Activation;
 
 /// The family of M-1's Q-function.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "snake_case")]
 pub enum QFamily {
     /// Q = w . zeta (the paper's).
     #[default]
@@ -21,6 +20,8 @@ pub enum QFamily {
     /// A multilayer perceptron over zeta.
     Mlp,
 }
+
+crate::named_enum!(QFamily, "Q-function family", { Linear => "linear", Mlp => "mlp" });
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]

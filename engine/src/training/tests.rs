@@ -169,8 +169,11 @@ fn bad_learner_options_name_their_field() {
         assert_eq!(spec.checked().unwrap_err().field, field, "{spec:?}");
     }
     // A network's resolved spec names its layers and activation.
-    let (resolved, _) = TrainingSpec { q: QFamily::Mlp, ..small(5, 0) }.checked().unwrap();
-    assert_eq!((resolved.hidden, resolved.activation), (Some(vec![32, 32]), Some(crate::q::Activation::Relu)));
+    let checked = TrainingSpec { q: QFamily::Mlp, ..small(5, 0) }.checked().unwrap();
+    let resolved = checked.spec();
+    assert_eq!((resolved.hidden.clone(), resolved.activation), (Some(vec![32, 32]), Some(crate::q::Activation::Relu)));
+    let shape = QShape::Mlp { hidden: vec![32, 32], activation: crate::q::Activation::Relu };
+    assert_eq!((checked.shape(), checked.max_episodes()), (&shape, 10));
     // The paper's spec is stored without any of the options.
     let json = serde_json::to_value(TrainingSpec::paper()).unwrap();
     for option in [

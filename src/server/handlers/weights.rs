@@ -44,7 +44,7 @@ pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
 /// The first episode of a stored run whose learning rate was below [`STEP_SIZE_FLOOR`], from
 /// its parameters (so rows stored before it was recorded have it too).
 pub(in crate::server) fn step_size_vanished_at(w: &WeightsRecord) -> Option<u64> {
-    schedule_of(&w.params)?.first_below(STEP_SIZE_FLOOR, w.episodes)
+    schedule_of(w)?.first_below(STEP_SIZE_FLOOR, w.episodes)
 }
 
 pub async fn list_weights(State(state): State<AppState>, mut q: QueryParams) -> ApiResult<Json<Value>> {
@@ -107,15 +107,8 @@ pub async fn weights_log_csv(
 }
 
 /// The alpha and beta schedule of a run, from its stored training parameters.
-pub(crate) fn schedule_of(params: &Value) -> Option<Schedule> {
-    let number = |key: &str| params.get(key).and_then(Value::as_f64);
-    Some(Schedule {
-        alpha: number("alpha")?,
-        alpha_decay: number("alpha_decay")?,
-        beta: number("beta")?,
-        beta_final: number("beta_final")?,
-        episodes: params.get("episodes")?.as_u64()?,
-    })
+pub(crate) fn schedule_of(weights: &WeightsRecord) -> Option<Schedule> {
+    weights.training().ok().map(|t| t.schedule())
 }
 
 /// Episodes a training curve may draw: longer logs are sampled evenly.
@@ -160,6 +153,6 @@ pub(in crate::server) async fn curve_picture(state: &AppState, weights: &Weights
         if every > 1 { format!(", every {every}th drawn") } else { String::new() },
         if weights.partial { ", cancelled" } else { "" }
     );
-    let schedule = schedule_of(&weights.params);
+    let schedule = schedule_of(weights);
     super::drawn_off_runtime(move || crate::charts::training_curve_svg(&title, &log, schedule.as_ref())).await
 }

@@ -107,7 +107,7 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
     let mut runs = Vec::new();
     for w in &weights {
         let (log, _) = pictures::drawn_log(&state, w).await?;
-        let q = w.params.get("q").and_then(Value::as_str).unwrap_or("linear");
+        let q = w.training().map_or("linear", |t| t.q.as_str());
         runs.push((format!("weights {}: {q}", w.id), log));
     }
     let trainings: Vec<RunColumn> = weights
