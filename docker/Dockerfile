@@ -2,7 +2,8 @@
 #   docker build -f docker/Dockerfile -t pegq .
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
-COPY Cargo.toml Cargo.lock ./
+COPY Cargo.toml Cargo.lock build.rs ./
+COPY engine engine
 COPY src src
 COPY migrations migrations
 COPY benches benches

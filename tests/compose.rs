@@ -228,3 +228,28 @@ async fn the_cluster_services_start_on_postgres_are_healthy_and_never_log_the_pa
     }
     assert!(!logs.contains(PASSWORD), "a log shows the password:\n{logs}");
 }
+
+/// The image builds from what the build needs: every workspace member, the sources, the
+/// embedded migrations, the bench targets the manifest names and the build script.
+#[test]
+fn the_image_copies_every_part_of_the_workspace() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docker/Dockerfile")).unwrap();
+    let copied: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("COPY "))
+        .filter(|l| !l.starts_with("--from"))
+        .flat_map(|l| {
+            let parts: Vec<&str> = l.split_whitespace().collect();
+            parts[..parts.len() - 1].to_vec()
+        })
+        .collect();
+    let manifest = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml")).unwrap();
+    let members = manifest.lines().find_map(|l| l.strip_prefix("members = ")).expect("a workspace members line");
+    let members: Vec<&str> = serde_json::from_str(members).expect("members as a list of strings");
+    assert!(!members.is_empty());
+    for needed in
+        members.iter().copied().chain(["Cargo.toml", "Cargo.lock", "build.rs", "src", "migrations", "benches"])
+    {
+        assert!(copied.contains(&needed), "docker/Dockerfile does not copy {needed}: {copied:?}");
+    }
+}
