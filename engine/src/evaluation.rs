@@ -132,6 +132,13 @@ impl Evaluator {
         self.episodes
     }
 
+    /// Whether this evaluation plays exactly the games of `other`: the same episodes, seed,
+    /// initial conditions, game and pursuit law (its methods may differ).
+    pub fn plays_the_games_of(&self, other: &Evaluator) -> bool {
+        (self.episodes, self.seed, &self.initial_conditions, &self.game, self.pursuit)
+            == (other.episodes, other.seed, &other.initial_conditions, &other.game, other.pursuit)
+    }
+
     /// Initial conditions of episode `index`.
     pub fn initial_conditions(&self, index: u64) -> InitialConditions {
         match &self.initial_conditions {

@@ -67,15 +67,16 @@ impl CellRunner {
     /// (indices into `specs`, the lower first): two learners trained with the same seed.
     pub fn comparing(specs: &[EvaluationSpec], m1_pairs: &[(usize, usize)]) -> Result<Self, ParamError> {
         let evaluators = specs.iter().map(Evaluator::new).collect::<Result<Vec<_>, _>>()?;
-        let Some(first) = specs.first() else {
+        Self::of_evaluators(evaluators, m1_pairs)
+    }
+
+    /// [`Self::comparing`] over evaluators already made (each built its game once).
+    pub fn of_evaluators(evaluators: Vec<Evaluator>, m1_pairs: &[(usize, usize)]) -> Result<Self, ParamError> {
+        let Some(first) = evaluators.first() else {
             return Err(ParamError::new("methods", "a cell needs at least one evaluation"));
         };
-        for spec in specs {
-            if (spec.episodes, spec.seed, &spec.initial_conditions)
-                != (first.episodes, first.seed, &first.initial_conditions)
-                || evaluators[0].game() != Evaluator::new(spec)?.game()
-                || spec.pursuit != first.pursuit
-            {
+        for e in &evaluators {
+            if !e.plays_the_games_of(first) {
                 return Err(ParamError::new("cells", "the evaluations of a cell must play the same games"));
             }
         }

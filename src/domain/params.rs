@@ -3,7 +3,7 @@
 //! default resolved). Defaults live here alone. Conversion to the engine's specs is lossless,
 //! so a stored job reruns exactly.
 
-use std::sync::LazyLock;
+use std::sync::{LazyLock, OnceLock};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -294,10 +294,19 @@ impl EvaluateInput {
 /// An evaluation job's resolved parameters: the engine's [`EvaluationSpec`] (with M-1's
 /// weights copied in, so the job is self-contained) and the id of the stored weights it
 /// names, stored flat (see [`flat_game`]).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct EvaluateParams {
     pub weights_id: Option<WeightsId>,
     spec: EvaluationSpec,
+    /// The evaluator, made once: at resolution, or on first use of params read back (a
+    /// listing reads many and plays none).
+    evaluator: OnceLock<Evaluator>,
+}
+
+impl PartialEq for EvaluateParams {
+    fn eq(&self, other: &Self) -> bool {
+        (self.weights_id, &self.spec) == (other.weights_id, &other.spec)
+    }
 }
 
 impl std::ops::Deref for EvaluateParams {
@@ -323,7 +332,7 @@ impl<'de> Deserialize<'de> for EvaluateParams {
             Some(id) => Some(serde_json::from_value(id).map_err(serde::de::Error::custom)?),
         };
         let spec = flat_game::nest(object).map_err(serde::de::Error::custom)?;
-        Ok(EvaluateParams { weights_id, spec })
+        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::new() })
     }
 }
 
@@ -362,7 +371,8 @@ impl EvaluateInput {
         // What the evaluator plays: methods without repeats, the game as checked.
         let spec =
             EvaluationSpec { methods: evaluator.methods().to_vec(), game: evaluator.game().spec().clone(), ..spec };
-        Ok(EvaluateParams { weights_id: if needs_weights { self.weights_id } else { None }, spec })
+        let weights_id = if needs_weights { self.weights_id } else { None };
+        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::from(evaluator) })
     }
 }
 
@@ -370,6 +380,15 @@ impl EvaluateParams {
     /// The engine's spec of the evaluation.
     pub fn spec(&self) -> &EvaluationSpec {
         &self.spec
+    }
+
+    /// What plays the evaluation: its game built and its policies checked, once.
+    pub fn evaluator(&self) -> Result<&Evaluator, ParamError> {
+        if let Some(evaluator) = self.evaluator.get() {
+            return Ok(evaluator);
+        }
+        let evaluator = Evaluator::new(&self.spec)?;
+        Ok(self.evaluator.get_or_init(|| evaluator))
     }
 }
 

@@ -13,7 +13,11 @@ impl JobWork for EvaluateParams {
             .evaluation_of_job(ctx.job.id)
             .await?
             .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
-        let cell = CellRunner::new(&[self.spec().clone()]).map_err(|e| JobError::Params(e.to_string()))?;
+        let cell = CellRunner::of_evaluators(
+            vec![self.evaluator().map_err(|e| JobError::Params(e.to_string()))?.clone()],
+            &[],
+        )
+        .map_err(|e| JobError::Params(e.to_string()))?;
         let Some(dominated) = target_dominated(ctx, &cell, std::slice::from_ref(&evaluation)).await? else {
             return Ok(ctx.end_of_stopped_run());
         };

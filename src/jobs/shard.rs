@@ -74,7 +74,8 @@ async fn compute_unit(
                 .evaluation_of_job(job.id)
                 .await?
                 .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
-            let cell = CellRunner::new(&[params.spec().clone()]).map_err(params_error)?;
+            let cell = CellRunner::of_evaluators(vec![params.evaluator().map_err(params_error)?.clone()], &[])
+                .map_err(params_error)?;
             store_shard(inner, handles, cell, &[evaluation.id], unit, lease, counter).await
         }
         (JobSpec::Study(study), UnitPart::Training(run)) => {

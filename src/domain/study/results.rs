@@ -48,8 +48,8 @@ impl StudyParams {
 
     /// The runner of a cell's planned evaluations, comparing learners seed by seed.
     pub fn cell_runner(&self, planned: &[(Option<usize>, EvaluateParams)]) -> Result<CellRunner, ParamError> {
-        let specs: Vec<_> = planned.iter().map(|(_, p)| p.spec().clone()).collect();
-        CellRunner::comparing(&specs, &self.m1_pairs(planned))
+        let evaluators = planned.iter().map(|(_, p)| p.evaluator().cloned()).collect::<Result<Vec<_>, _>>()?;
+        CellRunner::of_evaluators(evaluators, &self.m1_pairs(planned))
     }
 
     /// A cell's evaluations as its results show them, from the plan, their stored ids (if

@@ -63,7 +63,7 @@ pub async fn get_evaluation(State(state): State<AppState>, Path(id): Path<String
 }
 
 pub(in crate::server) fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluator> {
-    Evaluator::new(e.params.spec()).map_err(ApiError::internal)
+    e.params.evaluator().cloned().map_err(ApiError::internal)
 }
 
 pub(in crate::server) fn parse_cursor(raw: &str) -> ApiResult<(u64, Method)> {
