@@ -300,7 +300,7 @@ pub struct EvaluateParams {
     spec: EvaluationSpec,
     /// The evaluator, made once: at resolution, or on first use of params read back (a
     /// listing reads many and plays none).
-    evaluator: OnceLock<Evaluator>,
+    evaluator: OnceLock<Box<Evaluator>>,
 }
 
 impl PartialEq for EvaluateParams {
@@ -372,7 +372,7 @@ impl EvaluateInput {
         let spec =
             EvaluationSpec { methods: evaluator.methods().to_vec(), game: evaluator.game().spec().clone(), ..spec };
         let weights_id = if needs_weights { self.weights_id } else { None };
-        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::from(evaluator) })
+        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::from(Box::new(evaluator)) })
     }
 }
 
@@ -387,7 +387,7 @@ impl EvaluateParams {
         if let Some(evaluator) = self.evaluator.get() {
             return Ok(evaluator);
         }
-        let evaluator = Evaluator::new(&self.spec)?;
+        let evaluator = Box::new(Evaluator::new(&self.spec)?);
         Ok(self.evaluator.get_or_init(|| evaluator))
     }
 }
