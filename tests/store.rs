@@ -27,7 +27,17 @@ fn awkward_episodes(n: u64) -> Vec<EpisodeRecord> {
             method: methods[(index % 4) as usize],
             outcome: outcomes[(index % 3) as usize],
             stages: (index * 7919 % 100_000) as u32,
-            final_time: times[(index % times.len() as u64) as usize] * (1.0 + index as f64 * 1e-9),
+            final_time: {
+                // Perturbed so that no two rows share a value, but the largest double is kept
+                // itself (perturbed upwards it would be +inf, which is never stored).
+                let time = times[(index % times.len() as u64) as usize];
+                let perturbed = time * (1.0 + index as f64 * 1e-9);
+                if perturbed.is_finite() {
+                    perturbed
+                } else {
+                    time
+                }
+            },
             decision_ns: index * 1_000_003,
         })
         .collect()
@@ -41,6 +51,8 @@ async fn round_trip(store: &Store) {
     let (_, lease) = store.claim_job(worker, 30.0).await.unwrap().expect("the queued job");
     let evaluation = store.evaluation_of_job(job.id).await.unwrap().unwrap().id;
     let written = awkward_episodes(2500);
+    assert!(written.iter().all(|e| e.final_time.is_finite()));
+    assert!(written.iter().filter(|e| e.final_time == f64::MAX).count() > 100, "the largest double is written");
     // One batch of many rows (bulk), then one of a few (a plain insert on PostgreSQL).
     store.store_episodes(&lease, &[(evaluation, &written[..2490])], 2490, None).await.unwrap();
     store.store_episodes(&lease, &[(evaluation, &written[2490..])], 2500, None).await.unwrap();
