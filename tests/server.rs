@@ -61,6 +61,14 @@ async fn walkthrough(s: &ServerProcess) {
     let cursor = page["next_cursor"].as_str().unwrap().to_string();
     let (_, page2) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?limit=100&cursor={cursor}"))).await;
     assert_eq!(page2["log"][0]["episode"], 100);
+    // A cursor past every stored episode is an empty last page, never the first page again
+    // (2^63 and beyond once wrapped to a negative episode).
+    for beyond in ["9223372036854775807", "9223372036854775808", "18446744073709551615"] {
+        let (status, page) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?cursor={beyond}"))).await;
+        assert_eq!(status, 200, "{page}");
+        assert_eq!(page["log"], json!([]), "cursor {beyond}");
+        assert!(page["next_cursor"].is_null(), "cursor {beyond}: {page}");
+    }
     let (_, list) = get(&c, s.url("/v1/weights")).await;
     assert_eq!(list["weights"][0]["id"], weights_id);
 

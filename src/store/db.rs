@@ -9,7 +9,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::types::Json;
 use sqlx::{PgPool, Postgres, Sqlite, SqlitePool};
 
-pub(super) use super::sql::{args, Arg, Dialect, Notice, Sql};
+pub(super) use super::sql::{args, position, Arg, Dialect, Notice, Sql};
 use super::StoreError;
 
 /// Decodes from a column of either backend.

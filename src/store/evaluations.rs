@@ -3,7 +3,7 @@
 use crate::domain::UnitId;
 use serde_json::Value;
 
-use super::db::{args, Arg, Db, DbRow, Dialect, Sql, Tx};
+use super::db::{args, position, Arg, Db, DbRow, Dialect, Sql, Tx};
 use super::writes::{count_episodes, insert_episodes, leased, mark_succeeded, raise_progress, set_progress, Lease};
 use super::{Store, StoreError};
 use crate::domain::params::EvaluateParams;
@@ -259,7 +259,7 @@ impl Store {
         method: Method,
     ) -> Result<bool, StoreError> {
         let sql = "SELECT 1 AS found FROM episodes WHERE evaluation_id = $1 AND idx = $2 AND method = $3";
-        Ok(self.db.fetch_optional(sql, args![evaluation_id.0, index as i64, method.as_str()]).await?.is_some())
+        Ok(self.db.fetch_optional(sql, args![evaluation_id.0, position(index), method.as_str()]).await?.is_some())
     }
 
     /// Stored episodes with index in `from..to`, in the order the engine folds them (for
@@ -272,7 +272,7 @@ impl Store {
     ) -> Result<Vec<EpisodeRecord>, StoreError> {
         let sql = "SELECT idx, method, outcome, stages, final_time, decision_ns FROM episodes \
                    WHERE evaluation_id = $1 AND idx >= $2 AND idx < $3 ORDER BY idx, method";
-        let rows = self.db.fetch_all(sql, args![evaluation_id.0, from as i64, to as i64]).await?;
+        let rows = self.db.fetch_all(sql, args![evaluation_id.0, position(from), position(to)]).await?;
         rows.iter().map(episode_from_row).collect()
     }
 

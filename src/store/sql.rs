@@ -96,6 +96,13 @@ impl Arg {
     }
 }
 
+/// A position (an episode's index or number) as a bound value. Positions are stored as signed
+/// 64-bit integers, so one past `i64::MAX` is past every stored one: it saturates there rather
+/// than wrapping to a negative position that every row is past.
+pub(super) fn position(v: u64) -> i64 {
+    i64::try_from(v).unwrap_or(i64::MAX)
+}
+
 /// `args![a, b, ...]`: the bound values of a query, in `$1, $2, ...` order.
 macro_rules! args {
     ($($value:expr),* $(,)?) => { vec![$($crate::store::sql::Arg::from($value)),*] };

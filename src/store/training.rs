@@ -6,7 +6,7 @@ use crate::domain::UnitId;
 use serde::Serialize;
 use serde_json::Value;
 
-use super::db::{args, Arg, Db, DbRow, Dialect, Tx};
+use super::db::{args, position, Arg, Db, DbRow, Dialect, Tx};
 use super::writes::{lease_cleared, leased, mark_done, mark_succeeded, set_progress, Lease};
 use super::{Store, StoreError};
 use crate::domain::{JobId, WeightsId};
@@ -269,7 +269,7 @@ impl Store {
     ) -> Result<Vec<EpisodeLog>, StoreError> {
         let sql = "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3, loss FROM training_log \
                    WHERE job_id = $1 AND run = $2 AND episode >= $3 ORDER BY episode LIMIT $4";
-        let rows = self.db.fetch_all(sql, args![job_id.0, i64::from(run), from as i64, i64::from(limit)]).await?;
+        let rows = self.db.fetch_all(sql, args![job_id.0, i64::from(run), position(from), i64::from(limit)]).await?;
         rows.iter()
             .map(|r| {
                 Ok(EpisodeLog {
