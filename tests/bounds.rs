@@ -217,3 +217,25 @@ impl PgRelayed {
         ServerProcess::start_on_url(&self.0, log, &["--api-only"], &[])
     }
 }
+
+/// A refusal quotes a huge or tiny number in exponent form, never as hundreds of digits.
+#[tokio::test(flavor = "multi_thread")]
+async fn refusals_quote_huge_numbers_briefly() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--api-only"], &[]);
+    let c = client();
+    let cases = [
+        (json!({"kind": "train", "params": {"alpha": 1e308}}), "alpha", "1e308"),
+        (json!({"kind": "train", "params": {"gamma": -1e300}}), "gamma", "-1e300"),
+        (json!({"kind": "train", "params": {"beta": 0.5, "beta_final": 0.75}}), "beta_final", "0.75"),
+        (json!({"kind": "evaluate", "params": {"grid": 1e200}}), "grid", "1e200"),
+        (json!({"kind": "train", "params": {"reward_clip": -1e250}}), "reward_clip", "-1e250"),
+    ];
+    for (request, field, quoted) in cases {
+        let (status, error) = post(&c, s.url("/v1/jobs"), &request).await;
+        assert_eq!(status, 422, "{request}: {error}");
+        assert_eq!(error["error"]["field"], field, "{error}");
+        let message = error["error"]["message"].as_str().unwrap();
+        assert!(message.contains(quoted) && message.len() < 120, "{field}: {message}");
+    }
+}

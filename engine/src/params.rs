@@ -56,16 +56,30 @@ pub fn within(field: &'static str, value: f64, bounds: Bounds) -> Result<f64, Pa
     if (bounds.min..=bounds.max).contains(&value) {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be a number in [{:e}, {:e}], got {value}", bounds.min, bounds.max)))
+        Err(ParamError::new(
+            field,
+            format!("must be a number in [{:e}, {:e}], got {}", bounds.min, bounds.max, shown(value)),
+        ))
     }
 }
 
 /// Check that `value` lies in the closed unit interval.
+/// A number as an error message quotes it: as written when short, else in exponent form (so
+/// `1e308` is not quoted back as 309 digits).
+pub fn shown(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 pub fn unit_interval(field: &'static str, value: f64) -> Result<f64, ParamError> {
     if (0.0..=1.0).contains(&value) {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be in [0, 1], got {value}")))
+        Err(ParamError::new(field, format!("must be in [0, 1], got {}", shown(value))))
     }
 }
 
@@ -183,7 +197,11 @@ impl GameSpec {
         if dt > max_time {
             return Err(ParamError::new(
                 "dt",
-                format!("must not exceed max_time ({max_time}): the game would overrun its time bound, got {dt}"),
+                format!(
+                    "must not exceed max_time ({}): the game would overrun its time bound, got {}",
+                    shown(max_time),
+                    shown(dt)
+                ),
             ));
         }
         let stages = (max_time / dt).ceil();

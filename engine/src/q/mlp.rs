@@ -164,7 +164,10 @@ impl Mlp {
         }
         check_hidden(&sizes[1..sizes.len() - 1]).map_err(|e| ParamError::new("q.layers", e.message))?;
         if let Some(v) = params.iter().find(|v| !v.is_finite()) {
-            return Err(ParamError::new("q.layers", format!("every weight must be a finite number, got {v}")));
+            return Err(ParamError::new(
+                "q.layers",
+                format!("every weight must be a finite number, got {}", crate::params::shown(*v)),
+            ));
         }
         Ok(Mlp { sizes, activation, params })
     }

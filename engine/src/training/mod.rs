@@ -23,7 +23,7 @@ pub use trainer::{train, Trainer};
 use serde::{Deserialize, Serialize};
 
 use super::dynamics::Outcome;
-use super::params::{unit_interval, Game, GameSpec, ParamError};
+use super::params::{shown, unit_interval, Game, GameSpec, ParamError};
 use super::q::QWeights;
 use super::q::{Activation, QModel};
 use options::is_default;
@@ -127,11 +127,14 @@ impl TrainingSpec {
         if self.beta_final > self.beta {
             return Err(ParamError::new(
                 "beta_final",
-                format!("must not exceed beta ({}), got {}", self.beta, self.beta_final),
+                format!("must not exceed beta ({}), got {}", shown(self.beta), shown(self.beta_final)),
             ));
         }
         if !(0.0..=TOL_LIMIT).contains(&self.tol) {
-            return Err(ParamError::new("tol", format!("must be a number in [0, {TOL_LIMIT:e}], got {}", self.tol)));
+            return Err(ParamError::new(
+                "tol",
+                format!("must be a number in [0, {TOL_LIMIT:e}], got {}", shown(self.tol)),
+            ));
         }
         if self.episodes == 0 || self.episodes > MAX_TRAINING_EPISODES {
             return Err(ParamError::new(

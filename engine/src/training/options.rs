@@ -157,7 +157,10 @@ impl TrainingSpec {
         }
         if let Some(c) = self.reward_clip {
             if !(c.is_finite() && c > 0.0) {
-                return Err(ParamError::new("reward_clip", format!("must be a positive number, got {c}")));
+                return Err(ParamError::new(
+                    "reward_clip",
+                    format!("must be a positive number, got {}", crate::params::shown(c)),
+                ));
             }
         }
         Ok(network)
