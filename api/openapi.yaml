@@ -320,7 +320,7 @@ paths:
         - { $ref: "#/components/parameters/id" }
         - name: method
           in: query
-          description: The methods whose columns to include, comma-separated, in this order (default every method the evaluation ran)
+          description: The methods whose columns to include, comma-separated, in this order, each at most once (default every method the evaluation ran)
           schema: { type: string, example: "m1,m3" }
         - name: outcome
           in: query

@@ -120,6 +120,11 @@ async fn exports(db: &TestDb) {
     assert!(!expected.is_empty());
     assert_eq!(narrow.len(), expected.len());
     assert!(narrow.iter().zip(&expected).all(|(a, b)| a["index"] == b["index"] && a["m1_stages"] == b["m1_stages"]));
+    // A method named twice is refused (the CSV would hold two columns of one name).
+    let (status, error) = get(&c, s.url(&format!("/v1/evaluations/{id}/episodes.csv?method=m2,m3,m2"))).await;
+    assert_eq!(status, 422, "{error}");
+    assert_eq!(error["error"]["field"], "method");
+    assert!(error["error"]["message"].as_str().unwrap().contains("m2 is listed more than once"), "{error}");
     let (_, text, _) =
         get_text(&c, s.url(&format!("/v1/evaluations/{id}/episodes.csv?method=m2&outcome=reached"))).await;
     let reached = evaluation["methods"]["m2"]["reached"]["count"].as_u64().unwrap();

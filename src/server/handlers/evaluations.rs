@@ -129,9 +129,11 @@ pub async fn episodes_csv(
                 if !e.methods.contains(&m) {
                     return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)));
                 }
-                if !methods.contains(&m) {
-                    methods.push(m);
+                // A column twice would be a CSV no reader can address by name.
+                if methods.contains(&m) {
+                    return Err(ApiError::invalid("method", format!("{m} is listed more than once")));
                 }
+                methods.push(m);
             }
             methods
         }

@@ -22,7 +22,10 @@ use crate::server::AppState;
 pub const MAX_COMPARED: usize = 8;
 
 /// A comma-separated list of ids from the query, at most [`MAX_COMPARED`].
-fn id_list<T: std::str::FromStr>(q: &mut QueryParams, key: &str) -> Result<Vec<T>, ApiError>
+fn id_list<T: std::str::FromStr + PartialEq + std::fmt::Display>(
+    q: &mut QueryParams,
+    key: &str,
+) -> Result<Vec<T>, ApiError>
 where
     T::Err: std::fmt::Display,
 {
@@ -32,6 +35,9 @@ where
         .filter(|s| !s.trim().is_empty())
         .map(|s| s.trim().parse::<T>().map_err(|e| ApiError::invalid(key, format!("'{s}': {e}"))))
         .collect::<Result<Vec<_>, _>>()?;
+    if let Some(twice) = ids.iter().enumerate().find_map(|(i, id)| ids[..i].contains(id).then_some(id)) {
+        return Err(ApiError::invalid(key, format!("{twice} is listed more than once")));
+    }
     if ids.len() > MAX_COMPARED {
         return Err(ApiError::invalid(key, format!("at most {MAX_COMPARED} runs compare at once, got {}", ids.len())));
     }
