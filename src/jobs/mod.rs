@@ -249,8 +249,9 @@ impl JobRunner {
                         .weights(id)
                         .await?
                         .ok_or_else(|| ParamError::new("weights_ids", format!("no weights with id {id}")))?;
-                    stored.push((id, record.model(), record.train_seed()));
-                    speeds.push((id, record.training().ok().map(|t| t.game.evader_speed)));
+                    let training = record.training().ok();
+                    stored.push((id, record.model(), training.as_ref().map(|t| t.seed)));
+                    speeds.push((id, training.map(|t| t.game.evader_speed)));
                 }
                 let mut params = input.resolve(&stored, cap)?;
                 params.note_trained_speeds(&speeds);

@@ -49,11 +49,6 @@ impl WeightsRecord {
         serde_json::from_value(self.params.clone())
             .map_err(|e| StoreError::Corrupt(format!("weights {}: training parameters: {e}", self.id)))
     }
-
-    /// The training seed in its parameters.
-    pub fn train_seed(&self) -> Option<u64> {
-        self.training().ok().map(|t| t.seed)
-    }
 }
 
 fn weights_columns(d: &Dialect) -> String {
