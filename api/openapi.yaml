@@ -184,6 +184,7 @@ paths:
       summary: One weight vector with its training parameters and log summary
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "500": { description: "The stored row cannot be read back (written by an older version); code `unreadable`, the message names the row. The listing leaves such a row out.", content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } } }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The weights, content: { application/json: { schema: { $ref: "#/components/schemas/Weights" } } } }
@@ -779,7 +780,7 @@ components:
           required: [code, message, field]
           additionalProperties: false
           properties:
-            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal] }
+            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal, unreadable] }
             message: { type: string }
             field: { type: [string, "null"] }
     Method: { type: string, enum: [m1, m2, m3, seek] }

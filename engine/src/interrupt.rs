@@ -19,6 +19,13 @@ pub fn unless_stopped<R>(stop: &AtomicBool, work: impl FnOnce() -> R) -> Option<
     (!stop.load(Ordering::Relaxed)).then_some(result)
 }
 
+/// Run `work` on this thread with `stop` watched inside it, keeping its result whatever the
+/// flag says: for work that leaves itself whole when it sees the stop (a training rolls an
+/// interrupted episode back).
+pub fn watched<R>(stop: &AtomicBool, work: impl FnOnce() -> R) -> R {
+    STOP.set(stop, work)
+}
+
 /// Whether the computation running on this thread should stop now (false outside
 /// [`unless_stopped`]).
 pub fn requested() -> bool {

@@ -17,6 +17,7 @@ use std::io::IsTerminal;
 use std::path::Path;
 
 use pegq::engine::params::ParamError;
+use pegq::engine::training::TrainingError;
 use pegq::jobs::Threads;
 use pegq::lab::files::FileError;
 
@@ -31,6 +32,16 @@ pub enum Failure {
 impl From<ParamError> for Failure {
     fn from(e: ParamError) -> Self {
         Failure::Usage(format!("--{}: {}", e.field.replace('_', "-"), e.message))
+    }
+}
+
+/// A diverged run is not bad input (its parameters were valid): a runtime failure, exit 1.
+impl From<TrainingError> for Failure {
+    fn from(e: TrainingError) -> Self {
+        match e {
+            TrainingError::Params(e) => e.into(),
+            other => Failure::Runtime(other.to_string()),
+        }
     }
 }
 

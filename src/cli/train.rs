@@ -27,6 +27,8 @@ pub struct TrainArgs {
 
 pub fn run(args: TrainArgs) -> Result<(), Failure> {
     let spec = args.training.resolve(u64::MAX)?.spec().clone();
+    // The check below creates the file; a run that fails must not leave it behind, empty.
+    let created = args.out.as_ref().filter(|path| !path.exists());
     if let Some(path) = &args.out {
         writable(path, "--out")?;
     }
@@ -35,6 +37,11 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         if log.episode % 50 == 0 {
             let total = spec.episodes.max(log.episode + 1);
             progress.set_with(log.episode + 1, total, "train", Some(format!("|delta w| {:.1e}", log.delta_w)));
+        }
+    })
+    .inspect_err(|_| {
+        if let Some(path) = created {
+            let _ = std::fs::remove_file(path);
         }
     })?;
     progress.finish();

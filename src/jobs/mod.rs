@@ -40,6 +40,9 @@ pub enum JobError {
     Params(String),
     #[error("the engine stopped unexpectedly: {0}")]
     Engine(String),
+    /// A training left the finite range: nothing of it past its last finite episode is kept.
+    #[error(transparent)]
+    Diverged(#[from] crate::engine::training::Diverged),
 }
 
 /// Why a submission was refused.

@@ -2,7 +2,6 @@
 //! the pool, store it (marking its unit done), and read back every run's weights. The study
 //! kind (its holder) and units (a helper's run) both sit on this.
 
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -10,9 +9,10 @@ use super::{Inner, JobError, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::study::{M1Run, RunModel, StudyParams};
 use crate::domain::{UnitId, WeightsId};
+use crate::engine::interrupt;
 use crate::engine::q::QModel;
 use crate::engine::q::QWeights;
-use crate::engine::training::{EpisodeLog, Trainer, TrainingSummary};
+use crate::engine::training::{EpisodeCut, EpisodeLog, Trainer, TrainingSummary};
 use crate::store::{Job, Lease, NewWeights, Store, StoreError};
 
 /// Each M-1 run's weights, with the id of the stored vector.
@@ -46,21 +46,23 @@ pub(super) async fn train_run(
     inner
         .blocking(move |inner| {
             inner.on_pool(|| {
-                let started = Instant::now();
-                let mut trainer = Trainer::new(&spec)?;
-                let mut log = Vec::new();
-                while !trainer.is_done() {
-                    if handles.stop.load(Ordering::Relaxed) {
-                        return Ok::<_, crate::engine::params::ParamError>(None);
+                interrupt::watched(&handles.stop, || {
+                    let started = Instant::now();
+                    let mut trainer = Trainer::new(&spec).map_err(|e| JobError::Params(e.to_string()))?;
+                    let mut log = Vec::new();
+                    while !trainer.is_done() {
+                        match trainer.train_episode() {
+                            Ok(entry) => log.push(entry),
+                            Err(EpisodeCut::Stopped) => return Ok(None),
+                            Err(EpisodeCut::Diverged(diverged)) => return Err(JobError::Diverged(diverged)),
+                        }
+                        report(trainer.state().episodes_done.min(spec.episodes));
                     }
-                    log.push(trainer.train_episode());
-                    report(trainer.state().episodes_done.min(spec.episodes));
-                }
-                Ok(Some(TrainedRun { trainer, log, seconds: started.elapsed().as_secs_f64() }))
+                    Ok(Some(TrainedRun { trainer, log, seconds: started.elapsed().as_secs_f64() }))
+                })
             })
         })
         .await?
-        .map_err(|e| JobError::Params(e.to_string()))
 }
 
 /// Store a trained run under `lease` (marking its unit done), with the job's progress after

@@ -10,7 +10,8 @@ use super::pipeline::EngineStream;
 use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::JobId;
-use crate::engine::training::{EpisodeLog, Trainer, TrainerState, TrainingSummary};
+use crate::engine::interrupt;
+use crate::engine::training::{Diverged, EpisodeCut, EpisodeLog, Trainer, TrainerState, TrainingSummary};
 use crate::store::{NewWeights, Store, StoreError};
 
 /// Training episodes stored per transaction (at most; a slow run flushes every half second).
@@ -75,31 +76,45 @@ async fn resume(ctx: &JobContext, params: &TrainParams) -> Result<(Trainer, f64)
 /// Training is sequential: it runs on the pool a slice at a time (at most
 /// TRAINING_FLUSH_EPISODES episodes or TRAINING_FLUSH_INTERVAL), and each slice is sent to be
 /// stored, with the trainer state after it when a checkpoint is due (see `checkpoint_due`):
-/// the state a resumed run starts from.
+/// the state a resumed run starts from. The stop flag is heard inside an episode, which is
+/// then rolled back (the run stands at its last finished episode); a run that diverges stops
+/// there too, with its reason.
 fn train_slices(
     mut trainer: Trainer,
     mut seconds: f64,
     inner: &Inner,
     handles: &RunningJob,
     sender: &mpsc::Sender<Slice>,
-) -> (Trainer, f64) {
+) -> (Trainer, f64, Option<Diverged>) {
     let mut last_checkpoint = Instant::now();
     loop {
         let slice = Instant::now();
-        let logs = inner.on_pool(|| {
-            let started = Instant::now();
-            let mut logs = Vec::new();
-            while !trainer.is_done()
-                && !handles.stop.load(Ordering::Relaxed)
-                && logs.len() < TRAINING_FLUSH_EPISODES
-                && started.elapsed() < TRAINING_FLUSH_INTERVAL
-            {
-                logs.push(trainer.train_episode());
-                handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
-            }
-            logs
+        let (logs, diverged) = inner.on_pool(|| {
+            interrupt::watched(&handles.stop, || {
+                let started = Instant::now();
+                let mut logs = Vec::new();
+                while !trainer.is_done()
+                    && logs.len() < TRAINING_FLUSH_EPISODES
+                    && started.elapsed() < TRAINING_FLUSH_INTERVAL
+                {
+                    match trainer.train_episode() {
+                        Ok(log) => logs.push(log),
+                        Err(EpisodeCut::Stopped) => break,
+                        Err(EpisodeCut::Diverged(diverged)) => return (logs, Some(diverged)),
+                    }
+                    handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
+                }
+                (logs, None)
+            })
         });
         seconds += slice.elapsed().as_secs_f64();
+        if diverged.is_some() {
+            // The finite episodes before it are logged; the job fails with the reason.
+            if !logs.is_empty() {
+                let _ = sender.blocking_send((logs, None));
+            }
+            return (trainer, seconds, diverged);
+        }
         let stopping = trainer.is_done() || handles.stop.load(Ordering::Relaxed);
         let state = checkpoint_due(&trainer, last_checkpoint.elapsed(), stopping)
             .then(|| Checkpoint { state: trainer.state().clone(), seconds });
@@ -107,7 +122,7 @@ fn train_slices(
             last_checkpoint = Instant::now();
         }
         if (!logs.is_empty() && sender.blocking_send((logs, state)).is_err()) || stopping {
-            return (trainer, seconds);
+            return (trainer, seconds, None);
         }
     }
 }
@@ -128,7 +143,10 @@ impl JobWork for TrainParams {
             }
             ctx.inner.count_episodes(logs.len() as u64);
         }
-        let (trainer, seconds) = stream.finish(write_error).await?;
+        let (trainer, seconds, diverged) = stream.finish(write_error).await?;
+        if let Some(diverged) = diverged {
+            return Err(JobError::Diverged(diverged));
+        }
         let end = if trainer.is_done() { JobEnd::Completed } else { ctx.end_of_stopped_run() };
         if trainer.state().last_delta_w.is_none() || matches!(end, JobEnd::Interrupted) {
             // Stopped before its first episode (nothing learned to keep), or to go on later.

@@ -181,7 +181,7 @@ pub fn learner_timings(spec: &BenchSpec) -> Result<Vec<LearnerTiming>, ParamErro
             ..TrainingSpec::paper()
         };
         let started = Instant::now();
-        let result = train(&training, |_| {})?;
+        let result = train(&training, |_| {}).map_err(super::training_failed)?;
         let training_s = started.elapsed().as_secs_f64();
         let model = result.q.unwrap_or_else(|| result.w.into());
         let (decision_median_us, decision_p90_us) = time_decisions(&evaluator, &states, Method::M1, &model, spec.seed)?;

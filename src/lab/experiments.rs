@@ -174,7 +174,7 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
 
     let trained = (0..spec.train_seeds)
         .into_par_iter()
-        .map(|k| train(&training(spec.seed + k), |_| {}))
+        .map(|k| train(&training(spec.seed + k), |_| {}).map_err(super::training_failed))
         .collect::<Result<Vec<_>, _>>()?;
     let m1_runs = trained
         .into_iter()
@@ -316,7 +316,7 @@ pub fn run_study(
         .map(|run| match run {
             StudyRun::Trained { params, .. } => {
                 let started = std::time::Instant::now();
-                let result = train(params.spec(), |_| {})?;
+                let result = train(params.spec(), |_| {}).map_err(super::training_failed)?;
                 let cost = RunCost {
                     episodes: result.episodes,
                     seconds: Some(started.elapsed().as_secs_f64()),

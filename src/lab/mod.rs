@@ -7,3 +7,15 @@ pub mod bench;
 pub mod experiments;
 pub mod files;
 pub mod report;
+
+use crate::engine::params::ParamError;
+use crate::engine::training::TrainingError;
+
+/// A run the lab trains that fails is reported as its training's error (a divergence names
+/// its episode).
+pub(crate) fn training_failed(e: TrainingError) -> ParamError {
+    match e {
+        TrainingError::Params(e) => e,
+        other => ParamError::new("train", other.to_string()),
+    }
+}

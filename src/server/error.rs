@@ -93,6 +93,16 @@ impl From<StoreError> for ApiError {
             tracing::warn!(error = %e, "the database does not answer");
             return ApiError::unavailable("the database does not answer; try again later");
         }
+        if let StoreError::Corrupt(what) = &e {
+            // A row this version cannot read (stored by an older one): say which, so that the
+            // fault is this resource's alone.
+            tracing::error!(error = %e, "a stored row cannot be read");
+            return Self::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                "unreadable",
+                format!("a stored value cannot be read back: {what}"),
+            );
+        }
         ApiError::internal(e)
     }
 }

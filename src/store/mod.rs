@@ -56,6 +56,10 @@ pub enum StoreError {
     Corrupt(String),
     #[error("{0}")]
     Unsupported(String),
+    /// A write that would store NaN or an infinity (which PostgreSQL's JSON turns into null
+    /// and no reader takes back): refused whole, so nothing of it is stored.
+    #[error("refused to store a number that is not finite: {0}")]
+    NotFinite(String),
     #[error("job {0}: this worker's lease expired and another worker holds the job now")]
     LeaseLost(JobId),
 }

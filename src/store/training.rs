@@ -96,7 +96,31 @@ pub struct NewWeights<'a> {
     pub summary: &'a Value,
 }
 
+/// Refuse a log entry with a number that is not finite (the engine stops a diverging run
+/// before it logs one: this guards every other way in).
+fn finite_log(job_id: JobId, log: &EpisodeLog) -> Result<(), StoreError> {
+    let numbers = [log.episode_return, log.delta_w, log.loss.unwrap_or(0.0)];
+    let weights = log.weights.unwrap_or_default();
+    if numbers.iter().chain(&weights).all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(StoreError::NotFinite(format!("job {job_id}, training episode {}", log.episode)))
+    }
+}
+
+fn finite_weights(job_id: JobId, w: &NewWeights<'_>) -> Result<(), StoreError> {
+    let model = w.q.map_or(&[][..], |q| q.q.params());
+    let scaler = w.q.and_then(|q| q.scaler.as_ref()).map_or(vec![], |s| [s.mean, s.m2].concat());
+    let numbers = [w.last_delta_w, w.seconds].into_iter().chain(w.w).chain(model.iter().copied()).chain(scaler);
+    if numbers.into_iter().all(f64::is_finite) {
+        Ok(())
+    } else {
+        Err(StoreError::NotFinite(format!("the weights of job {job_id}, run {}", w.run)))
+    }
+}
+
 async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -> Result<(), StoreError> {
+    logs.iter().try_for_each(|log| finite_log(job_id, log))?;
     let columns = ["job_id", "run", "episode", "outcome", "stages", "ret", "delta_w", "w0", "w1", "w2", "w3", "loss"];
     tx.insert_rows("training_log", &columns, logs, |log| {
         let w = log.weights.map_or([None; 4], |w| w.map(Some));
@@ -119,6 +143,7 @@ async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -
 }
 
 async fn insert_weights(tx: &mut Tx, db: &Db, job_id: JobId, w: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
+    finite_weights(job_id, w)?;
     let sql = format!(
         "INSERT INTO weights (job_id, run, w, q, params, converged, partial, episodes, last_delta_w, seconds, summary, \
          created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, {}) RETURNING id",
@@ -245,13 +270,24 @@ impl Store {
         rows.iter().map(weights_from_row).collect()
     }
 
-    pub async fn weights_list(&self, limit: u32, before: Option<WeightsId>) -> Result<Vec<WeightsRecord>, StoreError> {
+    /// A page of weights, newest first. A row that cannot be read back (stored by an older
+    /// version) is its id and why, so that it spoils only itself.
+    pub async fn weights_list(
+        &self,
+        limit: u32,
+        before: Option<WeightsId>,
+    ) -> Result<Vec<Result<WeightsRecord, (WeightsId, StoreError)>>, StoreError> {
         let sql = format!(
             "SELECT {} FROM weights WHERE id < $1 ORDER BY id DESC LIMIT $2",
             weights_columns(self.db.dialect())
         );
         let rows = self.db.fetch_all(&sql, args![before.map_or(i64::MAX, |b| b.0), i64::from(limit)]).await?;
-        rows.iter().map(weights_from_row).collect()
+        rows.iter()
+            .map(|row| {
+                let id = WeightsId(row.get("id")?);
+                Ok(weights_from_row(row).map_err(|e| (id, e)))
+            })
+            .collect()
     }
 
     /// Training log of one run of a job, from episode `from`.

@@ -151,6 +151,37 @@ impl TestDb {
         Some(TestDb::Postgres(PgTestDb::fresh().await?, tempfile::tempdir().unwrap()))
     }
 
+    /// A query's one integer, on either backend.
+    #[allow(dead_code)]
+    pub async fn scalar(&self, sql: &str) -> i64 {
+        use sqlx::Connection;
+        match self {
+            TestDb::Sqlite(dir) => {
+                let url = format!("sqlite://{}", dir.path().join("pegq.db").display());
+                let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
+                sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
+            }
+            TestDb::Postgres(pg, _) => pg.scalar(sql).await,
+        }
+    }
+
+    /// Run a statement directly on the database (to plant what an older version stored).
+    #[allow(dead_code)]
+    pub async fn execute(&self, sql: &str) {
+        use sqlx::Connection;
+        match self {
+            TestDb::Sqlite(dir) => {
+                let url = format!("sqlite://{}", dir.path().join("pegq.db").display());
+                let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
+                sqlx::query(sql).execute(&mut conn).await.unwrap();
+            }
+            TestDb::Postgres(pg, _) => {
+                let mut conn = sqlx::PgConnection::connect(&pg.url).await.unwrap();
+                sqlx::query(sql).execute(&mut conn).await.unwrap();
+            }
+        }
+    }
+
     /// Start a server on this database.
     pub fn start(&self, args: &[&str], env: &[(&str, &str)]) -> ServerProcess {
         match self {

@@ -8,12 +8,12 @@ use serde::{Deserialize, Serialize};
 
 use super::options::{InputScaling, Optimizer};
 use super::reward::{reward, stage_value};
-use super::{CheckedTraining, EpisodeLog, QShape, TrainingSpec};
+use super::{CheckedTraining, Diverged, EpisodeCut, EpisodeLog, QShape, TrainingSpec};
 use crate::dynamics::Outcome;
 use crate::episode::InitialConditions;
 use crate::geometry::Vec2;
 use crate::learning_state::{stage_features, FeatureScratch, StageFeatures};
-use crate::params::{Game, ParamError};
+use crate::params::{Game, ParamError, WEIGHT_LIMIT};
 use crate::pursuit::{pursuer_inputs, PursuitPolicy};
 use crate::q::QWeights;
 use crate::q::{best_action, Mlp, MlpScratch, QFunction, QModel, Scaler};
@@ -48,6 +48,31 @@ impl LearnerState {
     pub fn papers(weights: [f64; 4]) -> Self {
         LearnerState { online: weights.to_vec(), target: None, adam: None, scaler: None, replay: None, updates: 0 }
     }
+
+    /// Everything but the replay buffer (which an episode's undo log restores instead: it may
+    /// hold a million transitions).
+    pub(super) fn without_replay(&self) -> Self {
+        LearnerState {
+            online: self.online.clone(),
+            target: self.target.clone(),
+            adam: self.adam.clone(),
+            scaler: self.scaler.clone(),
+            replay: None,
+            updates: self.updates,
+        }
+    }
+
+    /// Why these numbers cannot be a learner's state, if they cannot: a parameter outside
+    /// [-WEIGHT_LIMIT, WEIGHT_LIMIT], or anything non-finite.
+    fn unfit(&self) -> Option<String> {
+        let in_range = |p: &f64| p.abs() <= WEIGHT_LIMIT;
+        if !self.online.iter().chain(self.target.iter().flatten()).all(in_range) {
+            return Some(format!("a parameter of the Q-function left [-{WEIGHT_LIMIT:e}, {WEIGHT_LIMIT:e}]"));
+        }
+        let adam_finite = self.adam.as_ref().is_none_or(|a| a.m.iter().chain(&a.v).all(|x| x.is_finite()));
+        let scaler_finite = self.scaler.as_ref().is_none_or(|s| s.mean.iter().chain(&s.m2).all(|x| x.is_finite()));
+        (!adam_finite || !scaler_finite).then(|| "the optimizer's or the scaler's moments are not finite".into())
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -74,6 +99,13 @@ pub struct Transition {
     pub next: Option<[[f64; 4]; 8]>,
 }
 
+/// Why a stage was cut short (the episode's [`EpisodeCut`] without its number).
+#[derive(Debug)]
+enum Cut {
+    Stopped,
+    Diverged(&'static str),
+}
+
 fn all_zetas(features: &StageFeatures) -> [[f64; 4]; 8] {
     std::array::from_fn(|k| features.zeta(k / 4, k % 4))
 }
@@ -87,6 +119,9 @@ pub(super) struct Learner {
     scratch: MlpScratch,
     gradient: Vec<f64>,
     step: Vec<f64>,
+    /// What this episode did to the replay buffer, to undo it if the episode is cut: (slot,
+    /// the transition it held, None for a slot that was pushed).
+    replay_undo: Vec<(usize, Option<Transition>)>,
 }
 
 impl Learner {
@@ -157,7 +192,32 @@ impl Learner {
             scratch: MlpScratch::default(),
             gradient: vec![0.0; count],
             step: vec![0.0; count],
+            replay_undo: Vec::new(),
         })
+    }
+
+    /// Put the learner and `st` back as they were before the episode in which `st` was
+    /// `before` (everything but the replay buffer, which the episode's undo log restores).
+    pub(super) fn roll_back(&mut self, st: &mut LearnerState, before: LearnerState) {
+        if let Some(buffer) = &mut st.replay {
+            for (slot, old) in self.replay_undo.drain(..).rev() {
+                match old {
+                    None => {
+                        buffer.transitions.pop();
+                    }
+                    Some(old) => {
+                        buffer.transitions[slot] = old;
+                        buffer.next = slot;
+                    }
+                }
+            }
+        }
+        *st = LearnerState { replay: st.replay.take(), ..before };
+        self.model.q.params_mut().copy_from_slice(&st.online);
+        if let (Some(target), Some(saved)) = (&mut self.target, &st.target) {
+            target.params_mut().copy_from_slice(saved);
+        }
+        self.model.scaler = st.scaler.clone();
     }
 
     /// The model as it plays now (its scaler frozen where it stands).
@@ -189,7 +249,10 @@ impl Learner {
                 *entry = q.value(&x, &mut self.scratch);
             }
         }
-        if self.model.pursuers_in_env {
+        if !m.iter().flatten().all(|v| v.is_finite()) {
+            // Not a game to solve: the TD error it feeds reads as diverged.
+            f64::NAN
+        } else if self.model.pursuers_in_env {
             m[0][best_action(&m[0])]
         } else {
             stage_value(&m, &solve_2xn(&m).col_strategy)
@@ -208,7 +271,8 @@ impl Learner {
     }
 
     /// Learn from the transition just played (or from a replayed batch including it), at
-    /// learning rate `alpha`. Returns the loss of the update.
+    /// learning rate `alpha`. Returns the loss of the update; cut when the stop flag is seen
+    /// inside a replayed batch (one may take seconds) or a TD error is not finite.
     fn update(
         &mut self,
         spec: &TrainingSpec,
@@ -216,7 +280,7 @@ impl Learner {
         transition: Transition,
         alpha: f64,
         rng: &mut EngineRng,
-    ) -> f64 {
+    ) -> Result<f64, Cut> {
         let mut loss = 0.0;
         // Online: the step is `scale` grad Q, applied as alpha scale g (the paper's order of
         // operations); replayed: the mean of the batch's steps.
@@ -225,15 +289,26 @@ impl Learner {
         match (spec.replay, st.replay.take()) {
             (Some(replay), Some(mut buffer)) => {
                 if buffer.transitions.len() < replay.capacity {
+                    self.replay_undo.push((buffer.transitions.len(), None));
                     buffer.transitions.push(transition);
                 } else {
-                    buffer.transitions[buffer.next] = transition;
+                    let old = std::mem::replace(&mut buffer.transitions[buffer.next], transition);
+                    self.replay_undo.push((buffer.next, Some(old)));
                     buffer.next = (buffer.next + 1) % replay.capacity;
                 }
                 let batch = replay.batch.min(buffer.transitions.len());
+                let mut cut = None;
                 for _ in 0..batch {
+                    if crate::interrupt::requested() {
+                        cut = Some(Cut::Stopped);
+                        break;
+                    }
                     let t = &buffer.transitions[rng.random_range(0..buffer.transitions.len())];
                     let delta = self.td_error(&t.zeta, t.reward, t.next.as_ref(), spec.gamma);
+                    if !delta.is_finite() {
+                        cut = Some(Cut::Diverged("a TD error is not finite"));
+                        break;
+                    }
                     loss += spec.loss.of(delta) / batch as f64;
                     let scale = spec.loss.step(delta) / batch as f64;
                     for (s, g) in self.step.iter_mut().zip(&self.gradient) {
@@ -241,9 +316,15 @@ impl Learner {
                     }
                 }
                 st.replay = Some(buffer);
+                if let Some(cut) = cut {
+                    return Err(cut);
+                }
             }
             _ => {
                 let delta = self.td_error(&transition.zeta, transition.reward, transition.next.as_ref(), spec.gamma);
+                if !delta.is_finite() {
+                    return Err(Cut::Diverged("a TD error is not finite"));
+                }
                 loss = spec.loss.of(delta);
                 let scale = spec.loss.step(delta);
                 online_scale = Some(scale);
@@ -284,7 +365,10 @@ impl Learner {
             target.params_mut().copy_from_slice(self.model.q.params());
             st.target = Some(st.online.clone());
         }
-        loss
+        if !loss.is_finite() {
+            return Err(Cut::Diverged("the loss is not finite"));
+        }
+        Ok(loss)
     }
 
     /// Let a standardizing scaler see the stage's inputs (the rows the model reads), and
@@ -302,21 +386,25 @@ impl Learner {
     /// action at random), else play the stage game's equilibrium (or, with the pursuers in
     /// the environment, the evader's best action against the relay row). The draws come in
     /// this order: explore, then the evader's action, then the pursuers'.
-    fn choose(&mut self, features: &StageFeatures, beta: f64, rng: &mut EngineRng) -> (usize, usize) {
+    fn choose(&mut self, features: &StageFeatures, beta: f64, rng: &mut EngineRng) -> Result<(usize, usize), Cut> {
         let m = self.model.matrix(features, &mut self.scratch);
+        if !m.iter().flatten().all(|v| v.is_finite()) {
+            return Err(Cut::Diverged("a Q-value is not finite"));
+        }
         let explore = rng.random::<f64>() < beta;
         if self.model.pursuers_in_env {
             let action = if explore { rng.random_range(0..4) } else { best_action(&m[0]) };
-            (0, action)
+            Ok((0, action))
         } else {
             let solution = solve_2xn(&m);
             let action = if explore { rng.random_range(0..4) } else { sample_index(&solution.col_strategy, rng) };
-            (sample_index(&solution.row_strategy, rng), action)
+            Ok((sample_index(&solution.row_strategy, rng), action))
         }
     }
 
     /// Play and learn from training episode `n` at learning rate `alpha` and exploration
-    /// probability `beta`. Returns its log entry (|delta theta| as `delta_w`).
+    /// probability `beta`. Returns its log entry (|delta theta| as `delta_w`), or why it was cut
+    /// (then `st` and the learner are left mid-episode: [`Learner::roll_back`] them).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn episode(
         &mut self,
@@ -328,7 +416,12 @@ impl Learner {
         beta: f64,
         features_scratch: &mut FeatureScratch,
         inputs: &mut Vec<Vec2>,
-    ) -> EpisodeLog {
+    ) -> Result<EpisodeLog, EpisodeCut> {
+        self.replay_undo.clear();
+        let cut = |cut: Cut| match cut {
+            Cut::Stopped => EpisodeCut::Stopped,
+            Cut::Diverged(what) => EpisodeCut::Diverged(Diverged { episode: n, what: what.into() }),
+        };
         let init = InitialConditions::draw_with(game, &mut stream(spec.seed, n, Stream::TrainingEpisodes));
         let mut rng: EngineRng = stream(spec.seed, n, Stream::TrainingActions);
         let mut replay_rng: EngineRng = stream(spec.seed, n, Stream::TrainingReplay);
@@ -348,8 +441,12 @@ impl Learner {
             if let Some(outcome) = ended {
                 break outcome;
             }
+            // Heard once a stage: a network's stage takes milliseconds, a long episode minutes.
+            if crate::interrupt::requested() {
+                return Err(EpisodeCut::Stopped);
+            }
             self.observe(st, &features);
-            let (pursuer_action, evader_action) = self.choose(&features, beta, &mut rng);
+            let (pursuer_action, evader_action) = self.choose(&features, beta, &mut rng).map_err(cut)?;
             let zeta = features.zeta(pursuer_action, evader_action);
             let next_psi = features.next[pursuer_action][evader_action];
             pursuer_inputs(
@@ -374,21 +471,29 @@ impl Learner {
                     Some(all_zetas(&features))
                 }
             };
-            loss_sum += self.update(spec, st, Transition { zeta, reward: r, next }, alpha, &mut replay_rng);
+            loss_sum +=
+                self.update(spec, st, Transition { zeta, reward: r, next }, alpha, &mut replay_rng).map_err(cut)?;
             updates += 1;
             psi = next_psi;
             ended = outcome;
         };
+        if let Some(what) = st.unfit() {
+            return Err(EpisodeCut::Diverged(Diverged { episode: n, what }));
+        }
         let delta = st.online.iter().zip(&start).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
-        EpisodeLog {
+        let loss = if updates == 0 { 0.0 } else { loss_sum / f64::from(updates) };
+        if ![episode_return, delta, loss].iter().all(|x| x.is_finite()) {
+            return Err(cut(Cut::Diverged("the episode's return, |delta w| or mean loss is not finite")));
+        }
+        Ok(EpisodeLog {
             episode: n,
             outcome,
             stages: state.stage,
             episode_return,
             delta_w: delta,
             weights: self.linear_weights(),
-            loss: Some(if updates == 0 { 0.0 } else { loss_sum / f64::from(updates) }),
-        }
+            loss: Some(loss),
+        })
     }
 }
 
@@ -406,7 +511,8 @@ mod tests {
         let mut st = LearnerState::papers([1.0, 0.5, 0.25, 2.0]);
         let mut learner = Learner::resume(&spec, &st).unwrap();
         let transition = Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: Some([[0.0, 0.0, 0.0, 1.0]; 8]) };
-        let loss = learner.update(spec.spec(), &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay));
+        let loss =
+            learner.update(spec.spec(), &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay)).unwrap();
         assert!((loss - 0.5 * 0.05 * 0.05).abs() < 1e-15, "{loss}");
         let expected = [1.004, 0.502, 0.251, 2.003];
         for (a, b) in st.online.iter().zip(expected) {
@@ -416,13 +522,15 @@ mod tests {
         // An absorbing next stage has value 0: Delta = 0.5 - Q.
         let q = QWeights(learner.linear_weights().unwrap()).q(&[0.8, 0.4, 0.2, 0.6]);
         let before = st.online.clone();
-        learner.update(
-            spec.spec(),
-            &mut st,
-            Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: None },
-            0.1,
-            &mut stream(0, 0, Stream::TrainingReplay),
-        );
+        learner
+            .update(
+                spec.spec(),
+                &mut st,
+                Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: None },
+                0.1,
+                &mut stream(0, 0, Stream::TrainingReplay),
+            )
+            .unwrap();
         assert!((st.online[0] - (before[0] + 0.1 * (0.5 - q) * 0.8)).abs() < 1e-12);
     }
 

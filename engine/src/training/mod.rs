@@ -176,6 +176,40 @@ impl TrainingSpec {
     }
 }
 
+/// Why a training episode did not finish. Either way the run stands as it was after its last
+/// finished episode, so nothing of the cut episode is kept.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum EpisodeCut {
+    /// The stop flag ([`crate::interrupt`]) was seen inside the episode: a cancel or a
+    /// shutdown.
+    #[error("stopped")]
+    Stopped,
+    #[error(transparent)]
+    Diverged(#[from] Diverged),
+}
+
+/// A run whose numbers left the finite range, or the weights' documented range
+/// ([`crate::params::WEIGHT_LIMIT`]): it cannot go on, and nothing of the episode that diverged is kept.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("diverged at episode {episode}: {what}")]
+pub struct Diverged {
+    /// The 0-based episode that diverged (the run holds the episodes before it).
+    pub episode: u64,
+    pub what: String,
+}
+
+/// Why [`train`] could not train.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TrainingError {
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    #[error(transparent)]
+    Diverged(#[from] Diverged),
+    /// A stop flag its caller watched ([`crate::interrupt`]) was set.
+    #[error("stopped before the run finished")]
+    Stopped,
+}
+
 /// The shape of the Q-function a run learns.
 #[derive(Clone, Debug, PartialEq)]
 pub enum QShape {

@@ -1,6 +1,7 @@
 use std::ops::ControlFlow;
 
 use super::*;
+use crate::params::WEIGHT_LIMIT;
 
 fn small(episodes: u64, seed: u64) -> TrainingSpec {
     TrainingSpec { episodes, seed, ..TrainingSpec::paper() }
@@ -37,11 +38,11 @@ fn resuming_at_an_episode_boundary_is_exact() {
     let whole = train(&spec, |_| {}).unwrap();
     let mut first = Trainer::new(&spec).unwrap();
     for _ in 0..17 {
-        first.train_episode();
+        first.train_episode().unwrap();
     }
     let saved = serde_json::to_string(first.state()).unwrap();
     let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
-    let _ = second.run(|_, _| ControlFlow::Continue(()));
+    let _ = second.run(|_, _| ControlFlow::Continue(())).unwrap();
     assert_eq!(second.state().weights, whole.w.0);
     assert_eq!(second.state().episodes_done, whole.episodes);
 }
@@ -112,11 +113,11 @@ fn a_network_trains_reproducibly_and_resumes_exactly() {
     // Stopped after 5 episodes, saved as JSON and resumed: the same network at the end.
     let mut first = Trainer::new(&spec).unwrap();
     for _ in 0..5 {
-        first.train_episode();
+        first.train_episode().unwrap();
     }
     let saved = serde_json::to_string(first.state()).unwrap();
     let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
-    let _ = second.run(|_, _| ControlFlow::Continue(()));
+    let _ = second.run(|_, _| ControlFlow::Continue(())).unwrap();
     assert_eq!(second.model(), a.q.as_ref());
     // The model round-trips through its stored form.
     let stored = serde_json::to_value(model).unwrap();
@@ -142,11 +143,11 @@ fn every_option_trains_and_resumes_exactly() {
         assert_ne!(whole.q, plain.q, "{spec:?} changed nothing");
         let mut first = Trainer::new(&spec).unwrap();
         for _ in 0..3 {
-            first.train_episode();
+            first.train_episode().unwrap();
         }
         let saved = serde_json::to_string(first.state()).unwrap();
         let mut second = Trainer::resume(&spec, serde_json::from_str(&saved).unwrap()).unwrap();
-        let _ = second.run(|_, _| ControlFlow::Continue(()));
+        let _ = second.run(|_, _| ControlFlow::Continue(())).unwrap();
         assert_eq!(second.model(), whole.q.as_ref(), "{spec:?}");
         assert_eq!(second.state(), &Trainer::resume(&spec, second.state().clone()).unwrap().state().clone());
     }
@@ -202,4 +203,124 @@ fn the_episode_where_the_step_size_vanished_is_recorded() {
     assert_eq!(train(&small(50, 2), |_| {}).unwrap().step_size_vanished_at, None);
     let steady = TrainingSpec { alpha_decay: 1.0, max_episodes: Some(300), ..small(300, 2) };
     assert_eq!(train(&steady, |_| {}).unwrap().step_size_vanished_at, None);
+}
+
+/// The diverging linear run: a unit learning rate that never decays, no discount, and
+/// long episodes in a large arena with a coarse step.
+fn diverging_linear() -> TrainingSpec {
+    TrainingSpec {
+        alpha: 1.0,
+        alpha_decay: 1.0,
+        gamma: 1.0,
+        max_episodes: Some(50),
+        game: GameSpec { grid: 1000.0, dt: 1.0, ..GameSpec::paper_training() },
+        ..small(50, 0)
+    }
+}
+
+fn diverging_mlp() -> TrainingSpec {
+    TrainingSpec {
+        q: QFamily::Mlp,
+        hidden: Some(vec![64, 64]),
+        alpha: 1.0,
+        alpha_decay: 1.0,
+        gamma: 1.0,
+        max_episodes: Some(50),
+        ..small(50, 3)
+    }
+}
+
+#[test]
+fn a_diverging_run_stops_at_the_episode_with_the_last_finite_state() {
+    for spec in [diverging_linear(), diverging_mlp()] {
+        let mut logged = Vec::new();
+        let TrainingError::Diverged(diverged) = train(&spec, |log| logged.push(log.clone())).unwrap_err() else {
+            panic!("{spec:?} must diverge");
+        };
+        assert_eq!(logged.len() as u64, diverged.episode, "every episode before the divergent one was logged");
+        assert!(diverged.to_string().starts_with(&format!("diverged at episode {}: ", diverged.episode)));
+        assert!(logged.iter().all(|e| e.delta_w.is_finite()
+            && e.episode_return.is_finite()
+            && e.loss.is_none_or(f64::is_finite)
+            && e.weights.is_none_or(|w| w.iter().all(|x| x.abs() <= WEIGHT_LIMIT))));
+        // The trainer stands as after its last finished episode, and says so again.
+        let mut trainer = Trainer::new(&spec).unwrap();
+        for _ in 0..diverged.episode {
+            trainer.train_episode().unwrap();
+        }
+        let before = trainer.state().clone();
+        assert_eq!(trainer.train_episode().unwrap_err(), EpisodeCut::Diverged(diverged.clone()));
+        assert_eq!(trainer.state(), &before, "nothing of the diverged episode is kept");
+        let numbers = before.learner.as_ref().map_or(before.weights.to_vec(), |l| l.online.clone());
+        assert!(numbers.iter().all(|x| x.abs() <= WEIGHT_LIMIT));
+        assert_eq!(trainer.train_episode().unwrap_err(), EpisodeCut::Diverged(diverged));
+    }
+}
+
+/// Train `spec` with the stop flag raised from another thread after `delay`: whatever stage
+/// the flag lands in, the cut episode leaves nothing behind, and the run continued without
+/// the flag ends bit-identical to one never stopped.
+fn stopped_and_continued(spec: &TrainingSpec, delay: std::time::Duration) -> (bool, Trainer) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let mut trainer = Trainer::new(spec).unwrap();
+    trainer.train_episode().unwrap();
+    let stop = AtomicBool::new(false);
+    let cut = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            std::thread::sleep(delay);
+            stop.store(true, Ordering::Relaxed);
+        });
+        crate::interrupt::watched(&stop, || loop {
+            let before = trainer.state().clone();
+            let model = trainer.model().cloned();
+            match trainer.train_episode() {
+                Ok(_) if trainer.is_done() => break false,
+                Ok(_) => {}
+                Err(cut) => {
+                    assert_eq!(cut, EpisodeCut::Stopped);
+                    assert_eq!(trainer.state(), &before, "a cut episode is rolled back");
+                    assert_eq!(trainer.model().cloned(), model, "and so is the learner's model");
+                    break true;
+                }
+            }
+        })
+    });
+    let _ = trainer.run(|_, _| ControlFlow::Continue(())).unwrap();
+    (cut, trainer)
+}
+
+#[test]
+fn a_stop_inside_an_episode_rolls_it_back_exactly() {
+    let long = GameSpec { grid: 30.0, ..GameSpec::paper_training() };
+    let variants = [
+        TrainingSpec { game: long.clone(), ..small(4, 5) },
+        TrainingSpec { game: long.clone(), optimizer: Optimizer::Adam, target_sync: 7, ..mlp(4, 5) },
+        // A ring smaller than an episode: slots pushed and overwritten in the cut episode.
+        TrainingSpec { game: long.clone(), replay: Some(Replay { capacity: 16, batch: 4 }), ..mlp(4, 5) },
+        TrainingSpec { game: long, input_scaling: InputScaling::Standardize, ..mlp(4, 5) },
+    ];
+    for spec in variants {
+        let whole = train(&spec, |_| {}).unwrap();
+        let mut cuts = 0;
+        for delay_ms in [0, 2, 7] {
+            let (cut, trainer) = stopped_and_continued(&spec, std::time::Duration::from_millis(delay_ms));
+            cuts += usize::from(cut);
+            assert_eq!(trainer.state().weights, whole.w.0, "{spec:?}");
+            assert_eq!(trainer.model(), whole.q.as_ref(), "{spec:?}");
+            assert_eq!(trainer.state().episodes_done, whole.episodes);
+        }
+        assert!(cuts > 0, "the flag cut no episode of {spec:?}");
+    }
+}
+
+#[test]
+fn a_stopped_flag_before_the_episode_cuts_it_at_once() {
+    use std::sync::atomic::AtomicBool;
+    let mut trainer = Trainer::new(&mlp(3, 1)).unwrap();
+    let before = trainer.state().clone();
+    let stop = AtomicBool::new(true);
+    assert_eq!(crate::interrupt::watched(&stop, || trainer.train_episode()).unwrap_err(), EpisodeCut::Stopped);
+    assert_eq!(trainer.state(), &before);
+    let cut = crate::interrupt::watched(&stop, || train(&mlp(3, 1), |_| {}));
+    assert_eq!(cut.unwrap_err(), TrainingError::Stopped);
 }

@@ -6,7 +6,7 @@ use std::ops::ControlFlow;
 use rand::Rng;
 
 use super::learner::{Learner, LearnerState};
-use super::{CheckedTraining, EpisodeLog, TrainerState, TrainingResult, TrainingSpec};
+use super::{CheckedTraining, EpisodeCut, EpisodeLog, TrainerState, TrainingError, TrainingResult, TrainingSpec};
 use crate::geometry::Vec2;
 use crate::learning_state::FeatureScratch;
 use crate::params::ParamError;
@@ -113,8 +113,9 @@ impl Trainer {
         self.spec().schedule().beta(n)
     }
 
-    /// Play and learn from the next episode.
-    pub fn train_episode(&mut self) -> EpisodeLog {
+    /// Play and learn from the next episode. Cut by the stop flag ([`crate::interrupt`]) or by
+    /// divergence, the run stands exactly as before the episode.
+    pub fn train_episode(&mut self) -> Result<EpisodeLog, EpisodeCut> {
         let n = self.state.episodes_done;
         let beta = self.spec().schedule().beta(n);
         let mut papers = None;
@@ -122,7 +123,8 @@ impl Trainer {
             Some(saved) => saved,
             None => papers.insert(LearnerState::papers(self.state.weights)),
         };
-        let mut log = self.learner.episode(
+        let before = saved.without_replay();
+        let played = self.learner.episode(
             self.training.spec(),
             saved,
             self.training.game(),
@@ -132,6 +134,13 @@ impl Trainer {
             &mut self.scratch,
             &mut self.inputs,
         );
+        let mut log = match played {
+            Ok(log) => log,
+            Err(cut) => {
+                self.learner.roll_back(saved, before);
+                return Err(cut);
+            }
+        };
         if self.spec().is_papers_learner() {
             // The paper's logs record the weights, not a loss.
             log.loss = None;
@@ -140,31 +149,40 @@ impl Trainer {
         self.state.alpha *= self.spec().alpha_decay;
         self.state.episodes_done += 1;
         self.state.last_delta_w = Some(log.delta_w);
-        log
+        Ok(log)
     }
 
-    /// Train until done, handing each episode to `on_episode` (which may stop the run).
+    /// Train until done, handing each episode to `on_episode` (which may stop the run); an
+    /// episode cut short ends it with its reason.
     pub fn run(
         &mut self,
         mut on_episode: impl FnMut(&EpisodeLog, &TrainerState) -> ControlFlow<()>,
-    ) -> ControlFlow<()> {
+    ) -> Result<ControlFlow<()>, EpisodeCut> {
         while !self.is_done() {
-            let log = self.train_episode();
-            on_episode(&log, &self.state)?;
+            let log = self.train_episode()?;
+            if on_episode(&log, &self.state).is_break() {
+                return Ok(ControlFlow::Break(()));
+            }
         }
-        ControlFlow::Continue(())
+        Ok(ControlFlow::Continue(()))
     }
 }
 
-/// Train to completion and collect the log.
-pub fn train(spec: &TrainingSpec, mut on_episode: impl FnMut(&EpisodeLog)) -> Result<TrainingResult, ParamError> {
+/// Train to completion and collect the log; a run that diverges is an error (its episodes so
+/// far went to `on_episode`).
+pub fn train(spec: &TrainingSpec, mut on_episode: impl FnMut(&EpisodeLog)) -> Result<TrainingResult, TrainingError> {
     let mut trainer = Trainer::new(spec)?;
     let mut log = Vec::new();
-    let _ = trainer.run(|entry, _| {
+    let run = trainer.run(|entry, _| {
         on_episode(entry);
         log.push(entry.clone());
         ControlFlow::Continue(())
     });
+    match run {
+        Ok(_) => {}
+        Err(EpisodeCut::Diverged(diverged)) => return Err(diverged.into()),
+        Err(EpisodeCut::Stopped) => return Err(TrainingError::Stopped),
+    }
     Ok(TrainingResult {
         w: QWeights(trainer.state.weights),
         q: trainer.model().cloned(),

@@ -52,8 +52,17 @@ pub async fn list_weights(State(state): State<AppState>, mut q: QueryParams) -> 
     let before = cursor_id::<WeightsId>(&mut q)?;
     q.finish()?;
     let list = state.store.weights_list(limit, before).await?;
-    let next = next_cursor(&list, limit, |w| w.id.to_string());
-    Ok(page_json("weights", list.iter().map(weights_json).collect(), next))
+    let next = next_cursor(&list, limit, |w| w.as_ref().map_or_else(|(id, _)| *id, |w| w.id).to_string());
+    let readable = list
+        .iter()
+        .filter_map(|w| {
+            w.as_ref()
+                .inspect_err(|(id, e)| tracing::warn!("weights {id} left out of the listing: {e}"))
+                .ok()
+                .map(weights_json)
+        })
+        .collect();
+    Ok(page_json("weights", readable, next))
 }
 
 pub(in crate::server) async fn find_weights(state: &AppState, raw: &str) -> ApiResult<WeightsRecord> {
