@@ -17,13 +17,21 @@ info:
     too many event streams are open.
 
     Writes (POST) from another site are refused with 403, with or without a token: a request
-    whose `Origin` is not this server, or that the browser marks `Sec-Fetch-Site: cross-site`
-    or `same-site`. Callers that send neither header (curl, scripts, generated clients) are
-    unaffected.
+    whose `Origin` is not this server (scheme, host and port: the server speaks `http` unless a
+    proxy in front says `X-Forwarded-Proto: https`), or that the browser marks
+    `Sec-Fetch-Site: cross-site` or `same-site`. Callers that send neither header (curl,
+    scripts, generated clients) are unaffected.
+
+    Host names: every route but /healthz answers 421 (`misdirected_request`) to a `Host` the
+    server does not answer to, a guard against DNS rebinding. It answers to the loopback names
+    and addresses (`localhost`, `127.0.0.1`, `[::1]`), the address it listens on, and the names
+    given with `--allowed-hosts` (`*`: any).
 
     Tokens: with PEGQ_API_TOKEN set, every route but /healthz needs
     `Authorization: Bearer <token>` (the scheme in any case); PEGQ_READ_TOKEN, if also set, may
-    read (GET) but not submit or cancel. Without PEGQ_API_TOKEN the server is open.
+    read (GET) but not submit or cancel. Without PEGQ_API_TOKEN the server is open. The sign-in
+    page (`/ui/login`) sets an HttpOnly cookie holding a random value of the server process, not
+    the token; it lets a browser read, never write, and a restart signs it out.
 
     Units: times (`dt`, `max_time`, `final_time`, `mean_time_to_target`) are in game time units
     (distance over speed); `decision_time_us` and `decision_us_per_stage` are measured wall-clock
@@ -63,6 +71,7 @@ paths:
                     vary: { pursuers: [4, 5], evader_speed: [0.9, 1.0], pursuit: [relay, relay_intercept] }
                     train: { seeds: 5 }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
         "400": { $ref: "#/components/responses/Error" }
@@ -85,6 +94,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
@@ -104,6 +114,7 @@ paths:
       summary: One job, with progress refreshed live while it runs
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The job, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
@@ -114,6 +125,7 @@ paths:
       summary: Cancel a queued or running job (what it stored is kept)
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "403": { $ref: "#/components/responses/Error" }
         "202": { description: Cancelled or cancelling, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
@@ -132,6 +144,7 @@ paths:
         alive meanwhile.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "200":
           description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
           content:
@@ -151,6 +164,7 @@ paths:
         while jobs run, at most four a second. The stream ends only when the server stops.
         At most --max-streams event streams (of both routes) are open at once; beyond, 503.
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "200":
           description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
           content:
@@ -165,6 +179,7 @@ paths:
       summary: Learned weight vectors, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -184,6 +199,7 @@ paths:
       summary: One weight vector with its training parameters and log summary
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "500": { description: "The stored row cannot be read back (written by an older version); code `unreadable`, the message names the row. The listing leaves such a row out.", content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } } }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -198,6 +214,7 @@ paths:
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
         - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -223,6 +240,7 @@ paths:
         `Accept-Encoding: gzip`.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
@@ -238,6 +256,7 @@ paths:
         log stores no per-episode weights, so they are not drawn.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -255,6 +274,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
@@ -274,6 +294,7 @@ paths:
       summary: An evaluation's parameters and per-method statistics
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The evaluation, content: { application/json: { schema: { $ref: "#/components/schemas/Evaluation" } } } }
@@ -289,6 +310,7 @@ paths:
         - { $ref: "#/components/parameters/limit" }
         - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
@@ -328,6 +350,7 @@ paths:
           description: Only the games in which some included method ended so
           schema: { $ref: "#/components/schemas/Outcome" }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
@@ -350,6 +373,7 @@ paths:
         - { name: stride, in: query, description: Record every stride-th stage (and the last), schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, description: Most positions in the response, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The trajectory, content: { application/json: { schema: { $ref: "#/components/schemas/TrajectoryResponse" } } } }
@@ -361,6 +385,7 @@ paths:
       summary: Studies, newest first
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200":
@@ -380,6 +405,7 @@ paths:
       summary: A study's cells with per-method statistics, the target-dominated share and paired tests
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The study, content: { application/json: { schema: { $ref: "#/components/schemas/Study" } } } }
@@ -395,6 +421,7 @@ paths:
         mean_stages, mean_time_to_target, target_dominated_rate.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
@@ -409,6 +436,7 @@ paths:
         study), train_seed, weights_id, b_weights_id.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
@@ -428,6 +456,7 @@ paths:
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000, default: 100000 } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -439,6 +468,7 @@ paths:
       summary: Each method's captured, reached and timeout rates as bars with 95% intervals
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -453,6 +483,7 @@ paths:
         - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -480,6 +511,7 @@ paths:
           description: "The values of the varied parameters the heatmap does not show, each as its own query parameter"
           schema: { type: object, additionalProperties: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Error" }
@@ -494,6 +526,7 @@ paths:
         newest first. A worker holds each job it runs under a lease that its heartbeat extends;
         a job whose lease expired (its worker died) is taken over by another from what it stored.
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200":
           description: The live workers
@@ -526,6 +559,7 @@ paths:
                 matrix: { type: array, items: { type: array, items: { type: number } } }
             example: { matrix: [[3, 1], [0, 2]] }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "403": { $ref: "#/components/responses/Error" }
         "200": { description: The solution, content: { application/json: { schema: { $ref: "#/components/schemas/Solution" } } } }
@@ -546,6 +580,7 @@ paths:
       operationId: metrics
       summary: Prometheus metrics (jobs by status, episodes simulated, HTTP requests)
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: Prometheus text format, content: { text/plain: { schema: { type: string } } } }
@@ -564,6 +599,7 @@ paths:
         - { name: name, in: query, description: Jobs whose name contains this text, schema: { type: string } }
         - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first, headers: { Location: { schema: { type: string } } } }
@@ -579,6 +615,7 @@ paths:
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
         - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -596,6 +633,7 @@ paths:
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000 } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -609,6 +647,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -632,6 +671,7 @@ paths:
           description: The heatmap's values of the varied parameters it does not show, each as its own query parameter (as heatmap.svg takes them)
           schema: { type: object, additionalProperties: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -651,6 +691,7 @@ paths:
         - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, example: "1,2,3" } }
         - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, example: "4,5" } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -668,6 +709,7 @@ paths:
         prefilled with their resolved parameters.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
         "303": { description: Sign in first }
@@ -681,6 +723,7 @@ paths:
       parameters:
         - { name: next, in: query, description: The page to return to (a path on this server), schema: { type: string } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "200": { $ref: "#/components/responses/Page" }
     post:
       operationId: login
@@ -697,6 +740,7 @@ paths:
                 token: { type: string }
                 next: { type: string }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "303": { description: "Signed in; back to `next` if it is a path of this server (one leading `/`, no backslash, control character or space), else to `/`", headers: { Set-Cookie: { schema: { type: string } } } }
         "401": { $ref: "#/components/responses/Page" }
         "403": { description: The form was posted from another site, content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } } }
@@ -710,6 +754,7 @@ paths:
       parameters:
         - { name: name, in: path, required: true, schema: { type: string, enum: [pegq.css, live.js, favicon.svg] } }
       responses:
+        "421": { $ref: "#/components/responses/Error" }
         "200": { description: The asset, content: { text/css: { schema: { type: string } }, text/javascript: { schema: { type: string } }, image/svg+xml: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Page" }
 components:
@@ -780,7 +825,7 @@ components:
           required: [code, message, field]
           additionalProperties: false
           properties:
-            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal, unreadable] }
+            code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal, unreadable, misdirected_request] }
             message: { type: string }
             field: { type: [string, "null"] }
     Method: { type: string, enum: [m1, m2, m3, seek] }

@@ -441,9 +441,10 @@ async fn protected_pages_ask_for_the_token_and_cookies_never_write() {
 
     // The cookie reads, but never writes: a page of another site cannot submit through it.
     let cookies = browser.client.get_all_cookies().await.unwrap();
-    let cookie = cookies.iter().find(|c| c.name() == "pegq_token").expect("the token cookie");
+    let cookie = cookies.iter().find(|c| c.name() == "pegq_session").expect("the session cookie");
     assert_eq!(cookie.http_only(), Some(true));
-    let header = format!("pegq_token={}", cookie.value());
+    assert!(!cookie.value().contains("write-secret") && !cookie.value().contains("read-secret"));
+    let header = format!("pegq_session={}", cookie.value());
     let c = client();
     let r = c.get(s.url("/v1/jobs")).header("cookie", &header).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 200);

@@ -59,6 +59,11 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = pegq::server::DEFAULT_MAX_STREAMS,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     max_streams: usize,
+    /// Host names (or IP addresses) the server answers to besides the loopback ones and the
+    /// address it listens on, comma-separated; `*` for any Host. Others get 421 (a guard
+    /// against DNS rebinding); name the host users reach the server by.
+    #[arg(long, env = "PEGQ_ALLOWED_HOSTS", default_value = "")]
+    allowed_hosts: pegq::server::hosts::AllowedHosts,
 }
 
 fn at_least_one() -> clap::builder::RangedU64ValueParser<u64> {
@@ -106,6 +111,7 @@ pub fn run(args: ServeArgs) -> Result<(), Failure> {
             api_token,
             read_token,
             max_streams: args.max_streams,
+            allowed_hosts: args.allowed_hosts,
             ..ServerConfig::new(addr, database_url)
         };
         let server = Server::start(&config).await.map_err(Failure::runtime)?;

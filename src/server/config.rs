@@ -28,6 +28,8 @@ pub struct ServerConfig {
     pub read_token: Option<String>,
     /// Event streams open at once; beyond, `/v1/events` and `/v1/jobs/{id}/events` get 503.
     pub max_streams: usize,
+    /// Host names answered besides the loopback ones and the bound address (421 otherwise).
+    pub allowed_hosts: super::hosts::AllowedHosts,
 }
 
 impl ServerConfig {
@@ -42,6 +44,7 @@ impl ServerConfig {
             api_token: None,
             read_token: None,
             max_streams: DEFAULT_MAX_STREAMS,
+            allowed_hosts: Default::default(),
         }
     }
 }

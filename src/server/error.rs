@@ -33,6 +33,11 @@ impl ApiError {
         Self { status, code, message: shortened(message.into(), MAX_MESSAGE_CHARS), field: None }
     }
 
+    /// A request for a Host this server does not answer to (421 Misdirected Request).
+    pub fn misdirected(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::MISDIRECTED_REQUEST, "misdirected_request", message)
+    }
+
     pub fn forbidden(message: impl Into<String>) -> Self {
         Self::new(StatusCode::FORBIDDEN, "forbidden", message)
     }

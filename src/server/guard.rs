@@ -38,7 +38,10 @@ pub(super) async fn same_origin_writes(request: Request, next: Next) -> Response
     }
     if let Some(origin) = headers.get(header::ORIGIN) {
         let host = headers.get(header::HOST).and_then(|h| h.to_str().ok());
-        if !origin.to_str().is_ok_and(|o| host.is_some_and(|h| same_origin(o, h))) {
+        // This server speaks plain HTTP; a TLS proxy in front says so in X-Forwarded-Proto
+        // (which a page of another site cannot send without a preflight, never granted).
+        let scheme = headers.get("x-forwarded-proto").and_then(|p| p.to_str().ok()).unwrap_or("http");
+        if !origin.to_str().is_ok_and(|o| host.is_some_and(|h| same_origin(o, scheme, h))) {
             return ApiError::forbidden("writes from another origin are refused (Origin is not this server)")
                 .into_response();
         }
@@ -52,9 +55,13 @@ pub(super) async fn same_origin_writes(request: Request, next: Next) -> Response
     next.run(request).await
 }
 
-/// Whether an `Origin` (`scheme://host[:port]`) names the host a request was sent to.
-pub(super) fn same_origin(origin: &str, host: &str) -> bool {
+/// Whether an `Origin` (`scheme://host[:port]`) names the scheme and host a request was sent
+/// to.
+pub(super) fn same_origin(origin: &str, server_scheme: &str, host: &str) -> bool {
     let Some((scheme, authority)) = origin.split_once("://") else { return false };
+    if !scheme.eq_ignore_ascii_case(server_scheme.trim()) {
+        return false;
+    }
     let default_port = match scheme {
         "http" => ":80",
         "https" => ":443",
@@ -93,8 +100,8 @@ impl SharedState {
 }
 
 /// Bearer tokens guard every route but /healthz and the sign-in page. Pages and other reads
-/// also take the token from the cookie the sign-in page sets; writes never do, so a page of
-/// another site cannot make a signed-in browser submit or cancel.
+/// also take the session cookie the sign-in page sets; writes never do, so a page of another
+/// site cannot make a signed-in browser submit or cancel.
 pub(super) async fn authorize(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let Some(api_token) = &state.api_token else {
         return next.run(request).await;
@@ -104,8 +111,10 @@ pub(super) async fn authorize(State(state): State<AppState>, request: Request, n
         return next.run(request).await;
     }
     let reading = matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD);
-    let cookie = if reading { pages::cookie_token(request.headers()) } else { None };
-    let presented = bearer(&request).or(cookie.as_deref()).unwrap_or("");
+    if reading && pages::cookie_session(request.headers()).is_some_and(|s| same_token(s, &state.session)) {
+        return next.run(request).await;
+    }
+    let presented = bearer(&request).unwrap_or("");
     if same_token(presented, api_token) {
         return next.run(request).await;
     }

@@ -7,6 +7,7 @@ mod config;
 pub mod error;
 mod guard;
 mod handlers;
+pub mod hosts;
 mod metrics;
 pub mod pages;
 pub mod query;
@@ -52,6 +53,11 @@ pub struct SharedState {
     job_reads: coalesce::CoalescedReads<crate::domain::JobId>,
     api_token: Option<Arc<str>>,
     read_token: Option<Arc<str>>,
+    /// What the sign-in cookie holds: a random value of this process, never a token.
+    session: Arc<str>,
+    allowed_hosts: hosts::AllowedHosts,
+    /// The address the server listens on (its IP is a Host it answers to).
+    bound: std::net::SocketAddr,
 }
 
 /// Every route, written once: the macro makes both the router and [`ROUTES`], the list the
@@ -120,6 +126,7 @@ pub fn router(state: AppState) -> Router {
     });
     api.layer(middleware::from_fn_with_state(state.clone(), authorize))
         .layer(middleware::from_fn(same_origin_writes))
+        .layer(middleware::from_fn_with_state(state.clone(), hosts::allowed_host))
         .layer(middleware::from_fn_with_state(state.clone(), count_requests))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         // gzip for clients that ask (Accept-Encoding), chunk by chunk for streamed downloads;

@@ -66,6 +66,9 @@ impl Server {
             job_reads: coalesce::CoalescedReads::default(),
             api_token: config.api_token.as_deref().map(Arc::from),
             read_token: config.read_token.as_deref().map(Arc::from),
+            session: super::pages::new_session(),
+            allowed_hosts: config.allowed_hosts.clone(),
+            bound: addr,
         }));
         Ok(Server { addr, router: router(state), listener, runner, stopping })
     }

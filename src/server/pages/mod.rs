@@ -35,8 +35,15 @@ use super::query::QueryParams;
 pub const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; style-src 'self'; \
      img-src 'self'; connect-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'";
 
-/// The cookie that carries a token for the pages (reads only; see `server::authorize`).
-pub const TOKEN_COOKIE: &str = "pegq_token";
+/// The cookie that lets a signed-in browser read (never write; see `server::authorize`). It
+/// holds this server process's session value, never a token: the cookie jar cannot leak the
+/// write token, and a restart signs every browser out.
+pub const SESSION_COOKIE: &str = "pegq_session";
+
+/// A new random session value (256 bits from the operating system's generator, as hex).
+pub(in crate::server) fn new_session() -> std::sync::Arc<str> {
+    hex(&rand::random::<[u8; 32]>()).into()
+}
 
 /// A rendered page with its status; errors render as pages too.
 pub struct Page(StatusCode, Result<String, askama::Error>);
@@ -66,6 +73,8 @@ fn with_policy(mut response: Response) -> Response {
     headers.insert(header::CONTENT_SECURITY_POLICY, HeaderValue::from_static(CONTENT_SECURITY_POLICY));
     headers.insert(header::X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff"));
     headers.insert(header::REFERRER_POLICY, HeaderValue::from_static("same-origin"));
+    // For browsers that predate CSP's frame-ancestors.
+    headers.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
     response
 }
 
@@ -162,7 +171,8 @@ pub struct LoginForm {
     next: Option<String>,
 }
 
-/// Check the token and keep it in an HttpOnly, same-site cookie.
+/// Check the token and keep the server's session value (not the token) in an HttpOnly,
+/// same-site cookie.
 pub async fn login(
     axum::extract::State(state): axum::extract::State<super::AppState>,
     Form(form): Form<LoginForm>,
@@ -172,7 +182,7 @@ pub async fn login(
         let page = LoginPage { next, error: Some("That is neither the API token nor the read token.".into()) };
         return Page(StatusCode::UNAUTHORIZED, page.render()).into_response();
     }
-    let cookie = format!("{TOKEN_COOKIE}={}; Path=/; HttpOnly; SameSite=Strict", hex(form.token.trim().as_bytes()));
+    let cookie = format!("{SESSION_COOKIE}={}; Path=/; HttpOnly; SameSite=Strict", state.session);
     let mut response = Redirect::to(&next).into_response();
     if let Ok(value) = HeaderValue::from_str(&cookie) {
         response.headers_mut().insert(header::SET_COOKIE, value);
@@ -180,22 +190,18 @@ pub async fn login(
     with_policy(response)
 }
 
-/// Tokens travel hex-encoded in the cookie: any token fits a cookie value that way.
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The token in a request's cookie, if any.
-pub fn cookie_token(headers: &axum::http::HeaderMap) -> Option<String> {
-    let cookies = headers.get_all(header::COOKIE);
-    let value = cookies
+/// The session value in a request's cookie, if any.
+pub fn cookie_session(headers: &axum::http::HeaderMap) -> Option<&str> {
+    headers
+        .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
-        .find_map(|pair| pair.trim().strip_prefix(TOKEN_COOKIE)?.strip_prefix('='))?;
-    let bytes: Option<Vec<u8>> =
-        (0..value.len()).step_by(2).map(|i| value.get(i..i + 2).and_then(|h| u8::from_str_radix(h, 16).ok())).collect();
-    String::from_utf8(bytes?).ok()
+        .find_map(|pair| pair.trim().strip_prefix(SESSION_COOKIE)?.strip_prefix('='))
 }
 
 /// Whether a path is a page (HTML), as opposed to the JSON API.
@@ -213,14 +219,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn tokens_survive_the_cookie() {
-        let token = "s3cr=t; with spaces,and\"quotes\" ü";
+    fn the_session_is_found_among_cookies_and_is_random() {
+        let session = new_session();
+        assert_eq!(session.len(), 64);
+        assert_ne!(session, new_session());
         let mut headers = axum::http::HeaderMap::new();
-        let cookie = format!("other=1; {TOKEN_COOKIE}={}; last=2", hex(token.as_bytes()));
+        let cookie = format!("other=1; {SESSION_COOKIE}={session}; last=2");
         headers.insert(header::COOKIE, HeaderValue::from_str(&cookie).unwrap());
-        assert_eq!(cookie_token(&headers).as_deref(), Some(token));
+        assert_eq!(cookie_session(&headers), Some(&*session));
         headers.insert(header::COOKIE, HeaderValue::from_static("pegq_token=zz"));
-        assert_eq!(cookie_token(&headers), None);
+        assert_eq!(cookie_session(&headers), None);
     }
 
     #[test]
