@@ -141,7 +141,7 @@ paths:
         `progress` events `{"id","done","total"}` while the job runs (at most four a second,
         only when it moved), then one `status` event with the job (as GET /v1/jobs/{id}
         answers it) once it has finished, and the stream ends. Comments keep the connection
-        alive meanwhile.
+        alive meanwhile. A `status` event carries the job without its `params`.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
         "421": { $ref: "#/components/responses/Error" }
@@ -177,6 +177,11 @@ paths:
     get:
       operationId: listWeights
       summary: Learned weight vectors, newest first
+      description: |
+        Each with its training parameters, log summary and `model` (the Q-function's family,
+        shape and parameter count), and `w` for a linear one; a network's parameters only at
+        /v1/weights/{id}, so that a page's size does not grow with the networks. A row an older
+        version stored that cannot be read back is left out (its own route answers 500).
       parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
       responses:
         "421": { $ref: "#/components/responses/Error" }
@@ -212,7 +217,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
-        - { name: cursor, in: query, description: First episode to return, schema: { type: string } }
+        - { name: cursor, in: query, description: First episode to return, schema: { type: string, minLength: 1 } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -308,7 +313,7 @@ paths:
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
         - { $ref: "#/components/parameters/limit" }
-        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string } }
+        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string, minLength: 1 } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -344,7 +349,7 @@ paths:
         - name: method
           in: query
           description: The methods whose columns to include, comma-separated, in this order, each at most once (default every method the evaluation ran)
-          schema: { type: string, example: "m1,m3" }
+          schema: { type: string, minLength: 1, example: "m1,m3" }
         - name: outcome
           in: query
           description: Only the games in which some included method ended so
@@ -480,7 +485,7 @@ paths:
       summary: An outcome rate against a varied parameter, with interval bars, one line per method
       parameters:
         - { $ref: "#/components/parameters/id" }
-        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
+        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string, minLength: 1 } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
@@ -501,7 +506,7 @@ paths:
         naming the parameter. A cell not yet run is white and labelled "-".
       parameters:
         - { $ref: "#/components/parameters/id" }
-        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string } }
+        - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string, minLength: 1 } }
         - { name: y, in: query, description: "Another varied parameter [the second in name order]", schema: { type: string } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
         - name: at
@@ -556,7 +561,7 @@ paths:
               required: [matrix]
               additionalProperties: false
               properties:
-                matrix: { type: array, items: { type: array, items: { type: number } } }
+                matrix: { type: array, minItems: 1, items: { type: array, minItems: 1, items: { type: number } } }
             example: { matrix: [[3, 1], [0, 2]] }
       responses:
         "421": { $ref: "#/components/responses/Error" }
@@ -597,7 +602,7 @@ paths:
         - { name: kind, in: query, schema: { type: string, enum: ["", train, evaluate, study] } }
         - { name: status, in: query, schema: { type: string, enum: ["", queued, running, succeeded, failed, cancelled] } }
         - { name: name, in: query, description: Jobs whose name contains this text, schema: { type: string } }
-        - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string } }
+        - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string, minLength: 1 } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
@@ -611,9 +616,9 @@ paths:
       summary: An evaluation's setting, rates with 95% intervals, decision times and episodes
       parameters:
         - { $ref: "#/components/parameters/id" }
-        - { name: method, in: query, schema: { type: string } }
+        - { name: method, in: query, schema: { type: string, minLength: 1 } }
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
-        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string } }
+        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1 } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
@@ -629,7 +634,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
-        - { name: method, in: query, schema: { type: string } }
+        - { name: method, in: query, schema: { type: string, minLength: 1 } }
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000 } }
       responses:
@@ -686,7 +691,7 @@ paths:
         Training runs' curves overlaid (return, captured share, |delta w| and the loss where
         logged) and evaluations' rates side by side with their 95% intervals, each with a
         table of parameters, those the runs differ in first and highlighted. At most 8 of
-        each; at least one run must be named (422).
+        each; with none named the page says how to name them.
       parameters:
         - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, example: "1,2,3" } }
         - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, example: "4,5" } }
@@ -763,7 +768,7 @@ components:
   parameters:
     id: { name: id, in: path, required: true, schema: { type: integer, minimum: 1 } }
     limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
-    idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page", schema: { type: string } }
+    idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page", schema: { type: string, minLength: 1 } }
   responses:
     Error:
       description: An error
@@ -801,9 +806,9 @@ components:
         total: { type: integer, minimum: 0 }
     JobEvent:
       description: |
-        One server-sent event: `progress` with a ProgressEvent, or `status` with the whole job
-        (as GET /v1/jobs/{id} answers it). Lines starting with `:` keep the connection alive
-        and carry no event.
+        One server-sent event: `progress` with a ProgressEvent, or `status` with the job's
+        summary (as GET /v1/jobs/{id} answers it, without `params`). Lines starting with `:`
+        keep the connection alive and carry no event.
       oneOf:
         - type: object
           required: [event, data]
@@ -814,7 +819,7 @@ components:
           required: [event, data]
           properties:
             event: { const: status }
-            data: { type: string, contentMediaType: application/json, contentSchema: { $ref: "#/components/schemas/Job" } }
+            data: { type: string, contentMediaType: application/json, contentSchema: { $ref: "#/components/schemas/JobSummary" } }
     ErrorBody:
       type: object
       required: [error]
@@ -1029,16 +1034,51 @@ components:
             - { $ref: "#/components/schemas/TrainResult" }
             - { $ref: "#/components/schemas/EvaluateResult" }
             - { $ref: "#/components/schemas/StudyResult" }
+    JobSummary:
+      description: A job without its parameters (GET /v1/jobs/{id} has them), as events carry it
+      type: object
+      required: [id, name, kind, status, progress, error, created_at, started_at, finished_at, result]
+      additionalProperties: false
+      properties:
+        id: { type: integer }
+        name: { type: [string, "null"] }
+        kind: { $ref: "#/components/schemas/JobKind" }
+        status: { $ref: "#/components/schemas/JobStatus" }
+        progress: { type: object, properties: { done: { type: integer }, total: { type: integer } } }
+        error: { type: [string, "null"] }
+        created_at: { type: string, format: date-time }
+        started_at: { type: [string, "null"], format: date-time }
+        finished_at: { type: [string, "null"], format: date-time }
+        result:
+          oneOf:
+            - { type: "null" }
+            - { $ref: "#/components/schemas/TrainResult" }
+            - { $ref: "#/components/schemas/EvaluateResult" }
+            - { $ref: "#/components/schemas/StudyResult" }
     TrainResult: { type: object, required: [weights_id], additionalProperties: false, properties: { weights_id: { type: integer } } }
     EvaluateResult: { type: object, required: [evaluation_id], additionalProperties: false, properties: { evaluation_id: { type: integer } } }
     StudyResult: { type: object, required: [study_id], additionalProperties: false, properties: { study_id: { type: integer } } }
+    ModelSummary:
+      description: A Q-function's family, shape and size, without its parameters
+      type: object
+      required: [kind, parameters, standardized_inputs, pursuers_in_env]
+      additionalProperties: false
+      properties:
+        kind: { type: string, enum: [linear, mlp] }
+        hidden: { type: array, items: { type: integer, minimum: 1 }, description: "A network's hidden layer widths" }
+        activation: { type: string, enum: [relu, tanh] }
+        parameters: { type: integer, minimum: 1, description: Every weight and bias }
+        standardized_inputs: { type: boolean }
+        pursuers_in_env: { type: boolean }
     Weights:
       type: object
+      required: [id, job_id, model, params, converged, partial, episodes, last_delta_w, created_at]
       properties:
         id: { type: integer }
         job_id: { type: integer }
         w: { type: array, items: { type: number }, minItems: 4, maxItems: 4, description: "weights of [heading, psi'_1, psi'_2, psi'_3]; present when the Q-function is linear" }
-        q: { $ref: "#/components/schemas/QModel" }
+        q: { $ref: "#/components/schemas/QModel", description: "The learned Q-function of every learner but the paper's; only at /v1/weights/{id} (the listing gives `model` instead)" }
+        model: { $ref: "#/components/schemas/ModelSummary" }
         params: { $ref: "#/components/schemas/TrainParams" }
         converged: { type: boolean, description: "|delta w| of the last episode met tol; with a decaying learning rate this may say only that the step size vanished (see step_size_vanished_at)" }
         step_size_vanished_at: { type: [integer, "null"], description: "The first episode whose learning rate alpha was below step_size_floor (null: none was)" }

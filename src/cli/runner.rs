@@ -16,6 +16,11 @@ pub struct RunnerArgs {
     /// keep every core busy; 0 runs them at the process's priority.
     #[arg(long, default_value_t = Nice::DEFAULT)]
     pub worker_nice: Nice,
+    /// Replay memory, in MiB, this process's trainings may hold at once (a transition takes
+    /// 304 bytes, so `replay.capacity` 1e6 is 290 MiB): a training that would exceed it waits
+    /// for others to finish; one larger than all of it is refused.
+    #[arg(long, default_value_t = pegq::jobs::DEFAULT_MAX_REPLAY_MIB, value_parser = clap::value_parser!(u64).range(1..=1 << 30))]
+    pub max_replay_mib: u64,
 }
 
 impl RunnerArgs {
@@ -35,6 +40,7 @@ impl RunnerArgs {
             worker_nice: self.worker_nice,
             max_concurrent_jobs,
             limits,
+            max_replay_bytes: self.max_replay_mib * pegq::jobs::MIB,
         }
     }
 }

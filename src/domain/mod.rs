@@ -167,7 +167,7 @@ impl JobSpec {
     /// one): what a server's `--max-job-work` bounds.
     pub fn work(&self) -> u64 {
         match self {
-            JobSpec::Train(p) => p.max_episodes(),
+            JobSpec::Train(p) => p.max_work(),
             JobSpec::Evaluate(p) => p.episodes.saturating_mul(p.methods.len() as u64),
             JobSpec::Study(p) => p.work(),
         }
@@ -184,7 +184,8 @@ impl JobSpec {
                 "params",
                 format!(
                     "the job would play {work} games (episodes x methods over every cell and M-1 run, plus \
-                     training episodes), more than this server's --max-job-work of {max_work}"
+                     training episodes at their learner's cost: a network's episode counts as many games \
+                     as its size and batch make it), more than this server's --max-job-work of {max_work}"
                 ),
             ));
         }
@@ -199,6 +200,31 @@ impl JobSpec {
             ));
         }
         Ok(())
+    }
+
+    /// Check that the replay buffer of each of the job's trainings fits in `max_bytes`, the
+    /// replay memory of this server's runner (`--max-replay-mib`).
+    pub fn check_replay(&self, max_bytes: u64) -> Result<(), crate::engine::params::ParamError> {
+        let runs: Vec<&params::TrainParams> = match self {
+            JobSpec::Train(p) => vec![p],
+            JobSpec::Evaluate(_) => vec![],
+            JobSpec::Study(p) => p.trained_runs().collect(),
+        };
+        let largest = runs.iter().filter_map(|p| p.replay).max_by_key(|r| r.capacity);
+        match largest {
+            Some(replay) if replay.bytes() > max_bytes => Err(crate::engine::params::ParamError::new(
+                "replay",
+                format!(
+                    "a buffer of {} transitions takes {} MiB ({} bytes each), more than this server's \
+                     --max-replay-mib of {}",
+                    replay.capacity,
+                    replay.bytes().div_ceil(1 << 20),
+                    crate::engine::training::TRANSITION_BYTES,
+                    max_bytes >> 20
+                ),
+            )),
+            _ => Ok(()),
+        }
     }
 
     /// The parameters alone, as the API shows them under `params`.

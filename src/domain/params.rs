@@ -253,6 +253,10 @@ impl TrainParams {
     pub fn max_episodes(&self) -> u64 {
         self.0.max_episodes()
     }
+    /// The most work the run may take, in games: its episodes at their learner's cost.
+    pub fn max_work(&self) -> u64 {
+        self.0.max_episodes().saturating_mul(self.0.episode_work())
+    }
 }
 
 /// `POST /v1/jobs` params of an evaluation job.

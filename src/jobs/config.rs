@@ -149,7 +149,15 @@ pub struct RunnerConfig {
     /// Jobs running at once; the rest wait in the queue, in order.
     pub max_concurrent_jobs: JobSlots,
     pub limits: SubmissionLimits,
+    /// Replay memory the trainings of this process may hold at once; a training that would
+    /// exceed it waits for others to finish, and one larger than all of it is refused.
+    pub max_replay_bytes: u64,
 }
+
+/// Default of [`RunnerConfig::max_replay_bytes`]: 1 GiB, three buffers of a million
+/// transitions.
+pub const DEFAULT_MAX_REPLAY_MIB: u64 = 1024;
+pub const MIB: u64 = 1 << 20;
 
 impl Default for RunnerConfig {
     /// A process that runs jobs on every core, with the server's defaults.
@@ -162,6 +170,7 @@ impl Default for RunnerConfig {
             worker_nice: Nice::DEFAULT,
             max_concurrent_jobs: JobSlots::DEFAULT,
             limits: SubmissionLimits::default(),
+            max_replay_bytes: DEFAULT_MAX_REPLAY_MIB * MIB,
         }
     }
 }

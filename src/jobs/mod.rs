@@ -12,6 +12,7 @@
 
 pub mod config;
 mod evaluate;
+mod memory;
 mod pipeline;
 mod records;
 mod runs;
@@ -26,7 +27,7 @@ use std::sync::{Arc, Mutex};
 
 use tokio::sync::{watch, Notify, Semaphore};
 
-pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads};
+pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads, DEFAULT_MAX_REPLAY_MIB, MIB};
 
 use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
@@ -101,6 +102,8 @@ struct Inner {
     pool: rayon::ThreadPool,
     config: RunnerConfig,
     slots: Arc<Semaphore>,
+    /// The replay memory trainings may still take, one permit a MiB.
+    replay_memory: Arc<Semaphore>,
     wake: Notify,
     shutdown: watch::Sender<bool>,
     /// What runs here: a job (its holder, unit None) or a helper's unit of one.
@@ -186,6 +189,7 @@ impl JobRunner {
             worker,
             pool,
             slots: Arc::new(Semaphore::new(config.max_concurrent_jobs.get())),
+            replay_memory: Arc::new(Semaphore::new(memory::replay_permits(config.max_replay_bytes) as usize)),
             config,
             wake: Notify::new(),
             shutdown,
@@ -263,6 +267,7 @@ impl JobRunner {
         };
         // Checked before the queue is: a request that is wrong gets 422 even when it is full.
         spec.check_bounds(limits.max_job_work)?;
+        spec.check_replay(self.inner.config.max_replay_bytes)?;
         let job = match store.submit_job(&spec, submitted, limits.max_queued_jobs).await? {
             Admission::Queued(job) => *job,
             Admission::QueueFull(waiting) => return Err(SubmitError::QueueFull(waiting)),

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
+use super::memory::Reservation;
 use super::{Inner, JobError, RunningJob};
 use crate::domain::params::TrainParams;
 use crate::domain::study::{M1Run, RunModel, StudyParams};
@@ -41,9 +42,13 @@ pub(super) async fn train_run(
     params: &TrainParams,
     report: impl Fn(u64) + Send + Sync + 'static,
 ) -> Result<Option<TrainedRun>, JobError> {
+    let Reservation::Held(memory) = inner.reserve_replay(params.replay.map_or(0, |r| r.bytes()), &handles.stop).await?
+    else {
+        return Ok(None);
+    };
     let spec = params.spec().clone();
     let handles = handles.clone();
-    inner
+    let trained = inner
         .blocking(move |inner| {
             inner.on_pool(|| {
                 interrupt::watched(&handles.stop, || {
@@ -62,7 +67,9 @@ pub(super) async fn train_run(
                 })
             })
         })
-        .await?
+        .await?;
+    drop(memory);
+    trained
 }
 
 /// Store a trained run under `lease` (marking its unit done), with the job's progress after

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
+use super::memory::Reservation;
 use super::pipeline::EngineStream;
 use super::{Inner, JobContext, JobEnd, JobError, JobWork, RunningJob};
 use crate::domain::params::TrainParams;
@@ -129,6 +130,10 @@ fn train_slices(
 
 impl JobWork for TrainParams {
     async fn run(&self, ctx: &JobContext) -> Result<JobEnd, JobError> {
+        let replay_bytes = self.replay.map_or(0, |r| r.bytes());
+        let Reservation::Held(_memory) = ctx.inner.reserve_replay(replay_bytes, &ctx.handles.stop).await? else {
+            return Ok(ctx.end_of_stopped_run());
+        };
         let (trainer, seconds_before) = resume(ctx, self).await?;
         ctx.handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
         let mut stream = EngineStream::start(ctx, 4, move |inner, handles, sender: &mpsc::Sender<Slice>| {

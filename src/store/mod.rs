@@ -25,7 +25,7 @@ pub use job_row::Job;
 pub use jobs::{Admission, CancelOutcome, JobFilter, JobState, Submitted};
 pub use leases::{HeldLease, WorkerInfo, WorkerRecord};
 pub use studies::{StudyCellRecord, StudyRecord};
-pub use training::{NewWeights, WeightsRecord};
+pub use training::{NewWeights, WeightsHead, WeightsRecord};
 pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};
 pub use writes::Lease;
 

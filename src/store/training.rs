@@ -10,13 +10,31 @@ use super::db::{args, position, Arg, Db, DbRow, Dialect, Tx};
 use super::writes::{lease_cleared, leased, mark_done, mark_succeeded, set_progress, Lease};
 use super::{Store, StoreError};
 use crate::domain::{JobId, WeightsId};
-use crate::engine::q::QModel;
 use crate::engine::q::QWeights;
+use crate::engine::q::{ModelSummary, QModel};
 use crate::engine::training::EpisodeLog;
 
-/// A stored weight vector.
+/// A stored weight vector: what every listing shows ([`WeightsHead`]), and its Q-function.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct WeightsRecord {
+    #[serde(flatten)]
+    pub head: WeightsHead,
+    /// The learned Q-function of every learner but the paper's.
+    pub q: Option<QModel>,
+}
+
+impl std::ops::Deref for WeightsRecord {
+    type Target = WeightsHead;
+
+    fn deref(&self) -> &WeightsHead {
+        &self.head
+    }
+}
+
+/// A stored weight vector without its Q-function's parameters: what a listing reads, so that
+/// its size does not grow with the networks (a [256, 256, 256, 256] one is 4 MB of JSON).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WeightsHead {
     pub id: WeightsId,
     pub job_id: JobId,
     /// Which training of its job (0 for a training job).
@@ -24,8 +42,8 @@ pub struct WeightsRecord {
     pub run: u32,
     /// The paper's linear weights (zeros when `q` holds a network).
     pub w: [f64; 4],
-    /// The learned Q-function of every learner but the paper's.
-    pub q: Option<QModel>,
+    /// The Q-function's family, shape and size.
+    pub model: ModelSummary,
     pub params: Value,
     pub converged: bool,
     /// The weights of a cancelled training, after its last finished episode.
@@ -43,7 +61,9 @@ impl WeightsRecord {
     pub fn model(&self) -> QModel {
         self.q.clone().unwrap_or_else(|| QWeights(self.w).into())
     }
+}
 
+impl WeightsHead {
     /// The training that made these weights, typed: its parameters as stored, checked.
     pub fn training(&self) -> Result<TrainParams, StoreError> {
         serde_json::from_value(self.params.clone())
@@ -51,34 +71,60 @@ impl WeightsRecord {
     }
 }
 
-fn weights_columns(d: &Dialect) -> String {
+/// The columns of a [`WeightsHead`] (`with_q`: and of its Q-function).
+fn weights_columns(d: &Dialect, with_q: bool) -> String {
     format!(
-        "id, job_id, run, w, q, params, converged, partial, episodes, last_delta_w, seconds, summary, {}",
+        "id, job_id, run, w, {}model, params, converged, partial, episodes, last_delta_w, seconds, summary, {}",
+        if with_q { "q, " } else { "" },
         (d.timestamp_text)("created_at")
     )
 }
 
-fn weights_from_row(row: &DbRow) -> Result<WeightsRecord, StoreError> {
+/// A row's Q-function (the paper's learner has none).
+fn q_from_row(row: &DbRow, id: WeightsId) -> Result<Option<QModel>, StoreError> {
+    row.json_opt("q")?
+        .map(serde_json::from_value)
+        .transpose()
+        .map_err(|e| StoreError::Corrupt(format!("weights {id}: column q: {e}")))
+}
+
+/// A row's head; `model` is None in rows stored before summaries were (the caller reads it
+/// off the Q-function). Every fault names the row.
+fn head_from_row(row: &DbRow) -> Result<(WeightsHead, Option<ModelSummary>), StoreError> {
     let id = WeightsId(row.get("id")?);
-    Ok(WeightsRecord {
-        id,
-        job_id: JobId(row.get("job_id")?),
-        run: row.count("run")? as u32,
-        w: row.json("w", format!("weights {id}"))?,
-        q: row
-            .json_opt("q")?
-            .map(serde_json::from_value)
-            .transpose()
-            .map_err(|e| StoreError::Corrupt(format!("weights {id}: column q: {e}")))?,
-        params: row.json("params", format!("weights {id}"))?,
-        converged: row.get("converged")?,
-        partial: row.get("partial")?,
-        episodes: row.count("episodes")?,
-        last_delta_w: row.get("last_delta_w")?,
-        seconds: row.get("seconds")?,
-        summary: row.json("summary", format!("weights {id}"))?,
-        created_at: row.get("created_at")?,
+    let read = || -> Result<_, StoreError> {
+        let model = row.json_opt("model")?.map(serde_json::from_value::<ModelSummary>).transpose()?;
+        let head = WeightsHead {
+            id,
+            job_id: JobId(row.get("job_id")?),
+            run: row.count("run")? as u32,
+            w: row.json("w", format!("weights {id}"))?,
+            model: model.clone().unwrap_or_else(|| QModel::from(QWeights([0.0; 4])).summary()),
+            params: row.json("params", format!("weights {id}"))?,
+            converged: row.get("converged")?,
+            partial: row.get("partial")?,
+            episodes: row.count("episodes")?,
+            last_delta_w: row.get("last_delta_w")?,
+            seconds: row.get("seconds")?,
+            summary: row.json("summary", format!("weights {id}"))?,
+            created_at: row.get("created_at")?,
+        };
+        Ok((head, model))
+    };
+    read().map_err(|e| match e {
+        StoreError::Corrupt(_) => e,
+        other if other.is_unavailable() => other,
+        other => StoreError::Corrupt(format!("weights {id}: {other}")),
     })
+}
+
+fn weights_from_row(row: &DbRow) -> Result<WeightsRecord, StoreError> {
+    let (mut head, model) = head_from_row(row)?;
+    let q = q_from_row(row, head.id)?;
+    if model.is_none() {
+        head.model = q.clone().unwrap_or_else(|| QWeights(head.w).into()).summary();
+    }
+    Ok(WeightsRecord { head, q })
 }
 
 /// A finished training run, ready to store.
@@ -145,10 +191,11 @@ async fn insert_log(tx: &mut Tx, job_id: JobId, run: u32, logs: &[EpisodeLog]) -
 async fn insert_weights(tx: &mut Tx, db: &Db, job_id: JobId, w: &NewWeights<'_>) -> Result<WeightsId, StoreError> {
     finite_weights(job_id, w)?;
     let sql = format!(
-        "INSERT INTO weights (job_id, run, w, q, params, converged, partial, episodes, last_delta_w, seconds, summary, \
-         created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, {}) RETURNING id",
+        "INSERT INTO weights (job_id, run, w, q, model, params, converged, partial, episodes, last_delta_w, seconds, \
+         summary, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, {}) RETURNING id",
         db.dialect().now
     );
+    let summary = w.q.map_or_else(|| QModel::from(QWeights(w.w)).summary(), QModel::summary);
     let args = vec![
         job_id.0.into(),
         i64::from(w.run).into(),
@@ -157,6 +204,7 @@ async fn insert_weights(tx: &mut Tx, db: &Db, job_id: JobId, w: &NewWeights<'_>)
             Some(q) => Arg::json(q)?,
             None => Arg::Json(None),
         },
+        Arg::json(&summary)?,
         Arg::json(w.params)?,
         w.converged.into(),
         w.partial.into(),
@@ -258,36 +306,49 @@ impl Store {
     }
 
     pub async fn weights(&self, id: WeightsId) -> Result<Option<WeightsRecord>, StoreError> {
-        let sql = format!("SELECT {} FROM weights WHERE id = $1", weights_columns(self.db.dialect()));
+        let sql = format!("SELECT {} FROM weights WHERE id = $1", weights_columns(self.db.dialect(), true));
         let row = self.db.fetch_optional(&sql, args![id.0]).await?;
         row.as_ref().map(weights_from_row).transpose()
     }
 
     /// The weights a job stored, by run.
     pub async fn weights_of_job(&self, job_id: JobId) -> Result<Vec<WeightsRecord>, StoreError> {
-        let sql = format!("SELECT {} FROM weights WHERE job_id = $1 ORDER BY run", weights_columns(self.db.dialect()));
+        let sql =
+            format!("SELECT {} FROM weights WHERE job_id = $1 ORDER BY run", weights_columns(self.db.dialect(), true));
         let rows = self.db.fetch_all(&sql, args![job_id.0]).await?;
         rows.iter().map(weights_from_row).collect()
     }
 
-    /// A page of weights, newest first. A row that cannot be read back (stored by an older
-    /// version) is its id and why, so that it spoils only itself.
+    /// A page of weights, newest first, without their Q-functions' parameters. A row that
+    /// cannot be read back (stored by an older version) is its id and why, so that it spoils
+    /// only itself.
     pub async fn weights_list(
         &self,
         limit: u32,
         before: Option<WeightsId>,
-    ) -> Result<Vec<Result<WeightsRecord, (WeightsId, StoreError)>>, StoreError> {
+    ) -> Result<Vec<Result<WeightsHead, (WeightsId, StoreError)>>, StoreError> {
         let sql = format!(
             "SELECT {} FROM weights WHERE id < $1 ORDER BY id DESC LIMIT $2",
-            weights_columns(self.db.dialect())
+            weights_columns(self.db.dialect(), false)
         );
         let rows = self.db.fetch_all(&sql, args![before.map_or(i64::MAX, |b| b.0), i64::from(limit)]).await?;
-        rows.iter()
-            .map(|row| {
-                let id = WeightsId(row.get("id")?);
-                Ok(weights_from_row(row).map_err(|e| (id, e)))
-            })
-            .collect()
+        let mut page = Vec::with_capacity(rows.len());
+        for row in &rows {
+            let id = WeightsId(row.get("id")?);
+            page.push(match head_from_row(row) {
+                Ok((head, Some(_))) => Ok(head),
+                // Stored before summaries were: read its model alone, one row at a time.
+                Ok((head, None)) => match self.weights(id).await {
+                    Ok(Some(record)) => Ok(WeightsHead { model: record.head.model, ..head }),
+                    Ok(None) => continue,
+                    Err(e) if e.is_unavailable() => return Err(e),
+                    Err(e) => Err((id, e)),
+                },
+                Err(e) if e.is_unavailable() => return Err(e),
+                Err(e) => Err((id, e)),
+            });
+        }
+        Ok(page)
     }
 
     /// Training log of one run of a job, from episode `from`.

@@ -120,6 +120,30 @@ impl From<QWeights> for QModel {
     }
 }
 
+/// The family of a Q-function, as a summary names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QKind {
+    Linear,
+    Mlp,
+}
+
+/// A model's family, shape and size without its parameters (a network's run to megabytes).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSummary {
+    pub kind: QKind,
+    /// A network's hidden layer widths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation: Option<Activation>,
+    /// Every weight and bias.
+    pub parameters: usize,
+    pub standardized_inputs: bool,
+    pub pursuers_in_env: bool,
+}
+
 /// How a model is stored and served: `{"kind": "linear", "w": [..]}` or `{"kind": "mlp",
 /// "layers": [{"weights": [[..]], "bias": [..]}, ..], "activation"}`, with its scaler and
 /// whether it plays against the pursuers in the environment.
@@ -149,6 +173,22 @@ impl QModel {
         match self {
             QModel { q: QFunction::Linear(w), scaler: None, pursuers_in_env: false } => Some(*w),
             _ => None,
+        }
+    }
+
+    /// What a listing shows of the model: its family, shape and size, never its parameters.
+    pub fn summary(&self) -> ModelSummary {
+        let (kind, hidden, activation) = match &self.q {
+            QFunction::Linear(_) => (QKind::Linear, None, None),
+            QFunction::Mlp(net) => (QKind::Mlp, Some(net.hidden().to_vec()), Some(net.activation())),
+        };
+        ModelSummary {
+            kind,
+            hidden,
+            activation,
+            parameters: self.q.params().len(),
+            standardized_inputs: self.scaler.is_some(),
+            pursuers_in_env: self.pursuers_in_env,
         }
     }
 

@@ -15,7 +15,7 @@ mod reward;
 mod tests;
 mod trainer;
 
-pub use learner::LearnerState;
+pub use learner::{LearnerState, TRANSITION_BYTES};
 pub use options::{InputScaling, Loss, Optimizer, QFamily, Replay};
 pub use reward::{reward, terminal_reward};
 pub use trainer::{train, Trainer};
@@ -247,6 +247,38 @@ impl CheckedTraining {
 
     pub fn shape(&self) -> &QShape {
         &self.shape
+    }
+
+    /// What one training episode costs, in games of the paper's learner (the unit of a job's
+    /// work): 1 for the paper's, and for a network 1 plus its parameter evaluations per stage
+    /// (the stage matrix, and per learned transition the next stage's matrix and a gradient)
+    /// over [`PARAMETER_EVALUATIONS_PER_GAME_STAGE`].
+    pub fn episode_work(&self) -> u64 {
+        let parameters = self.shape.parameters() as u64;
+        let batch = self.spec.replay.map_or(1, |r| r.batch as u64);
+        // 8 entries of the stage's matrix; per transition 8 of the next one's and a forward
+        // and backward pass (about 3 forward).
+        let evaluations = 8 + batch * (8 + 3);
+        1 + parameters.saturating_mul(evaluations) / PARAMETER_EVALUATIONS_PER_GAME_STAGE
+    }
+}
+
+/// A stage of the paper's learner (features, the 2 x 4 LP, the update) costs about as much as
+/// this many evaluations of one network parameter. From `pegq bench` (docs/performance.md): a
+/// [32, 32] ReLU network's training takes 6.2 times the paper's, evaluating 1,249 parameters
+/// 19 times a stage, so 1 + 1,249 x 19 / 4,500 = 6.3.
+pub const PARAMETER_EVALUATIONS_PER_GAME_STAGE: u64 = 4_500;
+
+impl QShape {
+    /// Every weight and bias of the Q-function (over the 4 features, to one value).
+    pub fn parameters(&self) -> usize {
+        match self {
+            QShape::Linear => 4,
+            QShape::Mlp { hidden, .. } => {
+                let widths: Vec<usize> = std::iter::once(4).chain(hidden.iter().copied()).chain([1]).collect();
+                widths.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+            }
+        }
     }
 }
 

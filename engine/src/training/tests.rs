@@ -324,3 +324,19 @@ fn a_stopped_flag_before_the_episode_cuts_it_at_once() {
     let cut = crate::interrupt::watched(&stop, || train(&mlp(3, 1), |_| {}));
     assert_eq!(cut.unwrap_err(), TrainingError::Stopped);
 }
+
+#[test]
+fn a_training_episode_costs_what_its_learner_computes() {
+    let work = |spec: TrainingSpec| spec.checked().unwrap().episode_work();
+    assert_eq!(work(small(10, 0)), 1, "the paper's learner: one game an episode");
+    assert_eq!(QShape::Mlp { hidden: vec![32, 32], activation: crate::q::Activation::Relu }.parameters(), 1249);
+    // The default [32, 32] network: about 6 times the paper's stage (docs/performance.md).
+    assert_eq!(work(TrainingSpec { q: QFamily::Mlp, ..small(10, 0) }), 6);
+    let huge = TrainingSpec {
+        q: QFamily::Mlp,
+        hidden: Some(vec![256; 4]),
+        replay: Some(Replay { capacity: 1_000_000, batch: 1024 }),
+        ..small(10, 0)
+    };
+    assert!(work(huge) > 100_000, "a large network learning from large batches costs as many games");
+}

@@ -71,7 +71,7 @@ pub struct StudyInput {
 /// An object field (absent or null: empty).
 fn object(field: &'static str, value: Option<Value>) -> Result<Map<String, Value>, ParamError> {
     match value {
-        None | Some(Value::Null) => Ok(Map::new()),
+        None => Ok(Map::new()),
         Some(Value::Object(m)) => Ok(m),
         Some(_) => Err(ParamError::new(field, "must be an object")),
     }
@@ -140,7 +140,7 @@ fn parse_learners(learners: Map<String, Value>) -> Result<BTreeMap<String, Map<S
 /// `train`: training parameters, and the seeds taken out of them.
 fn parse_train(mut train: Map<String, Value>) -> Result<(Map<String, Value>, Option<SeedsInput>), ParamError> {
     let seeds = match train.remove("seeds") {
-        None | Some(Value::Null) => None,
+        None => None,
         Some(v) => Some(
             from_json::<SeedsInput>(v)
                 .map_err(|_| ParamError::new("train.seeds", "must be a count (at least 1) or a list of seeds"))?,
@@ -167,6 +167,10 @@ impl StudyInput {
     /// Parse a study's `params` object; errors name the field by its path (`vary.pursuers`).
     pub fn from_json(params: Map<String, Value>) -> Result<Self, ParamError> {
         reject_unknown_keys(&params, &[*STUDY_FIELDS])?;
+        // A null is not a default: `"weights_ids": null` must not read as "train instead".
+        if let Some((field, _)) = params.iter().find(|(_, v)| v.is_null()) {
+            return Err(ParamError::new(field.clone(), "must not be null; leave it out for its default"));
+        }
         let json: StudyJson = from_json(Value::Object(params))?;
         let game = object("game", json.game)?;
         reject_unknown_keys(&game, &[*GAME_FIELDS, &["pursuit"]]).map_err(|e| e.within("game"))?;

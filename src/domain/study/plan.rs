@@ -3,7 +3,7 @@
 use serde_json::{json, Map, Value};
 
 use super::{M1Run, RunModel, StudyParams, TRAIN_PREFIX};
-use crate::domain::params::{EvaluateInput, EvaluateParams};
+use crate::domain::params::{EvaluateInput, EvaluateParams, TrainParams};
 use crate::domain::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::Method;
@@ -122,7 +122,7 @@ impl StudyParams {
             .m1_runs
             .iter()
             .map(|r| match r {
-                M1Run::Trained { params, .. } => params.max_episodes(),
+                M1Run::Trained { params, .. } => params.max_work(),
                 M1Run::Stored { .. } => 0,
             })
             .fold(0u64, u64::saturating_add);
@@ -132,6 +132,14 @@ impl StudyParams {
                 self.episodes.saturating_mul(methods as u64)
             });
             work.saturating_add(plays)
+        })
+    }
+
+    /// The training parameters of every run the study trains.
+    pub fn trained_runs(&self) -> impl Iterator<Item = &TrainParams> {
+        self.m1_runs.iter().filter_map(|r| match r {
+            M1Run::Trained { params, .. } => Some(&**params),
+            M1Run::Stored { .. } => None,
         })
     }
 

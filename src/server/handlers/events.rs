@@ -19,7 +19,7 @@ use futures_util::stream::{self, Stream, StreamExt};
 use serde_json::{json, Value};
 use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 
-use super::jobs::job_json;
+use super::jobs::job_summary_json;
 use super::ApiResult;
 use crate::domain::{JobId, JobStatus};
 use crate::server::error::ApiError;
@@ -32,8 +32,10 @@ const TICK: Duration = Duration::from_millis(250);
 /// Jobs the shared poller follows: the newest ones.
 const FOLLOWED_JOBS: u32 = 200;
 
-/// A job as the streams see it: where it stands, and its JSON as of its last change of
-/// status (what a `status` event sends; `progress` events need only the numbers).
+/// A job as the streams see it: where it stands, and its summary as of its last change of
+/// status (what a `status` event sends, the job without its parameters, which run to
+/// hundreds of kilobytes for a study: so a stream's opening burst stays a few hundred bytes a
+/// job; `progress` events need only the numbers).
 #[derive(Clone, Debug)]
 struct JobView {
     id: JobId,
@@ -50,7 +52,7 @@ impl JobView {
             status: job.status,
             done: job.progress_done,
             total: job.progress_total,
-            json: Arc::new(job_json(job)),
+            json: Arc::new(job_summary_json(job)),
         }
     }
 }
@@ -140,7 +142,7 @@ async fn snapshot(
         let json = match known.get(&state.id) {
             Some((status, json)) if *status == state.status => json.clone(),
             _ => match store.job(state.id).await? {
-                Some(job) => Arc::new(job_json(&job)),
+                Some(job) => Arc::new(job_summary_json(&job)),
                 None => continue,
             },
         };

@@ -18,6 +18,13 @@ use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::{CancelOutcome, Job, JobFilter, Submitted};
 
+/// A job as its events tell it: everything but the parameters.
+pub(super) fn job_summary_json(job: &Job) -> Value {
+    let mut json = job_json(job);
+    json.as_object_mut().expect("a job is an object").remove("params");
+    json
+}
+
 pub(super) fn job_json(job: &Job) -> Value {
     let result = match &job.spec {
         JobSpec::Train(_) => job.weights_id.map(|id| json!({ "weights_id": id })),
@@ -60,8 +67,11 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
         None => return Err(ApiError::invalid("kind", format!("required: {expected}"))),
     };
     let params = match request.remove("params") {
-        None | Some(Value::Null) => Map::new(),
+        None => Map::new(),
         Some(Value::Object(m)) => m,
+        Some(Value::Null) => {
+            return Err(ApiError::invalid("params", "must be an object, not null (leave it out for every default)"))
+        }
         Some(_) => return Err(ApiError::invalid("params", "must be an object")),
     };
     let submitted =

@@ -7,16 +7,27 @@ use serde_json::{json, Value};
 use super::{csv_download, cursor_id, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::csv::{write_training_log_row, TRAINING_LOG_HEADER};
 use crate::domain::WeightsId;
-use crate::engine::q::QFunction;
+use crate::engine::q::QKind;
 use crate::engine::training::{EpisodeLog, Schedule, STEP_SIZE_FLOOR};
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
-use crate::store::WeightsRecord;
+use crate::store::{WeightsHead, WeightsRecord};
 
-/// A weights record as the API serves it: `w` for a linear Q-function, `q` for every learner
-/// but the paper's, and the episode at which the step size vanished.
+/// A weights record as the API serves it: its head, and `q` for every learner but the
+/// paper's.
 pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
+    let mut object = head_json(w);
+    if let Some(q) = &w.q {
+        object["q"] = serde_json::to_value(q).expect("models serialize");
+    }
+    object
+}
+
+/// What a listing shows of a weight vector: `w` for a linear Q-function, the model's summary
+/// (a network's shape and size, not its parameters), and the episode at which the step size
+/// vanished.
+fn head_json(w: &WeightsHead) -> Value {
     let mut object = json!({
         "id": w.id,
         "job_id": w.job_id,
@@ -30,20 +41,17 @@ pub(in crate::server) fn weights_json(w: &WeightsRecord) -> Value {
         "seconds": w.seconds,
         "summary": w.summary,
         "created_at": w.created_at,
+        "model": w.model,
     });
-    let model = w.model();
-    if let QFunction::Linear(linear) = model.q {
-        object["w"] = json!(linear.0);
-    }
-    if let Some(q) = &w.q {
-        object["q"] = serde_json::to_value(q).expect("models serialize");
+    if w.model.kind == QKind::Linear {
+        object["w"] = json!(w.w);
     }
     object
 }
 
 /// The first episode of a stored run whose learning rate was below [`STEP_SIZE_FLOOR`], from
 /// its parameters (so rows stored before it was recorded have it too).
-pub(in crate::server) fn step_size_vanished_at(w: &WeightsRecord) -> Option<u64> {
+pub(in crate::server) fn step_size_vanished_at(w: &WeightsHead) -> Option<u64> {
     schedule_of(w)?.first_below(STEP_SIZE_FLOOR, w.episodes)
 }
 
@@ -59,7 +67,7 @@ pub async fn list_weights(State(state): State<AppState>, mut q: QueryParams) -> 
             w.as_ref()
                 .inspect_err(|(id, e)| tracing::warn!("weights {id} left out of the listing: {e}"))
                 .ok()
-                .map(weights_json)
+                .map(head_json)
         })
         .collect();
     Ok(page_json("weights", readable, next))
@@ -116,7 +124,7 @@ pub async fn weights_log_csv(
 }
 
 /// The alpha and beta schedule of a run, from its stored training parameters.
-pub(crate) fn schedule_of(weights: &WeightsRecord) -> Option<Schedule> {
+pub(crate) fn schedule_of(weights: &WeightsHead) -> Option<Schedule> {
     weights.training().ok().map(|t| t.schedule())
 }
 

@@ -97,15 +97,19 @@ struct ComparePage {
     rate_rows: Vec<RateRow>,
 }
 
+impl ComparePage {
+    fn names_nothing(&self) -> bool {
+        self.trainings.is_empty() && self.evaluations.is_empty()
+    }
+}
+
 /// `/ui/compare?weights=1,2,3&evaluations=4,5`: training curves overlaid, and evaluations'
 /// rates side by side, each with the parameters they differ in first and highlighted.
 pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQuery) -> PageResult {
     let weights_ids = id_list::<WeightsId>(&mut q, "weights")?;
     let evaluation_ids = id_list::<EvaluationId>(&mut q, "evaluations")?;
     q.finish()?;
-    if weights_ids.is_empty() && evaluation_ids.is_empty() {
-        return Err(ApiError::invalid("weights", "name the runs to compare: ?weights=1,2 or ?evaluations=3,4").into());
-    }
+    // Nothing named: the page says how to name runs (it is where the job list's links lead).
     let mut weights = Vec::new();
     for id in &weights_ids {
         weights.push(pictures::find_weights(&state, &id.to_string()).await?);

@@ -180,7 +180,13 @@ pub async fn study_page(
     let filter = TestFilter {
         pair: q.take::<String>("pair")?.filter(|p| !p.is_empty()),
         outcome: chosen::<Outcome>(&mut q, "test_outcome")?,
-        only_significant: q.take::<String>("significant")?.is_some_and(|v| v == "1" || v == "on"),
+        only_significant: match q.take::<String>("significant")?.as_deref() {
+            None => false,
+            Some("1" | "on") => true,
+            Some(other) => {
+                return Err(ApiError::invalid("significant", format!("must be 1 or on, got '{other}'")).into())
+            }
+        },
     };
     let varied: Vec<String> = study.params.vary.keys().cloned().collect();
     let at = match varied.as_slice() {

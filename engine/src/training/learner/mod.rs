@@ -4,106 +4,44 @@
 //! the paper's options it is the paper's update, w += alpha delta zeta.
 
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
 use super::options::{InputScaling, Optimizer};
 use super::reward::{reward, stage_value};
 use super::{CheckedTraining, Diverged, EpisodeCut, EpisodeLog, QShape, TrainingSpec};
+use crate::actions::GapScratch;
 use crate::dynamics::Outcome;
 use crate::episode::InitialConditions;
 use crate::geometry::Vec2;
-use crate::learning_state::{stage_features, FeatureScratch, StageFeatures};
-use crate::params::{Game, ParamError, WEIGHT_LIMIT};
+use crate::learning_state::{learning_state, stage_features, FeatureScratch, StageFeatures};
+use crate::params::{Game, ParamError};
 use crate::pursuit::{pursuer_inputs, PursuitPolicy};
 use crate::q::QWeights;
 use crate::q::{best_action, Mlp, MlpScratch, QFunction, QModel, Scaler};
 use crate::rng::{sample_index, stream, EngineRng, Stream};
 use crate::solver::exact::solve_2xn;
 
+mod state;
+
+pub use state::{AdamState, LearnerState, ReplayBuffer, Transition, TRANSITION_BYTES};
+
 const ADAM_BETA1: f64 = 0.9;
 const ADAM_BETA2: f64 = 0.999;
 const ADAM_EPSILON: f64 = 1e-8;
-
-/// What a learner other than the paper's carries from episode to episode, so that a run
-/// resumed at an episode boundary continues bit-identically.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct LearnerState {
-    /// The online Q-function's parameters.
-    pub online: Vec<f64>,
-    /// The target network's parameters (with `target_sync` > 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub target: Option<Vec<f64>>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub adam: Option<AdamState>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scaler: Option<Scaler>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub replay: Option<ReplayBuffer>,
-    /// Updates made (one per stage played), which times the target network's copies.
-    pub updates: u64,
-}
-
-impl LearnerState {
-    /// The state of the paper's learner, which is its weights alone.
-    pub fn papers(weights: [f64; 4]) -> Self {
-        LearnerState { online: weights.to_vec(), target: None, adam: None, scaler: None, replay: None, updates: 0 }
-    }
-
-    /// Everything but the replay buffer (which an episode's undo log restores instead: it may
-    /// hold a million transitions).
-    pub(super) fn without_replay(&self) -> Self {
-        LearnerState {
-            online: self.online.clone(),
-            target: self.target.clone(),
-            adam: self.adam.clone(),
-            scaler: self.scaler.clone(),
-            replay: None,
-            updates: self.updates,
-        }
-    }
-
-    /// Why these numbers cannot be a learner's state, if they cannot: a parameter outside
-    /// [-WEIGHT_LIMIT, WEIGHT_LIMIT], or anything non-finite.
-    fn unfit(&self) -> Option<String> {
-        let in_range = |p: &f64| p.abs() <= WEIGHT_LIMIT;
-        if !self.online.iter().chain(self.target.iter().flatten()).all(in_range) {
-            return Some(format!("a parameter of the Q-function left [-{WEIGHT_LIMIT:e}, {WEIGHT_LIMIT:e}]"));
-        }
-        let adam_finite = self.adam.as_ref().is_none_or(|a| a.m.iter().chain(&a.v).all(|x| x.is_finite()));
-        let scaler_finite = self.scaler.as_ref().is_none_or(|s| s.mean.iter().chain(&s.m2).all(|x| x.is_finite()));
-        (!adam_finite || !scaler_finite).then(|| "the optimizer's or the scaler's moments are not finite".into())
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct AdamState {
-    pub m: Vec<f64>,
-    pub v: Vec<f64>,
-    pub steps: u64,
-}
-
-/// The last `capacity` transitions, oldest overwritten first.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct ReplayBuffer {
-    pub transitions: Vec<Transition>,
-    /// Where the next transition goes once the buffer is full.
-    pub next: usize,
-}
-
-/// One stage as replayed: the features of the pair played, the reward, and the next stage's
-/// features of every pair (None when the stage was absorbing: capture or arrival).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Transition {
-    pub zeta: [f64; 4],
-    pub reward: f64,
-    pub next: Option<[[f64; 4]; 8]>,
-}
 
 /// Why a stage was cut short (the episode's [`EpisodeCut`] without its number).
 #[derive(Debug)]
 enum Cut {
     Stopped,
     Diverged(&'static str),
+}
+
+impl Cut {
+    fn in_episode(self, episode: u64) -> EpisodeCut {
+        match self {
+            Cut::Stopped => EpisodeCut::Stopped,
+            Cut::Diverged(what) => EpisodeCut::Diverged(Diverged { episode, what: what.into() }),
+        }
+    }
 }
 
 fn all_zetas(features: &StageFeatures) -> [[f64; 4]; 8] {
@@ -116,6 +54,8 @@ pub(super) struct Learner {
     model: QModel,
     /// The shape of the Q-function (for the target network), its parameters from the state.
     target: Option<QFunction>,
+    /// The scaler the target network reads through (see [`LearnerState::target_scaler`]).
+    target_scaler: Option<Scaler>,
     scratch: MlpScratch,
     gradient: Vec<f64>,
     step: Vec<f64>,
@@ -144,6 +84,8 @@ impl Learner {
                 steps: 0,
             }),
             scaler: (spec.input_scaling == InputScaling::Standardize).then(Scaler::default),
+            target_scaler: (spec.input_scaling == InputScaling::Standardize && spec.target_sync > 0)
+                .then(Scaler::default),
             replay: spec.replay.map(|_| ReplayBuffer::default()),
             online,
             updates: 0,
@@ -188,6 +130,7 @@ impl Learner {
         let model = QModel { q, scaler: state.scaler.clone(), pursuers_in_env: spec.pursuers_in_env };
         Ok(Learner {
             model,
+            target_scaler: state.frozen_scaler(),
             target,
             scratch: MlpScratch::default(),
             gradient: vec![0.0; count],
@@ -218,6 +161,7 @@ impl Learner {
             target.params_mut().copy_from_slice(saved);
         }
         self.model.scaler = st.scaler.clone();
+        self.target_scaler = st.frozen_scaler();
     }
 
     /// The model as it plays now (its scaler frozen where it stands).
@@ -236,8 +180,10 @@ impl Learner {
     /// The value of the stage whose pairs have features `zetas`, under the target network
     /// (or the online one): the matrix game's value, or the best of the relay row.
     fn next_value(&mut self, zetas: &[[f64; 4]; 8]) -> f64 {
-        let scaler = self.model.scaler.as_ref();
-        let q = self.target.as_ref().unwrap_or(&self.model.q);
+        let (q, scaler) = match &self.target {
+            Some(target) => (target, self.target_scaler.as_ref()),
+            None => (&self.model.q, self.model.scaler.as_ref()),
+        };
         let rows = self.model.rows();
         let mut m = [[0.0; 4]; 2];
         for (i, row) in m.iter_mut().enumerate().take(rows) {
@@ -281,58 +227,86 @@ impl Learner {
         alpha: f64,
         rng: &mut EngineRng,
     ) -> Result<f64, Cut> {
-        let mut loss = 0.0;
         // Online: the step is `scale` grad Q, applied as alpha scale g (the paper's order of
         // operations); replayed: the mean of the batch's steps.
         let mut online_scale = None;
         self.step.iter_mut().for_each(|s| *s = 0.0);
-        match (spec.replay, st.replay.take()) {
+        let loss = match (spec.replay, st.replay.take()) {
             (Some(replay), Some(mut buffer)) => {
-                if buffer.transitions.len() < replay.capacity {
-                    self.replay_undo.push((buffer.transitions.len(), None));
-                    buffer.transitions.push(transition);
-                } else {
-                    let old = std::mem::replace(&mut buffer.transitions[buffer.next], transition);
-                    self.replay_undo.push((buffer.next, Some(old)));
-                    buffer.next = (buffer.next + 1) % replay.capacity;
-                }
-                let batch = replay.batch.min(buffer.transitions.len());
-                let mut cut = None;
-                for _ in 0..batch {
-                    if crate::interrupt::requested() {
-                        cut = Some(Cut::Stopped);
-                        break;
-                    }
-                    let t = &buffer.transitions[rng.random_range(0..buffer.transitions.len())];
-                    let delta = self.td_error(&t.zeta, t.reward, t.next.as_ref(), spec.gamma);
-                    if !delta.is_finite() {
-                        cut = Some(Cut::Diverged("a TD error is not finite"));
-                        break;
-                    }
-                    loss += spec.loss.of(delta) / batch as f64;
-                    let scale = spec.loss.step(delta) / batch as f64;
-                    for (s, g) in self.step.iter_mut().zip(&self.gradient) {
-                        *s += scale * g;
-                    }
-                }
+                let loss = self.replayed(spec, replay, &mut buffer, transition, rng);
                 st.replay = Some(buffer);
-                if let Some(cut) = cut {
-                    return Err(cut);
-                }
+                loss?
             }
             _ => {
                 let delta = self.td_error(&transition.zeta, transition.reward, transition.next.as_ref(), spec.gamma);
                 if !delta.is_finite() {
                     return Err(Cut::Diverged("a TD error is not finite"));
                 }
-                loss = spec.loss.of(delta);
                 let scale = spec.loss.step(delta);
                 online_scale = Some(scale);
                 for (s, g) in self.step.iter_mut().zip(&self.gradient) {
                     *s = scale * g;
                 }
+                spec.loss.of(delta)
+            }
+        };
+        self.apply_step(st, alpha, online_scale);
+        st.online.copy_from_slice(self.model.q.params());
+        st.updates += 1;
+        if spec.target_sync > 0 && st.updates % spec.target_sync == 0 {
+            let target = self.target.as_mut().expect("a target network with target_sync > 0");
+            target.params_mut().copy_from_slice(self.model.q.params());
+            st.target = Some(st.online.clone());
+            self.target_scaler = self.model.scaler.clone();
+            st.target_scaler = self.target_scaler.clone();
+        }
+        if !loss.is_finite() {
+            return Err(Cut::Diverged("the loss is not finite"));
+        }
+        Ok(loss)
+    }
+
+    /// Store `transition` in the ring (noting what it replaced, for a rollback) and sum the
+    /// step of a batch drawn from it into `self.step`. Returns the batch's mean loss.
+    fn replayed(
+        &mut self,
+        spec: &TrainingSpec,
+        replay: super::Replay,
+        buffer: &mut ReplayBuffer,
+        transition: Transition,
+        rng: &mut EngineRng,
+    ) -> Result<f64, Cut> {
+        if buffer.transitions.len() < replay.capacity {
+            self.replay_undo.push((buffer.transitions.len(), None));
+            buffer.transitions.push(transition);
+        } else {
+            let old = std::mem::replace(&mut buffer.transitions[buffer.next], transition);
+            self.replay_undo.push((buffer.next, Some(old)));
+            buffer.next = (buffer.next + 1) % replay.capacity;
+        }
+        let batch = replay.batch.min(buffer.transitions.len());
+        let mut loss = 0.0;
+        for _ in 0..batch {
+            if crate::interrupt::requested() {
+                return Err(Cut::Stopped);
+            }
+            let t = &buffer.transitions[rng.random_range(0..buffer.transitions.len())];
+            let delta = self.td_error(&t.zeta, t.reward, t.next.as_ref(), spec.gamma);
+            if !delta.is_finite() {
+                return Err(Cut::Diverged("a TD error is not finite"));
+            }
+            loss += spec.loss.of(delta) / batch as f64;
+            let scale = spec.loss.step(delta) / batch as f64;
+            for (s, g) in self.step.iter_mut().zip(&self.gradient) {
+                *s += scale * g;
             }
         }
+        Ok(loss)
+    }
+
+    /// Move the parameters along `self.step` (online: `online_scale` grad Q) at rate `alpha`,
+    /// by SGD or Adam.
+    fn apply_step(&mut self, st: &mut LearnerState, alpha: f64, online_scale: Option<f64>) {
         let params = self.model.q.params_mut();
         match (&mut st.adam, online_scale) {
             (None, Some(scale)) => {
@@ -358,17 +332,6 @@ impl Learner {
                 }
             }
         }
-        st.online.copy_from_slice(self.model.q.params());
-        st.updates += 1;
-        if spec.target_sync > 0 && st.updates % spec.target_sync == 0 {
-            let target = self.target.as_mut().expect("a target network with target_sync > 0");
-            target.params_mut().copy_from_slice(self.model.q.params());
-            st.target = Some(st.online.clone());
-        }
-        if !loss.is_finite() {
-            return Err(Cut::Diverged("the loss is not finite"));
-        }
-        Ok(loss)
     }
 
     /// Let a standardizing scaler see the stage's inputs (the rows the model reads), and
@@ -418,23 +381,14 @@ impl Learner {
         inputs: &mut Vec<Vec2>,
     ) -> Result<EpisodeLog, EpisodeCut> {
         self.replay_undo.clear();
-        let cut = |cut: Cut| match cut {
-            Cut::Stopped => EpisodeCut::Stopped,
-            Cut::Diverged(what) => EpisodeCut::Diverged(Diverged { episode: n, what: what.into() }),
-        };
+        let cut = |cut: Cut| cut.in_episode(n);
         let init = InitialConditions::draw_with(game, &mut stream(spec.seed, n, Stream::TrainingEpisodes));
         let mut rng: EngineRng = stream(spec.seed, n, Stream::TrainingActions);
         let mut replay_rng: EngineRng = stream(spec.seed, n, Stream::TrainingReplay);
         let mut state = init.to_state();
         let start = st.online.clone();
         let (mut episode_return, mut loss_sum, mut updates) = (0.0, 0.0, 0u32);
-        let mut psi = crate::learning_state::learning_state(
-            game,
-            state.evader,
-            &state.pursuers,
-            state.target,
-            &mut crate::actions::GapScratch::default(),
-        );
+        let mut psi = learning_state(game, state.evader, &state.pursuers, state.target, &mut GapScratch::default());
         let mut features = stage_features(game, state.evader, &state.pursuers, state.target, features_scratch);
         let mut ended = state.outcome(game);
         let outcome = loop {
@@ -477,71 +431,32 @@ impl Learner {
             psi = next_psi;
             ended = outcome;
         };
-        if let Some(what) = st.unfit() {
-            return Err(EpisodeCut::Diverged(Diverged { episode: n, what }));
-        }
-        let delta = st.online.iter().zip(&start).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
         let loss = if updates == 0 { 0.0 } else { loss_sum / f64::from(updates) };
-        if ![episode_return, delta, loss].iter().all(|x| x.is_finite()) {
-            return Err(cut(Cut::Diverged("the episode's return, |delta w| or mean loss is not finite")));
-        }
-        Ok(EpisodeLog {
+        let log = EpisodeLog {
             episode: n,
             outcome,
             stages: state.stage,
             episode_return,
-            delta_w: delta,
+            delta_w: st.online.iter().zip(&start).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt(),
             weights: self.linear_weights(),
             loss: Some(loss),
-        })
+        };
+        Self::finite(st, log)
+    }
+
+    /// The episode's log, if what it leaves is a learner's state and every number it logs is
+    /// finite; else the run diverged in it.
+    fn finite(st: &LearnerState, log: EpisodeLog) -> Result<EpisodeLog, EpisodeCut> {
+        let diverged = |what: String| Err(EpisodeCut::Diverged(Diverged { episode: log.episode, what }));
+        if let Some(what) = st.unfit() {
+            return diverged(what);
+        }
+        if ![log.episode_return, log.delta_w, log.loss.unwrap_or(0.0)].iter().all(|x| x.is_finite()) {
+            return diverged("the episode's return, |delta w| or mean loss is not finite".into());
+        }
+        Ok(log)
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_papers_update_on_a_hand_computed_transition() {
-        // w = [1, 0.5, 0.25, 2], zeta = [0.8, 0.4, 0.2, 0.6]: Q = 0.8 + 0.2 + 0.05 + 1.2 = 2.25.
-        // Every next pair has zeta' = [0, 0, 0, 1], so every entry of the next matrix and its
-        // value V' are w . zeta' = 2. With R = 0.5 and gamma = 0.9: Delta = 0.5 + 1.8 - 2.25 =
-        // 0.05, and with alpha = 0.1 the update is w += 0.005 zeta.
-        let spec = TrainingSpec::paper().checked().unwrap();
-        let mut st = LearnerState::papers([1.0, 0.5, 0.25, 2.0]);
-        let mut learner = Learner::resume(&spec, &st).unwrap();
-        let transition = Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: Some([[0.0, 0.0, 0.0, 1.0]; 8]) };
-        let loss =
-            learner.update(spec.spec(), &mut st, transition, 0.1, &mut stream(0, 0, Stream::TrainingReplay)).unwrap();
-        assert!((loss - 0.5 * 0.05 * 0.05).abs() < 1e-15, "{loss}");
-        let expected = [1.004, 0.502, 0.251, 2.003];
-        for (a, b) in st.online.iter().zip(expected) {
-            assert!((a - b).abs() < 1e-12, "{:?}", st.online);
-        }
-        assert_eq!(learner.linear_weights().unwrap().to_vec(), st.online);
-        // An absorbing next stage has value 0: Delta = 0.5 - Q.
-        let q = QWeights(learner.linear_weights().unwrap()).q(&[0.8, 0.4, 0.2, 0.6]);
-        let before = st.online.clone();
-        learner
-            .update(
-                spec.spec(),
-                &mut st,
-                Transition { zeta: [0.8, 0.4, 0.2, 0.6], reward: 0.5, next: None },
-                0.1,
-                &mut stream(0, 0, Stream::TrainingReplay),
-            )
-            .unwrap();
-        assert!((st.online[0] - (before[0] + 0.1 * (0.5 - q) * 0.8)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn a_saved_state_must_fit_its_spec() {
-        let spec = TrainingSpec { target_sync: 10, ..TrainingSpec::paper() }.checked().unwrap();
-        let (_, state) = Learner::new(&spec, [0.5; 4]).unwrap();
-        assert!(Learner::resume(&spec, &state).is_ok());
-        let without_target = LearnerState { target: None, ..state.clone() };
-        assert!(Learner::resume(&spec, &without_target).unwrap_err().message.contains("lacks a target network"));
-        let short = LearnerState { online: vec![0.5; 3], ..state };
-        assert_eq!(Learner::resume(&spec, &short).unwrap_err().field, "checkpoint");
-    }
-}
+mod tests;
