@@ -343,7 +343,9 @@ paths:
         left out. Numbers read back as the same 64-bit floats. Streamed a chunk of games at a
         time, so the server's memory does not grow with the evaluation; sent with
         `Content-Disposition: attachment`, and gzip-compressed when the request says
-        `Accept-Encoding: gzip`.
+        `Accept-Encoding: gzip`. At most `--max-downloads` CSV downloads stream at once (503
+        beyond, before the first byte); a download cut by a fault ends without the chunked
+        encoding's last chunk, so a client never takes it for the whole file.
       parameters:
         - { $ref: "#/components/parameters/id" }
         - name: method

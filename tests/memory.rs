@@ -104,3 +104,28 @@ async fn the_weights_listing_gives_summaries_on_postgres() {
     let Some(db) = TestDb::postgres().await else { return };
     the_listing_gives_summaries(db).await;
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn downloads_are_bounded_and_each_one_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-downloads", "1"], &[]);
+    let c = client();
+    let params = json!({"methods": ["seek"], "episodes": 100000, "seed": 4});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
+    let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let csv = s.url(&format!("/v1/evaluations/{}/episodes.csv", job["result"]["evaluation_id"]));
+    // The first download streams (more than the sockets buffer: it waits on this reader)...
+    let first = c.get(&csv).send().await.unwrap();
+    assert_eq!(first.status().as_u16(), 200);
+    // ...so the second is refused before its first byte.
+    let (status, body) = get(&c, csv.clone()).await;
+    assert_eq!(status, 503, "{body}");
+    assert!(body["error"]["message"].as_str().unwrap().contains("--max-downloads"), "{body}");
+    // The first completes, every game in it; then the place is free again.
+    let text = first.text().await.unwrap();
+    assert_eq!(text.lines().count(), 1 + 100_000);
+    let again = c.get(&csv).send().await.unwrap();
+    assert_eq!(again.status().as_u16(), 200);
+    assert_eq!(again.text().await.unwrap(), text);
+}

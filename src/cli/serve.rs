@@ -64,6 +64,11 @@ pub struct ServeArgs {
     /// against DNS rebinding); name the host users reach the server by.
     #[arg(long, env = "PEGQ_ALLOWED_HOSTS", default_value = "")]
     allowed_hosts: pegq::server::hosts::AllowedHosts,
+    /// CSV downloads (episodes.csv, log.csv) streaming at once; one more gets 503 before its
+    /// first byte, so a download that starts is not starved of the database halfway.
+    #[arg(long, default_value_t = pegq::server::DEFAULT_MAX_DOWNLOADS,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1024))]
+    max_downloads: usize,
 }
 
 fn at_least_one() -> clap::builder::RangedU64ValueParser<u64> {
@@ -112,6 +117,7 @@ pub fn run(args: ServeArgs) -> Result<(), Failure> {
             read_token,
             max_streams: args.max_streams,
             allowed_hosts: args.allowed_hosts,
+            max_downloads: args.max_downloads,
             ..ServerConfig::new(addr, database_url)
         };
         let server = Server::start(&config).await.map_err(Failure::runtime)?;

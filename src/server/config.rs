@@ -30,7 +30,13 @@ pub struct ServerConfig {
     pub max_streams: usize,
     /// Host names answered besides the loopback ones and the bound address (421 otherwise).
     pub allowed_hosts: super::hosts::AllowedHosts,
+    /// CSV downloads streaming at once; beyond, 503 before the first byte.
+    pub max_downloads: usize,
 }
+
+/// Default of [`ServerConfig::max_downloads`]: each reads the database a chunk at a time, and
+/// the pools hold 8 (SQLite) and 16 (PostgreSQL) connections for every request.
+pub const DEFAULT_MAX_DOWNLOADS: usize = 4;
 
 impl ServerConfig {
     /// A server on `addr` over `database_url` with every other setting at its default.
@@ -45,6 +51,7 @@ impl ServerConfig {
             read_token: None,
             max_streams: DEFAULT_MAX_STREAMS,
             allowed_hosts: Default::default(),
+            max_downloads: DEFAULT_MAX_DOWNLOADS,
         }
     }
 }

@@ -13,7 +13,9 @@ pub mod pages;
 pub mod query;
 mod start;
 
-pub use config::{database_url, ServerConfig, DEFAULT_MAX_STREAMS, MAX_BODY_BYTES, SHUTDOWN_GRACE};
+pub use config::{
+    database_url, ServerConfig, DEFAULT_MAX_DOWNLOADS, DEFAULT_MAX_STREAMS, MAX_BODY_BYTES, SHUTDOWN_GRACE,
+};
 pub use start::{shutdown_signal, Server, ServerError};
 
 use std::sync::Arc;
@@ -58,6 +60,9 @@ pub struct SharedState {
     allowed_hosts: hosts::AllowedHosts,
     /// The address the server listens on (its IP is a Host it answers to).
     bound: std::net::SocketAddr,
+    /// A place for each CSV download streaming at once (`--max-downloads`).
+    downloads: Arc<tokio::sync::Semaphore>,
+    max_downloads: usize,
 }
 
 /// Every route, written once: the macro makes both the router and [`ROUTES`], the list the

@@ -69,6 +69,8 @@ impl Server {
             session: super::pages::new_session(),
             allowed_hosts: config.allowed_hosts.clone(),
             bound: addr,
+            downloads: Arc::new(tokio::sync::Semaphore::new(config.max_downloads)),
+            max_downloads: config.max_downloads,
         }));
         Ok(Server { addr, router: router(state), listener, runner, stopping })
     }

@@ -8,7 +8,8 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{
-    csv_download, cursor_id, evaluation_json, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE, MAX_PAGE,
+    csv_download, cursor_id, evaluation_json, next_cursor, page_json, patiently, svg_response, ApiResult, DEFAULT_PAGE,
+    MAX_PAGE,
 };
 use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
 use crate::domain::csv::EpisodesTable;
@@ -144,14 +145,14 @@ pub async fn episodes_csv(
     let table = std::sync::Arc::new(EpisodesTable::new(methods, evaluator.game().pursuers()));
     let (store, evaluation_id, total) = (state.store.clone(), e.id, evaluator.episodes());
     let header = table.header();
-    Ok(csv_download(&format!("evaluation-{}-episodes.csv", e.id), header, 0u64, move |from| {
+    csv_download(&state, &format!("evaluation-{}-episodes.csv", e.id), header, 0u64, move |from| {
         let (store, evaluator, table) = (store.clone(), evaluator.clone(), table.clone());
         async move {
             if from >= total {
                 return Ok(None);
             }
             let to = (from + CSV_CHUNK_GAMES).min(total);
-            let episodes = store.episodes_in_range(evaluation_id, from, to).await?;
+            let episodes = patiently(|| store.episodes_in_range(evaluation_id, from, to)).await?;
             // Drawing each game's initial conditions is simulation work: off the runtime.
             let chunk = tokio::task::spawn_blocking(move || {
                 let mut out = String::with_capacity(episodes.len() * 48);
@@ -161,7 +162,7 @@ pub async fn episodes_csv(
             .await?;
             Ok(Some((chunk, to)))
         }
-    }))
+    })
 }
 
 /// Which replays a trajectory request asks for, and how finely to record them.

@@ -101,18 +101,57 @@ pub(super) type StreamError = Box<dyn std::error::Error + Send + Sync>;
 
 /// A CSV download streamed a chunk at a time: `header`, then the chunks `next_chunk` makes
 /// from each cursor until it says None, so memory holds one chunk whatever the table's size.
-pub(super) fn csv_download<C, F, Fut>(filename: &str, header: String, start: C, next_chunk: F) -> Response
+/// At most `--max-downloads` stream at once, each holding its place until its last byte; one
+/// more is refused (503) before its first byte, so an answered download is not starved of the
+/// database halfway (a cut one ends without chunked encoding's last chunk: never a whole file).
+pub(super) fn csv_download<C, F, Fut>(
+    state: &AppState,
+    filename: &str,
+    header: String,
+    start: C,
+    mut next_chunk: F,
+) -> ApiResult<Response>
 where
     C: Send + 'static,
     F: FnMut(C) -> Fut + Send + 'static,
     Fut: std::future::Future<Output = Result<Option<(String, C)>, StreamError>> + Send + 'static,
 {
     use futures_util::StreamExt;
+    let place = state.downloads.clone().try_acquire_owned().map_err(|_| {
+        ApiError::unavailable(format!(
+            "{} downloads are streaming (--max-downloads); try again when one has finished",
+            state.max_downloads
+        ))
+    })?;
+    let next_chunk = move |cursor| {
+        let _held = &place;
+        next_chunk(cursor)
+    };
     let rows = futures_util::stream::try_unfold(start, next_chunk)
         .filter(|chunk| std::future::ready(!matches!(chunk, Ok(text) if text.is_empty())))
         .map(|chunk| chunk.map(Bytes::from).inspect_err(|e| tracing::warn!("a CSV download stopped early: {e}")));
     let body = futures_util::stream::once(std::future::ready(Ok(Bytes::from(header)))).chain(rows);
-    csv_attachment(filename, axum::body::Body::from_stream(body))
+    Ok(csv_attachment(filename, axum::body::Body::from_stream(body)))
+}
+
+/// How long a download's chunk waits out a busy database before the stream is cut.
+const DOWNLOAD_PATIENCE: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// A download's read of the store, tried again while the database is busy (no connection free
+/// in time): a download that has begun has promised its rows.
+pub(super) async fn patiently<T, Fut>(read: impl Fn() -> Fut) -> Result<T, crate::store::StoreError>
+where
+    Fut: std::future::Future<Output = Result<T, crate::store::StoreError>>,
+{
+    let deadline = std::time::Instant::now() + DOWNLOAD_PATIENCE;
+    loop {
+        match read().await {
+            Err(e) if e.is_unavailable() && std::time::Instant::now() < deadline => {
+                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+            }
+            result => return result,
+        }
+    }
 }
 
 /// The cursor of the page after `items`: a full page may have a successor, a short one has not.

@@ -4,7 +4,7 @@ use axum::extract::{Path, State};
 use axum::Json;
 use serde_json::{json, Value};
 
-use super::{csv_download, cursor_id, next_cursor, page_json, ApiResult, DEFAULT_PAGE, MAX_PAGE};
+use super::{csv_download, cursor_id, next_cursor, page_json, patiently, ApiResult, DEFAULT_PAGE, MAX_PAGE};
 use crate::domain::csv::{write_training_log_row, TRAINING_LOG_HEADER};
 use crate::domain::WeightsId;
 use crate::engine::q::QKind;
@@ -110,17 +110,17 @@ pub async fn weights_log_csv(
     let weights = find_weights(&state, &id).await?;
     let (store, job_id, run) = (state.store.clone(), weights.job_id, weights.run);
     let filename = format!("weights-{}-log.csv", weights.id);
-    Ok(csv_download(&filename, TRAINING_LOG_HEADER.to_string(), Some(0u64), move |from| {
+    csv_download(&state, &filename, TRAINING_LOG_HEADER.to_string(), Some(0u64), move |from| {
         let store = store.clone();
         async move {
             let Some(from) = from else { return Ok(None) };
-            let log = store.training_log(job_id, run, from, CSV_CHUNK_EPISODES).await?;
+            let log = patiently(|| store.training_log(job_id, run, from, CSV_CHUNK_EPISODES)).await?;
             let mut out = String::with_capacity(log.len() * 64);
             log.iter().for_each(|e| write_training_log_row(&mut out, e));
             let next = (log.len() == CSV_CHUNK_EPISODES as usize).then(|| log.last().map(|e| e.episode + 1)).flatten();
             Ok(Some((out, next)))
         }
-    }))
+    })
 }
 
 /// The alpha and beta schedule of a run, from its stored training parameters.

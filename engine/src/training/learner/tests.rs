@@ -83,3 +83,9 @@ fn a_saved_state_must_fit_its_spec() {
     let short = LearnerState { online: vec![0.5; 3], ..state };
     assert_eq!(Learner::resume(&spec, &short).unwrap_err().field, "checkpoint");
 }
+
+#[test]
+fn a_transition_takes_the_bytes_the_docs_state() {
+    // README and `--max-replay-mib`'s help: 304 bytes, so a million transitions are 290 MiB.
+    assert_eq!(TRANSITION_BYTES, 304);
+}
