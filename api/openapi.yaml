@@ -146,11 +146,10 @@ paths:
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "200":
-          description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
+          description: "An event stream; `schema` describes each event (in this 3.1 document it stands for OpenAPI 3.2's `itemSchema`, as SSE-aware tools such as Schemathesis read it): its `event` name and its `data`, a JSON text"
           content:
             text/event-stream:
-              schema: { type: string }
-              x-itemSchema: { $ref: "#/components/schemas/JobEvent" }
+              schema: { $ref: "#/components/schemas/JobEvent" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -166,11 +165,10 @@ paths:
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "200":
-          description: An event stream; each event as `x-itemSchema` describes it (the `itemSchema` of OpenAPI 3.2, kept an extension in this 3.1 document)
+          description: "An event stream; `schema` describes each event (in this 3.1 document it stands for OpenAPI 3.2's `itemSchema`, as SSE-aware tools such as Schemathesis read it): its `event` name and its `data`, a JSON text"
           content:
             text/event-stream:
-              schema: { type: string }
-              x-itemSchema: { $ref: "#/components/schemas/JobEvent" }
+              schema: { $ref: "#/components/schemas/JobEvent" }
         "401": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
   /v1/weights:
@@ -217,7 +215,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
-        - { name: cursor, in: query, description: First episode to return, schema: { type: string, minLength: 1 } }
+        - { name: cursor, in: query, description: First episode to return, schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -273,9 +271,9 @@ paths:
       summary: Evaluations, newest first, filtered by setting
       parameters:
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
-        - { name: pursuers, in: query, schema: { type: integer } }
+        - { name: pursuers, in: query, schema: { type: integer, minimum: 0, maximum: 18446744073709551615 } }
         - { name: evader_speed, in: query, schema: { type: number } }
-        - { name: weights_id, in: query, schema: { type: integer } }
+        - { name: weights_id, in: query, schema: { type: integer, minimum: 1, maximum: 9223372036854775807 } }
         - { $ref: "#/components/parameters/limit" }
         - { $ref: "#/components/parameters/idCursor" }
       responses:
@@ -313,7 +311,7 @@ paths:
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
         - { $ref: "#/components/parameters/limit" }
-        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string, minLength: 1 } }
+        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek)$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -604,7 +602,7 @@ paths:
         - { name: kind, in: query, schema: { type: string, enum: ["", train, evaluate, study] } }
         - { name: status, in: query, schema: { type: string, enum: ["", queued, running, succeeded, failed, cancelled] } }
         - { name: name, in: query, description: Jobs whose name contains this text, schema: { type: string } }
-        - { name: cursor, in: query, description: Show jobs older than this id, schema: { type: string, minLength: 1 } }
+        - { name: cursor, in: query, description: "Show jobs older than this id (empty: the newest)", schema: { type: string, pattern: "^([1-9][0-9]{0,18})?$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
@@ -618,9 +616,9 @@ paths:
       summary: An evaluation's setting, rates with 95% intervals, decision times and episodes
       parameters:
         - { $ref: "#/components/parameters/id" }
-        - { name: method, in: query, schema: { type: string, minLength: 1 } }
+        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
-        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1 } }
+        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek)$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
@@ -636,7 +634,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
-        - { name: method, in: query, schema: { type: string, minLength: 1 } }
+        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
         - { name: stride, in: query, schema: { type: integer, minimum: 1 } }
         - { name: max_points, in: query, schema: { type: integer, minimum: 1, maximum: 1000000 } }
       responses:
@@ -695,8 +693,8 @@ paths:
         table of parameters, those the runs differ in first and highlighted. At most 8 of
         each; with none named the page says how to name them.
       parameters:
-        - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, example: "1,2,3" } }
-        - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, example: "4,5" } }
+        - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, pattern: "^([1-9][0-9]{0,18}(,[1-9][0-9]{0,18})*)?$", example: "1,2,3" } }
+        - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, pattern: "^([1-9][0-9]{0,18}(,[1-9][0-9]{0,18})*)?$", example: "4,5" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
@@ -770,7 +768,7 @@ components:
   parameters:
     id: { name: id, in: path, required: true, schema: { type: integer, minimum: 1 } }
     limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
-    idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page", schema: { type: string, minLength: 1 } }
+    idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page (an id)", schema: { type: string, minLength: 1, pattern: "^[1-9][0-9]{0,18}$" } }
   responses:
     Error:
       description: An error

@@ -338,6 +338,7 @@ fn reproduce_readings_reads_both_tables_under_every_pursuit_law() {
     }
     let out = pegq(&[&args[..], &["--json"]].concat());
     let tables: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(tables.as_array().map(Vec::len), Some(2), "both tables");
     for table in tables.as_array().unwrap() {
         let cells = table["cells"].as_array().unwrap();
         let laws: Vec<&str> = cells.iter().map(|c| c["setting"]["pursuit"].as_str().unwrap()).collect();

@@ -163,7 +163,8 @@ async fn exports(db: &TestDb) {
     assert_eq!(header.join(","), "episode,outcome,stages,return,delta_w,w0,w1,w2,w3,loss");
     let (_, weights) = get(&c, s.url(&format!("/v1/weights/{weights_id}"))).await;
     assert_eq!(log.len() as u64, weights["episodes"].as_u64().unwrap());
-    let (_, page) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?limit=1000"))).await;
+    let (_, page) = get(&c, s.url(&format!("/v1/weights/{weights_id}/log?limit=10000"))).await;
+    assert_eq!(page["log"].as_array().unwrap().len(), log.len(), "one page holds the log");
     for (row, e) in log.iter().zip(page["log"].as_array().unwrap()) {
         assert_eq!(row["episode"], e["episode"].to_string());
         assert_eq!(row["return"].parse::<f64>().unwrap(), e["return"].as_f64().unwrap());
@@ -174,6 +175,19 @@ async fn exports(db: &TestDb) {
     assert_eq!(last["w0"].parse::<f64>().unwrap(), weights["w"][0].as_f64().unwrap());
     let (status, _) = get(&c, s.url("/v1/weights/999/log.csv")).await;
     assert_eq!(status, 404);
+    // The log gzipped, when asked for: the same bytes once inflated.
+    let r = c
+        .get(s.url(&format!("/v1/weights/{weights_id}/log.csv")))
+        .header("accept-encoding", "gzip")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!((r.status().as_u16(), &r.headers()["content-encoding"]), (200, &"gzip".parse().unwrap()));
+    let compressed = r.bytes().await.unwrap();
+    let mut inflated = String::new();
+    flate2::read::GzDecoder::new(&compressed[..]).read_to_string(&mut inflated).unwrap();
+    assert_eq!(inflated, text);
+    assert!(compressed.len() < text.len(), "gzip compresses the log: {} of {} bytes", compressed.len(), text.len());
 }
 
 fn text_len(rows: &[BTreeMap<String, String>], header: &[String]) -> usize {

@@ -8,7 +8,7 @@ use pegq::engine::params::{CaptureCheck, GameSpec};
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::q::QWeights;
-use pegq::engine::training::{train, TrainingSpec};
+use pegq::engine::training::{train, TrainingError, TrainingSpec};
 use proptest::prelude::*;
 
 /// Cases that got past validation and were played (the test checks it is most of them).
@@ -77,7 +77,15 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 2048, ..ProptestConfig::default() })]
 
     fn games_are_refused_or_play_to_finite_statistics(spec in game(), w in prop::array::uniform4(-1e6f64..1e6)) {
-        let Ok(built) = spec.build() else { return Ok(()) };
+        let built = match spec.build() {
+            Ok(built) => built,
+            Err(e) => {
+                // Refused, naming the field at fault.
+                prop_assert!(pegq::domain::game::GAME_FIELDS.contains(&e.field.as_ref()), "{spec:?}: {e}");
+                prop_assert!(!e.message.is_empty());
+                return Ok(());
+            }
+        };
         prop_assume!(built.max_stages() <= 20_000);
         let evaluation = EvaluationSpec {
             game: spec.clone(),
@@ -92,10 +100,15 @@ proptest! {
         let report = Evaluator::new(&evaluation).unwrap().run(|_| ControlFlow::Continue(()));
         assert_finite(&serde_json::to_value(&report.methods).unwrap(), "statistics");
         assert_finite(&serde_json::to_value(&report.target_dominated).unwrap(), "target_dominated");
-        let training = TrainingSpec { game: spec, episodes: 2, ..TrainingSpec::paper() };
-        if let Ok(result) = train(&training, |_| {}) {
-            prop_assert!(result.w.0.iter().all(|v| v.is_finite()), "{:?}", result.w);
-            assert_finite(&serde_json::to_value(&result.log).unwrap(), "training log");
+        let training = TrainingSpec { game: spec.clone(), episodes: 2, ..TrainingSpec::paper() };
+        // A game that plays also trains: to finite weights and logs, or it says it diverged.
+        match train(&training, |_| {}) {
+            Ok(result) => {
+                prop_assert!(result.w.0.iter().all(|v| v.is_finite()), "{:?}", result.w);
+                assert_finite(&serde_json::to_value(&result.log).unwrap(), "training log");
+            }
+            Err(TrainingError::Diverged(d)) => prop_assert!(d.episode < 2, "{d}"),
+            Err(e) => prop_assert!(false, "a game that plays must train: {spec:?}: {e}"),
         }
     }
 }

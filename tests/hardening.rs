@@ -537,7 +537,9 @@ async fn stored_weights_of_another_evader_speed_are_named_in_the_cell() {
     assert_eq!(status, 202, "{job}");
     let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
     let (_, study) = get(&c, s.url(&format!("/v1/studies/{}", job["result"]["study_id"]))).await;
-    for cell in study["cells"].as_array().unwrap() {
+    let cells = study["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2, "one cell per evader speed: {study}");
+    for cell in cells {
         let speed = cell["setting"]["evader_speed"].as_f64().unwrap();
         let m1 =
             cell["evaluations"].as_array().unwrap().iter().find(|e| e["weights_id"] == w).expect("M-1's evaluation");

@@ -280,7 +280,9 @@ async fn a_study_compares_two_learners_over_a_training_sweep_from_curl_and_the_c
     let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
     let study = check_learners_study(&c, &s, &job).await;
     let local = cli_study(dir.path(), &learners_study());
-    for (l, served) in local["cells"].as_array().unwrap().iter().zip(study["cells"].as_array().unwrap()) {
+    let (local_cells, served_cells) = (local["cells"].as_array().unwrap(), study["cells"].as_array().unwrap());
+    assert!(!served_cells.is_empty() && local_cells.len() == served_cells.len(), "{} cells", local_cells.len());
+    for (l, served) in local_cells.iter().zip(served_cells) {
         assert_eq!(without_ids(&l["methods"]), without_ids(&served["methods"]));
         assert_eq!(without_ids(&l["paired"]), without_ids(&served["paired"]));
     }
@@ -309,7 +311,9 @@ async fn postgres_workers_share_a_learners_study_to_the_same_results() {
     let job = wait_finished(&c, &api, job["id"].as_i64().unwrap()).await;
     let study = check_learners_study(&c, &api, &job).await;
     let local = cli_study(dir.path(), &learners_study());
-    for (l, served) in local["cells"].as_array().unwrap().iter().zip(study["cells"].as_array().unwrap()) {
+    let (local_cells, served_cells) = (local["cells"].as_array().unwrap(), study["cells"].as_array().unwrap());
+    assert!(!served_cells.is_empty() && local_cells.len() == served_cells.len(), "{} cells", local_cells.len());
+    for (l, served) in local_cells.iter().zip(served_cells) {
         assert_eq!(without_ids(&l["methods"]), without_ids(&served["methods"]));
         assert_eq!(without_ids(&l["paired"]), without_ids(&served["paired"]));
     }

@@ -524,8 +524,20 @@ async fn a_page_of_another_origin_cannot_submit_or_cancel() {
     tokio::spawn(async move { axum::serve(listener, app).await });
     browser.client.goto(&format!("http://localhost:{port}/")).await.unwrap();
     browser.client.wait().for_element(Locator::Css("main")).await.unwrap();
-    // The requests have gone out (and the form's answer loaded in its frame) by now.
-    tokio::time::sleep(Duration::from_secs(2)).await;
+    // The three hostile writes arrived, and were refused: wait for them in the server's count.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        let text = c.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
+        let refused = text
+            .lines()
+            .find_map(|l| l.strip_prefix("pegq_http_requests_total{method=\"POST\",status=\"403\"} "))
+            .map_or(0.0, |n| n.trim().parse::<f64>().unwrap());
+        if refused >= 3.0 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "the hostile page's writes never arrived: {text}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 
     let (_, jobs) = get(&c, s.url("/v1/jobs")).await;
     assert_eq!(jobs["jobs"].as_array().unwrap().len(), 1, "another site submitted a job: {jobs}");

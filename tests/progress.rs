@@ -137,17 +137,25 @@ async fn a_clusters_progress_is_live_on_the_api_server_and_counts_its_helpers() 
     let mut seen = ProgressSeen::default();
     let mut checked = 0;
     loop {
-        // What the units have finished by now shows in the job within a few heartbeats.
+        // What the units have finished by now shows in the job: waited for (a few heartbeats
+        // here; 30 s at most on a busy machine), never assumed after a fixed sleep.
         let finished_work =
             pg.scalar("SELECT CAST(COALESCE(SUM(stop - start), 0) AS BIGINT) FROM units WHERE status = 'done'").await;
-        tokio::time::sleep(Duration::from_millis(1200)).await;
-        let (_, job) = get(&c, api.url(&format!("/v1/jobs/{id}"))).await;
-        let done = seen.saw(&job);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let (job, done) = loop {
+            let (_, job) = get(&c, api.url(&format!("/v1/jobs/{id}"))).await;
+            let done = seen.saw(&job);
+            if finished(&job) || done as i64 >= finished_work || Instant::now() > deadline {
+                break (job, done);
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        };
         if finished(&job) {
             assert_eq!(job["status"], "succeeded", "{job}");
             break;
         }
         assert!(done as i64 >= finished_work, "the units finished {finished_work} episodes, the job shows {done}");
+        tokio::time::sleep(Duration::from_millis(500)).await;
         if finished_work > 0 {
             checked += 1;
         }
@@ -236,9 +244,11 @@ async fn sigterm_ends_event_streams_and_a_huge_game_within_the_grace_period() {
     let status = s.terminate_within(Duration::from_secs(15)).expect("the server exits within its grace period");
     assert!(status.success(), "a graceful stop exits 0: {status:?}");
     for response in streams {
-        // The streams were ended by the server, not cut.
+        // The streams were ended by the server, not cut: the body completes (chunked
+        // encoding's last chunk came), and it held events.
         let body = tokio::time::timeout(Duration::from_secs(5), response.text()).await;
-        assert!(body.is_ok(), "an event stream did not end");
+        let body = body.expect("an event stream did not end").expect("an event stream was cut, not ended");
+        assert!(body.contains("event: "), "{body}");
     }
     // The job went back to the queue and resumes on the next start.
     let s = db.start(&["--workers", "2"], &[]);

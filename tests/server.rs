@@ -173,9 +173,18 @@ async fn walkthrough(s: &ServerProcess) {
 
     // Metrics.
     let text = c.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
-    assert!(text.contains("pegq_jobs{status=\"succeeded\"} 2"), "{text}");
-    assert!(text.contains("pegq_episodes_simulated_total 4"), "{text}");
-    assert!(text.contains("pegq_http_requests_total{method=\"GET\",status=\"200\"}"), "{text}");
+    assert_eq!(metric(&text, "pegq_jobs{status=\"succeeded\"}"), Some(2.0), "{text}");
+    // The training's episodes and the evaluation's 1500 games of three methods.
+    assert_eq!(metric(&text, "pegq_episodes_simulated_total"), Some((episodes + 3 * 1500) as f64), "{text}");
+    let answered = metric(&text, "pegq_http_requests_total{method=\"GET\",status=\"200\"}");
+    assert!(answered.is_some_and(|n| n >= 10.0), "every GET above was counted: {text}");
+}
+
+/// The value of one series in a Prometheus text exposition (its name and labels exactly).
+fn metric(text: &str, series: &str) -> Option<f64> {
+    text.lines()
+        .filter(|line| !line.starts_with('#'))
+        .find_map(|line| line.strip_prefix(series)?.strip_prefix(' ')?.trim().parse().ok())
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -339,9 +348,9 @@ async fn sigkill_mid_evaluation(db: TestDb) {
     let (_, last) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}/episodes?cursor=39999:m2"))).await;
     assert_eq!(last["episodes"].as_array().unwrap().len(), 1);
     assert_eq!(last["episodes"][0]["index"], 39999);
-    if let TestDb::Postgres(pg, _) = &db {
-        assert_eq!(pg.count("episodes").await, 2 * 40000, "every episode stored once");
-    }
+    // Counted row by row on both backends (the key makes a row twice impossible, a lost or a
+    // spare one shows here).
+    assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, 2 * 40000, "every episode stored once");
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -405,10 +414,26 @@ async fn concurrent_jobs_share_the_pool() {
     let (_, b) = post(&c, s.url("/v1/jobs"), &long(2)).await;
     // A training job submitted after them also gets its turn.
     let (_, t) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": {"episodes": 200}})).await;
+    let mut reached = Vec::new();
     for job in [&a, &b] {
         let id = job["id"].as_i64().unwrap();
-        wait_for(&c, &s, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 2048).await;
+        let j =
+            wait_for(&c, &s, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 2048).await;
+        reached.push(j["progress"]["done"].as_u64().unwrap());
     }
+    // Both advance while both run: they take turns on the one pool, neither starves the other.
+    for (job, &from) in [&a, &b].iter().zip(&reached) {
+        let id = job["id"].as_i64().unwrap();
+        let j = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= from + 4096).await;
+        assert_eq!(j["status"], "running", "{j}");
+    }
+    for job in [&a, &b] {
+        let (_, j) = get(&c, s.url(&format!("/v1/jobs/{}", job["id"]))).await;
+        assert_eq!(j["status"], "running", "both at once: {j}");
+    }
+    // The third waits for a slot meanwhile.
+    let (_, waiting) = get(&c, s.url(&format!("/v1/jobs/{}", t["id"]))).await;
+    assert_eq!(waiting["status"], "queued", "{waiting}");
     for job in [&a, &b] {
         post(&c, s.url(&format!("/v1/jobs/{}/cancel", job["id"])), &json!({})).await;
     }
@@ -580,8 +605,15 @@ async fn named_jobs(db: &TestDb) {
         assert_eq!(ids, expected, "name={query}");
     }
     // A name survives a restart with the rest of the job.
+    assert!(s.terminate().success());
+    let s = db.start(&["--workers", "1"], &[]);
     let (_, stored) = get(&c, s.url(&format!("/v1/jobs/{}", job["id"]))).await;
     assert_eq!(stored["name"], "Sweep 100% of_seeds");
+    let submit = |name: Value| {
+        let c = c.clone();
+        let url = s.url("/v1/jobs");
+        async move { post(&c, url, &json!({"kind": "train", "name": name, "params": {"episodes": 20}})).await }
+    };
     // Bad names are refused, naming the field.
     for bad in [json!(""), json!("   "), json!("x".repeat(201)), json!("tab\there"), json!(7)] {
         let (status, body) = submit(bad.clone()).await;

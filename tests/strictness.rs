@@ -31,7 +31,10 @@ fn the_spec_states_that_cursors_axes_and_method_names_are_not_empty() {
         assert!(!parameters.is_empty(), "no query parameter {name}");
         for (path, schema) in parameters {
             let schema = contract::inline(&schema);
-            let bounded = schema["minLength"] == 1 || schema.get("enum").is_some() || schema.get("$ref").is_some();
+            let bounded = schema["minLength"] == 1
+                || schema.get("enum").is_some()
+                || schema.get("$ref").is_some()
+                || schema.get("pattern").is_some();
             assert!(bounded, "{path}: {name} may be empty by the spec, which the server refuses: {schema}");
         }
     }

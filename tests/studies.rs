@@ -227,7 +227,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
 
     // The command line runs the same study to the same numbers.
     let cli = cli_study(dir.path(), &params);
-    for (local, served) in cli["cells"].as_array().unwrap().iter().zip(cells) {
+    let local_cells = cli["cells"].as_array().unwrap();
+    assert!(!cells.is_empty() && local_cells.len() == cells.len(), "{} cells here, {}", local_cells.len(), cells.len());
+    for (local, served) in local_cells.iter().zip(cells) {
         assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]));
         assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]));
         assert_eq!(local["target_dominated"], served["target_dominated"]);
@@ -287,7 +289,9 @@ async fn sigkill_mid_study_resumes_to_the_same_results() {
     assert_eq!(job["status"], "succeeded", "{job}");
     let (_, study) = get(&c, s.url(&format!("/v1/studies/{study_id}"))).await;
     let cli = cli_study(dir.path(), &params);
-    for (local, served) in cli["cells"].as_array().unwrap().iter().zip(study["cells"].as_array().unwrap()) {
+    let (local_cells, served_cells) = (cli["cells"].as_array().unwrap(), study["cells"].as_array().unwrap());
+    assert!(!served_cells.is_empty() && local_cells.len() == served_cells.len(), "{} cells", local_cells.len());
+    for (local, served) in local_cells.iter().zip(served_cells) {
         assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]), "cell {}", served["index"]);
         assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]), "cell {}", served["index"]);
     }
@@ -314,9 +318,31 @@ async fn a_cancelled_study_stops() {
     let c = client();
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": study_params(2_000_000)})).await;
     let id = job["id"].as_i64().unwrap();
-    wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() > 2 * 150 + 2048).await;
+    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() > 2 * 150 + 2048).await;
+    let at_cancel = running["progress"]["done"].as_u64().unwrap();
     let (status, _) = post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
     assert_eq!(status, 202);
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "cancelled", "{job}");
+    // It stopped: far from its 2 million games a cell, and it keeps what it finished, its
+    // trainings and the episodes played (progress never goes back).
+    let done = job["progress"]["done"].as_u64().unwrap();
+    assert!(done >= at_cancel && done < job["progress"]["total"].as_u64().unwrap() / 10, "{job}");
+    let (_, weights) = get(&c, s.url("/v1/weights")).await;
+    assert_eq!(weights["weights"].as_array().unwrap().len(), 2, "both trainings were kept");
+    let stored = sqlite_count(&dir.path().join("pegq.db"), "SELECT COUNT(*) FROM episodes").await;
+    assert!(stored >= (at_cancel - 2 * 150) as i64, "{stored} episode rows for {at_cancel} units of progress");
+    // And still does after a restart: a cancelled study is not resumed.
+    assert!(s.terminate().success());
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let (_, again) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
+    assert_eq!((again["status"].as_str(), &again["progress"]), (Some("cancelled"), &job["progress"]));
+    assert_eq!(sqlite_count(&dir.path().join("pegq.db"), "SELECT COUNT(*) FROM episodes").await, stored);
+}
+
+/// A count read straight from a SQLite file.
+async fn sqlite_count(path: &std::path::Path, sql: &str) -> i64 {
+    use sqlx::Connection;
+    let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", path.display())).await.unwrap();
+    sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
 }

@@ -298,7 +298,8 @@ fn study_plots_are_faceted_coloured_by_method_with_the_legend_beside_them() {
         assert_eq!(texts.iter().filter(|t| t == m).count(), 1, "{m} once in the legend");
     }
     assert_legends_off_the_data(&svg, &colours);
-    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX), "{:?}", font_sizes(&svg));
+    let sizes = font_sizes(&svg);
+    assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
 }
 
 #[test]
@@ -344,7 +345,8 @@ fn log_axes_have_decade_ticks_and_legends_stay_off_the_curves() {
     // Episode ticks are whole numbers.
     assert!(texts.contains(&"2000".to_string()) || texts.contains(&"1500".to_string()), "{texts:?}");
     assert_legends_off_the_data(&svg, &[OUTCOME_FILLS[0], OUTCOME_FILLS[1]]);
-    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX));
+    let sizes = font_sizes(&svg);
+    assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
 }
 
 #[test]
@@ -374,7 +376,8 @@ fn the_cost_plot_shows_every_method_with_its_own_marker_on_decades() {
     assert_eq!(filled("rect", colours[1]), 3 + 1, "M-2: squares");
     assert_eq!(filled("polygon", colours[2]), 3 + 1, "M-3: triangles");
     assert_eq!(filled("polygon", colours[3]), 3 + 1, "seek: diamonds");
-    assert!(font_sizes(&svg).iter().all(|&px| px >= style::MIN_FONT_PX));
+    let sizes = font_sizes(&svg);
+    assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
 }
 
 #[test]

@@ -386,17 +386,16 @@ pub mod contract {
     }
 
     /// Check one server-sent event of the stream at `url` against the event schema its route
-    /// documents (`x-itemSchema`): its name is one the schema lists, and its data matches the
+    /// documents (the `schema` of its text/event-stream, standing for 3.2's `itemSchema`): its name is one the schema lists, and its data matches the
     /// `contentSchema` for that name.
     pub fn check_event(url: &str, name: &str, data: &Value) {
         let path = url.split_once("://").map_or(url, |(_, rest)| rest);
         let path = &path[path.find('/').unwrap_or(path.len())..];
         let path = path.split('?').next().unwrap_or(path);
         let template = template(path).unwrap_or_else(|| panic!("{path} is not in the spec"));
-        let item = inline(
-            &spec()["paths"][&template]["get"]["responses"]["200"]["content"]["text/event-stream"]["x-itemSchema"],
-        );
-        let variants = item["oneOf"].as_array().unwrap_or_else(|| panic!("{template}: no x-itemSchema of events"));
+        let item =
+            inline(&spec()["paths"][&template]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"]);
+        let variants = item["oneOf"].as_array().unwrap_or_else(|| panic!("{template}: no schema of events"));
         let variant = variants
             .iter()
             .find(|v| v["properties"]["event"]["const"] == name)

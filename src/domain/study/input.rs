@@ -293,11 +293,8 @@ impl StudyInput {
         };
         if runs.len() > MAX_STUDY_RUNS {
             return Err(ParamError::new(
-                "train.seeds",
-                format!(
-                    "{} weight vectors (training seeds x evader speeds) exceed the limit of {MAX_STUDY_RUNS}",
-                    runs.len()
-                ),
+                "weights_ids",
+                format!("{} weight vectors exceed the limit of {MAX_STUDY_RUNS}", runs.len()),
             ));
         }
         Ok(runs)
@@ -343,14 +340,39 @@ impl StudyInput {
         } else {
             self.learners.iter().map(|(name, options)| (Some(name), options.clone())).collect()
         };
+        // Counted before any is built: the count names every factor it is the product of.
+        let seed_count = match &self.seeds {
+            Some(SeedsInput::Count(k)) => *k,
+            _ => seeds.len() as u64,
+        };
+        let (mut count, mut most_speeds) = (0u64, 0);
+        for (learner, options) in &learners {
+            for &setting in &settings {
+                let base = LearnerSetting { learner: learner.map(String::as_str), options, setting };
+                let speeds = base.speeds(self, cells)?.len();
+                most_speeds = most_speeds.max(speeds);
+                count = count.saturating_add((speeds as u64).saturating_mul(seed_count));
+            }
+        }
+        if count > MAX_STUDY_RUNS as u64 {
+            let factors = format!(
+                "{} learner(s) x {} setting(s) of the varied train.* values x {}{} evader speed(s) x {seed_count} \
+                 training seed(s)",
+                learners.len(),
+                settings.len(),
+                if most_speeds > 1 { "up to " } else { "" },
+                most_speeds
+            );
+            return Err(ParamError::new(
+                "train.seeds",
+                format!("{count} weight vectors ({factors}) exceed the limit of {MAX_STUDY_RUNS}"),
+            ));
+        }
         let mut runs = Vec::new();
         for (learner, options) in &learners {
             for &setting in &settings {
                 let base = LearnerSetting { learner: learner.map(String::as_str), options, setting };
                 base.runs(self, cells, &seeds, episode_cap, &mut runs)?;
-                if runs.len() > MAX_STUDY_RUNS {
-                    return Ok(runs);
-                }
             }
         }
         Ok(runs)
@@ -376,7 +398,32 @@ impl LearnerSetting<'_> {
         }
     }
 
-    /// Append its runs: each evader speed it serves, each seed (stopping past the limit).
+    /// Its training input: the learner's options over `train`, and the varied values over both.
+    fn base(&self, study: &StudyInput) -> Result<TrainInput, ParamError> {
+        let mut object = study.train.clone();
+        object.extend(self.options.clone());
+        for (key, value) in self.setting {
+            object.insert(key[TRAIN_PREFIX.len()..].to_string(), value.clone());
+        }
+        TrainInput::from_json(object).map_err(|e| self.within(e))
+    }
+
+    /// The evader speeds it trains for. The paper trains at the speed it evaluates: once per
+    /// distinct speed of the cells, unless the training speed is given (None: that one).
+    fn speeds(&self, study: &StudyInput, cells: &[CellTraining]) -> Result<Vec<Option<f64>>, ParamError> {
+        if self.base(study)?.game.evader_speed.is_some() {
+            return Ok(vec![None]);
+        }
+        let mut speeds = Vec::new();
+        for (v, _) in cells.iter().filter(|(_, s)| s == self.setting) {
+            if !speeds.contains(&Some(*v)) {
+                speeds.push(Some(*v));
+            }
+        }
+        Ok(speeds)
+    }
+
+    /// Append its runs: each evader speed it serves, each seed.
     fn runs(
         &self,
         study: &StudyInput,
@@ -385,26 +432,8 @@ impl LearnerSetting<'_> {
         episode_cap: u64,
         runs: &mut Vec<M1Run>,
     ) -> Result<(), ParamError> {
-        // The learner's options over `train`, and the varied values over both.
-        let mut object = study.train.clone();
-        object.extend(self.options.clone());
-        for (key, value) in self.setting {
-            object.insert(key[TRAIN_PREFIX.len()..].to_string(), value.clone());
-        }
-        let base = TrainInput::from_json(object).map_err(|e| self.within(e))?;
-        // The paper trains at the speed it evaluates: once per distinct speed of the cells,
-        // unless the training speed is given.
-        let mut for_speeds: Vec<Option<f64>> = Vec::new();
-        if base.game.evader_speed.is_some() {
-            for_speeds.push(None);
-        } else {
-            for (v, _) in cells.iter().filter(|(_, s)| s == self.setting) {
-                if !for_speeds.contains(&Some(*v)) {
-                    for_speeds.push(Some(*v));
-                }
-            }
-        }
-        for speed in for_speeds {
+        let base = self.base(study)?;
+        for speed in self.speeds(study, cells)? {
             for &train_seed in seeds {
                 let mut input = base.clone();
                 input.seed = Some(train_seed);
@@ -419,9 +448,6 @@ impl LearnerSetting<'_> {
                     train_setting: self.setting.clone(),
                     params: Box::new(params),
                 });
-                if runs.len() > MAX_STUDY_RUNS {
-                    return Ok(());
-                }
             }
         }
         Ok(())

@@ -174,3 +174,25 @@ fn learners_and_training_sweeps_plan_a_run_per_learner_setting_and_seed() {
         assert_eq!(err.field, field, "{value}: {err}");
     }
 }
+
+#[test]
+fn the_weight_vector_limit_counts_and_names_every_factor() {
+    // 2 learners x 3 training settings x 2 evader speeds x 20 seeds = 240.
+    let study = json!({"episodes": 10, "methods": ["m1"], "vary": {"evader_speed": [0.9, 1.0],
+        "train.gamma": [0.5, 0.7, 0.9]}, "learners": {"a": {}, "b": {"alpha": 0.05}}, "train": {"seeds": 20}});
+    let err = input(study).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
+    assert_eq!(err.field, "train.seeds");
+    assert_eq!(
+        err.message,
+        "240 weight vectors (2 learner(s) x 3 setting(s) of the varied train.* values x up to 2 evader speed(s) x 20 \
+         training seed(s)) exceed the limit of 200"
+    );
+    // A billion seeds are counted, not built.
+    let many = json!({"episodes": 10, "methods": ["m1"], "train": {"seeds": 1_000_000_000u64}});
+    let err = input(many).and_then(|s| s.resolve(&[], u64::MAX)).unwrap_err();
+    assert!(err.message.starts_with("1000000000 weight vectors (1 learner(s) x 1 setting(s)"), "{err}");
+    // 200 fit.
+    let fits =
+        json!({"episodes": 10, "methods": ["m1"], "vary": {"evader_speed": [0.9, 1.0]}, "train": {"seeds": 100}});
+    assert_eq!(input(fits).unwrap().resolve(&[], u64::MAX).unwrap().m1_runs.len(), 200);
+}

@@ -56,7 +56,10 @@ pub async fn create_job(State(state): State<AppState>, body: Result<Bytes, Bytes
     };
     reject_unknown_keys(&request, &[&["kind", "name", "params"]])?;
     let name: Option<JobName> = match request.remove("name") {
-        None | Some(Value::Null) => None,
+        None => None,
+        Some(Value::Null) => {
+            return Err(ApiError::invalid("name", "must be a string, not null (leave it out for none)"))
+        }
         Some(Value::String(s)) => Some(s.parse().map_err(|e: String| ApiError::invalid("name", e))?),
         Some(_) => return Err(ApiError::invalid("name", "must be a string")),
     };

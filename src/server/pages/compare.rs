@@ -29,11 +29,14 @@ fn id_list<T: std::str::FromStr + PartialEq + std::fmt::Display>(
 where
     T::Err: std::fmt::Display,
 {
-    let Some(list) = q.take::<String>(key)? else { return Ok(Vec::new()) };
+    // Empty is none; otherwise ids and commas only, as the spec's pattern says.
+    let list = q.take::<String>(key)?.unwrap_or_default();
+    if list.is_empty() {
+        return Ok(Vec::new());
+    }
     let ids = list
         .split(',')
-        .filter(|s| !s.trim().is_empty())
-        .map(|s| s.trim().parse::<T>().map_err(|e| ApiError::invalid(key, format!("'{s}': {e}"))))
+        .map(|s| s.parse::<T>().map_err(|e| ApiError::invalid(key, format!("'{s}': {e}"))))
         .collect::<Result<Vec<_>, _>>()?;
     if let Some(twice) = ids.iter().enumerate().find_map(|(i, id)| ids[..i].contains(id).then_some(id)) {
         return Err(ApiError::invalid(key, format!("{twice} is listed more than once")));

@@ -1,0 +1,172 @@
+//! Promises the README makes that had no test of their own: 503 past `--max-streams`, the
+//! warning when listening beyond loopback without a token, `--max-database-mib` refused on
+//! PostgreSQL, jobs run in submission order, and a SIGTERM inside a network's training resumes
+//! exactly.
+//!
+//! The PostgreSQL tests need PEGQ_TEST_POSTGRES (default the local server); without one they
+//! print that they were skipped, unless PEGQ_REQUIRE_POSTGRES=1 (set by `.ci/run`).
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+use serde_json::json;
+
+#[tokio::test(flavor = "multi_thread")]
+async fn event_streams_past_the_cap_get_503() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-streams", "2"], &[]);
+    let c = client();
+    let first = c.get(s.url("/v1/events")).send().await.unwrap();
+    let second = c.get(s.url("/v1/events")).send().await.unwrap();
+    assert_eq!((first.status().as_u16(), second.status().as_u16()), (200, 200));
+    let (status, body) = get(&c, s.url("/v1/events")).await;
+    assert_eq!(status, 503, "{body}");
+    let (status, _) = get(&c, s.url("/v1/jobs/1/events")).await;
+    assert_eq!(status, 503, "both routes share the cap");
+    // A stream that closes gives its place back.
+    drop(first);
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let r = c.get(s.url("/v1/events")).send().await.unwrap();
+        if r.status() == 200 {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "the closed stream's place never came back");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    drop(second);
+}
+
+/// Start `pegq serve` with `args` and the environment's tokens removed (plus `env`); its
+/// first stdout line, and its log so far once that line came.
+fn serve(dir: &std::path::Path, args: &[&str], env: &[(&str, &str)]) -> (std::process::Child, String) {
+    let log = std::fs::File::create(dir.join("serve.log")).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pegq"))
+        .arg("serve")
+        .args(args)
+        .env_remove("PEGQ_API_TOKEN")
+        .env_remove("PEGQ_READ_TOKEN")
+        .envs(env.iter().copied())
+        .stdout(Stdio::piped())
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    let url = listening_url(&mut child);
+    (child, url)
+}
+
+#[test]
+fn listening_beyond_loopback_without_a_token_warns() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = format!("sqlite://{}", dir.path().join("pegq.db").display());
+    for (env, warned) in [(vec![], true), (vec![("PEGQ_API_TOKEN", "s3cret")], false)] {
+        let (mut child, url) = serve(dir.path(), &["--addr", "0.0.0.0:0", "--database", &db], &env);
+        assert!(url.starts_with("http://0.0.0.0:"), "{url}");
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let log = std::fs::read_to_string(dir.path().join("serve.log")).unwrap();
+        let warning = "PEGQ_API_TOKEN is not set but the server listens beyond loopback";
+        assert_eq!(log.contains(warning), warned, "{env:?}: {log}");
+    }
+    // On loopback, no warning either.
+    let (mut child, _) = serve(dir.path(), &["--addr", "127.0.0.1:0", "--database", &db], &[]);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!std::fs::read_to_string(dir.path().join("serve.log")).unwrap().contains("beyond loopback"));
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_database_size_cap_is_refused_on_postgres() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let out = Command::new(env!("CARGO_BIN_EXE_pegq"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--database", &pg.url, "--max-database-mib", "64"])
+        .env_remove("PEGQ_API_TOKEN")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("--max-database-mib") || stderr.contains("max_database"), "{stderr}");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn jobs_run_in_submission_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-concurrent-jobs", "1"], &[]);
+    let c = client();
+    let mut ids = Vec::new();
+    for seed in 0..4 {
+        let params = json!({"episodes": 200, "max_episodes": 200, "seed": seed});
+        let (status, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": params})).await;
+        assert_eq!(status, 202, "{job}");
+        ids.push(job["id"].as_i64().unwrap());
+    }
+    let mut jobs = Vec::new();
+    for &id in &ids {
+        jobs.push(wait_finished(&c, &s, id).await);
+    }
+    for pair in jobs.windows(2) {
+        let (earlier, later) = (&pair[0], &pair[1]);
+        assert_eq!(later["status"], "succeeded", "{later}");
+        // One slot: each starts once the one submitted before it has finished.
+        let (finished, started) = (earlier["finished_at"].as_str().unwrap(), later["started_at"].as_str().unwrap());
+        assert!(
+            started >= finished,
+            "job {} started at {started}, before {} finished at {finished}",
+            later["id"],
+            earlier["id"]
+        );
+    }
+}
+
+async fn sigterm_inside_a_networks_training_resumes_exactly(db: TestDb) {
+    let c = client();
+    let params = json!({"q": "mlp", "hidden": [16], "alpha": 0.001, "alpha_decay": 1, "episodes": 400,
+                        "max_episodes": 400, "seed": 6});
+    let s = db.start(&[], &[]);
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": params})).await;
+    let id = job["id"].as_i64().unwrap();
+    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 50).await;
+    assert_eq!(running["status"], "running", "the job finished before the stop; make it longer: {running}");
+    assert!(s.terminate().success());
+    let s = db.start(&[], &[]);
+    let (_, requeued) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
+    assert!(requeued["progress"]["done"].as_u64().unwrap() >= 50, "the stop kept its episodes: {requeued}");
+    let job = wait_finished(&c, &s, id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    let (_, weights) = get(&c, s.url(&format!("/v1/weights/{}", job["result"]["weights_id"]))).await;
+    let cli = cli_json(&[
+        "train",
+        "--q",
+        "mlp",
+        "--hidden",
+        "16",
+        "--alpha",
+        "0.001",
+        "--alpha-decay",
+        "1",
+        "--episodes",
+        "400",
+        "--max-episodes",
+        "400",
+        "--seed",
+        "6",
+        "--json",
+    ]);
+    assert_eq!(weights["q"], cli["q"], "the resumed network differs from an uninterrupted run");
+    let (_, log) = get(&c, s.url(&format!("/v1/weights/{}/log?limit=10000", weights["id"]))).await;
+    assert_eq!(log["log"].as_array().unwrap().len(), 400, "every episode logged once");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_inside_a_networks_training_resumes_exactly_on_sqlite() {
+    sigterm_inside_a_networks_training_resumes_exactly(TestDb::sqlite()).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn sigterm_inside_a_networks_training_resumes_exactly_on_postgres() {
+    let Some(db) = TestDb::postgres().await else { return };
+    sigterm_inside_a_networks_training_resumes_exactly(db).await;
+}

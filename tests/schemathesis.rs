@@ -1,0 +1,118 @@
+//! The spec as strict as the server, checked by a standard tool: Schemathesis runs every phase
+//! (examples, coverage, fuzzing, stateful) with every check against a token-less server, and
+//! finds nothing but the failures no schema can state, listed below with why.
+//!
+//! Python comes from a virtual environment the test makes (and keeps) under the target
+//! directory, with Schemathesis pinned from PyPI. Where none can be made the test skips with a
+//! notice, unless `PEGQ_REQUIRE_PYTHON=1` (set by `.ci/run`).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::*;
+
+const SCHEMATHESIS: &str = "schemathesis==4.32.5";
+
+/// Seconds of fuzzing and stateful testing (examples and coverage run whole first).
+const MAX_TIME_SECONDS: &str = "60";
+
+/// Refusals that depend on what the store holds or on relations between values, which JSON
+/// Schema cannot state: (what the failure says, why it is right).
+const STATEFUL_REFUSALS: &[(&str, &str)] = &[
+    ("no weights with id", "an id the store does not hold"),
+    ("did not run", "a method the named evaluation did not play"),
+    ("the study does not vary", "an axis must be one of the study's varied parameters"),
+    ("exceed max_points", "a stride too fine for that episode's length"),
+    ("the matrix is ragged", "rows of equal length"),
+    ("is listed more than once", "distinct ids"),
+    ("is not a cursor returned by this endpoint", "a cursor must name a method the page lists"),
+];
+
+/// Pages whose refusals (HTML, so without a JSON message) depend on the data: an evaluation
+/// page's cursor names one of its methods, an episode page's max_points fits its length, and a
+/// study page's `at` keys are its varied parameters (the spec's free-form object).
+const STATEFUL_PAGES: &[&str] = &["/ui/evaluations/", "/ui/studies/"];
+
+fn run(command: &mut Command) -> Result<String, String> {
+    let out = command.output().map_err(|e| format!("{command:?}: {e}"))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!("{command:?} failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr)))
+    }
+}
+
+fn schemathesis_or_skip() -> Option<PathBuf> {
+    let make = || -> Result<PathBuf, String> {
+        let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("schemathesis-venv");
+        let bin = venv.join("bin");
+        let ready = venv.join("pegq-packages");
+        if std::fs::read_to_string(&ready).is_ok_and(|p| p == SCHEMATHESIS) {
+            return Ok(bin);
+        }
+        let _ = std::fs::remove_dir_all(&venv);
+        run(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
+        run(Command::new(bin.join("pip")).args(["install", "--quiet", "--disable-pip-version-check", SCHEMATHESIS]))?;
+        std::fs::write(&ready, SCHEMATHESIS).map_err(|e| e.to_string())?;
+        Ok(bin)
+    };
+    match make() {
+        Ok(bin) => Some(bin),
+        Err(e) if std::env::var("PEGQ_REQUIRE_PYTHON").as_deref() != Ok("1") => {
+            eprintln!(
+                "SKIPPED: no Python environment for Schemathesis ({e}); set PEGQ_REQUIRE_PYTHON=1 to fail instead"
+            );
+            None
+        }
+        Err(e) => panic!("PEGQ_REQUIRE_PYTHON=1 but Schemathesis cannot be installed: {e}"),
+    }
+}
+
+/// The failures of a Schemathesis report, one text block each (from "N. Test Case ID" to the
+/// next).
+fn failures(report: &str) -> Vec<String> {
+    let body = report.split("=== SUMMARY ===").next().unwrap_or(report);
+    let mut blocks: Vec<String> = Vec::new();
+    for line in body.lines() {
+        let starts = line.split_once(". Test Case ID:").is_some_and(|(n, _)| n.trim().parse::<u32>().is_ok());
+        if starts {
+            blocks.push(String::new());
+        }
+        if let Some(block) = blocks.last_mut() {
+            block.push_str(line);
+            block.push('\n');
+        }
+    }
+    blocks
+}
+
+/// Whether a failure is one no schema can state (see the lists above).
+fn stateful(block: &str) -> bool {
+    if !block.contains("ST202 Schema-valid request rejected") {
+        return false;
+    }
+    let curl = block.lines().find(|l| l.trim_start().starts_with("curl ")).unwrap_or("");
+    STATEFUL_REFUSALS.iter().any(|(says, _)| block.contains(says)) || STATEFUL_PAGES.iter().any(|p| curl.contains(p))
+}
+
+#[test]
+fn schemathesis_finds_nothing_a_schema_could_state() {
+    let Some(bin) = schemathesis_or_skip() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    // Small caps keep the jobs it submits short; the API is the same.
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-job-work", "2000000"], &[]);
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml");
+    let out = Command::new(bin.join("schemathesis"))
+        .args(["run", spec, "--url", &s.base, "--checks", "all", "--phases", "examples,coverage,fuzzing,stateful"])
+        .args(["--max-time", MAX_TIME_SECONDS, "--workers", "2", "--request-timeout", "30", "--max-failures", "500"])
+        .env("NO_COLOR", "1")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(report.contains("SUMMARY") && report.contains("Tested:"), "Schemathesis did not run:\n{report}");
+    let unexpected: Vec<String> = failures(&report).into_iter().filter(|f| !stateful(f)).collect();
+    assert!(unexpected.is_empty(), "{} failures a schema could state:\n{}", unexpected.len(), unexpected.join("\n"));
+}
