@@ -157,9 +157,18 @@ async fn killed_and_resumed(db: &TestDb, params: &Value) -> Option<i64> {
     let s = db.start(&["--lease-seconds", "1"], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
-    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 400).await;
-    // Past the first flush (every half second), so a checkpoint could be there.
-    tokio::time::sleep(std::time::Duration::from_millis(700)).await;
+    wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 400).await;
+    // A run without replay checkpoints: wait for one to be stored (a run with replay never
+    // stores one and restarts from its seed).
+    if params.get("replay").is_none() {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while checkpoint_episodes(db, id).await.is_none() {
+            assert!(std::time::Instant::now() < deadline, "no checkpoint was stored");
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+    }
+    // Still running when killed, read just before the kill.
+    let (_, running) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
     assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
     s.kill();
     let at_kill = checkpoint_episodes(db, id).await;

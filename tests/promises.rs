@@ -123,41 +123,27 @@ async fn jobs_run_in_submission_order() {
 
 async fn sigterm_inside_a_networks_training_resumes_exactly(db: TestDb) {
     let c = client();
-    let params = json!({"q": "mlp", "hidden": [16], "alpha": 0.001, "alpha_decay": 1, "episodes": 400,
-                        "max_episodes": 400, "seed": 6});
+    // Long enough (a few seconds here) that the stop lands mid-run.
+    let params = json!({"q": "mlp", "hidden": [32, 32], "alpha": 0.001, "alpha_decay": 1, "grid": 4,
+                        "episodes": 3000, "max_episodes": 3000, "seed": 6});
     let s = db.start(&[], &[]);
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "train", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
-    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 50).await;
+    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 200).await;
     assert_eq!(running["status"], "running", "the job finished before the stop; make it longer: {running}");
     assert!(s.terminate().success());
     let s = db.start(&[], &[]);
     let (_, requeued) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
-    assert!(requeued["progress"]["done"].as_u64().unwrap() >= 50, "the stop kept its episodes: {requeued}");
+    assert!(requeued["progress"]["done"].as_u64().unwrap() >= 200, "the stop kept its episodes: {requeued}");
     let job = wait_finished(&c, &s, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     let (_, weights) = get(&c, s.url(&format!("/v1/weights/{}", job["result"]["weights_id"]))).await;
-    let cli = cli_json(&[
-        "train",
-        "--q",
-        "mlp",
-        "--hidden",
-        "16",
-        "--alpha",
-        "0.001",
-        "--alpha-decay",
-        "1",
-        "--episodes",
-        "400",
-        "--max-episodes",
-        "400",
-        "--seed",
-        "6",
-        "--json",
-    ]);
+    let flags = "train --q mlp --hidden 32,32 --alpha 0.001 --alpha-decay 1 --grid 4 --episodes 3000 \
+                 --max-episodes 3000 --seed 6 --json";
+    let cli = cli_json(&flags.split_whitespace().collect::<Vec<_>>());
     assert_eq!(weights["q"], cli["q"], "the resumed network differs from an uninterrupted run");
     let (_, log) = get(&c, s.url(&format!("/v1/weights/{}/log?limit=10000", weights["id"]))).await;
-    assert_eq!(log["log"].as_array().unwrap().len(), 400, "every episode logged once");
+    assert_eq!(log["log"].as_array().unwrap().len(), 3000, "every episode logged once");
 }
 
 #[tokio::test(flavor = "multi_thread")]

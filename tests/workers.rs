@@ -324,9 +324,16 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
 
     let (job, stale) = store.claim_job(a, 0.2).await.unwrap().expect("a queued job");
     assert!(store.claim_job(b, 0.2).await.unwrap().is_none(), "a live lease is never taken");
-    tokio::time::sleep(std::time::Duration::from_millis(400)).await;
-    // The lease expired: b takes the job over, and a's heartbeat no longer holds it.
-    let (taken, fresh) = store.claim_job(b, 30.0).await.unwrap().expect("the expired job");
+    // Once the lease expires (waited for, not slept through), b takes the job over, and a's
+    // heartbeat no longer holds it.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let (taken, fresh) = loop {
+        if let Some(claimed) = store.claim_job(b, 30.0).await.unwrap() {
+            break claimed;
+        }
+        assert!(std::time::Instant::now() < deadline, "the expired lease was never taken over");
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    };
     assert_eq!(taken.id, job.id);
     assert_ne!(stale.token, fresh.token);
     assert!(store.heartbeat(a, &[(stale.clone(), 0)], 30.0).await.unwrap().is_empty());
@@ -393,7 +400,12 @@ async fn a_worker_paused_past_its_lease_says_it_lost_the_job_and_requeues_nothin
     let huge = json!({"methods": ["m2"], "pursuers": 1000, "episodes": 2});
     let id = submit(&c, &api, "evaluate", &huge).await;
     wait_for(&c, &api, id, |j| j["status"] == "running").await;
-    tokio::time::sleep(std::time::Duration::from_secs(1)).await;
+    // Inside its run: the worker says it started the job (then its first stage takes minutes).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while !std::fs::read_to_string(&log).unwrap().contains(&format!("job started job={id}")) {
+        assert!(std::time::Instant::now() < deadline, "the worker never started the job");
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
     paused.signal(libc::SIGSTOP);
     let other = WorkerProcess::start(&pg.url, "other", &dir.path().join("other.log"), &worker_args());
     // Its lease (1 s) expires and the other worker takes the job over.
