@@ -71,6 +71,7 @@ paths:
                     vary: { pursuers: [4, 5], evader_speed: [0.9, 1.0], pursuit: [relay, relay_intercept] }
                     train: { seeds: 5 }
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "202": { description: Queued, content: { application/json: { schema: { $ref: "#/components/schemas/Job" } } } }
@@ -203,7 +204,7 @@ paths:
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
         "421": { $ref: "#/components/responses/Error" }
-        "500": { description: "The stored row cannot be read back (written by an older version); code `unreadable`, the message names the row. The listing leaves such a row out.", content: { application/json: { schema: { $ref: "#/components/schemas/ErrorBody" } } } }
+        "500": { $ref: "#/components/responses/Unreadable" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The weights, content: { application/json: { schema: { $ref: "#/components/schemas/Weights" } } } }
@@ -217,6 +218,7 @@ paths:
         - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 500 } }
         - { name: cursor, in: query, description: First episode to return, schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}$" } }
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -243,6 +245,7 @@ paths:
         `Accept-Encoding: gzip`.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -259,6 +262,7 @@ paths:
         log stores no per-episode weights, so they are not drawn.
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
@@ -410,6 +414,7 @@ paths:
       summary: A study's cells with per-method statistics, the target-dominated share and paired tests
       parameters: [{ $ref: "#/components/parameters/id" }]
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
         "401": { $ref: "#/components/responses/Error" }
@@ -652,6 +657,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
@@ -696,6 +702,7 @@ paths:
         - { name: weights, in: query, description: "Weights ids, comma-separated", schema: { type: string, pattern: "^([1-9][0-9]{0,18}(,[1-9][0-9]{0,18})*)?$", example: "1,2,3" } }
         - { name: evaluations, in: query, description: "Evaluation ids, comma-separated", schema: { type: string, pattern: "^([1-9][0-9]{0,18}(,[1-9][0-9]{0,18})*)?$", example: "4,5" } }
       responses:
+        "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }
         "200": { $ref: "#/components/responses/Page" }
@@ -770,6 +777,11 @@ components:
     limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
     idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page (an id)", schema: { type: string, minLength: 1, pattern: "^[1-9][0-9]{0,18}$" } }
   responses:
+    Unreadable:
+      description: "A stored weight vector this route reads cannot be read back (written by an older version): code `unreadable`, the message names the row. Listings leave such a row out."
+      content:
+        application/json:
+          schema: { $ref: "#/components/schemas/ErrorBody" }
     Error:
       description: An error
       content:
