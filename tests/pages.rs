@@ -528,10 +528,7 @@ async fn a_page_of_another_origin_cannot_submit_or_cancel() {
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     loop {
         let text = c.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
-        let refused = text
-            .lines()
-            .find_map(|l| l.strip_prefix("pegq_http_requests_total{method=\"POST\",status=\"403\"} "))
-            .map_or(0.0, |n| n.trim().parse::<f64>().unwrap());
+        let refused = common::metric(&text, "pegq_http_requests_total{method=\"POST\",status=\"403\"}").unwrap_or(0.0);
         if refused >= 3.0 {
             break;
         }

@@ -8,7 +8,6 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::*;
@@ -44,16 +43,7 @@ async fn event_streams_past_the_cap_get_503() {
 /// first stdout line, and its log so far once that line came.
 fn serve(dir: &std::path::Path, args: &[&str], env: &[(&str, &str)]) -> (std::process::Child, String) {
     let log = std::fs::File::create(dir.join("serve.log")).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pegq"))
-        .arg("serve")
-        .args(args)
-        .env_remove("PEGQ_API_TOKEN")
-        .env_remove("PEGQ_READ_TOKEN")
-        .envs(env.iter().copied())
-        .stdout(Stdio::piped())
-        .stderr(log)
-        .spawn()
-        .unwrap();
+    let mut child = serve_command(args, env).stderr(log).spawn().unwrap();
     let url = listening_url(&mut child);
     (child, url)
 }
@@ -81,9 +71,7 @@ fn listening_beyond_loopback_without_a_token_warns() {
 #[tokio::test(flavor = "multi_thread")]
 async fn the_database_size_cap_is_refused_on_postgres() {
     let Some(pg) = PgTestDb::fresh().await else { return };
-    let out = Command::new(env!("CARGO_BIN_EXE_pegq"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--database", &pg.url, "--max-database-mib", "64"])
-        .env_remove("PEGQ_API_TOKEN")
+    let out = serve_command(&["--addr", "127.0.0.1:0", "--database", &pg.url, "--max-database-mib", "64"], &[])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -19,44 +19,8 @@ use serde_json::Value;
 /// example's libraries.
 const PACKAGES: &[&str] = &["openapi-python-client==0.29.1", "ruff==0.17.7", "requests==2.34.2", "pandas==3.1.2"];
 
-fn run(command: &mut Command) -> Result<String, String> {
-    let out = command.output().map_err(|e| format!("{command:?}: {e}"))?;
-    if out.status.success() {
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    } else {
-        Err(format!(
-            "{command:?} failed ({}):\n{}\n{}",
-            out.status,
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        ))
-    }
-}
-
-/// The venv's bin directory, made once per set of packages.
-fn python_env() -> Result<PathBuf, String> {
-    let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pyclient-venv");
-    let bin = venv.join("bin");
-    let ready = venv.join("pegq-packages");
-    if std::fs::read_to_string(&ready).is_ok_and(|p| p == PACKAGES.join(" ")) {
-        return Ok(bin);
-    }
-    let _ = std::fs::remove_dir_all(&venv);
-    run(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
-    run(Command::new(bin.join("pip")).args(["install", "--quiet", "--disable-pip-version-check"]).args(PACKAGES))?;
-    std::fs::write(&ready, PACKAGES.join(" ")).map_err(|e| e.to_string())?;
-    Ok(bin)
-}
-
 fn python_or_skip() -> Option<PathBuf> {
-    match python_env() {
-        Ok(bin) => Some(bin),
-        Err(e) if std::env::var("PEGQ_REQUIRE_PYTHON").as_deref() != Ok("1") => {
-            eprintln!("SKIPPED: no Python environment for the generated client ({e}); set PEGQ_REQUIRE_PYTHON=1 to fail instead");
-            None
-        }
-        Err(e) => panic!("PEGQ_REQUIRE_PYTHON=1 but the Python environment cannot be made: {e}"),
-    }
+    python_venv("pyclient-venv", PACKAGES)
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -81,14 +45,17 @@ async fn a_generated_python_client_drives_the_walkthrough() {
     assert!(generate.status.success(), "openapi-python-client failed:\n{generated}");
     // The generator says what it had to leave out: nothing may be.
     assert!(!generated.contains("Warning"), "the spec generates with warnings:\n{generated}");
-    run(Command::new(bin.join("pip"))
-        .args(["install", "--quiet", "--disable-pip-version-check", "--force-reinstall", "--no-deps"])
-        .arg(&package))
+    run_command(
+        Command::new(bin.join("pip"))
+            .args(["install", "--quiet", "--disable-pip-version-check", "--force-reinstall", "--no-deps"])
+            .arg(&package),
+    )
     .unwrap();
 
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
-    let out = run(Command::new(bin.join("python")).arg(root.join("tests/python/client_walkthrough.py")).arg(&s.base))
-        .unwrap();
+    let out =
+        run_command(Command::new(bin.join("python")).arg(root.join("tests/python/client_walkthrough.py")).arg(&s.base))
+            .unwrap();
     let read: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
 
     // What the client read is what the server answers.
@@ -118,6 +85,6 @@ async fn a_generated_python_client_drives_the_walkthrough() {
     assert!(code.contains("episodes.csv"), "docs/python.md has its example");
     let script = dir.path().join("example.py");
     std::fs::write(&script, code).unwrap();
-    let printed = run(Command::new(bin.join("python")).arg(&script).env("PEGQ_URL", &s.base)).unwrap();
+    let printed = run_command(Command::new(bin.join("python")).arg(&script).env("PEGQ_URL", &s.base)).unwrap();
     assert!(printed.contains("m1 vs m3") && printed.contains("McNemar p = "), "{printed}");
 }

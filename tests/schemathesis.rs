@@ -8,7 +8,6 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common::*;
@@ -34,41 +33,6 @@ const STATEFUL_REFUSALS: &[(&str, &str)] = &[
 /// page's cursor names one of its methods, an episode page's max_points fits its length, and a
 /// study page's `at` keys are its varied parameters (the spec's free-form object).
 const STATEFUL_PAGES: &[&str] = &["/ui/evaluations/", "/ui/studies/"];
-
-fn run(command: &mut Command) -> Result<String, String> {
-    let out = command.output().map_err(|e| format!("{command:?}: {e}"))?;
-    if out.status.success() {
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    } else {
-        Err(format!("{command:?} failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr)))
-    }
-}
-
-fn schemathesis_or_skip() -> Option<PathBuf> {
-    let make = || -> Result<PathBuf, String> {
-        let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("schemathesis-venv");
-        let bin = venv.join("bin");
-        let ready = venv.join("pegq-packages");
-        if std::fs::read_to_string(&ready).is_ok_and(|p| p == SCHEMATHESIS) {
-            return Ok(bin);
-        }
-        let _ = std::fs::remove_dir_all(&venv);
-        run(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
-        run(Command::new(bin.join("pip")).args(["install", "--quiet", "--disable-pip-version-check", SCHEMATHESIS]))?;
-        std::fs::write(&ready, SCHEMATHESIS).map_err(|e| e.to_string())?;
-        Ok(bin)
-    };
-    match make() {
-        Ok(bin) => Some(bin),
-        Err(e) if std::env::var("PEGQ_REQUIRE_PYTHON").as_deref() != Ok("1") => {
-            eprintln!(
-                "SKIPPED: no Python environment for Schemathesis ({e}); set PEGQ_REQUIRE_PYTHON=1 to fail instead"
-            );
-            None
-        }
-        Err(e) => panic!("PEGQ_REQUIRE_PYTHON=1 but Schemathesis cannot be installed: {e}"),
-    }
-}
 
 /// The failures of a Schemathesis report, one text block each (from "N. Test Case ID" to the
 /// next).
@@ -99,7 +63,7 @@ fn stateful(block: &str) -> bool {
 
 #[test]
 fn schemathesis_finds_nothing_a_schema_could_state() {
-    let Some(bin) = schemathesis_or_skip() else { return };
+    let Some(bin) = python_venv("schemathesis-venv", &[SCHEMATHESIS]) else { return };
     let dir = tempfile::tempdir().unwrap();
     // Small caps keep the jobs it submits short; the API is the same.
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-job-work", "2000000"], &[]);
@@ -107,6 +71,8 @@ fn schemathesis_finds_nothing_a_schema_could_state() {
     let out = Command::new(bin.join("schemathesis"))
         .args(["run", spec, "--url", &s.base, "--checks", "all", "--phases", "examples,coverage,fuzzing,stateful"])
         .args(["--max-time", MAX_TIME_SECONDS, "--workers", "2", "--request-timeout", "30", "--max-failures", "500"])
+        // The same cases every run, so a failure here is reproducible (its report names the seed).
+        .args(["--seed", "26"])
         .env("NO_COLOR", "1")
         .current_dir(dir.path())
         .output()
@@ -114,5 +80,10 @@ fn schemathesis_finds_nothing_a_schema_could_state() {
     let report = String::from_utf8_lossy(&out.stdout);
     assert!(report.contains("SUMMARY") && report.contains("Tested:"), "Schemathesis did not run:\n{report}");
     let unexpected: Vec<String> = failures(&report).into_iter().filter(|f| !stateful(f)).collect();
-    assert!(unexpected.is_empty(), "{} failures a schema could state:\n{}", unexpected.len(), unexpected.join("\n"));
+    assert!(
+        unexpected.is_empty(),
+        "{} failures a schema could state:\n{}\n{report}",
+        unexpected.len(),
+        unexpected.join("\n")
+    );
 }

@@ -180,13 +180,6 @@ async fn walkthrough(s: &ServerProcess) {
     assert!(answered.is_some_and(|n| n >= 10.0), "every GET above was counted: {text}");
 }
 
-/// The value of one series in a Prometheus text exposition (its name and labels exactly).
-fn metric(text: &str, series: &str) -> Option<f64> {
-    text.lines()
-        .filter(|line| !line.starts_with('#'))
-        .find_map(|line| line.strip_prefix(series)?.strip_prefix(' ')?.trim().parse().ok())
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn bad_input_is_rejected_with_the_field_named() {
     let dir = tempfile::tempdir().unwrap();

@@ -313,8 +313,8 @@ async fn sigkill_mid_study_resumes_to_the_same_results() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_cancelled_study_stops() {
-    let dir = tempfile::tempdir().unwrap();
-    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let db = TestDb::sqlite();
+    let s = db.start(&[], &[]);
     let c = client();
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": study_params(2_000_000)})).await;
     let id = job["id"].as_i64().unwrap();
@@ -330,19 +330,12 @@ async fn a_cancelled_study_stops() {
     assert!(done >= at_cancel && done < job["progress"]["total"].as_u64().unwrap() / 10, "{job}");
     let (_, weights) = get(&c, s.url("/v1/weights")).await;
     assert_eq!(weights["weights"].as_array().unwrap().len(), 2, "both trainings were kept");
-    let stored = sqlite_count(&dir.path().join("pegq.db"), "SELECT COUNT(*) FROM episodes").await;
+    let stored = db.scalar("SELECT COUNT(*) FROM episodes").await;
     assert!(stored >= (at_cancel - 2 * 150) as i64, "{stored} episode rows for {at_cancel} units of progress");
     // And still does after a restart: a cancelled study is not resumed.
     assert!(s.terminate().success());
-    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let s = db.start(&[], &[]);
     let (_, again) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
     assert_eq!((again["status"].as_str(), &again["progress"]), (Some("cancelled"), &job["progress"]));
-    assert_eq!(sqlite_count(&dir.path().join("pegq.db"), "SELECT COUNT(*) FROM episodes").await, stored);
-}
-
-/// A count read straight from a SQLite file.
-async fn sqlite_count(path: &std::path::Path, sql: &str) -> i64 {
-    use sqlx::Connection;
-    let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", path.display())).await.unwrap();
-    sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
+    assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, stored);
 }

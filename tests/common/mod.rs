@@ -34,14 +34,8 @@ impl ServerProcess {
 
     fn start_on(url: &str, log: &Path, args: &[&str], env: &[(&str, &str)], db: &Path) -> ServerProcess {
         let log = std::fs::OpenOptions::new().create(true).append(true).open(log).expect("server log file");
-        let mut child = Command::new(env!("CARGO_BIN_EXE_pegq"))
-            .args(["serve", "--addr", "127.0.0.1:0", "--database", url])
+        let mut child = serve_command(&["--addr", "127.0.0.1:0", "--database", url], env)
             .args(args)
-            .envs(env.iter().copied())
-            .env_remove("PEGQ_API_TOKEN")
-            .env_remove("PEGQ_READ_TOKEN")
-            .envs(env.iter().copied())
-            .stdout(Stdio::piped())
             .stderr(log)
             .spawn()
             .expect("pegq serve starts");
@@ -76,6 +70,74 @@ impl ServerProcess {
 }
 
 /// The `http://HOST:PORT` a started `pegq serve` (stdout piped) prints first.
+/// `pegq serve ARGS` with the environment's tokens removed (then `env` set) and stdout piped
+/// for [`listening_url`].
+pub fn serve_command(args: &[&str], env: &[(&str, &str)]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_pegq"));
+    command
+        .arg("serve")
+        .args(args)
+        .env_remove("PEGQ_API_TOKEN")
+        .env_remove("PEGQ_READ_TOKEN")
+        .envs(env.iter().copied())
+        .stdout(Stdio::piped());
+    command
+}
+
+/// The value of one series in a Prometheus text exposition (its name and labels exactly).
+#[allow(dead_code)]
+pub fn metric(text: &str, series: &str) -> Option<f64> {
+    text.lines()
+        .filter(|line| !line.starts_with('#'))
+        .find_map(|line| line.strip_prefix(series)?.strip_prefix(' ')?.trim().parse().ok())
+}
+
+/// Run a command to success, or say how it failed.
+#[allow(dead_code)]
+pub fn run_command(command: &mut Command) -> Result<String, String> {
+    let out = command.output().map_err(|e| format!("{command:?}: {e}"))?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!(
+            "{command:?} failed ({}):\n{}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ))
+    }
+}
+
+/// The bin directory of a virtual environment `name` under the target directory holding
+/// `packages` (made once per set of packages and kept); None, with a notice, where none can be
+/// made, unless `PEGQ_REQUIRE_PYTHON=1` (set by `.ci/run`), which makes that a failure.
+#[allow(dead_code)]
+pub fn python_venv(name: &str, packages: &[&str]) -> Option<std::path::PathBuf> {
+    let make = || -> Result<std::path::PathBuf, String> {
+        let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+        let bin = venv.join("bin");
+        let ready = venv.join("pegq-packages");
+        if std::fs::read_to_string(&ready).is_ok_and(|p| p == packages.join(" ")) {
+            return Ok(bin);
+        }
+        let _ = std::fs::remove_dir_all(&venv);
+        run_command(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
+        run_command(
+            Command::new(bin.join("pip")).args(["install", "--quiet", "--disable-pip-version-check"]).args(packages),
+        )?;
+        std::fs::write(&ready, packages.join(" ")).map_err(|e| e.to_string())?;
+        Ok(bin)
+    };
+    match make() {
+        Ok(bin) => Some(bin),
+        Err(e) if std::env::var("PEGQ_REQUIRE_PYTHON").as_deref() != Ok("1") => {
+            eprintln!("SKIPPED: no Python environment {name} ({e}); set PEGQ_REQUIRE_PYTHON=1 to fail instead");
+            None
+        }
+        Err(e) => panic!("PEGQ_REQUIRE_PYTHON=1 but the Python environment {name} cannot be made: {e}"),
+    }
+}
+
 pub fn listening_url(child: &mut Child) -> String {
     let stdout = child.stdout.take().expect("piped stdout");
     let (tx, rx) = std::sync::mpsc::channel();
