@@ -6,7 +6,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The crates' source roots, each read as one module tree.
-const ROOTS: [&str; 2] = ["src", "engine/src"];
+const ROOTS: [&str; 3] = ["src", "engine/src", "python/src"];
 
 const MAX_FILE_LINES: usize = 500;
 const MAX_FUNCTION_LINES: usize = 80;
@@ -367,20 +367,43 @@ fn no_function_is_over_80_lines_but_the_tables() {
     assert!(long.is_empty(), "functions over {MAX_FUNCTION_LINES} lines:\n{}", long.join("\n"));
 }
 
-#[test]
-fn the_engine_crate_names_none_of_the_servers_dependencies() {
-    let manifest = std::fs::read_to_string(repo().join("engine/Cargo.toml")).unwrap();
-    let dependencies: Vec<&str> = manifest
+/// The crates a manifest's `[dependencies]` table names.
+fn dependencies_of(manifest: &str) -> Vec<String> {
+    let manifest = std::fs::read_to_string(repo().join(manifest)).unwrap();
+    manifest
         .split("[dependencies]")
         .nth(1)
-        .expect("engine/Cargo.toml has [dependencies]")
+        .expect("the manifest has [dependencies]")
         .lines()
         .take_while(|l| !l.starts_with('['))
         .filter_map(|l| l.split(['.', ' ', '=']).next().filter(|name| !name.is_empty() && !name.starts_with('#')))
-        .collect();
-    assert!(dependencies.contains(&"clarabel") && dependencies.contains(&"rayon"), "{dependencies:?}");
-    for server_side in ["axum", "tokio", "sqlx", "tower-http", "plotters", "askama", "tracing"] {
-        assert!(!dependencies.contains(&server_side), "the engine depends on {server_side}");
+        .map(String::from)
+        .collect()
+}
+
+const SERVER_SIDE: [&str; 8] = ["axum", "tokio", "sqlx", "tower-http", "plotters", "askama", "tracing", "pegq"];
+
+#[test]
+fn the_engine_crate_names_none_of_the_servers_dependencies() {
+    let dependencies = dependencies_of("engine/Cargo.toml");
+    assert!(
+        dependencies.iter().any(|d| d == "clarabel") && dependencies.iter().any(|d| d == "rayon"),
+        "{dependencies:?}"
+    );
+    for server_side in SERVER_SIDE {
+        assert!(!dependencies.iter().any(|d| d == server_side), "the engine depends on {server_side}");
+    }
+}
+
+#[test]
+fn the_python_package_builds_on_the_engine_alone() {
+    let dependencies = dependencies_of("python/Cargo.toml");
+    assert!(
+        dependencies.iter().any(|d| d == "pegq-engine") && dependencies.iter().any(|d| d == "pyo3"),
+        "{dependencies:?}"
+    );
+    for server_side in SERVER_SIDE {
+        assert!(!dependencies.iter().any(|d| d == server_side), "the Python package depends on {server_side}");
     }
 }
 

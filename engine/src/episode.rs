@@ -5,11 +5,12 @@ use std::time::Instant;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::dynamics::{GameState, Outcome, StepEnd};
+use super::dynamics::{GameState, Outcome};
 use super::geometry::Vec2;
 use super::params::{Game, ParamError, COORDINATE_LIMIT};
+use super::play::Play;
 use super::policy::EvaderPolicy;
-use super::pursuit::{active_pursuer, pursuer_inputs, PursuitPolicy};
+use super::pursuit::{active_pursuer, PursuitPolicy};
 use super::rng::{stream, EngineRng, Stream};
 
 /// Draws after which initial conditions are given up on (the arena is too small for the radii).
@@ -166,12 +167,6 @@ pub struct EpisodeResult {
     pub trajectory: Option<Trajectory>,
 }
 
-/// Reusable per-thread buffers for [`run_episode`].
-#[derive(Debug, Default)]
-pub struct EpisodeScratch {
-    inputs: Vec<Vec2>,
-}
-
 /// Play one episode: at every stage the evader's policy decides, the pursuers play `pursuit`,
 /// everybody moves, and the termination rule is applied. `record_every` > 0 records the
 /// trajectory at every `record_every`-th stage and the last.
@@ -182,9 +177,8 @@ pub fn run_episode(
     pursuit: PursuitPolicy,
     rng: &mut EngineRng,
     record_every: u32,
-    scratch: &mut EpisodeScratch,
 ) -> EpisodeResult {
-    let mut state = init.to_state();
+    let mut play = Play::new(game, init);
     let mut trajectory = (record_every > 0).then(|| Trajectory {
         dt: game.dt(),
         target: init.target,
@@ -192,40 +186,33 @@ pub fn run_episode(
         ..Default::default()
     });
     if let Some(t) = trajectory.as_mut() {
-        t.push(&state);
+        t.push(play.state());
     }
     let mut decision_ns = 0u64;
-    // What the pursuers observe of the evader's heading: the direction of its last step.
-    let mut evader_heading = Vec2::zeros();
-    // Initial conditions can start decided (given ones, or draws that gave up).
-    let mut end = state.outcome(game).map(|outcome| StepEnd { outcome, fraction: 0.0 });
-    let end = loop {
-        if let Some(end) = end {
-            break end;
+    let outcome = loop {
+        if let Some(outcome) = play.outcome() {
+            break outcome;
         }
         if super::interrupt::requested() {
             // Cut short: the caller drops this result (see `interrupt::unless_stopped`).
-            break StepEnd { outcome: Outcome::Timeout, fraction: 1.0 };
+            break Outcome::Timeout;
         }
         let started = Instant::now();
-        let decision = policy.decide(game, &state, rng);
+        let decision = policy.decide(game, play.state(), rng);
         decision_ns += started.elapsed().as_nanos() as u64;
-        pursuer_inputs(game, pursuit, state.evader, evader_heading, &state.pursuers, &mut scratch.inputs);
-        let recorded_stage = state.stage;
-        end = state.step(game, decision.direction, &scratch.inputs);
-        evader_heading = decision.direction;
+        let recorded_stage = play.state().stage;
+        let end = play.step(game, decision.direction, pursuit);
         if let Some(t) = trajectory.as_mut() {
             if recorded_stage % record_every == 0 {
                 t.actions.push(decision.action);
             }
-            if state.stage % record_every == 0 || end.is_some() {
-                t.push(&state);
+            if play.state().stage % record_every == 0 || end.is_some() {
+                t.push(play.state());
             }
         }
     };
-    // The time of the event within the last step (its end for the sampled check and timeouts).
-    let final_time = if state.stage == 0 { 0.0 } else { (f64::from(state.stage - 1) + end.fraction) * game.dt() };
-    EpisodeResult { outcome: end.outcome, stages: state.stage, final_time, decision_ns, trajectory }
+    let (stages, final_time) = (play.state().stage, play.final_time(game));
+    EpisodeResult { outcome, stages, final_time, decision_ns, trajectory }
 }
 
 #[cfg(test)]
@@ -257,15 +244,7 @@ mod tests {
             for i in 0..5 {
                 let init = InitialConditions::draw(&game, 3, i);
                 let mut rng = stream(3, i, Stream::Actions);
-                let r = run_episode(
-                    &game,
-                    &init,
-                    policy.as_mut(),
-                    PursuitPolicy::Relay,
-                    &mut rng,
-                    1,
-                    &mut EpisodeScratch::default(),
-                );
+                let r = run_episode(&game, &init, policy.as_mut(), PursuitPolicy::Relay, &mut rng, 1);
                 let t = r.trajectory.as_ref().unwrap();
                 assert_eq!(t.evader.len(), r.stages as usize + 1);
                 assert_eq!(t.pursuers.len(), r.stages as usize + 1);
@@ -295,15 +274,7 @@ mod tests {
                 }
                 // Without recording, the same episode gives the same result.
                 let mut rng = stream(3, i, Stream::Actions);
-                let again = run_episode(
-                    &game,
-                    &init,
-                    policy.as_mut(),
-                    PursuitPolicy::Relay,
-                    &mut rng,
-                    0,
-                    &mut EpisodeScratch::default(),
-                );
+                let again = run_episode(&game, &init, policy.as_mut(), PursuitPolicy::Relay, &mut rng, 0);
                 assert_eq!((again.outcome, again.stages), (r.outcome, r.stages));
             }
         }
@@ -314,15 +285,7 @@ mod tests {
         let game = GameSpec { pursuers: 1, ..GameSpec::paper_training() }.build().unwrap();
         let init = InitialConditions { evader: [0.5, 0.5], pursuers: vec![[0.5, 0.505]], target: [0.9, 0.9] };
         let mut rng = stream(0, 0, Stream::Actions);
-        let r = run_episode(
-            &game,
-            &init,
-            Method::M3.policy(None).unwrap().as_mut(),
-            PursuitPolicy::Relay,
-            &mut rng,
-            0,
-            &mut EpisodeScratch::default(),
-        );
+        let r = run_episode(&game, &init, Method::M3.policy(None).unwrap().as_mut(), PursuitPolicy::Relay, &mut rng, 0);
         assert_eq!((r.outcome, r.stages), (Outcome::Captured, 0));
     }
 

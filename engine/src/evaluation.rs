@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::dynamics::Outcome;
-use super::episode::{run_episode, EpisodeResult, EpisodeScratch, InitialConditions};
+use super::episode::{run_episode, EpisodeResult, InitialConditions};
 use super::params::{Game, GameSpec, ParamError};
 use super::policy::{EvaderPolicy, Method};
 use super::pursuit::{target_dominated, PursuitPolicy};
@@ -188,7 +188,7 @@ impl Evaluator {
     /// (0: nothing). The game is the same whatever is recorded.
     pub fn play_recording_every(&self, method: Method, index: u64, stride: u32) -> EpisodeResult {
         let init = self.initial_conditions(index);
-        self.play_from(method, index, &init, self.policy(method).as_mut(), stride, &mut EpisodeScratch::default())
+        self.play_from(method, index, &init, self.policy(method).as_mut(), stride)
     }
 
     fn play_from(
@@ -198,12 +198,11 @@ impl Evaluator {
         init: &InitialConditions,
         policy: &mut dyn EvaderPolicy,
         record_every: u32,
-        scratch: &mut EpisodeScratch,
     ) -> EpisodeResult {
         debug_assert_eq!(policy.method(), method);
         // Every method draws its actions from the same stream: common random numbers.
         let mut rng = stream(self.seed, index, Stream::Actions);
-        run_episode(&self.game, init, policy, self.pursuit, &mut rng, record_every, scratch)
+        run_episode(&self.game, init, policy, self.pursuit, &mut rng, record_every)
     }
 
     /// All methods on episodes `range`, in parallel; records ordered by (index, method).
@@ -231,8 +230,8 @@ impl Evaluator {
         let per_episode: Vec<Option<Vec<EpisodeRecord>>> = range
             .into_par_iter()
             .map_init(
-                || (self.methods.iter().map(|&m| self.policy(m)).collect::<Vec<_>>(), EpisodeScratch::default()),
-                |(policies, scratch), index| {
+                || self.methods.iter().map(|&m| self.policy(m)).collect::<Vec<_>>(),
+                |policies, index| {
                     if stop.load(Ordering::Relaxed) {
                         return None;
                     }
@@ -243,7 +242,7 @@ impl Evaluator {
                             .iter()
                             .zip(policies.iter_mut())
                             .map(|(&method, policy)| {
-                                let r = self.play_from(method, index, &init, policy.as_mut(), 0, scratch);
+                                let r = self.play_from(method, index, &init, policy.as_mut(), 0);
                                 EpisodeRecord {
                                     index,
                                     method,

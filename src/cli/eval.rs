@@ -1,14 +1,17 @@
 //! `pegq eval`: evaluate evader methods on the same random games.
 
 use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use pegq::charts::{trajectories_svg, TrajectoryPanel};
+use pegq::domain::csv::EpisodesTable;
 use pegq::domain::params::{EvaluateInput, GameInput};
 use pegq::engine::episode::InitialConditions;
-use pegq::engine::evaluation::Evaluator;
+use pegq::engine::evaluation::{EpisodeRecord, Evaluator};
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::jobs::Threads;
@@ -57,6 +60,11 @@ pub struct EvalArgs {
     /// Worker threads [all cores; at most 1024].
     #[arg(long)]
     threads: Option<Threads>,
+    /// Write every game to this CSV file, one row per game with every method side by side
+    /// (the columns of the server's episodes.csv: initial conditions, then each method's
+    /// outcome, stages and final time).
+    #[arg(long)]
+    episodes_csv: Option<PathBuf>,
     /// Print the statistics as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -95,7 +103,9 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     })?;
     let spec = params.spec().clone();
     let evaluator = Evaluator::new(&spec)?;
-    for (path, flag) in [(&args.trajectory, "--trajectory"), (&args.svg, "--svg")] {
+    for (path, flag) in
+        [(&args.trajectory, "--trajectory"), (&args.svg, "--svg"), (&args.episodes_csv, "--episodes-csv")]
+    {
         if let Some(path) = path {
             writable(path, flag)?;
         }
@@ -112,25 +122,20 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     let per_episode = evaluator.methods().len() as u64;
     let mut done = 0u64;
     progress.set(0, evaluator.episodes(), "eval");
+    let mut csv = args.episodes_csv.as_deref().map(|path| EpisodesCsv::create(path, &evaluator)).transpose()?;
     let report = pool.install(|| {
         evaluator.run(|batch| {
             done += batch.len() as u64 / per_episode;
             progress.set(done, evaluator.episodes(), "eval");
-            ControlFlow::Continue(())
+            csv.as_mut().map_or(ControlFlow::Continue(()), |csv| csv.write(batch, &evaluator))
         })
     });
     progress.finish();
+    if let Some(csv) = csv {
+        csv.finish()?;
+    }
     if let Some(path) = &args.trajectory {
-        let trajectories: BTreeMap<Method, _> =
-            evaluator.methods().iter().map(|&m| (m, evaluator.play(m, args.trajectory_episode, true))).collect();
-        write_json(path, &trajectories)?;
-        if let Some(svg) = &args.svg {
-            let panels: Vec<TrajectoryPanel<'_>> = trajectories
-                .iter()
-                .map(|(method, episode)| TrajectoryPanel::of_play(&evaluator, *method, episode))
-                .collect();
-            write_file(svg, trajectories_svg(&panels).map_err(Failure::runtime)?)?;
-        }
+        write_trajectories(&evaluator, args.trajectory_episode, path, args.svg.as_deref())?;
     }
     if args.json {
         // The statistics with the setting they come from (every default resolved).
@@ -143,5 +148,60 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
             report::evaluation_table(evaluator.game(), evaluator.episodes(), spec.seed, spec.pursuit, &report)
         );
         Ok(())
+    }
+}
+
+/// Record episode `index` of every method to `path` (JSON), and draw them side by side to `svg`.
+fn write_trajectories(evaluator: &Evaluator, index: u64, path: &Path, svg: Option<&Path>) -> Result<(), Failure> {
+    let trajectories: BTreeMap<Method, _> =
+        evaluator.methods().iter().map(|&m| (m, evaluator.play(m, index, true))).collect();
+    write_json(path, &trajectories)?;
+    if let Some(svg) = svg {
+        let panels: Vec<TrajectoryPanel<'_>> = trajectories
+            .iter()
+            .map(|(method, episode)| TrajectoryPanel::of_play(evaluator, *method, episode))
+            .collect();
+        write_file(svg, trajectories_svg(&panels).map_err(Failure::runtime)?)?;
+    }
+    Ok(())
+}
+
+/// Every game of a run, written batch by batch (so memory stays one batch whatever the
+/// number of games) in the columns of the server's episodes.csv.
+struct EpisodesCsv {
+    path: PathBuf,
+    file: BufWriter<File>,
+    table: EpisodesTable,
+    rows: String,
+    error: Option<std::io::Error>,
+}
+
+impl EpisodesCsv {
+    fn create(path: &Path, evaluator: &Evaluator) -> Result<Self, Failure> {
+        let cannot = |e: std::io::Error| Failure::Runtime(format!("cannot write {}: {e}", path.display()));
+        let mut file = BufWriter::new(File::create(path).map_err(cannot)?);
+        let table = EpisodesTable::new(evaluator.methods().to_vec(), evaluator.game().pursuers());
+        file.write_all(table.header().as_bytes()).map_err(cannot)?;
+        Ok(Self { path: path.to_owned(), file, table, rows: String::new(), error: None })
+    }
+
+    fn write(&mut self, batch: &[EpisodeRecord], evaluator: &Evaluator) -> ControlFlow<()> {
+        self.rows.clear();
+        self.table.write_rows(&mut self.rows, batch, None, |i| evaluator.initial_conditions(i));
+        match self.file.write_all(self.rows.as_bytes()) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                self.error = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    }
+
+    fn finish(mut self) -> Result<(), Failure> {
+        let flushed = self.file.flush();
+        match self.error.map_or(flushed, Err) {
+            Ok(()) => Ok(()),
+            Err(e) => Err(Failure::Runtime(format!("cannot write {}: {e}", self.path.display()))),
+        }
     }
 }

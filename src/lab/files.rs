@@ -3,11 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
-
 use crate::engine::episode::InitialConditions;
-use crate::engine::q::QModel;
-use crate::engine::q::QWeights;
+use crate::engine::q::{QModel, WeightsDocument};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
@@ -27,21 +24,11 @@ fn read(path: &Path) -> Result<String, FileError> {
 /// `{"q": {...}, ...}` for any other, as `pegq train --out` writes them), a bare model
 /// (`{"kind": "mlp", ...}`), or a bare array of four weights.
 pub fn read_weights(path: &Path) -> Result<QModel, FileError> {
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum WeightsFile {
-        Learned { q: QModel },
-        Result { w: [f64; 4] },
-        Model(QModel),
-    }
     let text = read(path)?;
     let invalid = |message: String| FileError::Invalid { path: path.to_owned(), message };
-    match serde_json::from_str::<WeightsFile>(&text) {
-        Ok(WeightsFile::Learned { q } | WeightsFile::Model(q)) => q.checked().map_err(|e| invalid(e.to_string())),
-        Ok(WeightsFile::Result { w }) => QWeights::checked(w).map(QModel::from).map_err(|e| invalid(e.to_string())),
-        Err(e) => Err(invalid(format!(
-            "expected {{\"w\": [four numbers], ...}}, {{\"q\": {{\"kind\": ...}}, ...}} or [four numbers] ({e})"
-        ))),
+    match serde_json::from_str::<WeightsDocument>(&text) {
+        Ok(document) => document.into_model().map_err(|e| invalid(e.to_string())),
+        Err(e) => Err(invalid(format!("{} ({e})", WeightsDocument::EXPECTED))),
     }
 }
 
@@ -59,6 +46,7 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), File
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::q::QWeights;
 
     fn temp_file(name: &str, contents: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("pegq-files-{}-{name}", std::process::id()));

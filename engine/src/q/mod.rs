@@ -263,6 +263,32 @@ impl<'de> Deserialize<'de> for QModel {
     }
 }
 
+/// What M-1 can be given to play, in every shape pegq writes it: a training result
+/// (`{"w": [...], ...}` for the paper's learner, `{"q": {...}, ...}` for any other, as `pegq
+/// train --out` and the server's weights routes write them), a bare model (`{"kind": "mlp",
+/// ...}`), or a bare array of four weights. Other fields of a result are ignored.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub enum WeightsDocument {
+    Learned { q: QModel },
+    Result { w: [f64; 4] },
+    Model(QModel),
+}
+
+impl WeightsDocument {
+    /// The checked model (every parameter finite).
+    pub fn into_model(self) -> Result<QModel, crate::params::ParamError> {
+        match self {
+            WeightsDocument::Learned { q } | WeightsDocument::Model(q) => q.checked(),
+            WeightsDocument::Result { w } => QWeights::checked(w).map(QModel::from),
+        }
+    }
+
+    /// What a document that is none of the shapes is told.
+    pub const EXPECTED: &'static str =
+        "expected {\"w\": [four numbers], ...}, {\"q\": {\"kind\": ...}, ...} or [four numbers]";
+}
+
 /// Rows of the stage matrix a model fills: both pursuer actions, or the relay row alone.
 impl QModel {
     pub fn rows(&self) -> usize {

@@ -1,0 +1,65 @@
+//! The Python package (`python/`): `pip install ./python` builds it with maturin in a fresh
+//! virtual environment, and its own suite (`python/tests`, pytest) runs there: Gymnasium's
+//! `check_env`, PettingZoo's `parallel_api_test` and seed test, determinism over threads, the
+//! parity of the paper's methods with `pegq eval` (this crate's binary) on the same games, bad
+//! parameters, and the worked example of `docs/python-env.md` as written.
+//!
+//! The venv's packages are pinned and come from PyPI. Where no venv can be made the test
+//! skips with a notice, unless `PEGQ_REQUIRE_PYTHON=1` (set by `.ci/run`); a package that does
+//! not build, or a Python test that fails, always fails this test.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::*;
+
+/// The build backend and what the package and its tests import, pinned.
+const PACKAGES: &[&str] =
+    &["maturin==1.16.0", "numpy==2.4.6", "gymnasium==1.4.0", "pettingzoo==1.28.0", "pytest==9.2.0"];
+
+#[test]
+fn the_python_package_installs_and_passes_its_suite() {
+    let Some(bin) = python_venv("pegq-package-venv", PACKAGES) else { return };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    // A target directory of its own: the one `cargo test` builds in may be locked while the
+    // tests run.
+    let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("python-package-target");
+    let installed = run_command(
+        Command::new(bin.join("pip"))
+            .args([
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--no-build-isolation",
+                "--force-reinstall",
+                "--no-deps",
+            ])
+            .arg(root.join("python"))
+            .env("PATH", &path)
+            .env("CARGO_TARGET_DIR", &target),
+    );
+    if let Err(e) = installed {
+        panic!("pip install ./python failed: {e}");
+    }
+    let suite = run_command(
+        Command::new(bin.join("python"))
+            .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfEs"])
+            .arg(root.join("python/tests"))
+            .current_dir(root)
+            .env("PATH", &path)
+            .env("PEGQ_BIN", env!("CARGO_BIN_EXE_pegq")),
+    );
+    match suite {
+        Ok(report) => {
+            println!("{report}");
+            let summary = report.lines().rev().find(|l| l.contains(" passed")).expect("pytest reports a summary");
+            assert!(!summary.contains("skipped") && !summary.contains("failed"), "{summary}");
+            let passed: u32 = summary.trim_start_matches('=').trim().split(' ').next().unwrap().parse().unwrap();
+            assert!(passed >= 48, "the Python suite ran {passed} tests: {summary}");
+        }
+        Err(e) => panic!("the Python package's tests failed:\n{e}"),
+    }
+}
