@@ -4,6 +4,9 @@ FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock build.rs ./
 COPY engine engine
+# A workspace member (the Python package's binding crate): cargo resolves the workspace whole,
+# though the image builds only the server.
+COPY python python
 COPY src src
 COPY migrations migrations
 COPY benches benches

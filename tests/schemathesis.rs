@@ -27,6 +27,7 @@ const STATEFUL_REFUSALS: &[(&str, &str)] = &[
     ("the matrix is ragged", "rows of equal length"),
     ("is listed more than once", "distinct ids"),
     ("is not a cursor returned by this endpoint", "a cursor must name a method the page lists"),
+    ("this evaluation ran several methods", "the method may be left out only where the evaluation played one"),
 ];
 
 /// Pages whose refusals (HTML, so without a JSON message) depend on the data: an evaluation

@@ -178,7 +178,7 @@ pub fn run_episode(
     rng: &mut EngineRng,
     record_every: u32,
 ) -> EpisodeResult {
-    let mut play = Play::new(game, init);
+    let mut play = Play::new(game, init.to_state());
     let mut trajectory = (record_every > 0).then(|| Trajectory {
         dt: game.dt(),
         target: init.target,
@@ -276,6 +276,30 @@ mod tests {
                 let mut rng = stream(3, i, Stream::Actions);
                 let again = run_episode(&game, &init, policy.as_mut(), PursuitPolicy::Relay, &mut rng, 0);
                 assert_eq!((again.outcome, again.stages), (r.outcome, r.stages));
+            }
+        }
+    }
+
+    /// Stepping a game from outside with a method's decisions is the game the method plays.
+    #[test]
+    fn stepping_a_play_with_a_methods_decisions_is_its_episode() {
+        let game = GameSpec { pursuers: 3, grid: 3.0, ..GameSpec::paper_table1() }.build().unwrap();
+        for pursuit in PursuitPolicy::ALL {
+            for method in [Method::M2, Method::M3, Method::Seek] {
+                for index in 0..4 {
+                    let init = InitialConditions::draw(&game, 5, index);
+                    let mut policy = method.policy(None).unwrap();
+                    let mut rng = stream(5, index, Stream::Actions);
+                    let whole = run_episode(&game, &init, policy.as_mut(), pursuit, &mut rng, 0);
+                    let mut rng = stream(5, index, Stream::Actions);
+                    let mut play = Play::new(&game, init.to_state());
+                    while play.end().is_none() {
+                        let decision = policy.decide(&game, play.state(), &mut rng);
+                        play.step(&game, decision.direction, pursuit);
+                    }
+                    let stepped = (play.outcome().unwrap(), play.state().stage, play.final_time(&game));
+                    assert_eq!(stepped, (whole.outcome, whole.stages, whole.final_time), "{method} {pursuit} {index}");
+                }
             }
         }
     }

@@ -4,7 +4,6 @@
 //! game that method plays in an evaluation.
 
 use super::dynamics::{GameState, Outcome, StepEnd};
-use super::episode::InitialConditions;
 use super::geometry::Vec2;
 use super::params::Game;
 use super::pursuit::{pursuer_inputs, PursuitPolicy};
@@ -20,10 +19,10 @@ pub struct Play {
 }
 
 impl Play {
-    /// The game at stage 0; initial conditions can start it decided (given ones, or draws
-    /// that gave up), and then it has ended before any step.
-    pub fn new(game: &Game, init: &InitialConditions) -> Self {
-        let state = init.to_state();
+    /// The game from `state` (the initial conditions' state at stage 0); a state can start
+    /// it decided (given initial conditions, or draws that gave up), and then it has ended
+    /// before any step.
+    pub fn new(game: &Game, state: GameState) -> Self {
         let end = state.outcome(game).map(|outcome| StepEnd { outcome, fraction: 0.0 });
         Self { state, evader_heading: Vec2::zeros(), end, inputs: Vec::with_capacity(game.pursuers()) }
     }
@@ -96,49 +95,25 @@ impl Play {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::episode::run_episode;
     use crate::params::GameSpec;
-    use crate::policy::Method;
-    use crate::rng::{stream, Stream};
 
-    /// Stepping a game from outside with a method's decisions is the game the method plays.
-    #[test]
-    fn stepping_with_a_methods_decisions_is_its_episode() {
-        let game = GameSpec { pursuers: 3, grid: 3.0, ..GameSpec::paper_table1() }.build().unwrap();
-        for pursuit in PursuitPolicy::ALL {
-            for method in [Method::M2, Method::M3, Method::Seek] {
-                for index in 0..4 {
-                    let init = InitialConditions::draw(&game, 5, index);
-                    let mut policy = method.policy(None).unwrap();
-                    let mut rng = stream(5, index, Stream::Actions);
-                    let whole = run_episode(&game, &init, policy.as_mut(), pursuit, &mut rng, 0);
-                    let mut rng = stream(5, index, Stream::Actions);
-                    let mut play = Play::new(&game, &init);
-                    while play.end().is_none() {
-                        let decision = policy.decide(&game, play.state(), &mut rng);
-                        play.step(&game, decision.direction, pursuit);
-                    }
-                    let stepped = (play.outcome().unwrap(), play.state().stage, play.final_time(&game));
-                    assert_eq!(stepped, (whole.outcome, whole.stages, whole.final_time), "{method} {pursuit} {index}");
-                }
-            }
-        }
+    fn state(evader: [f64; 2], pursuers: &[[f64; 2]], target: [f64; 2]) -> GameState {
+        let v = |p: [f64; 2]| Vec2::new(p[0], p[1]);
+        GameState { evader: v(evader), pursuers: pursuers.iter().map(|&p| v(p)).collect(), target: v(target), stage: 0 }
     }
 
     #[test]
     fn an_ended_game_stays_and_given_inputs_move_the_pursuers() {
         let game = GameSpec { pursuers: 2, ..GameSpec::paper_training() }.build().unwrap();
-        let init = InitialConditions { evader: [0.5, 0.5], pursuers: vec![[0.1, 0.1], [0.9, 0.1]], target: [0.9, 0.9] };
-        let mut play = Play::new(&game, &init);
+        let mut play = Play::new(&game, state([0.5, 0.5], &[[0.1, 0.1], [0.9, 0.1]], [0.9, 0.9]));
         assert_eq!((play.end(), play.final_time(&game)), (None, 0.0));
         play.step_with_pursuers(&game, Vec2::new(0.0, 1.0), &[Vec2::new(1.0, 0.0), Vec2::zeros()]);
-        let state = play.state();
-        assert_eq!((state.stage, state.pursuers[1]), (1, Vec2::new(0.9, 0.1)));
-        assert!((state.pursuers[0] - Vec2::new(0.11, 0.1)).norm() < 1e-15);
+        let now = play.state();
+        assert_eq!((now.stage, now.pursuers[1]), (1, Vec2::new(0.9, 0.1)));
+        assert!((now.pursuers[0] - Vec2::new(0.11, 0.1)).norm() < 1e-15);
         assert!((play.final_time(&game) - 0.01).abs() < 1e-15);
         assert_eq!(play.evader_heading(), Vec2::new(0.0, 1.0));
-        let started_decided = InitialConditions { pursuers: vec![[0.5, 0.505], [0.9, 0.1]], ..init };
-        let mut play = Play::new(&game, &started_decided);
+        let mut play = Play::new(&game, state([0.5, 0.5], &[[0.5, 0.505], [0.9, 0.1]], [0.9, 0.9]));
         assert_eq!(play.outcome(), Some(Outcome::Captured));
         let before = play.clone();
         play.step(&game, Vec2::new(1.0, 0.0), PursuitPolicy::Relay);

@@ -76,8 +76,7 @@ pub struct Sim {
 impl Sim {
     /// An environment at game (0, 0) until it is reset.
     pub fn new(game: Game, pursuit: PursuitPolicy, action: ActionMode, reward: RewardMode) -> Self {
-        let init = InitialConditions::draw(&game, 0, 0);
-        let play = Play::new(&game, &init);
+        let play = Play::new(&game, InitialConditions::draw(&game, 0, 0).to_state());
         let observation = vec![0.0; observation_len(game.pursuers())];
         let mut sim = Sim {
             game,
@@ -114,7 +113,7 @@ impl Sim {
     /// episode of an evaluation with that seed.
     pub fn start(&mut self, seed: u64, episode: u64) {
         let init = InitialConditions::draw(&self.game, seed, episode);
-        self.play = Play::new(&self.game, &init);
+        self.play = Play::new(&self.game, init.to_state());
         self.rng = stream(seed, episode, Stream::Actions);
         (self.seed, self.episode, self.pending) = (seed, episode, None);
         self.observe();
