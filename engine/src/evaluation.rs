@@ -396,10 +396,12 @@ mod tests {
 
     #[test]
     fn a_stopped_batch_keeps_the_episodes_that_finished() {
-        let evaluator = Evaluator::new(&spec(64)).unwrap();
-        let whole = evaluator.run_batch(0..64);
+        // Enough games that the stop lands well inside the batch, however the threads run.
+        const GAMES: u64 = 4 * BATCH_EPISODES;
+        let evaluator = Evaluator::new(&spec(GAMES)).unwrap();
+        let whole = evaluator.run_batch(0..GAMES);
         let stop = AtomicBool::new(true);
-        assert!(evaluator.run_batch_finished(0..64, &stop, &AtomicU64::new(0)).is_empty());
+        assert!(evaluator.run_batch_finished(0..GAMES, &stop, &AtomicU64::new(0)).is_empty());
         // Stopped from another thread part of the way through: what finished is kept whole.
         let stop = AtomicBool::new(false);
         let counted = AtomicU64::new(0);
@@ -410,9 +412,11 @@ mod tests {
                 }
                 stop.store(true, Ordering::Relaxed);
             });
-            evaluator.run_batch_finished(0..64, &stop, &counted)
+            evaluator.run_batch_finished(0..GAMES, &stop, &counted)
         });
         assert_eq!(finished.len() as u64, 2 * counted.load(Ordering::Relaxed));
+        // The stop landed mid-batch: some games were never played, and some were kept.
+        assert!(finished.len() >= 16 && finished.len() < whole.len(), "{} of {}", finished.len(), whole.len());
         for pair in finished.chunks(2) {
             assert_eq!(pair[0].index, pair[1].index);
             let at = whole.iter().position(|r| r.index == pair[0].index).unwrap();
