@@ -6,7 +6,8 @@
 //! 2. GET /v1/jobs/{id} latency while two evaluation jobs keep both cores busy, and
 //! 3. GET /healthz latency with 2000 event streams open (`PEGQ_BENCH_STREAMS_ONLY=1`: only this).
 //!
-//! `PEGQ_BENCH_CONNECTIONS_ONLY=1` measures only GET /v1/jobs/{id} with 64 connections (nice 10).
+//! `PEGQ_BENCH_CONNECTIONS_ONLY=1` measures only GET /v1/jobs/{id} with 64 connections (at
+//! `--worker-nice 10`, or `PEGQ_BENCH_NICE`).
 
 use std::time::{Duration, Instant};
 
@@ -240,7 +241,8 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     runtime.block_on(async {
         if std::env::var("PEGQ_BENCH_CONNECTIONS_ONLY").is_ok() {
-            print_64_connections(dir.path(), 10).await;
+            let nice = std::env::var("PEGQ_BENCH_NICE").ok().and_then(|n| n.parse().ok()).unwrap_or(10);
+            print_64_connections(dir.path(), nice).await;
             return;
         }
         if std::env::var("PEGQ_BENCH_STREAMS_ONLY").is_err() {

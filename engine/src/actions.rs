@@ -191,9 +191,15 @@ pub fn nearest_pursuer(evader: Vec2, pursuers: &[Vec2]) -> usize {
 
 /// Unit directions of e1..e4 at one configuration, indexed by [`EvaderAction::index`].
 pub fn action_directions(evader: Vec2, pursuers: &[Vec2], target: Vec2, scratch: &mut GapScratch) -> [Vec2; 4] {
+    let gap = gap_direction(evader, pursuers, scratch);
+    action_directions_with_gap(evader, pursuers, target, gap)
+}
+
+/// [`action_directions`] given e2 (`gap_direction` at the same positions), for a caller that
+/// has it already.
+pub fn action_directions_with_gap(evader: Vec2, pursuers: &[Vec2], target: Vec2, gap: Vec2) -> [Vec2; 4] {
     let nearest = pursuers[nearest_pursuer(evader, pursuers)];
     let flee = unit_or_zero(evader - nearest);
-    let gap = gap_direction(evader, pursuers, scratch);
     let to_target = target - evader;
     let seek = unit_or_zero(to_target);
     let left = Vec2::new(-flee.y, flee.x);

@@ -60,6 +60,17 @@ pub fn learning_state(
     target: Vec2,
     scratch: &mut GapScratch,
 ) -> LearningState {
+    learning_state_and_gap(game, evader, pursuers, target, scratch).0
+}
+
+/// psi and the direction e2 it was computed along (`gap_direction` at the same positions).
+pub fn learning_state_and_gap(
+    game: &Game,
+    evader: Vec2,
+    pursuers: &[Vec2],
+    target: Vec2,
+    scratch: &mut GapScratch,
+) -> (LearningState, Vec2) {
     let ve = game.evader_speed();
     let ell = game.capture_radius();
     let tf = game.max_time();
@@ -96,7 +107,7 @@ pub fn learning_state(
         }
     }
     let psi_t = phi_t(evader, target, ve);
-    [ratio_feature(psi_c, psi_t), ratio_feature(psi_a, psi_t), ratio_feature(psi_s, psi_t), psi_t]
+    ([ratio_feature(psi_c, psi_t), ratio_feature(psi_a, psi_t), ratio_feature(psi_s, psi_t), psi_t], gap)
 }
 
 /// Everything M-1, M-3 and training need about one stage: the physical directions of e1..e4,

@@ -16,7 +16,8 @@
 
 use super::actions::GapScratch;
 use super::dynamics::GameState;
-use super::learning_state::learning_state;
+use super::geometry::Vec2;
+use super::learning_state::learning_state_and_gap;
 use super::params::Game;
 
 /// Numbers before the pursuers' positions (the target's relative position).
@@ -48,9 +49,17 @@ pub fn observation_fields(pursuers: usize) -> Vec<String> {
     names
 }
 
-/// Write the observation of `state` into `out` (of [`observation_len`] numbers) and return
-/// psi, which the paper's reward reads too.
-pub fn write_observation(game: &Game, state: &GameState, scratch: &mut GapScratch, out: &mut [f64]) -> [f64; 4] {
+/// What writing an observation computed on the way that its caller may need again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observed {
+    /// psi, which the paper's reward reads too.
+    pub psi: [f64; 4],
+    /// e2 at these positions (for `action_directions_with_gap`).
+    pub gap: Vec2,
+}
+
+/// Write the observation of `state` into `out` (of [`observation_len`] numbers).
+pub fn write_observation(game: &Game, state: &GameState, scratch: &mut GapScratch, out: &mut [f64]) -> Observed {
     let n = state.pursuers.len();
     assert_eq!(out.len(), observation_len(n), "an observation of {n} pursuers");
     let to_target = state.target - state.evader;
@@ -64,9 +73,9 @@ pub fn write_observation(game: &Game, state: &GameState, scratch: &mut GapScratc
     out[speeds] = game.evader_speed();
     out[speeds + 1..speeds + 1 + n].copy_from_slice(game.pursuer_speeds());
     out[speeds + 1 + n] = game.max_time() - state.time(game);
-    let psi = learning_state(game, state.evader, &state.pursuers, state.target, scratch);
+    let (psi, gap) = learning_state_and_gap(game, state.evader, &state.pursuers, state.target, scratch);
     out[psi_offset(n)..].copy_from_slice(&psi);
-    psi
+    Observed { psi, gap }
 }
 
 #[cfg(test)]
@@ -84,7 +93,9 @@ mod tests {
         let mut state = init.to_state();
         state.stage = 10;
         let mut out = vec![f64::NAN; observation_len(3)];
-        let psi = write_observation(&game, &state, &mut GapScratch::default(), &mut out);
+        let Observed { psi, gap } = write_observation(&game, &state, &mut GapScratch::default(), &mut out);
+        let mut scratch = GapScratch::default();
+        assert_eq!(gap, crate::actions::gap_direction(state.evader, &state.pursuers, &mut scratch));
         let fields = observation_fields(3);
         assert_eq!((fields.len(), out.len()), (17, 17));
         let at = |name: &str| out[fields.iter().position(|f| f == name).unwrap()];

@@ -2,7 +2,7 @@
 //! observation of the engine's layout, the env's action and reward conventions. Pure Rust (no
 //! Python types), so the vector env steps many of them on rayon with the GIL released.
 
-use pegq_engine::actions::{action_directions, GapScratch};
+use pegq_engine::actions::{action_directions_with_gap, GapScratch};
 use pegq_engine::dynamics::Outcome;
 use pegq_engine::episode::InitialConditions;
 use pegq_engine::geometry::{cos_to, Vec2};
@@ -69,6 +69,10 @@ pub struct Sim {
     rng: EngineRng,
     scratch: GapScratch,
     psi: [f64; 4],
+    /// e2 at the current state, from the observation's psi.
+    gap: Vec2,
+    /// e1..e4 at the current state, once asked for.
+    paper: Option<[Vec2; 4]>,
     observation: Vec<f64>,
     pending: Option<Pending>,
 }
@@ -89,6 +93,8 @@ impl Sim {
             rng: stream(0, 0, Stream::Actions),
             scratch: GapScratch::default(),
             psi: [0.0; 4],
+            gap: Vec2::zeros(),
+            paper: None,
             observation,
             pending: None,
         };
@@ -120,14 +126,22 @@ impl Sim {
     }
 
     fn observe(&mut self) {
-        self.psi = write_observation(&self.game, self.play.state(), &mut self.scratch, &mut self.observation);
+        let observed = write_observation(&self.game, self.play.state(), &mut self.scratch, &mut self.observation);
+        (self.psi, self.gap, self.paper) = (observed.psi, observed.gap, None);
+    }
+
+    /// e1..e4 at the current state: `action_directions` from the e2 psi was computed with.
+    fn paper_directions(&mut self) -> [Vec2; 4] {
+        let state = self.play.state();
+        let gap = self.gap;
+        *self.paper.get_or_insert_with(|| action_directions_with_gap(state.evader, &state.pursuers, state.target, gap))
     }
 
     /// The direction of `action` at the current state.
     pub fn direction(&mut self, action: Action) -> Vec2 {
         let state = self.play.state();
         match action {
-            Action::Paper(j) => action_directions(state.evader, &state.pursuers, state.target, &mut self.scratch)[j],
+            Action::Paper(j) => self.paper_directions()[j],
             Action::Heading(angle) => match self.pending {
                 Some(p) if p.stage == state.stage && f64::from(p.angle) == angle => p.direction,
                 _ => Vec2::new(angle.cos(), angle.sin()),
@@ -142,8 +156,7 @@ impl Sim {
         let decision = policy.decide(&self.game, self.play.state(), &mut self.rng);
         match self.action {
             ActionMode::Paper => {
-                let state = self.play.state();
-                let paper = action_directions(state.evader, &state.pursuers, state.target, &mut self.scratch);
+                let paper = self.paper_directions();
                 paper.iter().position(|&e| e == decision.direction).map(Action::Paper).ok_or(decision)
             }
             ActionMode::Heading => {

@@ -57,6 +57,10 @@ def test_m1_with_trained_weights_is_pegq_eval(pegq_bin, tmp_path):
     document = json.loads(weights.read_text())
     assert stepped(pegq.policies.M1(document), "paper", episodes=20, **GAME) == server[:20]
     assert stepped(pegq.policies.M1(document["w"]), "paper", episodes=20, **GAME) == server[:20]
+    # A weights resource of the server (GET /v1/weights/{id}) has the same "w" among its fields.
+    resource = {"id": 3, "job_id": 5, "w": document["w"], "model": {"kind": "linear", "parameters": 4},
+                "converged": False, "partial": False, "episodes": 30, "created_at": "2026-12-21T00:00:00Z"}
+    assert stepped(pegq.policies.M1(resource), "paper", episodes=20, **GAME) == server[:20]
 
 
 def test_a_network_m1_plays_as_the_server_plays_it(pegq_bin, tmp_path):
