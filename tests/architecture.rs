@@ -383,28 +383,25 @@ fn dependencies_of(manifest: &str) -> Vec<String> {
 
 const SERVER_SIDE: [&str; 8] = ["axum", "tokio", "sqlx", "tower-http", "plotters", "askama", "tracing", "pegq"];
 
-#[test]
-fn the_engine_crate_names_none_of_the_servers_dependencies() {
-    let dependencies = dependencies_of("engine/Cargo.toml");
-    assert!(
-        dependencies.iter().any(|d| d == "clarabel") && dependencies.iter().any(|d| d == "rayon"),
-        "{dependencies:?}"
-    );
+/// `manifest` names every crate of `needs` and none of the server's.
+fn builds_on(manifest: &str, needs: &[&str]) {
+    let dependencies = dependencies_of(manifest);
+    for needed in needs {
+        assert!(dependencies.iter().any(|d| d == needed), "{manifest} lacks {needed}: {dependencies:?}");
+    }
     for server_side in SERVER_SIDE {
-        assert!(!dependencies.iter().any(|d| d == server_side), "the engine depends on {server_side}");
+        assert!(!dependencies.iter().any(|d| d == server_side), "{manifest} depends on {server_side}");
     }
 }
 
 #[test]
+fn the_engine_crate_names_none_of_the_servers_dependencies() {
+    builds_on("engine/Cargo.toml", &["clarabel", "rayon"]);
+}
+
+#[test]
 fn the_python_package_builds_on_the_engine_alone() {
-    let dependencies = dependencies_of("python/Cargo.toml");
-    assert!(
-        dependencies.iter().any(|d| d == "pegq-engine") && dependencies.iter().any(|d| d == "pyo3"),
-        "{dependencies:?}"
-    );
-    for server_side in SERVER_SIDE {
-        assert!(!dependencies.iter().any(|d| d == server_side), "the Python package depends on {server_side}");
-    }
+    builds_on("python/Cargo.toml", &["pegq-engine", "pyo3"]);
 }
 
 /// The paths a line of the code map names: `a/{b,c}.rs` expands to `a/b.rs`, `a/c.rs`.

@@ -7,6 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _core
+from ._checks import whole
 
 
 def observation_space(game):
@@ -39,18 +40,13 @@ def game_sequence(seed, options, current_seed, next_episode, strict=True):
     game; ``options={"episode": i}`` jumps to game i. Other options are refused when
     ``strict`` (a misspelt option is an error, not a silent new game)."""
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-            raise ValueError(f"seed: must be an integer in [0, 2^64), got {seed!r}")
-        current_seed, next_episode = int(seed), 0
+        current_seed, next_episode = whole("seed", seed), 0
     options = options or {}
     unknown = set(options) - {"episode"}
     if unknown and strict:
         raise ValueError(f"options: unknown option(s) {sorted(unknown)} (expected 'episode')")
     if "episode" in options:
-        episode = options["episode"]
-        if isinstance(episode, bool) or not isinstance(episode, (int, np.integer)) or not 0 <= episode < 2**64:
-            raise ValueError(f"options: episode must be an integer in [0, 2^64), got {episode!r}")
-        next_episode = int(episode)
+        next_episode = whole("options: episode", options["episode"])
     return current_seed, next_episode
 
 

@@ -3,6 +3,7 @@
 import json
 
 from . import _core
+from ._checks import whole
 from .envs import EvaderEnv
 from .policies import Policy
 
@@ -20,8 +21,7 @@ def evaluate(policy, *, episodes, seed, action="paper", **game):
     "games"}``, where ``games`` has the ``outcome``, ``stages`` and ``final_time`` of every
     game in order.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes: must be a positive integer, got {episodes!r}")
+    episodes, seed = whole("episodes", episodes, low=1), whole("seed", seed)
     if isinstance(policy, Policy):
         report = json.loads(_core.evaluate_builtin([policy._core], episodes, seed, **game))
         result = report["methods"][policy.name]

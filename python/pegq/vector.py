@@ -5,6 +5,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _core
+from ._checks import whole
 from .envs import action_space, observation_space
 
 
@@ -24,6 +25,9 @@ class EvaderVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs, *, action="paper", reward="outcome", threads=None, **game):
+        num_envs = whole("num_envs", num_envs, low=1)
+        if threads is not None:
+            threads = whole("threads", threads, low=1)
         self._core = _core.VectorCore(num_envs, action=action, reward=reward, threads=threads, **game)
         self.num_envs = num_envs
         self.game = self._core.game
@@ -36,10 +40,8 @@ class EvaderVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-                raise ValueError(f"seed: must be an integer in [0, 2^64), got {seed!r}")
-            super().reset(seed=int(seed))
-            self._seed = int(seed)
+            self._seed = whole("seed", seed)
+            super().reset(seed=self._seed)
         if options:
             raise ValueError(f"options: this vector environment takes none, got {sorted(options)}")
         return self._core.reset(self._seed), {}

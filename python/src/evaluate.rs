@@ -3,9 +3,10 @@
 //! played, and the server's exact paired test.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 
 use pegq_engine::dynamics::Outcome;
-use pegq_engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
+use pegq_engine::evaluation::{EvaluationSpec, Evaluator};
 use pegq_engine::policy::Method;
 use pegq_engine::stats::{mcnemar_exact, StatsAccumulator};
 use pyo3::exceptions::PyValueError;
@@ -61,24 +62,24 @@ pub fn evaluate_builtin(
     };
     let evaluator = Evaluator::new(&spec).map_err(value_error)?;
     let json = py.detach(|| {
-        let mut games: BTreeMap<Method, (StatsAccumulator, Games)> = BTreeMap::new();
-        let mut next = 0;
-        while next < episodes {
-            let end = (next + BATCH_EPISODES).min(episodes);
-            for r in evaluator.run_batch(next..end) {
-                let (acc, g) = games.entry(r.method).or_default();
-                acc.add(r.outcome, r.stages, r.final_time);
+        // The evaluator's own run: its statistics are the server's, and the games are kept
+        // beside them batch by batch.
+        let mut games: BTreeMap<Method, Games> = BTreeMap::new();
+        let report = evaluator.run(|batch| {
+            for r in batch {
+                let g = games.entry(r.method).or_default();
                 g.outcome.push(r.outcome);
                 g.stages.push(r.stages);
                 g.final_time.push(r.final_time);
             }
-            next = end;
-        }
-        let methods: BTreeMap<&str, MethodResult> = games
+            ControlFlow::Continue(())
+        });
+        let methods: BTreeMap<&str, MethodResult> = report
+            .methods
             .into_iter()
-            .map(|(m, (acc, games))| (m.as_str(), MethodResult { stats: acc.stats(), games }))
+            .map(|(m, stats)| (m.as_str(), MethodResult { stats, games: games.remove(&m).unwrap_or_default() }))
             .collect();
-        serde_json::json!({ "methods": methods, "target_dominated": evaluator.target_dominated() }).to_string()
+        serde_json::json!({ "methods": methods, "target_dominated": report.target_dominated }).to_string()
     });
     Ok(json)
 }

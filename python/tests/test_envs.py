@@ -118,6 +118,12 @@ def test_bad_game_parameters_raise_value_error_naming_them(game, named):
         pegq.EvaderVectorEnv(2, **game)
 
 
+@pytest.mark.parametrize("num_envs, threads, named", [(-1, None, "num_envs"), (2.0, None, "num_envs"), (2, -1, "threads")])
+def test_bad_vector_sizes_raise_value_error(num_envs, threads, named):
+    with pytest.raises(ValueError, match=named):
+        pegq.EvaderVectorEnv(num_envs, threads=threads)
+
+
 def test_bad_actions_seeds_and_options_raise_value_error():
     env = pegq.EvaderEnv(pursuers=2)
     env.reset(seed=1)
@@ -132,6 +138,10 @@ def test_bad_actions_seeds_and_options_raise_value_error():
     for seed in (-1, 2**64, 1.5, "7"):
         with pytest.raises(ValueError, match="seed"):
             env.reset(seed=seed)
+        with pytest.raises(ValueError, match="seed"):
+            pegq.evaluate(pegq.policies.M2(), episodes=3, seed=seed)
+        with pytest.raises(ValueError, match="seed"):
+            pegq.EvaderVectorEnv(2).reset(seed=seed)
     with pytest.raises(ValueError, match="options"):
         env.reset(options={"episodes": 3})
     with pytest.raises(ValueError, match="action"):
