@@ -19,11 +19,16 @@ fn repo() -> PathBuf {
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    files_ending(dir, "rs", out);
+}
+
+/// Every file below `dir` with the extension `ext`.
+fn files_ending(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
         let path = entry.unwrap().path();
         if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
+            files_ending(&path, ext, out);
+        } else if path.extension().is_some_and(|e| e == ext) {
             out.push(path);
         }
     }
@@ -299,6 +304,9 @@ fn no_source_file_is_over_500_lines() {
     for root in ROOTS {
         rust_files(&repo().join(root), &mut files);
     }
+    // The Python package's own modules and tests keep the same rule.
+    files_ending(&repo().join("python"), "py", &mut files);
+    assert!(files.iter().any(|f| f.ends_with("python/pegq/envs.py")), "the Python modules are read");
     assert!(files.len() > 50, "read {} files", files.len());
     let long: Vec<String> = files
         .iter()
