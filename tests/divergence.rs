@@ -79,16 +79,7 @@ async fn diverged_runs_fail_and_store_nothing_non_finite(db: TestDb) {
     assert!(body["error"]["message"].as_str().unwrap().contains(&format!("weights {good_id}")), "{body}");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn diverged_runs_fail_and_store_nothing_non_finite_on_sqlite() {
-    diverged_runs_fail_and_store_nothing_non_finite(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn diverged_runs_fail_and_store_nothing_non_finite_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    diverged_runs_fail_and_store_nothing_non_finite(db).await;
-}
+crate::on_both_backends!(diverged_runs_fail_and_store_nothing_non_finite: diverged_runs_fail_and_store_nothing_non_finite_on_sqlite, diverged_runs_fail_and_store_nothing_non_finite_on_postgres);
 
 #[test]
 fn the_command_line_says_diverged_and_writes_no_weights() {
@@ -143,13 +134,4 @@ async fn a_cancel_is_heard_inside_a_networks_episode(db: TestDb) {
     assert!(status.success(), "{status:?}");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_cancel_is_heard_inside_a_networks_episode_on_sqlite() {
-    a_cancel_is_heard_inside_a_networks_episode(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn a_cancel_is_heard_inside_a_networks_episode_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    a_cancel_is_heard_inside_a_networks_episode(db).await;
-}
+crate::on_both_backends!(a_cancel_is_heard_inside_a_networks_episode: a_cancel_is_heard_inside_a_networks_episode_on_sqlite, a_cancel_is_heard_inside_a_networks_episode_on_postgres);

@@ -200,16 +200,7 @@ async fn networks_resume_exactly(db: TestDb) {
     assert_eq!(killed_and_resumed(&db, &params).await, None, "a replay run stores no checkpoint");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn networks_resume_exactly_after_sigkill_on_sqlite() {
-    networks_resume_exactly(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn networks_resume_exactly_after_sigkill_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    networks_resume_exactly(db).await;
-}
+crate::on_both_backends!(networks_resume_exactly: networks_resume_exactly_after_sigkill_on_sqlite, networks_resume_exactly_after_sigkill_on_postgres);
 
 /// A study of two learners over a sweep of the training capture radius: 3 cells, each playing
 /// M-2 and both learners' M-1 trained with its radius, two seeds each.

@@ -94,16 +94,7 @@ async fn the_listing_gives_summaries(db: TestDb) {
     check_listing(&again);
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn the_weights_listing_gives_summaries_on_sqlite() {
-    the_listing_gives_summaries(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn the_weights_listing_gives_summaries_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    the_listing_gives_summaries(db).await;
-}
+crate::on_both_backends!(the_listing_gives_summaries: the_weights_listing_gives_summaries_on_sqlite, the_weights_listing_gives_summaries_on_postgres);
 
 #[tokio::test(flavor = "multi_thread")]
 async fn downloads_are_bounded_and_each_one_completes() {

@@ -183,16 +183,7 @@ async fn sigkill_and_restart_never_lower_progress(db: TestDb) {
     assert_eq!(e["methods"], cli["methods"], "resumed statistics differ from an uninterrupted run");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn progress_never_goes_back_across_sigkill_and_restart() {
-    sigkill_and_restart_never_lower_progress(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn progress_never_goes_back_across_sigkill_and_restart_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    sigkill_and_restart_never_lower_progress(db).await;
-}
+crate::on_both_backends!(sigkill_and_restart_never_lower_progress: progress_never_goes_back_across_sigkill_and_restart, progress_never_goes_back_across_sigkill_and_restart_on_postgres);
 
 /// One stage of M-2 with a thousand pursuers solves a 1000 x 1001 linear program, seconds
 /// long; an episode takes minutes.

@@ -134,13 +134,4 @@ async fn sigterm_inside_a_networks_training_resumes_exactly(db: TestDb) {
     assert_eq!(log["log"].as_array().unwrap().len(), 3000, "every episode logged once");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn sigterm_inside_a_networks_training_resumes_exactly_on_sqlite() {
-    sigterm_inside_a_networks_training_resumes_exactly(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn sigterm_inside_a_networks_training_resumes_exactly_on_postgres() {
-    let Some(db) = TestDb::postgres().await else { return };
-    sigterm_inside_a_networks_training_resumes_exactly(db).await;
-}
+crate::on_both_backends!(sigterm_inside_a_networks_training_resumes_exactly: sigterm_inside_a_networks_training_resumes_exactly_on_sqlite, sigterm_inside_a_networks_training_resumes_exactly_on_postgres);

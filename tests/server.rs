@@ -309,16 +309,7 @@ async fn cancellation_of_running_and_queued_jobs() {
     assert_eq!((status, err["error"]["code"].as_str()), (409, Some("conflict")));
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn sigkill_mid_evaluation_resumes_to_the_same_statistics() {
-    sigkill_mid_evaluation(TestDb::sqlite()).await;
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn sigkill_mid_evaluation_on_postgres_resumes_to_the_same_statistics() {
-    let Some(db) = TestDb::postgres().await else { return };
-    sigkill_mid_evaluation(db).await;
-}
+crate::on_both_backends!(sigkill_mid_evaluation: sigkill_mid_evaluation_resumes_to_the_same_statistics, sigkill_mid_evaluation_on_postgres_resumes_to_the_same_statistics);
 
 async fn sigkill_mid_evaluation(db: TestDb) {
     let c = client();

@@ -556,3 +556,21 @@ pub fn cli_study(dir: &std::path::Path, params: &Value) -> Value {
     std::fs::write(&path, params.to_string()).unwrap();
     cli_json(&["study", "--spec", path.to_str().unwrap(), "--json"])
 }
+
+/// A test of `$test` (an async fn taking a `TestDb`) on SQLite, named `$sqlite`, and on
+/// PostgreSQL, named `$postgres` (which skips without a server, unless PEGQ_REQUIRE_POSTGRES=1).
+#[macro_export]
+macro_rules! on_both_backends {
+    ($test:ident: $sqlite:ident, $postgres:ident) => {
+        #[tokio::test(flavor = "multi_thread")]
+        async fn $sqlite() {
+            $test($crate::common::TestDb::sqlite()).await;
+        }
+
+        #[tokio::test(flavor = "multi_thread")]
+        async fn $postgres() {
+            let Some(db) = $crate::common::TestDb::postgres().await else { return };
+            $test(db).await;
+        }
+    };
+}
