@@ -1,5 +1,5 @@
-//! The store's bulk writes on both backends (multi-row inserts on SQLite, `COPY` on
-//! PostgreSQL): what is read back is what was written, bit for bit.
+//! The store on both backends: its bulk writes (multi-row inserts on SQLite, `COPY` on
+//! PostgreSQL) read back bit for bit, and a cell's evaluations read back from one snapshot.
 //!
 //! The PostgreSQL half needs a server (PEGQ_TEST_POSTGRES, default the local one); without one
 //! it prints that it was skipped, unless PEGQ_REQUIRE_POSTGRES=1 (set by `.ci/run`).
@@ -8,6 +8,7 @@ mod common;
 
 use common::PgTestDb;
 use pegq::domain::params::EvaluateInput;
+use pegq::domain::study::StudyInput;
 use pegq::domain::JobSpec;
 use pegq::engine::dynamics::Outcome;
 use pegq::engine::evaluation::EpisodeRecord;
@@ -86,4 +87,77 @@ async fn episodes_round_trip_bit_for_bit_on_postgres() {
     let Some(pg) = PgTestDb::fresh().await else { return };
     let store = Store::open(&pg.url, None).await.unwrap();
     round_trip(&store).await;
+}
+
+/// A study cell's evaluations, written a batch at a time (each batch of all of them in one
+/// transaction, as a unit or a holder stores them) while another task reads them back as a
+/// resuming holder does: every read sees all of them at the same episode. Read one by one,
+/// a batch committed between two reads showed different counts and failed the study.
+async fn cell_pages_share_a_snapshot(store: &Store) {
+    let study = StudyInput::from_json(
+        serde_json::json!({"episodes": 400, "methods": ["m2", "seek"], "vary": {"pursuers": [2, 3]}})
+            .as_object()
+            .unwrap()
+            .clone(),
+    )
+    .unwrap()
+    .resolve(&[], u64::MAX)
+    .unwrap();
+    let job = store.insert_job(&JobSpec::Study(study)).await.unwrap();
+    let info = WorkerInfo { name: "test".into(), host: "test".into(), pid: 1, threads: 1 };
+    let worker = store.register_worker(&info).await.unwrap();
+    let (_, lease) = store.claim_job(worker, 30.0).await.unwrap().expect("the queued job");
+    let study_id = store.study_of_job(job.id).await.unwrap().unwrap().id;
+    let params = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(400), ..Default::default() }
+        .resolve(None, u64::MAX)
+        .unwrap();
+    let planned = [(None, params.clone()), (Some(0), params.clone()), (Some(1), params)];
+    let ids: Vec<_> =
+        store.cell_evaluations(&lease, study_id, 0, &planned).await.unwrap().iter().map(|r| r.id).collect();
+    assert_eq!(ids.len(), 3);
+    let episodes: Vec<EpisodeRecord> =
+        awkward_episodes(400).into_iter().map(|e| EpisodeRecord { method: Method::M2, ..e }).collect();
+    let writer = {
+        let (store, lease, ids) = (store.clone(), lease.clone(), ids.clone());
+        tokio::spawn(async move {
+            for batch in episodes.chunks(5) {
+                let pairs: Vec<_> = ids.iter().map(|&id| (id, batch)).collect();
+                let done = (batch[0].index + 5) * ids.len() as u64;
+                store.store_episodes(&lease, &pairs, done, None).await.unwrap();
+            }
+        })
+    };
+    let mut reads = 0;
+    let mut seen = std::collections::BTreeSet::new();
+    loop {
+        let finished = writer.is_finished();
+        let pages = store.cell_episodes_in_range(&ids, 0, 400).await.unwrap();
+        let counts: Vec<usize> = pages.iter().map(Vec::len).collect();
+        assert!(counts.iter().all(|&c| c == counts[0]), "read {reads}: the evaluations stored {counts:?}");
+        assert!(pages.iter().all(|p| p.iter().enumerate().all(|(i, e)| e.index == i as u64)), "in index order");
+        seen.insert(counts[0]);
+        reads += 1;
+        if finished {
+            assert_eq!(counts[0], 400, "every batch is read back");
+            break;
+        }
+    }
+    writer.await.unwrap();
+    assert!(seen.len() > 2, "the reads overlapped the writes: they saw {seen:?}");
+    let none = store.cell_episodes_in_range(&[], 0, 400).await.unwrap();
+    assert!(none.is_empty());
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cells_evaluations_read_back_from_one_snapshot_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&format!("sqlite://{}", dir.path().join("pegq.db").display()), None).await.unwrap();
+    cell_pages_share_a_snapshot(&store).await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cells_evaluations_read_back_from_one_snapshot_on_postgres() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let store = Store::open(&pg.url, None).await.unwrap();
+    cell_pages_share_a_snapshot(&store).await;
 }

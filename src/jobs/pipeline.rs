@@ -73,10 +73,8 @@ async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], f
         // Pages end on the units' boundaries, so a page never runs from one unit's stored
         // prefix into the next unit's episodes.
         let end = (start / RESUME_PAGE_EPISODES + 1) * RESUME_PAGE_EPISODES;
-        let mut pages = Vec::with_capacity(ids.len());
-        for &id in ids {
-            pages.push(ctx.store().episodes_in_range(id, start, end).await?);
-        }
+        // One read for all of them: a helper's unit may commit at any moment.
+        let pages = ctx.store().cell_episodes_in_range(ids, start, end).await?;
         cell.fold(&pages);
         let stored: Vec<u64> = pages.iter().map(|p| p.last().map_or(start, |r| r.index + 1)).collect();
         if stored.iter().any(|&s| s != stored[0]) {

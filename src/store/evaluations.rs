@@ -276,6 +276,41 @@ impl Store {
         rows.iter().map(episode_from_row).collect()
     }
 
+    /// Stored episodes with index in `from..to` of each of `evaluation_ids` (in that order),
+    /// each in the order the engine folds them: what a cell's evaluations stored, read in one
+    /// statement, so from one snapshot. Read one evaluation at a time, a helper's unit that
+    /// commits between two reads would show the cell's evaluations storing different episodes.
+    pub async fn cell_episodes_in_range(
+        &self,
+        evaluation_ids: &[EvaluationId],
+        from: u64,
+        to: u64,
+    ) -> Result<Vec<Vec<EpisodeRecord>>, StoreError> {
+        let mut q = Sql::new(
+            "SELECT evaluation_id, idx, method, outcome, stages, final_time, decision_ns FROM episodes WHERE idx >= ",
+        );
+        q.bind(position(from)).push(" AND idx < ").bind(position(to)).push(" AND evaluation_id IN (");
+        for (i, id) in evaluation_ids.iter().enumerate() {
+            if i > 0 {
+                q.push(", ");
+            }
+            q.bind(id.0);
+        }
+        q.push(") ORDER BY evaluation_id, idx, method");
+        let mut pages: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); evaluation_ids.len()];
+        if evaluation_ids.is_empty() {
+            return Ok(pages);
+        }
+        for row in self.db.run(&q).await? {
+            let id = EvaluationId(row.get("evaluation_id")?);
+            // A cell names an evaluation once; should it name one twice, both get its rows.
+            for (page, _) in pages.iter_mut().zip(evaluation_ids).filter(|(_, &wanted)| wanted == id) {
+                page.push(episode_from_row(&row)?);
+            }
+        }
+        Ok(pages)
+    }
+
     /// Per-method counts aggregated in SQL (for evaluations still running).
     pub async fn outcome_counts(&self, evaluation_id: EvaluationId) -> Result<Vec<OutcomeCounts>, StoreError> {
         // Sums are cast back to bigint: PostgreSQL sums bigints as numeric.
