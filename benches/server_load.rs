@@ -62,7 +62,7 @@ async fn store_throughput(url: &str) -> f64 {
                     EpisodeRecord {
                         index: row / 3,
                         method: methods[(row % 3) as usize],
-                        outcome: if row % 2 == 0 { Outcome::Captured } else { Outcome::Reached },
+                        outcome: if row.is_multiple_of(2) { Outcome::Captured } else { Outcome::Reached },
                         stages: (row % 997) as u32,
                         final_time: (row % 997) as f64 * 0.01,
                         decision_ns: row % 1000,

@@ -203,10 +203,10 @@ pub fn run_episode(
         let recorded_stage = play.state().stage;
         let end = play.step(game, decision.direction, pursuit);
         if let Some(t) = trajectory.as_mut() {
-            if recorded_stage % record_every == 0 {
+            if recorded_stage.is_multiple_of(record_every) {
                 t.actions.push(decision.action);
             }
-            if play.state().stage % record_every == 0 || end.is_some() {
+            if play.state().stage.is_multiple_of(record_every) || end.is_some() {
                 t.push(play.state());
             }
         }

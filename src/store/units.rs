@@ -34,7 +34,7 @@ impl UnitEpisodes {
     pub const MAX: u64 = UNIT_EPISODES * 131_072;
 
     pub fn new(episodes: u64) -> Result<UnitEpisodes, String> {
-        if episodes == 0 || episodes % UNIT_EPISODES != 0 || episodes > Self::MAX {
+        if episodes == 0 || !episodes.is_multiple_of(UNIT_EPISODES) || episodes > Self::MAX {
             return Err(format!(
                 "must be a positive multiple of {UNIT_EPISODES} episodes, at most {}, got {episodes}",
                 Self::MAX

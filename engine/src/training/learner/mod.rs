@@ -253,7 +253,7 @@ impl Learner {
         self.apply_step(st, alpha, online_scale);
         st.online.copy_from_slice(self.model.q.params());
         st.updates += 1;
-        if spec.target_sync > 0 && st.updates % spec.target_sync == 0 {
+        if spec.target_sync > 0 && st.updates.is_multiple_of(spec.target_sync) {
             let target = self.target.as_mut().expect("a target network with target_sync > 0");
             target.params_mut().copy_from_slice(self.model.q.params());
             st.target = Some(st.online.clone());
