@@ -550,3 +550,45 @@ fn reproduce_plays_both_tables_with_every_learner_beside_the_paper() {
     assert!(stderr(&out).contains("learners.x.hidden"), "{}", stderr(&out));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `pegq bench --policy` times an ONNX evader beside M-2 at its N on the same states, and a
+/// file outside the contract fails at once, naming the file and what is wrong.
+#[test]
+fn bench_times_an_onnx_policy_beside_m2_and_refuses_bad_models() {
+    use pegq::engine::policy::onnx_build::random_network;
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("evader.onnx");
+    std::fs::write(&model, random_network(&[23, 64, 64, 4], 1, true)).unwrap();
+    let path = model.to_str().unwrap();
+    let quick = ["--decisions", "300", "--episodes", "2", "--pursuers", "1", "--learner-episodes", "0"];
+    let out = pegq(&[&["bench", "--policy", path, "--policy-pursuers", "5", "--json"][..], &quick].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let timing = &report["policies"][0];
+    assert_eq!((timing["pursuers"].as_u64(), timing["decode"].as_str()), (Some(5), Some("argmax")));
+    assert_eq!(timing["parameters"].as_u64(), Some(23 * 64 + 64 + 64 * 64 + 64 + 64 * 4 + 4));
+    assert_eq!(timing["invalid"].as_u64(), Some(0));
+    let (median, m2, ratio) = (
+        timing["median_us"].as_f64().unwrap(),
+        timing["m2_median_us"].as_f64().unwrap(),
+        timing["vs_m2"].as_f64().unwrap(),
+    );
+    assert!(median > 0.0 && m2 > 0.0 && timing["p90_us"].as_f64().unwrap() >= median);
+    assert_eq!(ratio, median / m2);
+    let text = pegq(&[&["bench", "--policy", path, "--policy-pursuers", "5"][..], &quick].concat());
+    assert!(stdout(&text).contains("M-2 median") && stdout(&text).contains("Policy"), "{}", stdout(&text));
+
+    let refused = |args: &[&str], wanted: &[&str]| {
+        let out = pegq(&[&["bench"][..], args, &quick].concat());
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let message = stderr(&out);
+        assert!(wanted.iter().all(|w| message.contains(w)), "{args:?}: {message}");
+    };
+    refused(&["--policy", path], &[path, "symbolic", "pursuers"]);
+    refused(&["--policy", path, "--decode", "heading", "--policy-pursuers", "5"], &[path, "output", "[batch, 1]"]);
+    refused(&["--policy", path, "--decode", "greedy"], &["greedy", "argmax"]);
+    let junk = dir.path().join("junk.onnx");
+    std::fs::write(&junk, b"\x08\x07 not a model \xff\xff").unwrap();
+    refused(&["--policy", junk.to_str().unwrap()], &["junk.onnx", "not an ONNX model"]);
+    refused(&["--policy", dir.path().join("absent.onnx").to_str().unwrap()], &["absent.onnx", "cannot read"]);
+}

@@ -1,11 +1,13 @@
-//! `pegq bench`: the per-stage decision cost of M-1, M-2 and M-3, and episode throughput.
+//! `pegq bench`: the per-stage decision cost of M-1, M-2 and M-3 (and of an ONNX evader), and
+//! episode throughput.
 
 use std::path::PathBuf;
 
 use clap::Args;
+use pegq::engine::policy::onnx::Decode;
 use pegq::engine::training::{train, TrainingSpec};
-use pegq::lab::bench::{render, BenchSpec};
-use pegq::lab::files::read_weights;
+use pegq::lab::bench::{policy_timing, render, BenchSpec};
+use pegq::lab::files::{read_policy, read_weights};
 
 use super::{print_json, writable, write_file, Failure};
 
@@ -28,6 +30,15 @@ pub struct BenchArgs {
     /// 0 skips the comparison.
     #[arg(long, default_value_t = 2000)]
     learner_episodes: u64,
+    /// An ONNX evader (see docs/policies.md) to time beside M-2 at its number of pursuers.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// How the policy's output becomes the evader's input.
+    #[arg(long, default_value = "argmax", requires = "policy")]
+    decode: Decode,
+    /// The policy's number of pursuers, where its input size is symbolic.
+    #[arg(long, requires = "policy")]
+    policy_pursuers: Option<usize>,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -51,7 +62,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     if let Some(path) = &args.svg {
         writable(path, "--svg")?;
     }
-    let report = pegq::lab::bench::run(&spec)?;
+    // Read before the long run, so that a bad model fails at once.
+    let policy = match &args.policy {
+        Some(path) => Some((path, read_policy(path, args.decode, args.policy_pursuers)?)),
+        None => None,
+    };
+    let mut report = pegq::lab::bench::run(&spec)?;
+    if let Some((path, model)) = policy {
+        report.policies.push(policy_timing(&path.display().to_string(), &model, spec.decisions, spec.seed)?);
+    }
     if let Some(path) = &args.svg {
         write_file(path, pegq::charts::cost_svg(&report.decision).map_err(Failure::runtime)?)?;
     }

@@ -10,10 +10,11 @@ use serde::{Deserialize, Serialize};
 use crate::engine::dynamics::GameState;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator};
 use crate::engine::params::{GameSpec, ParamError};
+use crate::engine::policy::onnx::{Decode, OnnxModel, OnnxPolicy};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::q::{Activation, QModel};
-use crate::engine::rng::{stream, Stream};
+use crate::engine::rng::{stream, EngineRng, Stream};
 use crate::engine::training::{train, QFamily, TrainingSpec};
 
 /// What to measure.
@@ -79,6 +80,25 @@ pub struct BenchReport {
     pub throughput: Vec<Throughput>,
     #[serde(default)]
     pub learners: Vec<LearnerTiming>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub policies: Vec<PolicyTiming>,
+}
+
+/// An ONNX evader's decision (observation, network, decoding) beside M-2's at its N, timed on
+/// the same states in the same run, one core.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyTiming {
+    pub policy: String,
+    pub decode: Decode,
+    pub pursuers: usize,
+    pub parameters: u64,
+    pub median_us: f64,
+    pub p90_us: f64,
+    pub m2_median_us: f64,
+    /// The policy's median over M-2's.
+    pub vs_m2: f64,
+    /// Decisions whose output was not finite (they would end their games as invalid).
+    pub invalid: usize,
 }
 
 fn evaluation(pursuers: usize, spec: &BenchSpec, methods: Vec<Method>, episodes: u64) -> EvaluationSpec {
@@ -131,21 +151,57 @@ fn time_decisions(
     seed: u64,
 ) -> Result<(f64, f64), ParamError> {
     let mut policy = method.policy(Some(weights))?;
+    let game = evaluator.game();
+    Ok(time_each(states, seed, |s, rng| {
+        std::hint::black_box(policy.decide(game, s, rng));
+    }))
+}
+
+/// The median and 90th percentile of `decide` on every state, in microseconds.
+fn time_each(states: &[GameState], seed: u64, mut decide: impl FnMut(&GameState, &mut EngineRng)) -> (f64, f64) {
     let mut rng = stream(seed, 0, Stream::Actions);
     // Warm caches and branch predictors.
     for s in states.iter().take(200) {
-        policy.decide(evaluator.game(), s, &mut rng);
+        decide(s, &mut rng);
     }
     let mut micros: Vec<f64> = states
         .iter()
         .map(|s| {
             let started = Instant::now();
-            std::hint::black_box(policy.decide(evaluator.game(), std::hint::black_box(s), &mut rng));
+            decide(std::hint::black_box(s), &mut rng);
             started.elapsed().as_secs_f64() * 1e6
         })
         .collect();
     micros.sort_by(f64::total_cmp);
-    Ok((quantile(&micros, 0.5), quantile(&micros, 0.9)))
+    (quantile(&micros, 0.5), quantile(&micros, 0.9))
+}
+
+/// Time `model`'s decision and M-2's on `decisions` real states of the model's N.
+pub fn policy_timing(name: &str, model: &OnnxModel, decisions: usize, seed: u64) -> Result<PolicyTiming, ParamError> {
+    let pursuers = model.pursuers();
+    let (evaluator, states) = real_states(GameSpec { pursuers, ..GameSpec::paper_table1() }, decisions, seed)?;
+    let game = evaluator.game();
+    let mut policy = OnnxPolicy::new(model.clone());
+    let (median_us, p90_us) = time_each(&states, seed, |s, rng| {
+        std::hint::black_box(policy.decide(game, s, rng));
+    });
+    let mut rng = stream(seed, 0, Stream::Actions);
+    let invalid = states.iter().filter(|s| policy.decide(game, s, &mut rng).is_none()).count();
+    let mut m2 = Method::M2.policy(None)?;
+    let (m2_median_us, _) = time_each(&states, seed, |s, rng| {
+        std::hint::black_box(m2.decide(game, s, rng));
+    });
+    Ok(PolicyTiming {
+        policy: name.to_string(),
+        decode: model.decode(),
+        pursuers,
+        parameters: model.parameters(),
+        median_us,
+        p90_us,
+        m2_median_us,
+        vs_m2: median_us / m2_median_us,
+        invalid,
+    })
 }
 
 /// Time one decision of each method on every state, one core.
@@ -235,6 +291,7 @@ pub fn run(spec: &BenchSpec) -> Result<BenchReport, ParamError> {
         decision: decision_timings(spec)?,
         throughput: throughput(spec)?,
         learners: learner_timings(spec)?,
+        policies: Vec::new(),
     })
 }
 
@@ -291,6 +348,21 @@ pub fn render(report: &BenchReport) -> String {
                 l.learner, l.decision_median_us, l.decision_p90_us, l.training_s, l.training_vs_linear
             );
         }
+    }
+    for p in &report.policies {
+        let _ = writeln!(
+            out,
+            "\nPolicy {} ({}, N = {}, {} parameters): median {:.2} us, p90 {:.2} us; M-2 median {:.2} us on the same states: {:.2}x{}",
+            p.policy,
+            p.decode,
+            p.pursuers,
+            p.parameters,
+            p.median_us,
+            p.p90_us,
+            p.m2_median_us,
+            p.vs_m2,
+            if p.invalid > 0 { format!("; {} decisions without a finite output", p.invalid) } else { String::new() }
+        );
     }
     out
 }

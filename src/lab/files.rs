@@ -1,9 +1,10 @@
-//! Reading and writing the JSON files of the command line: weight vectors and initial
-//! conditions.
+//! Reading and writing the files of the command line: weight vectors, initial conditions and
+//! ONNX policies.
 
 use std::path::{Path, PathBuf};
 
 use crate::engine::episode::InitialConditions;
+use crate::engine::policy::onnx::{Decode, OnnxModel};
 use crate::engine::q::{QModel, WeightsDocument};
 
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +31,20 @@ pub fn read_weights(path: &Path) -> Result<QModel, FileError> {
         Ok(document) => document.into_model().map_err(|e| invalid(e.to_string())),
         Err(e) => Err(invalid(format!("{} ({e})", WeightsDocument::EXPECTED))),
     }
+}
+
+/// Largest ONNX policy file the command line reads (the server's default limit too).
+pub const MAX_POLICY_FILE_BYTES: u64 = 16 << 20;
+
+/// Read and check an ONNX evader (the contract of docs/policies.md).
+pub fn read_policy(path: &Path, decode: Decode, pursuers: Option<usize>) -> Result<OnnxModel, FileError> {
+    let invalid = |message: String| FileError::Invalid { path: path.to_owned(), message };
+    let size = std::fs::metadata(path).map_err(|source| FileError::Read { path: path.to_owned(), source })?.len();
+    if size > MAX_POLICY_FILE_BYTES {
+        return Err(invalid(format!("{size} bytes, over the {MAX_POLICY_FILE_BYTES} a policy may have")));
+    }
+    let bytes = std::fs::read(path).map_err(|source| FileError::Read { path: path.to_owned(), source })?;
+    OnnxModel::from_bytes(&bytes, decode, pursuers).map_err(|e| invalid(e.to_string()))
 }
 
 /// Read initial conditions `{"evader": [x, y], "pursuers": [[x, y], ...], "target": [x, y]}`.

@@ -5,6 +5,10 @@ mod label;
 pub mod m1;
 pub mod m2;
 pub mod m3;
+#[cfg(feature = "onnx")]
+pub mod onnx;
+#[cfg(feature = "onnx")]
+pub mod onnx_build;
 pub mod seek;
 
 pub use label::{learner_colour, MethodLabel};
