@@ -5,7 +5,6 @@ use prost::Message;
 use tract_onnx::pb::ModelProto;
 
 use super::*;
-use crate::episode::InitialConditions;
 use crate::params::GameSpec;
 use crate::policy::onnx_build::{feed_forward, feed_forward_with_input, random_network, value_info, Dense};
 use crate::rng::{stream, Stream};
@@ -39,7 +38,10 @@ fn mlp(pursuers: usize, hidden: usize, outputs: usize) -> Vec<u8> {
 
 fn game(pursuers: usize) -> (Game, GameState) {
     let game = GameSpec { pursuers, ..GameSpec::paper_table1() }.build().unwrap();
-    let state = InitialConditions::draw(&game, 5, 0).to_state();
+    // A state of the paper's arena, the pursuers spread around the evader (drawn states need
+    // the episode module, which depends on this one).
+    let pursuers = (0..pursuers).map(|i| Vec2::new(2.0 + 1.5 * i as f64, 7.0 - 2.0 * i as f64)).collect();
+    let state = GameState { evader: Vec2::new(4.0, 3.0), pursuers, target: Vec2::new(8.5, 9.0), stage: 12 };
     (game, state)
 }
 
