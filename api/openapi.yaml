@@ -622,7 +622,7 @@ paths:
       parameters:
         - { $ref: "#/components/parameters/id" }
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
-        - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout] } }
+        - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout, invalid] } }
         - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek)$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
@@ -845,8 +845,8 @@ components:
             code: { type: string, examples: [invalid_parameter, not_found, malformed_request, conflict, payload_too_large, unsupported_media_type, unauthorized, forbidden, queue_full, method_not_allowed, unavailable, internal, unreadable, misdirected_request] }
             message: { type: string }
             field: { type: [string, "null"] }
-    Method: { type: string, enum: [m1, m2, m3, seek] }
-    Outcome: { type: string, enum: [captured, reached, timeout] }
+    Method: { type: string, enum: [m1, m2, m3, seek, policy], description: "policy plays an ONNX evader (docs/policies.md); an evaluation that names it without one is refused" }
+    Outcome: { type: string, enum: [captured, reached, timeout, invalid], description: "invalid: the evader's policy gave no decision (an ONNX network's output was not finite), which ended the game" }
     JobStatus: { type: string, enum: [queued, running, succeeded, failed, cancelled] }
     JobKind: { type: string, enum: [train, evaluate, study] }
     Pursuit:
@@ -1022,7 +1022,7 @@ components:
         weights_ids: { type: array, items: { type: integer }, description: Stored weights to use instead of training }
     MethodLabel:
       type: string
-      pattern: "^(m1|m2|m3|seek|m1:[A-Za-z0-9_.-]{1,40})$"
+      pattern: "^(m1|m2|m3|seek|policy|m1:[A-Za-z0-9_.-]{1,40})$"
       description: "A method in a study's results: m1:NAME is the M-1 of learner NAME"
     Job:
       type: object
@@ -1138,6 +1138,7 @@ components:
         captured: { $ref: "#/components/schemas/Rate" }
         reached: { $ref: "#/components/schemas/Rate" }
         timeout: { $ref: "#/components/schemas/Rate" }
+        invalid: { $ref: "#/components/schemas/Rate", description: Games its policy ended without a decision; present only where there were some }
         mean_stages: { type: number }
         mean_time_to_target: { type: [number, "null"], description: Mean final time of the episodes that reached the target }
     Evaluation:

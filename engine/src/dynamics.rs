@@ -12,9 +12,19 @@ pub enum Outcome {
     Reached,
     /// Neither happened before the time bound.
     Timeout,
+    /// The evader's policy gave no decision (an ONNX network's output was not finite): the
+    /// game ended there, and counts apart from the game's own outcomes.
+    Invalid,
 }
 
-crate::named_enum!(Outcome, "outcome", { Captured => "captured", Reached => "reached", Timeout => "timeout" });
+impl Outcome {
+    /// The outcomes of the game itself, which its pictures and paired tests are of.
+    pub const OF_THE_GAME: [Outcome; 3] = [Outcome::Captured, Outcome::Reached, Outcome::Timeout];
+}
+
+crate::named_enum!(Outcome, "outcome", {
+    Captured => "captured", Reached => "reached", Timeout => "timeout", Invalid => "invalid"
+});
 
 /// How a step ended the game: the outcome, and when, as a fraction of the step in (0, 1]
 /// (1 for the sampled check and for a timeout).

@@ -200,6 +200,11 @@ pub fn run_episode(
         let started = Instant::now();
         let decision = policy.decide(game, play.state(), rng);
         decision_ns += started.elapsed().as_nanos() as u64;
+        if !decision.direction.iter().all(|v| v.is_finite()) {
+            // A policy that could not decide (an ONNX network's non-finite output) ends the
+            // game here, before its non-number reaches the positions.
+            break Outcome::Invalid;
+        }
         let recorded_stage = play.state().stage;
         let end = play.step(game, decision.direction, pursuit);
         if let Some(t) = trajectory.as_mut() {
@@ -239,7 +244,7 @@ mod tests {
     #[test]
     fn episodes_end_and_trajectories_are_consistent() {
         let game = GameSpec::paper_table1().build().unwrap();
-        for method in Method::ALL {
+        for method in Method::ALL.into_iter().filter(|m| m.is_built_in()) {
             let mut policy = method.policy(Some(&crate::q::QWeights([1.0, 0.5, 0.5, 0.5]).into())).unwrap();
             for i in 0..5 {
                 let init = InitialConditions::draw(&game, 3, i);
@@ -260,6 +265,7 @@ mod tests {
                     }
                     Outcome::Reached => assert!(near(&t.evader[r.stages as usize], last.target, 0.01)),
                     Outcome::Timeout => assert_eq!(r.stages, game.max_stages()),
+                    Outcome::Invalid => panic!("{method} gave no decision"),
                 }
                 assert!(r.final_time <= f64::from(r.stages) * game.dt() + 1e-12);
                 assert!(r.final_time > f64::from(r.stages - 1) * game.dt());
@@ -320,5 +326,51 @@ mod tests {
         assert_eq!(init.validate(&game).unwrap_err().field, "pursuers");
         let init = InitialConditions { evader: [f64::NAN, 0.5], pursuers: vec![[0.1, 0.1]; 2], target: [0.9, 0.9] };
         assert_eq!(init.validate(&game).unwrap_err().field, "initial_conditions");
+    }
+
+    /// Seek, until stage `fails_at`, where it decides nothing (as an ONNX evader whose output
+    /// is not finite).
+    struct FailsAt {
+        fails_at: u32,
+    }
+
+    impl EvaderPolicy for FailsAt {
+        fn method(&self) -> Method {
+            Method::Policy
+        }
+
+        fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> crate::policy::Decision {
+            let seek = crate::policy::seek::SeekPolicy.decide(game, state, rng);
+            let direction = if state.stage == self.fails_at { Vec2::new(f64::NAN, 0.0) } else { seek.direction };
+            crate::policy::Decision { direction, ..seek }
+        }
+    }
+
+    #[test]
+    fn a_policy_without_a_decision_ends_its_game_as_invalid_where_it_stood() {
+        let game = GameSpec::paper_table1().build().unwrap();
+        let init = InitialConditions::draw(&game, 3, 0);
+        let r = run_episode(
+            &game,
+            &init,
+            &mut FailsAt { fails_at: 7 },
+            PursuitPolicy::Relay,
+            &mut stream(3, 0, Stream::Actions),
+            1,
+        );
+        assert_eq!((r.outcome, r.stages), (Outcome::Invalid, 7));
+        assert_eq!(r.final_time, 7.0 * game.dt());
+        let t = r.trajectory.unwrap();
+        assert_eq!((t.evader.len(), t.actions.len()), (8, 7));
+        assert!(t.evader.iter().chain(t.pursuers.iter().flatten()).all(|p| p.iter().all(|v| v.is_finite())));
+        let first = run_episode(
+            &game,
+            &init,
+            &mut FailsAt { fails_at: 0 },
+            PursuitPolicy::Relay,
+            &mut stream(3, 0, Stream::Actions),
+            0,
+        );
+        assert_eq!((first.outcome, first.stages, first.final_time), (Outcome::Invalid, 0, 0.0));
     }
 }

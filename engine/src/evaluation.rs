@@ -7,6 +7,7 @@
 use std::collections::BTreeMap;
 use std::ops::{ControlFlow, Range};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -14,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::Outcome;
 use super::episode::{run_episode, EpisodeResult, InitialConditions};
 use super::params::{Game, GameSpec, ParamError};
-use super::policy::{EvaderPolicy, Method};
+use super::policy::{EvaderPolicy, ExternalEvader, Method};
 use super::pursuit::{target_dominated, PursuitPolicy};
 use super::q::QModel;
 use super::rng::{stream, Stream};
@@ -80,10 +81,18 @@ pub struct Evaluator {
     pursuit: PursuitPolicy,
     weights: Option<QModel>,
     initial_conditions: Option<InitialConditions>,
+    /// What [`Method::Policy`] plays.
+    external: Option<Arc<dyn ExternalEvader>>,
 }
 
 impl Evaluator {
     pub fn new(spec: &EvaluationSpec) -> Result<Self, ParamError> {
+        Self::with_external(spec, None)
+    }
+
+    /// An evaluation whose method `policy` plays `external` (an evader trained elsewhere,
+    /// for the game's number of pursuers).
+    pub fn with_external(spec: &EvaluationSpec, external: Option<Arc<dyn ExternalEvader>>) -> Result<Self, ParamError> {
         let game = spec.game.build()?;
         if spec.methods.is_empty() {
             return Err(ParamError::new("methods", "name at least one method"));
@@ -98,7 +107,22 @@ impl Evaluator {
             ));
         }
         for &method in &methods {
-            method.policy(spec.weights.as_ref())?;
+            if method.is_built_in() {
+                method.policy(spec.weights.as_ref())?;
+            }
+        }
+        match (&external, methods.contains(&Method::Policy)) {
+            (Some(e), true) if e.pursuers() != game.pursuers() => {
+                return Err(ParamError::new(
+                    "policy",
+                    format!("the policy plays games of {} pursuers, not {}", e.pursuers(), game.pursuers()),
+                ))
+            }
+            (None, true) => return Err(Method::Policy.policy(None).err().expect("method policy needs an evader")),
+            (Some(_), false) => {
+                return Err(ParamError::new("methods", "a policy is given but method policy is not among the methods"))
+            }
+            _ => {}
         }
         if let Some(init) = &spec.initial_conditions {
             init.validate(&game)?;
@@ -111,12 +135,16 @@ impl Evaluator {
             pursuit: spec.pursuit,
             weights: spec.weights.clone(),
             initial_conditions: spec.initial_conditions.clone(),
+            external,
         })
     }
 
     /// A fresh policy of one of this evaluation's methods.
     fn policy(&self, method: Method) -> Box<dyn EvaderPolicy> {
-        method.policy(self.weights.as_ref()).expect("policies were checked when the evaluator was made")
+        match (&self.external, method) {
+            (Some(external), Method::Policy) => external.policy(),
+            _ => method.policy(self.weights.as_ref()).expect("policies were checked when the evaluator was made"),
+        }
     }
 
     pub fn game(&self) -> &Game {

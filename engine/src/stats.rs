@@ -46,6 +46,10 @@ pub struct MethodStats {
     pub captured: Rate,
     pub reached: Rate,
     pub timeout: Rate,
+    /// Games its policy ended without a decision (an ONNX evader's non-finite output); present
+    /// only where there were some.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub invalid: Option<Rate>,
     /// Mean stages per episode, over all episodes.
     pub mean_stages: f64,
     /// Mean final time of the episodes in which the evader reached the target (`null` if none).
@@ -59,6 +63,7 @@ pub struct StatsAccumulator {
     pub captured: u64,
     pub reached: u64,
     pub timeout: u64,
+    pub invalid: u64,
     pub stage_sum: u64,
     pub success_time_sum: f64,
     /// Measured decision time; kept apart from the deterministic statistics.
@@ -89,6 +94,7 @@ impl StatsAccumulator {
                 self.success_time_sum += final_time;
             }
             Outcome::Timeout => self.timeout += 1,
+            Outcome::Invalid => self.invalid += 1,
         }
     }
 
@@ -99,6 +105,7 @@ impl StatsAccumulator {
             captured: Rate::of(self.captured, n),
             reached: Rate::of(self.reached, n),
             timeout: Rate::of(self.timeout, n),
+            invalid: (self.invalid > 0).then(|| Rate::of(self.invalid, n)),
             mean_stages: if n == 0 { 0.0 } else { self.stage_sum as f64 / n as f64 },
             mean_time_to_target: (self.reached > 0).then(|| self.success_time_sum / self.reached as f64),
         }

@@ -81,7 +81,8 @@ fn heading_error(value: &Bound<'_, PyAny>) -> PyErr {
 fn chooses_among_e1_to_e4(method: Method) -> bool {
     match method {
         Method::M1 | Method::M3 | Method::Seek => true,
-        Method::M2 => false,
+        // An ONNX evader may decode a heading; none plays here yet (the package has no ONNX runtime).
+        Method::M2 | Method::Policy => false,
     }
 }
 

@@ -28,7 +28,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate::summarize, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::mcnemar, m)?)?;
     m.add_function(wrap_pyfunction!(observation_fields, m)?)?;
-    let outcomes: Vec<&str> = pegq_engine::dynamics::Outcome::ALL.iter().map(|o| o.as_str()).collect();
+    // The game's own outcomes: a game here never ends invalid (that takes an ONNX evader,
+    // which the server and the command line play).
+    let outcomes: Vec<&str> = pegq_engine::dynamics::Outcome::OF_THE_GAME.iter().map(|o| o.as_str()).collect();
     m.add("OUTCOMES", outcomes)?;
     m.add("GAME_PARAMETERS", game::GAME_PARAMETERS.to_vec())?;
     Ok(())

@@ -183,10 +183,10 @@ pub fn policy_timing(name: &str, model: &OnnxModel, decisions: usize, seed: u64)
     let game = evaluator.game();
     let mut policy = OnnxPolicy::new(model.clone());
     let (median_us, p90_us) = time_each(&states, seed, |s, rng| {
-        std::hint::black_box(policy.decide(game, s, rng));
+        std::hint::black_box(policy.try_decide(game, s, rng));
     });
     let mut rng = stream(seed, 0, Stream::Actions);
-    let invalid = states.iter().filter(|s| policy.decide(game, s, &mut rng).is_none()).count();
+    let invalid = states.iter().filter(|s| policy.try_decide(game, s, &mut rng).is_none()).count();
     let mut m2 = Method::M2.policy(None)?;
     let (m2_median_us, _) = time_each(&states, seed, |s, rng| {
         std::hint::black_box(m2.decide(game, s, rng));

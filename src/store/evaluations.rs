@@ -318,6 +318,7 @@ impl Store {
                     CAST(SUM(CASE WHEN outcome = 'captured' THEN 1 ELSE 0 END) AS BIGINT) AS captured, \
                     CAST(SUM(CASE WHEN outcome = 'reached' THEN 1 ELSE 0 END) AS BIGINT) AS reached, \
                     CAST(SUM(CASE WHEN outcome = 'timeout' THEN 1 ELSE 0 END) AS BIGINT) AS timeout, \
+                    CAST(SUM(CASE WHEN outcome = 'invalid' THEN 1 ELSE 0 END) AS BIGINT) AS invalid, \
                     CAST(SUM(stages) AS BIGINT) AS stage_sum, \
                     CAST(COALESCE(SUM(CASE WHEN outcome = 'reached' THEN final_time END), 0.0) AS DOUBLE PRECISION) AS success_time_sum, \
                     CAST(SUM(decision_ns) AS BIGINT) AS decision_ns_sum \
@@ -332,6 +333,7 @@ impl Store {
                         captured: r.count("captured")?,
                         reached: r.count("reached")?,
                         timeout: r.count("timeout")?,
+                        invalid: r.count("invalid")?,
                         stage_sum: r.count("stage_sum")?,
                         success_time_sum: r.get("success_time_sum")?,
                         decision_ns_sum: r.count("decision_ns_sum")?,

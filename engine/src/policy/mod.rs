@@ -35,6 +35,16 @@ pub enum Marker {
 /// Makes a method's policy, given the learned weights where it needs them.
 type NewPolicy = fn(Option<&QModel>) -> Result<Box<dyn EvaderPolicy>, ParamError>;
 
+/// An evader trained outside the engine (an ONNX network, `onnx.rs`), which plays as
+/// [`Method::Policy`]: read once and shared read-only by every thread of an evaluation, each
+/// playing a policy of its own over it.
+pub trait ExternalEvader: Send + Sync + std::fmt::Debug {
+    /// The pursuers of the games it plays (its observation's size).
+    fn pursuers(&self) -> usize;
+    /// A fresh policy of it.
+    fn policy(&self) -> Box<dyn EvaderPolicy>;
+}
+
 /// Everything about a method but its play: how the API names it, how people read it, whether
 /// it needs learned weights, how every picture and page draws it, and the policy it plays.
 /// The engine draws nothing; the colour and marker are data that the charts and pages read,
@@ -97,6 +107,9 @@ methods! {
     /// Baseline: straight to the target, no game.
     Seek => { name: "seek", label: "Seek", needs_weights: false, colour: [64, 64, 64], marker: Diamond,
         policy: |_| Ok(Box::new(seek::SeekPolicy)) },
+    /// An evader trained elsewhere ([`ExternalEvader`]), given with the evaluation.
+    Policy => { name: "policy", label: "Policy", needs_weights: false, colour: [0, 150, 200], marker: Cross,
+        policy: |_| Err(ParamError::new("methods", "method policy plays an ONNX evader: give one to play")) },
 }
 
 impl Method {
@@ -119,8 +132,14 @@ impl Method {
         self.info().needs_weights
     }
 
+    /// Whether it is one of pegq's own (it needs no evader from outside).
+    pub fn is_built_in(self) -> bool {
+        self != Method::Policy
+    }
+
     /// A fresh policy for this method (policies hold only scratch buffers, no game state).
-    /// M-1 needs `weights`; the other methods ignore them.
+    /// M-1 needs `weights`; the other methods ignore them. [`Method::Policy`]'s comes from its
+    /// [`ExternalEvader`] instead.
     pub fn policy(self, weights: Option<&QModel>) -> Result<Box<dyn EvaderPolicy>, ParamError> {
         (self.info().new_policy)(weights)
     }
@@ -197,8 +216,15 @@ mod tests {
             assert_eq!(serde_json::to_value(method).unwrap(), row.name);
             assert_eq!(serde_json::from_value::<Method>(row.name.into()).unwrap(), method);
             assert_eq!(row.label.parse::<Method>().unwrap(), method);
-            assert_eq!(method.policy(Some(&QWeights([1.0, 0.0, 0.0, 0.0]).into())).unwrap().method(), method);
-            assert_eq!(method.policy(None).is_err(), row.needs_weights);
+            let weights = Some(QWeights([1.0, 0.0, 0.0, 0.0]).into());
+            if method.is_built_in() {
+                assert_eq!(method.policy(weights.as_ref()).unwrap().method(), method);
+                assert_eq!(method.policy(None).is_err(), row.needs_weights);
+            } else {
+                // Its policy comes with the evaluation (an ONNX evader), never from weights.
+                let refused = method.policy(weights.as_ref()).err().expect("method policy needs an evader");
+                assert!(refused.message.contains("ONNX"), "{}", refused.message);
+            }
         }
         let colours: std::collections::BTreeSet<[u8; 3]> = METHODS.iter().map(|m| m.colour).collect();
         assert_eq!(colours.len(), METHODS.len(), "every method has a colour of its own");

@@ -5,7 +5,7 @@
 //! (`heading`). It is then shared read-only; every policy of it holds its own run state.
 //!
 //! A decision whose output is not finite (or whose run fails) is none: the game it was taken
-//! in is invalid, and its caller ends it so, apart from the outcomes of the game itself.
+//! in is invalid, and `run_episode` ends it so, apart from the outcomes of the game itself.
 
 use std::sync::Arc;
 
@@ -15,7 +15,7 @@ use tract_onnx::pb::type_proto::Value as TypeValue;
 use tract_onnx::pb::{GraphProto, ModelProto};
 use tract_onnx::prelude::*;
 
-use super::Decision;
+use super::{Decision, EvaderPolicy, ExternalEvader, Method};
 use crate::actions::{action_directions_with_gap, GapScratch};
 use crate::dynamics::GameState;
 use crate::geometry::Vec2;
@@ -138,6 +138,16 @@ impl OnnxModel {
     }
 }
 
+impl ExternalEvader for OnnxModel {
+    fn pursuers(&self) -> usize {
+        self.pursuers
+    }
+
+    fn policy(&self) -> Box<dyn EvaderPolicy> {
+        Box::new(OnnxPolicy::new(self.clone()))
+    }
+}
+
 /// An error and its causes on one line.
 fn chain(e: &TractError) -> String {
     e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
@@ -208,10 +218,12 @@ fn optimized(
     pursuers: usize,
     decode: Decode,
 ) -> Result<Arc<TypedRunnableModel>, OnnxError> {
-    let unsupported = |e: TractError| OnnxError::Unsupported(chain(&e));
+    let size = observation_len(pursuers);
+    let unsupported =
+        |e: TractError| OnnxError::Unsupported(format!("on {size} inputs (N = {pursuers}): {}", chain(&e)));
     let model = onnx
         .model_for_proto_model(proto)
-        .and_then(|m| m.with_input_fact(0, f32::fact([1, observation_len(pursuers)]).into()))
+        .and_then(|m| m.with_input_fact(0, f32::fact([1, size]).into()))
         .and_then(|m| m.into_typed())
         .map_err(unsupported)?;
     let fact = model.output_fact(0).map_err(unsupported)?;
@@ -270,7 +282,7 @@ impl OnnxPolicy {
     /// The evader's input at `state` (not terminal, of the model's pursuers); none where the
     /// model's output is not finite or its run failed. `rng` is the game's stream of actions,
     /// drawn from only by `sample`.
-    pub fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Option<Decision> {
+    pub fn try_decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Option<Decision> {
         self.observation.resize(observation_len(state.pursuers.len()), 0.0);
         let observed = write_observation(game, state, &mut self.scratch, &mut self.observation);
         // The Python environments hand the same numbers to a network as float32.
@@ -278,6 +290,20 @@ impl OnnxPolicy {
         self.input.extend(self.observation.iter().map(|&v| v as f32));
         let out = self.model.run(self.state.as_mut()?, &self.input).ok()?;
         self.decode(&out, state, observed.gap, rng)
+    }
+}
+
+/// No decision, as the episode sees it: a direction that is not a number ends the game as
+/// invalid (`run_episode`).
+const NO_DECISION: Decision = Decision { direction: Vec2::new(f64::NAN, f64::NAN), action: 0 };
+
+impl EvaderPolicy for OnnxPolicy {
+    fn method(&self) -> Method {
+        Method::Policy
+    }
+
+    fn decide(&mut self, game: &Game, state: &GameState, rng: &mut EngineRng) -> Decision {
+        self.try_decide(game, state, rng).unwrap_or(NO_DECISION)
     }
 }
 

@@ -60,7 +60,7 @@ fn argmax_picks_the_highest_score_as_the_papers_action() {
         bias[action] = 1e6;
         let model = OnnxModel::from_bytes(&linear(3, 4, 0, 0, bias), Decode::Argmax, None).unwrap();
         assert_eq!((model.pursuers(), model.parameters()), (3, 17 * 4 + 4));
-        let decision = OnnxPolicy::new(model).decide(&game, &state, &mut stream(1, 0, Stream::Actions)).unwrap();
+        let decision = OnnxPolicy::new(model).try_decide(&game, &state, &mut stream(1, 0, Stream::Actions)).unwrap();
         assert_eq!((decision.action, decision.direction), (action, directions[action]));
     }
 }
@@ -70,7 +70,7 @@ fn heading_reads_radians_and_the_input_is_the_observation() {
     let (game, state) = game(2);
     // Output = target_dx: the heading in radians is the observation's first number.
     let model = OnnxModel::from_bytes(&linear(2, 1, 0, 0, vec![0.0]), Decode::Heading, Some(2)).unwrap();
-    let decision = OnnxPolicy::new(model).decide(&game, &state, &mut stream(1, 0, Stream::Actions)).unwrap();
+    let decision = OnnxPolicy::new(model).try_decide(&game, &state, &mut stream(1, 0, Stream::Actions)).unwrap();
     let angle = f64::from((state.target.x - state.evader.x) as f32);
     assert_eq!(decision.direction, Vec2::new(angle.cos(), angle.sin()));
 }
@@ -86,8 +86,8 @@ fn sampling_follows_the_softmax_from_the_action_stream() {
     let mut policy = OnnxPolicy::new(model);
     let mut counts = [0u32; 4];
     for i in 0..4000 {
-        let first = policy.decide(&game, &state, &mut stream(9, i, Stream::Actions)).unwrap();
-        let again = policy.decide(&game, &state, &mut stream(9, i, Stream::Actions)).unwrap();
+        let first = policy.try_decide(&game, &state, &mut stream(9, i, Stream::Actions)).unwrap();
+        let again = policy.try_decide(&game, &state, &mut stream(9, i, Stream::Actions)).unwrap();
         assert_eq!(first, again, "the same stream, the same draw");
         counts[first.action] += 1;
     }
@@ -109,7 +109,7 @@ fn a_non_finite_output_is_no_decision() {
     let (game, state) = game(3);
     for bad in [f32::NAN, f32::INFINITY] {
         let model = OnnxModel::from_bytes(&model_with_bias(vec![0.0, bad, 0.0, 0.0]), Decode::Argmax, None).unwrap();
-        assert_eq!(OnnxPolicy::new(model).decide(&game, &state, &mut stream(1, 0, Stream::Actions)), None);
+        assert_eq!(OnnxPolicy::new(model).try_decide(&game, &state, &mut stream(1, 0, Stream::Actions)), None);
     }
 }
 
@@ -118,11 +118,12 @@ fn a_network_decides_the_same_on_every_thread() {
     let (game, state) = game(5);
     let model = OnnxModel::from_bytes(&mlp(5, 64, 4), Decode::Argmax, Some(5)).unwrap();
     assert_eq!(model.parameters(), (23 * 64 + 64) + (64 * 64 + 64) + (64 * 4 + 4));
-    let here = OnnxPolicy::new(model.clone()).decide(&game, &state, &mut stream(1, 0, Stream::Actions));
-    let there =
-        std::thread::spawn(move || OnnxPolicy::new(model).decide(&game, &state, &mut stream(1, 0, Stream::Actions)))
-            .join()
-            .unwrap();
+    let here = OnnxPolicy::new(model.clone()).try_decide(&game, &state, &mut stream(1, 0, Stream::Actions));
+    let there = std::thread::spawn(move || {
+        OnnxPolicy::new(model).try_decide(&game, &state, &mut stream(1, 0, Stream::Actions))
+    })
+    .join()
+    .unwrap();
     assert!(here.is_some());
     assert_eq!(here, there);
 }

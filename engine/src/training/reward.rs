@@ -9,7 +9,8 @@ pub fn terminal_reward(outcome: Option<Outcome>) -> f64 {
     match outcome {
         Some(Outcome::Reached) => 1.0,
         Some(Outcome::Captured) => -1.0,
-        Some(Outcome::Timeout) | None => 0.0,
+        // An invalid game has no outcome in position space.
+        Some(Outcome::Timeout | Outcome::Invalid) | None => 0.0,
     }
 }
 

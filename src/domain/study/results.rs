@@ -338,6 +338,7 @@ fn pooled(stats: &[&MethodStats]) -> MethodStats {
     let captured = count(|s| s.captured.count);
     let reached = count(|s| s.reached.count);
     let timeout = count(|s| s.timeout.count);
+    let invalid = count(|s| s.invalid.as_ref().map_or(0, |r| r.count));
     let stage_sum: f64 = stats.iter().map(|s| s.mean_stages * s.episodes as f64).sum();
     let time_sum: f64 = stats.iter().map(|s| s.mean_time_to_target.unwrap_or(0.0) * s.reached.count as f64).sum();
     MethodStats {
@@ -345,6 +346,7 @@ fn pooled(stats: &[&MethodStats]) -> MethodStats {
         captured: Rate::of(captured, episodes),
         reached: Rate::of(reached, episodes),
         timeout: Rate::of(timeout, episodes),
+        invalid: (invalid > 0).then(|| Rate::of(invalid, episodes)),
         mean_stages: if episodes == 0 { 0.0 } else { stage_sum / episodes as f64 },
         mean_time_to_target: (reached > 0).then(|| time_sum / reached as f64),
     }
@@ -404,7 +406,7 @@ pub fn cells_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> S
         let _ = write!(out, ",{}", crate::domain::csv::field(key));
     }
     out.push_str(",method,train_seed,weights_id,evaluation_id,episodes");
-    for outcome in Outcome::ALL {
+    for outcome in Outcome::OF_THE_GAME {
         let o = outcome.as_str();
         let _ = write!(out, ",{o},{o}_rate,{o}_ci_low,{o}_ci_high");
     }

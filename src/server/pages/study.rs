@@ -13,6 +13,7 @@ use crate::engine::dynamics::Outcome;
 use crate::engine::stats::Rate;
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
+use crate::server::query::QueryParams;
 use crate::server::AppState;
 
 struct CellRow {
@@ -133,6 +134,14 @@ fn method_keys(cells: &[CellResult]) -> Vec<(String, String)> {
     methods
 }
 
+/// An outcome of the game itself (a study's pictures and tests are of those), from `key`.
+fn game_outcome(q: &mut QueryParams, key: &str) -> Result<Option<Outcome>, ApiError> {
+    match chosen::<Outcome>(q, key)? {
+        Some(Outcome::Invalid) => Err(ApiError::invalid(key, "must be captured, reached or timeout")),
+        outcome => Ok(outcome),
+    }
+}
+
 /// A row per cell: its varied values and each method's rate of `outcome`.
 fn cell_rows(cells: &[CellResult], varied: &[String], methods: &[(String, String)], outcome: Outcome) -> Vec<CellRow> {
     let rate_text = |stats: Option<&Value>| {
@@ -176,10 +185,10 @@ pub async fn study_page(
     PageQuery(mut q): PageQuery,
 ) -> PageResult {
     let study = pictures::find_study(&state, &id).await?;
-    let outcome = chosen::<Outcome>(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
+    let outcome = game_outcome(&mut q, "outcome")?.unwrap_or(Outcome::Captured);
     let filter = TestFilter {
         pair: q.take::<String>("pair")?.filter(|p| !p.is_empty()),
-        outcome: chosen::<Outcome>(&mut q, "test_outcome")?,
+        outcome: game_outcome(&mut q, "test_outcome")?,
         only_significant: match q.take::<String>("significant")?.as_deref() {
             None => false,
             Some("1" | "on") => true,
@@ -218,7 +227,7 @@ pub async fn study_page(
         id: study.id.0,
         name: study.name.clone(),
         job: job_row(&state, study.job_id).await?,
-        outcomes: choices(Outcome::ALL.map(Outcome::as_str), Some(outcome.as_str())),
+        outcomes: choices(Outcome::OF_THE_GAME.map(Outcome::as_str), Some(outcome.as_str())),
         outcome: outcome.as_str(),
         plots,
         heatmap,
@@ -230,7 +239,7 @@ pub async fn study_page(
             name: "pair".into(),
             options: pair_names(&cells).into_iter().map(|p| (p.clone(), Some(&p) == filter.pair.as_ref())).collect(),
         },
-        test_outcomes: choices(Outcome::ALL.map(Outcome::as_str), filter.outcome.map(Outcome::as_str)),
+        test_outcomes: choices(Outcome::OF_THE_GAME.map(Outcome::as_str), filter.outcome.map(Outcome::as_str)),
         only_significant: filter.only_significant,
         tests_total: all_tests.len(),
         tests,

@@ -417,9 +417,10 @@ impl Learner {
             if let Some(c) = spec.reward_clip {
                 r = r.clamp(-c, c);
             }
-            // Capture and arrival are absorbing (value 0); a timeout only truncates.
+            // Capture and arrival are absorbing (value 0); a timeout only truncates. (A game's
+            // own step never ends it as invalid; only a policy without a decision does.)
             let next = match outcome {
-                Some(Outcome::Captured | Outcome::Reached) => None,
+                Some(Outcome::Captured | Outcome::Reached | Outcome::Invalid) => None,
                 Some(Outcome::Timeout) | None => {
                     features = stage_features(game, state.evader, &state.pursuers, state.target, features_scratch);
                     Some(all_zetas(&features))
