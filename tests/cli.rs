@@ -592,3 +592,53 @@ fn bench_times_an_onnx_policy_beside_m2_and_refuses_bad_models() {
     refused(&["--policy", junk.to_str().unwrap()], &["junk.onnx", "not an ONNX model"]);
     refused(&["--policy", dir.path().join("absent.onnx").to_str().unwrap()], &["absent.onnx", "cannot read"]);
 }
+
+/// `pegq eval --policy` plays an ONNX evader as method policy beside M-2 and M-3 on the same
+/// games, the same on one thread as on two; a network that cannot decide makes its games
+/// invalid, and its rows in --episodes-csv say so.
+#[test]
+fn eval_plays_an_onnx_policy_beside_the_methods() {
+    use pegq::engine::policy::onnx_build::{feed_forward, random_network, Dense};
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("evader.onnx");
+    std::fs::write(&model, random_network(&[17, 32, 4], 3, true)).unwrap();
+    let path = model.to_str().unwrap();
+    let eval = |extra: &[&str]| {
+        let out = pegq(
+            &[&["eval", "--policy", path, "--pursuers", "3", "--episodes", "200", "--json", "--quiet"][..], extra]
+                .concat(),
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let (one, two) = (eval(&["--threads", "1"]), eval(&["--threads", "2", "--decode", "sample"]));
+    assert_eq!(one["methods"]["policy"]["episodes"], 200);
+    assert_eq!(one["methods"]["m2"], two["methods"]["m2"], "the same games for M-2 beside either decoding");
+    assert_ne!(one["methods"]["policy"], two["methods"]["policy"], "argmax and sample play differently");
+    let again = eval(&["--threads", "2"]);
+    assert_eq!(one["methods"], again["methods"], "the same on one thread as on two");
+
+    let nan = dir.path().join("nan.onnx");
+    let bias = vec![f32::NAN; 4];
+    std::fs::write(&nan, feed_forward(Some(17), &[Dense { inputs: 17, outputs: 4, weights: vec![0.0; 68], bias }]))
+        .unwrap();
+    let csv = dir.path().join("episodes.csv");
+    let args = ["eval", "--policy", nan.to_str().unwrap(), "--methods", "seek", "--pursuers", "3", "--episodes", "50"];
+    let out = pegq(&[&args[..], &["--json", "--quiet", "--episodes-csv", csv.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["methods"]["policy"]["invalid"]["count"], 50);
+    assert_eq!(report["methods"]["policy"]["captured"]["count"], 0);
+    assert!(report["methods"]["seek"].get("invalid").is_none());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().filter(|l| l.contains(",invalid,")).count(), 50, "{text}");
+
+    let refused = pegq(&["eval", "--methods", "policy", "--episodes", "5"]);
+    assert!(!refused.status.success());
+    assert!(stderr(&refused).contains("--policy"), "{}", stderr(&refused));
+    let wrong_n = pegq(&["eval", "--policy", path, "--pursuers", "3", "--policy-pursuers", "4", "--episodes", "5"]);
+    assert!(!wrong_n.status.success());
+    // The network's first layer takes 17 numbers, 3 pursuers' observation, not 4's 20.
+    let message = stderr(&wrong_n);
+    assert!(message.contains("on 20 inputs (N = 4)") && message.contains("17"), "{message}");
+}

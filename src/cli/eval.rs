@@ -5,6 +5,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use clap::Args;
 use pegq::charts::{trajectories_svg, TrajectoryPanel};
@@ -12,18 +13,20 @@ use pegq::domain::csv::EpisodesTable;
 use pegq::domain::params::{EvaluateInput, GameInput};
 use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::{EpisodeRecord, Evaluator};
-use pegq::engine::policy::Method;
+use pegq::engine::params::GameSpec;
+use pegq::engine::policy::onnx::Decode;
+use pegq::engine::policy::{ExternalEvader, Method};
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::jobs::Threads;
 use pegq::lab::experiments::Scenario;
-use pegq::lab::files::{read_initial_conditions, read_weights, write_json};
+use pegq::lab::files::{read_initial_conditions, read_policy, read_weights, write_json};
 use pegq::lab::report;
 
 use super::{print_json, thread_pool, writable, write_file, Failure, Progress};
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Methods to compare, comma separated (m1, m2, m3, seek).
+    /// Methods to compare, comma separated (m1, m2, m3, seek; policy, which --policy adds).
     #[arg(long, value_delimiter = ',', default_value = "m2,m3")]
     methods: Vec<Method>,
     #[command(flatten)]
@@ -41,6 +44,16 @@ pub struct EvalArgs {
     /// M-1's weights: a file written by `pegq train --out`.
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// An ONNX evader (the contract: docs/policies.md), played as method policy beside
+    /// --methods on the same games.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// How the policy's output becomes the evader's input: argmax, sample or heading.
+    #[arg(long, default_value = "argmax", requires = "policy")]
+    decode: Decode,
+    /// The policy's number of pursuers, where its input size is symbolic [the game's].
+    #[arg(long, requires = "policy")]
+    policy_pursuers: Option<usize>,
     /// Play every episode from a named configuration of the paper (fig3).
     #[arg(long, conflicts_with = "initial_conditions")]
     scenario: Option<Scenario>,
@@ -73,7 +86,23 @@ pub struct EvalArgs {
     quiet: bool,
 }
 
-pub fn run(args: EvalArgs) -> Result<(), Failure> {
+/// The ONNX evader of --policy, read for the game's number of pursuers unless
+/// --policy-pursuers names another.
+fn external_evader(
+    args: &EvalArgs,
+    initial_conditions: Option<&InitialConditions>,
+) -> Result<Option<Arc<dyn ExternalEvader>>, Failure> {
+    let Some(path) = &args.policy else { return Ok(None) };
+    let pursuers = args
+        .policy_pursuers
+        .or(args.game.pursuers)
+        .or(initial_conditions.map(|i| i.pursuers.len()))
+        .unwrap_or(GameSpec::paper_table1().pursuers);
+    Ok(Some(Arc::new(read_policy(path, args.decode, Some(pursuers))?)))
+}
+
+/// The positions of --scenario or --initial-conditions, checked against --pursuers.
+fn initial_conditions(args: &EvalArgs) -> Result<Option<InitialConditions>, Failure> {
     let initial_conditions: Option<InitialConditions> = match (&args.scenario, &args.initial_conditions) {
         (Some(scenario), _) => Some(scenario.initial_conditions()),
         (None, Some(path)) => Some(read_initial_conditions(path)?),
@@ -87,9 +116,19 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
             )));
         }
     }
+    Ok(initial_conditions)
+}
+
+pub fn run(args: EvalArgs) -> Result<(), Failure> {
+    let initial_conditions = initial_conditions(&args)?;
     let weights = args.weights.as_deref().map(read_weights).transpose()?;
+    let mut methods = args.methods.clone();
+    let external = external_evader(&args, initial_conditions.as_ref())?;
+    if external.is_some() {
+        methods.push(Method::Policy);
+    }
     let input = EvaluateInput {
-        methods: Some(args.methods.clone()),
+        methods: Some(methods),
         weights_id: None,
         game: args.game.clone(),
         episodes: args.episodes,
@@ -97,12 +136,12 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
         pursuit: Some(args.pursuit),
         initial_conditions,
     };
-    let params = input.resolve(weights, u64::MAX).map_err(|e| match e.field.as_ref() {
+    let params = input.resolve_with(weights, external, u64::MAX).map_err(|e| match e.field.as_ref() {
         "weights_id" => Failure::Usage("--weights: required when --methods include m1".into()),
+        "methods" if e.message.contains("ONNX") => Failure::Usage("--methods: policy plays --policy FILE.onnx".into()),
         _ => Failure::from(e),
     })?;
-    let spec = params.spec().clone();
-    let evaluator = Evaluator::new(&spec)?;
+    let evaluator = params.evaluator()?.clone();
     for (path, flag) in
         [(&args.trajectory, "--trajectory"), (&args.svg, "--svg"), (&args.episodes_csv, "--episodes-csv")]
     {
@@ -145,7 +184,13 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     } else {
         print!(
             "{}",
-            report::evaluation_table(evaluator.game(), evaluator.episodes(), spec.seed, spec.pursuit, &report)
+            report::evaluation_table(
+                evaluator.game(),
+                evaluator.episodes(),
+                params.spec().seed,
+                params.spec().pursuit,
+                &report
+            )
         );
         Ok(())
     }

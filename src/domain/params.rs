@@ -3,7 +3,7 @@
 //! default resolved). Defaults live here alone. Conversion to the engine's specs is lossless,
 //! so a stored job reruns exactly.
 
-use std::sync::{LazyLock, OnceLock};
+use std::sync::{Arc, LazyLock, OnceLock};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -15,7 +15,7 @@ use super::WeightsId;
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
 use crate::engine::params::{GameSpec, ParamError};
-use crate::engine::policy::Method;
+use crate::engine::policy::{ExternalEvader, Method};
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::q::{Activation, QModel};
 use crate::engine::training::{CheckedTraining, InputScaling, Loss, Optimizer, QFamily, Replay, TrainingSpec};
@@ -344,6 +344,16 @@ impl EvaluateInput {
     /// Fill the defaults (Table I's setting, methods m2 and m3, 1000 episodes) and check
     /// everything. `weights` is the stored vector of `weights_id`, looked up by the caller.
     pub fn resolve(&self, weights: Option<QModel>, episode_cap: u64) -> Result<EvaluateParams, ParamError> {
+        self.resolve_with(weights, None, episode_cap)
+    }
+
+    /// [`EvaluateInput::resolve`], with the evader that method `policy` plays.
+    pub fn resolve_with(
+        &self,
+        weights: Option<QModel>,
+        external: Option<Arc<dyn ExternalEvader>>,
+        episode_cap: u64,
+    ) -> Result<EvaluateParams, ParamError> {
         let methods = self.methods();
         let needs_weights = methods.iter().any(|m| m.needs_weights());
         if needs_weights && self.weights_id.is_none() && weights.is_none() {
@@ -371,7 +381,7 @@ impl EvaluateInput {
             weights: if needs_weights { weights } else { None },
             initial_conditions: self.initial_conditions.clone(),
         };
-        let evaluator = Evaluator::new(&spec)?;
+        let evaluator = Evaluator::with_external(&spec, external)?;
         // What the evaluator plays: methods without repeats, the game as checked.
         let spec =
             EvaluationSpec { methods: evaluator.methods().to_vec(), game: evaluator.game().spec().clone(), ..spec };
@@ -397,104 +407,5 @@ impl EvaluateParams {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn empty_training_params_are_the_papers() {
-        let p = TrainInput::default().resolve(u64::MAX).unwrap();
-        assert_eq!(p.game.pursuers, 3);
-        assert_eq!(p.episodes, 2000);
-        assert_eq!(p.max_episodes(), 4000);
-        assert_eq!((p.gamma, p.alpha, p.alpha_decay, p.beta, p.beta_final), (0.9, 0.1, 0.9, 0.9, 0.01));
-        assert!(p.game.max_time.is_some());
-        // The flat JSON round-trips and names fields like the CLI flags.
-        let json = serde_json::to_value(&p).unwrap();
-        assert_eq!(json["evader_speed"], 1.0);
-        assert_eq!(serde_json::from_value::<TrainParams>(json).unwrap(), p);
-    }
-
-    #[test]
-    fn evaluation_params_resolve_and_check() {
-        let p = EvaluateInput::default().resolve(None, u64::MAX).unwrap();
-        assert_eq!(p.methods, vec![Method::M2, Method::M3]);
-        assert_eq!((p.game.pursuers, p.game.evader_speed, p.game.grid, p.episodes), (5, 0.9, 10.0, 1000));
-        let m1 = EvaluateInput { methods: Some(vec![Method::M1]), ..Default::default() };
-        assert_eq!(m1.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
-        let capped = EvaluateInput { episodes: Some(11), ..Default::default() };
-        assert_eq!(capped.resolve(None, 10).unwrap_err().field, "episodes");
-        let zero = EvaluateInput { game: GameInput { pursuers: Some(0), ..Default::default() }, ..Default::default() };
-        assert_eq!(zero.resolve(None, u64::MAX).unwrap_err().field, "pursuers");
-        let stray = EvaluateInput { weights_id: Some(WeightsId(1)), ..Default::default() };
-        assert_eq!(stray.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
-    }
-
-    #[test]
-    fn resolved_params_are_stored_flat_with_every_field() {
-        let key_set = |v: &Value| v.as_object().unwrap().keys().cloned().collect::<std::collections::BTreeSet<_>>();
-        let train = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
-        let expected: std::collections::BTreeSet<String> = GAME_FIELDS
-            .iter()
-            .chain(TRAIN_FIELDS.iter())
-            .filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
-            .map(|f| f.to_string())
-            .collect();
-        assert_eq!(key_set(&train), expected);
-        // A network's run names every learner field but those it leaves unset.
-        let learner = LearnerInput {
-            q: Some(QFamily::Mlp),
-            optimizer: Some(Optimizer::Adam),
-            target_sync: Some(100),
-            replay: Some(Replay { capacity: 1000, batch: 8 }),
-            loss: Some(Loss::Huber),
-            reward_clip: Some(1.0),
-            input_scaling: Some(InputScaling::Standardize),
-            pursuers_in_env: Some(true),
-            ..Default::default()
-        };
-        let mlp = TrainInput { learner, ..Default::default() };
-        let resolved = mlp.resolve(u64::MAX).unwrap();
-        let json = serde_json::to_value(&resolved).unwrap();
-        for field in LEARNER_FIELDS.iter() {
-            assert!(json.get(field).is_some(), "{field} missing from {json}");
-        }
-        assert_eq!(json["hidden"], serde_json::json!([32, 32]));
-        assert_eq!(json["replay"], serde_json::json!({"capacity": 1000, "batch": 8}));
-        assert_eq!(serde_json::from_value::<TrainParams>(json).unwrap(), resolved);
-        let evaluation = serde_json::to_value(EvaluateInput::default().resolve(None, u64::MAX).unwrap()).unwrap();
-        let expected: std::collections::BTreeSet<String> = GAME_FIELDS
-            .iter()
-            .chain(["methods", "weights_id", "episodes", "seed", "pursuit"].iter())
-            .filter(|f| **f != "pursuer_speeds")
-            .map(|f| f.to_string())
-            .collect();
-        assert_eq!(key_set(&evaluation), expected);
-        assert_eq!(evaluation["weights_id"], Value::Null);
-        let back: EvaluateParams = serde_json::from_value(evaluation).unwrap();
-        assert_eq!(back, EvaluateInput::default().resolve(None, u64::MAX).unwrap());
-        // A stored training without max_episodes is not a resolved one.
-        let mut partial = train.clone();
-        partial.as_object_mut().unwrap().remove("max_episodes");
-        assert!(serde_json::from_value::<TrainParams>(partial).unwrap_err().to_string().contains("max_episodes"));
-    }
-
-    #[test]
-    fn field_lists_are_the_structs_fields() {
-        assert_eq!(GAME_FIELDS.len(), 10);
-        // The game input takes exactly the fields of the game spec it fills.
-        assert_eq!(*GAME_FIELDS, serde_fields::<GameSpec>());
-        assert!(TRAIN_FIELDS.contains(&"alpha_decay") && !TRAIN_FIELDS.contains(&"game"));
-        assert!(LEARNER_FIELDS.iter().all(|f| TRAIN_FIELDS.contains(f)) && !TRAIN_FIELDS.contains(&"learner"));
-        assert_eq!(LEARNER_FIELDS.len(), 10);
-        assert!(EVALUATE_FIELDS.contains(&"initial_conditions") && !EVALUATE_FIELDS.contains(&"game"));
-        // A training job's resolved params name every input field, game fields flat.
-        let resolved = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
-        for field in GAME_FIELDS
-            .iter()
-            .chain(TRAIN_FIELDS.iter())
-            .filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
-        {
-            assert!(resolved.get(field).is_some(), "{field} missing from {resolved}");
-        }
-    }
-}
+#[path = "params_tests.rs"]
+mod tests;
