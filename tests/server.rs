@@ -208,6 +208,8 @@ async fn bad_input_is_rejected_with_the_field_named() {
         (json!({"kind": "evaluate", "params": {"methods": ["m1"], "weights_id": 99}}), "weights_id"),
         (json!({"kind": "evaluate", "params": {"methods": ["m9"]}}), "methods"),
         (json!({"kind": "evaluate", "params": {"methods": []}}), "methods"),
+        // Until policies are uploaded, method policy has no evader to play.
+        (json!({"kind": "evaluate", "params": {"methods": ["m2", "policy"]}}), "methods"),
         (json!({"kind": "evaluate", "params": {"dt": 0}}), "dt"),
         (json!({"kind": "evaluate", "params": {"pursuit": "swarm"}}), "pursuit"),
         (json!({"kind": "evaluate", "params": {"gamma": 0.5}}), "gamma"),

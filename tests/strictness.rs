@@ -74,12 +74,20 @@ async fn what_the_spec_refuses_the_server_refuses_and_the_other_way_round() {
     assert_eq!(r.status().as_u16(), 200);
     assert!(r.text().await.unwrap().contains("No runs named"));
 
-    // A study page's `significant` takes what the spec lists, nothing else.
+    // A study page's `significant` takes what the spec lists, nothing else; its pictures and
+    // tests are of the game's own outcomes, so `invalid` is refused there.
     let study = json!({"episodes": 20, "methods": ["seek", "m2"], "vary": {"pursuers": [1, 2]}});
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "study", "params": study})).await;
     let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
     let page = format!("/ui/studies/{}", job["result"]["study_id"]);
-    for (query, status) in [("?significant=1", 200), ("?significant=on", 200), ("?significant=AAA", 422)] {
+    for (query, status) in [
+        ("?significant=1", 200),
+        ("?significant=on", 200),
+        ("?significant=AAA", 422),
+        ("?outcome=timeout&test_outcome=reached", 200),
+        ("?outcome=invalid", 422),
+        ("?test_outcome=invalid", 422),
+    ] {
         let r = c.get(s.url(&format!("{page}{query}"))).send().await.unwrap();
         assert_eq!(r.status().as_u16(), status, "{query}");
     }
