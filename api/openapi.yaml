@@ -1022,8 +1022,8 @@ components:
         weights_ids: { type: array, items: { type: integer }, description: Stored weights to use instead of training }
     MethodLabel:
       type: string
-      pattern: "^(m1|m2|m3|seek|policy|m1:[A-Za-z0-9_.-]{1,40})$"
-      description: "A method in a study's results: m1:NAME is the M-1 of learner NAME"
+      pattern: "^(m1|m2|m3|seek|policy|m1:[A-Za-z0-9_.-]{1,40}|policy:[A-Za-z0-9_.-]{1,40})$"
+      description: "A method in a study's results: m1:NAME is the M-1 of learner NAME, policy:NAME the ONNX evader NAME"
     Job:
       type: object
       required: [id, name, kind, status, progress, params, error, created_at, started_at, finished_at, result]

@@ -1,4 +1,5 @@
-//! How results name a method's column: a method, or the M-1 of a named learner (`m1:NAME`).
+//! How results name a method's column: a method, the M-1 of a named learner (`m1:NAME`), or
+//! a named ONNX evader (`policy:NAME`).
 //! Parsed once from the text a study stores; read for colours, markers and labels alike.
 
 use super::{Marker, Method};
@@ -7,11 +8,18 @@ use super::{Marker, Method};
 const LEARNER_COLOURS: [[u8; 3]; 6] =
     [[118, 42, 131], [230, 97, 1], [1, 133, 113], [140, 81, 10], [197, 27, 125], [90, 174, 97]];
 
-/// A method label: `m2` (a method) or `m1:NAME` (the M-1 of learner NAME).
+/// Colours of named ONNX evaders (`policy:NAME`), chosen by their name; none is a method's or
+/// a learner's.
+const POLICY_COLOURS: [[u8; 3]; 6] =
+    [[0, 109, 44], [166, 54, 3], [84, 39, 143], [0, 90, 120], [153, 52, 4], [206, 18, 86]];
+
+/// A method label: `m2` (a method), `m1:NAME` (the M-1 of learner NAME) or `policy:NAME` (the
+/// ONNX evader NAME).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum MethodLabel {
     Method(Method),
     Learner(String),
+    Policy(String),
 }
 
 impl MethodLabel {
@@ -23,13 +31,15 @@ impl MethodLabel {
         }
     }
 
-    /// Read a label in either spelling: `m1`, `M-1`, `m1:NAME`, `M-1:NAME`, `m2`, ...; None
-    /// for anything else.
+    /// Read a label in either spelling: `m1`, `M-1`, `m1:NAME`, `M-1:NAME`, `m2`, ...,
+    /// `policy:NAME`, `Policy:NAME`; None for anything else.
     pub fn parse(label: &str) -> Option<Self> {
         match label.split_once(':') {
-            Some((method, name)) => {
-                (method.parse::<Method>().ok()? == Method::M1).then(|| MethodLabel::Learner(name.to_string()))
-            }
+            Some((method, name)) => match method.parse::<Method>().ok()? {
+                Method::M1 => Some(MethodLabel::Learner(name.to_string())),
+                Method::Policy => Some(MethodLabel::Policy(name.to_string())),
+                _ => None,
+            },
             None => label.parse().ok().map(MethodLabel::Method),
         }
     }
@@ -39,6 +49,7 @@ impl MethodLabel {
         match self {
             MethodLabel::Method(m) => *m,
             MethodLabel::Learner(_) => Method::M1,
+            MethodLabel::Policy(_) => Method::Policy,
         }
     }
 
@@ -47,6 +58,7 @@ impl MethodLabel {
         match self {
             MethodLabel::Method(m) => m.label().to_string(),
             MethodLabel::Learner(name) => format!("{}:{name}", Method::M1.label()),
+            MethodLabel::Policy(name) => format!("{}:{name}", Method::Policy.label()),
         }
     }
 
@@ -56,21 +68,27 @@ impl MethodLabel {
         match self {
             MethodLabel::Method(m) => m.info().colour,
             MethodLabel::Learner(name) => learner_colour(name),
+            MethodLabel::Policy(name) => POLICY_COLOURS[name_hash(name, POLICY_COLOURS.len())],
         }
     }
 
     pub fn marker(&self) -> Marker {
         match self {
             MethodLabel::Method(m) => m.info().marker,
-            MethodLabel::Learner(_) => Marker::Cross,
+            MethodLabel::Learner(_) | MethodLabel::Policy(_) => Marker::Cross,
         }
     }
 }
 
 /// The colour of a learner (or of any text that names no method), from its name.
 pub fn learner_colour(name: &str) -> [u8; 3] {
+    LEARNER_COLOURS[name_hash(name, LEARNER_COLOURS.len())]
+}
+
+/// FNV-1a of `name`, reduced to `0..n`: the same name gets the same colour in every study.
+fn name_hash(name: &str, n: usize) -> usize {
     let hash = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
-    LEARNER_COLOURS[(hash % LEARNER_COLOURS.len() as u64) as usize]
+    (hash % n as u64) as usize
 }
 
 impl std::fmt::Display for MethodLabel {
@@ -79,6 +97,7 @@ impl std::fmt::Display for MethodLabel {
         match self {
             MethodLabel::Method(m) => f.write_str(m.as_str()),
             MethodLabel::Learner(name) => write!(f, "{}:{name}", Method::M1.as_str()),
+            MethodLabel::Policy(name) => write!(f, "{}:{name}", Method::Policy.as_str()),
         }
     }
 }
@@ -104,6 +123,26 @@ mod tests {
         assert_eq!(learner.marker(), Marker::Cross);
         for m in Method::ALL {
             assert!(!LEARNER_COLOURS.contains(&m.info().colour), "{m} shares a learner's colour");
+            assert!(!POLICY_COLOURS.contains(&m.info().colour), "{m} shares a policy's colour");
         }
+    }
+
+    #[test]
+    fn policies_have_labels_and_colours_of_their_own() {
+        for text in ["policy:ppo-7", "Policy:ppo-7"] {
+            assert_eq!(MethodLabel::parse(text), Some(MethodLabel::Policy("ppo-7".into())));
+        }
+        let policy = MethodLabel::Policy("ppo-7".into());
+        assert_eq!(
+            (policy.to_string(), policy.display(), policy.method(), policy.marker()),
+            ("policy:ppo-7".into(), "Policy:ppo-7".into(), Method::Policy, Marker::Cross)
+        );
+        assert_eq!(MethodLabel::parse("policy"), Some(MethodLabel::Method(Method::Policy)));
+        assert!(POLICY_COLOURS.iter().all(|c| !LEARNER_COLOURS.contains(c)), "policies and learners apart");
+        // The same name, the same colour; the palette is used beyond one colour.
+        assert_eq!(policy.colour(), MethodLabel::Policy("ppo-7".into()).colour());
+        let colours: std::collections::BTreeSet<[u8; 3]> =
+            (0..40).map(|i| MethodLabel::Policy(format!("p{i}")).colour()).collect();
+        assert!(colours.len() > 3 && colours.iter().all(|c| POLICY_COLOURS.contains(c)), "{colours:?}");
     }
 }
