@@ -107,7 +107,8 @@ impl Evaluator {
             ));
         }
         for &method in &methods {
-            if method.is_built_in() {
+            // Method policy's own row refuses to play without an evader.
+            if method.is_built_in() || external.is_none() {
                 method.policy(spec.weights.as_ref())?;
             }
         }
@@ -118,7 +119,6 @@ impl Evaluator {
                     format!("the policy plays games of {} pursuers, not {}", e.pursuers(), game.pursuers()),
                 ))
             }
-            (None, true) => return Err(Method::Policy.policy(None).err().expect("method policy needs an evader")),
             (Some(_), false) => {
                 return Err(ParamError::new("methods", "a policy is given but method policy is not among the methods"))
             }

@@ -4,11 +4,11 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use pegq::engine::policy::onnx::Decode;
 use pegq::engine::training::{train, TrainingSpec};
 use pegq::lab::bench::{policy_timing, render, BenchSpec};
-use pegq::lab::files::{read_policy, read_weights};
+use pegq::lab::files::read_weights;
 
+use super::policy_args::PolicyArgs;
 use super::{print_json, writable, write_file, Failure};
 
 #[derive(Args)]
@@ -30,15 +30,9 @@ pub struct BenchArgs {
     /// 0 skips the comparison.
     #[arg(long, default_value_t = 2000)]
     learner_episodes: u64,
-    /// An ONNX evader (see docs/policies.md) to time beside M-2 at its number of pursuers.
-    #[arg(long)]
-    policy: Option<PathBuf>,
-    /// How the policy's output becomes the evader's input.
-    #[arg(long, default_value = "argmax", requires = "policy")]
-    decode: Decode,
-    /// The policy's number of pursuers, where its input size is symbolic.
-    #[arg(long, requires = "policy")]
-    policy_pursuers: Option<usize>,
+    /// --policy: an ONNX evader to time beside M-2 at its number of pursuers.
+    #[command(flatten)]
+    policy: PolicyArgs,
     /// Print the results as JSON.
     #[arg(long)]
     json: bool,
@@ -63,12 +57,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         writable(path, "--svg")?;
     }
     // Read before the long run, so that a bad model fails at once.
-    let policy = match &args.policy {
-        Some(path) => Some((path, read_policy(path, args.decode, args.policy_pursuers)?)),
-        None => None,
-    };
+    let policy = args.policy.read(None)?;
     let mut report = pegq::lab::bench::run(&spec)?;
-    if let Some((path, model)) = policy {
+    if let (Some(model), Some(path)) = (policy, &args.policy.policy) {
         report.policies.push(policy_timing(&path.display().to_string(), &model, spec.decisions, spec.seed)?);
     }
     if let Some(path) = &args.svg {

@@ -14,14 +14,14 @@ use pegq::domain::params::{EvaluateInput, GameInput};
 use pegq::engine::episode::InitialConditions;
 use pegq::engine::evaluation::{EpisodeRecord, Evaluator};
 use pegq::engine::params::GameSpec;
-use pegq::engine::policy::onnx::Decode;
 use pegq::engine::policy::{ExternalEvader, Method};
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::jobs::Threads;
 use pegq::lab::experiments::Scenario;
-use pegq::lab::files::{read_initial_conditions, read_policy, read_weights, write_json};
+use pegq::lab::files::{read_initial_conditions, read_weights, write_json};
 use pegq::lab::report;
 
+use super::policy_args::PolicyArgs;
 use super::{print_json, thread_pool, writable, write_file, Failure, Progress};
 
 #[derive(Args)]
@@ -44,16 +44,9 @@ pub struct EvalArgs {
     /// M-1's weights: a file written by `pegq train --out`.
     #[arg(long)]
     weights: Option<PathBuf>,
-    /// An ONNX evader (the contract: docs/policies.md), played as method policy beside
-    /// --methods on the same games.
-    #[arg(long)]
-    policy: Option<PathBuf>,
-    /// How the policy's output becomes the evader's input: argmax, sample or heading.
-    #[arg(long, default_value = "argmax", requires = "policy")]
-    decode: Decode,
-    /// The policy's number of pursuers, where its input size is symbolic [the game's].
-    #[arg(long, requires = "policy")]
-    policy_pursuers: Option<usize>,
+    /// --policy: an ONNX evader, played as method policy beside --methods on the same games.
+    #[command(flatten)]
+    policy: PolicyArgs,
     /// Play every episode from a named configuration of the paper (fig3).
     #[arg(long, conflicts_with = "initial_conditions")]
     scenario: Option<Scenario>,
@@ -92,13 +85,12 @@ fn external_evader(
     args: &EvalArgs,
     initial_conditions: Option<&InitialConditions>,
 ) -> Result<Option<Arc<dyn ExternalEvader>>, Failure> {
-    let Some(path) = &args.policy else { return Ok(None) };
     let pursuers = args
-        .policy_pursuers
-        .or(args.game.pursuers)
+        .game
+        .pursuers
         .or(initial_conditions.map(|i| i.pursuers.len()))
         .unwrap_or(GameSpec::paper_table1().pursuers);
-    Ok(Some(Arc::new(read_policy(path, args.decode, Some(pursuers))?)))
+    Ok(args.policy.read(Some(pursuers))?.map(|model| Arc::new(model) as Arc<dyn ExternalEvader>))
 }
 
 /// The positions of --scenario or --initial-conditions, checked against --pursuers.

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod eval;
 pub mod healthcheck;
+mod policy_args;
 mod progress;
 pub mod reproduce;
 mod runner;

@@ -286,6 +286,10 @@ impl Store {
         from: u64,
         to: u64,
     ) -> Result<Vec<Vec<EpisodeRecord>>, StoreError> {
+        let mut pages: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); evaluation_ids.len()];
+        if evaluation_ids.is_empty() {
+            return Ok(pages);
+        }
         let mut q = Sql::new(
             "SELECT evaluation_id, idx, method, outcome, stages, final_time, decision_ns FROM episodes WHERE idx >= ",
         );
@@ -297,10 +301,6 @@ impl Store {
             q.bind(id.0);
         }
         q.push(") ORDER BY evaluation_id, idx, method");
-        let mut pages: Vec<Vec<EpisodeRecord>> = vec![Vec::new(); evaluation_ids.len()];
-        if evaluation_ids.is_empty() {
-            return Ok(pages);
-        }
         for row in self.db.run(&q).await? {
             let id = EvaluationId(row.get("evaluation_id")?);
             // A cell names an evaluation once; should it name one twice, both get its rows.

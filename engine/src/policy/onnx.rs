@@ -269,7 +269,8 @@ impl OnnxPolicy {
             Decode::Argmax => (1..out.len()).fold(0, |best, k| if out[k] > out[best] { k } else { best }),
             Decode::Sample => {
                 let top = out.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
-                let weights: Vec<f64> = out.iter().map(|&s| f64::from(s - top).exp()).collect();
+                // Four scores (the contract, checked when the model was read): no allocation.
+                let weights: [f64; 4] = std::array::from_fn(|k| f64::from(out[k] - top).exp());
                 sample_index(&weights, rng)
             }
         };
