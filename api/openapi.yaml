@@ -9,7 +9,8 @@ info:
 
     Every error is `{"error": {"code", "message", "field"}}`: 400 for malformed JSON, 401 for a
     missing or wrong token, 403 for the read token on a POST and for a write from another site,
-    404 for unknown ids and routes, 409 for cancelling a finished job, 413 for bodies over 1 MiB,
+    404 for unknown ids and routes, 409 for cancelling a finished job and for a policy name in
+    use, 413 for bodies over 1 MiB (a policy upload: over its model limit's base64),
     415 for an API write whose body is not `Content-Type: application/json`, 422 for invalid
     parameters (with `field` naming the parameter; input quoted back is cut to a short prefix;
     a query parameter that a route does not take, or one given twice, is invalid too),
@@ -172,6 +173,95 @@ paths:
               schema: { $ref: "#/components/schemas/JobEvent" }
         "401": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
+  /v1/policies:
+    post:
+      operationId: createPolicy
+      summary: Store an ONNX evader to play beside the methods
+      description: |
+        The body is JSON with the ONNX file base64-encoded (`model`), like every other write:
+        a page of another site cannot send `Content-Type: application/json` without a CORS
+        preflight (never granted), so the cross-site protections of all writes hold here
+        unchanged; a raw binary body would be one a form of another site can send.
+
+        The model is checked against the contract before it is stored (docs/policies.md): one
+        float32 input `[batch, 3N + 8]` (the observation of docs/python-env.md; N from its
+        input size, or from `pursuers` where that size is symbolic), one float32 output
+        `[batch, 4]` (scores over e1..e4: `decode` argmax or sample) or `[batch, 1]` (a heading
+        in radians: `decode` heading). It is run once on zeros and then timed. Anything else is
+        422 with `field` naming `model`, `pursuers`, `decode` or `name`: not ONNX, a wrong input
+        or output, an operator the runtime (tract) lacks, a symbolic size with no `pursuers`, or
+        a model over `--max-policy-bytes` (default 16 MiB; a body beyond that model's base64 is
+        413). Names label results (`policy:NAME`), so each names one model: a name in use is 409.
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/PolicyUpload" }
+            examples:
+              mlp: { value: { name: ppo-mlp, decode: argmax, model: "CAgSBHRlc3Q6..." } }
+      responses:
+        "201":
+          description: Stored; `Location` names it
+          headers: { Location: { schema: { type: string } } }
+          content: { application/json: { schema: { $ref: "#/components/schemas/Policy" } } }
+        "400": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "403": { $ref: "#/components/responses/Error" }
+        "409": { $ref: "#/components/responses/Error" }
+        "413": { $ref: "#/components/responses/Error" }
+        "415": { $ref: "#/components/responses/Error" }
+        "421": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
+    get:
+      operationId: listPolicies
+      summary: Stored ONNX evaders, newest first
+      description: Each with what its upload checked and measured; the model's bytes only at /v1/policies/{id}/model.onnx.
+      parameters: [{ $ref: "#/components/parameters/limit" }, { $ref: "#/components/parameters/idCursor" }]
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200":
+          description: A page of policies
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [policies, next_cursor]
+                properties:
+                  policies: { type: array, items: { $ref: "#/components/schemas/Policy" } }
+                  next_cursor: { type: [string, "null"] }
+  /v1/policies/{id}:
+    get:
+      operationId: getPolicy
+      summary: One stored ONNX evader
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+        "500": { $ref: "#/components/responses/Unreadable" }
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: The policy, content: { application/json: { schema: { $ref: "#/components/schemas/Policy" } } } }
+        "404": { $ref: "#/components/responses/Error" }
+  /v1/policies/{id}/model.onnx:
+    get:
+      operationId: getPolicyModel
+      summary: The ONNX file as uploaded (its sha256 is the policy's)
+      description: |
+        Sent with `Content-Disposition: attachment; filename="NAME.onnx"`. Each download holds
+        a place of `--max-downloads` until its last byte; one more gets 503 before its first.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+        "500": { $ref: "#/components/responses/Unreadable" }
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: The model, content: { application/octet-stream: { schema: { type: string, format: binary } } } }
+        "404": { $ref: "#/components/responses/Error" }
   /v1/weights:
     get:
       operationId: listWeights
@@ -957,10 +1047,31 @@ components:
           properties:
             methods: { type: array, items: { $ref: "#/components/schemas/Method" }, default: [m2, m3] }
             weights_id: { type: [integer, "null"], description: "Required when methods include m1 (and only then); null in the resolved params without m1" }
+            policies:
+              type: array
+              maxItems: 16
+              description: |
+                Stored ONNX evaders (ids of /v1/policies) to play beside `methods` on the same
+                games, each as `policy:NAME` (in an evaluation of its own of the same job: see
+                Evaluation.policy_id); each must play games of this evaluation's pursuers. The
+                resolved params list them as {id, name, game_cost}: `game_cost` is what one of
+                its games counts as in --max-job-work (1 + its decision time at upload over
+                2 µs). Method `policy` itself is not named in `methods`.
+              items:
+                oneOf:
+                  - { type: integer, minimum: 1 }
+                  - { $ref: "#/components/schemas/PlayedPolicy" }
             episodes: { type: integer, minimum: 1, default: 1000 }
             seed: { type: integer, minimum: 0, default: 0 }
             pursuit: { $ref: "#/components/schemas/Pursuit" }
             initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
+    PlayedPolicy:
+      type: object
+      required: [id, name, game_cost]
+      properties:
+        id: { type: integer }
+        name: { type: string }
+        game_cost: { type: integer, minimum: 1 }
     JobRequest:
       oneOf:
         - { $ref: "#/components/schemas/TrainJobRequest" }
@@ -1082,6 +1193,34 @@ components:
         parameters: { type: integer, minimum: 1, description: Every weight and bias }
         standardized_inputs: { type: boolean }
         pursuers_in_env: { type: boolean }
+    PolicyUpload:
+      type: object
+      required: [name, model]
+      additionalProperties: false
+      properties:
+        name: { type: string, pattern: "^[A-Za-z0-9_.-]{1,40}$", description: "Labels its results policy:NAME (the rule of a learner's name, since it names columns, legends and query values); unique" }
+        decode: { type: string, enum: [argmax, sample, heading], default: argmax, description: "argmax: the highest of four scores picks e1..e4; sample: a softmax over them, sampled from the game's action stream (deterministic); heading: one output, the heading in radians" }
+        pursuers: { type: integer, minimum: 1, maximum: 1000, description: "N of its games, where the model's input size is symbolic; must agree with a fixed one" }
+        model: { type: string, contentEncoding: base64, description: "The ONNX file, base64-encoded (standard alphabet, padded)" }
+    DeclaredDim:
+      description: A dimension as the model declares it, a size or a symbol
+      oneOf: [{ type: integer }, { type: string }]
+    Policy:
+      type: object
+      required: [id, name, decode, pursuers, input_shape, output_shape, parameters, decision_us, size_bytes, sha256, created_at, model_url]
+      properties:
+        id: { type: integer }
+        name: { type: string }
+        decode: { type: string, enum: [argmax, sample, heading] }
+        pursuers: { type: integer, description: "N of the games it plays (its input holds 3N + 8 numbers)" }
+        input_shape: { type: array, items: { $ref: "#/components/schemas/DeclaredDim" } }
+        output_shape: { type: array, items: { $ref: "#/components/schemas/DeclaredDim" } }
+        parameters: { type: integer, description: Numbers in its initializers (weights and biases) }
+        decision_us: { type: number, description: "Mean wall time of one decision at upload, in microseconds (200 decisions on varied observations)" }
+        size_bytes: { type: integer }
+        sha256: { type: string, pattern: "^[0-9a-f]{64}$" }
+        created_at: { type: string, format: date-time }
+        model_url: { type: string }
     Weights:
       type: object
       required: [id, job_id, model, params, converged, partial, episodes, last_delta_w, created_at]
@@ -1149,11 +1288,22 @@ components:
         status: { $ref: "#/components/schemas/JobStatus" }
         params: { $ref: "#/components/schemas/EvaluateParams" }
         weights_id: { type: [integer, "null"] }
-        methods: { type: object, additionalProperties: { $ref: "#/components/schemas/MethodStats" } }
+        methods:
+          type: object
+          additionalProperties: { $ref: "#/components/schemas/MethodStats" }
+          description: Statistics by method label; an evaluation job's policies beside its methods, as `policy:NAME`
         decision_time_us:
           type: object
           additionalProperties: { type: number }
-          description: Measured mean time of one decision (build the stage game and solve it) per method, microseconds per stage
+          description: Measured mean time of one decision (build the stage game and solve it) per method label, microseconds per stage
+        policy_id:
+          type: [integer, "null"]
+          description: "Set on the evaluation in which a policy of an evaluation job plays (as method `policy`), beside the job's own evaluation on the same games"
+        paired:
+          description: "An evaluation job's exact McNemar tests on its games, every pair of its methods and policies (Holm-adjusted over them); null until it completes and on other evaluations"
+          oneOf:
+            - { type: "null" }
+            - { type: array, items: { $ref: "#/components/schemas/PairedTest" } }
         partial: { type: boolean, description: "true while running (statistics of the episodes stored so far)" }
         target_dominated:
           oneOf:
@@ -1231,7 +1381,7 @@ components:
         train_seed: { type: integer, description: "The M-1 side's training seed (both sides', when two learners are compared)" }
         weights_id: { type: integer, description: "The M-1 side's weights (a's, when both sides are M-1)" }
         b_weights_id: { type: integer, description: "b's weights, when both sides are M-1" }
-        p_holm: { type: number, minimum: 0, maximum: 1, description: "p_value adjusted by Holm's step-down method over every paired test of the study (its finished cells, while it runs)" }
+        p_holm: { type: number, minimum: 0, maximum: 1, description: "p_value adjusted by Holm's step-down method over every paired test of the study (its finished cells, while it runs), or of the evaluation" }
     Study:
       type: object
       required: [id, job_id, name, status, spec, cells, created_at]

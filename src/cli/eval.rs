@@ -122,6 +122,7 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     let input = EvaluateInput {
         methods: Some(methods),
         weights_id: None,
+        policies: None,
         game: args.game.clone(),
         episodes: args.episodes,
         seed: Some(args.seed),

@@ -69,6 +69,10 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = pegq::server::DEFAULT_MAX_DOWNLOADS,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1024))]
     max_downloads: usize,
+    /// Largest ONNX model (bytes) a policy upload may hold; larger ones get 422.
+    #[arg(long, default_value_t = pegq::domain::policy::DEFAULT_MAX_POLICY_BYTES,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1 << 30))]
+    max_policy_bytes: usize,
 }
 
 fn at_least_one() -> clap::builder::RangedU64ValueParser<u64> {
@@ -118,6 +122,7 @@ pub fn run(args: ServeArgs) -> Result<(), Failure> {
             max_streams: args.max_streams,
             allowed_hosts: args.allowed_hosts,
             max_downloads: args.max_downloads,
+            max_policy_bytes: args.max_policy_bytes,
             ..ServerConfig::new(addr, database_url)
         };
         let server = Server::start(&config).await.map_err(Failure::runtime)?;

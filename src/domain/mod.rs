@@ -6,6 +6,7 @@ pub mod csv;
 pub mod game;
 pub mod json;
 pub mod params;
+pub mod policy;
 pub mod study;
 
 use std::fmt;
@@ -76,6 +77,11 @@ id_type!(
     /// A registered worker process's id.
     WorkerId,
     "worker"
+);
+id_type!(
+    /// An uploaded ONNX evader's id.
+    PolicyId,
+    "policy"
 );
 
 /// What a job computes.
@@ -158,7 +164,7 @@ impl JobSpec {
     pub fn progress_total(&self) -> u64 {
         match self {
             JobSpec::Train(p) => p.episodes,
-            JobSpec::Evaluate(p) => p.episodes,
+            JobSpec::Evaluate(p) => p.episodes.saturating_mul(p.evaluations()),
             JobSpec::Study(p) => p.progress_total(),
         }
     }
@@ -168,7 +174,7 @@ impl JobSpec {
     pub fn work(&self) -> u64 {
         match self {
             JobSpec::Train(p) => p.max_work(),
-            JobSpec::Evaluate(p) => p.episodes.saturating_mul(p.methods.len() as u64),
+            JobSpec::Evaluate(p) => p.work(),
             JobSpec::Study(p) => p.work(),
         }
     }
@@ -185,7 +191,8 @@ impl JobSpec {
                 format!(
                     "the job would play {work} games (episodes x methods over every cell and M-1 run, plus \
                      training episodes at their learner's cost: a network's episode counts as many games \
-                     as its size and batch make it), more than this server's --max-job-work of {max_work}"
+                     as its size and batch make it, and an ONNX policy's game as many as its decision \
+                     time makes it), more than this server's --max-job-work of {max_work}"
                 ),
             ));
         }

@@ -11,7 +11,8 @@ use serde_json::{Map, Value};
 use super::game::flat_game;
 pub use super::game::{split_game_fields, GameInput, GAME_FIELDS};
 use super::json::{from_json, reject_unknown_keys, serde_fields};
-use super::WeightsId;
+use super::policy::{PlayedPolicy, MAX_EVALUATION_POLICIES};
+use super::{PolicyId, WeightsId};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
 use crate::engine::params::{GameSpec, ParamError};
@@ -265,6 +266,8 @@ impl TrainParams {
 pub struct EvaluateInput {
     pub methods: Option<Vec<Method>>,
     pub weights_id: Option<WeightsId>,
+    /// Stored ONNX evaders to play beside `methods`, each as `policy:NAME`.
+    pub policies: Option<Vec<PolicyId>>,
     /// The game fields, deserialized separately (see [`split_game_fields`]).
     #[serde(skip)]
     pub game: GameInput,
@@ -301,6 +304,9 @@ impl EvaluateInput {
 #[derive(Clone, Debug)]
 pub struct EvaluateParams {
     pub weights_id: Option<WeightsId>,
+    /// The stored ONNX evaders it plays beside its methods (each in an evaluation of its own
+    /// on the same games); the one it plays as method `policy`, for such an evaluation.
+    pub policies: Vec<PlayedPolicy>,
     spec: EvaluationSpec,
     /// The evaluator, made once: at resolution, or on first use of params read back (a
     /// listing reads many and plays none).
@@ -309,7 +315,7 @@ pub struct EvaluateParams {
 
 impl PartialEq for EvaluateParams {
     fn eq(&self, other: &Self) -> bool {
-        (self.weights_id, &self.spec) == (other.weights_id, &other.spec)
+        (self.weights_id, &self.policies, &self.spec) == (other.weights_id, &other.policies, &other.spec)
     }
 }
 
@@ -324,6 +330,10 @@ impl Serialize for EvaluateParams {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         let mut object = flat_game::flatten(&self.spec).map_err(serde::ser::Error::custom)?;
         object.insert("weights_id".into(), serde_json::to_value(self.weights_id).map_err(serde::ser::Error::custom)?);
+        if !self.policies.is_empty() {
+            let policies = serde_json::to_value(&self.policies).map_err(serde::ser::Error::custom)?;
+            object.insert("policies".into(), policies);
+        }
         object.serialize(serializer)
     }
 }
@@ -335,8 +345,12 @@ impl<'de> Deserialize<'de> for EvaluateParams {
             None | Some(Value::Null) => None,
             Some(id) => Some(serde_json::from_value(id).map_err(serde::de::Error::custom)?),
         };
+        let policies = match object.remove("policies") {
+            None | Some(Value::Null) => Vec::new(),
+            Some(list) => serde_json::from_value(list).map_err(serde::de::Error::custom)?,
+        };
         let spec = flat_game::nest(object).map_err(serde::de::Error::custom)?;
-        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::new() })
+        Ok(EvaluateParams { weights_id, policies, spec, evaluator: OnceLock::new() })
     }
 }
 
@@ -355,6 +369,12 @@ impl EvaluateInput {
         episode_cap: u64,
     ) -> Result<EvaluateParams, ParamError> {
         let methods = self.methods();
+        if external.is_none() && methods.contains(&Method::Policy) {
+            return Err(ParamError::new(
+                "methods",
+                "method policy is what an ONNX evader plays: name stored ones in policies (ids of /v1/policies)",
+            ));
+        }
         let needs_weights = methods.iter().any(|m| m.needs_weights());
         if needs_weights && self.weights_id.is_none() && weights.is_none() {
             return Err(ParamError::new("weights_id", "required when methods include m1"));
@@ -386,7 +406,7 @@ impl EvaluateInput {
         let spec =
             EvaluationSpec { methods: evaluator.methods().to_vec(), game: evaluator.game().spec().clone(), ..spec };
         let weights_id = if needs_weights { self.weights_id } else { None };
-        Ok(EvaluateParams { weights_id, spec, evaluator: OnceLock::from(Box::new(evaluator)) })
+        Ok(EvaluateParams { weights_id, policies: Vec::new(), spec, evaluator: OnceLock::from(Box::new(evaluator)) })
     }
 }
 
@@ -394,6 +414,51 @@ impl EvaluateParams {
     /// The engine's spec of the evaluation.
     pub fn spec(&self) -> &EvaluationSpec {
         &self.spec
+    }
+
+    /// Play `policies` (stored ONNX evaders, each with the pursuers of its games) beside the
+    /// methods: each must play this evaluation's game, once.
+    pub fn play_policies(&mut self, policies: Vec<(PlayedPolicy, usize)>) -> Result<(), ParamError> {
+        if policies.len() > MAX_EVALUATION_POLICIES {
+            return Err(ParamError::new("policies", format!("at most {MAX_EVALUATION_POLICIES} per evaluation")));
+        }
+        let pursuers = self.spec.game.pursuers;
+        for (i, (policy, plays)) in policies.iter().enumerate() {
+            if policies[..i].iter().any(|(p, _)| p.id == policy.id) {
+                return Err(ParamError::new("policies", format!("policy {} is listed more than once", policy.id)));
+            }
+            if *plays != pursuers {
+                return Err(ParamError::new(
+                    "policies",
+                    format!(
+                        "policy {} ({}) plays games of {plays} pursuers; this evaluation's have {pursuers}",
+                        policy.id, policy.name
+                    ),
+                ));
+            }
+        }
+        self.policies = policies.into_iter().map(|(p, _)| p).collect();
+        Ok(())
+    }
+
+    /// The evaluation in which its `index`-th policy plays, as method `policy`, on the same
+    /// games (its evaluator needs the model: see `Evaluator::with_external`).
+    pub fn of_policy(&self, index: usize) -> EvaluateParams {
+        let spec = EvaluationSpec { methods: vec![Method::Policy], weights: None, ..self.spec.clone() };
+        let policies = self.policies.get(index).cloned().into_iter().collect();
+        EvaluateParams { weights_id: None, policies, spec, evaluator: OnceLock::new() }
+    }
+
+    /// Games its work counts: every method's, and every policy's at its cost.
+    pub fn work(&self) -> u64 {
+        let per_episode =
+            self.policies.iter().fold(self.spec.methods.len() as u64, |w, p| w.saturating_add(p.game_cost));
+        self.spec.episodes.saturating_mul(per_episode)
+    }
+
+    /// The evaluations it stores (itself and one per policy).
+    pub fn evaluations(&self) -> u64 {
+        1 + self.policies.len() as u64
     }
 
     /// What plays the evaluation: its game built and its policies checked, once.

@@ -12,6 +12,7 @@
 
 pub mod config;
 mod evaluate;
+mod evaluation_cell;
 mod memory;
 mod pipeline;
 mod records;
@@ -29,6 +30,7 @@ use tokio::sync::{watch, Notify, Semaphore};
 
 pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads, DEFAULT_MAX_REPLAY_MIB, MIB};
 
+use crate::domain::policy::PlayedPolicy;
 use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
 use crate::engine::params::ParamError;
 use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, Submitted, WorkerInfo};
@@ -247,7 +249,18 @@ impl JobRunner {
                     }
                     _ => None,
                 };
-                JobSpec::Evaluate(input.resolve(weights, cap)?)
+                let mut params = input.resolve(weights, cap)?;
+                let mut policies = Vec::new();
+                for &id in input.policies.iter().flatten() {
+                    let record = store
+                        .policy(id)
+                        .await?
+                        .ok_or_else(|| ParamError::new("policies", format!("no policy with id {id}")))?;
+                    let cost = crate::domain::policy::game_cost(record.summary.decision_us);
+                    policies.push((PlayedPolicy { id, name: record.name, game_cost: cost }, record.pursuers));
+                }
+                params.play_policies(policies)?;
+                JobSpec::Evaluate(params)
             }
             JobInput::Study(input) => {
                 let (mut stored, mut speeds) = (Vec::new(), Vec::new());

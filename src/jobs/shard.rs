@@ -69,14 +69,9 @@ async fn compute_unit(
 ) -> Result<bool, JobError> {
     match (&job.spec, unit.part) {
         (JobSpec::Evaluate(params), UnitPart::Episodes) => {
-            let evaluation = inner
-                .store
-                .evaluation_of_job(job.id)
-                .await?
-                .ok_or_else(|| JobError::Params("the job has no evaluation row".into()))?;
-            let cell = CellRunner::of_evaluators(vec![params.evaluator().map_err(params_error)?.clone()], &[])
-                .map_err(params_error)?;
-            store_shard(inner, handles, cell, &[evaluation.id], unit, lease, counter).await
+            let (cell, evaluations) = super::evaluation_cell::evaluation_cell(&inner.store, job.id, params).await?;
+            let ids: Vec<_> = evaluations.iter().map(|e| e.id).collect();
+            store_shard(inner, handles, cell, &ids, unit, lease, counter).await
         }
         (JobSpec::Study(study), UnitPart::Training(run)) => {
             let Some(M1Run::Trained { params, .. }) = study.m1_runs.get(run) else {

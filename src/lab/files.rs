@@ -34,7 +34,7 @@ pub fn read_weights(path: &Path) -> Result<QModel, FileError> {
 }
 
 /// Largest ONNX policy file the command line reads (the server's default limit too).
-pub const MAX_POLICY_FILE_BYTES: u64 = 16 << 20;
+pub const MAX_POLICY_FILE_BYTES: u64 = crate::domain::policy::DEFAULT_MAX_POLICY_BYTES as u64;
 
 /// Read and check an ONNX evader (the contract of docs/policies.md).
 pub fn read_policy(path: &Path, decode: Decode, pursuers: Option<usize>) -> Result<OnnxModel, FileError> {

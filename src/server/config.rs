@@ -32,6 +32,9 @@ pub struct ServerConfig {
     pub allowed_hosts: super::hosts::AllowedHosts,
     /// CSV downloads streaming at once; beyond, 503 before the first byte.
     pub max_downloads: usize,
+    /// Largest ONNX model a policy upload may hold; a larger one gets 422 (413 for a body
+    /// beyond its base64).
+    pub max_policy_bytes: usize,
 }
 
 /// Default of [`ServerConfig::max_downloads`]: each reads the database a chunk at a time, and
@@ -52,6 +55,7 @@ impl ServerConfig {
             max_streams: DEFAULT_MAX_STREAMS,
             allowed_hosts: Default::default(),
             max_downloads: DEFAULT_MAX_DOWNLOADS,
+            max_policy_bytes: crate::domain::policy::DEFAULT_MAX_POLICY_BYTES,
         }
     }
 }

@@ -63,6 +63,8 @@ pub struct SharedState {
     /// A place for each CSV download streaming at once (`--max-downloads`).
     downloads: Arc<tokio::sync::Semaphore>,
     max_downloads: usize,
+    /// Largest ONNX model an upload may hold (`--max-policy-bytes`).
+    max_policy_bytes: usize,
 }
 
 /// Every route, written once: the macro makes both the router and [`ROUTES`], the list the
@@ -85,6 +87,10 @@ routes! {
     post "/v1/jobs/{id}/cancel" => handlers::cancel_job,
     get "/v1/jobs/{id}/events" => handlers::job_events,
     get "/v1/events" => handlers::all_events,
+    post "/v1/policies" => handlers::create_policy,
+    get "/v1/policies" => handlers::list_policies,
+    get "/v1/policies/{id}" => handlers::get_policy,
+    get "/v1/policies/{id}/model.onnx" => handlers::policy_model,
     get "/v1/weights" => handlers::list_weights,
     get "/v1/weights/{id}" => handlers::get_weights,
     get "/v1/weights/{id}/log" => handlers::weights_log,

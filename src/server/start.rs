@@ -71,6 +71,7 @@ impl Server {
             bound: addr,
             downloads: Arc::new(tokio::sync::Semaphore::new(config.max_downloads)),
             max_downloads: config.max_downloads,
+            max_policy_bytes: config.max_policy_bytes,
         }));
         Ok(Server { addr, router: router(state), listener, runner, stopping })
     }

@@ -87,6 +87,7 @@ macro_rules! bind_all {
                 Arg::Text(v) => q.bind(v),
                 Arg::Bool(v) => q.bind(v),
                 Arg::Json(v) => q.bind(v.map(Json)),
+                Arg::Bytes(v) => q.bind(v),
             };
         }
         q

@@ -7,7 +7,7 @@ use super::db::{args, position, Arg, Db, DbRow, Dialect, Sql, Tx};
 use super::writes::{count_episodes, insert_episodes, leased, mark_succeeded, raise_progress, set_progress, Lease};
 use super::{Store, StoreError};
 use crate::domain::params::EvaluateParams;
-use crate::domain::{EvaluationId, JobId, JobStatus, StudyId, WeightsId};
+use crate::domain::{EvaluationId, JobId, JobStatus, PolicyId, StudyId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::EpisodeRecord;
 use crate::engine::policy::Method;
@@ -26,6 +26,10 @@ pub struct EvaluationRecord {
     pub study_id: Option<StudyId>,
     pub cell: Option<usize>,
     pub m1_run: Option<usize>,
+    /// For the evaluation of a policy beside an evaluation job's methods: the policy.
+    pub policy_id: Option<PolicyId>,
+    /// An evaluation job's paired tests over its methods and policies, set with `stats`.
+    pub paired: Option<Value>,
     pub stats: Option<Value>,
     /// Mean decision time per stage by method (JSON), set with `stats`.
     pub decision_time: Option<Value>,
@@ -40,15 +44,15 @@ impl EvaluationRecord {
     }
 }
 
-fn evaluation_columns(d: &Dialect) -> String {
+pub(super) fn evaluation_columns(d: &Dialect) -> String {
     format!(
-        "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.study_id, e.cell, e.m1_run, e.stats, \
-         e.decision_time, e.target_dominated, {}",
+        "e.id, e.job_id, j.status, e.params, e.methods, e.weights_id, e.study_id, e.cell, e.m1_run, e.policy_id, \
+         e.paired, e.stats, e.decision_time, e.target_dominated, {}",
         (d.timestamp_text)("e.created_at")
     )
 }
 
-fn evaluation_from_row(row: &DbRow) -> Result<EvaluationRecord, StoreError> {
+pub(super) fn evaluation_from_row(row: &DbRow) -> Result<EvaluationRecord, StoreError> {
     let id = EvaluationId(row.get("id")?);
     let target_dominated = row.json_opt("target_dominated")?.map(serde_json::from_value).transpose()?;
     let index =
@@ -63,6 +67,8 @@ fn evaluation_from_row(row: &DbRow) -> Result<EvaluationRecord, StoreError> {
         study_id: row.get::<Option<i64>>("study_id")?.map(StudyId),
         cell: index("cell")?,
         m1_run: index("m1_run")?,
+        policy_id: row.get::<Option<i64>>("policy_id")?.map(PolicyId),
+        paired: row.json_opt("paired")?,
         stats: row.json_opt("stats")?,
         decision_time: row.json_opt("decision_time")?,
         target_dominated,
@@ -95,10 +101,11 @@ pub(super) async fn insert_evaluation(
     job_id: JobId,
     params: &EvaluateParams,
     slot: Option<CellSlot>,
+    policy: Option<PolicyId>,
 ) -> Result<EvaluationId, StoreError> {
     let sql = format!(
-        "INSERT INTO evaluations (job_id, study_id, cell, m1_run, params, methods, pursuers, evader_speed, weights_id, created_at) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, {}) RETURNING id",
+        "INSERT INTO evaluations (job_id, study_id, cell, m1_run, params, methods, pursuers, evader_speed, weights_id, \
+         policy_id, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, {}) RETURNING id",
         db.dialect().now
     );
     let args = vec![
@@ -111,6 +118,7 @@ pub(super) async fn insert_evaluation(
         (params.game.pursuers as i64).into(),
         params.game.evader_speed.into(),
         params.weights_id.map(|w| w.0).into(),
+        policy.map(|p| p.0).into(),
     ];
     Ok(EvaluationId(tx.fetch_one(&sql, args).await?.get("id")?))
 }
@@ -178,7 +186,7 @@ impl Store {
                 Some(row) => EvaluationId(row.get("id")?),
                 None => {
                     let slot = CellSlot { study_id, cell, m1_run: *m1_run };
-                    insert_evaluation(&mut tx, &self.db, job_id, params, Some(slot)).await?
+                    insert_evaluation(&mut tx, &self.db, job_id, params, Some(slot), None).await?
                 }
             };
             ids.push(id);
@@ -344,16 +352,24 @@ impl Store {
     }
 
     /// Store an evaluation job's final statistics and mark the job succeeded, atomically.
+    /// Store the final statistics of an evaluation job's evaluations (its own first, then its
+    /// policies', as `(id, stats, decision time)`) and its paired tests, and mark it succeeded,
+    /// atomically.
     pub async fn complete_evaluation(
         &self,
         lease: &Lease,
-        evaluation_id: EvaluationId,
-        stats: &Value,
-        decision_time: &Value,
+        results: &[(EvaluationId, Value, Value)],
+        paired: &Value,
         done: u64,
     ) -> Result<(), StoreError> {
         let mut tx = leased(&self.db, lease).await?;
-        set_results(&mut tx, evaluation_id, stats, decision_time).await?;
+        for (id, stats, decision_time) in results {
+            set_results(&mut tx, *id, stats, decision_time).await?;
+        }
+        if let Some((own, _, _)) = results.first() {
+            tx.execute("UPDATE evaluations SET paired = $1 WHERE id = $2", vec![Arg::json(paired)?, own.0.into()])
+                .await?;
+        }
         mark_succeeded(&mut tx, &self.db, lease, done).await?;
         tx.commit().await
     }
@@ -423,7 +439,8 @@ impl Store {
     /// The evaluation of an evaluation job.
     pub async fn evaluation_of_job(&self, job_id: JobId) -> Result<Option<EvaluationRecord>, StoreError> {
         let sql = format!(
-            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id WHERE e.job_id = $1 AND e.study_id IS NULL",
+            "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id \
+             WHERE e.job_id = $1 AND e.study_id IS NULL AND e.policy_id IS NULL",
             evaluation_columns(self.db.dialect())
         );
         let row = self.db.fetch_optional(&sql, args![job_id.0]).await?;

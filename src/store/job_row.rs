@@ -43,7 +43,7 @@ pub(super) fn job_columns(d: &Dialect) -> String {
         "j.id, j.name, j.input, j.kind, j.status, j.spec, j.progress_done, j.progress_total, j.error, j.cancel_requested, j.checkpoint, \
          {}, {}, {}, \
          (SELECT w.id FROM weights w WHERE w.job_id = j.id AND w.run = 0 AND j.kind = 'train') AS weights_id, \
-         (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate') AS evaluation_id, \
+         (SELECT e.id FROM evaluations e WHERE e.job_id = j.id AND j.kind = 'evaluate' AND e.policy_id IS NULL) AS evaluation_id, \
          (SELECT s.id FROM studies s WHERE s.job_id = j.id) AS study_id",
         (d.timestamp_text)("j.created_at"),
         (d.timestamp_text)("j.started_at"),

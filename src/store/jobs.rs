@@ -97,7 +97,13 @@ impl Store {
         match spec {
             JobSpec::Train(_) => {}
             JobSpec::Evaluate(params) => {
-                super::evaluations::insert_evaluation(&mut tx, &self.db, id, params, None).await?;
+                super::evaluations::insert_evaluation(&mut tx, &self.db, id, params, None, None).await?;
+                // One evaluation per policy, on the same games, after the job's own.
+                for (k, policy) in params.policies.iter().enumerate() {
+                    let of_policy = params.of_policy(k);
+                    super::evaluations::insert_evaluation(&mut tx, &self.db, id, &of_policy, None, Some(policy.id))
+                        .await?;
+                }
                 super::units::create_evaluation_units(&mut tx, id, params.episodes, self.unit_episodes).await?;
             }
             JobSpec::Study(params) => {

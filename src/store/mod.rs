@@ -12,6 +12,7 @@ mod evaluations;
 mod job_row;
 mod jobs;
 mod leases;
+mod policies;
 mod postgres;
 mod sql;
 mod sqlite;
@@ -24,6 +25,7 @@ pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, Outcome
 pub use job_row::Job;
 pub use jobs::{Admission, CancelOutcome, JobFilter, JobState, Submitted};
 pub use leases::{HeldLease, WorkerInfo, WorkerRecord};
+pub use policies::{NewPolicy, PolicyInsert, PolicyRecord, PolicySummary};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsHead, WeightsRecord};
 pub use units::{Unit, UnitEpisodes, UnitPart, UnitState, UNIT_EPISODES};

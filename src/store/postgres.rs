@@ -122,6 +122,11 @@ fn write_copy_field(arg: &Arg, out: &mut String) -> Result<(), StoreError> {
         Arg::Text(Some(v)) => escape_copy_text(v, out),
         Arg::Bool(v) => out.push(if *v { 't' } else { 'f' }),
         Arg::Json(Some(v)) => escape_copy_text(&serde_json::to_string(v)?, out),
+        // bytea's hex form, its backslash escaped for COPY's text format.
+        Arg::Bytes(v) => {
+            out.push_str("\\\\x");
+            v.iter().for_each(|b| write!(out, "{b:02x}").expect("writing to a String"));
+        }
         Arg::Int(None) | Arg::Real(None) | Arg::Text(None) | Arg::Json(None) => out.push_str(NULL),
     }
     Ok(())
@@ -205,6 +210,11 @@ mod tests {
         }
         assert_eq!(copy_text(Arg::from(f64::NEG_INFINITY)), "-Infinity");
         assert_eq!(copy_text(Arg::Real(None)), "\\N");
+    }
+
+    #[test]
+    fn bytes_are_copied_as_bytea_hex_with_copys_backslash_escaped() {
+        assert_eq!(copy_text(Arg::Bytes(vec![0, 0x5c, 0xff])), "\\\\x005cff");
     }
 
     #[test]

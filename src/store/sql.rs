@@ -33,6 +33,7 @@ pub(super) enum Arg {
     Text(Option<String>),
     Bool(bool),
     Json(Option<Value>),
+    Bytes(Vec<u8>),
 }
 
 /// Ids bind as their integers.
@@ -81,6 +82,11 @@ impl From<String> for Arg {
 impl From<Option<String>> for Arg {
     fn from(v: Option<String>) -> Self {
         Arg::Text(v)
+    }
+}
+impl From<Vec<u8>> for Arg {
+    fn from(v: Vec<u8>) -> Self {
+        Arg::Bytes(v)
     }
 }
 impl From<bool> for Arg {

@@ -64,6 +64,14 @@ pub enum OnnxError {
 /// Most pursuers a model's input may stand for (its size is 3N + 8).
 pub const MAX_MODEL_PURSUERS: usize = 1_000;
 
+/// One dimension of a tensor as the model declares it: a size, or a symbol (`batch`).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum DeclaredDim {
+    Size(i64),
+    Symbol(String),
+}
+
 /// A checked ONNX evader, ready to play games of [`OnnxModel::pursuers`] pursuers.
 #[derive(Clone, Debug)]
 pub struct OnnxModel {
@@ -71,6 +79,8 @@ pub struct OnnxModel {
     pursuers: usize,
     decode: Decode,
     parameters: u64,
+    input_shape: Vec<DeclaredDim>,
+    output_shape: Vec<DeclaredDim>,
 }
 
 impl OnnxModel {
@@ -91,7 +101,15 @@ impl OnnxModel {
         let plan = optimized(&onnx, &proto, pursuers, decode)?;
         let parameters =
             graph.initializer.iter().map(|t| t.dims.iter().map(|&d| d.max(0) as u64).product::<u64>()).sum();
-        let model = Self { plan, pursuers, decode, parameters };
+        let input = graph.input.iter().find(|i| !graph.initializer.iter().any(|init| init.name == i.name));
+        let model = Self {
+            plan,
+            pursuers,
+            decode,
+            parameters,
+            input_shape: input.map(declared_shape).unwrap_or_default(),
+            output_shape: declared_shape(&graph.output[0]),
+        };
         // One decision on zeros: a model that fails only when run fails here, not in a game.
         model.run(&mut model.state()?, &vec![0.0; observation_len(pursuers)])?;
         Ok(model)
@@ -111,9 +129,34 @@ impl OnnxModel {
         self.parameters
     }
 
+    /// Its input's shape as the model declares it (`[batch, 3N + 8]`).
+    pub fn input_shape(&self) -> &[DeclaredDim] {
+        &self.input_shape
+    }
+
+    /// Its output's shape as the model declares it (`[batch, 4]` or `[batch, 1]`).
+    pub fn output_shape(&self) -> &[DeclaredDim] {
+        &self.output_shape
+    }
+
     /// The model's output for one observation.
     pub fn outputs(&self, observation: &[f32]) -> Result<Vec<f32>, OnnxError> {
         self.run(&mut self.state()?, observation)
+    }
+
+    /// Mean wall time of one decision in microseconds, over `decisions` runs on observations
+    /// that differ from run to run (what a game costs per stage beside the dynamics).
+    pub fn time_decisions(&self, decisions: usize) -> Result<f64, OnnxError> {
+        let mut state = self.state()?;
+        let mut observation = vec![0.0f32; observation_len(self.pursuers)];
+        let started = std::time::Instant::now();
+        for k in 0..decisions.max(1) {
+            for (i, v) in observation.iter_mut().enumerate() {
+                *v = ((k * 31 + i * 17) % 97) as f32 / 9.7 - 5.0;
+            }
+            self.run(&mut state, &observation)?;
+        }
+        Ok(started.elapsed().as_secs_f64() * 1e6 / decisions.max(1) as f64)
     }
 
     fn state(&self) -> Result<TypedSimpleState, OnnxError> {
@@ -146,6 +189,21 @@ impl ExternalEvader for OnnxModel {
     fn policy(&self) -> Box<dyn EvaderPolicy> {
         Box::new(OnnxPolicy::new(self.clone()))
     }
+}
+
+/// A value's tensor shape as declared (empty where it declares none).
+fn declared_shape(value: &tract_onnx::pb::ValueInfoProto) -> Vec<DeclaredDim> {
+    let Some(TypeValue::TensorType(tensor)) = value.r#type.as_ref().and_then(|t| t.value.as_ref()) else {
+        return Vec::new();
+    };
+    let dims = tensor.shape.as_ref().map(|s| s.dim.as_slice()).unwrap_or_default();
+    dims.iter()
+        .map(|d| match &d.value {
+            Some(Dim::DimValue(n)) => DeclaredDim::Size(*n),
+            Some(Dim::DimParam(name)) => DeclaredDim::Symbol(name.clone()),
+            None => DeclaredDim::Symbol("?".into()),
+        })
+        .collect()
 }
 
 /// An error and its causes on one line.

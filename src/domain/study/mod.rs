@@ -19,8 +19,8 @@ use serde_json::{Map, Value};
 pub use input::{SeedsInput, StudyInput};
 pub use plan::CellPlan;
 pub use results::{
-    adjust_holm, cells_csv, display_label, method_label, paired_csv, CellEvaluation, CellResult, FinishedCell,
-    PairedTest, RunCost, TrainingCost,
+    adjust_holm, cells_csv, display_label, evaluation_paired_tests, method_label, paired_csv, CellEvaluation,
+    CellResult, FinishedCell, PairedTest, RunCost, TrainingCost,
 };
 
 use super::params::{TrainParams, GAME_FIELDS, TRAIN_FIELDS};

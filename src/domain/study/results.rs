@@ -247,6 +247,40 @@ fn paired_tests(counts: &[PairedCount], evaluations: &[CellEvaluation]) -> Vec<P
         .collect()
 }
 
+/// The paired tests of an evaluation job from its cell's counts: `labels` names each of the
+/// cell's evaluations (its own first, whose variants are labelled by method; then one per
+/// policy), with Holm's adjustment over all of them.
+pub fn evaluation_paired_tests(
+    counts: &[crate::engine::study::PairedCount],
+    policies: &[crate::domain::policy::PlayedPolicy],
+) -> Vec<PairedTest> {
+    use crate::engine::policy::MethodLabel;
+    let label = |v: &crate::engine::study::Variant| match v.evaluation {
+        0 => MethodLabel::Method(v.method).to_string(),
+        k => MethodLabel::Policy(policies[k - 1].name.to_string()).to_string(),
+    };
+    let mut tests: Vec<_> = counts
+        .iter()
+        .map(|c| PairedTest {
+            a: label(&c.a),
+            b: label(&c.b),
+            outcome: c.outcome,
+            a_only: c.a_only,
+            b_only: c.b_only,
+            p_value: c.p_value(),
+            train_seed: None,
+            weights_id: None,
+            b_weights_id: None,
+            p_holm: None,
+        })
+        .collect();
+    let p: Vec<f64> = tests.iter().map(|t| t.p_value).collect();
+    for (test, adjusted) in tests.iter_mut().zip(crate::engine::stats::holm_adjusted(&p)) {
+        test.p_holm = Some(adjusted);
+    }
+    tests
+}
+
 /// A cell's results.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CellResult {

@@ -332,9 +332,8 @@ pub async fn rates_svg(State(state): State<AppState>, Path(id): Path<String>, q:
 /// The picture of [`rates_svg`].
 pub(in crate::server) async fn rates_picture(state: &AppState, e: &EvaluationRecord) -> ApiResult<String> {
     let (methods, partial, _) = super::evaluation_stats(state, e).await?;
-    let stats: std::collections::BTreeMap<Method, MethodStats> =
-        serde_json::from_value(methods).map_err(ApiError::internal)?;
-    let bars: Vec<(String, MethodStats)> = stats.into_iter().map(|(m, s)| (m.label().to_string(), s)).collect();
+    let stats = super::labelled_stats(methods)?;
+    let bars: Vec<(String, MethodStats)> = stats.into_iter().map(|(m, s)| (m.display(), s)).collect();
     let title = format!("Evaluation {}: {} games{}", e.id, e.params.episodes, if partial { " (partial)" } else { "" });
     charts_rates_svg(&title, &bars).map_err(ApiError::internal)
 }

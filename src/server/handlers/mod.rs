@@ -5,6 +5,7 @@ mod evaluations;
 mod events;
 mod games;
 mod jobs;
+mod policies;
 mod studies;
 mod weights;
 mod workers;
@@ -15,6 +16,7 @@ pub use evaluations::{
 pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
+pub use policies::{create_policy, get_policy, list_policies, policy_model};
 pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log, weights_log_csv};
 pub use workers::list_workers;
@@ -30,9 +32,10 @@ pub(super) mod pictures {
     };
     pub(in crate::server) use super::weights::{curve_picture, drawn_log, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
-    pub(in crate::server) use super::{drawn_off_runtime, evaluation_stats};
+    pub(in crate::server) use super::{drawn_off_runtime, evaluation_stats, labelled_stats};
 }
 
+use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use axum::body::Bytes;
@@ -47,7 +50,8 @@ use super::error::ApiError;
 use super::query::QueryParams;
 use super::AppState;
 use crate::domain::JobStatus;
-use crate::engine::stats::StatsAccumulator;
+use crate::engine::policy::{Method, MethodLabel};
+use crate::engine::stats::{MethodStats, StatsAccumulator};
 use crate::store::EvaluationRecord;
 
 const DEFAULT_PAGE: u32 = 50;
@@ -171,12 +175,44 @@ where
     params.take::<T>("cursor")
 }
 
-/// Statistics of an evaluation (final ones when it finished, otherwise aggregated from the
-/// episodes stored so far), whether they are partial, and the mean decision time per method.
+/// Statistics of an evaluation by method label (final ones when it finished, otherwise
+/// aggregated from the episodes stored so far), whether they are partial, and the mean
+/// decision time per label. An evaluation job's policies play in evaluations of their own:
+/// theirs are shown beside its methods, as `policy:NAME`.
 pub(in crate::server) async fn evaluation_stats(
     state: &AppState,
     e: &EvaluationRecord,
 ) -> ApiResult<(Value, bool, Value)> {
+    let (mut methods, mut partial, mut decision) = own_stats(state, e).await?;
+    if e.policy_id.is_none() && !e.params.policies.is_empty() {
+        let of_policies = state.store.policy_evaluations_of_job(e.job_id).await?;
+        for (of_policy, played) in of_policies.iter().zip(&e.params.policies) {
+            let (stats, part, time) = own_stats(state, of_policy).await?;
+            let label = MethodLabel::Policy(played.name.to_string()).to_string();
+            methods[&label] = stats[Method::Policy.as_str()].clone();
+            decision[&label] = time[Method::Policy.as_str()].clone();
+            partial |= part;
+        }
+    }
+    Ok((methods, partial, decision))
+}
+
+/// Statistics by label (of [`evaluation_stats`]), methods first in the method table's order,
+/// then policies by name.
+pub(in crate::server) fn labelled_stats(stats: Value) -> ApiResult<BTreeMap<MethodLabel, MethodStats>> {
+    let stats: BTreeMap<String, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
+    stats
+        .into_iter()
+        .map(|(label, s)| {
+            let parsed =
+                MethodLabel::parse(&label).ok_or_else(|| ApiError::internal(format!("stored label '{label}'")))?;
+            Ok((parsed, s))
+        })
+        .collect()
+}
+
+/// [`evaluation_stats`] of one evaluation's own methods.
+async fn own_stats(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Value, bool, Value)> {
     if let (Some(stats), Some(decision)) = (&e.stats, &e.decision_time) {
         return Ok((stats.clone(), false, decision.clone()));
     }
@@ -202,6 +238,8 @@ pub(super) async fn evaluation_json(state: &AppState, e: &EvaluationRecord) -> A
         "params": e.params,
         "weights_id": e.weights_id,
         "study": e.study_id.map(|study_id| json!({"study_id": study_id, "cell": e.cell})),
+        "policy_id": e.policy_id,
+        "paired": e.paired,
         "methods": methods,
         "target_dominated": e.target_dominated,
         "decision_time_us": decision_time_us,

@@ -1,6 +1,6 @@
 //! Runs side by side (`/ui/compare`), and a job rerun with changes (`/ui/jobs/{id}/rerun`).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 
 use askama::Template;
 use axum::extract::{Path, State};
@@ -11,7 +11,6 @@ use super::jobs::{job_row, JobRow};
 use super::PageQuery;
 use super::{Page, PageResult};
 use crate::domain::{EvaluationId, JobId, JobSpec, WeightsId};
-use crate::engine::policy::Method;
 use crate::engine::stats::MethodStats;
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
@@ -148,13 +147,13 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
     for id in &evaluation_ids {
         let e = pictures::find_evaluation(&state, &id.to_string()).await?;
         let (stats, partial, _) = pictures::evaluation_stats(&state, &e).await?;
-        let stats: BTreeMap<Method, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
+        let stats = pictures::labelled_stats(stats)?;
         let run = format!("E{}{}", e.id, if partial { " (partial)" } else { "" });
         for (m, s) in &stats {
-            bars.push((format!("E{} {}", e.id, m.label()), s.clone()));
+            bars.push((format!("E{} {}", e.id, m.display()), s.clone()));
             rate_rows.push(RateRow {
                 run: run.clone(),
-                method: m.label().to_string(),
+                method: m.display(),
                 episodes: s.episodes,
                 captured: percent(&s.captured),
                 reached: percent(&s.reached),

@@ -1,7 +1,5 @@
 //! `/ui/evaluations/{id}`: an evaluation's setting, rates and episodes.
 
-use std::collections::BTreeMap;
-
 use askama::Template;
 use axum::extract::{Path, State};
 
@@ -11,7 +9,6 @@ use super::PageQuery;
 use super::{Page, PageResult};
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
-use crate::engine::stats::MethodStats;
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
 use crate::server::AppState;
@@ -20,7 +17,7 @@ use crate::store::EpisodeFilter;
 const EPISODES_PER_PAGE: u32 = 50;
 
 struct RateRow {
-    label: &'static str,
+    label: String,
     /// The method's colour, as its lines are drawn in every picture.
     colour: String,
     episodes: u64,
@@ -74,17 +71,17 @@ pub async fn evaluation_page(
     };
     q.finish()?;
     let (stats, partial, decision) = pictures::evaluation_stats(&state, &e).await?;
-    let stats: BTreeMap<Method, MethodStats> = serde_json::from_value(stats).map_err(ApiError::internal)?;
+    let stats = pictures::labelled_stats(stats)?;
     let rates = stats
         .iter()
         .map(|(m, s)| RateRow {
-            label: m.label(),
-            colour: crate::charts::css_colour(crate::charts::method_colour(m.as_str())),
+            label: m.display(),
+            colour: crate::charts::css_colour(crate::charts::method_colour(&m.to_string())),
             episodes: s.episodes,
             captured: percent(&s.captured),
             reached: percent(&s.reached),
             timeout: percent(&s.timeout),
-            decision: decision[m.as_str()].as_f64().map_or_else(|| "–".into(), |us| format!("{us:.1} µs")),
+            decision: decision[m.to_string()].as_f64().map_or_else(|| "–".into(), |us| format!("{us:.1} µs")),
         })
         .collect();
     let episodes = state.store.episodes(e.id, &EpisodeFilter { method, outcome, after }, EPISODES_PER_PAGE).await?;
