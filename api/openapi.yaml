@@ -262,6 +262,52 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: The model, content: { application/octet-stream: { schema: { type: string, format: binary } } } }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/policies/{id}/outputs:
+    post:
+      operationId: policyOutputs
+      summary: The model's outputs on given observations, as the server's runtime computes them
+      description: |
+        For checking the server's runtime (tract) against the one a policy was trained with:
+        `outputs` holds the network's numbers for each observation (null where one is not
+        finite: that decision would end its game as `invalid`), `decisions` what the evader
+        does with them: the action 0..3 (e1..e4) for `argmax`, the heading in radians for
+        `heading`, null for `sample` (drawn in a game from its stream of actions; the
+        probabilities are the softmax of the outputs). Each observation is 3N + 8 finite
+        float32 numbers (the layout of docs/python-env.md), at most 10000 of them.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [observations]
+              additionalProperties: false
+              properties:
+                observations: { type: array, minItems: 1, maxItems: 10000, items: { type: array, items: { type: number } } }
+      responses:
+        "200":
+          description: One row per observation
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [policy_id, decode, outputs, decisions]
+                properties:
+                  policy_id: { type: integer }
+                  decode: { type: string, enum: [argmax, sample, heading] }
+                  outputs: { type: array, items: { oneOf: [{ type: "null" }, { type: array, items: { type: number } }] } }
+                  decisions: { type: array, items: { type: [integer, number, "null"] } }
+        "400": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "403": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "413": { $ref: "#/components/responses/Error" }
+        "415": { $ref: "#/components/responses/Error" }
+        "421": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+        "500": { $ref: "#/components/responses/Unreadable" }
+        "503": { $ref: "#/components/responses/Error" }
   /v1/weights:
     get:
       operationId: listWeights

@@ -67,6 +67,32 @@ async fn stored_listed_and_downloaded(db: TestDb) {
     assert_eq!(r.headers()["content-disposition"], "attachment; filename=\"ppo-mlp.onnx\"");
     assert_eq!(r.bytes().await.unwrap().as_ref(), model.as_slice(), "the bytes as uploaded");
 
+    // Its outputs as the server's runtime computes them, on observations given.
+    let observations: Vec<Vec<f32>> = (0..3).map(|k| (0..23).map(|i| (i * k) as f32 / 7.0 - 1.0).collect()).collect();
+    let (status, out) =
+        post(&c, s.url(&format!("/v1/policies/{id}/outputs")), &json!({"observations": observations})).await;
+    assert_eq!(status, 200, "{out}");
+    let local =
+        pegq::engine::policy::onnx::OnnxModel::from_bytes(&model, pegq::engine::policy::onnx::Decode::Argmax, None)
+            .unwrap();
+    for (k, o) in observations.iter().enumerate() {
+        let expected = local.outputs(o).unwrap();
+        let served: Vec<f32> =
+            out["outputs"][k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+        assert_eq!(served, expected, "observation {k}");
+        assert_eq!(out["decisions"][k].as_u64(), Some(pegq::engine::policy::onnx::argmax(&expected) as u64));
+    }
+    for (body, words) in [
+        (json!({"observations": [vec![0.0; 22]]}), "list of 23 numbers"),
+        (json!({"observations": []}), "1 to 10000"),
+        (json!({"observations": [vec![1e39; 23]]}), "finite float32"),
+        (json!({"rows": []}), "unknown field"),
+    ] {
+        let (status, answer) = post(&c, s.url(&format!("/v1/policies/{id}/outputs")), &body).await;
+        assert_eq!(status, 422, "{answer}");
+        assert!(answer["error"]["message"].as_str().unwrap().contains(words), "{answer}");
+    }
+
     // Names label results: one model each.
     let (status, taken) =
         post(&c, s.url("/v1/policies"), &upload("ppo-mlp", &heading, json!({"pursuers": 3, "decode": "heading"})))
@@ -312,3 +338,75 @@ async fn workers_share_a_policys_evaluation_and_match_the_cli() {
         assert!(w.terminate().success());
     }
 }
+
+/// The promises of every cell of evaluations hold for a policy's: SIGKILL mid-run resumes to
+/// the uninterrupted statistics with every game stored once, and a cancel keeps every game
+/// computed, with the job's progress what it kept, never going back.
+async fn resume_and_cancel(db: TestDb) {
+    let c = client();
+    let dir = tempfile::tempdir().unwrap();
+    let model = random_network(&[14, 16, 4], 5, false);
+    let args = ["--workers", "2", "--lease-seconds", "1"];
+    let s = db.start(&args, &[]);
+    let policy = uploaded(&c, &s, "resumed", &model).await;
+    let params =
+        json!({"methods": ["m3"], "policies": [policy], "pursuers": 2, "grid": 3, "episodes": 30000, "seed": 5});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
+    let id = job["id"].as_i64().unwrap();
+    let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 4000).await;
+    assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
+    s.kill();
+    let s = db.start(&args, &[]);
+    let job = wait_finished(&c, &s, id).await;
+    assert_eq!((job["status"].as_str(), job["progress"]["done"].as_u64()), (Some("succeeded"), Some(60000)), "{job}");
+    assert!(job["progress"]["done"].as_u64() >= running["progress"]["done"].as_u64());
+    let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
+    let path = dir.path().join("resumed.onnx");
+    std::fs::write(&path, &model).unwrap();
+    let cli = cli_json(&[
+        "eval",
+        "--policy",
+        path.to_str().unwrap(),
+        "--methods",
+        "m3",
+        "--pursuers",
+        "2",
+        "--grid",
+        "3",
+        "--episodes",
+        "30000",
+        "--seed",
+        "5",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(e["methods"]["policy:resumed"], cli["methods"]["policy"], "the resumed policy differs");
+    assert_eq!(e["methods"]["m3"], cli["methods"]["m3"]);
+    assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, 2 * 30000, "every game stored once");
+
+    let longer =
+        json!({"methods": ["m3"], "policies": [policy], "pursuers": 2, "grid": 10, "episodes": 200000, "seed": 6});
+    let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": longer})).await;
+    let id = job["id"].as_i64().unwrap();
+    let before = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 3000).await;
+    assert_eq!(before["status"], "running", "{before}");
+    let (status, _) = post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+    assert_eq!(status, 202);
+    let job = wait_finished(&c, &s, id).await;
+    assert_eq!(job["status"], "cancelled", "{job}");
+    let done = job["progress"]["done"].as_u64().unwrap();
+    assert!(done >= before["progress"]["done"].as_u64().unwrap(), "progress went back: {before} then {job}");
+    let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
+    assert_eq!(e["partial"], true);
+    let kept =
+        e["methods"]["m3"]["episodes"].as_u64().unwrap() + e["methods"]["policy:resumed"]["episodes"].as_u64().unwrap();
+    assert_eq!(kept, done, "its progress is what it kept: {e}");
+    let stored = db
+        .scalar(&format!(
+            "SELECT COUNT(*) FROM episodes e JOIN evaluations v ON v.id = e.evaluation_id WHERE v.job_id = {id}"
+        ))
+        .await;
+    assert_eq!(stored as u64, kept, "every kept game is stored once");
+}
+
+crate::on_both_backends!(resume_and_cancel: a_policys_evaluation_resumes_exactly_and_keeps_its_work_on_cancel_on_sqlite, a_policys_evaluation_resumes_exactly_and_keeps_its_work_on_cancel_on_postgres);

@@ -91,6 +91,7 @@ routes! {
     get "/v1/policies" => handlers::list_policies,
     get "/v1/policies/{id}" => handlers::get_policy,
     get "/v1/policies/{id}/model.onnx" => handlers::policy_model,
+    post "/v1/policies/{id}/outputs" => handlers::policy_outputs,
     get "/v1/weights" => handlers::list_weights,
     get "/v1/weights/{id}" => handlers::get_weights,
     get "/v1/weights/{id}/log" => handlers::weights_log,

@@ -191,6 +191,11 @@ impl ExternalEvader for OnnxModel {
     }
 }
 
+/// The action `argmax` decodes from scores: the highest, the first of equal ones.
+pub fn argmax(scores: &[f32]) -> usize {
+    (1..scores.len()).fold(0, |best, k| if scores[k] > scores[best] { k } else { best })
+}
+
 /// A value's tensor shape as declared (empty where it declares none).
 fn declared_shape(value: &tract_onnx::pb::ValueInfoProto) -> Vec<DeclaredDim> {
     let Some(TypeValue::TensorType(tensor)) = value.r#type.as_ref().and_then(|t| t.value.as_ref()) else {
@@ -324,7 +329,7 @@ impl OnnxPolicy {
                 let angle = f64::from(out[0]);
                 return Some(Decision { direction: Vec2::new(angle.cos(), angle.sin()), action: 0 });
             }
-            Decode::Argmax => (1..out.len()).fold(0, |best, k| if out[k] > out[best] { k } else { best }),
+            Decode::Argmax => argmax(out),
             Decode::Sample => {
                 let top = out.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
                 // Four scores (the contract, checked when the model was read): no allocation.

@@ -212,3 +212,73 @@ pub async fn policy_model(State(state): State<AppState>, Path(id): Path<String>)
     )
         .into_response())
 }
+
+/// Most observations one `outputs` request may hold.
+const MAX_OUTPUT_OBSERVATIONS: usize = 10_000;
+
+/// The model's outputs as the server's runtime computes them, for observations a caller
+/// gives: how a researcher checks the server against the runtime they trained with.
+pub async fn policy_outputs(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Result<Bytes, axum::extract::rejection::BytesRejection>,
+) -> ApiResult<Json<Value>> {
+    let policy = find_policy(&state, &id).await?;
+    let Value::Object(mut fields) = super::json_body(body)? else {
+        return Err(ApiError::malformed("the body must be a JSON object {\"observations\": [[...], ...]}"));
+    };
+    if let Some(key) = fields.keys().find(|k| *k != "observations") {
+        return Err(ApiError::invalid(key.clone(), "unknown field (expected observations)"));
+    }
+    let observations = fields.remove("observations").ok_or_else(|| ApiError::invalid("observations", "is required"))?;
+    let size = crate::engine::observation::observation_len(policy.pursuers);
+    let observations = parse_observations(observations, size)?;
+    let bytes = state.store.policy_model(policy.id).await?.ok_or_else(|| ApiError::not_found("no such policy"))?;
+    let (decode, pursuers) = (policy.decode, policy.pursuers);
+    let rows = tokio::task::spawn_blocking(move || -> Result<Vec<Option<Vec<f32>>>, OnnxError> {
+        let model = OnnxModel::from_bytes(&bytes, decode, Some(pursuers))?;
+        observations
+            .iter()
+            .map(|o| model.outputs(o).map(|out| out.iter().all(|v| v.is_finite()).then_some(out)))
+            .collect()
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(|e| ApiError::invalid("observations", e.to_string()))?;
+    let decisions: Vec<Value> = rows
+        .iter()
+        .map(|row| match (row, decode) {
+            (Some(out), Decode::Argmax) => Value::from(crate::engine::policy::onnx::argmax(out)),
+            (Some(out), Decode::Heading) => Value::from(f64::from(out[0])),
+            _ => Value::Null,
+        })
+        .collect();
+    Ok(Json(serde_json::json!({
+        "policy_id": policy.id,
+        "decode": decode,
+        "outputs": rows,
+        "decisions": decisions,
+    })))
+}
+
+/// `observations`: 1 to [`MAX_OUTPUT_OBSERVATIONS`] rows of `size` finite numbers each.
+fn parse_observations(value: Value, size: usize) -> ApiResult<Vec<Vec<f32>>> {
+    let invalid = |why: String| ApiError::invalid("observations", why);
+    let Value::Array(rows) = value else { return Err(invalid("must be a list of observations".into())) };
+    if rows.is_empty() || rows.len() > MAX_OUTPUT_OBSERVATIONS {
+        return Err(invalid(format!("must hold 1 to {MAX_OUTPUT_OBSERVATIONS} observations, not {}", rows.len())));
+    }
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| {
+            let numbers = row.as_array().filter(|r| r.len() == size).ok_or_else(|| {
+                invalid(format!("observation {i} must be a list of {size} numbers (3N + 8 for this policy's N)"))
+            })?;
+            numbers
+                .iter()
+                .map(|v| v.as_f64().map(|x| x as f32).filter(|x| x.is_finite()))
+                .collect::<Option<Vec<f32>>>()
+                .ok_or_else(|| invalid(format!("observation {i} holds a value that is not a finite float32")))
+        })
+        .collect()
+}
