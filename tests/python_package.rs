@@ -2,7 +2,8 @@
 //! virtual environment, and its own suite (`python/tests`, pytest) runs there: Gymnasium's
 //! `check_env`, PettingZoo's `parallel_api_test` and seed test, determinism over threads, the
 //! parity of the paper's methods with `pegq eval` (this crate's binary) on the same games, bad
-//! parameters, and the worked example of `docs/python-env.md` as written.
+//! parameters, the worked example of `docs/python-env.md` as written, and ONNX evaders on a
+//! real server against onnxruntime (`test_onnx_server.py`).
 //!
 //! The venv's packages are pinned and come from PyPI. Where no venv can be made the test
 //! skips with a notice, unless `PEGQ_REQUIRE_PYTHON=1` (set by `.ci/run`); a package that does
@@ -16,8 +17,16 @@ use std::process::Command;
 use common::*;
 
 /// The build backend and what the package and its tests import, pinned.
-const PACKAGES: &[&str] =
-    &["maturin==1.16.0", "numpy==2.4.6", "gymnasium==1.4.0", "pettingzoo==1.28.0", "pytest==9.2.0"];
+const PACKAGES: &[&str] = &[
+    "maturin==1.16.0",
+    "numpy==2.4.6",
+    "gymnasium==1.4.0",
+    "pettingzoo==1.28.0",
+    "pytest==9.2.0",
+    // The independent runtime and model builder the ONNX cross-check compares the server with.
+    "onnx==1.24.0",
+    "onnxruntime==1.32.0",
+];
 
 #[test]
 fn the_python_package_installs_and_passes_its_suite() {
@@ -58,7 +67,7 @@ fn the_python_package_installs_and_passes_its_suite() {
             let summary = report.lines().rev().find(|l| l.contains(" passed")).expect("pytest reports a summary");
             assert!(!summary.contains("skipped") && !summary.contains("failed"), "{summary}");
             let passed: u32 = summary.trim_start_matches('=').trim().split(' ').next().unwrap().parse().unwrap();
-            assert!(passed >= 48, "the Python suite ran {passed} tests: {summary}");
+            assert!(passed >= 51, "the Python suite ran {passed} tests: {summary}");
         }
         Err(e) => panic!("the Python package's tests failed:\n{e}"),
     }

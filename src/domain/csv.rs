@@ -19,24 +19,38 @@ pub fn field(text: &str) -> String {
     }
 }
 
+/// One method's three columns of an [`EpisodesTable`]: `{label}_outcome`, `{label}_stages`,
+/// `{label}_final_time`, read from the games of `method` in the `source`-th list of records.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeColumns {
+    pub label: String,
+    pub source: usize,
+    pub method: Method,
+}
+
 /// The wide table of an evaluation's games: one row per game, its initial positions, then
-/// `{method}_outcome`, `{method}_stages` and `{method}_final_time` for each method, so that a
-/// paired analysis needs no join. A method whose game is not stored (a running or cancelled
-/// evaluation) leaves its three cells empty.
+/// `{label}_outcome`, `{label}_stages` and `{label}_final_time` for each method (an evaluation
+/// job's policies beside its methods, as `policy:NAME`), so that a paired analysis needs no
+/// join. A method whose game is not stored (a running or cancelled evaluation) leaves its
+/// three cells empty.
 #[derive(Clone, Debug)]
 pub struct EpisodesTable {
-    methods: Vec<Method>,
+    columns: Vec<EpisodeColumns>,
     pursuers: usize,
 }
 
 impl EpisodesTable {
-    /// Columns for `methods` (in this order) of games with `pursuers` pursuers.
+    /// Columns for `methods` (in this order) of one evaluation's games with `pursuers`
+    /// pursuers.
     pub fn new(methods: Vec<Method>, pursuers: usize) -> Self {
-        Self { methods, pursuers }
+        let columns =
+            methods.into_iter().map(|method| EpisodeColumns { label: method.to_string(), source: 0, method }).collect();
+        Self { columns, pursuers }
     }
 
-    pub fn methods(&self) -> &[Method] {
-        &self.methods
+    /// Columns read from several evaluations of the same games.
+    pub fn with_columns(columns: Vec<EpisodeColumns>, pursuers: usize) -> Self {
+        Self { columns, pursuers }
     }
 
     pub fn header(&self) -> String {
@@ -44,16 +58,18 @@ impl EpisodesTable {
         for p in 1..=self.pursuers {
             let _ = write!(out, ",pursuer{p}_x,pursuer{p}_y");
         }
-        for m in &self.methods {
-            let _ = write!(out, ",{m}_outcome,{m}_stages,{m}_final_time");
+        for c in &self.columns {
+            let label = &c.label;
+            let _ = write!(out, ",{}", field(&format!("{label}_outcome")));
+            let _ = write!(out, ",{},{}", field(&format!("{label}_stages")), field(&format!("{label}_final_time")));
         }
         out.push('\n');
         out
     }
 
-    /// Append the rows of the games in `episodes` (sorted by index, any methods; those not in
-    /// the table are ignored) to `out`. A game is written when one of the table's methods
-    /// played it and, if `outcome` is given, one of them ended with it.
+    /// Append the rows of the games in `episodes` (one evaluation's, sorted by index, any
+    /// methods; those not in the table are ignored) to `out`. A game is written when one of
+    /// the table's methods played it and, if `outcome` is given, one of them ended with it.
     pub fn write_rows(
         &self,
         out: &mut String,
@@ -61,24 +77,36 @@ impl EpisodesTable {
         outcome: Option<Outcome>,
         initial_conditions: impl Fn(u64) -> InitialConditions,
     ) {
-        let games = episodes.chunk_by(|a, b| a.index == b.index);
-        let mut cells: Vec<Option<&EpisodeRecord>> = vec![None; self.methods.len()];
-        for game in games {
-            cells.iter_mut().for_each(|c| *c = None);
-            for record in game {
-                if let Some(slot) = self.methods.iter().position(|&m| m == record.method) {
-                    cells[slot] = Some(record);
+        self.write_sources(out, &[episodes], outcome, initial_conditions);
+    }
+
+    /// [`Self::write_rows`] over the records of several evaluations of the same games (each
+    /// sorted by index), the columns reading each from its `source`.
+    pub fn write_sources(
+        &self,
+        out: &mut String,
+        sources: &[&[EpisodeRecord]],
+        outcome: Option<Outcome>,
+        initial_conditions: impl Fn(u64) -> InitialConditions,
+    ) {
+        let mut games: std::collections::BTreeMap<u64, Vec<Option<&EpisodeRecord>>> = Default::default();
+        for (source, records) in sources.iter().enumerate() {
+            for record in records.iter() {
+                let slot = self.columns.iter().position(|c| c.source == source && c.method == record.method);
+                if let Some(slot) = slot {
+                    games.entry(record.index).or_insert_with(|| vec![None; self.columns.len()])[slot] = Some(record);
                 }
             }
-            let played = cells.iter().flatten();
+        }
+        for (index, cells) in games {
+            let mut played = cells.iter().flatten();
             let wanted = match outcome {
-                Some(o) => played.clone().any(|r| r.outcome == o),
-                None => played.clone().next().is_some(),
+                Some(o) => played.any(|r| r.outcome == o),
+                None => true,
             };
             if !wanted {
                 continue;
             }
-            let index = game[0].index;
             let ic = initial_conditions(index);
             let _ = write!(out, "{index},{},{},{},{}", ic.evader[0], ic.evader[1], ic.target[0], ic.target[1]);
             for p in &ic.pursuers {

@@ -12,12 +12,14 @@ use super::{
     MAX_PAGE,
 };
 use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
-use crate::domain::csv::EpisodesTable;
+use crate::domain::csv::{EpisodeColumns, EpisodesTable};
 use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::episode::{EpisodeResult, Trajectory};
+use crate::engine::evaluation::EpisodeRecord;
 use crate::engine::evaluation::Evaluator;
-use crate::engine::policy::Method;
+use crate::engine::policy::onnx::OnnxModel;
+use crate::engine::policy::{Method, MethodLabel};
 use crate::engine::stats::MethodStats;
 use crate::server::error::ApiError;
 use crate::server::query::{path_id, QueryParams};
@@ -63,8 +65,21 @@ pub async fn get_evaluation(State(state): State<AppState>, Path(id): Path<String
     Ok(Json(evaluation_json(&state, &e).await?))
 }
 
-pub(in crate::server) fn evaluator_of(e: &EvaluationRecord) -> ApiResult<Evaluator> {
-    e.params.evaluator().cloned().map_err(ApiError::internal)
+/// What plays an evaluation's games: for a policy's evaluation, with its model read from the
+/// store (off the runtime), so that its games replay as they were played.
+pub(in crate::server) async fn evaluator_of(state: &AppState, e: &EvaluationRecord) -> ApiResult<Evaluator> {
+    let Some(policy_id) = e.policy_id else {
+        return e.params.evaluator().cloned().map_err(ApiError::internal);
+    };
+    let policy = state.store.policy(policy_id).await?.ok_or_else(|| ApiError::internal("its policy vanished"))?;
+    let bytes = state.store.policy_model(policy_id).await?.ok_or_else(|| ApiError::internal("its model vanished"))?;
+    let spec = e.params.spec().clone();
+    tokio::task::spawn_blocking(move || {
+        let model = OnnxModel::from_bytes(&bytes, policy.decode, Some(policy.pursuers)).map_err(ApiError::internal)?;
+        Evaluator::with_external(&spec, Some(std::sync::Arc::new(model))).map_err(ApiError::internal)
+    })
+    .await
+    .map_err(ApiError::internal)?
 }
 
 pub(in crate::server) fn parse_cursor(raw: &str) -> ApiResult<(u64, Method)> {
@@ -91,7 +106,7 @@ pub async fn list_episodes(
     let limit = q.limit(DEFAULT_PAGE, MAX_PAGE)?;
     let after = q.take::<String>("cursor")?.map(|c| parse_cursor(&c)).transpose()?;
     q.finish()?;
-    let evaluator = evaluator_of(&e)?;
+    let evaluator = evaluator_of(&state, &e).await?;
     let episodes = state.store.episodes(e.id, &EpisodeFilter { method, outcome, after }, limit).await?;
     let next = next_cursor(&episodes, limit, |r| format!("{}:{}", r.index, r.method));
     let items = episodes
@@ -114,55 +129,84 @@ pub async fn list_episodes(
 /// Games a chunk of `episodes.csv` reads from the store at a time.
 const CSV_CHUNK_GAMES: u64 = 4096;
 
-/// Every game of an evaluation as one wide CSV row, streamed a chunk of games at a time.
+/// Every game of an evaluation as one wide CSV row, streamed a chunk of games at a time: an
+/// evaluation job's policies beside its methods, as `policy:NAME`.
 pub async fn episodes_csv(
     State(state): State<AppState>,
     Path(id): Path<String>,
     mut q: QueryParams,
 ) -> ApiResult<Response> {
     let e = find_evaluation(&state, &id).await?;
-    let methods = match q.take::<String>("method")? {
-        None => e.methods.clone(),
+    let (sources, every) = csv_columns(&state, &e).await?;
+    let columns = match q.take::<String>("method")? {
+        None => every,
         Some(list) => {
-            let mut methods = Vec::new();
+            let mut columns: Vec<EpisodeColumns> = Vec::new();
             for name in list.split(',') {
-                let m: Method = name.parse().map_err(|why: String| ApiError::invalid("method", why))?;
-                if !e.methods.contains(&m) {
-                    return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)));
-                }
+                let label = MethodLabel::parse(name)
+                    .ok_or_else(|| {
+                        ApiError::invalid("method", format!("'{name}' is neither a method nor policy:NAME"))
+                    })?
+                    .to_string();
+                let column = every
+                    .iter()
+                    .find(|c| c.label == label)
+                    .ok_or_else(|| ApiError::invalid("method", format!("evaluation {} did not run {label}", e.id)))?;
                 // A column twice would be a CSV no reader can address by name.
-                if methods.contains(&m) {
-                    return Err(ApiError::invalid("method", format!("{m} is listed more than once")));
+                if columns.iter().any(|c| c.label == label) {
+                    return Err(ApiError::invalid("method", format!("{label} is listed more than once")));
                 }
-                methods.push(m);
+                columns.push(column.clone());
             }
-            methods
+            columns
         }
     };
     let outcome = q.take::<Outcome>("outcome")?;
     q.finish()?;
-    let evaluator = std::sync::Arc::new(evaluator_of(&e)?);
-    let table = std::sync::Arc::new(EpisodesTable::new(methods, evaluator.game().pursuers()));
-    let (store, evaluation_id, total) = (state.store.clone(), e.id, evaluator.episodes());
+    let evaluator = std::sync::Arc::new(evaluator_of(&state, &e).await?);
+    let table = std::sync::Arc::new(EpisodesTable::with_columns(columns, evaluator.game().pursuers()));
+    let (store, total) = (state.store.clone(), evaluator.episodes());
+    let sources = std::sync::Arc::new(sources);
     let header = table.header();
     csv_download(&state, &format!("evaluation-{}-episodes.csv", e.id), header, 0u64, move |from| {
-        let (store, evaluator, table) = (store.clone(), evaluator.clone(), table.clone());
+        let (store, evaluator, table, sources) = (store.clone(), evaluator.clone(), table.clone(), sources.clone());
         async move {
             if from >= total {
                 return Ok(None);
             }
             let to = (from + CSV_CHUNK_GAMES).min(total);
-            let episodes = patiently(|| store.episodes_in_range(evaluation_id, from, to)).await?;
+            let episodes = patiently(|| store.cell_episodes_in_range(&sources, from, to)).await?;
             // Drawing each game's initial conditions is simulation work: off the runtime.
             let chunk = tokio::task::spawn_blocking(move || {
-                let mut out = String::with_capacity(episodes.len() * 48);
-                table.write_rows(&mut out, &episodes, outcome, |i| evaluator.initial_conditions(i));
+                let mut out = String::with_capacity(episodes.iter().map(Vec::len).sum::<usize>() * 48);
+                let slices: Vec<&[EpisodeRecord]> = episodes.iter().map(Vec::as_slice).collect();
+                table.write_sources(&mut out, &slices, outcome, |i| evaluator.initial_conditions(i));
                 out
             })
             .await?;
             Ok(Some((chunk, to)))
         }
     })
+}
+
+/// The evaluations an evaluation's CSV reads (its own, then its policies') and every column
+/// they give, in that order.
+async fn csv_columns(state: &AppState, e: &EvaluationRecord) -> ApiResult<(Vec<EvaluationId>, Vec<EpisodeColumns>)> {
+    let mut sources = vec![e.id];
+    let mut columns: Vec<EpisodeColumns> =
+        e.methods.iter().map(|&method| EpisodeColumns { label: method.to_string(), source: 0, method }).collect();
+    if e.policy_id.is_none() && !e.params.policies.is_empty() {
+        let of_policies = state.store.policy_evaluations_of_job(e.job_id).await?;
+        for (of_policy, played) in of_policies.iter().zip(&e.params.policies) {
+            columns.push(EpisodeColumns {
+                label: MethodLabel::Policy(played.name.to_string()).to_string(),
+                source: sources.len(),
+                method: Method::Policy,
+            });
+            sources.push(of_policy.id);
+        }
+    }
+    Ok((sources, columns))
 }
 
 /// Which replays a trajectory request asks for, and how finely to record them.
@@ -200,7 +244,7 @@ async fn replay_request(
         return Err(ApiError::invalid("max_points", format!("must be between 1 and {MAX_TRAJECTORY_POINTS}")));
     }
     q.finish()?;
-    let evaluator = evaluator_of(&e)?;
+    let evaluator = evaluator_of(state, &e).await?;
     // Bound the work before doing any: a replay costs up to its stages times its players.
     let players = evaluator.game().pursuers() + 1;
     let work = u64::from(evaluator.game().max_stages()) * players as u64 * methods.len() as u64;
