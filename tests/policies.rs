@@ -267,6 +267,34 @@ async fn plays_beside_the_methods(db: TestDb) {
         c.get(s.url(&format!("/v1/evaluations/{}/rates.svg", e["id"]))).send().await.unwrap().text().await.unwrap();
     assert!(svg.contains("Policy:mlp") && svg.contains("Policy:nan"), "the rates chart shows the policies");
 
+    // One CSV row per game, the policies' columns beside the methods'.
+    let csv_url = |query: &str| s.url(&format!("/v1/evaluations/{}/episodes.csv{query}", e["id"]));
+    let csv = c.get(csv_url("")).send().await.unwrap().text().await.unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 60, "{csv}");
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name}: {header:?}"));
+    let (mlp_outcome, nan_outcome) = (column("policy:mlp_outcome"), column("policy:nan_outcome"));
+    assert!(rows.iter().all(|r| r[nan_outcome] == "invalid"));
+    let csv_captures = rows.iter().filter(|r| r[mlp_outcome] == "captured").count() as i64;
+    assert_eq!(csv_captures, mlp_captured, "the CSV's games are the statistics' games");
+    let some = c.get(csv_url("?method=policy:mlp,m2")).send().await.unwrap().text().await.unwrap();
+    assert!(
+        some.lines()
+            .next()
+            .unwrap()
+            .ends_with("policy:mlp_outcome,policy:mlp_stages,policy:mlp_final_time,m2_outcome,m2_stages,m2_final_time"),
+        "{some}"
+    );
+    let r = c.get(csv_url("?method=policy:absent")).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422);
+    // A policy's own evaluation lists and replays its games.
+    let (status, games) = get(&c, s.url(&format!("/v1/evaluations/{}/episodes?limit=5", of_mlp["id"]))).await;
+    assert_eq!((status, games["episodes"].as_array().unwrap().len()), (200, 5), "{games}");
+    let (status, replay) = get(&c, s.url(&format!("/v1/evaluations/{}/episodes/3/trajectory", of_mlp["id"]))).await;
+    assert_eq!(status, 200, "{replay}");
+
     // Refused: an unknown policy, one of other games, one twice.
     let other = uploaded(&c, &s, "three", &random_network(&[17, 4], 1, false)).await;
     for (policies, words) in [
