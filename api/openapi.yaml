@@ -197,8 +197,6 @@ paths:
         content:
           application/json:
             schema: { $ref: "#/components/schemas/PolicyUpload" }
-            examples:
-              mlp: { value: { name: ppo-mlp, decode: argmax, model: "CAgSBHRlc3Q6..." } }
       responses:
         "201":
           description: Stored; `Location` names it
@@ -284,7 +282,12 @@ paths:
               required: [observations]
               additionalProperties: false
               properties:
-                observations: { type: array, minItems: 1, maxItems: 10000, items: { type: array, items: { type: number } } }
+                observations:
+                  type: array
+                  minItems: 1
+                  maxItems: 10000
+                  description: Each 3N + 8 numbers for the policy's N
+                  items: { type: array, items: { type: number, minimum: -3.4028234663852886e38, maximum: 3.4028234663852886e38 } }
       responses:
         "200":
           description: One row per observation
@@ -1247,7 +1250,11 @@ components:
         name: { type: string, pattern: "^[A-Za-z0-9_.-]{1,40}$", description: "Labels its results policy:NAME (the rule of a learner's name, since it names columns, legends and query values); unique" }
         decode: { type: string, enum: [argmax, sample, heading], default: argmax, description: "argmax: the highest of four scores picks e1..e4; sample: a softmax over them, sampled from the game's action stream (deterministic); heading: one output, the heading in radians" }
         pursuers: { type: integer, minimum: 1, maximum: 1000, description: "N of its games, where the model's input size is symbolic; must agree with a fixed one" }
-        model: { type: string, contentEncoding: base64, description: "The ONNX file, base64-encoded (standard alphabet, padded)" }
+        model:
+          type: string
+          contentEncoding: base64
+          pattern: "^([A-Za-z0-9+/]{4})*([A-Za-z0-9+/]{2}==|[A-Za-z0-9+/]{3}=)?$"
+          description: "The ONNX file, base64-encoded (standard alphabet, padded)"
     DeclaredDim:
       description: A dimension as the model declares it, a size or a symbol
       oneOf: [{ type: integer }, { type: string }]

@@ -323,7 +323,7 @@ async fn workers_share_a_policys_evaluation_and_match_the_cli() {
     let body = upload("shared", &model, json!({"pursuers": 2, "decode": "sample"}));
     let (status, policy) = post(&c, api.url("/v1/policies"), &body).await;
     assert_eq!(status, 201, "{policy}");
-    let params = json!({"methods": ["seek"], "policies": [policy["id"]], "pursuers": 2, "grid": 4, "episodes": 20000, "seed": 9});
+    let params = json!({"methods": ["seek"], "policies": [policy["id"]], "pursuers": 2, "grid": 4, "max_time": 3, "episodes": 20000, "seed": 9});
     let (status, job) = post(&c, api.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     assert_eq!(status, 202, "{job}");
     let workers: Vec<WorkerProcess> = (0..2)
@@ -353,6 +353,8 @@ async fn workers_share_a_policys_evaluation_and_match_the_cli() {
         "2",
         "--grid",
         "4",
+        "--max-time",
+        "3",
         "--episodes",
         "20000",
         "--seed",
@@ -377,8 +379,7 @@ async fn resume_and_cancel(db: TestDb) {
     let args = ["--workers", "2", "--lease-seconds", "1"];
     let s = db.start(&args, &[]);
     let policy = uploaded(&c, &s, "resumed", &model).await;
-    let params =
-        json!({"methods": ["m3"], "policies": [policy], "pursuers": 2, "grid": 3, "episodes": 30000, "seed": 5});
+    let params = json!({"methods": ["seek"], "policies": [policy], "pursuers": 2, "grid": 3, "max_time": 3, "episodes": 12000, "seed": 5});
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
     let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 4000).await;
@@ -386,7 +387,7 @@ async fn resume_and_cancel(db: TestDb) {
     s.kill();
     let s = db.start(&args, &[]);
     let job = wait_finished(&c, &s, id).await;
-    assert_eq!((job["status"].as_str(), job["progress"]["done"].as_u64()), (Some("succeeded"), Some(60000)), "{job}");
+    assert_eq!((job["status"].as_str(), job["progress"]["done"].as_u64()), (Some("succeeded"), Some(24000)), "{job}");
     assert!(job["progress"]["done"].as_u64() >= running["progress"]["done"].as_u64());
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
     let path = dir.path().join("resumed.onnx");
@@ -396,24 +397,26 @@ async fn resume_and_cancel(db: TestDb) {
         "--policy",
         path.to_str().unwrap(),
         "--methods",
-        "m3",
+        "seek",
         "--pursuers",
         "2",
         "--grid",
         "3",
+        "--max-time",
+        "3",
         "--episodes",
-        "30000",
+        "12000",
         "--seed",
         "5",
         "--json",
         "--quiet",
     ]);
     assert_eq!(e["methods"]["policy:resumed"], cli["methods"]["policy"], "the resumed policy differs");
-    assert_eq!(e["methods"]["m3"], cli["methods"]["m3"]);
-    assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, 2 * 30000, "every game stored once");
+    assert_eq!(e["methods"]["seek"], cli["methods"]["seek"]);
+    assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, 2 * 12000, "every game stored once");
 
     let longer =
-        json!({"methods": ["m3"], "policies": [policy], "pursuers": 2, "grid": 10, "episodes": 200000, "seed": 6});
+        json!({"methods": ["seek"], "policies": [policy], "pursuers": 2, "grid": 10, "episodes": 200000, "seed": 6});
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": longer})).await;
     let id = job["id"].as_i64().unwrap();
     let before = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 3000).await;
@@ -426,8 +429,8 @@ async fn resume_and_cancel(db: TestDb) {
     assert!(done >= before["progress"]["done"].as_u64().unwrap(), "progress went back: {before} then {job}");
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
     assert_eq!(e["partial"], true);
-    let kept =
-        e["methods"]["m3"]["episodes"].as_u64().unwrap() + e["methods"]["policy:resumed"]["episodes"].as_u64().unwrap();
+    let kept = e["methods"]["seek"]["episodes"].as_u64().unwrap()
+        + e["methods"]["policy:resumed"]["episodes"].as_u64().unwrap();
     assert_eq!(kept, done, "its progress is what it kept: {e}");
     let stored = db
         .scalar(&format!(

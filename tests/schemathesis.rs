@@ -28,6 +28,10 @@ const STATEFUL_REFUSALS: &[(&str, &str)] = &[
     ("is listed more than once", "distinct ids"),
     ("is not a cursor returned by this endpoint", "a cursor must name a method the page lists"),
     ("this evaluation ran several methods", "the method may be left out only where the evaluation played one"),
+    ("not an ONNX model", "an upload's bytes must be an ONNX model of the contract (docs/policies.md)"),
+    ("3N + 8 for this policy's N", "an observation's length is that of the named policy's games"),
+    ("no policy with id", "an id the store does not hold"),
+    ("plays games of", "a policy plays only games of its own number of pursuers"),
 ];
 
 /// Pages whose refusals (HTML, so without a JSON message) depend on the data: an evaluation
