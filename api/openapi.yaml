@@ -1116,11 +1116,12 @@ components:
             initial_conditions: { $ref: "#/components/schemas/InitialConditions" }
     PlayedPolicy:
       type: object
-      required: [id, name, game_cost]
+      required: [id, name, game_cost, pursuers]
       properties:
         id: { type: integer }
         name: { type: string }
         game_cost: { type: integer, minimum: 1 }
+        pursuers: { type: integer, minimum: 1, description: "The number of pursuers of the games it plays" }
     JobRequest:
       oneOf:
         - { $ref: "#/components/schemas/TrainJobRequest" }
@@ -1180,6 +1181,11 @@ components:
           propertyNames: { pattern: "^[A-Za-z0-9_.-]{1,40}$" }
           additionalProperties: { $ref: "#/components/schemas/TrainParams" }
         weights_ids: { type: array, items: { type: integer }, description: Stored weights to use instead of training }
+        policies:
+          type: array
+          maxItems: 16
+          items: { type: integer }
+          description: "Stored ONNX evaders (ids of GET /v1/policies), each played as method policy:NAME in every cell of its number of pursuers, on the cell's games, with paired tests against every method, every learner's M-1 seed by seed, and each other (422 for an unknown id, one listed twice, or one that plays in no cell)"
     MethodLabel:
       type: string
       pattern: "^(m1|m2|m3|seek|policy|m1:[A-Za-z0-9_.-]{1,40}|policy:[A-Za-z0-9_.-]{1,40})$"
@@ -1443,7 +1449,7 @@ components:
         job_id: { type: integer }
         name: { type: string }
         status: { $ref: "#/components/schemas/JobStatus" }
-        spec: { type: object, description: "The resolved study: name, episodes, seed, methods, game, vary, m1_runs, cells" }
+        spec: { type: object, description: "The resolved study: name, episodes, seed, methods, game, vary, m1_runs, policies (when it plays any), cells" }
         created_at: { type: string, format: date-time }
         cells:
           type: array
@@ -1465,6 +1471,8 @@ components:
                     learner: { type: string, description: "The named learner of an M-1 evaluation" }
                     train_seed: { type: integer }
                     trained_evader_speed: { type: number, description: "Present when stored weights (weights_ids) were trained for another evader speed than this cell's: that speed" }
+                    policy_id: { type: integer, description: "The policy a policy's evaluation plays (its method is policy)" }
+                    policy: { type: string, description: "That policy's name: it plays as policy:NAME" }
               methods:
                 type: object
                 description: "Statistics by method label; m1 (or m1:NAME for each learner) pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"

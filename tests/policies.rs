@@ -4,21 +4,10 @@
 
 mod common;
 
-use base64::Engine as _;
 use common::*;
 use pegq::engine::policy::onnx_build::random_network;
 use serde_json::{json, Value};
 use sha2::Digest as _;
-
-fn encoded(model: &[u8]) -> String {
-    base64::engine::general_purpose::STANDARD.encode(model)
-}
-
-fn upload(name: &str, model: &[u8], extra: Value) -> Value {
-    let mut body = json!({"name": name, "model": encoded(model)});
-    body.as_object_mut().unwrap().extend(extra.as_object().unwrap().clone());
-    body
-}
 
 /// The parameters of a [23, 64, 64, 4] network: its weights and biases.
 const MLP_PARAMETERS: u64 = 23 * 64 + 64 + 64 * 64 + 64 + 64 * 4 + 4;
@@ -178,12 +167,6 @@ fn nan_model(inputs: usize) -> Vec<u8> {
     use pegq::engine::policy::onnx_build::{feed_forward, Dense};
     let layer = Dense { inputs, outputs: 4, weights: vec![0.0; inputs * 4], bias: vec![f32::NAN; 4] };
     feed_forward(Some(inputs), &[layer])
-}
-
-async fn uploaded(c: &reqwest::Client, s: &ServerProcess, name: &str, model: &[u8]) -> i64 {
-    let (status, policy) = post(c, s.url("/v1/policies"), &upload(name, model, json!({}))).await;
-    assert_eq!(status, 201, "{policy}");
-    policy["id"].as_i64().unwrap()
 }
 
 /// `pegq eval --policy FILE` on the same games: the CLI's report.

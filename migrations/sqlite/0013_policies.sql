@@ -18,3 +18,8 @@ CREATE TABLE policies (
 -- the policy it plays. The job's own evaluation keeps the paired tests of all of them.
 ALTER TABLE evaluations ADD COLUMN policy_id INTEGER REFERENCES policies (id);
 ALTER TABLE evaluations ADD COLUMN paired TEXT;
+
+-- A cell of a study holds one evaluation per policy beside its base and M-1 evaluations.
+DROP INDEX evaluations_by_cell;
+CREATE UNIQUE INDEX evaluations_by_cell ON evaluations (study_id, cell, COALESCE(m1_run, -1), COALESCE(policy_id, -1))
+    WHERE study_id IS NOT NULL;

@@ -55,6 +55,12 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     if !input.weights_ids().is_empty() {
         return Err(Failure::Usage("--spec: weights_ids name stored weights, which only the server has".into()));
     }
+    if input.policies.is_some() {
+        return Err(Failure::Usage(
+            "--spec: policies name stored ONNX models, which only the server has (pegq eval --policy plays a file)"
+                .into(),
+        ));
+    }
     let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
     for (path, flag) in [(&args.csv, "--csv"), (&args.paired_csv, "--paired-csv")] {
         let Some(path) = path else { continue };

@@ -11,7 +11,7 @@ use serde_json::{Map, Value};
 use super::game::flat_game;
 pub use super::game::{split_game_fields, GameInput, GAME_FIELDS};
 use super::json::{from_json, reject_unknown_keys, serde_fields};
-use super::policy::{PlayedPolicy, MAX_EVALUATION_POLICIES};
+use super::policy::{check_policy_list, PlayedPolicy, MAX_EVALUATION_POLICIES};
 use super::{PolicyId, WeightsId};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, MAX_EPISODES};
@@ -416,37 +416,42 @@ impl EvaluateParams {
         &self.spec
     }
 
-    /// Play `policies` (stored ONNX evaders, each with the pursuers of its games) beside the
-    /// methods: each must play this evaluation's game, once.
-    pub fn play_policies(&mut self, policies: Vec<(PlayedPolicy, usize)>) -> Result<(), ParamError> {
-        if policies.len() > MAX_EVALUATION_POLICIES {
-            return Err(ParamError::new("policies", format!("at most {MAX_EVALUATION_POLICIES} per evaluation")));
-        }
+    /// Play `policies` (stored ONNX evaders) beside the methods: each must play this
+    /// evaluation's game, once.
+    pub fn play_policies(&mut self, policies: Vec<PlayedPolicy>) -> Result<(), ParamError> {
+        check_policy_list(&policies, MAX_EVALUATION_POLICIES)?;
         let pursuers = self.spec.game.pursuers;
-        for (i, (policy, plays)) in policies.iter().enumerate() {
-            if policies[..i].iter().any(|(p, _)| p.id == policy.id) {
-                return Err(ParamError::new("policies", format!("policy {} is listed more than once", policy.id)));
-            }
-            if *plays != pursuers {
-                return Err(ParamError::new(
-                    "policies",
-                    format!(
-                        "policy {} ({}) plays games of {plays} pursuers; this evaluation's have {pursuers}",
-                        policy.id, policy.name
-                    ),
-                ));
-            }
+        if let Some(policy) = policies.iter().find(|p| p.pursuers != pursuers) {
+            return Err(ParamError::new(
+                "policies",
+                format!(
+                    "policy {} ({}) plays games of {} pursuers; this evaluation's have {pursuers}",
+                    policy.id, policy.name, policy.pursuers
+                ),
+            ));
         }
-        self.policies = policies.into_iter().map(|(p, _)| p).collect();
+        self.policies = policies;
         Ok(())
     }
 
     /// The evaluation in which its `index`-th policy plays, as method `policy`, on the same
     /// games (its evaluator needs the model: see `Evaluator::with_external`).
     pub fn of_policy(&self, index: usize) -> EvaluateParams {
+        self.for_policy(self.policies[index].clone())
+    }
+
+    /// The evaluation in which `policy` plays, as method `policy`, on these games.
+    pub fn for_policy(&self, policy: PlayedPolicy) -> EvaluateParams {
         let spec = EvaluationSpec { methods: vec![Method::Policy], weights: None, ..self.spec.clone() };
-        let policies = self.policies.get(index).cloned().into_iter().collect();
-        EvaluateParams { weights_id: None, policies, spec, evaluator: OnceLock::new() }
+        EvaluateParams { weights_id: None, policies: vec![policy], spec, evaluator: OnceLock::new() }
+    }
+
+    /// The policy an evaluation of [`Self::for_policy`] plays.
+    pub fn played_policy(&self) -> Option<&PlayedPolicy> {
+        match (self.spec.methods.as_slice(), self.policies.as_slice()) {
+            ([Method::Policy], [policy]) => Some(policy),
+            _ => None,
+        }
     }
 
     /// Games its work counts: every method's, and every policy's at its cost.

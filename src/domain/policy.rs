@@ -6,6 +6,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::params::ParamError;
 use crate::engine::policy::onnx::Decode;
 
 /// The default largest ONNX model the server stores and the command line reads (16 MiB).
@@ -71,7 +72,7 @@ pub struct PolicyTerms {
     pub pursuers: Option<usize>,
 }
 
-/// Most ONNX evaders one evaluation plays beside its methods.
+/// Most ONNX evaders one evaluation or study plays beside its methods.
 pub const MAX_EVALUATION_POLICIES: usize = 16;
 
 /// A decision time at which a policy's game counts as two games in the work cap
@@ -98,6 +99,21 @@ pub struct PlayedPolicy {
     pub name: PolicyName,
     /// What one of its games counts as in the work cap ([`game_cost`]).
     pub game_cost: u64,
+    /// The number of pursuers of the games it plays (its input size states it).
+    pub pursuers: usize,
+}
+
+/// A list of policies to play: at most `limit`, none twice.
+pub fn check_policy_list(policies: &[PlayedPolicy], limit: usize) -> Result<(), ParamError> {
+    if policies.len() > limit {
+        return Err(ParamError::new("policies", format!("at most {limit} policies")));
+    }
+    for (i, policy) in policies.iter().enumerate() {
+        if policies[..i].iter().any(|p| p.id == policy.id) {
+            return Err(ParamError::new("policies", format!("policy {} is listed more than once", policy.id)));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -5,6 +5,8 @@ use std::sync::Arc;
 
 use super::JobError;
 use crate::domain::params::EvaluateParams;
+use crate::domain::policy::PlayedPolicy;
+use crate::domain::study::PolicyModels;
 use crate::domain::JobId;
 use crate::engine::evaluation::Evaluator;
 use crate::engine::policy::onnx::OnnxModel;
@@ -30,25 +32,35 @@ pub(super) async fn evaluation_cell(
             of_policies.len()
         )));
     }
+    let models = read_policy_models(store, &params.policies).await?;
     let mut evaluators = vec![params.evaluator().map_err(params_error)?.clone()];
     for (k, played) in params.policies.iter().enumerate() {
+        let model = models[&played.id].clone();
+        evaluators.push(Evaluator::with_external(params.of_policy(k).spec(), Some(model)).map_err(params_error)?);
+    }
+    let cell = CellRunner::of_evaluators(evaluators, &[]).map_err(params_error)?;
+    Ok((cell, std::iter::once(own).chain(of_policies).collect()))
+}
+
+/// The models of `policies`, read from the store (so a worker of another process plays them
+/// the same) and checked off the runtime.
+pub(super) async fn read_policy_models(store: &Store, policies: &[PlayedPolicy]) -> Result<PolicyModels, JobError> {
+    let mut models = PolicyModels::new();
+    for played in policies {
         let missing = || JobError::Params(format!("policy {} ({}) is no longer stored", played.id, played.name));
         let policy = store.policy(played.id).await?.ok_or_else(missing)?;
         let bytes = store.policy_model(played.id).await?.ok_or_else(missing)?;
-        let of_policy = params.of_policy(k);
         // Reading a model is CPU work: off the runtime.
-        let evaluator = tokio::task::spawn_blocking(move || {
-            let model = OnnxModel::from_bytes(&bytes, policy.decode, Some(policy.pursuers))
-                .map_err(|e| format!("policy {} ({}): {e}", policy.id, policy.name))?;
-            Evaluator::with_external(of_policy.spec(), Some(Arc::new(model))).map_err(|e| e.to_string())
+        let model = tokio::task::spawn_blocking(move || {
+            OnnxModel::from_bytes(&bytes, policy.decode, Some(policy.pursuers))
+                .map_err(|e| format!("policy {} ({}): {e}", policy.id, policy.name))
         })
         .await
         .map_err(|e| JobError::Engine(e.to_string()))?
         .map_err(JobError::Params)?;
-        evaluators.push(evaluator);
+        models.insert(played.id, Arc::new(model));
     }
-    let cell = CellRunner::of_evaluators(evaluators, &[]).map_err(params_error)?;
-    Ok((cell, std::iter::once(own).chain(of_policies).collect()))
+    Ok(models)
 }
 
 fn params_error(e: impl std::fmt::Display) -> JobError {

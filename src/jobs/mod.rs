@@ -31,7 +31,7 @@ use tokio::sync::{watch, Notify, Semaphore};
 pub use config::{JobSlots, LeaseSeconds, Nice, RunnerConfig, SubmissionLimits, Threads, DEFAULT_MAX_REPLAY_MIB, MIB};
 
 use crate::domain::policy::PlayedPolicy;
-use crate::domain::{JobId, JobInput, JobSpec, UnitId, WorkerId};
+use crate::domain::{JobId, JobInput, JobSpec, PolicyId, UnitId, WorkerId};
 use crate::engine::params::ParamError;
 use crate::store::{Admission, CancelOutcome, Job, Lease, Store, StoreError, Submitted, WorkerInfo};
 
@@ -250,16 +250,7 @@ impl JobRunner {
                     _ => None,
                 };
                 let mut params = input.resolve(weights, cap)?;
-                let mut policies = Vec::new();
-                for &id in input.policies.iter().flatten() {
-                    let record = store
-                        .policy(id)
-                        .await?
-                        .ok_or_else(|| ParamError::new("policies", format!("no policy with id {id}")))?;
-                    let cost = crate::domain::policy::game_cost(record.summary.decision_us);
-                    policies.push((PlayedPolicy { id, name: record.name, game_cost: cost }, record.pursuers));
-                }
-                params.play_policies(policies)?;
+                params.play_policies(played_policies(store, input.policies.as_deref()).await?)?;
                 JobSpec::Evaluate(params)
             }
             JobInput::Study(input) => {
@@ -275,6 +266,7 @@ impl JobRunner {
                 }
                 let mut params = input.resolve(&stored, cap)?;
                 params.note_trained_speeds(&speeds);
+                params.play_policies(played_policies(store, input.policies.as_deref()).await?)?;
                 JobSpec::Study(params)
             }
         };
@@ -406,4 +398,16 @@ pub async fn run_worker(
     tracing::info!("stopping: checkpointing running jobs and releasing their leases");
     runner.shutdown().await;
     Ok(())
+}
+
+/// The stored policies `ids` names, as a job plays them (`policies`: an unknown id is a 422).
+async fn played_policies(store: &Store, ids: Option<&[PolicyId]>) -> Result<Vec<PlayedPolicy>, SubmitError> {
+    let mut policies = Vec::new();
+    for &id in ids.unwrap_or_default() {
+        let record =
+            store.policy(id).await?.ok_or_else(|| ParamError::new("policies", format!("no policy with id {id}")))?;
+        let game_cost = crate::domain::policy::game_cost(record.summary.decision_us);
+        policies.push(PlayedPolicy { id, name: record.name, game_cost, pursuers: record.pursuers });
+    }
+    Ok(policies)
 }

@@ -103,7 +103,9 @@ async fn compute_unit(
             })?;
             let planned = study.cell(index).and_then(|plan| plan.evaluations(&weights)).map_err(params_error)?;
             let evaluations = inner.store.cell_evaluations(lease, record.id, index, &planned).await?;
-            let cell = study.cell_runner(&planned).map_err(params_error)?;
+            let played: Vec<_> = planned.iter().filter_map(|(_, p)| p.played_policy().cloned()).collect();
+            let models = super::evaluation_cell::read_policy_models(&inner.store, &played).await?;
+            let cell = study.cell_runner(&planned, &models).map_err(params_error)?;
             let ids: Vec<_> = evaluations.iter().map(|e| e.id).collect();
             store_shard(inner, handles, cell, &ids, unit, lease, counter).await
         }

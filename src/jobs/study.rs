@@ -7,6 +7,7 @@
 
 use std::sync::atomic::Ordering;
 
+use super::evaluation_cell::read_policy_models;
 use super::pipeline::{run_cell, target_dominated};
 use super::runs::{store_run, train_run, RunWeights};
 use super::shard::compute_ahead;
@@ -45,6 +46,7 @@ impl JobWork for StudyParams {
             ctx.handles.progress.fetch_max(progress, Ordering::Relaxed);
         }
 
+        let models = read_policy_models(ctx.store(), &self.policies).await?;
         for index in 0..self.cells {
             let plan = self.cell(index).map_err(params_error)?;
             let planned = plan.evaluations(&weights).map_err(params_error)?;
@@ -54,7 +56,7 @@ impl JobWork for StudyParams {
                 progress += units;
                 continue;
             }
-            let cell = self.cell_runner(&planned).map_err(params_error)?;
+            let cell = self.cell_runner(&planned, &models).map_err(params_error)?;
             let Some(dominated) = target_dominated(ctx, &cell, &records).await? else {
                 return Ok(ctx.end_of_stopped_run());
             };

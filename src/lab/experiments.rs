@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::domain::params::LearnerInput;
-use crate::domain::study::{CellResult, M1Run as StudyRun, RunCost, RunModel, StudyParams};
+use crate::domain::study::{CellResult, M1Run as StudyRun, PolicyModels, RunCost, RunModel, StudyParams};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
 use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
@@ -336,7 +336,7 @@ pub fn run_study(
     for index in 0..params.cells {
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
-        let mut runner = params.cell_runner(&planned)?;
+        let mut runner = params.cell_runner(&planned, &PolicyModels::new())?;
         let setting: Vec<String> = plan
             .setting
             .iter()

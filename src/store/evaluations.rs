@@ -176,17 +176,19 @@ impl Store {
         tx.execute("UPDATE studies SET name = name WHERE id = $1", args![study_id.0]).await?;
         let mut ids = Vec::new();
         for (m1_run, params) in evaluations {
+            let policy = params.played_policy().map(|p| p.id);
             let existing = tx
                 .fetch_optional(
-                    "SELECT id FROM evaluations WHERE study_id = $1 AND cell = $2 AND COALESCE(m1_run, -1) = $3",
-                    args![study_id.0, cell as i64, m1_run.map_or(-1, |r| r as i64)],
+                    "SELECT id FROM evaluations WHERE study_id = $1 AND cell = $2 AND COALESCE(m1_run, -1) = $3 \
+                     AND COALESCE(policy_id, -1) = $4",
+                    args![study_id.0, cell as i64, m1_run.map_or(-1, |r| r as i64), policy.map_or(-1, |p| p.0)],
                 )
                 .await?;
             let id = match existing {
                 Some(row) => EvaluationId(row.get("id")?),
                 None => {
                     let slot = CellSlot { study_id, cell, m1_run: *m1_run };
-                    insert_evaluation(&mut tx, &self.db, job_id, params, Some(slot), None).await?
+                    insert_evaluation(&mut tx, &self.db, job_id, params, Some(slot), policy).await?
                 }
             };
             ids.push(id);
@@ -447,11 +449,12 @@ impl Store {
         row.as_ref().map(evaluation_from_row).transpose()
     }
 
-    /// Every evaluation of a study, by cell and then base evaluation first.
+    /// Every evaluation of a study, by cell, in the cell's order: the base evaluation, M-1's
+    /// runs, then the policies' (in the study's order, which is the order they were stored).
     pub async fn study_evaluations(&self, study_id: StudyId) -> Result<Vec<EvaluationRecord>, StoreError> {
         let sql = format!(
             "SELECT {} FROM evaluations e JOIN jobs j ON j.id = e.job_id \
-             WHERE e.study_id = $1 ORDER BY e.cell, COALESCE(e.m1_run, -1)",
+             WHERE e.study_id = $1 ORDER BY e.cell, e.policy_id IS NOT NULL, COALESCE(e.m1_run, -1), e.id",
             evaluation_columns(self.db.dialect())
         );
         let rows = self.db.fetch_all(&sql, args![study_id.0]).await?;

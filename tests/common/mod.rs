@@ -574,3 +574,23 @@ macro_rules! on_both_backends {
         }
     };
 }
+
+/// An ONNX model as `POST /v1/policies` takes it.
+pub fn encoded(model: &[u8]) -> String {
+    use base64::Engine as _;
+    base64::engine::general_purpose::STANDARD.encode(model)
+}
+
+/// The body of `POST /v1/policies`: `name`, `model`, and the fields of `extra`.
+pub fn upload(name: &str, model: &[u8], extra: Value) -> Value {
+    let mut body = serde_json::json!({"name": name, "model": encoded(model)});
+    body.as_object_mut().unwrap().extend(extra.as_object().unwrap().clone());
+    body
+}
+
+/// Upload `model` as policy `name`; its id.
+pub async fn uploaded(c: &reqwest::Client, s: &ServerProcess, name: &str, model: &[u8]) -> i64 {
+    let (status, policy) = post(c, s.url("/v1/policies"), &upload(name, model, serde_json::json!({}))).await;
+    assert_eq!(status, 201, "{policy}");
+    policy["id"].as_i64().unwrap()
+}

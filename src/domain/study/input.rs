@@ -10,7 +10,7 @@ use serde_json::{Map, Value};
 use super::{can_vary, M1Run, StudyParams, MAX_STUDY_CELLS, MAX_STUDY_LEARNERS, MAX_STUDY_RUNS, TRAIN_PREFIX};
 use crate::domain::json::{from_json, reject_unknown_keys, serde_fields};
 use crate::domain::params::{EvaluateInput, TrainInput, GAME_FIELDS, TRAIN_FIELDS};
-use crate::domain::WeightsId;
+use crate::domain::{PolicyId, WeightsId};
 use crate::engine::params::ParamError;
 use crate::engine::policy::Method;
 use crate::engine::q::QModel;
@@ -31,6 +31,7 @@ struct StudyJson {
     seed: Option<u64>,
     methods: Option<Vec<Method>>,
     weights_ids: Option<Vec<WeightsId>>,
+    policies: Option<Vec<PolicyId>>,
     game: Option<Value>,
     vary: Option<Value>,
     train: Option<Value>,
@@ -66,6 +67,9 @@ pub struct StudyInput {
     /// method `m1:NAME`); none: the single learner `train` describes, method `m1`.
     pub learners: BTreeMap<String, Map<String, Value>>,
     pub weights_ids: Option<Vec<WeightsId>>,
+    /// Stored ONNX evaders to play in every cell of their number of pursuers (the caller
+    /// looks them up and gives them to [`StudyParams::play_policies`]).
+    pub policies: Option<Vec<PolicyId>>,
 }
 
 /// An object field (absent or null: empty).
@@ -188,6 +192,7 @@ impl StudyInput {
             seeds,
             learners,
             weights_ids: json.weights_ids,
+            policies: json.policies,
         })
     }
 
@@ -228,6 +233,7 @@ impl StudyInput {
             game: self.game.clone(),
             vary: self.vary.clone(),
             m1_runs: Vec::new(),
+            policies: Vec::new(),
             cells,
         };
         let cell_trainings = cell_trainings(&params, episode_cap)?;

@@ -8,6 +8,7 @@
 mod input;
 mod plan;
 mod results;
+mod tables;
 #[cfg(test)]
 mod tests;
 
@@ -19,19 +20,26 @@ use serde_json::{Map, Value};
 pub use input::{SeedsInput, StudyInput};
 pub use plan::CellPlan;
 pub use results::{
-    adjust_holm, cells_csv, display_label, evaluation_paired_tests, method_label, paired_csv, CellEvaluation,
-    CellResult, FinishedCell, PairedTest, RunCost, TrainingCost,
+    adjust_holm, display_label, evaluation_paired_tests, method_label, CellEvaluation, CellResult, FinishedCell,
+    PairedTest, RunCost, TrainingCost,
 };
+pub use tables::{cells_csv, paired_csv};
 
 use super::params::{TrainParams, GAME_FIELDS, TRAIN_FIELDS};
-use super::WeightsId;
+use super::policy::PlayedPolicy;
+use super::{PolicyId, WeightsId};
 
+use crate::engine::policy::onnx::OnnxModel;
 use crate::engine::policy::Method;
 use crate::engine::q::QModel;
 use crate::engine::q::QWeights;
+
 /// What one M-1 run plays: its Q-function, and the id of its stored weights (None: trained
 /// here and not stored, as `pegq study` trains).
 pub type RunModel = (Option<WeightsId>, QModel);
+
+/// The models of a study's policies, read once per job and shared by its cells.
+pub type PolicyModels = BTreeMap<PolicyId, std::sync::Arc<OnnxModel>>;
 
 /// Most cells one study may have.
 pub const MAX_STUDY_CELLS: usize = 1_000;
@@ -149,6 +157,9 @@ pub struct StudyParams {
     pub vary: BTreeMap<String, Vec<Value>>,
     /// M-1's weight vectors, in run order (empty without m1).
     pub m1_runs: Vec<M1Run>,
+    /// Stored ONNX evaders, each played in every cell of its number of pursuers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub policies: Vec<PlayedPolicy>,
     /// The number of cells (the product of the `vary` list lengths).
     pub cells: usize,
 }

@@ -4,6 +4,7 @@ use serde_json::{json, Map, Value};
 
 use super::{M1Run, RunModel, StudyParams, TRAIN_PREFIX};
 use crate::domain::params::{EvaluateInput, EvaluateParams, TrainParams};
+use crate::domain::policy::{check_policy_list, PlayedPolicy, MAX_EVALUATION_POLICIES};
 use crate::domain::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::Method;
@@ -20,8 +21,12 @@ pub struct CellPlan {
     pub base: Option<EvaluateParams>,
     /// Indices into [`StudyParams::m1_runs`] of the weights this cell evaluates.
     pub m1_runs: Vec<usize>,
+    /// The study's policies that play this cell's games (those of its number of pursuers).
+    pub policies: Vec<PlayedPolicy>,
     /// M-1's evaluation, but for the weights.
     m1_template: Option<EvaluateInput>,
+    /// The cell's games, for its policies' evaluations (None without policies).
+    games: Option<EvaluateParams>,
 }
 
 impl CellPlan {
@@ -31,12 +36,14 @@ impl CellPlan {
         EvaluateInput { weights_id: Some(weights_id), ..template.clone() }.resolve(Some(q.clone()), u64::MAX)
     }
 
-    /// Evaluations of the cell: the base one (if any) first, then one per M-1 run.
+    /// Evaluations of the cell: the base one (if any) first, then one per M-1 run, then one
+    /// per policy.
     pub fn evaluation_count(&self) -> usize {
-        usize::from(self.base.is_some()) + self.m1_runs.len()
+        usize::from(self.base.is_some()) + self.m1_runs.len() + self.policies.len()
     }
 
-    /// The cell's evaluations in that order, each with its M-1 run (`None` for the base one).
+    /// The cell's evaluations in that order, each with its M-1 run (`None` for the base one
+    /// and the policies'; a policy's names it in [`EvaluateParams::played_policy`]).
     /// `weights[r]` is run r's vector and its stored id (`None`: trained here, not stored).
     pub fn evaluations(&self, weights: &[RunModel]) -> Result<Vec<(Option<usize>, EvaluateParams)>, ParamError> {
         let mut planned = Vec::with_capacity(self.evaluation_count());
@@ -47,6 +54,9 @@ impl CellPlan {
             let (id, q) = &weights[run];
             // An unstored vector is named by no id; the id only labels the evaluation.
             planned.push((Some(run), self.m1_params(id.unwrap_or(WeightsId(0)), q)?));
+        }
+        if let Some(games) = &self.games {
+            planned.extend(self.policies.iter().map(|p| (None, games.for_policy(p.clone()))));
         }
         Ok(planned)
     }
@@ -87,15 +97,13 @@ impl StudyParams {
         let input = self.cell_input(index)?;
         let base_methods = input.methods();
         let base = if base_methods.is_empty() { None } else { Some(input.resolve(None, u64::MAX)?) };
-        let evader_speed = match &base {
-            Some(b) => b.game.evader_speed,
-            None => {
-                EvaluateInput { methods: Some(vec![Method::Seek]), ..input.clone() }
-                    .resolve(None, u64::MAX)?
-                    .game
-                    .evader_speed
-            }
+        let games = match &base {
+            Some(b) => b.clone(),
+            None => EvaluateInput { methods: Some(vec![Method::Seek]), ..input.clone() }.resolve(None, u64::MAX)?,
         };
+        let evader_speed = games.game.evader_speed;
+        let policies: Vec<PlayedPolicy> =
+            self.policies.iter().filter(|p| p.pursuers == games.game.pursuers).cloned().collect();
         let train_setting = self.train_setting(index);
         let m1_runs: Vec<usize> = self
             .m1_runs
@@ -106,7 +114,8 @@ impl StudyParams {
             .collect();
         let m1_template =
             (!self.m1_runs.is_empty()).then(|| EvaluateInput { methods: Some(vec![Method::M1]), ..input });
-        let plan = CellPlan { index, setting: self.setting(index), base, m1_runs, m1_template };
+        let games = (!policies.is_empty()).then_some(games);
+        let plan = CellPlan { index, setting: self.setting(index), base, m1_runs, policies, m1_template, games };
         if let Some(template) = &plan.m1_template {
             // The weights only matter once trained; any valid vector checks the rest.
             template.resolve(Some(QWeights([1.0; 4]).into()), u64::MAX)?;
@@ -114,9 +123,9 @@ impl StudyParams {
         Ok(plan)
     }
 
-    /// Progress units: training episodes (as configured) plus every evaluation's episodes.
     /// Games the study plays at most: every method's episodes in every cell (each M-1 run
-    /// its own method) and every training run's episodes up to its `max_episodes`.
+    /// its own method, each policy at its game cost) and every training run's episodes up to
+    /// its `max_episodes`.
     pub fn work(&self) -> u64 {
         let training = self
             .m1_runs
@@ -128,11 +137,41 @@ impl StudyParams {
             .fold(0u64, u64::saturating_add);
         (0..self.cells).fold(training, |work, i| {
             let plays = self.cell(i).map_or(0, |c| {
-                let methods = c.base.as_ref().map_or(0, |b| b.methods.len()) + c.m1_runs.len();
-                self.episodes.saturating_mul(methods as u64)
+                let methods = (c.base.as_ref().map_or(0, |b| b.methods.len()) + c.m1_runs.len()) as u64;
+                let games = c.policies.iter().fold(methods, |games, p| games.saturating_add(p.game_cost));
+                self.episodes.saturating_mul(games)
             });
             work.saturating_add(plays)
         })
+    }
+
+    /// Play `policies` (stored ONNX evaders) in every cell of their number of pursuers; each
+    /// must play in at least one.
+    pub fn play_policies(&mut self, policies: Vec<PlayedPolicy>) -> Result<(), ParamError> {
+        check_policy_list(&policies, MAX_EVALUATION_POLICIES)?;
+        if policies.is_empty() {
+            return Ok(());
+        }
+        let mut cell_pursuers = std::collections::BTreeSet::new();
+        for i in 0..self.cells {
+            let input = EvaluateInput { methods: Some(vec![Method::Seek]), ..self.cell_input(i)? };
+            cell_pursuers.insert(input.resolve(None, u64::MAX)?.game.pursuers);
+        }
+        if let Some(p) = policies.iter().find(|p| !cell_pursuers.contains(&p.pursuers)) {
+            let cells: Vec<String> = cell_pursuers.iter().map(usize::to_string).collect();
+            return Err(ParamError::new(
+                "policies",
+                format!(
+                    "policy {} ({}) plays games of {} pursuers; this study's cells have {}",
+                    p.id,
+                    p.name,
+                    p.pursuers,
+                    cells.join(" or ")
+                ),
+            ));
+        }
+        self.policies = policies;
+        Ok(())
     }
 
     /// The training parameters of every run the study trains.

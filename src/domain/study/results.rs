@@ -2,16 +2,15 @@
 //! seeds), paired tests, and the CSV of it all.
 
 use std::collections::BTreeMap;
-use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
-use super::{RunModel, StudyParams};
+use super::{PolicyModels, RunModel, StudyParams};
 use crate::domain::params::EvaluateParams;
-use crate::domain::{EvaluationId, WeightsId};
+use crate::domain::{EvaluationId, PolicyId, WeightsId};
 use crate::engine::dynamics::Outcome;
-use crate::engine::evaluation::EvaluationReport;
+use crate::engine::evaluation::{EvaluationReport, Evaluator};
 use crate::engine::params::ParamError;
 use crate::engine::policy::{Method, MethodLabel};
 use crate::engine::stats::{MethodStats, Rate, Spread};
@@ -46,9 +45,23 @@ impl StudyParams {
         pairs
     }
 
-    /// The runner of a cell's planned evaluations, comparing learners seed by seed.
-    pub fn cell_runner(&self, planned: &[(Option<usize>, EvaluateParams)]) -> Result<CellRunner, ParamError> {
-        let evaluators = planned.iter().map(|(_, p)| p.evaluator().cloned()).collect::<Result<Vec<_>, _>>()?;
+    /// The runner of a cell's planned evaluations, comparing learners seed by seed; a
+    /// policy's evaluation plays its model from `models`.
+    pub fn cell_runner(
+        &self,
+        planned: &[(Option<usize>, EvaluateParams)],
+        models: &PolicyModels,
+    ) -> Result<CellRunner, ParamError> {
+        let evaluator = |params: &EvaluateParams| match params.played_policy() {
+            None => params.evaluator().cloned(),
+            Some(policy) => {
+                let model = models.get(&policy.id).ok_or_else(|| {
+                    ParamError::new("policies", format!("policy {} ({}) was not read", policy.id, policy.name))
+                })?;
+                Evaluator::with_external(params.spec(), Some(model.clone()))
+            }
+        };
+        let evaluators = planned.iter().map(|(_, p)| evaluator(p)).collect::<Result<Vec<_>, _>>()?;
         CellRunner::of_evaluators(evaluators, &self.m1_pairs(planned))
     }
 
@@ -102,8 +115,11 @@ impl StudyParams {
         stats: BTreeMap<Method, MethodStats>,
     ) -> CellEvaluation {
         let run = m1_run.and_then(|r| self.m1_runs.get(r));
+        let policy = params.played_policy();
         CellEvaluation {
             evaluation_id,
+            policy_id: policy.map(|p| p.id),
+            policy: policy.map(|p| p.name.to_string()),
             methods: params.methods.clone(),
             weights_id,
             learner: run.and_then(|r| r.learner()).map(str::to_string),
@@ -133,6 +149,11 @@ pub struct CellEvaluation {
     /// For M-1 of a named learner: its name.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub learner: Option<String>,
+    /// For a policy's evaluation: the policy (it plays as `policy:NAME`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub policy_id: Option<PolicyId>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub policy: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub train_seed: Option<u64>,
     /// For stored M-1 weights trained for another evader speed than the cell's: that speed.
@@ -148,7 +169,10 @@ pub struct CellEvaluation {
 impl CellEvaluation {
     /// How `method` of this evaluation is named in the results.
     pub fn label(&self, method: Method) -> String {
-        method_label(method, self.learner.as_deref())
+        match (method, &self.policy) {
+            (Method::Policy, Some(name)) => MethodLabel::Policy(name.clone()).to_string(),
+            _ => method_label(method, self.learner.as_deref()),
+        }
     }
 }
 
@@ -186,41 +210,6 @@ pub fn adjust_holm(cells: &mut [CellResult]) {
     for test in cells.iter_mut().flat_map(|c| c.paired.iter_mut()) {
         test.p_holm = adjusted.next();
     }
-}
-
-/// One row per paired test: the cell and its setting, the two methods, the outcome, the
-/// discordant counts, the exact McNemar p-value and its Holm adjustment (call
-/// [`adjust_holm`] first), and the M-1 side's training seed and weights.
-pub fn paired_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> String {
-    let mut out = String::from("cell");
-    for key in vary.keys() {
-        let _ = write!(out, ",{}", crate::domain::csv::field(key));
-    }
-    out.push_str(",a,b,outcome,a_only,b_only,p_value,p_holm,train_seed,weights_id,b_weights_id\n");
-    let opt = |v: Option<String>| v.unwrap_or_default();
-    for cell in cells {
-        for t in &cell.paired {
-            let _ = write!(out, "{}", cell.index);
-            for key in vary.keys() {
-                let _ = write!(out, ",{}", cell.setting.get(key).map(csv_value).unwrap_or_default());
-            }
-            let _ = writeln!(
-                out,
-                ",{},{},{},{},{},{},{},{},{},{}",
-                crate::domain::csv::field(&t.a),
-                crate::domain::csv::field(&t.b),
-                t.outcome,
-                t.a_only,
-                t.b_only,
-                t.p_value,
-                opt(t.p_holm.map(|p| p.to_string())),
-                opt(t.train_seed.map(|s| s.to_string())),
-                opt(t.weights_id.map(|w| w.to_string())),
-                opt(t.b_weights_id.map(|w| w.to_string())),
-            );
-        }
-    }
-    out
 }
 
 /// The paired tests of a cell from its runner's counts.
@@ -396,7 +385,7 @@ fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
             if *method == Method::M1 {
                 m1.entry(e.label(Method::M1)).or_default().push(e);
             } else {
-                methods.insert(method.as_str().into(), serde_json::to_value(stats).expect("stats serialize"));
+                methods.insert(e.label(*method), serde_json::to_value(stats).expect("stats serialize"));
             }
         }
     }
@@ -422,58 +411,4 @@ fn cell_methods(evaluations: &[CellEvaluation]) -> Map<String, Value> {
         methods.insert(label, value);
     }
     methods
-}
-
-fn csv_value(value: &Value) -> String {
-    match value {
-        Value::String(s) => crate::domain::csv::field(s),
-        Value::Null => String::new(),
-        other => crate::domain::csv::field(&other.to_string()),
-    }
-}
-
-/// One row per cell and method (and training seed for M-1): the setting as columns, then
-/// counts, rates and 95% interval bounds. Loads in pandas as is.
-pub fn cells_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> String {
-    let mut out = String::from("cell");
-    for key in vary.keys() {
-        let _ = write!(out, ",{}", crate::domain::csv::field(key));
-    }
-    out.push_str(",method,train_seed,weights_id,evaluation_id,episodes");
-    for outcome in Outcome::OF_THE_GAME {
-        let o = outcome.as_str();
-        let _ = write!(out, ",{o},{o}_rate,{o}_ci_low,{o}_ci_high");
-    }
-    out.push_str(",mean_stages,mean_time_to_target,target_dominated_rate\n");
-    for cell in cells {
-        for e in &cell.evaluations {
-            for (method, stats) in &e.stats {
-                let _ = write!(out, "{}", cell.index);
-                for key in vary.keys() {
-                    let _ = write!(out, ",{}", cell.setting.get(key).map(csv_value).unwrap_or_default());
-                }
-                let opt = |v: Option<String>| v.unwrap_or_default();
-                let _ = write!(
-                    out,
-                    ",{},{},{},{},{}",
-                    e.label(*method),
-                    opt(e.train_seed.map(|s| s.to_string())),
-                    opt(e.weights_id.map(|w| w.to_string())),
-                    opt(e.evaluation_id.map(|id| id.to_string())),
-                    stats.episodes
-                );
-                for rate in [&stats.captured, &stats.reached, &stats.timeout] {
-                    let _ = write!(out, ",{},{},{},{}", rate.count, rate.rate, rate.ci95[0], rate.ci95[1]);
-                }
-                let _ = writeln!(
-                    out,
-                    ",{},{},{}",
-                    stats.mean_stages,
-                    opt(stats.mean_time_to_target.map(|t| t.to_string())),
-                    opt(cell.target_dominated.as_ref().map(|r| r.rate.to_string()))
-                );
-            }
-        }
-    }
-    out
 }

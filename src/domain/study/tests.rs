@@ -107,6 +107,8 @@ fn stored_weights_serve_every_cell_and_csv_quotes_lists() {
         weights_id: None,
         train_seed: None,
         trained_evader_speed: None,
+        policy_id: None,
+        policy: None,
         m1_run: None,
         stats: [(Method::M2, stats)].into_iter().collect(),
     }];
@@ -195,4 +197,57 @@ fn the_weight_vector_limit_counts_and_names_every_factor() {
     let fits =
         json!({"episodes": 10, "methods": ["m1"], "vary": {"evader_speed": [0.9, 1.0]}, "train": {"seeds": 100}});
     assert_eq!(input(fits).unwrap().resolve(&[], u64::MAX).unwrap().m1_runs.len(), 200);
+}
+
+fn policy(id: i64, name: &str, pursuers: usize, game_cost: u64) -> crate::domain::policy::PlayedPolicy {
+    crate::domain::policy::PlayedPolicy {
+        id: crate::domain::PolicyId(id),
+        name: name.parse().unwrap(),
+        game_cost,
+        pursuers,
+    }
+}
+
+#[test]
+fn a_policy_plays_in_the_cells_of_its_number_of_pursuers_after_the_others() {
+    let study = input(json!({"episodes": 100, "methods": ["m1", "m2"], "vary": {"pursuers": [3, 5]},
+        "train": {"seeds": 2, "episodes": 10}}))
+    .unwrap();
+    let mut params = study.resolve(&[], u64::MAX).unwrap();
+    let work_without = params.work();
+    params.play_policies(vec![policy(7, "ppo", 5, 3), policy(8, "sac", 5, 1)]).unwrap();
+    let (three, five) = (params.cell(0).unwrap(), params.cell(1).unwrap());
+    assert!(three.policies.is_empty());
+    assert_eq!(five.policies.iter().map(|p| p.id.0).collect::<Vec<_>>(), [7, 8]);
+    assert_eq!((three.evaluation_count(), five.evaluation_count()), (3, 5));
+    // Each policy's game counts at its cost, in the one cell it plays.
+    assert_eq!(params.work(), work_without + 100 * (3 + 1));
+    let weights: Vec<RunModel> = (0..2).map(|_| (None, QWeights([1.0; 4]).into())).collect();
+    let planned = five.evaluations(&weights).unwrap();
+    let played: Vec<_> = planned.iter().map(|(run, p)| (*run, p.played_policy().map(|p| p.id.0))).collect();
+    assert_eq!(played, [(None, None), (Some(0), None), (Some(1), None), (None, Some(7)), (None, Some(8))]);
+    let base = &planned[0].1;
+    for (_, p) in &planned[3..] {
+        assert_eq!(
+            (p.methods.as_slice(), p.spec().seed, p.spec().episodes),
+            ([Method::Policy].as_slice(), base.seed, 100)
+        );
+        assert_eq!(p.game, base.game);
+    }
+    // The stored form keeps them.
+    let json = serde_json::to_value(&params).unwrap();
+    assert_eq!(json["policies"][1]["name"], "sac");
+    assert_eq!(serde_json::from_value::<StudyParams>(json).unwrap(), params);
+}
+
+#[test]
+fn a_policy_that_plays_in_no_cell_or_twice_is_refused() {
+    let study = input(json!({"methods": ["m2"], "vary": {"pursuers": [3, 5]}})).unwrap();
+    let mut params = study.resolve(&[], u64::MAX).unwrap();
+    let e = params.play_policies(vec![policy(2, "four", 4, 1)]).unwrap_err();
+    assert_eq!(e.field, "policies");
+    assert!(e.message.contains("plays games of 4 pursuers; this study's cells have 3 or 5"), "{e}");
+    let e = params.play_policies(vec![policy(2, "a", 3, 1), policy(2, "a", 3, 1)]).unwrap_err();
+    assert!(e.message.contains("listed more than once"), "{e}");
+    assert!(params.policies.is_empty());
 }
