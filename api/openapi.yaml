@@ -454,7 +454,7 @@ paths:
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
         - { $ref: "#/components/parameters/limit" }
-        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek)$" } }
+        - { name: cursor, in: query, description: "`next_cursor` of the previous page (index:method)", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek|policy)$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
@@ -760,9 +760,12 @@ paths:
       summary: An evaluation's setting, rates with 95% intervals, decision times and episodes
       parameters:
         - { $ref: "#/components/parameters/id" }
-        - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
+        - name: method
+          in: query
+          description: "The games listed: a method the evaluation ran, or policy:NAME for a policy its job played beside them (its own evaluation's games, each linking to its replay there); empty for every method"
+          schema: { anyOf: [{ type: string, enum: [""] }, { $ref: "#/components/schemas/MethodLabel" }] }
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout, invalid] } }
-        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek)$" } }
+        - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek|policy)$" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Page" }

@@ -13,7 +13,7 @@ use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{client, get, post, wait_finished, ServerProcess};
+use common::{client, get, post, uploaded, wait_finished, ServerProcess};
 use fantoccini::wd::WebDriverCompatibleCommand;
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
@@ -843,4 +843,58 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
         .await;
     assert!(smallest.as_f64().unwrap() >= 11.0, "{smallest}");
     browser.client.clone().close().await.unwrap();
+}
+
+/// An evaluation that played policies lists each one's games when it is chosen, under its
+/// label, each linking to its replay in the policy's own evaluation; its rates table and the
+/// study page of a study that played it show it in its colour.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_policys_games_are_listed_and_replayed_from_its_evaluation_page() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let model = pegq::engine::policy::onnx_build::random_network(&[14, 16, 4], 3, false);
+    let policy = uploaded(&c, &s, "evader", &model).await;
+    let params = json!({"methods": ["m2"], "policies": [policy], "pursuers": 2, "episodes": 80, "seed": 2});
+    let job = finished_job(&c, &s, "evaluate", params).await;
+    let id = job["result"]["evaluation_id"].as_i64().unwrap();
+    let (_, listing) = get(&c, s.url("/v1/evaluations")).await;
+    let child = listing["evaluations"].as_array().unwrap().iter().find(|e| e["policy_id"] == policy).unwrap()["id"]
+        .as_i64()
+        .unwrap();
+
+    browser.visit(&s.url(&format!("/ui/evaluations/{id}"))).await;
+    let options =
+        browser.eval("Array.from(document.querySelectorAll('select[name=method] option')).map(o => o.value)").await;
+    assert_eq!(options, json!(["", "m2", "policy:evader"]), "the policy is a choice of the games listed");
+    let swatch = browser
+        .eval("document.querySelector(\"span.swatch[data-method='Policy:evader'] rect\").getAttribute('fill')")
+        .await;
+    assert_ne!(
+        swatch,
+        browser.eval("document.querySelector(\"span.swatch[data-method='M-2'] rect\").getAttribute('fill')").await
+    );
+
+    browser.visit(&s.url(&format!("/ui/evaluations/{id}?method=policy:evader"))).await;
+    let labels = browser.eval("Array.from(document.querySelectorAll('table.episodes tbody tr td:nth-child(2)')).map(td => td.textContent.trim())").await;
+    let labels = labels.as_array().unwrap();
+    assert_eq!(labels.len(), 50, "a page of the policy's games");
+    assert!(labels.iter().all(|l| l == "policy:evader"), "{labels:?}");
+    let replay = browser.eval("document.querySelector('table.episodes tbody tr a').getAttribute('href')").await;
+    assert_eq!(replay, json!(format!("/ui/evaluations/{child}/episodes/0?method=policy")));
+    let next = browser.eval("document.querySelector('p.pager a').getAttribute('href')").await;
+    assert_eq!(
+        next,
+        json!(format!("/ui/evaluations/{id}?cursor=49:policy&method=policy:evader")),
+        "the next page keeps the choice"
+    );
+    browser.visit(&s.url(&format!("/ui/evaluations/{id}?cursor=49:policy&method=policy:evader"))).await;
+    assert_eq!(browser.count("table.episodes tbody tr").await, 30, "the rest of its 80 games");
+    browser.visit(&s.url(replay.as_str().unwrap())).await;
+    assert!(browser.count("svg polyline").await > 0, "the replay draws the game");
+    browser.screenshot("policy-games").await;
+
+    let r = c.get(s.url(&format!("/ui/evaluations/{id}?method=policy:absent"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 422, "a policy the job did not play");
 }

@@ -45,10 +45,16 @@ pub(super) fn percent(r: &Rate) -> String {
 
 /// An option of a filter form's select, and whether it is the chosen one.
 pub(super) struct Choice {
-    pub value: &'static str,
+    pub value: String,
     pub selected: bool,
 }
 
-pub(super) fn choices(values: impl IntoIterator<Item = &'static str>, chosen: Option<&str>) -> Vec<Choice> {
-    values.into_iter().map(|value| Choice { value, selected: Some(value) == chosen }).collect()
+pub(super) fn choices<V: Into<String>>(values: impl IntoIterator<Item = V>, chosen: Option<&str>) -> Vec<Choice> {
+    values
+        .into_iter()
+        .map(|value| {
+            let value = value.into();
+            Choice { selected: Some(value.as_str()) == chosen, value }
+        })
+        .collect()
 }

@@ -7,12 +7,13 @@ use super::common::{choices, chosen, percent, setting_of, shown_params, Choice};
 use super::jobs::{job_row, JobRow};
 use super::PageQuery;
 use super::{Page, PageResult};
+use crate::domain::EvaluationId;
 use crate::engine::dynamics::Outcome;
-use crate::engine::policy::Method;
+use crate::engine::policy::{Method, MethodLabel};
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
 use crate::server::AppState;
-use crate::store::EpisodeFilter;
+use crate::store::{EpisodeFilter, EvaluationRecord};
 
 const EPISODES_PER_PAGE: u32 = 50;
 
@@ -29,6 +30,9 @@ struct RateRow {
 
 struct EpisodeRow {
     index: u64,
+    /// The method's label, and the evaluation and method of its replay.
+    label: String,
+    evaluation: i64,
     method: &'static str,
     outcome: &'static str,
     stages: u32,
@@ -60,10 +64,8 @@ pub async fn evaluation_page(
     PageQuery(mut q): PageQuery,
 ) -> PageResult {
     let e = pictures::find_evaluation(&state, &id).await?;
-    let method = chosen::<Method>(&mut q, "method")?;
-    if let Some(m) = method.filter(|m| !e.methods.contains(m)) {
-        return Err(ApiError::invalid("method", format!("evaluation {} did not run {m}", e.id)).into());
-    }
+    let label = q.take::<String>("method")?.filter(|v| !v.is_empty());
+    let listed = listed_games(&state, &e, label.as_deref()).await?;
     let outcome = chosen::<Outcome>(&mut q, "outcome")?;
     let after = match q.take::<String>("cursor")? {
         Some(c) => Some(pictures::parse_episode_cursor(&c)?),
@@ -84,12 +86,13 @@ pub async fn evaluation_page(
             decision: decision[m.to_string()].as_f64().map_or_else(|| "–".into(), |us| format!("{us:.1} µs")),
         })
         .collect();
-    let episodes = state.store.episodes(e.id, &EpisodeFilter { method, outcome, after }, EPISODES_PER_PAGE).await?;
+    let filter = EpisodeFilter { method: listed.method, outcome, after };
+    let episodes = state.store.episodes(listed.evaluation, &filter, EPISODES_PER_PAGE).await?;
     let next = (episodes.len() == EPISODES_PER_PAGE as usize).then(|| {
         let last = episodes.last().expect("a full page");
         let mut query = format!("/ui/evaluations/{}?cursor={}:{}", e.id, last.index, last.method);
-        if let Some(m) = method {
-            query.push_str(&format!("&method={m}"));
+        if let Some(label) = &label {
+            query.push_str(&format!("&method={label}"));
         }
         if let Some(o) = outcome {
             query.push_str(&format!("&outcome={}", o.as_str()));
@@ -106,12 +109,14 @@ pub async fn evaluation_page(
         rates_svg: pictures::rates_picture(&state, &e).await?,
         rates,
         target_dominated: e.target_dominated.as_ref().map(percent),
-        methods: choices(e.methods.iter().map(|m| m.as_str()), method.map(Method::as_str)),
+        methods: choices(listed.choices, label.as_deref()),
         outcomes: choices(Outcome::ALL.map(Outcome::as_str), outcome.map(Outcome::as_str)),
         episodes: episodes
             .iter()
             .map(|r| EpisodeRow {
                 index: r.index,
+                label: listed.policy.clone().unwrap_or_else(|| r.method.to_string()),
+                evaluation: listed.evaluation.0,
                 method: r.method.as_str(),
                 outcome: r.outcome.as_str(),
                 stages: r.stages,
@@ -121,4 +126,39 @@ pub async fn evaluation_page(
         next,
     };
     Ok(Page::ok(&page))
+}
+
+/// The games the page lists: which evaluation's, of which method, and the labels to choose
+/// from (the evaluation's methods, then the policies its job played beside them).
+struct ListedGames {
+    evaluation: EvaluationId,
+    method: Option<Method>,
+    /// The label of the policy listed (`policy:NAME`), when one is.
+    policy: Option<String>,
+    choices: Vec<String>,
+}
+
+/// `label` picks a method of the evaluation, or a policy its job played: that policy's own
+/// evaluation holds its games.
+async fn listed_games(state: &AppState, e: &EvaluationRecord, label: Option<&str>) -> Result<ListedGames, ApiError> {
+    let mut choices: Vec<String> = e.methods.iter().map(|m| m.to_string()).collect();
+    let policies = if e.policy_id.is_none() { e.params.policies.as_slice() } else { &[] };
+    choices.extend(policies.iter().map(|p| MethodLabel::Policy(p.name.to_string()).to_string()));
+    let own = |method| ListedGames { evaluation: e.id, method, policy: None, choices: choices.clone() };
+    let Some(label) = label else { return Ok(own(None)) };
+    let not_run = || ApiError::invalid("method", format!("evaluation {} did not run {label}", e.id));
+    match MethodLabel::parse(label) {
+        Some(MethodLabel::Method(m)) if e.methods.contains(&m) => Ok(own(Some(m))),
+        Some(MethodLabel::Policy(name)) => {
+            let policy = policies.iter().find(|p| p.name.to_string() == name).ok_or_else(not_run)?;
+            let of_policy = state.store.policy_evaluations_of_job(e.job_id).await?;
+            let child = of_policy.iter().find(|c| c.policy_id == Some(policy.id)).ok_or_else(not_run)?;
+            let policy = Some(label.to_string());
+            Ok(ListedGames { evaluation: child.id, method: Some(Method::Policy), policy, choices })
+        }
+        Some(_) => Err(not_run()),
+        None => {
+            Err(ApiError::invalid("method", format!("'{label}' is not a method (m1, m2, m3, seek or policy:NAME)")))
+        }
+    }
 }
