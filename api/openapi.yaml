@@ -762,8 +762,8 @@ paths:
         - { $ref: "#/components/parameters/id" }
         - name: method
           in: query
-          description: "The games listed: a method the evaluation ran, or policy:NAME for a policy its job played beside them (its own evaluation's games, each linking to its replay there); empty for every method"
-          schema: { anyOf: [{ type: string, enum: [""] }, { $ref: "#/components/schemas/MethodLabel" }] }
+          description: "The games listed: a method the evaluation ran, or policy:NAME for a policy its job played beside them (its own evaluation's games, each linking to its replay there); absent (or empty, as the page's form sends it) for every method"
+          schema: { $ref: "#/components/schemas/MethodLabel" }
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout, invalid] } }
         - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek|policy)$" } }
       responses:
@@ -1444,6 +1444,27 @@ components:
         weights_id: { type: integer, description: "The M-1 side's weights (a's, when both sides are M-1)" }
         b_weights_id: { type: integer, description: "b's weights, when both sides are M-1" }
         p_holm: { type: number, minimum: 0, maximum: 1, description: "p_value adjusted by Holm's step-down method over every paired test of the study (its finished cells, while it runs), or of the evaluation" }
+    SeedTest:
+      type: object
+      additionalProperties: false
+      required: [a, b, outcome, seeds, a_higher, b_higher, ties, mean_difference, difference_ci95, sign_p, wilcoxon_p, smallest_p, train_seeds]
+      description: "A paired test over training seeds on the same games: per seed, a learner's count of the outcome minus b's (another learner trained with the same seed, or a method without seeds); exact two-sided sign and Wilcoxon signed-rank tests over those differences (zeros dropped, tied magnitudes at mid-rank, the exact distribution given the ranks)"
+      properties:
+        a: { $ref: "#/components/schemas/MethodLabel" }
+        b: { $ref: "#/components/schemas/MethodLabel" }
+        outcome: { type: string, enum: [captured, reached] }
+        seeds: { type: integer, minimum: 2 }
+        a_higher: { type: integer, minimum: 0, description: Seeds on which a's count was higher }
+        b_higher: { type: integer, minimum: 0 }
+        ties: { type: integer, minimum: 0 }
+        mean_difference: { type: number, description: "The mean over seeds of a's rate minus b's" }
+        difference_ci95: { type: [array, "null"], items: { type: number }, minItems: 2, maxItems: 2, description: "Its 95% t-interval over the seeds" }
+        sign_p: { type: number, minimum: 0, maximum: 1 }
+        wilcoxon_p: { type: number, minimum: 0, maximum: 1 }
+        smallest_p: { type: number, minimum: 0, maximum: 1, description: "The smallest p-value either test can reach with this many untied seeds (2 / 2^n): with 5 seeds 0.0625" }
+        train_seeds: { type: array, items: { type: integer } }
+        sign_p_holm: { type: number, minimum: 0, maximum: 1, description: "sign_p adjusted by Holm's method over the study's tests over seeds" }
+        wilcoxon_p_holm: { type: number, minimum: 0, maximum: 1, description: "wilcoxon_p adjusted likewise" }
     Study:
       type: object
       required: [id, job_id, name, status, spec, cells, created_at]
@@ -1478,13 +1499,17 @@ components:
                     policy: { type: string, description: "That policy's name: it plays as policy:NAME" }
               methods:
                 type: object
-                description: "Statistics by method label; m1 (or m1:NAME for each learner) pools its training seeds and adds per_seed (statistics with train_seed and weights_id) and spread (mean, sd, min, max of each rate)"
+                description: "Statistics by method label; m1 (or m1:NAME for each learner) pools its training seeds (its Wilson intervals are conditional on the weights they trained) and adds per_seed (statistics with train_seed and weights_id) and spread (of each rate over the seeds: mean, sd, min, max and ci95, the 95% t-interval of the mean, present for two seeds or more)"
                 additionalProperties: { $ref: "#/components/schemas/MethodStats" }
               target_dominated:
                 oneOf:
                   - { type: "null" }
                   - { $ref: "#/components/schemas/Rate" }
               paired: { type: array, items: { $ref: "#/components/schemas/PairedTest" } }
+              seed_tests:
+                type: array
+                description: "Tests over training seeds: each learner of two or more seeds against every method without seeds and every other learner sharing two or more seeds (absent without such a learner, or while the cell's evaluations have played different numbers of games)"
+                items: { $ref: "#/components/schemas/SeedTest" }
               training:
                 type: array
                 description: "The cost of each M-1 training the cell plays (absent without trained M-1)"

@@ -289,7 +289,8 @@ async fn a_study_compares_two_learners_over_a_training_sweep_from_curl_and_the_c
     let csv = c.get(s.url(&format!("/v1/studies/{}/cells.csv", study["id"]))).send().await.unwrap();
     let csv = csv.text().await.unwrap();
     assert!(csv.lines().next().unwrap().starts_with("cell,train.capture_radius,method"), "{csv}");
-    assert_eq!(csv.lines().filter(|l| l.contains(",m1:mlp,")).count(), 6);
+    // A row per seed and cell, and one of the seeds pooled per cell.
+    assert_eq!(csv.lines().filter(|l| l.contains(",m1:mlp,")).count(), 6 + 3);
     let page = c.get(s.url(&format!("/ui/studies/{}", study["id"]))).send().await.unwrap().text().await.unwrap();
     assert!(page.contains("M-1:mlp"), "the page names the learners");
 }

@@ -149,20 +149,24 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     let (status, t) = get(&c, s.url(&format!("/v1/evaluations/{base_id}/episodes/3/trajectory?method=seek"))).await;
     assert_eq!(status, 200, "{t}");
 
-    // The CSV: one row per cell and method (per training seed for M-1), numbers as in JSON.
+    // The CSV: one row per cell and method (per training seed for M-1, and M-1's seeds
+    // pooled), numbers as in JSON.
     let response = c.get(s.url(&format!("/v1/studies/{study_id}/cells.csv"))).send().await.unwrap();
     assert_eq!(response.headers()["content-type"], "text/csv; charset=utf-8");
     let csv = response.text().await.unwrap();
     let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
     let header = &rows[0];
     assert_eq!(&header[..4], &["cell", "pursuers", "pursuit", "method"]);
-    assert_eq!(rows.len(), 1 + 4 * 4);
+    assert_eq!(rows.len(), 1 + 4 * (4 + 1));
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     for row in &rows[1..] {
         assert_eq!(row.len(), header.len());
         let cell = &cells[row[col("cell")].parse::<usize>().unwrap()];
         let method = row[col("method")];
-        let stats = if method == "m1" {
+        let stats = if method == "m1" && !row[col("seeds")].is_empty() {
+            assert_eq!(row[col("seeds")], "2", "the pooled row of M-1's two seeds");
+            &cell["methods"]["m1"]
+        } else if method == "m1" {
             let seed: u64 = row[col("train_seed")].parse().unwrap();
             cell["methods"]["m1"]["per_seed"].as_array().unwrap().iter().find(|p| p["train_seed"] == seed).unwrap()
         } else {

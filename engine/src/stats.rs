@@ -120,6 +120,9 @@ pub struct Spread {
     pub sd: f64,
     pub min: f64,
     pub max: f64,
+    /// The 95% t-interval of the mean over the values (absent for one value).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ci95: Option<[f64; 2]>,
 }
 
 impl Spread {
@@ -134,6 +137,7 @@ impl Spread {
             sd: var.sqrt(),
             min: values.iter().copied().fold(f64::INFINITY, f64::min),
             max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            ci95: super::seed_tests::t_interval95(values),
         }
     }
 }

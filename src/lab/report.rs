@@ -150,13 +150,7 @@ pub fn reproduced_table(
         if result.m1_runs.len() == 1 {
             percent(rate(&result.m1_runs[0].stats))
         } else {
-            format!(
-                "{:5.2}% sd {:4.2} [{:4.1}-{:4.1}]",
-                100.0 * spread.mean,
-                100.0 * spread.sd,
-                100.0 * spread.min,
-                100.0 * spread.max
-            )
+            seeds_text(spread)
         }
     };
     let rows: [(&str, &crate::engine::stats::Spread, RatePicker, Option<bool>); 3] = [
@@ -223,14 +217,9 @@ pub fn study_tables(params: &crate::domain::study::StudyParams, cells: &[crate::
                 writeln!(out, "  {:<8}{:>28}{:>28}{:>28}", method, rate("captured"), rate("reached"), rate("timeout"));
             if let Some(spread) = stats.get("spread") {
                 let s = |key: &str| -> String {
-                    let v = &spread[key];
-                    format!(
-                        "{:.2}% sd {:.2} [{:.1}-{:.1}]",
-                        100.0 * v["mean"].as_f64().unwrap_or(0.0),
-                        100.0 * v["sd"].as_f64().unwrap_or(0.0),
-                        100.0 * v["min"].as_f64().unwrap_or(0.0),
-                        100.0 * v["max"].as_f64().unwrap_or(0.0)
-                    )
+                    serde_json::from_value::<crate::engine::stats::Spread>(spread[key].clone())
+                        .map(|s| seeds_text(&s))
+                        .unwrap_or_default()
                 };
                 let _ =
                     writeln!(out, "  {:<8}{:>28}{:>28}{:>28}", "  seeds", s("captured"), s("reached"), s("timeout"));
@@ -247,8 +236,60 @@ pub fn study_tables(params: &crate::domain::study::StudyParams, cells: &[crate::
                 );
             }
         }
+        seed_test_lines(&mut out, &cell.seed_tests);
+    }
+    if cells.iter().any(|c| c.methods.values().any(|m| m.get("spread").is_some())) {
+        let _ = writeln!(
+            out,
+            "
+{SEEDS_NOTE}"
+        );
     }
     out
+}
+
+/// What a learner's two rows say.
+const SEEDS_NOTE: &str = "A learner's first row pools its seeds' games: its Wilson interval is conditional on the \
+weights those seeds trained. Its `seeds` row is the mean over seeds with the 95% t-interval over them and their sd: \
+the learner's own precision.";
+
+/// A rate over training seeds: the mean, its 95% t-interval over the seeds, and their sd.
+fn seeds_text(spread: &crate::engine::stats::Spread) -> String {
+    match spread.ci95 {
+        Some([lo, hi]) => {
+            format!("{:.2}% [{:.2}, {:.2}] sd {:.2}", 100.0 * spread.mean, 100.0 * lo, 100.0 * hi, 100.0 * spread.sd)
+        }
+        None => format!("{:.2}%", 100.0 * spread.mean),
+    }
+}
+
+/// A cell's tests over training seeds, one line each.
+fn seed_test_lines(out: &mut String, tests: &[crate::domain::study::SeedTest]) {
+    if tests.is_empty() {
+        return;
+    }
+    let _ = writeln!(out, "  tests over training seeds (per-seed differences, exact sign and signed-rank tests):");
+    for t in tests {
+        let c = &t.comparison;
+        let _ = writeln!(
+            out,
+            "    {} vs {} {} over {} seeds: mean difference {:+.2} points, {} higher on {}, {} on {}, tied {}; \
+             sign p = {:.4}, Wilcoxon p = {:.4} (smallest attainable {:.4})",
+            t.a,
+            t.b,
+            t.outcome,
+            c.seeds,
+            100.0 * c.mean_difference,
+            t.a,
+            c.a_higher,
+            t.b,
+            c.b_higher,
+            c.ties,
+            c.sign_p,
+            c.wilcoxon_p,
+            c.smallest_p
+        );
+    }
 }
 
 /// `pegq reproduce --readings`: for each table, one row per pursuit law with every method's

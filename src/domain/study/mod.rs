@@ -8,6 +8,7 @@
 mod input;
 mod plan;
 mod results;
+mod seeds;
 mod tables;
 #[cfg(test)]
 mod tests;
@@ -23,6 +24,7 @@ pub use results::{
     adjust_holm, display_label, evaluation_paired_tests, method_label, CellEvaluation, CellResult, FinishedCell,
     PairedTest, RunCost, TrainingCost,
 };
+pub use seeds::SeedTest;
 pub use tables::{cells_csv, paired_csv};
 
 use super::params::{TrainParams, GAME_FIELDS, TRAIN_FIELDS};

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
+use super::seeds::SeedTest;
 use super::{PolicyModels, RunModel, StudyParams};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, PolicyId, WeightsId};
@@ -210,6 +211,7 @@ pub fn adjust_holm(cells: &mut [CellResult]) {
     for test in cells.iter_mut().flat_map(|c| c.paired.iter_mut()) {
         test.p_holm = adjusted.next();
     }
+    super::seeds::adjust_seed_tests(cells.iter_mut().flat_map(|c| c.seed_tests.iter_mut()));
 }
 
 /// The paired tests of a cell from its runner's counts.
@@ -282,6 +284,10 @@ pub struct CellResult {
     pub methods: Map<String, Value>,
     pub target_dominated: Option<Rate>,
     pub paired: Vec<PairedTest>,
+    /// Tests over training seeds: each learner against the methods without seeds and the
+    /// other learners (absent without a learner of two or more seeds).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub seed_tests: Vec<SeedTest>,
     /// What the M-1 trainings the cell plays cost, one per training run.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub training: Vec<TrainingCost>,
@@ -346,6 +352,7 @@ impl CellResult {
             setting,
             finished,
             methods: cell_methods(&evaluations),
+            seed_tests: super::seeds::seed_tests(&evaluations),
             evaluations,
             target_dominated,
             paired,

@@ -1,5 +1,6 @@
 use super::*;
 use crate::domain::EvaluationId;
+use crate::engine::dynamics::Outcome;
 use crate::engine::params::ParamError;
 use serde_json::json;
 
@@ -250,4 +251,51 @@ fn a_policy_that_plays_in_no_cell_or_twice_is_refused() {
     let e = params.play_policies(vec![policy(2, "a", 3, 1), policy(2, "a", 3, 1)]).unwrap_err();
     assert!(e.message.contains("listed more than once"), "{e}");
     assert!(params.policies.is_empty());
+}
+
+fn evaluation_of(
+    method: Method,
+    learner: Option<&str>,
+    seed: Option<u64>,
+    captured: u64,
+    episodes: u64,
+) -> CellEvaluation {
+    let mut acc = crate::engine::stats::StatsAccumulator::default();
+    for i in 0..episodes {
+        acc.add(if i < captured { Outcome::Captured } else { Outcome::Reached }, 10, 1.0);
+    }
+    CellEvaluation {
+        evaluation_id: None,
+        methods: vec![method],
+        weights_id: None,
+        learner: learner.map(str::to_string),
+        policy_id: None,
+        policy: None,
+        train_seed: seed,
+        trained_evader_speed: None,
+        m1_run: None,
+        stats: [(method, acc.stats())].into_iter().collect(),
+    }
+}
+
+#[test]
+fn tests_over_seeds_pair_a_learner_with_fixed_methods_and_with_learners_of_the_same_seeds() {
+    let mut evaluations = vec![evaluation_of(Method::M2, None, None, 50, 100)];
+    for (seed, a, b) in [(0, 60, 40), (1, 70, 45), (2, 55, 55)] {
+        evaluations.push(evaluation_of(Method::M1, Some("a"), Some(seed), a, 100));
+        evaluations.push(evaluation_of(Method::M1, Some("b"), Some(seed), b, 100));
+    }
+    let tests = super::seeds::seed_tests(&evaluations);
+    let names: Vec<(&str, &str, Outcome)> = tests.iter().map(|t| (t.a.as_str(), t.b.as_str(), t.outcome)).collect();
+    assert_eq!(names.len(), 6, "{names:?}");
+    let a_vs_b = tests.iter().find(|t| t.a == "m1:a" && t.b == "m1:b" && t.outcome == Outcome::Captured).unwrap();
+    // Differences 20, 25, 0 per 100 games.
+    let c = &a_vs_b.comparison;
+    assert_eq!((c.seeds, c.a_higher, c.b_higher, c.ties), (3, 2, 0, 1));
+    assert!((c.mean_difference - 0.15).abs() < 1e-12);
+    assert_eq!((c.sign_p, c.wilcoxon_p, c.smallest_p), (0.5, 0.5, 0.5));
+    assert_eq!(a_vs_b.train_seeds, [0, 1, 2]);
+    // A running cell (games differ in number) has none yet.
+    evaluations.push(evaluation_of(Method::Seek, None, None, 1, 40));
+    assert!(super::seeds::seed_tests(&evaluations).is_empty());
 }

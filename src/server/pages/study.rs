@@ -8,9 +8,9 @@ use super::common::{choices, chosen, percent, Choice};
 use super::jobs::{job_row, JobRow};
 use super::PageQuery;
 use super::{Page, PageResult};
-use crate::domain::study::{display_label, CellResult, PairedTest};
+use crate::domain::study::{display_label, CellResult, PairedTest, SeedTest};
 use crate::engine::dynamics::Outcome;
-use crate::engine::stats::Rate;
+use crate::engine::stats::{Rate, Spread};
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
 use crate::server::query::QueryParams;
@@ -80,6 +80,54 @@ struct StudyPage {
     only_significant: bool,
     tests_total: usize,
     tests: Vec<TestRow>,
+    seed_tests: Vec<SeedRow>,
+}
+
+/// A row of the tests over training seeds.
+struct SeedRow {
+    cell: usize,
+    a: String,
+    b: String,
+    outcome: &'static str,
+    seeds: usize,
+    a_higher: usize,
+    b_higher: usize,
+    ties: usize,
+    mean_difference: String,
+    sign_p: String,
+    wilcoxon_p: String,
+    smallest_p: String,
+    sign_holm: String,
+    wilcoxon_holm: String,
+    significant: bool,
+}
+
+impl SeedRow {
+    fn of(cell: usize, t: &SeedTest) -> SeedRow {
+        let c = &t.comparison;
+        let wilcoxon_holm = t.wilcoxon_p_holm.unwrap_or(c.wilcoxon_p);
+        let points = |v: f64| format!("{:+.2}", 100.0 * v);
+        SeedRow {
+            cell,
+            a: display_label(&t.a),
+            b: display_label(&t.b),
+            outcome: t.outcome.as_str(),
+            seeds: c.seeds,
+            a_higher: c.a_higher,
+            b_higher: c.b_higher,
+            ties: c.ties,
+            mean_difference: match c.difference_ci95 {
+                Some([lo, hi]) => format!("{} [{}, {}]", points(c.mean_difference), points(lo), points(hi)),
+                None => points(c.mean_difference),
+            },
+            sign_p: plain_p(c.sign_p),
+            wilcoxon_p: plain_p(c.wilcoxon_p),
+            smallest_p: plain_p(c.smallest_p),
+            sign_holm: plain_p(t.sign_p_holm.unwrap_or(c.sign_p)),
+            wilcoxon_holm: plain_p(wilcoxon_holm),
+            significant: wilcoxon_holm <= SIGNIFICANCE,
+        }
+    }
 }
 
 /// What the paired-test table shows: one method pair, one outcome, the significant ones.
@@ -145,9 +193,18 @@ fn game_outcome(q: &mut QueryParams, key: &str) -> Result<Option<Outcome>, ApiEr
 /// A row per cell: its varied values and each method's rate of `outcome`.
 fn cell_rows(cells: &[CellResult], varied: &[String], methods: &[(String, String)], outcome: Outcome) -> Vec<CellRow> {
     let rate_text = |stats: Option<&Value>| {
-        stats
+        let pooled = stats
             .and_then(|s| serde_json::from_value::<Rate>(s[outcome.as_str()].clone()).ok())
-            .map_or_else(|| "–".to_string(), |r| percent(&r))
+            .map_or_else(|| "–".to_string(), |r| percent(&r));
+        let seeds = stats
+            .and_then(|s| s.get("spread"))
+            .and_then(|s| serde_json::from_value::<Spread>(s[outcome.as_str()].clone()).ok());
+        match seeds.as_ref().and_then(|s| Some((s.mean, s.ci95?))) {
+            Some((mean, [lo, hi])) => {
+                format!("{pooled} pooled · {:.1}% [{:.1}, {:.1}] over seeds", 100.0 * mean, 100.0 * lo, 100.0 * hi)
+            }
+            None => pooled,
+        }
     };
     cells
         .iter()
@@ -243,6 +300,7 @@ pub async fn study_page(
         only_significant: filter.only_significant,
         tests_total: all_tests.len(),
         tests,
+        seed_tests: cells.iter().flat_map(|c| c.seed_tests.iter().map(|t| SeedRow::of(c.index, t))).collect(),
     };
     Ok(Page::ok(&page))
 }
