@@ -124,6 +124,10 @@ pub struct M1Run {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q: Option<QModel>,
     pub converged: bool,
+    /// The first episode whose learning rate was below the step-size floor (then a small
+    /// |delta w| says the steps vanished, not that the weights converged).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step_size_vanished_at: Option<u64>,
     pub training_episodes: u64,
     pub stats: MethodStats,
 }
@@ -188,6 +192,7 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
                 w: result.w.0,
                 q: result.q,
                 converged: result.converged,
+                step_size_vanished_at: result.step_size_vanished_at,
                 training_episodes: result.episodes,
                 stats: report.methods[&Method::M1].clone(),
             })

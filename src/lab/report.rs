@@ -173,13 +173,12 @@ pub fn reproduced_table(
             Some(model) => model.describe(),
             None => format!("w = [{:.4}, {:.4}, {:.4}, {:.4}]", run.w[0], run.w[1], run.w[2], run.w[3]),
         };
-        let _ = writeln!(
-            out,
-            "  M-1 training seed {}: {q}, {} after {} episodes",
-            run.training_seed,
-            if run.converged { "converged" } else { "not converged" },
-            run.training_episodes
-        );
+        let ending = match (run.step_size_vanished_at, run.converged) {
+            (Some(k), _) => format!("{} episodes; the step size vanished at episode {k}", run.training_episodes),
+            (None, true) => format!("converged after {} episodes", run.training_episodes),
+            (None, false) => format!("not converged after {} episodes", run.training_episodes),
+        };
+        let _ = writeln!(out, "  M-1 training seed {}: {q}, {ending}", run.training_seed);
     }
     out
 }
