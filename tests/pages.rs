@@ -898,3 +898,60 @@ async fn a_policys_games_are_listed_and_replayed_from_its_evaluation_page() {
     let r = c.get(s.url(&format!("/ui/evaluations/{id}?method=policy:absent"))).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 422, "a policy the job did not play");
 }
+
+/// The captured outcome of method `method` in each game of an evaluation, from its CSV.
+async fn captured_games(c: &reqwest::Client, s: &ServerProcess, evaluation: i64, method: &str) -> Vec<bool> {
+    let url = s.url(&format!("/v1/evaluations/{evaluation}/episodes.csv?method={method}"));
+    let csv = c.get(url).send().await.unwrap().text().await.unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = header.iter().position(|h| *h == format!("{method}_outcome")).unwrap();
+    lines.map(|l| l.split(',').nth(column).unwrap() == "captured").collect()
+}
+
+/// Evaluations of the same games are tested game by game on the compare page, method by
+/// method; the counts are those of their episodes' CSVs, and evaluations of other games are not
+/// paired.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_compare_page_tests_evaluations_of_the_same_games_game_by_game() {
+    let Some(browser) = Browser::start().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let mut evaluations = Vec::new();
+    for (train_seed, seed) in [(1, 4), (2, 4), (2, 5)] {
+        let train = finished_job(&c, &s, "train", json!({"episodes": 100, "seed": train_seed, "pursuers": 2})).await;
+        let params = json!({"methods": ["m1", "m2"], "weights_id": train["result"]["weights_id"], "pursuers": 2,
+            "episodes": 150, "seed": seed});
+        let job = finished_job(&c, &s, "evaluate", params).await;
+        evaluations.push(job["result"]["evaluation_id"].as_i64().unwrap());
+    }
+    let [e1, e2, e3] = [evaluations[0], evaluations[1], evaluations[2]];
+    browser.visit(&s.url(&format!("/ui/compare?evaluations={e1},{e2},{e3}"))).await;
+    let rows = browser
+        .eval("Array.from(document.querySelectorAll('table.compare-paired tbody tr')).map(r => Array.from(r.cells).map(td => td.textContent.trim()))")
+        .await;
+    let rows = rows.as_array().unwrap();
+    // Only the first two play the same games: M-1 and M-2, captures and arrivals.
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    let row = |a: &str, outcome: &str| {
+        rows.iter().find(|r| r[0] == a && r[2] == outcome).unwrap_or_else(|| panic!("no {a} {outcome}: {rows:?}"))
+    };
+    let m2 = row(&format!("E{e1} M-2"), "captured");
+    assert_eq!(
+        (m2[1].as_str(), m2[3].as_str(), m2[4].as_str(), m2[5].as_str()),
+        (Some(format!("E{e2} M-2").as_str()), Some("150"), Some("0"), Some("0")),
+        "M-2 plays the same games the same"
+    );
+    let (x, y) = (captured_games(&c, &s, e1, "m1").await, captured_games(&c, &s, e2, "m1").await);
+    let a_only = x.iter().zip(&y).filter(|(a, b)| **a && !**b).count().to_string();
+    let b_only = x.iter().zip(&y).filter(|(a, b)| !**a && **b).count().to_string();
+    let m1 = row(&format!("E{e1} M-1"), "captured");
+    assert_eq!((m1[4].as_str(), m1[5].as_str()), (Some(a_only.as_str()), Some(b_only.as_str())), "{m1:?}");
+    browser.screenshot("compare-paired").await;
+
+    browser.visit(&s.url(&format!("/ui/compare?evaluations={e1},{e3}"))).await;
+    assert_eq!(browser.count("table.compare-paired").await, 0);
+    let note = browser.eval("document.querySelector('section.compare-evaluations p.empty').textContent").await;
+    assert!(note.as_str().unwrap().contains("No two of these evaluations played the same games"), "{note}");
+}

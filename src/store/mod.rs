@@ -12,6 +12,7 @@ mod evaluations;
 mod job_row;
 mod jobs;
 mod leases;
+mod paired;
 mod policies;
 mod postgres;
 mod sql;
@@ -25,6 +26,7 @@ pub use evaluations::{EpisodeFilter, EvaluationFilter, EvaluationRecord, Outcome
 pub use job_row::Job;
 pub use jobs::{Admission, CancelOutcome, JobFilter, JobState, Submitted};
 pub use leases::{HeldLease, WorkerInfo, WorkerRecord};
+pub use paired::OutcomePair;
 pub use policies::{NewPolicy, PolicyInsert, PolicyRecord, PolicySummary};
 pub use studies::{StudyCellRecord, StudyRecord};
 pub use training::{NewWeights, WeightsHead, WeightsRecord};

@@ -11,11 +11,14 @@ use super::jobs::{job_row, JobRow};
 use super::PageQuery;
 use super::{Page, PageResult};
 use crate::domain::{EvaluationId, JobId, JobSpec, WeightsId};
-use crate::engine::stats::MethodStats;
+use crate::engine::policy::{Method, MethodLabel};
+use crate::engine::stats::{holm_adjusted, mcnemar_exact, MethodStats};
+use crate::engine::study::PAIRED_OUTCOMES;
 use crate::server::error::ApiError;
 use crate::server::handlers::pictures;
 use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
+use crate::store::{EvaluationRecord, OutcomePair};
 
 /// Most runs one comparison shows (its pictures stay legible).
 pub const MAX_COMPARED: usize = 8;
@@ -87,6 +90,70 @@ struct RateRow {
     timeout: String,
 }
 
+/// A paired test of one method across two evaluations of the same games.
+struct PairedRow {
+    a: String,
+    b: String,
+    outcome: &'static str,
+    games: u64,
+    a_only: u64,
+    b_only: u64,
+    p_value: f64,
+    p_holm: f64,
+}
+
+/// Whether two evaluations play the same games: episode i of each is drawn from (seed, i)
+/// alone, so the same game, seed, pursuit law and initial conditions make the same games.
+fn same_games(a: &EvaluationRecord, b: &EvaluationRecord) -> bool {
+    let (x, y) = (a.params.spec(), b.params.spec());
+    (&x.game, x.seed, x.pursuit, &x.initial_conditions) == (&y.game, y.seed, y.pursuit, &y.initial_conditions)
+}
+
+/// How the page names a method of an evaluation: `E3 M-1`, `E5 Policy:ppo`.
+fn run_method(e: &EvaluationRecord, method: Method) -> String {
+    let label = match (method, e.params.played_policy()) {
+        (Method::Policy, Some(p)) => MethodLabel::Policy(p.name.to_string()),
+        _ => MethodLabel::Method(method),
+    };
+    format!("E{} {}", e.id, label.display())
+}
+
+/// The exact McNemar tests of every method two evaluations of the same games both played,
+/// game by game on the games both stored, for captures and arrivals; Holm over the page's.
+async fn paired_rows(state: &AppState, evaluations: &[EvaluationRecord]) -> Result<Vec<PairedRow>, ApiError> {
+    let mut rows = Vec::new();
+    for (i, a) in evaluations.iter().enumerate() {
+        for b in evaluations.iter().skip(i + 1).filter(|b| same_games(a, b)) {
+            let pairs = state.store.outcome_pairs(a.id, b.id).await?;
+            let methods: BTreeSet<Method> = pairs.iter().map(|p| p.method).collect();
+            for method in methods {
+                let of = |keep: &dyn Fn(&OutcomePair) -> bool| -> u64 {
+                    pairs.iter().filter(|p| p.method == method && keep(p)).map(|p| p.games).sum()
+                };
+                for outcome in PAIRED_OUTCOMES {
+                    let (a_only, b_only) =
+                        (of(&|p| p.a == outcome && p.b != outcome), of(&|p| p.b == outcome && p.a != outcome));
+                    rows.push(PairedRow {
+                        a: run_method(a, method),
+                        b: run_method(b, method),
+                        outcome: outcome.as_str(),
+                        games: of(&|_| true),
+                        a_only,
+                        b_only,
+                        p_value: mcnemar_exact(a_only, b_only),
+                        p_holm: 1.0,
+                    });
+                }
+            }
+        }
+    }
+    let adjusted = holm_adjusted(&rows.iter().map(|r| r.p_value).collect::<Vec<_>>());
+    for (row, p) in rows.iter_mut().zip(adjusted) {
+        row.p_holm = p;
+    }
+    Ok(rows)
+}
+
 #[derive(Template)]
 #[template(path = "compare.html", config = "src/server/pages/askama.toml")]
 struct ComparePage {
@@ -97,6 +164,7 @@ struct ComparePage {
     evaluation_params: Vec<ParamRow>,
     rates: Option<String>,
     rate_rows: Vec<RateRow>,
+    paired: Vec<PairedRow>,
 }
 
 impl ComparePage {
@@ -144,6 +212,7 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
     let mut bars: Vec<(String, MethodStats)> = Vec::new();
     let mut rate_rows = Vec::new();
     let mut evaluation_params = Vec::new();
+    let mut records = Vec::new();
     for id in &evaluation_ids {
         let e = pictures::find_evaluation(&state, &id.to_string()).await?;
         let (stats, partial, _) = pictures::evaluation_stats(&state, &e).await?;
@@ -166,7 +235,9 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
             colour: String::new(),
         });
         evaluation_params.push(shown_params(&e.params)?);
+        records.push(e);
     }
+    let paired = paired_rows(&state, &records).await?;
     let evaluation_params = param_rows(&evaluation_params.iter().collect::<Vec<_>>());
     let rates = if bars.is_empty() {
         None
@@ -175,7 +246,9 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
             format!("Evaluations {}", evaluation_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
         Some(pictures::drawn_off_runtime(move || crate::charts::rates_svg(&title, &bars)).await?)
     };
-    Ok(Page::ok(&ComparePage { trainings, training_params, curves, evaluations, evaluation_params, rates, rate_rows }))
+    let page =
+        ComparePage { trainings, training_params, curves, evaluations, evaluation_params, rates, rate_rows, paired };
+    Ok(Page::ok(&page))
 }
 
 #[derive(Template)]
