@@ -590,6 +590,23 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/table.tex:
+    get:
+      operationId: getStudyTableTex
+      summary: The study as LaTeX tables a paper can input
+      description: |
+        A booktabs table per outcome (captured, reached): a row per cell (its varied values),
+        a column per method with the rate in percent and its 95% interval (a learner's mean over
+        its training seeds with the t-interval over them, marked; otherwise Wilson), and the
+        paired tests as a longtable (cell, pair, outcome, discordant counts, exact McNemar p,
+        Holm p). Needs booktabs and longtable in the preamble.
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: LaTeX source, content: { text/x-tex: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Error" }
   /v1/evaluations/{id}/episodes/{index}/trajectory.svg:
     get:
       operationId: getTrajectorySvg

@@ -5,22 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::stats::mcnemar_exact;
-
-/// Two-sided 95% t-interval of the mean of `values`: mean +- t(0.975, n - 1) sd / sqrt(n).
-/// None for fewer than two values (no spread to learn from).
-pub fn t_interval95(values: &[f64]) -> Option<[f64; 2]> {
-    use statrs::distribution::{ContinuousCDF, StudentsT};
-    let n = values.len();
-    if n < 2 {
-        return None;
-    }
-    let mean = values.iter().sum::<f64>() / n as f64;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).ok()?.inverse_cdf(0.975);
-    let half = t * (var / n as f64).sqrt();
-    Some([mean - half, mean + half])
-}
+use super::stats::{mcnemar_exact, t_interval95};
 
 /// The exact two-sided sign test of paired differences: zeros dropped, the positive ones
 /// against the negative ones under Binomial(n, 1/2). The same tail as McNemar's.

@@ -112,6 +112,21 @@ impl StatsAccumulator {
     }
 }
 
+/// Two-sided 95% t-interval of the mean of `values`: mean +- t(0.975, n - 1) sd / sqrt(n).
+/// None for fewer than two values (no spread to learn from).
+pub fn t_interval95(values: &[f64]) -> Option<[f64; 2]> {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let n = values.len();
+    if n < 2 {
+        return None;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).ok()?.inverse_cdf(0.975);
+    let half = t * (var / n as f64).sqrt();
+    Some([mean - half, mean + half])
+}
+
 /// Mean and spread of one rate across training seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
@@ -137,7 +152,7 @@ impl Spread {
             sd: var.sqrt(),
             min: values.iter().copied().fold(f64::INFINITY, f64::min),
             max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            ci95: super::seed_tests::t_interval95(values),
+            ci95: t_interval95(values),
         }
     }
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use pegq::charts::{study_rate_heatmap, study_rate_plot};
 use pegq::domain::json::strict_json;
-use pegq::domain::study::{cells_csv, paired_csv, CellResult, StudyInput, StudyParams};
+use pegq::domain::study::{cells_csv, paired_csv, study_table_tex, CellResult, StudyInput, StudyParams};
 use pegq::engine::dynamics::Outcome;
 use pegq::jobs::Threads;
 use pegq::lab::experiments::run_study;
@@ -30,6 +30,10 @@ pub struct StudyArgs {
     /// study's tests) to this file.
     #[arg(long, value_name = "FILE")]
     paired_csv: Option<PathBuf>,
+    /// Also write the study as LaTeX tables (booktabs, longtable) to this file: every cell's
+    /// captured and reached rates with their intervals, and the paired tests.
+    #[arg(long, value_name = "FILE")]
+    latex: Option<PathBuf>,
     /// Also draw the study's pictures into this directory (created if missing), as the server
     /// draws them: `{parameter}-{outcome}.svg` per varied parameter and `heatmap-{outcome}.svg`
     /// over the first two (the others at their first value), for captured and reached.
@@ -62,7 +66,7 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         ));
     }
     let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
-    for (path, flag) in [(&args.csv, "--csv"), (&args.paired_csv, "--paired-csv")] {
+    for (path, flag) in [(&args.csv, "--csv"), (&args.paired_csv, "--paired-csv"), (&args.latex, "--latex")] {
         let Some(path) = path else { continue };
         if same_file(path, &args.spec) {
             return Err(Failure::Usage(format!(
@@ -87,6 +91,9 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     }
     if let Some(path) = &args.paired_csv {
         write_file(path, paired_csv(&params.vary, &cells))?;
+    }
+    if let Some(path) = &args.latex {
+        write_file(path, study_table_tex(&params, &cells))?;
     }
     if let Some(dir) = &args.svg {
         draw_pictures(dir, &params, &cells)?;

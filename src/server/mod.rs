@@ -108,6 +108,7 @@ routes! {
     get "/v1/studies/{id}" => handlers::get_study,
     get "/v1/studies/{id}/cells.csv" => handlers::study_cells_csv,
     get "/v1/studies/{id}/paired.csv" => handlers::study_paired_csv,
+    get "/v1/studies/{id}/table.tex" => handlers::study_table_tex,
     get "/v1/studies/{id}/plot.svg" => handlers::plot_svg,
     get "/v1/studies/{id}/heatmap.svg" => handlers::heatmap_svg,
     post "/v1/games/solve" => handlers::solve_game,

@@ -6,6 +6,7 @@
 //! found (cell statistics, paired tests, CSV). The job runner and the command line run it.
 
 mod input;
+mod latex;
 mod plan;
 mod results;
 mod seeds;
@@ -19,6 +20,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 pub use input::{SeedsInput, StudyInput};
+pub use latex::{study_table_tex, LATEX_PACKAGES};
 pub use plan::CellPlan;
 pub use results::{
     adjust_holm, display_label, evaluation_paired_tests, method_label, CellEvaluation, CellResult, FinishedCell,

@@ -17,7 +17,7 @@ pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use policies::{create_policy, get_policy, list_policies, policy_model, policy_outputs};
-pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv};
+pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv, study_table_tex};
 pub use weights::{curve_svg, get_weights, list_weights, weights_log, weights_log_csv};
 pub use workers::list_workers;
 

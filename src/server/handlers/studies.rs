@@ -111,6 +111,18 @@ pub async fn study_paired_csv(State(state): State<AppState>, Path(id): Path<Stri
     Ok(csv_attachment(&format!("study-{}-paired.csv", study.id), paired_csv(&study.params.vary, &cells)))
 }
 
+/// The study's rates and paired tests as LaTeX tables (booktabs, longtable), for `\input`.
+pub async fn study_table_tex(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let study = find_study(&state, &id).await?;
+    let cells = cells(&state, &study).await?;
+    let body = crate::domain::study::study_table_tex(&study.params, &cells);
+    let headers = [
+        (axum::http::header::CONTENT_TYPE, "text/x-tex; charset=utf-8".to_string()),
+        (axum::http::header::CONTENT_DISPOSITION, format!("attachment; filename=\"study-{}.tex\"", study.id)),
+    ];
+    Ok(axum::response::IntoResponse::into_response((headers, body)))
+}
+
 /// A varied parameter named by query parameter `key`, or the `default`-th varied one.
 fn varied_parameter(study: &StudyRecord, q: &mut QueryParams, key: &str, default: usize) -> ApiResult<String> {
     match q.take::<String>(key)? {
