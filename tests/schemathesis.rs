@@ -62,7 +62,9 @@ fn stateful(block: &str) -> bool {
     if !block.contains("ST202 Schema-valid request rejected") {
         return false;
     }
-    let curl = block.lines().find(|l| l.trim_start().starts_with("curl ")).unwrap_or("");
+    // A stateful case reproduces with the requests that made its data first: the failing
+    // request is the last.
+    let curl = block.lines().filter(|l| l.trim_start().starts_with("curl ")).last().unwrap_or("");
     STATEFUL_REFUSALS.iter().any(|(says, _)| block.contains(says)) || STATEFUL_PAGES.iter().any(|p| curl.contains(p))
 }
 
