@@ -64,7 +64,7 @@ fn stateful(block: &str) -> bool {
     }
     // A stateful case reproduces with the requests that made its data first: the failing
     // request is the last.
-    let curl = block.lines().filter(|l| l.trim_start().starts_with("curl ")).last().unwrap_or("");
+    let curl = block.lines().rev().find(|l| l.trim_start().starts_with("curl ")).unwrap_or("");
     STATEFUL_REFUSALS.iter().any(|(says, _)| block.contains(says)) || STATEFUL_PAGES.iter().any(|p| curl.contains(p))
 }
 

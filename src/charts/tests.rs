@@ -403,3 +403,20 @@ fn every_picture_writes_text_of_at_least_the_least_font_size() {
         assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
     }
 }
+
+#[test]
+fn compared_runs_are_never_drawn_in_a_methods_a_learners_or_a_policys_colour() {
+    use crate::engine::policy::{learner_colour, Method, MethodLabel};
+    let names: Vec<String> = (0..200).map(|i| format!("run{i}")).collect();
+    let taken: Vec<[u8; 3]> = Method::ALL
+        .iter()
+        .map(|m| m.info().colour)
+        .chain(names.iter().map(|n| learner_colour(n)))
+        .chain(names.iter().map(|n| MethodLabel::Policy(n.clone()).colour()))
+        .collect();
+    for RGBColor(r, g, b) in crate::charts::RUN_COLOURS {
+        assert!(!taken.contains(&[r, g, b]), "run colour {r},{g},{b} is a method's, a learner's or a policy's");
+    }
+    let distinct: std::collections::BTreeSet<_> = crate::charts::RUN_COLOURS.iter().map(|c| (c.0, c.1, c.2)).collect();
+    assert_eq!(distinct.len(), crate::charts::RUN_COLOURS.len());
+}

@@ -293,16 +293,18 @@ fn rates_panel(
     draw_legend(&legend, &entries)
 }
 
-/// Colours of the runs a comparison overlays, distinct in hue and in greyscale lightness.
+/// Colours of the runs a comparison overlays (Okabe and Ito's palette, readable with every
+/// common colour-vision deficiency, with its yellow darkened for a white page): none is a
+/// method's, a learner's or a policy's, so a run is never read as M-2 because it is red.
 pub const RUN_COLOURS: [RGBColor; 8] = [
-    RGBColor(33, 102, 172),
-    RGBColor(178, 24, 43),
-    RGBColor(27, 120, 55),
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
     RGBColor(0, 0, 0),
-    RGBColor(230, 97, 1),
-    RGBColor(118, 42, 131),
-    RGBColor(1, 133, 113),
-    RGBColor(150, 150, 150),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(230, 159, 0),
+    RGBColor(160, 140, 20),
 ];
 
 /// Several training runs overlaid, one colour each, in panels sharing the episode axis: the
