@@ -233,7 +233,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     // The evaluation: a bar per method and outcome whose height is its rate, and episodes.
     browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}"))).await;
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{evaluation_id}"))).await;
-    let fills = ["#B2182B", "#5AAE61", "#C8C8C8"];
+    let fills = ["#252525", "#888888", "#DADADA"];
     let heights = browser
         .eval(&format!(
             "Array.from(document.querySelectorAll('#rates svg rect')).filter(r => {fills:?}.includes(r.getAttribute('fill')))

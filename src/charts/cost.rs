@@ -74,7 +74,7 @@ pub fn cost_svg(timings: &[DecisionTiming]) -> Result<String, ChartError> {
             for p in &points {
                 draw_marker(&root, chart.backend_coord(p), marker, colour, 4)?;
             }
-            entries.push(LegendEntry { label: method.label().to_string(), colour, marker: Some(marker) });
+            entries.push(LegendEntry { label: method.label().to_string(), colour, marker: Some(marker), bar: false });
         }
         draw_legend(&legend.margin(20, 0, 6, 6), &entries)?;
         drawn(root.present())?;

@@ -38,8 +38,9 @@ fn drawn<T, E: std::fmt::Debug>(result: Result<T, E>) -> Result<T, ChartError> {
 
 const PURSUER: RGBColor = RGBColor(178, 24, 43);
 const EVADER: RGBColor = RGBColor(77, 175, 74);
-/// Fill of the captured, reached and timeout bars: dark, mid and light in greyscale too.
-pub const OUTCOME_FILLS: [RGBColor; 3] = [RGBColor(178, 24, 43), RGBColor(90, 174, 97), RGBColor(200, 200, 200)];
+/// Fill of the captured, reached and timeout bars: dark, mid and light greys, so that no
+/// outcome reads as a method (M-2 is red) and the bars print the same in black and white.
+pub const OUTCOME_FILLS: [RGBColor; 3] = [RGBColor(37, 37, 37), RGBColor(136, 136, 136), RGBColor(218, 218, 218)];
 /// Stroke width of the active pursuer's stretch of path (others are drawn 1 wide).
 const ACTIVE_STROKE: u32 = 3;
 

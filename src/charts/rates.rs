@@ -57,7 +57,7 @@ pub fn rates_svg(title: &str, methods: &[(String, MethodStats)]) -> Result<Strin
         let entries: Vec<LegendEntry> = ["captured", "reached", "timeout"]
             .into_iter()
             .zip(OUTCOME_FILLS)
-            .map(|(name, fill)| LegendEntry { label: name.into(), colour: fill, marker: Some(Marker::Square) })
+            .map(|(name, fill)| LegendEntry::bar(name, fill))
             .collect();
         draw_legend(&legend.margin(20, 0, 6, 6), &entries)?;
         drawn(root.present())?;

@@ -76,15 +76,22 @@ pub struct LegendEntry {
     pub label: String,
     pub colour: RGBColor,
     pub marker: Option<Marker>,
+    /// Drawn as a filled box, as the bars it names are, rather than a line.
+    pub bar: bool,
 }
 
 impl LegendEntry {
     pub fn method(label: &str) -> Self {
-        Self { label: label.to_string(), colour: method_colour(label), marker: Some(method_marker(label)) }
+        Self { label: label.to_string(), colour: method_colour(label), marker: Some(method_marker(label)), bar: false }
     }
 
     pub fn line(label: impl Into<String>, colour: RGBColor) -> Self {
-        Self { label: label.into(), colour, marker: None }
+        Self { label: label.into(), colour, marker: None, bar: false }
+    }
+
+    /// The entry of bars filled with `colour`.
+    pub fn bar(label: impl Into<String>, colour: RGBColor) -> Self {
+        Self { label: label.into(), colour, marker: None, bar: true }
     }
 }
 
@@ -112,7 +119,13 @@ pub fn draw_legend<DB: DrawingBackend>(
     let mut row = 0;
     for entry in entries {
         let y = 4 + LEGEND_ROW / 2 + LEGEND_ROW * row;
-        drawn(area.draw(&PathElement::new(vec![(8, y), (30, y)], entry.colour.stroke_width(2))))?;
+        if entry.bar {
+            let outline = RGBColor(90, 90, 90);
+            drawn(area.draw(&Rectangle::new([(12, y - 6), (26, y + 6)], entry.colour.filled())))?;
+            drawn(area.draw(&Rectangle::new([(12, y - 6), (26, y + 6)], outline.stroke_width(1))))?;
+        } else {
+            drawn(area.draw(&PathElement::new(vec![(8, y), (30, y)], entry.colour.stroke_width(2))))?;
+        }
         if let Some(marker) = entry.marker {
             draw_marker(area, (19, y), marker, entry.colour, 3)?;
         }

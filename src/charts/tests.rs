@@ -46,6 +46,14 @@ fn bar_heights_are_the_rates() {
     for (bar, rate) in bars[..6].iter().zip([0.3, 0.6, 0.1, 0.5, 0.5, 0.0]) {
         assert!((bar.1 - rate * full).abs() <= 1.5, "{bar:?} for {rate} of {full}");
     }
+    // The legend names bars by filled boxes, not lines, in colours no method has.
+    assert!(bars[6..].iter().all(|b| b.1 == 12.0), "{bars:?}");
+    for RGBColor(r, g, b) in OUTCOME_FILLS {
+        let hex = format!("#{r:02X}{g:02X}{b:02X}");
+        assert!(!svg.split("<polyline").skip(1).any(|l| l.contains(&format!("stroke=\"{hex}\""))), "a line in {hex}");
+        let method = crate::engine::policy::Method::ALL.iter().find(|m| m.info().colour == [r, g, b]);
+        assert!(method.is_none(), "the outcome fill {hex} is {method:?}'s colour");
+    }
 }
 
 #[test]
