@@ -56,6 +56,18 @@ pub struct MethodStats {
     pub mean_time_to_target: Option<f64>,
 }
 
+impl MethodStats {
+    /// The games that ended with `outcome`.
+    pub fn count(&self, outcome: Outcome) -> u64 {
+        match outcome {
+            Outcome::Captured => self.captured.count,
+            Outcome::Reached => self.reached.count,
+            Outcome::Timeout => self.timeout.count,
+            Outcome::Invalid => self.invalid.as_ref().map_or(0, |r| r.count),
+        }
+    }
+}
+
 /// Running totals; adding episodes in a fixed order gives bit-identical statistics.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StatsAccumulator {

@@ -338,13 +338,7 @@ pub fn study_rate_plot(
     study_plot_svg(&title, x, &axis, outcome.as_str(), &facets)
 }
 
-/// A varied value as a label: strings without their quotes.
-pub fn value_text(v: &Value) -> String {
-    match v {
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
-}
+pub use crate::domain::study::value_text;
 
 /// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
 fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {

@@ -4,7 +4,7 @@
 
 use std::fmt::Write;
 
-use super::{display_label, CellResult, StudyParams};
+use super::{display_label, value_text, CellResult, StudyParams};
 use crate::engine::dynamics::Outcome;
 use crate::engine::stats::{Rate, Spread};
 use crate::engine::study::PAIRED_OUTCOMES;
@@ -42,14 +42,6 @@ fn latex_p(p: f64) -> String {
     let exponent = p.log10().floor();
     let mantissa = p / 10f64.powf(exponent);
     format!("${mantissa:.1}\\times10^{{{exponent}}}$")
-}
-
-/// A varied value as text: strings without their quotes.
-fn value_text(v: &serde_json::Value) -> String {
-    match v {
-        serde_json::Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
 }
 
 /// A rate with its interval, in percent: `12.6 [10.7, 14.8]`.

@@ -54,6 +54,14 @@ pub const MAX_STUDY_LEARNERS: usize = 16;
 /// The prefix of a varied training parameter (`train.capture_radius`).
 pub const TRAIN_PREFIX: &str = "train.";
 
+/// A varied value as people read it: strings without their quotes (labels, tables, LaTeX).
+pub fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
 /// Whether a study may vary `field`: any evaluation parameter but methods, episodes, seed,
 /// weights and initial conditions, that is every game field and the pursuit law; or a training
 /// parameter of M-1 as `train.NAME` (any of `pegq train`'s but the seed: seeds are

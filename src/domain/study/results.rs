@@ -364,11 +364,11 @@ impl CellResult {
 /// Pool the statistics of several M-1 evaluations of the same games.
 fn pooled(stats: &[&MethodStats]) -> MethodStats {
     let episodes: u64 = stats.iter().map(|s| s.episodes).sum();
-    let count = |pick: fn(&MethodStats) -> u64| stats.iter().map(|s| pick(s)).sum::<u64>();
-    let captured = count(|s| s.captured.count);
-    let reached = count(|s| s.reached.count);
-    let timeout = count(|s| s.timeout.count);
-    let invalid = count(|s| s.invalid.as_ref().map_or(0, |r| r.count));
+    let count = |outcome| stats.iter().map(|s| s.count(outcome)).sum::<u64>();
+    let captured = count(Outcome::Captured);
+    let reached = count(Outcome::Reached);
+    let timeout = count(Outcome::Timeout);
+    let invalid = count(Outcome::Invalid);
     let stage_sum: f64 = stats.iter().map(|s| s.mean_stages * s.episodes as f64).sum();
     let time_sum: f64 = stats.iter().map(|s| s.mean_time_to_target.unwrap_or(0.0) * s.reached.count as f64).sum();
     MethodStats {

@@ -99,12 +99,7 @@ fn compare(
     PAIRED_OUTCOMES
         .into_iter()
         .map(|outcome| {
-            let count = |s: &&MethodStats| match outcome {
-                Outcome::Captured => s.captured.count,
-                Outcome::Reached => s.reached.count,
-                Outcome::Timeout => s.timeout.count,
-                Outcome::Invalid => s.invalid.as_ref().map_or(0, |r| r.count),
-            };
+            let count = |s: &&MethodStats| s.count(outcome);
             let (x, y): (Vec<u64>, Vec<u64>) = (ours.iter().map(count).collect(), theirs.iter().map(count).collect());
             SeedTest {
                 a: a.to_string(),
