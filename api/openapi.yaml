@@ -399,12 +399,12 @@ paths:
         The return and the captured and reached shares (moving averages over 50 episodes) and
         |delta w| per episode (log scale). Logs over 100,000 episodes are sampled evenly. The
         log stores no per-episode weights, so they are not drawn.
-      parameters: [{ $ref: "#/components/parameters/id" }]
+      parameters: [{ $ref: "#/components/parameters/id" }, { $ref: "#/components/parameters/pictureFormat" }]
       responses:
         "500": { $ref: "#/components/responses/Unreadable" }
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
-        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "200": { $ref: "#/components/responses/Picture" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -590,6 +590,29 @@ paths:
         "401": { $ref: "#/components/responses/Error" }
         "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/episodes.csv:
+    get:
+      operationId: getStudyEpisodesCsv
+      summary: Every game of a study as one CSV row per (cell, game), every method, learner seed and policy side by side
+      description: |
+        One row per game of each cell, cells in order and games in index order: `cell`, one
+        column per varied parameter (its value in the cell), `index`, the initial positions
+        (`evader_x` ... `pursuer{N}_y` up to the most pursuers of any cell; a cell of fewer
+        leaves the rest empty), then `{label}_outcome`, `{label}_stages` and
+        `{label}_final_time` for each label: the methods without weights (`m2`, ...), each M-1
+        run by learner and training seed (`m1_seed3`, `m1:NAME_seed3`; stored weights as
+        `m1_weights7`), and each policy (`policy:NAME`). A cell that does not play a label, or
+        has not played a game yet, leaves its cells empty; a cell not yet begun has no rows.
+        Streamed and bounded as an evaluation's episodes.csv (`--max-downloads`; a cut stream
+        lacks the chunked encoding's last chunk).
+      parameters: [{ $ref: "#/components/parameters/id" }]
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
+        "401": { $ref: "#/components/responses/Error" }
+        "200": { description: CSV with a header row, content: { text/csv: { schema: { type: string } } } }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
   /v1/studies/{id}/table.tex:
     get:
       operationId: getStudyTableTex
@@ -616,6 +639,7 @@ paths:
         visible), the evader green, the target black; equal aspect. The same bounds, stride and
         max_points as the JSON trajectory (max_points shared by the methods shown).
       parameters:
+        - { $ref: "#/components/parameters/pictureFormat" }
         - { $ref: "#/components/parameters/id" }
         - { name: index, in: path, required: true, schema: { type: integer, minimum: 0 } }
         - { name: method, in: query, schema: { $ref: "#/components/schemas/Method" } }
@@ -624,7 +648,7 @@ paths:
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
-        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "200": { $ref: "#/components/responses/Picture" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -632,11 +656,11 @@ paths:
     get:
       operationId: getRatesSvg
       summary: Each method's captured, reached and timeout rates as bars with 95% intervals
-      parameters: [{ $ref: "#/components/parameters/id" }]
+      parameters: [{ $ref: "#/components/parameters/id" }, { $ref: "#/components/parameters/pictureFormat" }]
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
-        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "200": { $ref: "#/components/responses/Picture" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -645,13 +669,14 @@ paths:
       operationId: getStudyPlotSvg
       summary: An outcome rate against a varied parameter, with interval bars, one line per method
       parameters:
+        - { $ref: "#/components/parameters/pictureFormat" }
         - { $ref: "#/components/parameters/id" }
         - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string, minLength: 1 } }
         - { name: outcome, in: query, schema: { $ref: "#/components/schemas/Outcome" } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
-        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "200": { $ref: "#/components/responses/Picture" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -666,6 +691,7 @@ paths:
         `?evader_speed=0.9`), or at its first value; a value the study does not list is 422
         naming the parameter. A cell not yet run is white and labelled "-".
       parameters:
+        - { $ref: "#/components/parameters/pictureFormat" }
         - { $ref: "#/components/parameters/id" }
         - { name: x, in: query, description: "A varied parameter [the first in name order]", schema: { type: string, minLength: 1 } }
         - { name: y, in: query, description: "Another varied parameter [the second in name order]", schema: { type: string } }
@@ -679,7 +705,28 @@ paths:
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "503": { $ref: "#/components/responses/Error" }
-        "200": { description: An SVG picture, content: { image/svg+xml: { schema: { type: string } } } }
+        "200": { $ref: "#/components/responses/Picture" }
+        "401": { $ref: "#/components/responses/Error" }
+        "404": { $ref: "#/components/responses/Error" }
+        "422": { $ref: "#/components/responses/Error" }
+  /v1/studies/{id}/training.svg:
+    get:
+      operationId: getStudyTrainingSvg
+      summary: M-1's training over seeds, per learner and training setting
+      description: |
+        For each learner (and evader speed or varied `train.*` value it trains for), the return,
+        the captured share and the loss (moving averages over 50 episodes) as the mean over its
+        seeds within the band from the least to the greatest seed, at most 400 episodes drawn;
+        at each episode over the seeds whose training reached it. In the study's colours (a study
+        that trains under several settings colours its groups apart, as compared runs). 404
+        when the study trains nothing (its M-1 plays stored weights).
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { $ref: "#/components/parameters/pictureFormat" }
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "503": { $ref: "#/components/responses/Error" }
+        "200": { $ref: "#/components/responses/Picture" }
         "401": { $ref: "#/components/responses/Error" }
         "404": { $ref: "#/components/responses/Error" }
         "422": { $ref: "#/components/responses/Error" }
@@ -780,7 +827,7 @@ paths:
         - name: method
           in: query
           description: "The games listed: a method the evaluation ran, or policy:NAME for a policy its job played beside them (its own evaluation's games, each linking to its replay there); absent (or empty, as the page's form sends it) for every method"
-          schema: { $ref: "#/components/schemas/MethodLabel" }
+          schema: { anyOf: [{ $ref: "#/components/schemas/MethodLabel" }, { type: string, maxLength: 0 }] }
         - { name: outcome, in: query, schema: { type: string, enum: ["", captured, reached, timeout, invalid] } }
         - { name: cursor, in: query, description: "INDEX:METHOD of the last episode shown", schema: { type: string, minLength: 1, pattern: "^[0-9]{1,19}:(m1|m2|m3|seek|policy)$" } }
       responses:
@@ -935,7 +982,14 @@ components:
     id: { name: id, in: path, required: true, schema: { type: integer, minimum: 1 } }
     limit: { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 1000, default: 50 } }
     idCursor: { name: cursor, in: query, description: "`next_cursor` of the previous page (an id)", schema: { type: string, minLength: 1, pattern: "^[1-9][0-9]{0,18}$" } }
+    pictureFormat: { name: format, in: query, description: "The picture's form, from the same drawing: svg; pdf (vector, DejaVu Sans embedded); png (300 dpi, with its resolution in a pHYs chunk)", schema: { type: string, enum: [svg, pdf, png], default: svg } }
   responses:
+    Picture:
+      description: "The picture in the form `format` asks for"
+      content:
+        image/svg+xml: { schema: { type: string } }
+        application/pdf: { schema: { type: string, format: binary } }
+        image/png: { schema: { type: string, format: binary } }
     Unreadable:
       description: "A stored weight vector this route reads cannot be read back (written by an older version): code `unreadable`, the message names the row. Listings leave such a row out."
       content:
@@ -1033,6 +1087,11 @@ components:
           enum: [continuous, sampled]
           default: continuous
           description: "continuous: capture and arrival anywhere along each step (the players stop there); sampled: at the stages k dt only (the paper's letter)"
+        arena:
+          type: string
+          enum: [open, walled]
+          default: open
+          description: "open: the unbounded plane (the paper's; [0, grid]^2 is only where games begin); walled: walls keep every player inside [0, grid]^2, a step that would cross one ending at the nearest point of the square (docs/paper-notes.md)"
     TrainParams:
       allOf:
         - { $ref: "#/components/schemas/GameParams" }

@@ -294,7 +294,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     browser.visit(&s.url(&format!("/ui/weights/{weights_id}"))).await;
     let texts =
         browser.eval("Array.from(document.querySelectorAll('#curve svg text')).map(t => t.textContent.trim())").await;
-    for label in ["w1", "w2", "w3", "w4", "|delta w|", "alpha, beta", "captured", "reached"] {
+    for label in ["w1", "w2", "w3", "w4", "|delta w|", "step size alpha", "exploration beta", "captured", "reached"] {
         assert!(texts.as_array().unwrap().iter().any(|t| t == label), "{label} in {texts}");
     }
     let (_, weights) = get(&c, s.url(&format!("/v1/weights/{weights_id}"))).await;
@@ -306,7 +306,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     browser.visit(&s.url(&format!("/ui/studies/{study_id}"))).await;
     assert_eq!(browser.count("figure.study-plot").await, 2);
     let heat_cells = browser
-        .eval("Array.from(document.querySelectorAll('figure.heatmap svg text')).filter(t => /%$/.test(t.textContent.trim())).length")
+        .eval("Array.from(document.querySelectorAll('figure.heatmap svg text')).filter(t => /\\.[0-9]%$/.test(t.textContent.trim())).length")
         .await;
     assert_eq!(heat_cells, json!(2 * 2 * 2), "2 x 2 values x 2 methods");
     assert_eq!(browser.count("table.cells tbody tr").await, 4);
@@ -658,6 +658,14 @@ async fn the_job_list_names_searches_sorts_compares_cancels_and_reruns() {
     assert_eq!(differing, json!(["seed"]), "only the seed differs");
     let legend = browser.eval("Array.from(document.querySelectorAll('figure.compare-curves svg text')).map(t => t.textContent.trim()).filter(t => t.startsWith('weights '))").await;
     assert_eq!(legend.as_array().unwrap().len(), 2, "{legend}");
+    // Runs that differ only in seed are also drawn as one learner over its seeds.
+    let bands =
+        browser.eval("document.querySelectorAll('figure.seed-bands svg polygon[fill=\"#0072B2\"]').length").await;
+    assert_eq!(bands, json!(2), "a band on the return and the captured panels");
+    let seeds = browser
+        .eval("Array.from(document.querySelectorAll('figure.seed-bands svg text')).map(t => t.textContent.trim())")
+        .await;
+    assert!(seeds.as_array().unwrap().iter().any(|t| t == "2 seeds, min-max"), "{seeds}");
     browser.screenshot("compare").await;
     // Evaluations side by side: a rate row per evaluation and method, the pursuers differing.
     let (x1, x2) = (e1["result"]["evaluation_id"].as_i64().unwrap(), e2["result"]["evaluation_id"].as_i64().unwrap());
@@ -758,6 +766,15 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
     .await;
     let study_id = study["result"]["study_id"].as_i64().unwrap();
     browser.visit(&s.url(&format!("/ui/studies/{study_id}?pursuit=relay_intercept"))).await;
+    // M-1 trained for each evader speed: a band per speed, labelled with it, apart in colour.
+    let groups = browser
+        .eval("Array.from(document.querySelectorAll('figure.training-bands svg text')).map(t => t.textContent.trim()).filter(t => t.startsWith('evader_speed'))")
+        .await;
+    assert_eq!(groups, json!(["evader_speed = 0.9", "evader_speed = 1"]));
+    let fills = browser
+        .eval("Array.from(new Set(Array.from(document.querySelectorAll('figure.training-bands svg polygon')).map(p => p.getAttribute('fill'))))")
+        .await;
+    assert_eq!(fills.as_array().unwrap().len(), 2, "{fills}");
     assert_eq!(browser.count("figure.study-plot").await, 3, "a plot per varied parameter");
     for param in ["evader_speed", "pursuers", "pursuit"] {
         let figure = format!("figure.study-plot[data-param='{param}']");

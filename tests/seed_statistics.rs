@@ -82,4 +82,19 @@ async fn a_study_of_two_learners_over_five_seeds_reports_intervals_and_tests_ove
     assert!(page.contains("Tests over training seeds") && page.contains("over seeds"), "the page shows them");
     let table = page.split("class=\"seed-tests\"").nth(1).and_then(|t| t.split("</table>").next()).unwrap();
     assert_eq!(table.matches("<tr").count(), 1 + 6, "a header and a row per test over seeds");
+
+    // Training over seeds: a band and a mean per learner on each panel, in the learners'
+    // colours (the study's first learner by name the first of the palette), on the page too.
+    let url = s.url(&format!("/v1/studies/{id}/training.svg"));
+    let svg = c.get(&url).send().await.unwrap().text().await.unwrap();
+    let doc = roxmltree::Document::parse(&svg).expect("the picture is XML");
+    for (learner, colour) in [("m1:linear", "#762A83"), ("m1:quick", "#E66101")] {
+        let bands =
+            doc.descendants().filter(|n| n.has_tag_name("polygon") && n.attribute("fill") == Some(colour)).count();
+        assert_eq!(bands, 2, "{learner}: a band on the return and the captured panels");
+        assert!(svg.contains(&format!(">\n{learner}\n<")), "{learner} in the legend");
+    }
+    assert!(svg.contains(">\n5 seeds, min-max\n<"));
+    assert!(page.contains("class=\"chart training-bands\""), "the study page draws it");
+    assert_prints(&c, &url).await;
 }

@@ -547,6 +547,9 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
         .count();
     assert_eq!(one, 1);
     assert_eq!(get(&c, s.url(&format!("/v1/evaluations/{id}/episodes/300/trajectory.svg"))).await.0, 404);
+    for picture in ["rates.svg", "episodes/2/trajectory.svg?method=m3"] {
+        assert_prints(&c, &s.url(&format!("/v1/evaluations/{id}/{picture}"))).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread")]

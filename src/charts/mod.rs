@@ -5,7 +5,12 @@
 //! Colours hold in greyscale: pursuers are a dark red, the evader a light green drawn thicker,
 //! the target black; outcome bars are dark, mid and light.
 
+mod bands;
 mod cost;
+mod heatmap;
+mod print;
+#[cfg(test)]
+mod print_tests;
 mod rates;
 mod study;
 mod style;
@@ -14,13 +19,13 @@ mod tests;
 mod training;
 mod trajectory;
 
+pub use bands::{seed_band, training_bands_svg, SeedGroup, BAND_POINTS};
 pub use cost::{cost_svg, DecisionTiming};
+pub use heatmap::{study_heatmap_svg, study_rate_heatmap, Heatmap};
+pub use print::{render, PictureFormat, PNG_DPI};
 pub use rates::rates_svg;
-pub use study::{
-    study_heatmap_svg, study_plot_svg, study_rate_heatmap, study_rate_plot, value_text, Heatmap, StudyAxis, StudyFacet,
-    StudyLine,
-};
-pub use style::{css_colour, method_colour};
+pub use study::{study_plot_svg, study_rate_plot, value_text, RateAxis, StudyAxis, StudyFacet, StudyLine};
+pub use style::{css_colour, method_colour, rgb, Palette};
 pub use training::{training_comparison_svg, training_curve_svg, CURVE_WINDOW, RUN_COLOURS};
 pub use trajectory::{trajectories_svg, TrajectoryPanel};
 
@@ -46,9 +51,9 @@ const ACTIVE_STROKE: u32 = 3;
 
 /// Capture disks drawn along a trajectory (and one at the end).
 const DISKS_ALONG: usize = 8;
-/// Smallest radius a capture disk is drawn with, in pixels: the paper's disks (ell = 0.01 in an
-/// arena of 10) would be invisible, so markers are enlarged, as in its figures.
-const MIN_DISK_PX: f64 = 3.0;
+/// Smallest radius a disk is drawn with, in pixels: the paper's disks (ell = 0.01 in an arena
+/// of 10) are far below a pixel, and drawn as one-pixel rings, outlined.
+const MIN_DISK_PX: f64 = 1.0;
 
 /// The SVG with every character XML cannot hold removed (control characters but tab, line
 /// feed and carriage return), so that text from a stored name never breaks the document;

@@ -9,6 +9,7 @@ use serde_json::Value;
 use super::*;
 use crate::domain::study::CellResult;
 use crate::engine::dynamics::Outcome;
+use crate::engine::policy::Palette;
 
 /// One line of a study plot: a method's rate at each value of the x parameter.
 #[derive(Clone, Debug)]
@@ -40,6 +41,13 @@ pub enum StudyAxis {
 /// Facets a row holds.
 const FACET_COLUMNS: usize = 3;
 
+/// The most values of a numeric axis that each get a tick of their own.
+const VALUE_TICKS: usize = 12;
+
+/// How far apart methods' points at one category are set (in steps between categories), so
+/// their intervals do not hide each other.
+const DODGE: f64 = 0.09;
+
 /// A number for a tick label: at most three decimals, no trailing zeros ("0.9", "2000").
 fn number_label(v: &f64) -> String {
     let text = format!("{v:.3}");
@@ -60,6 +68,7 @@ pub fn study_plot_svg(
     axis: &StudyAxis,
     outcome: &str,
     facets: &[StudyFacet],
+    palette: &Palette,
 ) -> Result<String, ChartError> {
     let columns = match facets.len() {
         0 => 1,
@@ -76,7 +85,13 @@ pub fn study_plot_svg(
             methods.push(&line.method);
         }
     }
-    let x_range = axis.range(facets.iter().flat_map(|f| &f.lines).flat_map(|l| l.points.iter().map(|p| p.0)));
+    let points = || facets.iter().flat_map(|f| &f.lines).flat_map(|l| &l.points);
+    let x_range = axis.range(points().map(|p| p.0));
+    let scale = FacetScale {
+        x_range,
+        x_ticks: axis.key_points(x_range, points().map(|p| p.0)),
+        rates: RateAxis::fitting(points().flat_map(|p| p.2)),
+    };
     let texts = FacetTexts { x_label, y_label: format!("{outcome} (95% interval)") };
     let mut svg = String::new();
     {
@@ -86,9 +101,9 @@ pub fn study_plot_svg(
         let (plots, legend) = titled.split_horizontally(width - LEGEND_WIDTH);
         let areas = plots.split_evenly((rows, columns));
         for (area, facet) in areas.iter().zip(facets) {
-            draw_facet(&root, area, facet, axis, x_range, &texts)?;
+            draw_facet(&root, area, facet, axis, &scale, &texts, (&methods, palette))?;
         }
-        let entries: Vec<LegendEntry> = methods.iter().map(|m| LegendEntry::method(m)).collect();
+        let entries: Vec<LegendEntry> = methods.iter().map(|m| LegendEntry::method(m, palette)).collect();
         draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
         drawn(root.present())?;
     }
@@ -99,6 +114,64 @@ pub fn study_plot_svg(
 struct FacetTexts<'a> {
     x_label: &'a str,
     y_label: String,
+}
+
+/// The axes every facet of a study plot shares, so panels read against each other.
+struct FacetScale {
+    x_range: (f64, f64),
+    /// Where x ticks and grid lines go: at the values where there are few.
+    x_ticks: Vec<f64>,
+    rates: RateAxis,
+}
+
+/// A rate axis that fits the intervals drawn (captured rates of 1-13% are not drawn on
+/// 0-100%): from 0, or from below the lowest interval where every one lies in the upper half,
+/// to the first tick above the highest, with ticks a 1-2-5 step apart.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RateAxis {
+    pub lo: f64,
+    pub hi: f64,
+    pub step: f64,
+}
+
+/// The most ticks a rate axis asks for.
+const RATE_TICKS: f64 = 8.0;
+
+impl RateAxis {
+    pub fn fitting(ends: impl Iterator<Item = f64>) -> Self {
+        let (least, most) =
+            ends.filter(|v| v.is_finite()).fold((1.0_f64, 0.0_f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        if most < least {
+            return Self { lo: 0.0, hi: 1.0, step: 0.2 };
+        }
+        let (least, most) = (least.clamp(0.0, 1.0), most.clamp(0.0, 1.0));
+        let from = if least > 0.5 * most { least } else { 0.0 };
+        let span = (most - from).max(0.001);
+        let step = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.25]
+            .into_iter()
+            .find(|step| span / step <= RATE_TICKS)
+            .unwrap_or(0.25);
+        // Whole steps, rid of the last bit floating point adds (41 x 0.02 is 0.8200000000000001).
+        let whole = |v: f64| (v * 1e9).round() / 1e9;
+        let lo = whole((from / step).floor() * step);
+        let hi = whole(((most / step).ceil() * step).max(lo + step));
+        if hi > 1.0 {
+            Self { lo: (1.0 - step).min(lo).max(0.0), hi: 1.0, step }
+        } else {
+            Self { lo, hi, step }
+        }
+    }
+
+    /// The tick values, lo to hi.
+    pub fn ticks(&self) -> Vec<f64> {
+        let n = ((self.hi - self.lo) / self.step).round() as usize;
+        (0..=n).map(|k| self.lo + k as f64 * self.step).collect()
+    }
+
+    /// A tick's label, as a percentage with no more digits than the step needs ("2.5%").
+    pub fn label(&self, v: &f64) -> String {
+        format!("{}%", number_label(&(v * 100.0)))
+    }
 }
 
 impl StudyAxis {
@@ -117,13 +190,26 @@ impl StudyAxis {
         }
     }
 
-    /// How many x labels to ask for over `(x0, x1)`.
-    fn ticks(&self, (x0, x1): (f64, f64)) -> usize {
-        match self {
-            StudyAxis::Categories(names) => names.len().max(1),
-            StudyAxis::Integers => whole_step_labels(x0.ceil(), x1.floor(), 11),
-            StudyAxis::Numbers => 6,
+    /// Where the x ticks go: every category; every value where there are at most
+    /// [`VALUE_TICKS`] (a numeric axis with few values ticks at the values); else plotters'
+    /// round numbers (whole ones for integers).
+    fn key_points(&self, (x0, x1): (f64, f64), xs: impl Iterator<Item = f64>) -> Vec<f64> {
+        if let StudyAxis::Categories(names) = self {
+            return (0..names.len()).map(|k| k as f64).collect();
         }
+        let mut values: Vec<f64> = xs.collect();
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        if values.len() <= VALUE_TICKS {
+            return values;
+        }
+        let coord: plotters::coord::types::RangedCoordf64 = (x0..x1).into();
+        let round = coord.key_points(if *self == StudyAxis::Integers {
+            whole_step_labels(x0.ceil(), x1.floor(), 11)
+        } else {
+            6
+        });
+        round.into_iter().filter(|v| *self != StudyAxis::Integers || v.fract() == 0.0).collect()
     }
 
     /// The label at `v`: a category's name at its whole position (none between), an integer,
@@ -144,27 +230,34 @@ impl StudyAxis {
     }
 }
 
-/// One facet: its mesh, and each method's line with whiskers and markers.
+/// One facet: its light grid at the ticks, and each method's points with their intervals,
+/// joined by lines along a numeric axis; at a category, the methods' points side by side.
 fn draw_facet(
     root: &DrawingArea<SVGBackend<'_>, Shift>,
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     facet: &StudyFacet,
     axis: &StudyAxis,
-    (x0, x1): (f64, f64),
+    scale: &FacetScale,
     texts: &FacetTexts<'_>,
+    (methods, palette): (&[&str], &Palette),
 ) -> Result<(), ChartError> {
     let mut builder = ChartBuilder::on(area);
-    builder.margin(10).x_label_area_size(42).y_label_area_size(52);
+    builder.margin(10).x_label_area_size(42).y_label_area_size(58);
     if !facet.title.is_empty() {
         builder.caption(&facet.title, ("sans-serif", CAPTION_FONT));
     }
-    let mut chart = drawn(builder.build_cartesian_2d(x0..x1, 0.0..1.0))?;
+    let (x0, x1) = scale.x_range;
+    let rates = &scale.rates;
+    let mut chart = drawn(builder.build_cartesian_2d(
+        Ticked::new(x0..x1, scale.x_ticks.clone()),
+        Ticked::new(rates.lo..rates.hi, rates.ticks()),
+    ))?;
     drawn(
         chart
             .configure_mesh()
-            .x_labels(axis.ticks((x0, x1)))
+            .bold_line_style(GRID.stroke_width(1))
             .x_label_formatter(&|v| axis.label(v))
-            .y_label_formatter(&|v| format!("{:.0}%", v * 100.0))
+            .y_label_formatter(&|v| rates.label(v))
             .x_label_style(("sans-serif", TICK_FONT))
             .y_label_style(("sans-serif", TICK_FONT))
             .axis_desc_style(("sans-serif", AXIS_FONT))
@@ -172,115 +265,25 @@ fn draw_facet(
             .y_desc(&texts.y_label)
             .draw(),
     )?;
+    let categorical = matches!(axis, StudyAxis::Categories(_));
     for line in &facet.lines {
-        let colour = method_colour(&line.method);
-        let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0, p.1)).collect();
-        drawn(chart.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2))))?;
-        let whiskers =
-            line.points.iter().map(|p| PathElement::new(vec![(p.0, p.2[0]), (p.0, p.2[1])], colour.stroke_width(1)));
+        let colour = rgb(palette.colour_of(&line.method));
+        let k = methods.iter().position(|m| *m == line.method).unwrap_or(0) as f64;
+        let shift = if categorical { DODGE * (k - (methods.len() as f64 - 1.0) / 2.0) } else { 0.0 };
+        let points: Vec<(f64, f64)> = line.points.iter().map(|p| (p.0 + shift, p.1)).collect();
+        if !categorical {
+            drawn(chart.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2))))?;
+        }
+        let whiskers = line
+            .points
+            .iter()
+            .map(|p| PathElement::new(vec![(p.0 + shift, p.2[0]), (p.0 + shift, p.2[1])], colour.stroke_width(1)));
         drawn(chart.draw_series(whiskers))?;
         for p in &points {
-            draw_marker(root, chart.backend_coord(p), method_marker(&line.method), colour, 4)?;
+            draw_marker(root, chart.backend_coord(p), palette.marker_of(&line.method), colour, 4)?;
         }
     }
     Ok(())
-}
-
-/// One method's rates over a grid of two varied parameters, for [`study_heatmap_svg`].
-#[derive(Clone, Debug)]
-pub struct Heatmap {
-    pub label: String,
-    /// `rates[yi][xi]`: the rate at the xi-th x value and yi-th y value (None: not run yet).
-    pub rates: Vec<Vec<Option<f64>>>,
-}
-
-/// Fill of a rate in 0..=1: light to dark on one hue, so the order holds in greyscale.
-fn rate_fill(rate: f64) -> RGBColor {
-    let t = rate.clamp(0.0, 1.0);
-    let mix = |light: f64, dark: f64| (light + (dark - light) * t).round() as u8;
-    RGBColor(mix(247.0, 103.0), mix(251.0, 0.0), mix(255.0, 13.0))
-}
-
-/// An outcome rate over two varied parameters: a panel per method, a cell per pair of values
-/// with its rate written in it (one `rect` per cell).
-pub fn study_heatmap_svg(
-    title: &str,
-    (x_label, x_values): (&str, &[String]),
-    (y_label, y_values): (&str, &[String]),
-    maps: &[Heatmap],
-) -> Result<String, ChartError> {
-    // Two panels a row: each stays as wide as half a page, so its text reads at page width.
-    const PANEL: (u32, u32) = (480, 380);
-    let columns = maps.len().clamp(1, 2);
-    let rows = maps.len().max(1).div_ceil(columns);
-    let mut svg = String::new();
-    {
-        let width = PANEL.0 * columns as u32;
-        let root = SVGBackend::with_string(&mut svg, (width, PANEL.1 * rows as u32 + 36)).into_drawing_area();
-        drawn(root.fill(&WHITE))?;
-        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
-        let (nx, ny) = (x_values.len().max(1), y_values.len().max(1));
-        for (area, map) in root.split_evenly((rows, columns)).iter().zip(maps) {
-            let mut chart = drawn(
-                ChartBuilder::on(area)
-                    .caption(&map.label, ("sans-serif", CAPTION_FONT).into_font().color(&method_colour(&map.label)))
-                    .margin(10)
-                    .x_label_area_size(48)
-                    .y_label_area_size(72)
-                    .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64),
-            )?;
-            // A value's label at the centre of its row or column, nothing elsewhere.
-            let label_of = |values: &[String], v: &f64| {
-                let i = (v - 0.5).round();
-                if (v - 0.5 - i).abs() < 1e-9 && i >= 0.0 {
-                    values.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            };
-            drawn(
-                chart
-                    .configure_mesh()
-                    .disable_mesh()
-                    .x_desc(x_label)
-                    .y_desc(y_label)
-                    .x_labels(2 * nx + 1)
-                    .y_labels(2 * ny + 1)
-                    .x_label_formatter(&|v| fit(&label_of(x_values, v), PANEL.0 / nx as u32))
-                    .y_label_formatter(&|v| fit(&label_of(y_values, v), 60))
-                    .x_label_style(("sans-serif", TICK_FONT))
-                    .y_label_style(("sans-serif", TICK_FONT))
-                    .axis_desc_style(("sans-serif", AXIS_FONT))
-                    .draw(),
-            )?;
-            for (yi, row) in map.rates.iter().enumerate() {
-                for (xi, rate) in row.iter().enumerate() {
-                    let corners = [(xi as f64, yi as f64), (xi as f64 + 1.0, yi as f64 + 1.0)];
-                    let fill = rate.map_or(RGBColor(255, 255, 255), rate_fill);
-                    drawn(chart.draw_series(std::iter::once(Rectangle::new(corners, fill.filled()))))?;
-                    drawn(chart.draw_series(std::iter::once(Rectangle::new(
-                        corners,
-                        RGBColor(120, 120, 120).stroke_width(1),
-                    ))))?;
-                    let text = rate.map_or_else(|| "-".to_string(), |r| format!("{:.1}%", 100.0 * r));
-                    let ink = if rate.is_some_and(|r| r > 0.55) { WHITE } else { BLACK };
-                    let style = ("sans-serif", LEGEND_FONT).into_font().color(&ink).pos(
-                        plotters::style::text_anchor::Pos::new(
-                            plotters::style::text_anchor::HPos::Center,
-                            plotters::style::text_anchor::VPos::Center,
-                        ),
-                    );
-                    drawn(chart.draw_series(std::iter::once(Text::new(
-                        text,
-                        (xi as f64 + 0.5, yi as f64 + 0.5),
-                        style,
-                    ))))?;
-                }
-            }
-        }
-        drawn(root.present())?;
-    }
-    Ok(xml_safe(svg))
 }
 
 /// A study's `outcome` rate against its varied parameter `x`, from its cells: a facet per
@@ -335,57 +338,14 @@ pub fn study_rate_plot(
         line.points.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     let title = format!("{title}: {} rate against {x}", outcome.as_str());
-    study_plot_svg(&title, x, &axis, outcome.as_str(), &facets)
+    let palette = Palette::of_texts(cells.iter().flat_map(|c| c.methods.keys().map(String::as_str)));
+    study_plot_svg(&title, x, &axis, outcome.as_str(), &facets, &palette)
 }
 
 pub use crate::domain::study::value_text;
 
 /// A method's rate of `outcome` and its 95% interval, from a cell's statistics.
-fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
+pub(super) fn rate_of(stats: &Value, outcome: Outcome) -> Option<(f64, f64, f64)> {
     let rate = &stats[outcome.as_str()];
     Some((rate["rate"].as_f64()?, rate["ci95"][0].as_f64()?, rate["ci95"][1].as_f64()?))
-}
-
-/// A study's `outcome` rate over two varied parameters `x` and `y`, from its cells: a panel
-/// per method, the other varied parameters at their values in `at`. `title` names the study.
-pub fn study_rate_heatmap(
-    title: &str,
-    vary: &BTreeMap<String, Vec<Value>>,
-    cells: &[CellResult],
-    (x, y): (&str, &str),
-    outcome: Outcome,
-    at: &BTreeMap<String, Value>,
-) -> Result<String, ChartError> {
-    let none = Vec::new();
-    let (x_values, y_values) = (vary.get(x).unwrap_or(&none), vary.get(y).unwrap_or(&none));
-    let mut maps: Vec<Heatmap> = Vec::new();
-    let shown = cells.iter().filter(|c| at.iter().all(|(k, v)| c.setting.get(k) == Some(v)));
-    for cell in shown {
-        let (Some(xi), Some(yi)) = (
-            x_values.iter().position(|v| Some(v) == cell.setting.get(x)),
-            y_values.iter().position(|v| Some(v) == cell.setting.get(y)),
-        ) else {
-            continue;
-        };
-        for (method, stats) in &cell.methods {
-            let map = match maps.iter().position(|m| &m.label == method) {
-                Some(i) => &mut maps[i],
-                None => {
-                    let rates = vec![vec![None; x_values.len()]; y_values.len()];
-                    maps.push(Heatmap { label: method.clone(), rates });
-                    maps.last_mut().expect("just pushed")
-                }
-            };
-            map.rates[yi][xi] = rate_of(stats, outcome).map(|r| r.0);
-        }
-    }
-    let labels = |values: &[Value]| values.iter().map(value_text).collect::<Vec<_>>();
-    let (xs, ys) = (labels(x_values), labels(y_values));
-    let rest: Vec<String> = at.iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
-    let title = format!(
-        "{title}: {} rate{}",
-        outcome.as_str(),
-        if rest.is_empty() { String::new() } else { format!(" at {}", rest.join(", ")) }
-    );
-    study_heatmap_svg(&title, (x, &xs), (y, &ys), &maps)
 }

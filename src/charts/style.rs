@@ -21,19 +21,22 @@ pub const MIN_FONT_PX: f64 = 11.0;
 /// Width of the legend column to the right of a plot.
 pub const LEGEND_WIDTH: u32 = 170;
 
-pub use crate::engine::policy::Marker;
-use crate::engine::policy::{learner_colour, MethodLabel};
+pub use crate::engine::policy::{Marker, Palette};
 
-/// A method's colour, the same wherever it is drawn: the method table's for a method, a
-/// learner's chosen by its name (any other text is coloured as a learner of that name).
-pub fn method_colour(label: &str) -> RGBColor {
-    let [r, g, b] = MethodLabel::parse(label).map_or_else(|| learner_colour(label), |l| l.colour());
+/// A colour of the engine's tables as plotters takes it.
+pub fn rgb([r, g, b]: [u8; 3]) -> RGBColor {
     RGBColor(r, g, b)
 }
 
-/// A method's marker: the method table's, learners (and any other text) crosses.
+/// A label's colour drawn alone: a method's own, a learner's or policy's the first of its
+/// [`Palette`] (pictures of several named labels colour them by the palette of all of them).
+pub fn method_colour(label: &str) -> RGBColor {
+    rgb(Palette::of_texts([label]).colour_of(label))
+}
+
+/// A label's marker drawn alone (see [`method_colour`]).
 pub fn method_marker(label: &str) -> Marker {
-    MethodLabel::parse(label).map_or(Marker::Cross, |l| l.marker())
+    Palette::of_texts([label]).marker_of(label)
 }
 
 /// The colour as CSS (`#RRGGBB`), for pages that key tables to the pictures.
@@ -68,6 +71,28 @@ pub fn draw_marker<DB: DrawingBackend>(
             drawn(area.draw(&PathElement::new(vec![(x - size, y - size), (x + size, y + size)], stroke)))?;
             drawn(area.draw(&PathElement::new(vec![(x - size, y + size), (x + size, y - size)], stroke)))
         }
+        Marker::Plus => {
+            let (stroke, arm) = (colour.stroke_width(2), size + 1);
+            drawn(area.draw(&PathElement::new(vec![(x - arm, y), (x + arm, y)], stroke)))?;
+            drawn(area.draw(&PathElement::new(vec![(x, y - arm), (x, y + arm)], stroke)))
+        }
+        Marker::TriangleDown => {
+            drawn(area.draw(&Polygon::new(
+                vec![(x, y + size + 1), (x - size - 1, y - size), (x + size + 1, y - size)],
+                style,
+            )))
+        }
+        Marker::Star => {
+            // Five points at the outer radius, five between them at 0.45 of it.
+            let points: Vec<(i32, i32)> = (0..10)
+                .map(|k| {
+                    let r = if k % 2 == 0 { f64::from(size + 2) } else { 0.45 * f64::from(size + 2) };
+                    let a = std::f64::consts::PI * (k as f64 / 5.0 - 0.5);
+                    (x + (r * a.cos()).round() as i32, y + (r * a.sin()).round() as i32)
+                })
+                .collect();
+            drawn(area.draw(&Polygon::new(points, style)))
+        }
     }
 }
 
@@ -81,8 +106,10 @@ pub struct LegendEntry {
 }
 
 impl LegendEntry {
-    pub fn method(label: &str) -> Self {
-        Self { label: label.to_string(), colour: method_colour(label), marker: Some(method_marker(label)), bar: false }
+    /// The entry of a method's line, in its colour and marker of `palette`.
+    pub fn method(label: &str, palette: &Palette) -> Self {
+        let (colour, marker) = (rgb(palette.colour_of(label)), palette.marker_of(label));
+        Self { label: label.to_string(), colour, marker: Some(marker), bar: false }
     }
 
     pub fn line(label: impl Into<String>, colour: RGBColor) -> Self {
@@ -137,6 +164,9 @@ pub fn draw_legend<DB: DrawingBackend>(
     }
     Ok(())
 }
+
+/// The grid's colour: light, at the ticks only, so it guides the eye without hatching.
+pub const GRID: RGBColor = RGBColor(228, 228, 228);
 
 /// The legend's frame colour (the tests find the legend's box by it).
 pub const LEGEND_FRAME: RGBColor = RGBColor(160, 160, 160);
@@ -199,5 +229,39 @@ pub fn log10_clamped(v: f64, (lo, hi): (i32, i32)) -> f64 {
         v.log10().clamp(f64::from(lo), f64::from(hi))
     } else {
         f64::from(lo)
+    }
+}
+
+/// A number axis whose ticks and grid lines are exactly the given values and no others (no
+/// light grid between them), so the grid guides the eye without reading as hatching.
+pub struct Ticked {
+    range: std::ops::Range<f64>,
+    ticks: Vec<f64>,
+}
+
+impl Ticked {
+    pub fn new(range: std::ops::Range<f64>, ticks: Vec<f64>) -> Self {
+        Self { range, ticks }
+    }
+}
+
+impl plotters::coord::ranged1d::Ranged for Ticked {
+    type FormatOption = plotters::coord::ranged1d::DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        plotters::coord::types::RangedCoordf64::from(self.range.clone()).map(value, limit)
+    }
+
+    fn key_points<Hint: plotters::coord::ranged1d::KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            Vec::new()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.range.clone()
     }
 }

@@ -3,6 +3,7 @@ use super::DecisionTiming;
 use super::*;
 use crate::engine::dynamics::Outcome;
 use crate::engine::episode::Trajectory;
+use crate::engine::policy::Palette;
 use crate::engine::stats::MethodStats;
 use crate::engine::stats::StatsAccumulator;
 
@@ -70,6 +71,7 @@ fn a_trajectory_has_one_path_per_player_and_capture_disks() {
         title: "M-1".into(),
         trajectory: &t,
         capture_radius: 0.01,
+        target_radius: 0.01,
         outcome: Outcome::Reached,
         final_time: 0.49,
         active: Vec::new(),
@@ -103,6 +105,7 @@ fn panel_of(t: &Trajectory) -> TrajectoryPanel<'_> {
         title: "M-1".into(),
         trajectory: t,
         capture_radius: 0.01,
+        target_radius: 0.01,
         outcome: Outcome::Reached,
         final_time: 0.49,
         active: Vec::new(),
@@ -130,10 +133,11 @@ fn curves_and_study_plots_draw() {
         .collect();
     let svg = training_curve_svg("weights 1", &log, None).unwrap();
     assert!((1..=4).all(|i| svg.contains(&format!(">\nw{i}\n<"))), "a legend entry per weight");
-    assert!(!svg.contains("alpha, beta"));
+    assert!(!svg.contains("step size alpha") && !svg.contains("exploration beta"));
     let schedule = crate::engine::training::TrainingSpec::paper().schedule();
     let with_rates = training_curve_svg("weights 1", &log, Some(&schedule)).unwrap();
-    assert!(with_rates.contains("alpha, beta") && with_rates.contains(">\nbeta\n<"));
+    assert!(with_rates.contains("step size alpha") && with_rates.contains("exploration beta"));
+    assert!(with_rates.contains(">\nalpha\n<") && with_rates.contains(">\nbeta\n<"));
     assert!(with_rates.matches("<polyline").count() > svg.matches("<polyline").count());
     // The paper's alpha falls below the floor at episode 110, marked on two panels.
     assert!(!svg.contains("alpha &lt; 1e-6"), "no schedule, no mark");
@@ -151,13 +155,15 @@ fn curves_and_study_plots_draw() {
         title: String::new(),
         lines: vec![StudyLine { method: "m2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }],
     }];
-    let svg = study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets).unwrap();
+    let svg =
+        study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets, &Palette::default()).unwrap();
     assert!(svg.contains("m2") && svg.contains("pursuers"));
 
     let xs = ["1".to_string(), "2".to_string(), "3".to_string()];
     let ys = ["0.5".to_string(), "1".to_string()];
     let map = Heatmap { label: "M-2".into(), rates: vec![vec![Some(0.25), Some(0.5), None], vec![Some(1.0); 3]] };
-    let svg = study_heatmap_svg("study", ("pursuers", &xs), ("evader_speed", &ys), &[map]).unwrap();
+    let svg =
+        study_heatmap_svg("study", ("pursuers", &xs), ("evader_speed", &ys), &[map], &Palette::default()).unwrap();
     assert!(svg.contains("25.0%") && svg.contains("100.0%") && svg.contains("evader_speed"));
     let darkest = format!("fill=\"#{:02X}{:02X}{:02X}\"", 103, 0, 13);
     assert_eq!(svg.matches(&darkest).count(), 3, "the three cells at 100%");
@@ -192,7 +198,7 @@ fn text_with_control_characters_still_makes_valid_xml() {
 }
 
 /// The text of every `<text>` element of an SVG.
-fn texts(svg: &str) -> Vec<String> {
+pub(super) fn texts(svg: &str) -> Vec<String> {
     let doc = roxmltree::Document::parse(svg).expect("valid XML");
     doc.descendants().filter(|n| n.has_tag_name("text")).map(|n| n.text().unwrap_or("").trim().to_string()).collect()
 }
@@ -214,7 +220,7 @@ fn legend_boxes(svg: &str) -> Vec<(f64, f64, f64, f64)> {
 
 /// Every polyline stroked with `colour` but the legends' line samples (22 px, level) and the
 /// strokes of cross markers (short diagonals).
-fn data_lines(svg: &str, colour: RGBColor) -> Vec<Vec<(f64, f64)>> {
+pub(super) fn data_lines(svg: &str, colour: RGBColor) -> Vec<Vec<(f64, f64)>> {
     let doc = roxmltree::Document::parse(svg).unwrap();
     let stroke = style::css_colour(colour);
     doc.descendants()
@@ -232,6 +238,10 @@ fn data_lines(svg: &str, colour: RGBColor) -> Vec<Vec<(f64, f64)>> {
         .filter(|line| !matches!(line.as_slice(), [a, b] if a.1 == b.1 && (b.0 - a.0).abs() == 22.0))
         .filter(|line| {
             !matches!(line.as_slice(), [a, b] if (b.0 - a.0).abs() == (b.1 - a.1).abs() && (b.0 - a.0).abs() <= 10.0)
+        })
+        // A plus marker's arms.
+        .filter(|line| {
+            !matches!(line.as_slice(), [a, b] if (a.0 == b.0 || a.1 == b.1) && (b.0 - a.0).abs() + (b.1 - a.1).abs() <= 10.0)
         })
         .collect()
 }
@@ -287,7 +297,9 @@ fn study_facets() -> Vec<StudyFacet> {
 #[test]
 fn study_plots_are_faceted_coloured_by_method_with_the_legend_beside_them() {
     let axis = StudyAxis::Categories(vec!["relay".into(), "relay_intercept".into()]);
-    let svg = study_plot_svg("study", "pursuit", &axis, "captured", &study_facets()).unwrap();
+    let facets = study_facets();
+    let palette = Palette::of_texts(facets.iter().flat_map(|f| &f.lines).map(|l| l.method.as_str()));
+    let svg = study_plot_svg("study", "pursuit", &axis, "captured", &facets, &palette).unwrap();
     let texts = texts(&svg);
     // A facet per setting of the other parameters, each captioned with it.
     assert!(texts.contains(&"evader_speed = 0.9".to_string()) && texts.contains(&"evader_speed = 1".to_string()));
@@ -296,15 +308,22 @@ fn study_plots_are_faceted_coloured_by_method_with_the_legend_beside_them() {
     assert_eq!(texts.iter().filter(|t| *t == "relay_intercept").count(), 2);
     assert!(!texts.iter().any(|t| ["0", "0.5", "1", "-0.5", "1.5"].contains(&t.as_str())), "{texts:?}");
     // A method has one colour on every facet; the legend lists each method once.
-    let colours: Vec<RGBColor> = ["m1", "m2", "m3", "seek", "m1:net"].iter().map(|m| method_colour(m)).collect();
+    let colours: Vec<RGBColor> =
+        ["m1", "m2", "m3", "seek", "m1:net"].iter().map(|m| rgb(palette.colour_of(m))).collect();
     let mut distinct = colours.clone();
     distinct.dedup();
     assert_eq!(distinct.len(), 5, "five methods, five colours");
     for (m, &colour) in ["m1", "m2"].iter().zip(&colours) {
-        let lines: Vec<_> = data_lines(&svg, colour).into_iter().filter(|l| l[0].0 != l[l.len() - 1].0).collect();
-        assert_eq!(lines.len(), 2, "{m}: a line on each of two facets (and vertical interval bars)");
+        // A categorical axis: points with their intervals, never joined across categories.
+        let lines = data_lines(&svg, colour);
+        assert!(lines.iter().all(|l| l[0].0 == l[l.len() - 1].0), "{m}: only vertical interval bars: {lines:?}");
+        assert_eq!(lines.len(), 4, "{m}: an interval at each of two categories on each of two facets");
         assert_eq!(texts.iter().filter(|t| t == m).count(), 1, "{m} once in the legend");
     }
+    // At one category the methods' intervals stand apart.
+    let xs: std::collections::BTreeSet<i64> =
+        colours.iter().flat_map(|&c| data_lines(&svg, c)).map(|l| l[0].0 as i64).collect();
+    assert!(xs.len() >= 4 * 5, "five methods side by side at four places: {xs:?}");
     assert_legends_off_the_data(&svg, &colours);
     let sizes = font_sizes(&svg);
     assert!(!sizes.is_empty() && sizes.iter().all(|&px| px >= style::MIN_FONT_PX), "{sizes:?}");
@@ -316,7 +335,8 @@ fn integer_parameters_get_integer_ticks() {
         title: String::new(),
         lines: vec![StudyLine { method: "m2".into(), points: vec![(4.0, 0.2, [0.1, 0.3]), (5.0, 0.4, [0.3, 0.5])] }],
     }];
-    let svg = study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets).unwrap();
+    let svg =
+        study_plot_svg("study", "pursuers", &StudyAxis::Integers, "captured", &facets, &Palette::default()).unwrap();
     let texts = texts(&svg);
     assert!(texts.contains(&"4".to_string()) && texts.contains(&"5".to_string()), "{texts:?}");
     let fractional = texts.iter().filter(|t| t.parse::<f64>().is_ok_and(|v| v.fract() != 0.0)).collect::<Vec<_>>();
@@ -404,7 +424,8 @@ fn every_picture_writes_text_of_at_least_the_least_font_size() {
     };
     for svg in [
         rates_svg("rates", &methods).unwrap(),
-        study_heatmap_svg("study", ("pursuit", &xs), ("evader_speed", &ys), &[map.clone(), map]).unwrap(),
+        study_heatmap_svg("study", ("pursuit", &xs), ("evader_speed", &ys), &[map.clone(), map], &Palette::default())
+            .unwrap(),
         trajectories_svg(&[panel_of(&t)]).unwrap(),
     ] {
         let sizes = font_sizes(&svg);
@@ -414,14 +435,8 @@ fn every_picture_writes_text_of_at_least_the_least_font_size() {
 
 #[test]
 fn compared_runs_are_never_drawn_in_a_methods_a_learners_or_a_policys_colour() {
-    use crate::engine::policy::{learner_colour, Method, MethodLabel};
-    let names: Vec<String> = (0..200).map(|i| format!("run{i}")).collect();
-    let taken: Vec<[u8; 3]> = Method::ALL
-        .iter()
-        .map(|m| m.info().colour)
-        .chain(names.iter().map(|n| learner_colour(n)))
-        .chain(names.iter().map(|n| MethodLabel::Policy(n.clone()).colour()))
-        .collect();
+    use crate::engine::policy::{Method, NAMED_COLOURS};
+    let taken: Vec<[u8; 3]> = Method::ALL.iter().map(|m| m.info().colour).chain(NAMED_COLOURS).collect();
     for RGBColor(r, g, b) in crate::charts::RUN_COLOURS {
         assert!(!taken.contains(&[r, g, b]), "run colour {r},{g},{b} is a method's, a learner's or a policy's");
     }

@@ -31,7 +31,9 @@ pub const CURVE_WINDOW: usize = 50;
 const WEIGHT_COLOURS: [RGBColor; 4] =
     [RGBColor(33, 102, 172), RGBColor(178, 24, 43), RGBColor(0, 0, 0), RGBColor(150, 150, 150)];
 
-fn panel_builder<'a, 'b>(area: &'a DrawingArea<SVGBackend<'b>, Shift>) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+pub(super) fn panel_builder<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, Shift>,
+) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
     let mut b = ChartBuilder::on(area);
     b.margin(8).margin_right(16).x_label_area_size(32).y_label_area_size(64);
     b
@@ -47,7 +49,7 @@ fn with_legend<'b>(
 }
 
 /// Range of `values` for an axis, widened when it is a single value (or empty).
-fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(super) fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
     if lo.is_finite() && hi > lo {
         let pad = 0.05 * (hi - lo);
@@ -73,11 +75,11 @@ fn mark_episode<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
 }
 
 /// A panel of a training picture: episodes against a linear axis (log panels draw log10).
-type PanelChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(super) type PanelChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A panel's mesh: integer episode ticks, the fonts, `y_labels` labels formatted by
 /// `y_format`, and the x title when it is the `last` panel.
-fn draw_mesh(
+pub(super) fn draw_mesh(
     chart: &mut PanelChart<'_, '_>,
     last: bool,
     y_desc: &str,
@@ -102,7 +104,7 @@ fn draw_mesh(
 
 /// A log panel's y axis: log10 of the values over whole decades, labelled with the powers of
 /// ten alone.
-fn decade_axis(values: impl Iterator<Item = f64>) -> (i32, i32) {
+pub(super) fn decade_axis(values: impl Iterator<Item = f64>) -> (i32, i32) {
     let (lo, hi) = values
         .filter(|v| *v > 0.0 && v.is_finite())
         .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
@@ -129,7 +131,8 @@ pub fn training_curve_svg(
     const WIDTH: u32 = 640 + LEGEND_WIDTH;
     let weighted: Vec<(f64, [f64; 4])> = log.iter().filter_map(|e| e.weights.map(|w| (e.episode as f64, w))).collect();
     let losses: Vec<(f64, f64)> = log.iter().filter_map(|e| e.loss.map(|l| (e.episode as f64, l))).collect();
-    let panels = 3 + u32::from(!weighted.is_empty()) + u32::from(!losses.is_empty()) + u32::from(schedule.is_some());
+    let panels =
+        3 + u32::from(!weighted.is_empty()) + u32::from(!losses.is_empty()) + 2 * u32::from(schedule.is_some());
     let vanished = schedule.and_then(|s| {
         let episodes = log.last().map_or(0, |e| e.episode + 1);
         s.first_below(STEP_SIZE_FLOOR, episodes)
@@ -158,7 +161,7 @@ pub fn training_curve_svg(
         }
         delta_panel(&mut stack, log, vanished.as_ref())?;
         if let Some(schedule) = schedule {
-            rates_panel(&mut stack, log, schedule, vanished.as_ref())?;
+            rates_panels(&mut stack, log, schedule, vanished.as_ref())?;
         }
         drawn(root.present())?;
     }
@@ -182,13 +185,13 @@ impl<'b> Stack<'b> {
 }
 
 /// A number with at most two decimals, trailing zeros dropped.
-fn plain(v: &f64) -> String {
+pub(super) fn plain(v: &f64) -> String {
     let text = format!("{v:.2}");
     text.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 /// A panel whose y axis is log10 of the values over whole `decades`, its mesh drawn.
-fn log_panel<'a, 'b>(
+pub(super) fn log_panel<'a, 'b>(
     area: &'a DrawingArea<SVGBackend<'b>, Shift>,
     x_axis: &std::ops::Range<f64>,
     decades: (i32, i32),
@@ -266,26 +269,44 @@ fn delta_panel(
     draw_legend(&legend, &entries)
 }
 
-/// The step size alpha and the exploration probability beta of the schedule. alpha decays
-/// geometrically, to far below beta: a log axis down to the least value.
-fn rates_panel(
+/// The step size alpha and the exploration probability beta of the schedule, each in a panel
+/// of its own on a log axis fitted to it: alpha decays geometrically to far below beta, so on
+/// one axis beta's decay would not show. The episode where alpha vanished is marked on its.
+fn rates_panels(
     stack: &mut Stack<'_>,
     log: &[crate::engine::training::EpisodeLog],
     schedule: &crate::engine::training::Schedule,
     vanished: Option<&(f64, String)>,
 ) -> Result<(), ChartError> {
+    let alpha: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, schedule.alpha(e.episode))).collect();
+    let beta: Vec<(f64, f64)> = log.iter().map(|e| (e.episode as f64, schedule.beta(e.episode))).collect();
+    schedule_panel(stack, ("step size alpha", "alpha"), &alpha, RGBColor(33, 102, 172), vanished)?;
+    schedule_panel(stack, ("exploration beta", "beta"), &beta, BLACK, None)
+}
+
+/// One schedule's panel: its values on decades that hold them strictly inside (a constant is
+/// drawn mid-panel, never on the frame).
+fn schedule_panel(
+    stack: &mut Stack<'_>,
+    (y_desc, name): (&str, &str),
+    values: &[(f64, f64)],
+    colour: RGBColor,
+    vanished: Option<&(f64, String)>,
+) -> Result<(), ChartError> {
     let (area, legend, last) = stack.next();
-    let rates: Vec<(f64, f64, f64)> =
-        log.iter().map(|e| (e.episode as f64, schedule.alpha(e.episode), schedule.beta(e.episode))).collect();
-    let decades = decade_axis(rates.iter().flat_map(|r| [r.1, r.2]));
-    let decades = (decades.0, decades.1.max(0));
-    let mut chart = log_panel(&area, &stack.x_axis, decades, last, "alpha, beta")?;
-    let mut entries = Vec::new();
-    for (k, (name, colour)) in [("alpha", RGBColor(33, 102, 172)), ("beta", BLACK)].into_iter().enumerate() {
-        let series = rates.iter().map(|r| (r.0, log10_clamped(if k == 0 { r.1 } else { r.2 }, decades)));
-        drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
-        entries.push(LegendEntry::line(name, colour));
-    }
+    let positive = || values.iter().map(|v| v.1).filter(|v| *v > 0.0 && v.is_finite());
+    let (least, most) = positive().fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let decades = if least.is_finite() && least == most {
+        let at = least.log10();
+        ((at.floor() as i32) - 1, (at.ceil() as i32) + 1)
+    } else {
+        decade_axis(positive())
+    };
+    let decades = (decades.0.max(decades.1 - 80), decades.1);
+    let mut chart = log_panel(&area, &stack.x_axis, decades, last, y_desc)?;
+    let series = values.iter().map(|v| (v.0, log10_clamped(v.1, decades)));
+    drawn(chart.draw_series(LineSeries::new(series, colour.stroke_width(2))))?;
+    let mut entries = vec![LegendEntry::line(name, colour)];
     if let Some((x, label)) = vanished {
         mark_episode(&mut chart, *x, (f64::from(decades.0), f64::from(decades.1)))?;
         entries.push(LegendEntry::line(label.clone(), VANISHED_COLOUR));
@@ -372,7 +393,7 @@ pub fn training_comparison_svg(
 }
 
 /// The moving average of `value` over the episodes that have one, at their episode numbers.
-fn smoothed(
+pub(super) fn smoothed(
     log: &[crate::engine::training::EpisodeLog],
     value: impl Fn(&crate::engine::training::EpisodeLog) -> Option<f64>,
 ) -> Vec<(f64, f64)> {

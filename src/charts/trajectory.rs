@@ -13,6 +13,7 @@ pub struct TrajectoryPanel<'a> {
     pub title: String,
     pub trajectory: &'a Trajectory,
     pub capture_radius: f64,
+    pub target_radius: f64,
     pub outcome: Outcome,
     pub final_time: f64,
     /// The active pursuer at each recorded frame (relay laws), marked on the picture: its
@@ -32,6 +33,7 @@ impl<'a> TrajectoryPanel<'a> {
             title: method.label().to_string(),
             trajectory,
             capture_radius: evaluator.game().capture_radius(),
+            target_radius: evaluator.game().target_radius(),
             outcome: episode.outcome,
             final_time: episode.final_time,
             active: trajectory.active_pursuers(evaluator.game(), evaluator.pursuit()),
@@ -46,9 +48,12 @@ fn widened(lo: f64, hi: f64, span: f64) -> (f64, f64) {
 }
 
 /// Games side by side as in the paper's figures: pursuers red with capture disks every so often
-/// and at the end, the evader green, the target black; equal aspect in every panel.
+/// and at the end, the evader green, the target black. Every panel shows the same square of
+/// the plane (the one that holds all the panels' players), at equal aspect, so the plays read
+/// against each other.
 pub fn trajectories_svg(panels: &[TrajectoryPanel<'_>]) -> Result<String, ChartError> {
     const PANEL: (u32, u32) = (460, 480);
+    let view = shared_view(panels);
     let mut svg = String::new();
     {
         let width = PANEL.0 * panels.len().max(1) as u32;
@@ -56,11 +61,40 @@ pub fn trajectories_svg(panels: &[TrajectoryPanel<'_>]) -> Result<String, ChartE
         drawn(root.fill(&WHITE))?;
         let areas = root.split_evenly((1, panels.len().max(1)));
         for (area, panel) in areas.iter().zip(panels) {
-            trajectory_panel(area, panel, PANEL)?;
+            trajectory_panel(area, panel, PANEL, &view)?;
         }
         drawn(root.present())?;
     }
     Ok(xml_safe(svg))
+}
+
+/// The square of the plane every panel shows: x and y ranges of one span.
+struct View {
+    x: (f64, f64),
+    y: (f64, f64),
+    span: f64,
+}
+
+/// The least square (with a 5% margin) that holds every player and target of every panel.
+fn shared_view(panels: &[TrajectoryPanel<'_>]) -> View {
+    let points = panels.iter().flat_map(|panel| {
+        let t = panel.trajectory;
+        t.pursuers.iter().flatten().chain(&t.evader).chain(std::iter::once(&t.target))
+    });
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        x0 = x0.min(p[0]);
+        x1 = x1.max(p[0]);
+        y0 = y0.min(p[1]);
+        y1 = y1.max(p[1]);
+    }
+    if !x0.is_finite() {
+        return View { x: (0.0, 1.0), y: (0.0, 1.0), span: 1.0 };
+    }
+    let least = panels.iter().map(|p| 4.0 * p.capture_radius).fold(1e-9, f64::max);
+    // Equal aspect: one data unit is as long on both axes (the plot area is square).
+    let span = ((x1 - x0).max(y1 - y0) * 1.1).max(least);
+    View { x: widened(x0, x1, span), y: widened(y0, y1, span), span }
 }
 
 /// The paths of the stretches of frames in which a pursuer is the active one (a stretch
@@ -92,20 +126,10 @@ fn trajectory_panel(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     panel: &TrajectoryPanel<'_>,
     size: (u32, u32),
+    view: &View,
 ) -> Result<(), ChartError> {
     let t = panel.trajectory;
-    let points = t.pursuers.iter().flatten().chain(&t.evader).chain(std::iter::once(&t.target));
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for p in points {
-        x0 = x0.min(p[0]);
-        x1 = x1.max(p[0]);
-        y0 = y0.min(p[1]);
-        y1 = y1.max(p[1]);
-    }
-    // Equal aspect: one data unit is as long on both axes (the plot area is square).
-    let span = ((x1 - x0).max(y1 - y0) * 1.1).max(4.0 * panel.capture_radius).max(1e-9);
-    let (x0, x1) = widened(x0, x1, span);
-    let (y0, y1) = widened(y0, y1, span);
+    let (span, (x0, x1), (y0, y1)) = (view.span, view.x, view.y);
     let plot_px = f64::from(size.0 - 84);
     let caption = format!("{}: {} at t = {:.2}", panel.title, panel.outcome, panel.final_time);
     let mut chart = drawn(
@@ -138,7 +162,9 @@ fn trajectory_panel(
         drawn(chart.draw_series(LineSeries::new(stretch, PURSUER.stroke_width(ACTIVE_STROKE))))?;
     }
     drawn(chart.draw_series(LineSeries::new(t.evader.iter().map(|p| (p[0], p[1])), EVADER.stroke_width(3))))?;
-    let radius_px = (panel.capture_radius / span * plot_px).max(MIN_DISK_PX).round() as i32;
+    // Disks at their true radius; one smaller than a pixel is drawn as a pixel's ring.
+    let to_px = |radius: f64| (radius / span * plot_px).max(MIN_DISK_PX).round() as i32;
+    let radius_px = to_px(panel.capture_radius);
     let mut disk_frames: Vec<usize> = (0..DISKS_ALONG).map(|k| k * frames / DISKS_ALONG).collect();
     disk_frames.push(frames.saturating_sub(1));
     disk_frames.dedup();
@@ -155,6 +181,16 @@ fn trajectory_panel(
             EVADER.filled(),
         ))))?;
     }
-    drawn(chart.draw_series(std::iter::once(Circle::new((t.target[0], t.target[1]), 4, BLACK.filled()))))?;
+    // The target: its disk at its true radius, outlined, and a cross that finds it at any size.
+    let target = (t.target[0], t.target[1]);
+    drawn(chart.draw_series(std::iter::once(Circle::new(target, to_px(panel.target_radius), BLACK.stroke_width(2)))))?;
+    let arm = 6.0 * span / plot_px;
+    for (dx, dy) in [(arm, 0.0), (0.0, arm)] {
+        let arm = PathElement::new(
+            vec![(target.0 - dx, target.1 - dy), (target.0 + dx, target.1 + dy)],
+            BLACK.stroke_width(2),
+        );
+        drawn(chart.draw_series(std::iter::once(arm)))?;
+    }
     Ok(())
 }

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use pegq::charts::{study_rate_heatmap, study_rate_plot};
+use pegq::charts::{render, study_rate_heatmap, study_rate_plot, PictureFormat};
 use pegq::domain::json::strict_json;
 use pegq::domain::study::{cells_csv, paired_csv, study_table_tex, CellResult, StudyInput, StudyParams};
 use pegq::engine::dynamics::Outcome;
@@ -39,6 +39,10 @@ pub struct StudyArgs {
     /// over the first two (the others at their first value), for captured and reached.
     #[arg(long, value_name = "DIR")]
     svg: Option<PathBuf>,
+    /// The pictures' format in --svg's directory: svg, pdf (vector, fonts embedded) or png
+    /// (300 dpi), drawn as the server's `?format=` draws them.
+    #[arg(long, value_name = "FORMAT", default_value = "svg", requires = "svg")]
+    format: PictureFormat,
     /// Worker threads [all cores; at most 1024].
     #[arg(long)]
     threads: Option<Threads>,
@@ -96,7 +100,7 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
         write_file(path, study_table_tex(&params, &cells))?;
     }
     if let Some(dir) = &args.svg {
-        draw_pictures(dir, &params, &cells)?;
+        draw_pictures(dir, &params, &cells, args.format)?;
     }
     if args.json {
         print_json(&serde_json::json!({ "spec": params, "cells": cells }))
@@ -106,20 +110,25 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     }
 }
 
-/// The study's plots and heatmaps into `dir` (see `--svg`).
-fn draw_pictures(dir: &Path, params: &StudyParams, cells: &[CellResult]) -> Result<(), Failure> {
-    let title = format!("Study {}", params.name);
+/// The study's plots and heatmaps into `dir` in `format` (see `--svg`).
+fn draw_pictures(dir: &Path, params: &StudyParams, cells: &[CellResult], format: PictureFormat) -> Result<(), Failure> {
+    let title = params.setting_title();
     let varied: Vec<&String> = params.vary.keys().collect();
+    let write = |name: String, svg: String| {
+        write_file(&dir.join(format!("{name}.{format}")), render(svg, format).map_err(Failure::runtime)?)
+    };
     for outcome in [Outcome::Captured, Outcome::Reached] {
         for x in &varied {
-            let svg = study_rate_plot(&title, &params.vary, cells, x, outcome).map_err(Failure::runtime)?;
-            write_file(&dir.join(format!("{x}-{outcome}.svg")), svg)?;
+            write(
+                format!("{x}-{outcome}"),
+                study_rate_plot(&title, &params.vary, cells, x, outcome).map_err(Failure::runtime)?,
+            )?;
         }
         if let [x, y, rest @ ..] = varied.as_slice() {
             let at = rest.iter().filter_map(|k| Some(((*k).clone(), params.vary[*k].first()?.clone()))).collect();
             let svg =
                 study_rate_heatmap(&title, &params.vary, cells, (x, y), outcome, &at).map_err(Failure::runtime)?;
-            write_file(&dir.join(format!("heatmap-{outcome}.svg")), svg)?;
+            write(format!("heatmap-{outcome}"), svg)?;
         }
     }
     Ok(())

@@ -594,3 +594,37 @@ pub async fn uploaded(c: &reqwest::Client, s: &ServerProcess, name: &str, model:
     assert_eq!(status, 201, "{policy}");
     policy["id"].as_i64().unwrap()
 }
+
+/// The picture at `url` (an SVG route) in its print forms, drawn from the same SVG: a PDF
+/// page of its size at 96 CSS px an inch, a PNG at 300 dpi that says so; any other format is
+/// 422 naming `format`.
+pub async fn assert_prints(c: &reqwest::Client, url: &str) {
+    let with = |format: &str| format!("{url}{}format={format}", if url.contains('?') { '&' } else { '?' });
+    let svg = c.get(with("svg")).send().await.unwrap().text().await.unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{url}: {e}"));
+    let size = |name: &str| doc.root_element().attribute(name).and_then(|v| v.parse::<f64>().ok()).unwrap();
+    let (width, height) = (size("width"), size("height"));
+    for (format, content_type) in [("pdf", "application/pdf"), ("png", "image/png")] {
+        let r = c.get(with(format)).send().await.unwrap();
+        let status = r.status().as_u16();
+        contract::check("get", &with(format), status, None);
+        assert_eq!(status, 200, "{url} as {format}");
+        assert_eq!(r.headers()["content-type"], content_type, "{url} as {format}");
+        let bytes = r.bytes().await.unwrap();
+        if format == "pdf" {
+            assert!(bytes.starts_with(b"%PDF-"), "{url}: a PDF");
+            let text = String::from_utf8_lossy(&bytes);
+            let media = format!("/MediaBox [0 0 {} {}]", width * 0.75, height * 0.75);
+            assert!(text.contains(&media) && text.contains("DejaVu"), "{url}: {media}, the font embedded");
+        } else {
+            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{url}: a PNG");
+            let word = |at: usize| u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap());
+            let scale = 300.0 / 96.0;
+            assert_eq!((word(16), word(20)), ((width * scale).round() as u32, (height * scale).round() as u32));
+            let phys = bytes.windows(4).position(|w| w == b"pHYs").expect("a pHYs chunk");
+            assert_eq!(word(phys + 4), 11811, "{url}: 300 dpi");
+        }
+    }
+    let (status, err) = get(c, with("gif")).await;
+    assert_eq!((status, err["error"]["field"].as_str()), (422, Some("format")), "{url}: {err}");
+}

@@ -4,14 +4,26 @@
 
 use super::{Marker, Method};
 
-/// Colours of learners beyond the paper (`m1:NAME`), chosen by their name; none is a method's.
-const LEARNER_COLOURS: [[u8; 3]; 6] =
-    [[118, 42, 131], [230, 97, 1], [1, 133, 113], [140, 81, 10], [197, 27, 125], [90, 174, 97]];
+/// Colours of what a study names beside the paper's methods (learners `m1:NAME`, ONNX
+/// evaders `policy:NAME`), handed out in a fixed order by [`Palette`]; none is a method's or
+/// a compared run's.
+pub const NAMED_COLOURS: [[u8; 3]; 12] = [
+    [118, 42, 131],
+    [230, 97, 1],
+    [1, 133, 113],
+    [140, 81, 10],
+    [197, 27, 125],
+    [90, 174, 97],
+    [51, 34, 136],
+    [153, 153, 51],
+    [204, 102, 119],
+    [221, 170, 51],
+    [136, 34, 85],
+    [99, 110, 150],
+];
 
-/// Colours of named ONNX evaders (`policy:NAME`), chosen by their name; none is a method's or
-/// a learner's.
-const POLICY_COLOURS: [[u8; 3]; 6] =
-    [[0, 109, 44], [166, 54, 3], [84, 39, 143], [0, 90, 120], [153, 52, 4], [206, 18, 86]];
+/// Markers of the named, in the same order; none is a method's.
+pub const NAMED_MARKERS: [Marker; 3] = [Marker::Cross, Marker::Plus, Marker::TriangleDown];
 
 /// A method label: `m2` (a method), `m1:NAME` (the M-1 of learner NAME) or `policy:NAME` (the
 /// ONNX evader NAME).
@@ -62,33 +74,84 @@ impl MethodLabel {
         }
     }
 
-    /// Its colour in every picture and page: a method's own, a learner's from its name
-    /// (FNV-1a), so it holds across studies that name the same learner.
+    /// Its colour drawn alone: a method's own; a learner or policy as the first of a
+    /// [`Palette`] (where several are drawn together, their palette decides).
     pub fn colour(&self) -> [u8; 3] {
-        match self {
-            MethodLabel::Method(m) => m.info().colour,
-            MethodLabel::Learner(name) => learner_colour(name),
-            MethodLabel::Policy(name) => POLICY_COLOURS[name_hash(name, POLICY_COLOURS.len())],
-        }
+        Palette::new([self]).colour(self)
     }
 
+    /// Its marker drawn alone (see [`MethodLabel::colour`]).
     pub fn marker(&self) -> Marker {
-        match self {
-            MethodLabel::Method(m) => m.info().marker,
-            MethodLabel::Learner(_) | MethodLabel::Policy(_) => Marker::Cross,
-        }
+        Palette::new([self]).marker(self)
     }
 }
 
-/// The colour of a learner (or of any text that names no method), from its name.
-pub fn learner_colour(name: &str) -> [u8; 3] {
-    LEARNER_COLOURS[name_hash(name, LEARNER_COLOURS.len())]
+/// The colours and markers of labels drawn together (a study's methods, learners and
+/// policies, on its page and in every picture of it): a method keeps its own; the named take
+/// [`NAMED_COLOURS`] and [`NAMED_MARKERS`] in turn, learners in name order, then policies in
+/// name order. So no two of a study share a colour (up to 12 named) or both colour and marker
+/// (up to 36), and each keeps its colour whichever subset of them a picture shows.
+#[derive(Clone, Debug, Default)]
+pub struct Palette {
+    named: Vec<MethodLabel>,
 }
 
-/// FNV-1a of `name`, reduced to `0..n`: the same name gets the same colour in every study.
-fn name_hash(name: &str, n: usize) -> usize {
-    let hash = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
-    (hash % n as u64) as usize
+impl Palette {
+    /// The palette of every label in `labels` (any order, repeats allowed).
+    pub fn new<'a>(labels: impl IntoIterator<Item = &'a MethodLabel>) -> Self {
+        let mut named: Vec<MethodLabel> =
+            labels.into_iter().filter(|l| !matches!(l, MethodLabel::Method(_))).cloned().collect();
+        // The derived order puts learners before policies, each by name.
+        named.sort();
+        named.dedup();
+        Self { named }
+    }
+
+    /// The palette of labels in their text form; text that is no label is coloured as a
+    /// learner of that name.
+    pub fn of_texts<'a>(labels: impl IntoIterator<Item = &'a str>) -> Self {
+        let labels: Vec<MethodLabel> = labels.into_iter().map(Self::read).collect();
+        Self::new(&labels)
+    }
+
+    fn read(text: &str) -> MethodLabel {
+        MethodLabel::parse(text).unwrap_or_else(|| MethodLabel::Learner(text.to_string()))
+    }
+
+    /// Where the named `label` comes in the palette (one it was not made with comes after
+    /// all it was).
+    fn place(&self, label: &MethodLabel) -> usize {
+        self.named.binary_search(label).unwrap_or(self.named.len())
+    }
+
+    pub fn colour(&self, label: &MethodLabel) -> [u8; 3] {
+        match label {
+            MethodLabel::Method(m) => m.info().colour,
+            named => NAMED_COLOURS[self.place(named) % NAMED_COLOURS.len()],
+        }
+    }
+
+    /// The marker: a method's own; the named cycle through [`NAMED_MARKERS`], shifted each
+    /// time the colours come round again, so a colour does not come back with its marker.
+    pub fn marker(&self, label: &MethodLabel) -> Marker {
+        match label {
+            MethodLabel::Method(m) => m.info().marker,
+            named => {
+                let i = self.place(named);
+                NAMED_MARKERS[(i + i / NAMED_COLOURS.len()) % NAMED_MARKERS.len()]
+            }
+        }
+    }
+
+    /// [`Palette::colour`] of a label's text (see [`Palette::of_texts`]).
+    pub fn colour_of(&self, text: &str) -> [u8; 3] {
+        self.colour(&Self::read(text))
+    }
+
+    /// [`Palette::marker`] of a label's text.
+    pub fn marker_of(&self, text: &str) -> Marker {
+        self.marker(&Self::read(text))
+    }
 }
 
 impl std::fmt::Display for MethodLabel {
@@ -122,8 +185,8 @@ mod tests {
         assert_eq!(MethodLabel::parse("m9"), None);
         assert_eq!(learner.marker(), Marker::Cross);
         for m in Method::ALL {
-            assert!(!LEARNER_COLOURS.contains(&m.info().colour), "{m} shares a learner's colour");
-            assert!(!POLICY_COLOURS.contains(&m.info().colour), "{m} shares a policy's colour");
+            assert!(!NAMED_COLOURS.contains(&m.info().colour), "{m} shares a named colour");
+            assert!(!NAMED_MARKERS.contains(&m.info().marker), "{m} shares a named marker");
         }
     }
 
@@ -135,14 +198,31 @@ mod tests {
         let policy = MethodLabel::Policy("ppo-7".into());
         assert_eq!(
             (policy.to_string(), policy.display(), policy.method(), policy.marker()),
-            ("policy:ppo-7".into(), "Policy:ppo-7".into(), Method::Policy, Marker::Cross)
+            ("policy:ppo-7".into(), "Policy:ppo-7".into(), Method::Policy, NAMED_MARKERS[0])
         );
         assert_eq!(MethodLabel::parse("policy"), Some(MethodLabel::Method(Method::Policy)));
-        assert!(POLICY_COLOURS.iter().all(|c| !LEARNER_COLOURS.contains(c)), "policies and learners apart");
-        // The same name, the same colour; the palette is used beyond one colour.
-        assert_eq!(policy.colour(), MethodLabel::Policy("ppo-7".into()).colour());
-        let colours: std::collections::BTreeSet<[u8; 3]> =
-            (0..40).map(|i| MethodLabel::Policy(format!("p{i}")).colour()).collect();
-        assert!(colours.len() > 3 && colours.iter().all(|c| POLICY_COLOURS.contains(c)), "{colours:?}");
+        assert!(NAMED_COLOURS.contains(&policy.colour()));
+    }
+
+    #[test]
+    fn a_palette_gives_every_named_label_its_own_colour_in_a_fixed_order() {
+        let mut labels: Vec<MethodLabel> = (0..10).map(|i| MethodLabel::Learner(format!("net-{i}"))).collect();
+        labels.extend(["ppo", "dqn"].map(|n| MethodLabel::Policy(n.into())));
+        labels.push(MethodLabel::Method(Method::M2));
+        let palette = Palette::new(labels.iter().rev());
+        let colours: std::collections::BTreeSet<[u8; 3]> = labels.iter().map(|l| palette.colour(l)).collect();
+        assert_eq!(colours.len(), labels.len(), "ten learners, two policies and M-2 share no colour");
+        // Learners by name first, then policies by name, whatever order they came in.
+        assert_eq!(palette.colour(&labels[0]), NAMED_COLOURS[0]);
+        assert_eq!(palette.colour(&MethodLabel::Policy("dqn".into())), NAMED_COLOURS[10]);
+        assert_eq!(palette.marker(&labels[1]), NAMED_MARKERS[1]);
+        assert_eq!(palette.colour(&labels[12]), Method::M2.info().colour);
+        // Past the colours, the pairs of colour and marker stay apart.
+        let many: Vec<MethodLabel> = (0..36).map(|i| MethodLabel::Learner(format!("l{i:02}"))).collect();
+        let palette = Palette::new(&many);
+        let pairs: std::collections::BTreeSet<([u8; 3], Marker)> =
+            many.iter().map(|l| (palette.colour(l), palette.marker(l))).collect();
+        assert_eq!(pairs.len(), many.len());
+        assert_eq!(Palette::of_texts(["m1:b", "m1:a", "m3"]).colour_of("m1:b"), NAMED_COLOURS[1]);
     }
 }

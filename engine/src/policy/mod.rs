@@ -11,7 +11,7 @@ pub mod onnx;
 pub mod onnx_build;
 pub mod seek;
 
-pub use label::{learner_colour, MethodLabel};
+pub use label::{MethodLabel, Palette, NAMED_COLOURS, NAMED_MARKERS};
 
 use serde::{Deserialize, Serialize};
 
@@ -23,13 +23,16 @@ use super::rng::EngineRng;
 
 /// A marker shape, so a method's line stays apart where colours do not (print, colour
 /// blindness).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Marker {
     Circle,
     Square,
     Triangle,
     Diamond,
     Cross,
+    Plus,
+    TriangleDown,
+    Star,
 }
 
 /// Makes a method's policy, given the learned weights where it needs them.
@@ -108,7 +111,7 @@ methods! {
     Seek => { name: "seek", label: "Seek", needs_weights: false, colour: [64, 64, 64], marker: Diamond,
         policy: |_| Ok(Box::new(seek::SeekPolicy)) },
     /// An evader trained elsewhere ([`ExternalEvader`]), given with the evaluation.
-    Policy => { name: "policy", label: "Policy", needs_weights: false, colour: [0, 150, 200], marker: Cross,
+    Policy => { name: "policy", label: "Policy", needs_weights: false, colour: [0, 150, 200], marker: Star,
         policy: |_| Err(ParamError::new("methods", "method policy plays an ONNX evader: give one to play")) },
 }
 

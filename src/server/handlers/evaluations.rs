@@ -8,8 +8,8 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{
-    csv_download, cursor_id, evaluation_json, next_cursor, page_json, patiently, svg_response, ApiResult, DEFAULT_PAGE,
-    MAX_PAGE,
+    csv_download, cursor_id, evaluation_json, next_cursor, page_json, patiently, picture_format, picture_response,
+    ApiResult, DEFAULT_PAGE, MAX_PAGE,
 };
 use crate::charts::{rates_svg as charts_rates_svg, trajectories_svg, TrajectoryPanel};
 use crate::domain::csv::{EpisodeColumns, EpisodesTable};
@@ -127,7 +127,7 @@ pub async fn list_episodes(
 }
 
 /// Games a chunk of `episodes.csv` reads from the store at a time.
-const CSV_CHUNK_GAMES: u64 = 4096;
+pub(super) const CSV_CHUNK_GAMES: u64 = 4096;
 
 /// Every game of an evaluation as one wide CSV row, streamed a chunk of games at a time: an
 /// evaluation job's policies beside its methods, as `policy:NAME`.
@@ -337,10 +337,11 @@ pub async fn trajectory(
 pub async fn trajectory_svg(
     State(state): State<AppState>,
     Path((id, index)): Path<(String, String)>,
-    q: QueryParams,
+    mut q: QueryParams,
 ) -> ApiResult<Response> {
+    let format = picture_format(&mut q)?;
     let (_, _, svg) = trajectory_picture(&state, &id, &index, q).await?;
-    Ok(svg_response(svg))
+    picture_response(svg, format).await
 }
 
 /// A replayed game of an evaluation (what the query asks for), its plays and their picture.
@@ -367,10 +368,15 @@ pub(in crate::server) async fn trajectory_picture(
 }
 
 /// Each method's outcome rates as bars with their 95% intervals.
-pub async fn rates_svg(State(state): State<AppState>, Path(id): Path<String>, q: QueryParams) -> ApiResult<Response> {
+pub async fn rates_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    mut q: QueryParams,
+) -> ApiResult<Response> {
+    let format = picture_format(&mut q)?;
     q.finish()?;
     let e = find_evaluation(&state, &id).await?;
-    Ok(svg_response(rates_picture(&state, &e).await?))
+    picture_response(rates_picture(&state, &e).await?, format).await
 }
 
 /// The picture of [`rates_svg`].

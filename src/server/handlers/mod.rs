@@ -7,6 +7,7 @@ mod games;
 mod jobs;
 mod policies;
 mod studies;
+mod study_episodes;
 mod weights;
 mod workers;
 
@@ -17,7 +18,11 @@ pub use events::{all_events, job_events, EventHub};
 pub use games::solve_game;
 pub use jobs::{cancel_job, create_job, get_job, list_jobs};
 pub use policies::{create_policy, get_policy, list_policies, policy_model, policy_outputs};
-pub use studies::{get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv, study_table_tex};
+pub use studies::{
+    get_study, heatmap_svg, list_studies, plot_svg, study_cells_csv, study_paired_csv, study_table_tex,
+    training_svg as study_training_svg,
+};
+pub use study_episodes::study_episodes_csv;
 pub use weights::{curve_svg, get_weights, list_weights, weights_log, weights_log_csv};
 pub use workers::list_workers;
 
@@ -28,7 +33,7 @@ pub(super) mod pictures {
         find_evaluation, parse_cursor as parse_episode_cursor, rates_picture, trajectory_picture,
     };
     pub(in crate::server) use super::studies::{
-        cells as study_cells, find_study, heatmap_picture, heatmap_slice, plot_picture,
+        cells as study_cells, find_study, heatmap_picture, heatmap_slice, plot_picture, training_picture,
     };
     pub(in crate::server) use super::weights::{curve_picture, drawn_log, find_weights, step_size_vanished_at};
     pub(in crate::server) use super::workers::live_workers;
@@ -49,6 +54,7 @@ use serde_json::{json, Map, Value};
 use super::error::ApiError;
 use super::query::QueryParams;
 use super::AppState;
+use crate::charts::PictureFormat;
 use crate::domain::JobStatus;
 use crate::engine::policy::{Method, MethodLabel};
 use crate::engine::stats::{MethodStats, StatsAccumulator};
@@ -79,9 +85,22 @@ pub(in crate::server) async fn drawn_off_runtime(
     tokio::task::spawn_blocking(draw).await.map_err(ApiError::internal)?.map_err(ApiError::internal)
 }
 
-/// An SVG picture as a response.
-pub(super) fn svg_response(svg: String) -> Response {
-    ([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response()
+/// The form a picture is asked for in (`format`: svg, the default, pdf or png).
+pub(super) fn picture_format(q: &mut QueryParams) -> ApiResult<PictureFormat> {
+    Ok(q.take::<PictureFormat>("format")?.unwrap_or_default())
+}
+
+/// A picture as a response in `format`: the SVG as drawn, or printed from it to PDF or PNG
+/// on the blocking pool.
+pub(super) async fn picture_response(svg: String, format: PictureFormat) -> ApiResult<Response> {
+    let bytes = match format {
+        PictureFormat::Svg => svg.into_bytes(),
+        _ => tokio::task::spawn_blocking(move || crate::charts::render(svg, format))
+            .await
+            .map_err(ApiError::internal)?
+            .map_err(ApiError::internal)?,
+    };
+    Ok(([(header::CONTENT_TYPE, format.content_type())], bytes).into_response())
 }
 
 pub(super) fn page_json(key: &str, items: Vec<Value>, next_cursor: Option<String>) -> Json<Value> {

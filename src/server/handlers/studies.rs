@@ -8,8 +8,8 @@ use axum::Json;
 use serde_json::{json, Value};
 
 use super::{
-    csv_attachment, cursor_id, evaluation_stats, next_cursor, page_json, svg_response, ApiResult, DEFAULT_PAGE,
-    MAX_PAGE,
+    csv_attachment, cursor_id, evaluation_stats, next_cursor, page_json, picture_format, picture_response, ApiResult,
+    DEFAULT_PAGE, MAX_PAGE,
 };
 use crate::charts::{study_rate_heatmap, study_rate_plot, value_text};
 use crate::domain::study::{adjust_holm, cells_csv, paired_csv, CellResult, PairedTest, RunCost};
@@ -147,9 +147,10 @@ pub async fn plot_svg(
     let study = find_study(&state, &id).await?;
     let x = varied_parameter(&study, &mut q, "x", 0)?;
     let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
+    let format = picture_format(&mut q)?;
     q.finish()?;
     let cells = cells(&state, &study).await?;
-    Ok(svg_response(plot_picture(&study, &cells, &x, outcome)?))
+    picture_response(plot_picture(&study, &cells, &x, outcome)?, format).await
 }
 
 /// The picture of [`plot_svg`] (`x` is a varied parameter).
@@ -159,7 +160,7 @@ pub(in crate::server) fn plot_picture(
     x: &str,
     outcome: Outcome,
 ) -> ApiResult<String> {
-    let title = format!("Study {} ({})", study.id, study.name);
+    let title = study.params.setting_title();
     study_rate_plot(&title, &study.params.vary, cells, x, outcome).map_err(ApiError::internal)
 }
 
@@ -177,10 +178,11 @@ pub async fn heatmap_svg(
         return Err(ApiError::invalid("y", "must differ from x"));
     }
     let outcome = q.take::<Outcome>("outcome")?.unwrap_or(Outcome::Captured);
+    let format = picture_format(&mut q)?;
     let at = heatmap_slice(&study, (&x, &y), &mut q)?;
     q.finish()?;
     let cells = cells(&state, &study).await?;
-    Ok(svg_response(heatmap_picture(&study, &cells, (&x, &y), outcome, &at)?))
+    picture_response(heatmap_picture(&study, &cells, (&x, &y), outcome, &at)?, format).await
 }
 
 /// The values of the varied parameters a heatmap over (x, y) does not show: each named by a
@@ -216,6 +218,59 @@ pub(in crate::server) fn heatmap_picture(
     outcome: Outcome,
     at: &BTreeMap<String, Value>,
 ) -> ApiResult<String> {
-    let title = format!("Study {} ({})", study.id, study.name);
+    let title = study.params.setting_title();
     study_rate_heatmap(&title, &study.params.vary, cells, (x, y), outcome, at).map_err(ApiError::internal)
+}
+
+/// A study's training over seeds: per learner (and training setting), the mean return,
+/// captured share and loss over its seeds within their least-to-greatest band.
+pub async fn training_svg(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    mut q: QueryParams,
+) -> ApiResult<Response> {
+    let format = picture_format(&mut q)?;
+    q.finish()?;
+    let study = find_study(&state, &id).await?;
+    match training_picture(&state, &study).await? {
+        Some(svg) => picture_response(svg, format).await,
+        None => Err(ApiError::not_found(format!("study {} trains no M-1 (its weights were stored)", study.id))),
+    }
+}
+
+/// The picture of [`training_svg`], from the study's stored training logs (None when it
+/// trains nothing).
+pub(in crate::server) async fn training_picture(state: &AppState, study: &StudyRecord) -> ApiResult<Option<String>> {
+    let groups = study.params.training_groups();
+    if groups.is_empty() {
+        return Ok(None);
+    }
+    let weights: BTreeMap<usize, _> =
+        state.store.weights_of_job(study.job_id).await?.into_iter().map(|w| (w.run as usize, w)).collect();
+    let palette = crate::charts::Palette::new(&study.params.named_labels());
+    // The setting names a group only where the study trains under several.
+    let several_settings = groups.iter().any(|g| g.1 != groups[0].1);
+    let mut drawn = Vec::with_capacity(groups.len());
+    for (k, (label, setting, runs)) in groups.into_iter().enumerate() {
+        let mut logs = Vec::with_capacity(runs.len());
+        for run in runs {
+            // A run not trained yet has no weights and adds nothing.
+            if let Some(w) = weights.get(&run) {
+                logs.push(super::weights::drawn_log(state, w).await?.0);
+            }
+        }
+        if logs.is_empty() {
+            continue;
+        }
+        // One learner under several settings would be one colour several times: there the
+        // groups take the colours of compared runs, and their labels say which is which.
+        let (text, colour) = if several_settings {
+            (format!("{label}\n{setting}"), crate::charts::RUN_COLOURS[k % crate::charts::RUN_COLOURS.len()])
+        } else {
+            (label.to_string(), crate::charts::rgb(palette.colour(&label)))
+        };
+        drawn.push(crate::charts::SeedGroup { label: text, colour, runs: logs });
+    }
+    let title = format!("{}: training over seeds", study.params.name);
+    super::drawn_off_runtime(move || crate::charts::training_bands_svg(&title, &drawn)).await.map(Some)
 }

@@ -135,11 +135,12 @@ const CURVE_EPISODES: u64 = 100_000;
 pub async fn curve_svg(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    q: QueryParams,
+    mut q: QueryParams,
 ) -> ApiResult<axum::response::Response> {
+    let format = super::picture_format(&mut q)?;
     q.finish()?;
     let weights = find_weights(&state, &id).await?;
-    Ok(super::svg_response(curve_picture(&state, &weights).await?))
+    super::picture_response(curve_picture(&state, &weights).await?, format).await
 }
 
 /// A run's training log as a curve draws it: every `every`-th episode, so that at most

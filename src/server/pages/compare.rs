@@ -160,6 +160,8 @@ struct ComparePage {
     trainings: Vec<RunColumn>,
     training_params: Vec<ParamRow>,
     curves: Option<String>,
+    /// The runs as one learner over seeds (mean and band), where they differ only in seed.
+    bands: Option<String>,
     evaluations: Vec<RunColumn>,
     evaluation_params: Vec<ParamRow>,
     rates: Option<String>,
@@ -184,12 +186,7 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
     for id in &weights_ids {
         weights.push(pictures::find_weights(&state, &id.to_string()).await?);
     }
-    let mut runs = Vec::new();
-    for w in &weights {
-        let (log, _) = pictures::drawn_log(&state, w).await?;
-        let q = w.training().map_or("linear", |t| t.q.as_str());
-        runs.push((format!("weights {}: {q}", w.id), log));
-    }
+    let runs = training_logs(&state, &weights).await?;
     let trainings: Vec<RunColumn> = weights
         .iter()
         .enumerate()
@@ -200,6 +197,7 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
         })
         .collect();
     let training_params = param_rows(&weights.iter().map(|w| &w.params).collect::<Vec<_>>());
+    let bands = seed_bands(&weights, &runs).await?;
     let curves = if runs.is_empty() {
         None
     } else {
@@ -246,8 +244,17 @@ pub async fn compare_page(State(state): State<AppState>, PageQuery(mut q): PageQ
             format!("Evaluations {}", evaluation_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
         Some(pictures::drawn_off_runtime(move || crate::charts::rates_svg(&title, &bars)).await?)
     };
-    let page =
-        ComparePage { trainings, training_params, curves, evaluations, evaluation_params, rates, rate_rows, paired };
+    let page = ComparePage {
+        trainings,
+        training_params,
+        curves,
+        bands,
+        evaluations,
+        evaluation_params,
+        rates,
+        rate_rows,
+        paired,
+    };
     Ok(Page::ok(&page))
 }
 
@@ -288,4 +295,47 @@ pub async fn rerun_page(State(state): State<AppState>, Path(id): Path<String>, P
         params: serde_json::to_string_pretty(&params).map_err(ApiError::internal)?,
         resolved,
     }))
+}
+
+/// Where two or more compared runs differ only in their training seed: their curves as the
+/// mean over the seeds within the band of least to greatest.
+async fn seed_bands(
+    weights: &[crate::store::WeightsRecord],
+    runs: &[(String, Vec<crate::engine::training::EpisodeLog>)],
+) -> Result<Option<String>, ApiError> {
+    let without_seed = |p: &Value| {
+        let mut p = p.clone();
+        if let Some(o) = p.as_object_mut() {
+            o.remove("seed");
+        }
+        p
+    };
+    let seeds_only =
+        weights.len() >= 2 && weights.iter().all(|w| without_seed(&w.params) == without_seed(&weights[0].params));
+    if !seeds_only {
+        return Ok(None);
+    }
+    let q = weights[0].training().map_or("linear", |t| t.q.as_str());
+    let seeds: Vec<String> = weights.iter().map(|w| crate::charts::value_text(&w.params["seed"])).collect();
+    let group = crate::charts::SeedGroup {
+        label: format!("{q}, seeds {}", seeds.join(", ")),
+        colour: crate::charts::RUN_COLOURS[0],
+        runs: runs.iter().map(|(_, log)| log.clone()).collect(),
+    };
+    let title = format!("{} runs over seeds", weights.len());
+    Ok(Some(pictures::drawn_off_runtime(move || crate::charts::training_bands_svg(&title, &[group])).await?))
+}
+
+/// Each compared run's log as its curves draw it, labelled with its weights and learner.
+async fn training_logs(
+    state: &AppState,
+    weights: &[crate::store::WeightsRecord],
+) -> Result<Vec<(String, Vec<crate::engine::training::EpisodeLog>)>, ApiError> {
+    let mut runs = Vec::with_capacity(weights.len());
+    for w in weights {
+        let (log, _) = pictures::drawn_log(state, w).await?;
+        let q = w.training().map_or("linear", |t| t.q.as_str());
+        runs.push((format!("weights {}: {q}", w.id), log));
+    }
+    Ok(runs)
 }

@@ -70,6 +70,8 @@ struct StudyPage {
     /// (varied parameter, its plot).
     plots: Vec<(String, String)>,
     heatmap: Option<String>,
+    /// M-1's training over seeds, per learner (None when the study trained nothing).
+    training: Option<String>,
     /// A select per varied parameter the heatmap does not show.
     slices: Vec<Select>,
     varied: Vec<String>,
@@ -171,11 +173,12 @@ impl TestRow {
 
 /// Every method label of the cells, in the order first met, with its colour.
 fn method_keys(cells: &[CellResult]) -> Vec<(String, String)> {
+    let palette = crate::charts::Palette::of_texts(cells.iter().flat_map(|c| c.methods.keys().map(String::as_str)));
     let mut methods: Vec<(String, String)> = Vec::new();
     for cell in cells {
         for m in cell.methods.keys() {
             if !methods.iter().any(|(name, _)| name == m) {
-                methods.push((m.clone(), crate::charts::css_colour(crate::charts::method_colour(m))));
+                methods.push((m.clone(), crate::charts::css_colour(crate::charts::rgb(palette.colour_of(m)))));
             }
         }
     }
@@ -269,6 +272,7 @@ pub async fn study_page(
         [x, y, ..] => Some(pictures::heatmap_picture(&study, &cells, (x, y), outcome, &at)?),
         _ => None,
     };
+    let training = pictures::training_picture(&state, &study).await?;
     let slices = at
         .iter()
         .map(|(name, value)| Select {
@@ -288,6 +292,7 @@ pub async fn study_page(
         outcome: outcome.as_str(),
         plots,
         heatmap,
+        training,
         slices,
         cells: cell_rows(&cells, &varied, &methods, outcome),
         varied,
