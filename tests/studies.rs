@@ -110,6 +110,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         assert_eq!(line[holm_col].parse::<f64>().unwrap(), t["p_holm"].as_f64().unwrap());
     }
 
+    // The study's games in one file: a row per (cell, game), every method and seed beside.
+    check_study_episodes_csv(&c, &s, study_id, cells).await;
+
     // A cell is stored as evaluations: bit-identical to standalone evaluations of its setting.
     let cell = &cells[3];
     let evaluations = cell["evaluations"].as_array().unwrap();
@@ -205,8 +208,12 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         .descendants()
         .filter(|n| n.has_tag_name("text"))
         .map(|n| n.text().unwrap_or("").trim().to_string())
-        .filter(|t| t.ends_with('%'))
+        // The cells' rates (one decimal), not the colour bar's ticks.
+        .filter(|t| t.ends_with('%') && t.contains('.'))
         .collect();
+    let bar: Vec<&str> =
+        ["0%", "25%", "50%", "75%", "100%"].into_iter().filter(|t| svg.contains(&format!(">\n{t}\n<"))).collect();
+    assert_eq!(bar.len(), 5, "the colour bar's ticks: {bar:?}");
     let mut expected = Vec::new();
     for method in ["m1", "m2", "seek"] {
         for pursuit in ["relay", "relay_intercept"] {
@@ -228,6 +235,10 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     let r = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
     assert_eq!(r.status().as_u16(), 200);
     roxmltree::Document::parse(&r.text().await.unwrap()).expect("the curve is XML");
+    for picture in ["plot.svg?x=pursuit&outcome=captured", "heatmap.svg?outcome=reached"] {
+        assert_prints(&c, &s.url(&format!("/v1/studies/{study_id}/{picture}"))).await;
+    }
+    assert_prints(&c, &s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).await;
 
     // The command line runs the same study to the same numbers.
     let cli = cli_study(dir.path(), &params);
@@ -342,4 +353,69 @@ async fn a_cancelled_study_stops() {
     let (_, again) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
     assert_eq!((again["status"].as_str(), &again["progress"]), (Some("cancelled"), &job["progress"]));
     assert_eq!(db.scalar("SELECT COUNT(*) FROM episodes").await, stored);
+}
+
+/// `episodes.csv` of the study of [`study_params`]: the cell and its varied values lead each
+/// row; every method and M-1 seed has its columns; each column's outcomes count to the cell's
+/// statistics; a cell of two pursuers leaves the third's positions empty; and the games are
+/// the cell's own (its base evaluation's episodes.csv, column for column).
+async fn check_study_episodes_csv(c: &reqwest::Client, s: &ServerProcess, study_id: i64, cells: &[Value]) {
+    let r = c.get(s.url(&format!("/v1/studies/{study_id}/episodes.csv"))).send().await.unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    contract::check("get", &s.url(&format!("/v1/studies/{study_id}/episodes.csv")), 200, None);
+    let csv = r.text().await.unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[..4], ["cell", "pursuers", "pursuit", "index"]);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name}: {header:?}"));
+    let seeds: Vec<u64> = cells[0]["methods"]["m1"]["per_seed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["train_seed"].as_u64().unwrap())
+        .collect();
+    let mut labels = vec!["m2".to_string(), "seek".to_string()];
+    labels.extend(seeds.iter().map(|s| format!("m1_seed{s}")));
+    for label in &labels {
+        col(&format!("{label}_outcome"));
+    }
+    col("pursuer3_y");
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()), "every row as wide as the header");
+    assert_eq!(rows.len(), cells.len() * 1500);
+    for (k, cell) in cells.iter().enumerate() {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == k.to_string()).collect();
+        assert_eq!(mine.len(), 1500, "cell {k}");
+        let pursuers = cell["setting"]["pursuers"].as_u64();
+        assert!(mine.iter().all(|r| r[col("pursuers")].parse::<u64>().ok() == pursuers));
+        assert!(mine.iter().all(|r| r[col("pursuit")] == cell["setting"]["pursuit"].as_str().unwrap()));
+        let two = cell["setting"]["pursuers"] == 2;
+        assert!(mine.iter().all(|r| r[col("pursuer3_x")].is_empty() == two), "cell {k}'s third pursuer");
+        for label in &labels {
+            let stats = match label.strip_prefix("m1_seed") {
+                Some(seed) => cell["methods"]["m1"]["per_seed"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|p| p["train_seed"].as_u64() == seed.parse().ok())
+                    .unwrap()
+                    .clone(),
+                None => cell["methods"][label].clone(),
+            };
+            for outcome in ["captured", "reached", "timeout"] {
+                let counted = mine.iter().filter(|r| r[col(&format!("{label}_outcome"))] == outcome).count() as u64;
+                assert_eq!(counted, stats[outcome]["count"].as_u64().unwrap(), "cell {k}: {label} {outcome}");
+            }
+        }
+    }
+    // The last cell's rows are its base evaluation's episodes.csv, shifted by the lead columns.
+    let base_id = cells[3]["evaluations"][0]["evaluation_id"].as_i64().unwrap();
+    let own =
+        c.get(s.url(&format!("/v1/evaluations/{base_id}/episodes.csv"))).send().await.unwrap().text().await.unwrap();
+    let own: Vec<Vec<&str>> = own.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let last: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "3").collect();
+    for (mine, theirs) in last.iter().zip(&own) {
+        assert_eq!(mine[3..3 + theirs.len() - 6], theirs[..theirs.len() - 6], "positions as the evaluation's");
+        assert_eq!(mine[col("m2_outcome")..col("m2_outcome") + 3], theirs[theirs.len() - 6..theirs.len() - 3]);
+    }
 }

@@ -36,7 +36,12 @@ pub struct EpisodeColumns {
 #[derive(Clone, Debug)]
 pub struct EpisodesTable {
     columns: Vec<EpisodeColumns>,
+    /// Pursuer position columns: the most of any game the file holds (fewer leave the rest
+    /// empty).
     pursuers: usize,
+    /// Names of columns before `index` (a study's cell and varied values), whose values each
+    /// row is given.
+    lead: Vec<String>,
 }
 
 impl EpisodesTable {
@@ -45,16 +50,22 @@ impl EpisodesTable {
     pub fn new(methods: Vec<Method>, pursuers: usize) -> Self {
         let columns =
             methods.into_iter().map(|method| EpisodeColumns { label: method.to_string(), source: 0, method }).collect();
-        Self { columns, pursuers }
+        Self { columns, pursuers, lead: Vec::new() }
     }
 
     /// Columns read from several evaluations of the same games.
     pub fn with_columns(columns: Vec<EpisodeColumns>, pursuers: usize) -> Self {
-        Self { columns, pursuers }
+        Self { columns, pursuers, lead: Vec::new() }
+    }
+
+    /// The table with columns `lead` before `index` (see [`Self::write_led`]).
+    pub fn with_lead(self, lead: Vec<String>) -> Self {
+        Self { lead, ..self }
     }
 
     pub fn header(&self) -> String {
-        let mut out = String::from("index,evader_x,evader_y,target_x,target_y");
+        let mut out: String = self.lead.iter().map(|name| field(name) + ",").collect();
+        out.push_str("index,evader_x,evader_y,target_x,target_y");
         for p in 1..=self.pursuers {
             let _ = write!(out, ",pursuer{p}_x,pursuer{p}_y");
         }
@@ -89,6 +100,19 @@ impl EpisodesTable {
         outcome: Option<Outcome>,
         initial_conditions: impl Fn(u64) -> InitialConditions,
     ) {
+        self.write_led(out, "", sources, outcome, initial_conditions);
+    }
+
+    /// [`Self::write_sources`], each row opening with `lead`: the values of the lead columns,
+    /// CSV fields each followed by a comma.
+    pub fn write_led(
+        &self,
+        out: &mut String,
+        lead: &str,
+        sources: &[&[EpisodeRecord]],
+        outcome: Option<Outcome>,
+        initial_conditions: impl Fn(u64) -> InitialConditions,
+    ) {
         let mut games: std::collections::BTreeMap<u64, Vec<Option<&EpisodeRecord>>> = Default::default();
         for (source, records) in sources.iter().enumerate() {
             for record in records.iter() {
@@ -108,9 +132,15 @@ impl EpisodesTable {
                 continue;
             }
             let ic = initial_conditions(index);
+            out.push_str(lead);
             let _ = write!(out, "{index},{},{},{},{}", ic.evader[0], ic.evader[1], ic.target[0], ic.target[1]);
-            for p in &ic.pursuers {
-                let _ = write!(out, ",{},{}", p[0], p[1]);
+            for p in 0..self.pursuers.max(ic.pursuers.len()) {
+                match ic.pursuers.get(p) {
+                    Some(p) => {
+                        let _ = write!(out, ",{},{}", p[0], p[1]);
+                    }
+                    None => out.push_str(",,"),
+                }
             }
             for cell in &cells {
                 match cell {

@@ -27,7 +27,7 @@ pub use results::{
     PairedTest, RunCost, TrainingCost,
 };
 pub use seeds::SeedTest;
-pub use tables::{cells_csv, paired_csv};
+pub use tables::{cells_csv, csv_value, paired_csv};
 
 use super::params::{TrainParams, GAME_FIELDS, TRAIN_FIELDS};
 use super::policy::PlayedPolicy;

@@ -8,6 +8,7 @@ use crate::domain::policy::{check_policy_list, PlayedPolicy, MAX_EVALUATION_POLI
 use crate::domain::WeightsId;
 use crate::engine::params::ParamError;
 use crate::engine::policy::Method;
+use crate::engine::policy::MethodLabel;
 use crate::engine::q::QModel;
 use crate::engine::q::QWeights;
 
@@ -196,5 +197,103 @@ impl StudyParams {
                 M1Run::Stored { .. } => 0,
             })
             .sum()
+    }
+
+    /// Cell `index`'s games (whichever methods play them).
+    fn cell_games(&self, index: usize) -> Result<EvaluateParams, ParamError> {
+        EvaluateInput { methods: Some(vec![Method::Seek]), ..self.cell_input(index)? }.resolve(None, u64::MAX)
+    }
+
+    /// What a study's pictures say of it: its name, then the number of pursuers and the
+    /// evader's speed where no cell varies them, and the games each cell plays
+    /// ("relay study: N = 4, v_e = 1, 2000 games a cell"), never an internal id.
+    pub fn setting_title(&self) -> String {
+        let mut parts = Vec::new();
+        if let Ok(games) = self.cell_games(0) {
+            if !self.vary.contains_key("pursuers") {
+                parts.push(format!("N = {}", games.game.pursuers));
+            }
+            if !self.vary.contains_key("evader_speed") {
+                parts.push(format!("v_e = {}", games.game.evader_speed));
+            }
+        }
+        parts.push(format!("{} games a cell", self.episodes));
+        format!("{}: {}", self.name, parts.join(", "))
+    }
+
+    /// The label of M-1 run `run`'s columns in the study's `episodes.csv`: its learner's
+    /// label with its training seed (`m1_seed3`, `m1:net_seed3`), or with the stored weights
+    /// it plays (`m1_weights7`).
+    pub fn run_label(&self, run: usize) -> String {
+        let Some(r) = self.m1_runs.get(run) else { return format!("m1_run{run}") };
+        let label = MethodLabel::of(Method::M1, r.learner());
+        match r {
+            M1Run::Trained { train_seed, .. } => format!("{label}_seed{train_seed}"),
+            M1Run::Stored { weights_id, .. } => format!("{label}_weights{weights_id}"),
+        }
+    }
+
+    /// The columns a stored evaluation of the study gives its cell's rows in `episodes.csv`,
+    /// each with the method whose games it reads: the methods without weights, M-1 run
+    /// `m1_run`, or the policy it played.
+    pub fn evaluation_columns(&self, m1_run: Option<usize>, params: &EvaluateParams) -> Vec<(String, Method)> {
+        match (m1_run, params.played_policy()) {
+            (_, Some(p)) => vec![(MethodLabel::Policy(p.name.to_string()).to_string(), Method::Policy)],
+            (Some(run), None) => vec![(self.run_label(run), Method::M1)],
+            (None, None) => params.methods.iter().map(|m| (m.to_string(), *m)).collect(),
+        }
+    }
+
+    /// Every column label of the study's `episodes.csv`, first met first over its cells (a
+    /// cell that does not play one leaves it empty), and the most pursuers of any cell.
+    pub fn episode_columns(&self) -> Result<(Vec<String>, usize), ParamError> {
+        let (mut labels, mut pursuers) = (Vec::<String>::new(), 0);
+        for index in 0..self.cells {
+            let plan = self.cell(index)?;
+            let mut add = |label: String| {
+                if !labels.contains(&label) {
+                    labels.push(label);
+                }
+            };
+            if let Some(base) = &plan.base {
+                base.methods.iter().for_each(|m| add(m.to_string()));
+            }
+            plan.m1_runs.iter().for_each(|&r| add(self.run_label(r)));
+            plan.policies.iter().for_each(|p| add(MethodLabel::Policy(p.name.to_string()).to_string()));
+            pursuers = pursuers.max(self.cell_games(index)?.game.pursuers);
+        }
+        Ok((labels, pursuers))
+    }
+
+    /// The study's trained M-1 runs grouped by learner and training setting (evader speed,
+    /// varied `train.*` values), each group with its label (`m1:net`, then the setting where
+    /// the study trains several) and its runs, one per seed: what a picture of training over
+    /// seeds draws. Stored weights, trained elsewhere, form no group.
+    pub fn training_groups(&self) -> Vec<(MethodLabel, String, Vec<usize>)> {
+        let mut groups: Vec<(MethodLabel, String, Vec<usize>)> = Vec::new();
+        let settings = |run: &M1Run| match run {
+            M1Run::Trained { for_evader_speed, train_setting, .. } => {
+                let mut parts: Vec<String> = for_evader_speed.iter().map(|v| format!("evader_speed = {v}")).collect();
+                parts.extend(train_setting.iter().map(|(k, v)| format!("{k} = {}", super::value_text(v))));
+                Some(parts.join(", "))
+            }
+            M1Run::Stored { .. } => None,
+        };
+        for (index, run) in self.m1_runs.iter().enumerate() {
+            let Some(setting) = settings(run) else { continue };
+            let label = MethodLabel::of(Method::M1, run.learner());
+            match groups.iter_mut().find(|(l, s, _)| *l == label && *s == setting) {
+                Some(group) => group.2.push(index),
+                None => groups.push((label, setting, vec![index])),
+            }
+        }
+        groups
+    }
+
+    /// Every named label of the study's results (its learners and policies), for its palette.
+    pub fn named_labels(&self) -> Vec<MethodLabel> {
+        let learners = self.m1_runs.iter().map(|r| MethodLabel::of(Method::M1, r.learner()));
+        let policies = self.policies.iter().map(|p| MethodLabel::Policy(p.name.to_string()));
+        learners.chain(policies).collect()
     }
 }

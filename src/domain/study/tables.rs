@@ -45,7 +45,8 @@ pub fn paired_csv(vary: &BTreeMap<String, Vec<Value>>, cells: &[CellResult]) -> 
     out
 }
 
-fn csv_value(value: &Value) -> String {
+/// A varied value as a CSV field: a string as itself, anything else as JSON.
+pub fn csv_value(value: &Value) -> String {
     match value {
         Value::String(s) => crate::domain::csv::field(s),
         Value::Null => String::new(),
