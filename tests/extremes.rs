@@ -4,7 +4,7 @@
 use std::ops::ControlFlow;
 
 use pegq::engine::evaluation::{EvaluationSpec, Evaluator};
-use pegq::engine::params::{CaptureCheck, GameSpec};
+use pegq::engine::params::{Arena, CaptureCheck, GameSpec};
 use pegq::engine::policy::Method;
 use pegq::engine::pursuit::PursuitPolicy;
 use pegq::engine::q::QWeights;
@@ -40,9 +40,21 @@ fn game() -> impl Strategy<Value = GameSpec> {
         extreme(),
         prop::option::of(extreme()),
         prop::bool::ANY,
+        prop::bool::ANY,
     )
         .prop_map(
-            |(pursuers, pursuer_speed, evader_speed, grid, dt, capture_radius, target_radius, max_time, sampled)| {
+            |(
+                pursuers,
+                pursuer_speed,
+                evader_speed,
+                grid,
+                dt,
+                capture_radius,
+                target_radius,
+                max_time,
+                sampled,
+                walled,
+            )| {
                 GameSpec {
                     pursuers,
                     pursuer_speed,
@@ -54,6 +66,7 @@ fn game() -> impl Strategy<Value = GameSpec> {
                     target_radius,
                     max_time,
                     capture_check: if sampled { CaptureCheck::Sampled } else { CaptureCheck::Continuous },
+                    arena: if walled { Arena::Walled } else { Arena::Open },
                 }
             },
         )

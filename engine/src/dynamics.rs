@@ -109,13 +109,16 @@ impl GameState {
     pub fn step(&mut self, game: &Game, evader_input: Vec2, pursuer_inputs: &[Vec2]) -> Option<StepEnd> {
         debug_assert_eq!(pursuer_inputs.len(), self.pursuers.len());
         let dt = game.dt();
-        let evader_move = evader_input * (game.evader_speed() * dt);
-        let moves = pursuer_inputs.iter().zip(game.pursuer_speeds()).map(|(u, &speed)| u * (speed * dt));
+        // In a walled arena a move ends at the wall (the square is convex, so the straight
+        // line to the bounded end stays inside, and the continuous check holds along it).
+        let evader_move = game.arena_move(self.evader, evader_input * (game.evader_speed() * dt));
+        let speeds = game.pursuer_speeds();
+        let pursuer_move = |i: usize, p: Vec2| game.arena_move(p, pursuer_inputs[i] * (speeds[i] * dt));
         let end = match game.capture_check() {
             CaptureCheck::Sampled => {
                 self.evader += evader_move;
-                for (p, m) in self.pursuers.iter_mut().zip(moves) {
-                    *p += m;
+                for (i, p) in self.pursuers.iter_mut().enumerate() {
+                    *p += pursuer_move(i, *p);
                 }
                 self.stage += 1;
                 return self.outcome(game).map(|outcome| StepEnd { outcome, fraction: 1.0 });
@@ -125,8 +128,8 @@ impl GameState {
                 let capture = self
                     .pursuers
                     .iter()
-                    .zip(moves.clone())
-                    .filter_map(|(&p, m)| first_entry(self.evader - p, evader_move - m, ell))
+                    .enumerate()
+                    .filter_map(|(i, &p)| first_entry(self.evader - p, evader_move - pursuer_move(i, p), ell))
                     .reduce(f64::min);
                 let arrival = first_entry(self.evader - self.target, evader_move, game.target_radius());
                 match (capture, arrival) {
@@ -140,8 +143,8 @@ impl GameState {
         // A whole step moves by exactly v dt u, as the sampled check does.
         let fraction = end.map_or(1.0, |e| e.fraction);
         self.evader += evader_move * fraction;
-        for (p, m) in self.pursuers.iter_mut().zip(moves) {
-            *p += m * fraction;
+        for (i, p) in self.pursuers.iter_mut().enumerate() {
+            *p += pursuer_move(i, *p) * fraction;
         }
         self.stage += 1;
         end.or_else(|| {
@@ -189,6 +192,39 @@ mod tests {
         assert!((s.pursuers[0] - Vec2::new(0.97, 0.0)).norm() < 1e-15);
         assert_eq!(s.outcome(&game), Some(Outcome::Timeout));
         assert!((s.time(&game) - 0.03).abs() < 1e-15);
+    }
+
+    #[test]
+    fn walls_stop_players_at_the_square_and_let_them_slide_along_it() {
+        use crate::params::Arena;
+        let spec = GameSpec { pursuers: 1, ..GameSpec::paper_training() };
+        let walled = GameSpec { arena: Arena::Walled, ..spec.clone() }.build().unwrap();
+        let open = spec.build().unwrap();
+        let diagonal = Vec2::new(1.0, 1.0).normalize();
+        for sampled in [false, true] {
+            let check = if sampled { CaptureCheck::Sampled } else { CaptureCheck::Continuous };
+            let walled = GameSpec { capture_check: check, ..walled.spec().clone() }.build().unwrap();
+            let mut s = state((0.995, 0.5), &[(0.002, 0.3)], (0.2, 0.9));
+            assert_eq!(s.step(&walled, diagonal, &[Vec2::new(-1.0, 0.0)]), None);
+            // Pushed into the wall x = 1, the evader slides along it; the pursuer stops at x = 0.
+            assert_eq!(s.evader.x, 1.0);
+            assert!((s.evader.y - (0.5 + 0.01 * diagonal.y)).abs() < 1e-15, "{:?}", s.evader);
+            assert_eq!(s.pursuers[0], Vec2::new(0.0, 0.3));
+            for _ in 0..300 {
+                let end = s.step(&walled, Vec2::new(1.0, 0.0), &[Vec2::new(-1.0, -1.0).normalize()]);
+                assert!([s.evader, s.pursuers[0]]
+                    .iter()
+                    .all(|p| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)));
+                if end.is_some() {
+                    break;
+                }
+            }
+        }
+        // The open plane lets them leave, and its moves are the plain v dt u, bit for bit.
+        let mut s = state((0.995, 0.5), &[(0.002, 0.3)], (0.2, 0.9));
+        s.step(&open, diagonal, &[Vec2::new(-1.0, 0.0)]);
+        assert_eq!(s.evader, Vec2::new(0.995, 0.5) + diagonal * 0.01);
+        assert!(s.pursuers[0].x < 0.0);
     }
 
     #[test]

@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::geometry::Vec2;
+
 /// Most pursuers a game may have (a guard against accidental huge allocations).
 pub const MAX_PURSUERS: usize = 1_000;
 /// Most stages one episode may take (`max_time / dt`), so that a typo in `dt` cannot hang a job.
@@ -105,6 +107,28 @@ impl CaptureCheck {
     }
 }
 
+/// Where the players may go.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Arena {
+    /// The unbounded plane, as in the paper: [0, grid]^2 is only where games begin.
+    #[default]
+    Open,
+    /// The square [0, grid]^2 with walls: a step that would leave it ends at the nearest
+    /// point of the square to where the open plane would put the player (each coordinate
+    /// clamped), reached along a straight line, so a player pushing into a wall slides along
+    /// it. The policies are the open game's; only the players' positions are bounded.
+    Walled,
+}
+
+crate::named_enum!(Arena, "arena", { Open => "open", Walled => "walled" });
+
+impl Arena {
+    /// Open specs store no arena, so specs stored before it existed read back unchanged.
+    pub fn is_open(&self) -> bool {
+        *self == Arena::Open
+    }
+}
+
 /// The physical game as a user specifies it. Field names are the CLI flags in snake_case.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -131,6 +155,9 @@ pub struct GameSpec {
     /// When capture and arrival are detected.
     #[serde(default = "CaptureCheck::stored_before_it_existed")]
     pub capture_check: CaptureCheck,
+    /// Whether walls keep the players inside [0, grid]^2.
+    #[serde(default, skip_serializing_if = "Arena::is_open")]
+    pub arena: Arena,
 }
 
 impl GameSpec {
@@ -147,6 +174,7 @@ impl GameSpec {
             target_radius: 0.01,
             max_time: None,
             capture_check: CaptureCheck::Continuous,
+            arena: Arena::Open,
         }
     }
 
@@ -224,6 +252,7 @@ impl GameSpec {
             max_time,
             max_stages: stages.max(1.0) as u32,
             capture_check: self.capture_check,
+            arena: self.arena,
         })
     }
 }
@@ -246,6 +275,7 @@ pub struct Game {
     max_time: f64,
     max_stages: u32,
     capture_check: CaptureCheck,
+    arena: Arena,
 }
 
 impl Game {
@@ -284,6 +314,21 @@ impl Game {
     }
     pub fn capture_check(&self) -> CaptureCheck {
         self.capture_check
+    }
+    pub fn arena(&self) -> Arena {
+        self.arena
+    }
+    /// The move a player at `from` makes when the open plane would move it by `step`: that
+    /// step itself in the open arena (bit for bit); in the walled one, the move to the point
+    /// of [0, grid]^2 nearest to `from + step` (see [`Arena`]).
+    pub fn arena_move(&self, from: Vec2, step: Vec2) -> Vec2 {
+        match self.arena {
+            Arena::Open => step,
+            Arena::Walled => {
+                let to = from + step;
+                Vec2::new(to.x.clamp(0.0, self.grid), to.y.clamp(0.0, self.grid)) - from
+            }
+        }
     }
     /// The same game with a different number of pursuers (all at `pursuer_speed`).
     pub fn with_pursuers(&self, pursuers: usize) -> Result<Game, ParamError> {

@@ -2,14 +2,14 @@
 //! an evaluation, `pegq eval`), checked by the engine's own `GameSpec::build`, so a bad value
 //! is the server's error, raised as `ValueError` naming the parameter.
 
-use pegq_engine::params::{CaptureCheck, Game, GameSpec, ParamError};
+use pegq_engine::params::{Arena, CaptureCheck, Game, GameSpec, ParamError};
 use pegq_engine::pursuit::PursuitPolicy;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
 /// Every game parameter the package takes, in the server's spelling.
-pub const GAME_PARAMETERS: [&str; 11] = [
+pub const GAME_PARAMETERS: [&str; 12] = [
     "pursuers",
     "pursuer_speed",
     "pursuer_speeds",
@@ -20,6 +20,7 @@ pub const GAME_PARAMETERS: [&str; 11] = [
     "target_radius",
     "max_time",
     "capture_check",
+    "arena",
     "pursuit",
 ];
 
@@ -116,6 +117,7 @@ pub fn setup(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Setup> {
             "capture_check" => {
                 spec.capture_check = text(field, &value)?.parse::<CaptureCheck>().map_err(|e| bad(field, e))?
             }
+            "arena" => spec.arena = text(field, &value)?.parse::<Arena>().map_err(|e| bad(field, e))?,
             _ => pursuit = text(field, &value)?.parse::<PursuitPolicy>().map_err(|e| bad("pursuit", e))?,
         }
     }
@@ -135,6 +137,7 @@ pub fn resolved<'py>(py: Python<'py>, setup: &Setup) -> PyResult<Bound<'py, PyDi
     d.set_item("target_radius", game.target_radius())?;
     d.set_item("max_time", game.max_time())?;
     d.set_item("capture_check", game.capture_check().as_str())?;
+    d.set_item("arena", game.arena().as_str())?;
     d.set_item("pursuit", setup.pursuit.as_str())?;
     Ok(d)
 }

@@ -71,6 +71,27 @@ def test_steps_end_by_the_rules_and_report_them():
     assert {"captured", "reached"} <= outcomes
 
 
+def test_a_walled_arena_keeps_every_player_inside_and_the_open_one_does_not():
+    def farthest(arena):
+        # Slow pursuers, so the evader runs east for the whole game: off the square, or
+        # along its wall.
+        game = {"pursuers": 2, "pursuer_speed": 0.2, "evader_speed": 1.0, "grid": 1.0, "max_time": 4.0}
+        env = pegq.EvaderEnv(action="heading", arena=arena, **game)
+        assert env.game["arena"] == arena
+        env.reset(seed=2)
+        reach = 0.0
+        while True:
+            _, _, terminated, truncated, _ = env.step(np.array([0.0], dtype=np.float32))
+            positions = env.positions()
+            for x, y in [positions["evader"], *positions["pursuers"]]:
+                reach = max(reach, abs(x - 0.5), abs(y - 0.5))
+            if terminated or truncated:
+                return reach
+
+    assert farthest("walled") <= 0.5 + 1e-12
+    assert farthest("open") > 0.5
+
+
 def test_the_paper_reward_is_algorithm_2s_stage_reward():
     env = pegq.EvaderEnv(reward="paper", pursuers=3)
     observation, _ = env.reset(seed=2)
@@ -106,6 +127,7 @@ def test_the_paper_reward_is_algorithm_2s_stage_reward():
         ({"target_radius": None}, "target_radius"),
         ({"max_time": 1e12}, "max_time"),
         ({"capture_check": "sometimes"}, "capture_check"),
+        ({"arena": "round"}, "arena"),
         ({"pursuit": "p9"}, "pursuit"),
         ({"pursuers": 10**30}, "pursuers"),
         ({"speed": 1.0}, "speed"),

@@ -3,7 +3,7 @@
 
 use clap::Args;
 use pegq::domain::params::LearnerInput;
-use pegq::engine::params::{CaptureCheck, ParamError};
+use pegq::engine::params::{Arena, CaptureCheck, ParamError};
 use pegq::jobs::Threads;
 use pegq::lab::experiments::{
     paper_tables, reproduce_learners, reproduce_readings, reproduce_table, ReadingsTable, ReproduceSpec,
@@ -32,6 +32,11 @@ pub struct ReproduceArgs {
     /// How training and evaluation games detect capture and arrival: continuous or sampled.
     #[arg(long, default_value = "continuous")]
     capture_check: CaptureCheck,
+    /// The arena of the evaluation games: open (the unbounded plane, the paper's) or walled
+    /// (walls keep every player inside [0, grid]^2); training keeps the paper's open unit
+    /// arena.
+    #[arg(long, default_value = "open")]
+    arena: Arena,
     /// Read both tables under each pursuit law (relay, all_pursue, relay_intercept,
     /// all_intercept), with every method plus seek, the target-dominated share and paired tests
     /// of M-1 against M-2.
@@ -112,6 +117,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), Failure> {
         train_seeds: args.train_seeds,
         training_episodes: args.training_episodes,
         capture_check: args.capture_check,
+        arena: args.arena,
         learner: args.learner,
     };
     let pool = thread_pool(args.threads)?;

@@ -8,7 +8,7 @@ use serde::Deserialize;
 use serde_json::{Map, Value};
 
 use super::json::serde_fields;
-use crate::engine::params::{CaptureCheck, GameSpec};
+use crate::engine::params::{Arena, CaptureCheck, GameSpec};
 
 /// Game fields shared by every kind of job; `None` takes the kind's default. The same struct
 /// is the command line's game flags (`--pursuers`, `--evader-speed`, ...), so the fields are
@@ -48,6 +48,10 @@ pub struct GameInput {
     /// sampled (at the stages k dt only, the paper's letter) [continuous].
     #[arg(long)]
     pub capture_check: Option<CaptureCheck>,
+    /// open (the unbounded plane, the paper's) or walled (walls keep every player inside
+    /// [0, grid]^2: a step that would cross one ends at it) [open].
+    #[arg(long)]
+    pub arena: Option<Arena>,
 }
 
 /// The names of [`GameInput`]'s fields, as the API takes them.
@@ -73,6 +77,7 @@ impl GameInput {
             target_radius: self.target_radius.unwrap_or(base.target_radius),
             max_time: self.max_time.or(base.max_time),
             capture_check: self.capture_check.unwrap_or(base.capture_check),
+            arena: self.arena.unwrap_or(base.arena),
         }
     }
 }

@@ -31,6 +31,10 @@ fn evaluation_params_resolve_and_check() {
     assert_eq!(stray.resolve(None, u64::MAX).unwrap_err().field, "weights_id");
 }
 
+/// Game fields a resolved spec leaves out at their default: per-pursuer speeds (one speed for
+/// all), and the open arena (so specs stored before walls existed read back the same).
+const UNSTORED_WHEN_DEFAULT: [&str; 2] = ["pursuer_speeds", "arena"];
+
 #[test]
 fn resolved_params_are_stored_flat_with_every_field() {
     let key_set = |v: &Value| v.as_object().unwrap().keys().cloned().collect::<std::collections::BTreeSet<_>>();
@@ -38,7 +42,7 @@ fn resolved_params_are_stored_flat_with_every_field() {
     let expected: std::collections::BTreeSet<String> = GAME_FIELDS
         .iter()
         .chain(TRAIN_FIELDS.iter())
-        .filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
+        .filter(|f| !UNSTORED_WHEN_DEFAULT.contains(f) && !LEARNER_FIELDS.contains(f))
         .map(|f| f.to_string())
         .collect();
     assert_eq!(key_set(&train), expected);
@@ -67,7 +71,7 @@ fn resolved_params_are_stored_flat_with_every_field() {
     let expected: std::collections::BTreeSet<String> = GAME_FIELDS
         .iter()
         .chain(["methods", "weights_id", "episodes", "seed", "pursuit"].iter())
-        .filter(|f| **f != "pursuer_speeds")
+        .filter(|f| !UNSTORED_WHEN_DEFAULT.contains(f))
         .map(|f| f.to_string())
         .collect();
     assert_eq!(key_set(&evaluation), expected);
@@ -82,7 +86,7 @@ fn resolved_params_are_stored_flat_with_every_field() {
 
 #[test]
 fn field_lists_are_the_structs_fields() {
-    assert_eq!(GAME_FIELDS.len(), 10);
+    assert_eq!(GAME_FIELDS.len(), 11);
     // The game input takes exactly the fields of the game spec it fills.
     assert_eq!(*GAME_FIELDS, serde_fields::<GameSpec>());
     assert!(TRAIN_FIELDS.contains(&"alpha_decay") && !TRAIN_FIELDS.contains(&"game"));
@@ -91,8 +95,10 @@ fn field_lists_are_the_structs_fields() {
     assert!(EVALUATE_FIELDS.contains(&"initial_conditions") && !EVALUATE_FIELDS.contains(&"game"));
     // A training job's resolved params name every input field, game fields flat.
     let resolved = serde_json::to_value(TrainInput::default().resolve(u64::MAX).unwrap()).unwrap();
-    for field in
-        GAME_FIELDS.iter().chain(TRAIN_FIELDS.iter()).filter(|f| **f != "pursuer_speeds" && !LEARNER_FIELDS.contains(f))
+    for field in GAME_FIELDS
+        .iter()
+        .chain(TRAIN_FIELDS.iter())
+        .filter(|f| !UNSTORED_WHEN_DEFAULT.contains(f) && !LEARNER_FIELDS.contains(f))
     {
         assert!(resolved.get(field).is_some(), "{field} missing from {resolved}");
     }

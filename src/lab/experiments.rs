@@ -14,7 +14,7 @@ use crate::domain::params::LearnerInput;
 use crate::domain::study::{CellResult, M1Run as StudyRun, PolicyModels, RunCost, RunModel, StudyParams};
 use crate::engine::episode::InitialConditions;
 use crate::engine::evaluation::{EvaluationSpec, Evaluator, BATCH_EPISODES};
-use crate::engine::params::{CaptureCheck, GameSpec, ParamError};
+use crate::engine::params::{Arena, CaptureCheck, GameSpec, ParamError};
 use crate::engine::policy::Method;
 use crate::engine::pursuit::PursuitPolicy;
 use crate::engine::q::QModel;
@@ -96,6 +96,9 @@ pub struct ReproduceSpec {
     /// How training and evaluation games detect capture and arrival.
     #[serde(default)]
     pub capture_check: CaptureCheck,
+    /// The arena of the evaluation games (training keeps the paper's open unit arena).
+    #[serde(default, skip_serializing_if = "Arena::is_open")]
+    pub arena: Arena,
     /// M-1's learner (unset: the paper's).
     #[serde(default, skip_serializing_if = "LearnerInput::is_unset")]
     pub learner: LearnerInput,
@@ -109,6 +112,7 @@ impl Default for ReproduceSpec {
             train_seeds: 1,
             training_episodes: 2000,
             capture_check: CaptureCheck::default(),
+            arena: Arena::Open,
             learner: LearnerInput::default(),
         }
     }
@@ -164,7 +168,7 @@ pub fn reproduce_table(table: &PaperTable, spec: &ReproduceSpec) -> Result<Table
         })
     };
     let evaluation = |methods: Vec<Method>, weights| EvaluationSpec {
-        game: GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() },
+        game: GameSpec { capture_check: spec.capture_check, arena: spec.arena, ..table.evaluation.clone() },
         methods,
         episodes: spec.episodes,
         seed: spec.seed,
@@ -227,8 +231,12 @@ fn table_study(table: &PaperTable, spec: &ReproduceSpec, extra: serde_json::Valu
     if spec.train_seeds == 0 {
         return Err(ParamError::new("train_seeds", "must be at least 1"));
     }
-    let game = serde_json::to_value(GameSpec { capture_check: spec.capture_check, ..table.evaluation.clone() })
-        .expect("game specs serialize");
+    let game = serde_json::to_value(GameSpec {
+        capture_check: spec.capture_check,
+        arena: spec.arena,
+        ..table.evaluation.clone()
+    })
+    .expect("game specs serialize");
     let mut train = serde_json::json!({
         "seeds": spec.train_seeds,
         "seed": spec.seed,

@@ -25,9 +25,10 @@ pub fn evaluation_table(
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "Outcome of games: N = {}, v_e = {}, v_p = {vp}, arena {}, T_f = {:.3}, {episodes} episodes, seed {seed}, {} pursuit",
+        "Outcome of games: N = {}, v_e = {}, v_p = {vp}, {} arena {}, T_f = {:.3}, {episodes} episodes, seed {seed}, {} pursuit",
         game.pursuers(),
         game.evader_speed(),
+        game.arena(),
         game.grid(),
         game.max_time(),
         pursuit.as_str().replace('_', "-"),
@@ -123,8 +124,9 @@ pub fn reproduced_table(
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{} (arena {}, {} episodes, seed {}; M-1 trained {} time(s) for {} episodes at v_e = {})",
+        "{} ({} arena {}, {} episodes, seed {}; M-1 trained {} time(s) for {} episodes at v_e = {})",
         table.name,
+        spec.arena,
         table.evaluation.grid,
         spec.episodes,
         spec.seed,
@@ -300,8 +302,9 @@ pub fn readings_table(readings: &crate::lab::experiments::ReadingsTable) -> Stri
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{} (arena {}, {} episodes, seed {}; M-1 trained {} time(s) at v_e = {})",
+        "{} ({} arena {}, {} episodes, seed {}; M-1 trained {} time(s) at v_e = {})",
         table.name,
+        study_arena(&readings.spec),
         table.evaluation.grid,
         readings.spec.episodes,
         readings.spec.seed,
@@ -380,8 +383,9 @@ pub fn learners_table(readings: &crate::lab::experiments::ReadingsTable) -> Stri
     let seeds = readings.spec.m1_runs.iter().filter_map(|r| r.train_seed()).collect::<std::collections::BTreeSet<_>>();
     let _ = writeln!(
         out,
-        "{} (arena {}, {} episodes, seed {}; each learner trained with {} seed(s) at v_e = {})",
+        "{} ({} arena {}, {} episodes, seed {}; each learner trained with {} seed(s) at v_e = {})",
         table.name,
+        study_arena(&readings.spec),
         table.evaluation.grid,
         readings.spec.episodes,
         readings.spec.seed,
@@ -450,4 +454,9 @@ pub fn learners_table(readings: &crate::lab::experiments::ReadingsTable) -> Stri
         }
     }
     out
+}
+
+/// The arena a study's games are played in, by name.
+fn study_arena(spec: &crate::domain::study::StudyParams) -> &str {
+    spec.game.get("arena").and_then(serde_json::Value::as_str).unwrap_or(crate::engine::params::Arena::Open.as_str())
 }
