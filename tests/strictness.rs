@@ -24,12 +24,21 @@ fn query_parameters(name: &str) -> Vec<(String, Value)> {
     found
 }
 
+/// Where the server takes an empty value and the spec says so: (route, parameter, why).
+const EMPTY_TAKEN: &[(&str, &str, &str)] =
+    &[("/ui/evaluations/{id}", "method", "the page's form sends an empty method for every method")];
+
 #[test]
 fn the_spec_states_that_cursors_axes_and_method_names_are_not_empty() {
     for name in ["cursor", "x", "method"] {
         let parameters = query_parameters(name);
         assert!(!parameters.is_empty(), "no query parameter {name}");
         for (path, schema) in parameters {
+            if EMPTY_TAKEN.iter().any(|(p, n, _)| *p == path && *n == name) {
+                let empty = schema["anyOf"].as_array().is_some_and(|a| a.iter().any(|s| s["maxLength"] == 0));
+                assert!(empty, "{path}: the server takes an empty {name}, and the spec must say so: {schema}");
+                continue;
+            }
             let schema = contract::inline(&schema);
             let bounded = schema["minLength"] == 1
                 || schema.get("enum").is_some()
