@@ -89,6 +89,9 @@ pub(super) fn draw_mesh(
     drawn(
         chart
             .configure_mesh()
+            // A light grid at the ticks alone: no minor lines to read as hatching.
+            .max_light_lines(0)
+            .bold_line_style(GRID.stroke_width(1))
             .x_labels(6)
             .x_label_formatter(&integer_label)
             .y_labels(y_labels)
