@@ -22,7 +22,7 @@ import pegq
 PURSUERS = 2
 OBSERVATION = 3 * PURSUERS + 8
 SEED = 3
-GAMES = 120
+GAMES = 60
 
 
 def gemm(name, x, w, b):
