@@ -162,11 +162,11 @@ pub fn study_rate_heatmap(
     }
     let labels = |values: &[Value]| values.iter().map(value_text).collect::<Vec<_>>();
     let (xs, ys) = (labels(x_values), labels(y_values));
-    let rest: Vec<String> = at.iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
+    let rest = crate::domain::study::setting_text(at);
     let title = format!(
         "{title}: {} rate{}",
         outcome.as_str(),
-        if rest.is_empty() { String::new() } else { format!(" at {}", rest.join(", ")) }
+        if rest.is_empty() { String::new() } else { format!(" at {rest}") }
     );
     study_heatmap_svg(&title, (x, &xs), (y, &ys), &maps, &palette)
 }

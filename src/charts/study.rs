@@ -311,9 +311,7 @@ pub fn study_rate_plot(
     };
     let mut facets: Vec<StudyFacet> = Vec::new();
     for cell in cells {
-        let rest: Vec<String> =
-            cell.setting.iter().filter(|(k, _)| *k != x).map(|(k, v)| format!("{k} = {}", value_text(v))).collect();
-        let title = rest.join(", ");
+        let title = crate::domain::study::setting_text(cell.setting.iter().filter(|(k, _)| *k != x));
         let facet = match facets.iter().position(|f| f.title == title) {
             Some(i) => &mut facets[i],
             None => {

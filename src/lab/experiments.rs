@@ -350,14 +350,10 @@ pub fn run_study(
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
         let mut runner = params.cell_runner(&planned, &PolicyModels::new())?;
-        let setting: Vec<String> = plan
-            .setting
-            .iter()
-            .map(|(k, v)| format!("{k} = {}", v.as_str().map_or_else(|| v.to_string(), str::to_string)))
-            .collect();
+        let setting = crate::domain::study::setting_text(&plan.setting);
         let phase = match setting.is_empty() {
             true => format!("cell {}/{}", index + 1, params.cells),
-            false => format!("cell {}/{} ({})", index + 1, params.cells, setting.join(", ")),
+            false => format!("cell {}/{} ({setting})", index + 1, params.cells),
         };
         let never = AtomicBool::new(false);
         let counted = AtomicU64::new(0);

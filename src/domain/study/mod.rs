@@ -62,6 +62,11 @@ pub fn value_text(v: &Value) -> String {
     }
 }
 
+/// Varied values as people read them: `pursuers = 4, pursuit = relay` (empty for none).
+pub fn setting_text<'a>(pairs: impl IntoIterator<Item = (&'a String, &'a Value)>) -> String {
+    pairs.into_iter().map(|(k, v)| format!("{k} = {}", value_text(v))).collect::<Vec<_>>().join(", ")
+}
+
 /// Whether a study may vary `field`: any evaluation parameter but methods, episodes, seed,
 /// weights and initial conditions, that is every game field and the pursuit law; or a training
 /// parameter of M-1 as `train.NAME` (any of `pegq train`'s but the seed: seeds are

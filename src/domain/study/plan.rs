@@ -273,9 +273,9 @@ impl StudyParams {
         let mut groups: Vec<(MethodLabel, String, Vec<usize>)> = Vec::new();
         let settings = |run: &M1Run| match run {
             M1Run::Trained { for_evader_speed, train_setting, .. } => {
-                let mut parts: Vec<String> = for_evader_speed.iter().map(|v| format!("evader_speed = {v}")).collect();
-                parts.extend(train_setting.iter().map(|(k, v)| format!("{k} = {}", super::value_text(v))));
-                Some(parts.join(", "))
+                let speed = for_evader_speed.map(|v| format!("evader_speed = {v}"));
+                let rest = (!train_setting.is_empty()).then(|| super::setting_text(train_setting));
+                Some(speed.into_iter().chain(rest).collect::<Vec<_>>().join(", "))
             }
             M1Run::Stored { .. } => None,
         };
