@@ -64,6 +64,9 @@ async fn a_studys_latex_tables_compile_and_hold_its_numbers() {
     assert!(out.status.success(), "pdflatex failed:\n{}", String::from_utf8_lossy(&out.stdout));
     assert!(std::fs::metadata(dir.path().join("paper.pdf")).unwrap().len() > 1000);
 
+    // Its pictures go into the paper as PDF and as PNG, each at the size the SVG states.
+    figures_print_at_their_size(&c, &s, id, dir.path(), pdflatex).await;
+
     // pegq study --latex writes the same tables.
     let spec_path = dir.path().join("study.json");
     std::fs::write(&spec_path, spec.to_string()).unwrap();
@@ -74,4 +77,59 @@ async fn a_studys_latex_tables_compile_and_hold_its_numbers() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(std::fs::read_to_string(&file).unwrap(), tex, "the CLI's tables differ from the server's");
+}
+
+/// pdfTeX, a reader independent of the server, places each print form of a study's pictures:
+/// the PDF at its MediaBox and the PNG at its stated 300 dpi both come out at the SVG's size
+/// (96 px to the inch), as `\typeout` of the placed box reports.
+async fn figures_print_at_their_size(
+    c: &reqwest::Client,
+    s: &ServerProcess,
+    id: i64,
+    dir: &std::path::Path,
+    pdflatex: &str,
+) {
+    let mut body = String::new();
+    let mut expected = Vec::new();
+    for (name, route) in [("plot", "plot.svg?x=pursuers&outcome=captured"), ("training", "training.svg")] {
+        let url = s.url(&format!("/v1/studies/{id}/{route}"));
+        let svg = c.get(&url).send().await.unwrap().text().await.unwrap();
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let px = |a: &str| doc.root_element().attribute(a).unwrap().parse::<f64>().unwrap();
+        for format in ["pdf", "png"] {
+            let join = if url.contains('?') { '&' } else { '?' };
+            let bytes = c.get(format!("{url}{join}format={format}")).send().await.unwrap().bytes().await.unwrap();
+            let file = format!("{name}.{format}");
+            std::fs::write(dir.join(&file), &bytes).unwrap();
+            body.push_str(&format!("\\sbox0{{\\includegraphics{{{file}}}}}\\typeout{{placed {file}: \\the\\wd0 \\space\\the\\ht0}}\\usebox0\n"));
+            // TeX points: 72.27 to the inch.
+            expected.push((file, px("width") / 96.0 * 72.27, px("height") / 96.0 * 72.27));
+        }
+    }
+    let document = format!("\\pdfminorversion=7\n\\documentclass{{article}}\n\\usepackage{{graphicx}}\n\\begin{{document}}\n{body}\\end{{document}}\n");
+    std::fs::write(dir.join("figures.tex"), document).unwrap();
+    let out = std::process::Command::new(pdflatex)
+        .args(["-interaction=nonstopmode", "-halt-on-error", "figures.tex"])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "pdflatex failed on the figures:\n{log}");
+    for (file, width, height) in expected {
+        let line = log
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("placed {file}: ")))
+            .unwrap_or_else(|| panic!("{file}: {log}"));
+        // pdfTeX may go on with its own note of the file on the same line.
+        let placed: Vec<f64> = line
+            .split_whitespace()
+            .take(2)
+            .map(|v| v.trim_end_matches("pt").parse().unwrap_or_else(|_| panic!("{file}: {line}")))
+            .collect();
+        // Half a pixel at 300 dpi is 0.12 pt: the PNG's size is whole pixels.
+        assert!(
+            (placed[0] - width).abs() < 0.25 && (placed[1] - height).abs() < 0.25,
+            "{file}: placed {line}, the SVG is {width:.2}pt x {height:.2}pt"
+        );
+    }
 }

@@ -840,6 +840,7 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
         json!("relay_intercept")
     );
     browser.screenshot("study").await;
+    prints_render_in_chromium(&browser, &s).await;
 
     // The weights page: log panels labelled with powers of ten only, integer episode ticks.
     let (_, list) = get(&c, s.url("/v1/weights")).await;
@@ -861,6 +862,51 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
     assert!(smallest.as_f64().unwrap() >= 11.0, "{smallest}");
     browser.client.clone().close().await.unwrap();
 }
+
+/// Every picture the study page offers for print, opened in Chromium: the SVG at its stated
+/// size, the PNG decoded at 300 dpi of it (3.125 pixels to the SVG's one) and inked, drawn
+/// through a canvas. (pdfTeX reads the PDFs: tests/latex.rs.)
+async fn prints_render_in_chromium(browser: &Browser, s: &ServerProcess) {
+    let links = browser
+        .eval("Array.from(document.querySelectorAll('p.downloads a')).map(a => a.getAttribute('href')).filter(h => h.includes('format=pdf'))")
+        .await;
+    let links: Vec<String> = links.as_array().unwrap().iter().map(|l| l.as_str().unwrap().to_string()).collect();
+    assert!(links.len() >= 4, "the plots, the heatmap and the training picture: {links:?}");
+    for pdf in links {
+        let svg = pdf.replace("&format=pdf", "").replace("?format=pdf", "");
+        browser.client.goto(&s.url(&svg)).await.unwrap();
+        let size = browser
+            .eval("[document.documentElement.getAttribute('width'), document.documentElement.getAttribute('height')].map(Number)")
+            .await;
+        let (width, height) = (size[0].as_f64().unwrap(), size[1].as_f64().unwrap());
+        assert!(width > 100.0 && height > 100.0, "{svg}: {size}");
+        browser.client.goto(&s.url(&pdf.replace("format=pdf", "format=png"))).await.unwrap();
+        let mut drawn = Value::Null;
+        for _ in 0..100 {
+            drawn = browser.eval(PNG_INK).await;
+            if !drawn.is_null() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let scale = 300.0 / 96.0;
+        assert_eq!(drawn[0].as_f64(), Some((width * scale).round()), "{pdf} as PNG: {drawn}");
+        assert_eq!(drawn[1].as_f64(), Some((height * scale).round()), "{pdf} as PNG: {drawn}");
+        let ink = drawn[2].as_f64().unwrap();
+        assert!(ink > 0.005 && ink < 0.9, "{pdf} as PNG: inked {ink}");
+    }
+    // A picture opened on its own has no page to name an icon, so Chromium asks for
+    // /favicon.ico (404): the one error these visits may leave, read here, not on the next page.
+    let errors = browser.console_errors().await;
+    assert!(errors.iter().all(|e| e.contains("/favicon.ico")), "{errors:#?}");
+}
+
+/// The decoded size of the page's one image and the share of its pixels that are not near white.
+const PNG_INK: &str = "(() => { const i = document.images[0]; if (!i || !i.complete || !i.naturalWidth) return null; \
+    const c = document.createElement('canvas'); c.width = i.naturalWidth; c.height = i.naturalHeight; \
+    const g = c.getContext('2d'); g.drawImage(i, 0, 0); const d = g.getImageData(0, 0, c.width, c.height).data; \
+    let ink = 0; for (let k = 0; k < d.length; k += 4) if (d[k] < 200 || d[k + 1] < 200 || d[k + 2] < 200) ink++; \
+    return [i.naturalWidth, i.naturalHeight, ink / (d.length / 4)]; })()";
 
 /// An evaluation that played policies lists each one's games when it is chosen, under its
 /// label, each linking to its replay in the policy's own evaluation; its rates table and the

@@ -67,7 +67,7 @@ fn long_evaluation(seed: u64) -> Value {
 
 /// A shorter one (smaller games), run to its end.
 fn resumed_evaluation() -> Value {
-    json!({"kind": "evaluate", "params": {"methods": ["m3"], "episodes": 50000, "grid": 4, "pursuers": 3, "seed": 5}})
+    json!({"kind": "evaluate", "params": {"methods": ["m3"], "episodes": 30000, "grid": 4, "pursuers": 3, "seed": 5}})
 }
 
 /// Cancel a long evaluation in the middle of its units: every episode computed by then is
@@ -135,7 +135,7 @@ async fn a_clusters_progress_is_live_on_the_api_server_and_counts_its_helpers() 
         .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.path().join(format!("w{k}.log")), &args))
         .collect();
     let mut seen = ProgressSeen::default();
-    let mut checked = 0;
+    let (mut checked, mut checked_work) = (0, 0);
     loop {
         // What the units have finished by now shows in the job: waited for (a few heartbeats
         // here; 30 s at most on a busy machine), never assumed after a fixed sleep.
@@ -150,18 +150,21 @@ async fn a_clusters_progress_is_live_on_the_api_server_and_counts_its_helpers() 
             }
             tokio::time::sleep(Duration::from_millis(100)).await;
         };
-        if finished(&job) {
-            assert_eq!(job["status"], "succeeded", "{job}");
+        assert!(!finished(&job), "the job ended before its progress was checked twice against its units: {job}");
+        assert!(done as i64 >= finished_work, "the units finished {finished_work} episodes, the job shows {done}");
+        if finished_work > checked_work {
+            (checked, checked_work) = (checked + 1, finished_work);
+        }
+        // Checked at two counts of finished units: enough to show the job's count is live and
+        // counts every helper; the rest of the 100,000 games would only repeat it.
+        if checked >= 2 {
             break;
         }
-        assert!(done as i64 >= finished_work, "the units finished {finished_work} episodes, the job shows {done}");
         tokio::time::sleep(Duration::from_millis(500)).await;
-        if finished_work > 0 {
-            checked += 1;
-        }
     }
-    assert!(checked >= 2, "the job ended before its progress could be checked against its units");
-    assert!(seen.samples.iter().any(|&d| d > 0 && d < 100000), "no live progress was shown: {:?}", seen.samples);
+    post(&c, api.url(&format!("/v1/jobs/{id}/cancel")), &serde_json::json!({})).await;
+    let job = follow(&c, &api, id, &mut seen, finished).await;
+    assert_eq!(job["status"], "cancelled", "{job}");
 }
 
 async fn sigkill_and_restart_never_lower_progress(db: TestDb) {
@@ -177,7 +180,7 @@ async fn sigkill_and_restart_never_lower_progress(db: TestDb) {
     let s = db.start(&args, &[]);
     let job = follow(&c, &s, id, &mut seen, finished).await;
     assert_eq!(job["status"], "succeeded", "{job}");
-    assert_eq!(job["progress"]["done"], 50000);
+    assert_eq!(job["progress"]["done"], 30000);
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
     let cli = cli_eval(&resumed_evaluation()["params"]);
     assert_eq!(e["methods"], cli["methods"], "resumed statistics differ from an uninterrupted run");

@@ -23,6 +23,8 @@ const PACKAGES: &[&str] = &[
     "gymnasium==1.4.0",
     "pettingzoo==1.28.0",
     "pytest==9.2.0",
+    // The suite on every core: its tests are independent (each its own games and server).
+    "pytest-xdist==3.9.0",
     // The independent runtime and model builder the ONNX cross-check compares the server with.
     "onnx==1.24.0",
     "onnxruntime==1.32.0",
@@ -55,7 +57,7 @@ fn the_python_package_installs_and_passes_its_suite() {
     }
     let suite = run_command(
         Command::new(bin.join("python"))
-            .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfEs"])
+            .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfEs", "-n", "auto"])
             .arg(root.join("python/tests"))
             .current_dir(root)
             .env("PATH", &path)

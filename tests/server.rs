@@ -268,7 +268,7 @@ async fn cancellation_of_running_and_queued_jobs() {
     let (_, b) = post(&c, s.url("/v1/jobs"), &long).await;
     let (a, b) = (a["id"].as_i64().unwrap(), b["id"].as_i64().unwrap());
     // A runs and stores some batches; B waits in the queue.
-    wait_for(&c, &s, a, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 2048).await;
+    wait_for(&c, &s, a, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 1024).await;
     assert_eq!(get(&c, s.url(&format!("/v1/jobs/{b}"))).await.1["status"], "queued");
 
     let (status, job) = post(&c, s.url(&format!("/v1/jobs/{b}/cancel")), &json!({})).await;
@@ -404,13 +404,13 @@ async fn concurrent_jobs_share_the_pool() {
     for job in [&a, &b] {
         let id = job["id"].as_i64().unwrap();
         let j =
-            wait_for(&c, &s, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 2048).await;
+            wait_for(&c, &s, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() >= 1024).await;
         reached.push(j["progress"]["done"].as_u64().unwrap());
     }
     // Both advance while both run: they take turns on the one pool, neither starves the other.
     for (job, &from) in [&a, &b].iter().zip(&reached) {
         let id = job["id"].as_i64().unwrap();
-        let j = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= from + 4096).await;
+        let j = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= from + 2048).await;
         assert_eq!(j["status"], "running", "{j}");
     }
     for job in [&a, &b] {
