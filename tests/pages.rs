@@ -267,6 +267,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     // Every game in one download: the link's CSV has a row per game.
     assert_eq!(download_rows(&browser, "a[download][href$='/episodes.csv']").await, 120);
     browser.screenshot("evaluation").await;
+    prints_render_in_chromium(&browser, &s, 1).await;
     // Filtered by method and outcome: only those rows.
     browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}?method=m2&outcome=captured"))).await;
     let outcomes = browser
@@ -286,6 +287,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert!(browser.count("#trajectory circle").await >= panels * 3 * 2, "capture disks");
     assert_eq!(browser.count("table.plays tbody tr").await, panels);
     browser.screenshot("episode").await;
+    prints_render_in_chromium(&browser, &s, panels).await;
     browser.visit(&s.url(&format!("/ui/evaluations/{evaluation_id}/episodes/5?method=m1"))).await;
     assert_eq!(browser.count(&stroked("#4DAF4A", 3, "#trajectory")).await, 1);
     assert_eq!(browser.count("a[aria-current='page']").await, 1);
@@ -840,7 +842,7 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
         json!("relay_intercept")
     );
     browser.screenshot("study").await;
-    prints_render_in_chromium(&browser, &s).await;
+    prints_render_in_chromium(&browser, &s, 4).await;
 
     // The weights page: log panels labelled with powers of ten only, integer episode ticks.
     let (_, list) = get(&c, s.url("/v1/weights")).await;
@@ -860,18 +862,19 @@ async fn the_readme_study_renders_in_facets_with_method_colours_and_legends_besi
         .eval("Math.min(...Array.from(document.querySelectorAll('#curve svg text')).map(t => parseFloat(getComputedStyle(t).fontSize)))")
         .await;
     assert!(smallest.as_f64().unwrap() >= 11.0, "{smallest}");
+    prints_render_in_chromium(&browser, &s, 1).await;
     browser.client.clone().close().await.unwrap();
 }
 
-/// Every picture the study page offers for print, opened in Chromium: the SVG at its stated
+/// Every picture the page offers for print, opened in Chromium: the SVG at its stated
 /// size, the PNG decoded at 300 dpi of it (3.125 pixels to the SVG's one) and inked, drawn
 /// through a canvas. (pdfTeX reads the PDFs: tests/latex.rs.)
-async fn prints_render_in_chromium(browser: &Browser, s: &ServerProcess) {
+async fn prints_render_in_chromium(browser: &Browser, s: &ServerProcess, pictures: usize) {
     let links = browser
-        .eval("Array.from(document.querySelectorAll('p.downloads a')).map(a => a.getAttribute('href')).filter(h => h.includes('format=pdf'))")
+        .eval("Array.from(document.querySelectorAll('.downloads a, a.print')).map(a => a.getAttribute('href')).filter(h => h.includes('format=pdf'))")
         .await;
     let links: Vec<String> = links.as_array().unwrap().iter().map(|l| l.as_str().unwrap().to_string()).collect();
-    assert!(links.len() >= 4, "the plots, the heatmap and the training picture: {links:?}");
+    assert!(links.len() >= pictures, "{pictures} pictures for print: {links:?}");
     for pdf in links {
         let svg = pdf.replace("&format=pdf", "").replace("?format=pdf", "");
         browser.client.goto(&s.url(&svg)).await.unwrap();
