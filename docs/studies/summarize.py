@@ -5,8 +5,9 @@
     pegq study --spec docs/studies/radii-table1.json --json > radii-table1.json
     python3 docs/studies/summarize.py learners.json radii-table1.json radii-table2.json
 
-Only the standard library: the figures come from pegq's statistics (Wilson intervals, exact
-McNemar p-values), nothing is recomputed here but sums, means and counts.
+Only the standard library: the figures come from pegq's statistics (Wilson intervals pooled
+over the seeds, the spread and t-interval over seeds, exact McNemar, sign and signed-rank
+p-values), nothing is recomputed here but sums and counts.
 """
 import json
 import statistics
@@ -18,10 +19,32 @@ def pct(rate):
 
 
 def seeds(stats, key):
-    rates = [100 * s[key]["rate"] for s in stats.get("per_seed", [])]
-    if len(rates) < 2:
+    """The mean over training seeds, its 95% t-interval and the seeds' sd, from pegq's spread."""
+    spread = stats.get("spread", {}).get(key)
+    if not spread or "ci95" not in spread:
         return "-"
-    return f"{statistics.mean(rates):.2f} ± {statistics.stdev(rates):.2f}"
+    low, high = spread["ci95"]
+    return f"{100 * spread['mean']:.2f}% [{100 * low:.2f}, {100 * high:.2f}], sd {100 * spread['sd']:.2f}"
+
+
+def seed_tests(cell, first):
+    """The tests over training seeds of a cell: `first` (the paper's learner) against each other
+    learner, and every learner against M-2 and M-3, for captures and arrivals."""
+    out = ["| a | b | outcome | seeds a higher / b higher / tied | mean difference a - b [95% t-interval] | "
+           "sign p | signed-rank p | Holm (sign, signed-rank) |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for t in cell.get("seed_tests", []):
+        if t["a"] != first and t["b"] != first and t["b"] not in ("m2", "m3"):
+            continue
+        low, high = t.get("difference_ci95") or (float("nan"), float("nan"))
+        holm = f"{t['sign_p_holm']:.2g}, {t['wilcoxon_p_holm']:.2g}" if "sign_p_holm" in t else "-"
+        out.append(f"| {label(t['a'])} | {label(t['b'])} | {t['outcome']} | {t['a_higher']} / {t['b_higher']} / {t['ties']} | "
+                   f"{100 * t['mean_difference']:+.2f} [{100 * low:+.2f}, {100 * high:+.2f}] points | "
+                   f"{t['sign_p']:.2g} | {t['wilcoxon_p']:.2g} | {holm} |")
+    smallest = min((t["smallest_p"] for t in cell.get("seed_tests", [])), default=None)
+    if smallest is not None:
+        out.append(f"\nWith these seeds no two-sided p can fall below {smallest:.2g} (both tests are exact).\n")
+    return out
 
 
 def label(method):
@@ -33,7 +56,8 @@ def learners(tables):
     for t in tables:
         cell = t["cells"][0]
         out.append(f"#### {t['table']['name']}\n")
-        out.append("| method | captured [95% CI] | reached [95% CI] | per seed captured (mean ± sd) | per seed reached | training (per run) |")
+        out.append("| method | captured, pooled [95% CI] | reached, pooled [95% CI] | captured, mean over seeds [95% t-interval] | "
+                   "reached, mean over seeds [95% t-interval] | training (per run) |")
         out.append("| --- | --- | --- | --- | --- | --- |")
         for method, stats in cell["methods"].items():
             runs = [r for r in cell.get("training", []) if r["method"] == method]
@@ -47,6 +71,9 @@ def learners(tables):
                        f"{seeds(stats, 'captured')} | {seeds(stats, 'reached')} | {cost} |")
         paper = ", ".join(f"{m.upper().replace('M', 'M-')} {c:.2f}% / {r:.2f}%" for m, c, r in t["table"]["paper"])
         out.append(f"\nPaper (captured / reached): {paper}.\n")
+        out.append("Tests over the training seeds (each learner's per-seed share against linear M-1's of "
+                   "the same seed, and against M-2's and M-3's on the same games; Holm over the table's tests over seeds):\n")
+        out.extend(seed_tests(cell, "m1:linear"))
         out.append("Each network learner against linear M-1, seed by seed (exact McNemar on the same games; "
                    "seeds with p < 0.05 in each direction, the largest p among the seeds, games where only one was):\n")
         out.append("| learner | outcome | fewer than linear | more than linear | not significant | largest p | only this | only linear |")
@@ -68,13 +95,17 @@ def learners(tables):
 
 def radii(study):
     out = [f"#### {study['spec']['name']}\n"]
-    out.append("| training capture radius | training target radius | M-1 captured [95% CI] | M-1 reached | M-1 timeout | per seed captured (mean ± sd) | per seed reached |")
-    out.append("| --- | --- | --- | --- | --- | --- | --- |")
+    out.append("| training capture radius | training target radius | M-1 captured, pooled [95% CI] | M-1 reached, pooled | M-1 timeout, pooled | "
+               "captured, mean over seeds [95% t-interval] | reached, mean over seeds [95% t-interval] | "
+               "seeds capturing more / fewer than M-2 (sign p, signed-rank p) |")
+    out.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for cell in study["cells"]:
         s = cell["setting"]
         m1 = cell["methods"]["m1"]
+        against_m2 = next((t for t in cell.get("seed_tests", []) if (t["a"], t["b"], t["outcome"]) == ("m1", "m2", "captured")), None)
+        versus = f"{against_m2['a_higher']} / {against_m2['b_higher']}, p {against_m2['sign_p']:.2g}, {against_m2['wilcoxon_p']:.2g}" if against_m2 else "-"
         out.append(f"| {s['train.capture_radius']} | {s['train.target_radius']} | {pct(m1['captured'])} | {pct(m1['reached'])} | "
-                   f"{pct(m1['timeout'])} | {seeds(m1, 'captured')} | {seeds(m1, 'reached')} |")
+                   f"{pct(m1['timeout'])} | {seeds(m1, 'captured')} | {seeds(m1, 'reached')} | {versus} |")
     m2 = study["cells"][0]["methods"].get("m2")
     if m2:
         out.append(f"\nM-2 on the same games (it does not learn): captured {pct(m2['captured'])}, reached {pct(m2['reached'])}.\n")
