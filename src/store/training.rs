@@ -359,9 +359,24 @@ impl Store {
         from: u64,
         limit: u32,
     ) -> Result<Vec<EpisodeLog>, StoreError> {
+        self.training_log_every(job_id, run, 1, from, limit).await
+    }
+
+    /// Every `every`-th episode of one run's training log (episodes divisible by it), from
+    /// episode `from`: a picture of a long training reads what it draws, not the whole log.
+    pub async fn training_log_every(
+        &self,
+        job_id: JobId,
+        run: u32,
+        every: u64,
+        from: u64,
+        limit: u32,
+    ) -> Result<Vec<EpisodeLog>, StoreError> {
         let sql = "SELECT episode, outcome, stages, ret, delta_w, w0, w1, w2, w3, loss FROM training_log \
-                   WHERE job_id = $1 AND run = $2 AND episode >= $3 ORDER BY episode LIMIT $4";
-        let rows = self.db.fetch_all(sql, args![job_id.0, i64::from(run), position(from), i64::from(limit)]).await?;
+                   WHERE job_id = $1 AND run = $2 AND episode >= $3 AND episode % $4 = 0 ORDER BY episode LIMIT $5";
+        let every = position(every.max(1));
+        let args = args![job_id.0, i64::from(run), position(from), every, i64::from(limit)];
+        let rows = self.db.fetch_all(sql, args).await?;
         rows.iter()
             .map(|r| {
                 Ok(EpisodeLog {

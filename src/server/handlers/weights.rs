@@ -153,10 +153,10 @@ pub(in crate::server) async fn drawn_log(
     let mut log = Vec::new();
     let mut from = 0;
     loop {
-        let page = state.store.training_log(weights.job_id, weights.run, from, 10_000).await?;
+        let page = state.store.training_log_every(weights.job_id, weights.run, every, from, 10_000).await?;
         let Some(last) = page.last() else { break };
         from = last.episode + 1;
-        log.extend(page.into_iter().filter(|e| e.episode % every == 0));
+        log.extend(page);
     }
     Ok((log, every))
 }
@@ -168,7 +168,7 @@ pub(in crate::server) async fn curve_picture(state: &AppState, weights: &Weights
         "Weights {} ({} episodes{}{})",
         weights.id,
         weights.episodes,
-        if every > 1 { format!(", every {every}th drawn") } else { String::new() },
+        if every > 1 { format!(", one in {every} drawn") } else { String::new() },
         if weights.partial { ", cancelled" } else { "" }
     );
     let schedule = schedule_of(weights);
