@@ -10,6 +10,7 @@
 mod common;
 
 use std::net::TcpListener;
+use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -30,8 +31,13 @@ struct Browser {
 }
 
 impl Drop for Browser {
+    /// chromedriver leads a process group of its own holding the Chromium it started: the whole
+    /// group goes, so no browser outlives its test (killing chromedriver alone orphaned them).
     fn drop(&mut self) {
-        let _ = self.driver.kill();
+        // SAFETY: kill(2) of a process group this test started; no memory is touched.
+        unsafe {
+            libc::kill(-(self.driver.id() as i32), libc::SIGKILL);
+        }
         let _ = self.driver.wait();
     }
 }
@@ -70,6 +76,7 @@ impl Browser {
         }
         let port = free_port();
         let driver = Command::new(CHROMEDRIVER)
+            .process_group(0)
             .arg(format!("--port={port}"))
             .stdout(Stdio::null())
             .stderr(Stdio::null())
