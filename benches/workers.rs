@@ -161,15 +161,23 @@ fn main() {
             println!("skipped: no PostgreSQL at PEGQ_TEST_POSTGRES");
             return;
         };
+        // PEGQ_BENCH_LONG_ONLY=1: the one long evaluation on one and on two processes alone,
+        // the path where a second worker's share is lost to the store (docs/scaling.md).
+        let long_only = std::env::var("PEGQ_BENCH_LONG_ONLY").as_deref() == Ok("1");
         // A queue of evaluations, and one long evaluation that idle workers share by its units.
-        for (jobs, episodes) in [(JOBS, EPISODES), (1, LONG_EPISODES)] {
-            for (processes, threads) in [(1, 1), (1, 2), (2, 1)] {
+        let runs: &[(usize, u64)] = if long_only { &[(1, LONG_EPISODES)] } else { &[(JOBS, EPISODES), (1, LONG_EPISODES)] };
+        for &(jobs, episodes) in runs {
+            let shapes: &[(usize, usize)] = if long_only { &[(1, 1), (2, 1)] } else { &[(1, 1), (1, 2), (2, 1)] };
+            for &(processes, threads) in shapes {
                 let url = fresh_database(&format!("pegq_bench_workers_{processes}_{threads}")).await.unwrap();
                 let rate = throughput(&url, processes, threads, jobs, episodes).await;
                 println!(
                     "evaluation throughput, {processes} worker process(es) x {threads} thread(s), {jobs} job(s) x {episodes} M-2 episodes (N = 3): {rate:.0} episodes/s"
                 );
             }
+        }
+        if long_only {
+            return;
         }
         // One study, shared by its units: trainings first, then the cells' shards.
         for (processes, threads) in [(1, 1), (1, 2), (2, 1)] {

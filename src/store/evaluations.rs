@@ -215,8 +215,11 @@ impl Store {
     }
 
     /// Store one batch of episode outcomes of one or more evaluations and the job's progress
-    /// after it, atomically; with `unit`, also raise the work recorded for the holder's unit
-    /// the batch belongs to (its id, its work so far).
+    /// after it, atomically; with `unit`, also raise the work recorded for the unit the batch
+    /// belongs to (its id, its work so far). A helper (a lease on a unit) leaves the job's row
+    /// alone: the holder's heartbeat folds every unit's work into the job's progress, and a
+    /// helper's update of that row would wait on the holder's transaction, which locks it from
+    /// its lease check to its commit (the second worker's lost time on a shared evaluation).
     pub async fn store_episodes(
         &self,
         lease: &Lease,
@@ -230,7 +233,9 @@ impl Store {
         for &(evaluation_id, records) in batches {
             insert_episodes(&mut tx, evaluation_id, records).await?;
         }
-        set_progress(&mut tx, &self.db, lease.job, done).await?;
+        if lease.unit.is_none() {
+            set_progress(&mut tx, &self.db, lease.job, done).await?;
+        }
         if let Some((unit, work)) = unit {
             raise_progress(&mut tx, unit, work).await?;
         }
