@@ -4,7 +4,9 @@ use crate::domain::UnitId;
 use serde_json::Value;
 
 use super::db::{args, position, Arg, Db, DbRow, Dialect, Sql, Tx};
-use super::writes::{count_episodes, insert_episodes, leased, mark_succeeded, raise_progress, set_progress, Lease};
+use super::writes::{
+    count_episodes, insert_episodes, leased, mark_succeeded, raise_progress, set_leased_progress, Lease,
+};
 use super::{Store, StoreError};
 use crate::domain::params::EvaluateParams;
 use crate::domain::{EvaluationId, JobId, JobStatus, PolicyId, StudyId, WeightsId};
@@ -216,10 +218,8 @@ impl Store {
 
     /// Store one batch of episode outcomes of one or more evaluations and the job's progress
     /// after it, atomically; with `unit`, also raise the work recorded for the unit the batch
-    /// belongs to (its id, its work so far). A helper (a lease on a unit) leaves the job's row
-    /// alone: the holder's heartbeat folds every unit's work into the job's progress, and a
-    /// helper's update of that row would wait on the holder's transaction, which locks it from
-    /// its lease check to its commit (the second worker's lost time on a shared evaluation).
+    /// belongs to (its id, its work so far). A helper's `done` is not written
+    /// ([`set_leased_progress`]).
     pub async fn store_episodes(
         &self,
         lease: &Lease,
@@ -233,9 +233,7 @@ impl Store {
         for &(evaluation_id, records) in batches {
             insert_episodes(&mut tx, evaluation_id, records).await?;
         }
-        if lease.unit.is_none() {
-            set_progress(&mut tx, &self.db, lease.job, done).await?;
-        }
+        set_leased_progress(&mut tx, &self.db, lease, done).await?;
         if let Some((unit, work)) = unit {
             raise_progress(&mut tx, unit, work).await?;
         }

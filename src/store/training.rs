@@ -7,7 +7,7 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::db::{args, position, Arg, Db, DbRow, Dialect, Tx};
-use super::writes::{lease_cleared, leased, mark_done, mark_succeeded, set_progress, Lease};
+use super::writes::{lease_cleared, leased, mark_done, mark_succeeded, set_leased_progress, Lease};
 use super::{Store, StoreError};
 use crate::domain::{JobId, WeightsId};
 use crate::engine::q::QWeights;
@@ -293,11 +293,7 @@ impl Store {
             .await?;
         insert_log(&mut tx, job_id, weights.run, logs).await?;
         let id = insert_weights(&mut tx, &self.db, job_id, weights).await?;
-        // A helper leaves the job's row alone: its lease locks the unit's row, and taking the
-        // job's after it would invert the order every holder's write takes them in.
-        if lease.unit.is_none() {
-            set_progress(&mut tx, &self.db, job_id, progress_done).await?;
-        }
+        set_leased_progress(&mut tx, &self.db, lease, progress_done).await?;
         if let Some(unit) = unit {
             mark_done(&mut tx, unit, 1).await?;
         }

@@ -100,10 +100,17 @@ pub(super) async fn mark_succeeded(tx: &mut Tx, db: &Db, lease: &Lease, done: u6
     Ok(())
 }
 
-/// Set a running job's progress (never backwards).
-pub(super) async fn set_progress(tx: &mut Tx, db: &Db, job_id: JobId, done: u64) -> Result<(), StoreError> {
+/// Set the progress of the job a write is leased under, as its holder sees it (never
+/// backwards). A helper (a lease on a unit) leaves the job's row alone: its lease check locks
+/// the unit's row, and taking the job's after it would invert the order every holder's write
+/// takes them in, and wait on the holder's store, which locks the job's row from its lease
+/// check to its commit. The holder's heartbeat folds the units' work into the job's progress.
+pub(super) async fn set_leased_progress(tx: &mut Tx, db: &Db, lease: &Lease, done: u64) -> Result<(), StoreError> {
+    if lease.unit.is_some() {
+        return Ok(());
+    }
     let sql = format!("UPDATE jobs SET progress_done = {}(progress_done, $1) WHERE id = $2", db.dialect().greatest);
-    tx.execute(&sql, args![done as i64, job_id.0]).await?;
+    tx.execute(&sql, args![done as i64, lease.job.0]).await?;
     Ok(())
 }
 
