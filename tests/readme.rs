@@ -23,6 +23,16 @@ const MEASURED: [&str; 3] = ["seconds", "decision_us", "decision_time_us"];
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_readme_walkthrough_answers_what_it_shows() {
+    // The walkthrough is curl's: without it the test says so, unless `.ci/run` (which
+    // installs it) requires it with PEGQ_REQUIRE_CURL=1.
+    if Command::new("curl").arg("--version").output().is_err() {
+        assert!(
+            std::env::var("PEGQ_REQUIRE_CURL").as_deref() != Ok("1"),
+            "PEGQ_REQUIRE_CURL=1 but curl is not installed"
+        );
+        eprintln!("SKIPPED: the README walkthrough needs curl (apt-get install curl); set PEGQ_REQUIRE_CURL=1 to fail instead");
+        return;
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let steps = walkthrough_steps(&std::fs::read_to_string(root.join("README.md")).unwrap());
     assert!(steps.len() >= 30, "the walkthrough has its commands: {}", steps.len());
