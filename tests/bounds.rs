@@ -133,8 +133,8 @@ async fn a_large_job_has_few_units_that_cover_it_once() {
     assert!(started.elapsed() < Duration::from_secs(10), "the submission took {:?}", started.elapsed());
     let units = pg.scalar("SELECT COUNT(*) FROM units").await;
     assert!((100..=4096).contains(&units), "{units} units");
-    // Every cell's shards are whole pages and cover its million episodes once, in order.
-    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE (stop - start) % 8192 <> 0 AND stop <> 1000000").await, 0);
+    // Every cell's shards are whole batches and cover its million episodes once, in order.
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE (stop - start) % 1024 <> 0 AND stop <> 1000000").await, 0);
     assert_eq!(pg.scalar("SELECT CAST(SUM(stop - start) AS BIGINT) FROM units").await, 100 * 1_000_000);
     let gaps = "SELECT COUNT(*) FROM units a WHERE a.start > 0 AND NOT EXISTS \
                 (SELECT 1 FROM units b WHERE b.part = a.part AND b.stop = a.start)";

@@ -116,10 +116,13 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
     let workers = workers(&pg, dir.path(), 3);
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
-    // 60,000 episodes are 4 units of 16,384 (the last one shorter); the two workers that do
-    // not hold the job computed some.
-    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 4);
-    assert_eq!(pg.scalar("SELECT MAX(stop - start) FROM units").await, 16384);
+    // 60,000 episodes are 2 units of 16,384, then a tail of halving units (13,312, 6,144,
+    // 3,072, 2,048, 1,024, 1,024, and the last 608), all done; the two workers that do not
+    // hold the job computed some.
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 9);
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE stop - start = 16384").await, 2);
+    assert_eq!(pg.scalar("SELECT MIN(stop - start) FROM units").await, 608);
+    assert_eq!(pg.scalar("SELECT CAST(SUM(stop - start) AS BIGINT) FROM units").await, 60000);
     let sharing = pg.scalar("SELECT COUNT(DISTINCT worker_id) FROM units").await;
     assert!(sharing >= 2, "only {sharing} worker(s) computed units");
     let (_, e) = get(&c, api.url(&format!("/v1/evaluations/{}", job["result"]["evaluation_id"]))).await;
@@ -173,7 +176,9 @@ async fn assert_shared_study_stored_once(pg: &PgTestDb) {
     assert_eq!(pg.count("weights").await, 3, "every training stored once");
     let trained = pg.scalar("SELECT CAST(SUM(episodes) AS BIGINT) FROM weights").await;
     assert_eq!(pg.count("training_log").await, trained, "one log row per training episode");
-    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 7);
+    // 3 trainings, and each cell's 10,000 games in a tail of halving shards (4,096, 2,048,
+    // 1,024, 1,024, 1,024, 784).
+    assert_eq!(pg.scalar("SELECT COUNT(*) FROM units WHERE status = 'done'").await, 3 + 2 * 6);
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -16,8 +16,7 @@ use crate::engine::stats::Rate;
 use crate::engine::study::CellRunner;
 use crate::store::{EvaluationRecord, StoreError, Unit, UnitPart, UnitState, UNIT_EPISODES};
 
-/// Episodes read per query when a cell resumes: the units' granularity, so that a unit is a
-/// whole number of pages and a page never holds parts of two units.
+/// Episodes read per query when a cell resumes.
 const RESUME_PAGE_EPISODES: u64 = UNIT_EPISODES;
 
 /// Engine work on a blocking thread whose results come through a channel of `depth` items
@@ -70,11 +69,12 @@ impl<T: Send + 'static, R: Send + 'static> EngineStream<T, R> {
 async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], from: u64) -> Result<u64, JobError> {
     let mut start = from;
     loop {
-        // Pages end on the units' boundaries, so a page never runs from one unit's stored
-        // prefix into the next unit's episodes.
         let end = (start / RESUME_PAGE_EPISODES + 1) * RESUME_PAGE_EPISODES;
-        // One read for all of them: a helper's unit may commit at any moment.
+        // One read for all of them: a helper's unit may commit at any moment. A page may run
+        // from a unit's stored prefix into a later unit a helper stored whole: only what
+        // comes before the first gap folds.
         let pages = ctx.store().cell_episodes_in_range(ids, start, end).await?;
+        let pages: Vec<_> = pages.into_iter().map(|page| contiguous_from(page, start)).collect();
         cell.fold(&pages);
         let stored: Vec<u64> = pages.iter().map(|p| p.last().map_or(start, |r| r.index + 1)).collect();
         if stored.iter().any(|&s| s != stored[0]) {
@@ -97,6 +97,23 @@ async fn resume(ctx: &JobContext, cell: &mut CellRunner, ids: &[EvaluationId], f
         )));
     }
     Ok(start)
+}
+
+/// The records of `page` (in episode order, one per method of an episode) before the first
+/// episode missing from `start` on.
+fn contiguous_from(mut page: Vec<EpisodeRecord>, start: u64) -> Vec<EpisodeRecord> {
+    let mut next = start;
+    let gap = page.iter().position(|r| {
+        if r.index == next {
+            next += 1;
+            false
+        } else {
+            // Another method of the episode before, or a gap.
+            r.index + 1 != next
+        }
+    });
+    page.truncate(gap.unwrap_or(page.len()));
+    page
 }
 
 /// Run a cell's evaluations from what they stored to their last episode. Every batch of all
@@ -261,4 +278,35 @@ pub(super) async fn target_dominated(
         ctx.store().set_target_dominated(&ctx.lease, e.id, &rate).await?;
     }
     Ok(Some(rate))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::contiguous_from;
+    use crate::engine::dynamics::Outcome;
+    use crate::engine::evaluation::EpisodeRecord;
+    use crate::engine::policy::Method;
+
+    fn records(indices: &[u64]) -> Vec<EpisodeRecord> {
+        let methods = [Method::M2, Method::M3];
+        let record = |(index, method)| EpisodeRecord {
+            index,
+            method,
+            outcome: Outcome::Captured,
+            stages: 3,
+            final_time: 0.3,
+            decision_ns: 10,
+        };
+        indices.iter().flat_map(|&i| methods.map(|m| (i, m))).map(record).collect()
+    }
+
+    #[test]
+    fn a_page_folds_up_to_its_first_missing_episode() {
+        // A stopped unit's prefix 8..11, then a later unit stored whole from 16.
+        let page = contiguous_from(records(&[8, 9, 10, 16, 17]), 8);
+        assert_eq!(page.iter().map(|r| r.index).collect::<Vec<_>>(), [8, 8, 9, 9, 10, 10]);
+        assert_eq!(contiguous_from(records(&[8, 9]), 8).len(), 4, "no gap: all of it");
+        assert!(contiguous_from(records(&[9, 10]), 8).is_empty(), "the first episode missing");
+        assert!(contiguous_from(Vec::new(), 0).is_empty());
+    }
 }

@@ -15,12 +15,11 @@ use super::{Job, Store, StoreError};
 use crate::domain::study::{M1Run, StudyParams};
 use crate::domain::{EvaluationId, JobId};
 use crate::domain::{UnitId, WorkerId};
-use crate::engine::evaluation::EpisodeRecord;
+use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
 
-/// The granularity of units: a shard is a whole number of the pages a resuming evaluation
-/// reads, so that a page never holds both a holder's unfinished shard and a helper's
-/// finished one.
-pub const UNIT_EPISODES: u64 = 8 * crate::engine::evaluation::BATCH_EPISODES;
+/// The granularity of the shard size a store is configured with (and its default). A job's
+/// last shards are smaller, whole batches of [`BATCH_EPISODES`] (see [`shards`]).
+pub const UNIT_EPISODES: u64 = 8 * BATCH_EPISODES;
 
 /// Episodes per shard of the jobs a store queues: a positive multiple of [`UNIT_EPISODES`],
 /// at most [`UnitEpisodes::MAX`]. Larger shards mean fewer claims per second for the
@@ -144,10 +143,39 @@ fn shard_size(episodes: u64, parts: u64, others: u64, size: UnitEpisodes) -> Uni
     UnitEpisodes::new(multiple.saturating_mul(size.get()).min(UnitEpisodes::MAX)).unwrap_or(size)
 }
 
-/// Aligned shards of `episodes` episodes.
-fn shards(episodes: u64, size: UnitEpisodes) -> impl Iterator<Item = (u64, u64)> {
+/// Shards of `episodes` episodes in order: whole shards of `size` while at least two remain,
+/// then shards of half what remains (whole batches, at least one), so that the last units of
+/// a job finish close together whichever workers took them: with shards of one size, the
+/// worker that takes the last one finishes up to a whole shard after the others, which then
+/// wait (a few percent of a shared evaluation's time on two workers). `split_tail` false:
+/// shards of `size` only, for a job at the unit limit.
+fn shards(episodes: u64, size: UnitEpisodes, split_tail: bool) -> Vec<(u64, u64)> {
     let size = size.get();
-    (0..episodes.div_ceil(size)).map(move |k| (k * size, ((k + 1) * size).min(episodes)))
+    let mut shards = Vec::new();
+    let mut start = 0;
+    while start < episodes {
+        let remaining = episodes - start;
+        let shard = if !split_tail || remaining >= 2 * size {
+            size
+        } else {
+            (remaining / 2 / BATCH_EPISODES * BATCH_EPISODES).clamp(BATCH_EPISODES, size)
+        };
+        let stop = (start + shard).min(episodes);
+        shards.push((start, stop));
+        start = stop;
+    }
+    shards
+}
+
+/// The shards of each of `parts` parts of `episodes` episodes, with split tails when the job
+/// (with `others` units besides) stays within [`MAX_UNITS_PER_JOB`] that way.
+fn part_shards(episodes: u64, parts: u64, others: u64, size: UnitEpisodes) -> Vec<(u64, u64)> {
+    let split = shards(episodes, size, true);
+    if others + parts * split.len() as u64 <= MAX_UNITS_PER_JOB {
+        split
+    } else {
+        shards(episodes, size, false)
+    }
 }
 
 /// The shards of a new evaluation job of `episodes` episodes (none when one shard would do).
@@ -161,7 +189,8 @@ pub(super) async fn create_evaluation_units(
         return Ok(());
     }
     let size = shard_size(episodes, 1, 0, size);
-    let units: Vec<_> = shards(episodes, size).map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
+    let units: Vec<_> =
+        part_shards(episodes, 1, 0, size).into_iter().map(|(start, stop)| (UnitPart::Episodes, start, stop)).collect();
     insert_units(tx, job, &units).await
 }
 
@@ -180,8 +209,9 @@ pub(super) async fn create_study_units(
         }
     }
     let size = shard_size(study.episodes, study.cells as u64, units.len() as u64, size);
+    let cell_shards = part_shards(study.episodes, study.cells as u64, units.len() as u64, size);
     for cell in 0..study.cells {
-        units.extend(shards(study.episodes, size).map(|(start, stop)| (UnitPart::Cell(cell), start, stop)));
+        units.extend(cell_shards.iter().map(|&(start, stop)| (UnitPart::Cell(cell), start, stop)));
     }
     insert_units(tx, job, &units).await
 }
@@ -396,7 +426,7 @@ mod tests {
         for (episodes, parts, others) in [(10_000_000, 1000, 200), (1 << 40, 1, 0), (8192 * 4096 + 1, 1, 0)] {
             let shard = shard_size(episodes, parts, others, size);
             assert_eq!(shard.get() % UNIT_EPISODES, 0);
-            let units = parts * episodes.div_ceil(shard.get()) + others;
+            let units = parts * part_shards(episodes.min(1 << 32), parts, others, shard).len() as u64 + others;
             assert!(units <= MAX_UNITS_PER_JOB || shard.get() == UnitEpisodes::MAX, "{episodes} x {parts}: {units}");
         }
     }
@@ -404,10 +434,36 @@ mod tests {
     #[test]
     fn shards_cover_the_episodes_once_in_order() {
         let size = UnitEpisodes::new(2 * UNIT_EPISODES).unwrap();
-        let all: Vec<_> = shards(5 * UNIT_EPISODES + 7, size).collect();
-        assert_eq!(all.len(), 3);
-        assert_eq!(all[0], (0, 2 * UNIT_EPISODES));
-        assert!(all.windows(2).all(|w| w[0].1 == w[1].0));
-        assert_eq!(all[2].1, 5 * UNIT_EPISODES + 7);
+        let whole = shards(5 * UNIT_EPISODES + 7, size, false);
+        assert_eq!(whole.len(), 3);
+        assert_eq!(whole[0], (0, 2 * UNIT_EPISODES));
+        assert!(whole.windows(2).all(|w| w[0].1 == w[1].0));
+        assert_eq!(whole[2].1, 5 * UNIT_EPISODES + 7);
+        for episodes in [1, 1023, 1024, 8192, 10_000, 16_384, 16_385, 60_000, 80_000, 1_000_000] {
+            for size in [UnitEpisodes::DEFAULT, size] {
+                let split = shards(episodes, size, true);
+                assert_eq!(split[0].0, 0);
+                assert!(split.windows(2).all(|w| w[0].1 == w[1].0), "{episodes}: {split:?}");
+                assert_eq!(split.last().unwrap().1, episodes);
+                // Whole batches (but the last), never larger than the size, never growing.
+                assert!(split[..split.len() - 1].iter().all(|(a, b)| (b - a) % BATCH_EPISODES == 0));
+                assert!(split.iter().all(|(a, b)| b - a <= size.get()));
+                assert!(split.windows(2).all(|w| w[1].1 - w[1].0 <= w[0].1 - w[0].0), "{episodes}: {split:?}");
+                // At most a few more than whole shards: the tail halves down to one batch.
+                assert!(split.len() <= episodes.div_ceil(size.get()) as usize + 5, "{episodes}: {split:?}");
+            }
+        }
+        let tail = shards(80_000, UnitEpisodes::DEFAULT, true);
+        assert_eq!(tail[..8], shards(65_536, UnitEpisodes::DEFAULT, false)[..]);
+        assert_eq!(tail.last().unwrap().1 - tail.last().unwrap().0, 128, "{tail:?}");
+    }
+
+    #[test]
+    fn a_job_at_the_unit_limit_keeps_whole_shards() {
+        let size = UnitEpisodes::DEFAULT;
+        let parts = MAX_UNITS_PER_JOB / 10;
+        let whole = shards(10 * size.get(), size, false);
+        assert_eq!(part_shards(10 * size.get(), parts, 0, size), whole);
+        assert!(part_shards(10 * size.get(), 1, 0, size).len() > whole.len());
     }
 }
