@@ -7,7 +7,8 @@
 //! 3. GET /healthz latency with 2000 event streams open (`PEGQ_BENCH_STREAMS_ONLY=1`: only this).
 //!
 //! `PEGQ_BENCH_CONNECTIONS_ONLY=1` measures only GET /v1/jobs/{id} with 64 connections (at
-//! `--worker-nice 10`, or `PEGQ_BENCH_NICE`).
+//! `--worker-nice 10`, or `PEGQ_BENCH_NICE`), busy and then idle (its jobs cancelled): the
+//! idle figure is the floor of 64 connections and the load generator on the same cores.
 
 use std::time::{Duration, Instant};
 
@@ -161,16 +162,46 @@ fn serve_process(db: &std::path::Path, args: &[&str]) -> (std::process::Child, S
 /// `pegq serve` in its own process, two evaluation jobs keeping both cores busy, and 64
 /// connections asking for a job as fast as they can: the latency the API keeps while it
 /// simulates, with the simulation threads at nice `nice`.
-async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Duration> {
+/// Latencies of GET /v1/jobs/{id} from 64 connections asking as fast as they can, against
+/// `pegq serve` busy with two jobs, and then against the same server once they are cancelled
+/// (the floor that 64 connections and the load generator on the same cores make alone).
+async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> (Vec<Duration>, Vec<Duration>) {
     let (mut child, base) =
         serve_process(&dir.join(format!("load-nice{nice}.db")), &["--worker-nice", &nice.to_string()]);
     let client = reqwest::Client::new();
     let ids = two_running_jobs(&client, &base).await;
     // Requests per connection (`PEGQ_BENCH_REQUESTS`, e.g. for a profile of the server).
     let per_connection: usize = std::env::var("PEGQ_BENCH_REQUESTS").ok().and_then(|n| n.parse().ok()).unwrap_or(100);
+    let busy = from_64_connections(&client, &base, &ids, per_connection).await;
+    for id in &ids {
+        client.post(format!("{base}/v1/jobs/{id}/cancel")).send().await.unwrap();
+    }
+    for id in &ids {
+        loop {
+            let job: Value = client.get(format!("{base}/v1/jobs/{id}")).send().await.unwrap().json().await.unwrap();
+            if job["status"] == "cancelled" {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+    let idle = from_64_connections(&client, &base, &ids, per_connection).await;
+    let _ = child.kill();
+    let _ = child.wait();
+    (busy, idle)
+}
+
+/// `per_connection` requests for the jobs `ids` from each of 64 connections; the latencies,
+/// sorted.
+async fn from_64_connections(
+    client: &reqwest::Client,
+    base: &str,
+    ids: &[i64],
+    per_connection: usize,
+) -> Vec<Duration> {
     let tasks: Vec<_> = (0..64)
         .map(|k| {
-            let (client, base, id) = (client.clone(), base.clone(), ids[k % 2]);
+            let (client, base, id) = (client.clone(), base.to_string(), ids[k % ids.len()]);
             tokio::spawn(async move {
                 let mut latencies = Vec::with_capacity(per_connection);
                 for _ in 0..per_connection {
@@ -188,8 +219,6 @@ async fn latency_with_64_connections(dir: &std::path::Path, nice: u32) -> Vec<Du
     for task in tasks {
         latencies.extend(task.await.unwrap());
     }
-    let _ = child.kill();
-    let _ = child.wait();
     latencies.sort();
     latencies
 }
@@ -294,12 +323,16 @@ async fn rows_and_requests(dir: &std::path::Path) {
 }
 
 async fn print_64_connections(dir: &std::path::Path, nice: u32) {
-    let latencies = latency_with_64_connections(dir, nice).await;
-    println!(
-        "GET /v1/jobs/{{id}}, 64 connections, `pegq serve --worker-nice {nice}` busy with 2 jobs ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-        latencies.len(),
-        percentile(&latencies, 0.50).as_secs_f64() * 1e3,
-        percentile(&latencies, 0.99).as_secs_f64() * 1e3,
-        latencies.last().unwrap().as_secs_f64() * 1e3,
-    );
+    let (busy, idle) = latency_with_64_connections(dir, nice).await;
+    for (latencies, what) in
+        [(busy, format!("`pegq serve --worker-nice {nice}` busy with 2 jobs")), (idle, "the same server idle".into())]
+    {
+        println!(
+            "GET /v1/jobs/{{id}}, 64 connections, {what} ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            latencies.len(),
+            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
+            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
+            latencies.last().unwrap().as_secs_f64() * 1e3,
+        );
+    }
 }
