@@ -8,7 +8,7 @@ use std::sync::Arc;
 use tokio::sync::mpsc;
 
 use super::records::{finished_episodes, methods_in, shared_prefix};
-use super::shard::compute_ahead;
+use super::shard::{compute_ahead, Ahead, AheadShards};
 use super::{Inner, JobContext, JobError, RunningJob};
 use crate::domain::EvaluationId;
 use crate::engine::evaluation::{EpisodeRecord, BATCH_EPISODES};
@@ -137,12 +137,19 @@ pub(super) async fn run_cell(
     let Some(part) = units else {
         return run_range(ctx, cell, ids, progress_base, start, total, None).await;
     };
+    // Shards computed ahead, being stored, folded from memory when the run gets there.
+    let mut ahead = AheadShards::default();
     loop {
-        if start >= total {
-            return Ok((cell, true));
+        if let Some(stop) = ahead.fold_at(&mut cell, start).await? {
+            start = stop;
+            ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
+            continue;
         }
-        if ctx.handles.stop.load(Ordering::SeqCst) {
-            return Ok((cell, false));
+        let stopped = ctx.handles.stop.load(Ordering::SeqCst);
+        if start >= total || stopped {
+            // Whatever is still being stored is kept before the run ends.
+            ahead.settle().await?;
+            return Ok((cell, !stopped || start >= total));
         }
         match ctx.store().holder_unit(&ctx.lease, part, start).await? {
             UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total, None).await,
@@ -153,6 +160,7 @@ pub(super) async fn run_cell(
                     run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop, Some(unit)).await?;
                 cell = ran;
                 if !whole {
+                    ahead.settle().await?;
                     return Ok((cell, false));
                 }
                 ctx.store().finish_holder_unit(&ctx.lease, &unit, per_episode).await?;
@@ -168,11 +176,14 @@ pub(super) async fn run_cell(
                 }
                 ctx.handles.progress.fetch_max(progress_base + start * per_episode, Ordering::Relaxed);
             }
-            UnitState::Busy(busy) => {
-                if !compute_ahead(ctx, &busy).await? {
+            UnitState::Busy(busy) => match compute_ahead(ctx, &busy, Some(part)).await? {
+                Ahead::Went => {}
+                Ahead::Stopped => {
+                    ahead.settle().await?;
                     return Ok((cell, false));
                 }
-            }
+                Ahead::Storing(unit) => ahead.push(unit).await?,
+            },
         }
     }
 }

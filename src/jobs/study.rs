@@ -10,7 +10,7 @@ use std::sync::atomic::Ordering;
 use super::evaluation_cell::read_policy_models;
 use super::pipeline::{run_cell, target_dominated};
 use super::runs::{store_run, train_run, RunWeights};
-use super::shard::compute_ahead;
+use super::shard::{compute_ahead, Ahead};
 use super::{JobContext, JobEnd, JobError, JobWork};
 use crate::domain::params::TrainParams;
 use crate::domain::study::{M1Run, RunModel, StudyParams};
@@ -116,8 +116,11 @@ async fn holder_run(
                 return Err(JobError::Params(format!("unit {} of run {run} is done but stored no weights", unit.id)))
             }
             UnitState::Busy(busy) => {
-                if !compute_ahead(ctx, &busy).await? {
-                    return Ok(None);
+                match compute_ahead(ctx, &busy, None).await? {
+                    Ahead::Stopped => return Ok(None),
+                    Ahead::Went => {}
+                    // Nothing is folded here: a shard computed ahead is stored before it goes.
+                    Ahead::Storing(storing) => storing.stored().await?,
                 }
                 continue;
             }
