@@ -116,11 +116,8 @@ pub(super) async fn run_unit(inner: Arc<Inner>, job: Job, unit: Unit, lease: Lea
     let handles = registration.handles.clone();
     tracing::debug!(job = %job.id, unit = %unit.id, part = ?unit.part, start = unit.start, stop = unit.stop, "unit started");
     let counter = handles.progress.clone();
-    let run = match compute_unit(&inner, &handles, &job, &unit, &lease, counter, false).await {
-        Ok(UnitRun::Storing(storing)) => storing.stored().await.map(|()| UnitRun::Stored),
-        run => run,
-    };
-    let outcome = match run {
+    // Not in the background: a helper's unit is stored before its lease goes.
+    let outcome = match compute_unit(&inner, &handles, &job, &unit, &lease, counter, false).await {
         // Stopped (cancel, or this worker stopping): what it finished is stored, and the unit
         // goes back.
         Ok(UnitRun::Stopped) => inner.store.release(&lease).await,
@@ -234,7 +231,7 @@ async fn store_shard(
     background: bool,
 ) -> Result<UnitRun, JobError> {
     let (records, whole) = unit_records(inner, handles.clone(), cell, unit, counter).await?;
-    if whole && background {
+    if whole {
         let records = Arc::new(records);
         let (kept, inner, ids, lease, unit) = (records.clone(), inner.clone(), ids.to_vec(), lease.clone(), *unit);
         let stored = tokio::spawn(async move {
@@ -244,12 +241,14 @@ async fn store_shard(
             inner.count_episodes(kept.iter().map(Vec::len).sum::<usize>() as u64);
             Ok(())
         });
-        return Ok(UnitRun::Storing(AheadUnit { unit, records, stored, _registration: None }));
+        let storing = AheadUnit { unit, records, stored, _registration: None };
+        if background {
+            return Ok(UnitRun::Storing(storing));
+        }
+        storing.stored().await?;
+        return Ok(UnitRun::Stored);
     }
-    let (records, work) = if whole {
-        let work = (unit.stop - unit.start) * ids.len() as u64;
-        (records, work)
-    } else if handles.cancelled.load(Ordering::SeqCst) {
+    let (records, work) = if handles.cancelled.load(Ordering::SeqCst) {
         let work = records.iter().map(|r| finished_episodes(r)).sum();
         (records, work)
     } else {
@@ -259,13 +258,11 @@ async fn store_shard(
     let pairs: Vec<(EvaluationId, &[EpisodeRecord])> =
         ids.iter().copied().zip(records.iter().map(Vec::as_slice)).collect();
     let stored: usize = records.iter().map(Vec::len).sum();
-    if whole {
-        inner.store.complete_unit(lease, unit, &pairs).await?;
-    } else if stored > 0 && !handles.lease_lost.load(Ordering::SeqCst) {
+    if stored > 0 && !handles.lease_lost.load(Ordering::SeqCst) {
         inner.store.store_unit_part(lease, unit, &pairs, work).await?;
     }
     inner.count_episodes(stored as u64);
-    Ok(if whole { UnitRun::Stored } else { UnitRun::Stopped })
+    Ok(UnitRun::Stopped)
 }
 
 /// A shard's episodes that finished, for each evaluation of `cell`, computed on the pool a
