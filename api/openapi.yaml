@@ -968,13 +968,21 @@ paths:
     get:
       operationId: asset
       tags: [dashboard]
-      summary: The dashboard's embedded stylesheet, script and icon
+      summary: The dashboard's embedded stylesheet, scripts and icon
       parameters:
-        - { name: name, in: path, required: true, schema: { type: string, enum: [pegq.css, live.js, favicon.svg] } }
+        - { name: name, in: path, required: true, schema: { type: string, enum: [pegq.css, live.js, actions.js, favicon.svg] } }
       responses:
         "421": { $ref: "#/components/responses/Error" }
         "200": { description: The asset, content: { text/css: { schema: { type: string } }, text/javascript: { schema: { type: string } }, image/svg+xml: { schema: { type: string } } } }
         "404": { $ref: "#/components/responses/Page" }
+  /favicon.ico:
+    get:
+      operationId: favicon
+      tags: [dashboard]
+      summary: "The icon (the same SVG as /ui/assets/favicon.svg), for what names none: a picture or a file opened on its own"
+      responses:
+        "421": { $ref: "#/components/responses/Error" }
+        "200": { description: The icon, content: { image/svg+xml: { schema: { type: string } } } }
 components:
   securitySchemes:
     bearer: { type: http, scheme: bearer, description: "Required on every route but /healthz when the server has PEGQ_API_TOKEN; PEGQ_READ_TOKEN reads only" }

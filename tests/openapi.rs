@@ -78,6 +78,10 @@ fn the_contract_check_catches_bodies_statuses_and_routes_the_spec_does_not_allow
         let caught = std::panic::catch_unwind(|| contract::check(method, url, status, body.as_ref()));
         assert!(caught.is_err(), "{method} {url} {status} passed the contract check");
     }
+    contract::check_media("get", "http://h/v1/jobs/1", 200, "application/json");
+    contract::check_media("get", "http://h/ui/assets/pegq.css", 200, "text/css; charset=utf-8");
+    let caught = std::panic::catch_unwind(|| contract::check_media("get", "http://h/v1/jobs/1", 200, "text/html"));
+    assert!(caught.is_err(), "a job answered as HTML passed the media check");
 }
 
 /// The spec's enumerations are the code's own lists: the method table, and every named enum.
@@ -110,4 +114,38 @@ fn the_specs_enumerations_are_the_method_table_and_the_named_enums() {
         assert!(alternatives.contains(&method.as_str()), "MethodLabel's pattern leaves out {method}");
     }
     assert!(alternatives.iter().any(|a| a.starts_with(&format!("{}:", Method::M1))), "{pattern}");
+}
+
+/// The spec names every embedded asset the server has, and each (and /favicon.ico) answers
+/// with its own type through the contract check.
+#[tokio::test(flavor = "multi_thread")]
+async fn every_asset_is_named_by_the_spec_and_served() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
+    let spec: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+    let name = &spec["paths"]["/ui/assets/{name}"]["get"]["parameters"][0];
+    assert_eq!(name["name"].as_str(), Some("name"));
+    let listed: Vec<&str> = name["schema"]["enum"].as_sequence().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    let served: Vec<&str> = pegq::server::pages::ASSETS.iter().map(|&(name, ..)| name).collect();
+    assert_eq!(listed, served);
+
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
+    let c = client();
+    let icon =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/server/pages/assets/favicon.svg")).unwrap();
+    let mut paths: Vec<(String, &str)> =
+        pegq::server::pages::ASSETS.iter().map(|&(name, kind, _)| (format!("/ui/assets/{name}"), kind)).collect();
+    paths.push(("/favicon.ico".into(), "image/svg+xml"));
+    for (path, kind) in paths {
+        let response = c.get(s.url(&path)).send().await.unwrap();
+        let content_type = response.headers()[reqwest::header::CONTENT_TYPE].to_str().unwrap().to_string();
+        let text = response.text().await.unwrap();
+        contract::check_media("get", &s.url(&path), 200, &content_type);
+        contract::check("get", &s.url(&path), 200, None);
+        assert_eq!(content_type, kind, "{path}");
+        assert!(!text.is_empty(), "{path}");
+        if kind == "image/svg+xml" {
+            assert_eq!(text, icon, "{path}");
+        }
+    }
 }

@@ -905,10 +905,10 @@ async fn prints_render_in_chromium(browser: &Browser, s: &ServerProcess, picture
         let ink = drawn[2].as_f64().unwrap();
         assert!(ink > 0.005 && ink < 0.9, "{pdf} as PNG: inked {ink}");
     }
-    // A picture opened on its own has no page to name an icon, so Chromium asks for
-    // /favicon.ico (404): the one error these visits may leave, read here, not on the next page.
+    // A picture opened on its own names no icon, so Chromium asks for /favicon.ico, which the
+    // server answers: these visits leave no error at all.
     let errors = browser.console_errors().await;
-    assert!(errors.iter().all(|e| e.contains("/favicon.ico")), "{errors:#?}");
+    assert!(errors.is_empty(), "{errors:#?}");
 }
 
 /// The decoded size of the page's one image and the share of its pixels that are not near white.

@@ -127,6 +127,7 @@ routes! {
     get "/ui/login" => pages::login_page,
     post "/ui/login" => pages::login,
     get "/ui/assets/{name}" => pages::asset,
+    get "/favicon.ico" => pages::favicon,
 }
 
 /// The router with every route and middleware.

@@ -392,6 +392,7 @@ pub async fn checked(method: &str, url: &str, r: reqwest::Response) -> (u16, Val
     let status = r.status().as_u16();
     let content_type =
         r.headers().get("content-type").map(|v| v.to_str().unwrap_or("").to_string()).unwrap_or_default();
+    contract::check_media(method, url, status, &content_type);
     if content_type.starts_with("text/event-stream") {
         // An event stream may never end: its route and status are checked, not its body.
         contract::check(method, url, status, None);
@@ -467,6 +468,22 @@ pub mod contract {
         let errors: Vec<String> =
             validator.iter_errors(data).map(|e| format!("{} at {}", e, e.instance_path)).collect();
         assert!(errors.is_empty(), "{template} event '{name}' breaks the spec: {errors:#?}\n{data}");
+    }
+
+    /// The response's media type (without parameters such as `charset`) is one its status
+    /// documents, where the spec gives it content.
+    pub fn check_media(method: &str, url: &str, status: u16, content_type: &str) {
+        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
+        let path = &path[path.find('/').unwrap_or(path.len())..];
+        let Some(template) = template(path.split('?').next().unwrap_or(path)) else { return };
+        let response = inline(&spec()["paths"][&template][method]["responses"][status.to_string()]);
+        let Some(documented) = response["content"].as_object() else { return };
+        let media = content_type.split(';').next().unwrap_or("").trim();
+        assert!(
+            documented.contains_key(media),
+            "{method} {template} {status} answered '{content_type}'; the spec documents {:?}",
+            documented.keys().collect::<Vec<_>>()
+        );
     }
 
     pub fn check(method: &str, url: &str, status: u16, body: Option<&Value>) {

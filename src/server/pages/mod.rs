@@ -118,15 +118,32 @@ impl IntoResponse for PageError {
     }
 }
 
+/// The dashboard's embedded assets, (name under /ui/assets/, content type, body): the one
+/// list the route serves and the spec's enumeration of names is checked against.
+pub const ASSETS: &[(&str, &str, &str)] = &[
+    ("pegq.css", "text/css; charset=utf-8", include_str!("assets/pegq.css")),
+    ("live.js", "text/javascript; charset=utf-8", include_str!("assets/live.js")),
+    ("actions.js", "text/javascript; charset=utf-8", include_str!("assets/actions.js")),
+    ("favicon.svg", "image/svg+xml", FAVICON),
+];
+
+const FAVICON: &str = include_str!("assets/favicon.svg");
+
 /// An embedded asset.
 pub async fn asset(Path(name): Path<String>) -> Response {
-    let (content_type, body): (&str, &'static str) = match name.as_str() {
-        "pegq.css" => ("text/css; charset=utf-8", include_str!("assets/pegq.css")),
-        "live.js" => ("text/javascript; charset=utf-8", include_str!("assets/live.js")),
-        "actions.js" => ("text/javascript; charset=utf-8", include_str!("assets/actions.js")),
-        "favicon.svg" => ("image/svg+xml", include_str!("assets/favicon.svg")),
-        _ => return PageError(ApiError::not_found(format!("no asset '{name}'"))).into_response(),
-    };
+    match ASSETS.iter().find(|(known, ..)| *known == name) {
+        Some(&(_, content_type, body)) => asset_response(content_type, body),
+        None => PageError(ApiError::not_found(format!("no asset '{name}'"))).into_response(),
+    }
+}
+
+/// `/favicon.ico`: the icon, for what names none (a picture or a file opened on its own),
+/// where a browser asks the site's root for it.
+pub async fn favicon() -> Response {
+    asset_response("image/svg+xml", FAVICON)
+}
+
+fn asset_response(content_type: &'static str, body: &'static str) -> Response {
     let headers = [(header::CONTENT_TYPE, content_type), (header::CACHE_CONTROL, "public, max-age=3600")];
     with_policy((headers, body).into_response())
 }
@@ -211,7 +228,7 @@ pub fn is_page(path: &str) -> bool {
 
 /// Pages and assets anyone may load: the sign-in page and what it needs.
 pub fn is_public_page(path: &str) -> bool {
-    path == "/ui/login" || path.starts_with("/ui/assets/")
+    path == "/ui/login" || path == "/favicon.ico" || path.starts_with("/ui/assets/")
 }
 
 #[cfg(test)]
