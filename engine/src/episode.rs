@@ -1,6 +1,6 @@
 //! One game from initial conditions to capture, target or time bound.
 
-use std::time::Instant;
+use quanta::Instant;
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -197,6 +197,7 @@ pub fn run_episode(
             // Cut short: the caller drops this result (see `interrupt::unless_stopped`).
             break Outcome::Timeout;
         }
+        // A calibrated TSC read where the CPU has a constant one (the OS clock otherwise).
         let started = Instant::now();
         let decision = policy.decide(game, play.state(), rng);
         decision_ns += started.elapsed().as_nanos() as u64;
