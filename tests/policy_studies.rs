@@ -93,6 +93,16 @@ async fn plays_in_a_study(db: TestDb) {
     let plot = text(&c, s.url(&format!("/v1/studies/{id}/plot.svg?x=pursuers"))).await;
     assert!(plot.contains("policy:two") && plot.contains("policy:three"), "the study's plot draws the policies");
 
+    // `pegq study --policy` plays the same files to the same results, cell by cell.
+    let three = random_network(&[17, 16, 4], 12, false);
+    let local = cli_study_with_policies(dir.path(), &params, &[("two", &two), ("three", &three)]);
+    let local_cells = local["cells"].as_array().unwrap();
+    assert_eq!(local_cells.len(), cells.len(), "{local}");
+    for (local, served) in local_cells.iter().zip(cells) {
+        assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]));
+        assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]));
+    }
+
     // Refused: an unknown policy, one that plays in no cell, one twice.
     let four = uploaded(&c, &s, "four", &random_network(&[20, 4], 1, false)).await;
     for (policies, words) in [
@@ -109,6 +119,65 @@ async fn plays_in_a_study(db: TestDb) {
 }
 
 crate::on_both_backends!(plays_in_a_study: a_policy_plays_in_a_study_beside_methods_and_learners_on_sqlite, a_policy_plays_in_a_study_beside_methods_and_learners_on_postgres);
+
+/// `pegq study` of `params` (without their stored `policies`) playing `models` by
+/// `--policy NAME=FILE`: its JSON report.
+fn cli_study_with_policies(dir: &std::path::Path, params: &Value, models: &[(&str, &[u8])]) -> Value {
+    let mut spec = params.clone();
+    spec.as_object_mut().unwrap().remove("policies");
+    let spec_path = dir.join("policy-study.json");
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+    let mut args = vec!["study".to_string(), "--spec".into(), spec_path.to_str().unwrap().into(), "--json".into()];
+    for (name, model) in models {
+        let path = dir.join(format!("{name}.onnx"));
+        std::fs::write(&path, model).unwrap();
+        args.extend(["--policy".into(), format!("{name}={}", path.display())]);
+    }
+    cli_json(&args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// `pegq study --policy` refuses what the server refuses of a study's policies, and what its
+/// flags get wrong, with exit 2 and a message naming the flag.
+#[test]
+fn pegq_study_refuses_bad_policies_naming_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("study.json");
+    std::fs::write(&spec, json!({"methods": ["m2"], "episodes": 10, "vary": {"pursuers": [2, 3]}}).to_string())
+        .unwrap();
+    let two = dir.path().join("two.onnx");
+    std::fs::write(&two, random_network(&[14, 16, 4], 11, false)).unwrap();
+    let four = dir.path().join("four.onnx");
+    std::fs::write(&four, random_network(&[20, 4], 1, false)).unwrap();
+    let (spec, two, four) = (spec.to_str().unwrap(), two.to_str().unwrap(), four.to_str().unwrap());
+    let with_ids = dir.path().join("ids.json");
+    std::fs::write(&with_ids, json!({"methods": ["m2"], "policies": [1]}).to_string()).unwrap();
+    let again = format!("two={four}");
+    for (args, words) in [
+        (vec!["--policy", four], "plays games of 4 pursuers; this study's cells have 2 or 3"),
+        (vec!["--policy", two, "--policy", &again], "two policies are named 'two'"),
+        (vec!["--policy", two, "--decode", "sample", "--decode", "argmax"], "--decode: given 2 times for 1 --policy"),
+        (vec!["--decode", "sample"], "--decode and --policy-pursuers read --policy"),
+        (vec!["--policy", "/nonexistent/p.onnx"], "--policy: cannot read /nonexistent/p.onnx"),
+        (vec!["--policy", "bad name=x.onnx"], "write NAME=FILE"),
+        (vec!["--policy", two, "--policy-pursuers", "3"], "for 2 pursuers, not 3"),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
+            .args(["study", "--spec", spec, "--quiet"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(words), "{args:?}: {stderr}");
+    }
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
+        .args(["study", "--spec", with_ids.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--policy NAME=FILE"), "{stderr}");
+}
 
 /// The games of a one-cell study long enough to be shared and interrupted.
 fn long_study(policy: i64, episodes: u64) -> Value {

@@ -12,6 +12,7 @@ use pegq::jobs::Threads;
 use pegq::lab::experiments::run_study;
 use pegq::lab::report;
 
+use super::policy_args::StudyPolicyArgs;
 use super::{print_json, same_file, thread_pool, writable, write_file, Failure, Progress};
 
 #[derive(Args)]
@@ -49,6 +50,8 @@ pub struct StudyArgs {
     /// No progress bar (it shows only when stderr is a terminal anyway).
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    policies: StudyPolicyArgs,
 }
 
 pub fn run(args: StudyArgs) -> Result<(), Failure> {
@@ -65,11 +68,13 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     }
     if input.policies.is_some() {
         return Err(Failure::Usage(
-            "--spec: policies name stored ONNX models, which only the server has (pegq eval --policy plays a file)"
+            "--spec: policies name stored ONNX models by id, which only the server has; play files with --policy NAME=FILE"
                 .into(),
         ));
     }
-    let params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    let mut params = input.resolve(&[], u64::MAX).map_err(|e| Failure::Usage(format!("--spec: {e}")))?;
+    let (played, models) = args.policies.read()?;
+    params.play_policies(played).map_err(|e| Failure::Usage(format!("--policy: {}", e.message)))?;
     for (path, flag) in [(&args.csv, "--csv"), (&args.paired_csv, "--paired-csv"), (&args.latex, "--latex")] {
         let Some(path) = path else { continue };
         if same_file(path, &args.spec) {
@@ -87,7 +92,7 @@ pub fn run(args: StudyArgs) -> Result<(), Failure> {
     let pool = thread_pool(args.threads)?;
     let progress = Progress::new(args.quiet);
     let cells = pool
-        .install(|| run_study(&params, |done, total, phase| progress.set(done, total, phase.to_string())))
+        .install(|| run_study(&params, &models, |done, total, phase| progress.set(done, total, phase.to_string())))
         .map_err(Failure::runtime)?;
     progress.finish();
     if let Some(path) = &args.csv {

@@ -80,6 +80,10 @@ pub const MAX_EVALUATION_POLICIES: usize = 16;
 /// the matrix game's solution; see docs/performance.md).
 pub const GAME_COST_DECISION_US: f64 = 2.0;
 
+/// Decisions a policy's decision time is measured over (on varied observations) when it is
+/// uploaded or read by `pegq study --policy`.
+pub const TIMED_DECISIONS: usize = 200;
+
 /// What one game of a policy counts as in the work cap: 1 plus its measured decision time
 /// over [`GAME_COST_DECISION_US`], so a large network counts for what it costs.
 pub fn game_cost(decision_us: f64) -> u64 {

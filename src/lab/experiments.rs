@@ -290,8 +290,9 @@ fn run_tables(
         .into_iter()
         .map(|table| {
             let study = study_of(&table)?;
-            let cells =
-                run_study(&study, |done, total, phase| on_progress(&format!("{}: {phase}", table.name), done, total))?;
+            let cells = run_study(&study, &PolicyModels::new(), |done, total, phase| {
+                on_progress(&format!("{}: {phase}", table.name), done, total)
+            })?;
             Ok(ReadingsTable { table, spec: study, cells })
         })
         .collect()
@@ -316,10 +317,12 @@ pub fn reproduce_readings(
 
 /// Run a whole study in this process (the command line's `pegq study`): M-1's trainings in
 /// parallel, then every cell on the pool. The cells come out exactly as the server stores
-/// them. `on_progress(done, total, phase)` is called after the trainings and every batch, with
+/// them. `models` are the models of the policies it plays (`StudyParams::play_policies`), by
+/// id. `on_progress(done, total, phase)` is called after the trainings and every batch, with
 /// what is running ("training M-1", "cell 2/4 (pursuit = relay)").
 pub fn run_study(
     params: &StudyParams,
+    models: &PolicyModels,
     mut on_progress: impl FnMut(u64, u64, &str),
 ) -> Result<Vec<CellResult>, ParamError> {
     let total = params.progress_total();
@@ -349,7 +352,7 @@ pub fn run_study(
     for index in 0..params.cells {
         let plan = params.cell(index)?;
         let planned = plan.evaluations(&weights)?;
-        let mut runner = params.cell_runner(&planned, &PolicyModels::new())?;
+        let mut runner = params.cell_runner(&planned, models)?;
         let setting = crate::domain::study::setting_text(&plan.setting);
         let phase = match setting.is_empty() {
             true => format!("cell {}/{}", index + 1, params.cells),

@@ -24,9 +24,6 @@ use crate::server::query::{path_id, QueryParams};
 use crate::server::AppState;
 use crate::store::{NewPolicy, PolicyInsert, PolicyRecord, PolicySummary};
 
-/// Decisions an upload times (on varied observations) for its stated decision time.
-const TIMED_DECISIONS: usize = 200;
-
 /// Room in an upload's body beside the base64 of a model of the largest size.
 const UPLOAD_ENVELOPE_BYTES: usize = 64 << 10;
 
@@ -135,7 +132,7 @@ fn take_string(fields: &mut Map<String, Value>, key: &str) -> ApiResult<Option<S
 fn checked(model: &[u8], terms: &PolicyTerms) -> ApiResult<(PolicySummary, usize)> {
     let read = std::panic::catch_unwind(|| {
         let onnx = OnnxModel::from_bytes(model, terms.decode, terms.pursuers)?;
-        let decision_us = onnx.time_decisions(TIMED_DECISIONS)?;
+        let decision_us = onnx.time_decisions(crate::domain::policy::TIMED_DECISIONS)?;
         Ok::<_, OnnxError>((onnx, decision_us))
     });
     let (onnx, decision_us) = match read {
