@@ -132,6 +132,11 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
     for w in workers {
         assert!(w.terminate().success());
     }
+    // Nothing went wrong on the way: no worker took a unit it had stored for a lost lease.
+    for k in 0..3 {
+        let log = std::fs::read_to_string(dir.path().join(format!("w{k}.log"))).unwrap();
+        assert!(!log.contains("WARN") && !log.contains("ERROR"), "w{k} warned:\n{log}");
+    }
 }
 
 /// Check a finished study job's cells against the single-process CLI run of `params`: the
@@ -362,6 +367,30 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
     let end = store.finish_job(&stale, pegq::domain::JobStatus::Failed, Some("late"), 0).await;
     assert!(matches!(end, Err(StoreError::LeaseLost(_))));
     assert_eq!(store.job(job.id).await.unwrap().unwrap().status, pegq::domain::JobStatus::Running);
+}
+
+/// A helper's claim locks the unit it takes, not the job it joins: while another transaction
+/// holds the job's row (as a holder's every store under the job's lease does), a free unit of
+/// the job is still claimed. Locking both made the claim skip every unit while the holder
+/// stored, and the helper sat out half a second of polling each time.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_free_unit_is_claimed_while_its_jobs_row_is_held() {
+    use sqlx::Connection;
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let store = Store::open(&pg.url, None).await.unwrap();
+    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(20_000), ..Default::default() };
+    store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
+    let info = |name: &str| WorkerInfo { name: name.into(), host: "test".into(), pid: 1, threads: 1 };
+    let (a, b) = (store.register_worker(&info("a")).await.unwrap(), store.register_worker(&info("b")).await.unwrap());
+    let (job, _) = store.claim_job(a, 30.0).await.unwrap().expect("a queued job");
+    let mut holder = sqlx::PgConnection::connect(&pg.url).await.unwrap();
+    let mut storing = holder.begin().await.unwrap();
+    sqlx::query("SELECT id FROM jobs WHERE id = $1 FOR UPDATE").bind(job.id.0).execute(&mut *storing).await.unwrap();
+    let claim = tokio::time::timeout(std::time::Duration::from_secs(30), store.claim_unit(b, 30.0));
+    let claimed = claim.await.expect("the claim waits on nothing").unwrap();
+    let (claimed_job, unit, _) = claimed.expect("a free unit, with the job's row held elsewhere");
+    assert_eq!((claimed_job.id, unit.start), (job.id, 0));
+    storing.rollback().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread")]

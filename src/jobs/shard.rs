@@ -36,15 +36,26 @@ pub(super) struct AheadUnit {
     unit: Unit,
     /// The episodes of each evaluation of the cell, in the cell's order.
     records: Arc<Vec<Vec<EpisodeRecord>>>,
-    stored: tokio::task::JoinHandle<Result<(), StoreError>>,
-    /// The heartbeat records the unit's work until it is stored.
-    _registration: Option<Registration>,
+    stored: tokio::task::JoinHandle<Result<(), JobError>>,
 }
 
 impl AheadUnit {
     /// Wait for the unit's store to commit.
     pub(super) async fn stored(self) -> Result<(), JobError> {
-        self.stored.await.map_err(|e| JobError::Engine(e.to_string()))?.map_err(JobError::from)
+        self.stored.await.map_err(|e| JobError::Engine(e.to_string()))?
+    }
+
+    /// The unit with `registration` (under which the heartbeat records its work) kept until
+    /// its store ends, and no longer: a stored unit has no lease left to extend, and a
+    /// heartbeat that still sent one would take it for lost.
+    fn registered_until_stored(self, registration: Registration) -> AheadUnit {
+        let AheadUnit { unit, records, stored } = self;
+        let stored = tokio::spawn(async move {
+            let result = stored.await.map_err(|e| JobError::Engine(e.to_string()));
+            drop(registration);
+            result?
+        });
+        AheadUnit { unit, records, stored }
     }
 }
 
@@ -148,7 +159,7 @@ pub(super) async fn compute_ahead(ctx: &JobContext, busy: &Unit, folding: Option
     match compute_unit(&ctx.inner, &ctx.handles, &ctx.job, &ahead, &ctx.lease, counter, background).await? {
         UnitRun::Stopped => Ok(Ahead::Stopped),
         UnitRun::Stored => Ok(Ahead::Went),
-        UnitRun::Storing(storing) => Ok(Ahead::Storing(AheadUnit { _registration: Some(registration), ..storing })),
+        UnitRun::Storing(storing) => Ok(Ahead::Storing(storing.registered_until_stored(registration))),
     }
 }
 
@@ -241,7 +252,7 @@ async fn store_shard(
             inner.count_episodes(kept.iter().map(Vec::len).sum::<usize>() as u64);
             Ok(())
         });
-        let storing = AheadUnit { unit, records, stored, _registration: None };
+        let storing = AheadUnit { unit, records, stored };
         if background {
             return Ok(UnitRun::Storing(storing));
         }

@@ -114,7 +114,7 @@ impl Store {
              RETURNING id",
             now = d.now,
             expiry = (d.later)("$3"),
-            skip = d.skip_locked,
+            skip = (d.skip_locked)("jobs"),
         );
         let mut tx = self.db.begin().await?;
         let claimed = tx.fetch_optional(&sql, args![worker.0, token.clone(), lease_seconds]).await?;

@@ -23,6 +23,10 @@ fn array_contains(column: &str, param: &str) -> String {
     format!("{column} ? {param}")
 }
 
+fn skip_locked(of: &str) -> String {
+    format!(" FOR UPDATE OF {of} SKIP LOCKED")
+}
+
 fn later(seconds: &str) -> String {
     format!("now() + make_interval(secs => CAST({seconds} AS DOUBLE PRECISION))")
 }
@@ -31,7 +35,7 @@ pub(super) static DIALECT: Dialect = Dialect {
     now: "now()",
     timestamp_text,
     greatest: "GREATEST",
-    skip_locked: " FOR UPDATE SKIP LOCKED",
+    skip_locked,
     array_contains,
     later,
     bulk_binds_by_position: false,

@@ -14,8 +14,11 @@ pub(super) struct Dialect {
     pub timestamp_text: fn(&str) -> String,
     /// The larger of two values (a scalar function).
     pub greatest: &'static str,
-    /// Appended to the subquery that picks a row to claim: skip rows other transactions hold.
-    pub skip_locked: &'static str,
+    /// Appended to the subquery that picks a row to claim: lock the row of the table (alias)
+    /// it names, skipping rows other transactions hold. Only that table's: a claim that joins
+    /// another (a unit's job) must not skip every row while some transaction holds the joined
+    /// one (a holder's store holds its job's row).
+    pub skip_locked: fn(of: &str) -> String,
     /// Whether a JSON array column holds a string parameter.
     pub array_contains: fn(column: &str, param: &str) -> String,
     /// The time a number of seconds (a parameter) from now, as a timestamp column's value.

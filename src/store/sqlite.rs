@@ -22,12 +22,16 @@ fn later(seconds: &str) -> String {
     format!("strftime('%Y-%m-%dT%H:%M:%fZ', 'now', {seconds} || ' seconds')")
 }
 
+/// A write transaction locks the whole database: nothing to skip.
+fn skip_locked(_of: &str) -> String {
+    String::new()
+}
+
 pub(super) static DIALECT: Dialect = Dialect {
     now: "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
     timestamp_text,
     greatest: "MAX",
-    // A write transaction locks the whole database: nothing to skip.
-    skip_locked: "",
+    skip_locked,
     array_contains,
     later,
     // SQLite looks a numbered parameter's name up by a linear scan, so thousands of `$n` in one

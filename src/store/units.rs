@@ -251,7 +251,7 @@ impl Store {
              RETURNING {UNIT_COLUMNS}",
             expiry = (d.later)("$3"),
             now = d.now,
-            skip = d.skip_locked,
+            skip = (d.skip_locked)("u"),
         );
         let mut tx = self.db.begin().await?;
         let claimed = tx.fetch_optional(&sql, args![worker.0, token.clone(), lease_seconds]).await?;
@@ -357,7 +357,7 @@ impl Store {
                          ORDER BY u.id LIMIT 1{skip}) \
              RETURNING {UNIT_COLUMNS}",
             now = d.now,
-            skip = d.skip_locked,
+            skip = (d.skip_locked)("u"),
         );
         let row = tx.fetch_optional(&sql, args![lease.job.0, lease.token.clone(), busy.id]).await?;
         tx.commit().await?;
