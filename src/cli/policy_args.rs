@@ -86,8 +86,8 @@ fn nth<T: Copy>(values: &[T], k: usize) -> Option<T> {
 }
 
 impl StudyPolicyArgs {
-    /// Every --policy read and checked, with the models the study's cells play (by the ids
-    /// given here, 1 on in the order of the flags).
+    /// Every --policy read and checked, with the models the study's cells play, by ids
+    /// numbered from 1 in the order of the flags.
     pub fn read(&self) -> Result<(Vec<PlayedPolicy>, PolicyModels), Failure> {
         let count = self.policies.len();
         if count == 0 && !(self.decode.is_empty() && self.policy_pursuers.is_empty()) {
