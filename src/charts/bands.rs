@@ -5,7 +5,7 @@
 
 use plotters::prelude::*;
 
-use super::training::{decade_axis, draw_mesh, log_panel, panel_builder, plain, smoothed, value_range};
+use super::training::{decade_axis, draw_mesh, log_panel, overlay_stack, panel_builder, plain, smoothed, value_range};
 use super::*;
 use crate::engine::dynamics::Outcome;
 use crate::engine::training::EpisodeLog;
@@ -76,8 +76,6 @@ fn draw_bands(
 /// captured share and (where a run logs one) the loss, moving averages over [`CURVE_WINDOW`]
 /// episodes, each the mean over seeds within the band of least to greatest.
 pub fn training_bands_svg(title: &str, groups: &[SeedGroup]) -> Result<String, ChartError> {
-    const PANEL_HEIGHT: u32 = 200;
-    const WIDTH: u32 = 640 + LEGEND_WIDTH + 40;
     let with_loss = groups.iter().flat_map(|g| &g.runs).any(|log| log.iter().any(|e| e.loss.is_some()));
     let panels = 2 + u32::from(with_loss);
     let grid = band_grid(groups);
@@ -91,14 +89,7 @@ pub fn training_bands_svg(title: &str, groups: &[SeedGroup]) -> Result<String, C
             })
             .collect()
     };
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
-        drawn(root.fill(&WHITE))?;
-        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
-        let (plots, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH - 40);
-        let areas = plots.split_evenly((panels as usize, 1));
-
+    overlay_stack(title, panels, |areas, legend| {
         let returns = band_of(&|e| Some(e.episode_return));
         let (lo, hi) = value_range(returns.iter().flat_map(|(_, b)| b.iter().flat_map(|p| [p.2, p.3])));
         let mut chart = drawn(panel_builder(&areas[0]).build_cartesian_2d(x_axis.clone(), lo..hi))?;
@@ -124,8 +115,6 @@ pub fn training_bands_svg(title: &str, groups: &[SeedGroup]) -> Result<String, C
                 LegendEntry::bar(format!("{}\n{seeds}", g.label), g.colour)
             })
             .collect();
-        draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
-        drawn(root.present())?;
-    }
-    Ok(xml_safe(svg))
+        draw_legend(legend, &entries)
+    })
 }

@@ -331,6 +331,28 @@ pub const RUN_COLOURS: [RGBColor; 8] = [
     RGBColor(160, 140, 20),
 ];
 
+/// The layout of pictures that overlay runs or seed groups: a title over `panels` panels of
+/// one episode axis, top to bottom, with a legend column beside them. `draw` fills the
+/// panels and the legend's area.
+pub(super) fn overlay_stack(
+    title: &str,
+    panels: u32,
+    draw: impl FnOnce(&[DrawingArea<SVGBackend<'_>, Shift>], &DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), ChartError>,
+) -> Result<String, ChartError> {
+    const PANEL_HEIGHT: u32 = 200;
+    const WIDTH: u32 = 640 + LEGEND_WIDTH + 40;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
+        drawn(root.fill(&WHITE))?;
+        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
+        let (plots, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH - 40);
+        draw(&plots.split_evenly((panels as usize, 1)), &legend.margin(40, 0, 6, 6))?;
+        drawn(root.present())?;
+    }
+    Ok(xml_safe(svg))
+}
+
 /// Several training runs overlaid, one colour each, in panels sharing the episode axis: the
 /// return and the captured share (moving averages over [`CURVE_WINDOW`] episodes), |delta w|
 /// (decades), and the loss where some run logs one. The legend names the runs.
@@ -338,20 +360,12 @@ pub fn training_comparison_svg(
     title: &str,
     runs: &[(String, Vec<crate::engine::training::EpisodeLog>)],
 ) -> Result<String, ChartError> {
-    const PANEL_HEIGHT: u32 = 200;
-    const WIDTH: u32 = 640 + LEGEND_WIDTH + 40;
     let with_loss = runs.iter().any(|(_, log)| log.iter().any(|e| e.loss.is_some()));
     let panels = 3 + u32::from(with_loss);
     let episodes =
         runs.iter().filter_map(|(_, log)| log.last()).map(|e| e.episode + 1).max().unwrap_or(2).max(2) as f64;
     let colour = |k: usize| RUN_COLOURS[k % RUN_COLOURS.len()];
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, 40 + PANEL_HEIGHT * panels)).into_drawing_area();
-        drawn(root.fill(&WHITE))?;
-        let root = drawn(root.titled(title, ("sans-serif", TITLE_FONT)))?;
-        let (plots, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH - 40);
-        let areas = plots.split_evenly((panels as usize, 1));
+    overlay_stack(title, panels, |areas, legend| {
         let x_axis = 0.0..episodes;
 
         let returns: Vec<Vec<(f64, f64)>> =
@@ -389,10 +403,8 @@ pub fn training_comparison_svg(
         }
         let entries: Vec<LegendEntry> =
             runs.iter().enumerate().map(|(k, (label, _))| LegendEntry::line(label.clone(), colour(k))).collect();
-        draw_legend(&legend.margin(40, 0, 6, 6), &entries)?;
-        drawn(root.present())?;
-    }
-    Ok(xml_safe(svg))
+        draw_legend(legend, &entries)
+    })
 }
 
 /// The moving average of `value` over the episodes that have one, at their episode numbers.
