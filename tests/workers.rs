@@ -11,7 +11,7 @@ mod common;
 
 use common::*;
 use pegq::domain::params::EvaluateInput;
-use pegq::domain::JobSpec;
+use pegq::domain::{JobSpec, WorkerId};
 use pegq::engine::dynamics::Outcome;
 use pegq::engine::evaluation::EpisodeRecord;
 use pegq::engine::policy::Method;
@@ -323,14 +323,20 @@ async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
     assert!(second.terminate().success());
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_write_under_an_expired_lease_changes_nothing() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
+/// The store of `pg` with an M-2 evaluation of `episodes` queued, and two workers, a and b.
+async fn a_queued_evaluation_and_two_workers(pg: &PgTestDb, episodes: u64) -> (Store, WorkerId, WorkerId) {
     let store = Store::open(&pg.url, None).await.unwrap();
-    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(10), ..Default::default() };
+    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(episodes), ..Default::default() };
     store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
     let info = |name: &str| WorkerInfo { name: name.into(), host: "test".into(), pid: 1, threads: 1 };
     let (a, b) = (store.register_worker(&info("a")).await.unwrap(), store.register_worker(&info("b")).await.unwrap());
+    (store, a, b)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_write_under_an_expired_lease_changes_nothing() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let (store, a, b) = a_queued_evaluation_and_two_workers(&pg, 10).await;
 
     let (job, stale) = store.claim_job(a, 0.2).await.unwrap().expect("a queued job");
     assert!(store.claim_job(b, 0.2).await.unwrap().is_none(), "a live lease is never taken");
@@ -377,11 +383,7 @@ async fn a_write_under_an_expired_lease_changes_nothing() {
 async fn a_free_unit_is_claimed_while_its_jobs_row_is_held() {
     use sqlx::Connection;
     let Some(pg) = PgTestDb::fresh().await else { return };
-    let store = Store::open(&pg.url, None).await.unwrap();
-    let input = EvaluateInput { methods: Some(vec![Method::M2]), episodes: Some(20_000), ..Default::default() };
-    store.insert_job(&JobSpec::Evaluate(input.resolve(None, u64::MAX).unwrap())).await.unwrap();
-    let info = |name: &str| WorkerInfo { name: name.into(), host: "test".into(), pid: 1, threads: 1 };
-    let (a, b) = (store.register_worker(&info("a")).await.unwrap(), store.register_worker(&info("b")).await.unwrap());
+    let (store, a, b) = a_queued_evaluation_and_two_workers(&pg, 20_000).await;
     let (job, _) = store.claim_job(a, 30.0).await.unwrap().expect("a queued job");
     let mut holder = sqlx::PgConnection::connect(&pg.url).await.unwrap();
     let mut storing = holder.begin().await.unwrap();
