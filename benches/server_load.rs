@@ -282,13 +282,7 @@ fn main() {
         }
         let streams = 2000;
         let latencies = healthz_with_open_streams(dir.path(), streams).await;
-        println!(
-            "GET /healthz with {streams} /v1/events streams open and a job running ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-            latencies.len(),
-            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
-            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
-            latencies.last().unwrap().as_secs_f64() * 1e3,
-        );
+        print_latencies(&format!("GET /healthz with {streams} /v1/events streams open and a job running"), &latencies);
     });
 }
 
@@ -310,12 +304,7 @@ async fn rows_and_requests(dir: &std::path::Path) {
             return;
         }
         let latencies = latency_under_load(dir).await;
-        println!(
-            "GET /v1/jobs/{{id}} under load ({REQUESTS} requests, 2 evaluation jobs on 2 workers): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
-            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
-            latencies.last().unwrap().as_secs_f64() * 1e3,
-        );
+        print_latencies("GET /v1/jobs/{id} under load, 2 evaluation jobs on 2 workers", &latencies);
         for nice in [0, 10] {
             print_64_connections(dir, nice).await;
         }
@@ -327,12 +316,17 @@ async fn print_64_connections(dir: &std::path::Path, nice: u32) {
     for (latencies, what) in
         [(busy, format!("`pegq serve --worker-nice {nice}` busy with 2 jobs")), (idle, "the same server idle".into())]
     {
-        println!(
-            "GET /v1/jobs/{{id}}, 64 connections, {what} ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-            latencies.len(),
-            percentile(&latencies, 0.50).as_secs_f64() * 1e3,
-            percentile(&latencies, 0.99).as_secs_f64() * 1e3,
-            latencies.last().unwrap().as_secs_f64() * 1e3,
-        );
+        print_latencies(&format!("GET /v1/jobs/{{id}}, 64 connections, {what}"), &latencies);
     }
+}
+
+/// One line of `latencies` (sorted): how many, their median, 99th percentile and largest.
+fn print_latencies(what: &str, latencies: &[Duration]) {
+    println!(
+        "{what} ({} requests): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        latencies.len(),
+        percentile(latencies, 0.50).as_secs_f64() * 1e3,
+        percentile(latencies, 0.99).as_secs_f64() * 1e3,
+        latencies.last().map_or(0.0, |l| l.as_secs_f64() * 1e3),
+    );
 }

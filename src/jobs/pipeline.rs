@@ -131,14 +131,34 @@ pub(super) async fn run_cell(
     progress_base: u64,
     units: Option<UnitPart>,
 ) -> Result<(CellRunner, bool), JobError> {
-    let mut start = resume(ctx, &mut cell, &ids, 0).await?;
-    let total = cell.episodes();
-    let per_episode = ids.len() as u64;
+    let start = resume(ctx, &mut cell, &ids, 0).await?;
     let Some(part) = units else {
+        let total = cell.episodes();
         return run_range(ctx, cell, ids, progress_base, start, total, None).await;
     };
     // Shards computed ahead, being stored, folded from memory when the run gets there.
     let mut ahead = AheadShards::default();
+    let ran = run_units(ctx, cell, &ids, progress_base, start, part, &mut ahead).await;
+    // Whatever is still being stored is kept before the run ends, however it ends.
+    let settled = ahead.settle().await;
+    let ran = ran?;
+    settled?;
+    Ok(ran)
+}
+
+/// [`run_cell`]'s run of a cell split into units of `part`, from `start` (everything before
+/// is folded), keeping in `ahead` the shards it computes ahead.
+async fn run_units(
+    ctx: &JobContext,
+    mut cell: CellRunner,
+    ids: &[EvaluationId],
+    progress_base: u64,
+    mut start: u64,
+    part: UnitPart,
+    ahead: &mut AheadShards,
+) -> Result<(CellRunner, bool), JobError> {
+    let total = cell.episodes();
+    let per_episode = ids.len() as u64;
     loop {
         if let Some(stop) = ahead.fold_at(&mut cell, start).await? {
             start = stop;
@@ -147,27 +167,24 @@ pub(super) async fn run_cell(
         }
         let stopped = ctx.handles.stop.load(Ordering::SeqCst);
         if start >= total || stopped {
-            // Whatever is still being stored is kept before the run ends.
-            ahead.settle().await?;
             return Ok((cell, !stopped || start >= total));
         }
         match ctx.store().holder_unit(&ctx.lease, part, start).await? {
-            UnitState::None => return run_range(ctx, cell, ids, progress_base, start, total, None).await,
+            UnitState::None => return run_range(ctx, cell, ids.to_vec(), progress_base, start, total, None).await,
             UnitState::Mine(unit) => {
                 // A stopped run may have stored a prefix of it: continue from there.
-                start = resume(ctx, &mut cell, &ids, start).await?;
+                start = resume(ctx, &mut cell, ids, start).await?;
                 let (ran, whole) =
-                    run_range(ctx, cell, ids.clone(), progress_base, start, unit.stop, Some(unit)).await?;
+                    run_range(ctx, cell, ids.to_vec(), progress_base, start, unit.stop, Some(unit)).await?;
                 cell = ran;
                 if !whole {
-                    ahead.settle().await?;
                     return Ok((cell, false));
                 }
                 ctx.store().finish_holder_unit(&ctx.lease, &unit, per_episode).await?;
                 start = unit.stop;
             }
             UnitState::Done(unit) => {
-                start = resume(ctx, &mut cell, &ids, start).await?;
+                start = resume(ctx, &mut cell, ids, start).await?;
                 if start < unit.stop {
                     return Err(JobError::Params(format!(
                         "unit {} of episodes {}..{} is marked done but stores only up to {start}",
@@ -178,10 +195,7 @@ pub(super) async fn run_cell(
             }
             UnitState::Busy(busy) => match compute_ahead(ctx, &busy, Some(part)).await? {
                 Ahead::Went => {}
-                Ahead::Stopped => {
-                    ahead.settle().await?;
-                    return Ok((cell, false));
-                }
+                Ahead::Stopped => return Ok((cell, false)),
                 Ahead::Storing(unit) => ahead.push(unit).await?,
             },
         }
