@@ -21,7 +21,7 @@ pub mod q;
 #[cfg(test)]
 pub(crate) mod reference;
 pub mod rng;
-pub mod seed_tests;
+pub mod seed_comparison;
 pub mod solver;
 pub mod stats;
 pub mod study;

@@ -3,6 +3,13 @@
 
 #![allow(dead_code)]
 
+pub mod contract;
+mod databases;
+
+// Each test crate uses some of the harness, none all of it.
+#[allow(unused_imports)]
+pub use databases::{PgTestDb, TestDb};
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -197,129 +204,6 @@ impl Drop for ServerProcess {
     }
 }
 
-/// The database a test's servers share: a SQLite file or a fresh PostgreSQL database.
-pub enum TestDb {
-    Sqlite(tempfile::TempDir),
-    Postgres(PgTestDb, tempfile::TempDir),
-}
-
-impl TestDb {
-    pub fn sqlite() -> TestDb {
-        TestDb::Sqlite(tempfile::tempdir().unwrap())
-    }
-
-    /// None where PostgreSQL is not there and not required (see [`PgTestDb::fresh`]).
-    pub async fn postgres() -> Option<TestDb> {
-        Some(TestDb::Postgres(PgTestDb::fresh().await?, tempfile::tempdir().unwrap()))
-    }
-
-    /// A query's one integer, on either backend.
-    #[allow(dead_code)]
-    pub async fn scalar(&self, sql: &str) -> i64 {
-        use sqlx::Connection;
-        match self {
-            TestDb::Sqlite(dir) => {
-                let url = format!("sqlite://{}", dir.path().join("pegq.db").display());
-                let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
-                sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
-            }
-            TestDb::Postgres(pg, _) => pg.scalar(sql).await,
-        }
-    }
-
-    /// Run a statement directly on the database (to plant what an older version stored).
-    #[allow(dead_code)]
-    pub async fn execute(&self, sql: &str) {
-        use sqlx::Connection;
-        match self {
-            TestDb::Sqlite(dir) => {
-                let url = format!("sqlite://{}", dir.path().join("pegq.db").display());
-                let mut conn = sqlx::SqliteConnection::connect(&url).await.unwrap();
-                sqlx::query(sql).execute(&mut conn).await.unwrap();
-            }
-            TestDb::Postgres(pg, _) => {
-                let mut conn = sqlx::PgConnection::connect(&pg.url).await.unwrap();
-                sqlx::query(sql).execute(&mut conn).await.unwrap();
-            }
-        }
-    }
-
-    /// Start a server on this database.
-    pub fn start(&self, args: &[&str], env: &[(&str, &str)]) -> ServerProcess {
-        match self {
-            TestDb::Sqlite(dir) => ServerProcess::start(&dir.path().join("pegq.db"), args, env),
-            TestDb::Postgres(pg, dir) => ServerProcess::start_postgres(pg, &dir.path().join("server.log"), args, env),
-        }
-    }
-}
-
-/// A fresh PostgreSQL database on the server of `PEGQ_TEST_POSTGRES` (default: the local one),
-/// dropped when the test ends.
-pub struct PgTestDb {
-    pub url: String,
-    admin: String,
-    name: String,
-}
-
-const DEFAULT_TEST_POSTGRES: &str = "postgres://postgres@127.0.0.1:5432/postgres";
-
-impl PgTestDb {
-    /// A new database, or None (with a notice) where no PostgreSQL server answers and
-    /// `PEGQ_REQUIRE_POSTGRES=1` (set by `.ci/run`) does not demand one.
-    pub async fn fresh() -> Option<PgTestDb> {
-        use sqlx::Connection;
-        static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-        let admin = std::env::var("PEGQ_TEST_POSTGRES").unwrap_or_else(|_| DEFAULT_TEST_POSTGRES.into());
-        let mut conn = match sqlx::PgConnection::connect(&admin).await {
-            Ok(conn) => conn,
-            Err(e) => {
-                assert!(
-                    std::env::var("PEGQ_REQUIRE_POSTGRES").as_deref() != Ok("1"),
-                    "PEGQ_REQUIRE_POSTGRES=1 but PostgreSQL at {admin} does not answer: {e}"
-                );
-                eprintln!("SKIPPED: no PostgreSQL at {admin} ({e}); set PEGQ_TEST_POSTGRES to test against one");
-                return None;
-            }
-        };
-        let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let name = format!("pegq_test_{}_{n}", std::process::id());
-        sqlx::query(&format!("DROP DATABASE IF EXISTS {name}")).execute(&mut conn).await.unwrap();
-        sqlx::query(&format!("CREATE DATABASE {name}")).execute(&mut conn).await.unwrap();
-        conn.close().await.unwrap();
-        let (base, _) = admin.rsplit_once('/').expect("a database URL ends in /DB");
-        Some(PgTestDb { url: format!("{base}/{name}"), admin, name })
-    }
-
-    /// Rows of a table (to check that nothing was lost or stored twice).
-    pub async fn count(&self, table: &str) -> i64 {
-        self.scalar(&format!("SELECT COUNT(*) FROM {table}")).await
-    }
-
-    /// A query's one bigint.
-    pub async fn scalar(&self, sql: &str) -> i64 {
-        use sqlx::Connection;
-        let mut conn = sqlx::PgConnection::connect(&self.url).await.unwrap();
-        sqlx::query_scalar(sql).fetch_one(&mut conn).await.unwrap()
-    }
-}
-
-impl Drop for PgTestDb {
-    fn drop(&mut self) {
-        let (admin, name) = (self.admin.clone(), self.name.clone());
-        // Drop runs outside any runtime the test may still be in: a thread with its own.
-        let _ = std::thread::spawn(move || {
-            tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
-                use sqlx::Connection;
-                if let Ok(mut conn) = sqlx::PgConnection::connect(&admin).await {
-                    let _ =
-                        sqlx::query(&format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)")).execute(&mut conn).await;
-                }
-            })
-        })
-        .join();
-    }
-}
-
 /// A `pegq worker` process on a database.
 pub struct WorkerProcess {
     child: Option<Child>,
@@ -403,111 +287,6 @@ pub async fn checked(method: &str, url: &str, r: reqwest::Response) -> (u16, Val
     let body = if json { serde_json::from_str(&text).expect("a JSON body") } else { Value::Null };
     contract::check(method, url, status, json.then_some(&body));
     (status, body)
-}
-
-/// The OpenAPI document as the tests read it.
-pub mod contract {
-    use std::sync::OnceLock;
-
-    use serde_json::Value;
-
-    pub fn spec() -> &'static Value {
-        static SPEC: OnceLock<Value> = OnceLock::new();
-        SPEC.get_or_init(|| {
-            let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml")).unwrap();
-            serde_yaml::from_str(&text).expect("api/openapi.yaml is YAML")
-        })
-    }
-
-    /// Replace every local `$ref` by what it points to (the spec's schemas are not recursive).
-    pub fn inline(value: &Value) -> Value {
-        match value {
-            Value::Object(map) => {
-                if let Some(Value::String(target)) = map.get("$ref") {
-                    let pointer = target.strip_prefix('#').expect("local references only");
-                    return inline(spec().pointer(pointer).unwrap_or_else(|| panic!("dangling $ref {target}")));
-                }
-                Value::Object(map.iter().map(|(k, v)| (k.clone(), inline(v))).collect())
-            }
-            Value::Array(items) => Value::Array(items.iter().map(inline).collect()),
-            other => other.clone(),
-        }
-    }
-
-    /// The documented path template matching `path` (`/v1/jobs/7` -> `/v1/jobs/{id}`).
-    pub fn template(path: &str) -> Option<String> {
-        let segments: Vec<&str> = path.split('/').collect();
-        spec()["paths"]
-            .as_object()?
-            .keys()
-            .find(|t| {
-                let parts: Vec<&str> = t.split('/').collect();
-                parts.len() == segments.len()
-                    && parts.iter().zip(&segments).all(|(p, s)| p == s || (p.starts_with('{') && p.ends_with('}')))
-            })
-            .cloned()
-    }
-
-    /// Check one server-sent event of the stream at `url` against the event schema its route
-    /// documents (the `schema` of its text/event-stream, standing for 3.2's `itemSchema`): its name is one the schema lists, and its data matches the
-    /// `contentSchema` for that name.
-    pub fn check_event(url: &str, name: &str, data: &Value) {
-        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
-        let path = &path[path.find('/').unwrap_or(path.len())..];
-        let path = path.split('?').next().unwrap_or(path);
-        let template = template(path).unwrap_or_else(|| panic!("{path} is not in the spec"));
-        let item =
-            inline(&spec()["paths"][&template]["get"]["responses"]["200"]["content"]["text/event-stream"]["schema"]);
-        let variants = item["oneOf"].as_array().unwrap_or_else(|| panic!("{template}: no schema of events"));
-        let variant = variants
-            .iter()
-            .find(|v| v["properties"]["event"]["const"] == name)
-            .unwrap_or_else(|| panic!("{template}: event '{name}' is not in the spec"));
-        let schema = &variant["properties"]["data"]["contentSchema"];
-        let validator = jsonschema::validator_for(schema).expect("the spec's schema compiles");
-        let errors: Vec<String> =
-            validator.iter_errors(data).map(|e| format!("{} at {}", e, e.instance_path)).collect();
-        assert!(errors.is_empty(), "{template} event '{name}' breaks the spec: {errors:#?}\n{data}");
-    }
-
-    /// The response's media type (without parameters such as `charset`) is one its status
-    /// documents, where the spec gives it content.
-    pub fn check_media(method: &str, url: &str, status: u16, content_type: &str) {
-        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
-        let path = &path[path.find('/').unwrap_or(path.len())..];
-        let Some(template) = template(path.split('?').next().unwrap_or(path)) else { return };
-        let response = inline(&spec()["paths"][&template][method]["responses"][status.to_string()]);
-        let Some(documented) = response["content"].as_object() else { return };
-        let media = content_type.split(';').next().unwrap_or("").trim();
-        assert!(
-            documented.contains_key(media),
-            "{method} {template} {status} answered '{content_type}'; the spec documents {:?}",
-            documented.keys().collect::<Vec<_>>()
-        );
-    }
-
-    pub fn check(method: &str, url: &str, status: u16, body: Option<&Value>) {
-        let path = url.split_once("://").map_or(url, |(_, rest)| rest);
-        let path = &path[path.find('/').unwrap_or(path.len())..];
-        let path = path.split('?').next().unwrap_or(path);
-        let Some(template) = template(path) else {
-            // Unknown routes answer the documented error shape.
-            assert_eq!(status, 404, "{method} {path} is not in the spec");
-            return;
-        };
-        let operation = &spec()["paths"][&template][method];
-        if operation.is_null() {
-            assert_eq!(status, 405, "{method} {template} is not in the spec");
-            return;
-        }
-        let response = inline(&operation["responses"][status.to_string()]);
-        assert!(!response.is_null(), "{method} {template} answered {status}, which the spec does not list");
-        let (Some(body), Some(schema)) = (body, response.pointer("/content/application~1json/schema")) else { return };
-        let validator = jsonschema::validator_for(schema).expect("the spec's schema compiles");
-        let errors: Vec<String> =
-            validator.iter_errors(body).map(|e| format!("{} at {}", e, e.instance_path)).collect();
-        assert!(errors.is_empty(), "{method} {template} {status}: the body breaks the spec: {errors:#?}\n{body}");
-    }
 }
 
 /// Poll a job until `done(job)` holds.

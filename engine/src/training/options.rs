@@ -84,13 +84,6 @@ pub struct Replay {
     pub batch: usize,
 }
 
-impl Replay {
-    /// The memory its full buffer takes.
-    pub fn bytes(&self) -> u64 {
-        (self.capacity as u64).saturating_mul(super::TRANSITION_BYTES as u64)
-    }
-}
-
 /// Most transitions a replay buffer may hold.
 pub const MAX_REPLAY_CAPACITY: usize = 1_000_000;
 /// Most transitions one update may learn from.

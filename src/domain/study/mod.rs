@@ -5,6 +5,7 @@
 //! study; `plan` cuts it into cells and their evaluations, and `results` assembles what they
 //! found (cell statistics, paired tests, CSV). The job runner and the command line run it.
 
+mod cell_evaluation;
 mod input;
 mod latex;
 mod plan;
@@ -19,13 +20,11 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
+pub use cell_evaluation::{display_label, method_label, CellEvaluation};
 pub use input::{SeedsInput, StudyInput};
 pub use latex::{study_table_tex, LATEX_PACKAGES};
 pub use plan::CellPlan;
-pub use results::{
-    adjust_holm, display_label, evaluation_paired_tests, method_label, CellEvaluation, CellResult, FinishedCell,
-    PairedTest, RunCost, TrainingCost,
-};
+pub use results::{adjust_holm, evaluation_paired_tests, CellResult, FinishedCell, PairedTest, RunCost, TrainingCost};
 pub use seeds::SeedTest;
 pub use tables::{cells_csv, csv_value, paired_csv};
 

@@ -6,27 +6,17 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 
+use super::cell_evaluation::CellEvaluation;
 use super::seeds::SeedTest;
 use super::{PolicyModels, RunModel, StudyParams};
 use crate::domain::params::EvaluateParams;
-use crate::domain::{EvaluationId, PolicyId, WeightsId};
+use crate::domain::{EvaluationId, WeightsId};
 use crate::engine::dynamics::Outcome;
 use crate::engine::evaluation::{EvaluationReport, Evaluator};
 use crate::engine::params::ParamError;
-use crate::engine::policy::{Method, MethodLabel};
+use crate::engine::policy::Method;
 use crate::engine::stats::{MethodStats, Rate, Spread};
 use crate::engine::study::{CellRunner, PairedCount, Variant};
-
-/// How a method is named in a study's results: `m1:NAME` for the M-1 of learner NAME, else
-/// the method's name.
-pub fn method_label(method: Method, learner: Option<&str>) -> String {
-    MethodLabel::of(method, learner).to_string()
-}
-
-/// A method label as people read it: `M-1`, `M-1:NAME`, `M-2`, ...
-pub fn display_label(label: &str) -> String {
-    MethodLabel::parse(label).map_or_else(|| label.to_string(), |l| l.display())
-}
 
 impl StudyParams {
     /// The pairs of a cell's planned evaluations whose M-1s are compared with each other: two
@@ -139,45 +129,7 @@ pub struct FinishedCell {
     pub paired: Vec<PairedTest>,
 }
 
-/// An evaluation of a finished or running cell, as the results show it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CellEvaluation {
-    pub evaluation_id: Option<EvaluationId>,
-    pub methods: Vec<Method>,
-    /// For M-1: its weights.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub weights_id: Option<WeightsId>,
-    /// For M-1 of a named learner: its name.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub learner: Option<String>,
-    /// For a policy's evaluation: the policy (it plays as `policy:NAME`).
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub policy_id: Option<PolicyId>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub policy: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub train_seed: Option<u64>,
-    /// For stored M-1 weights trained for another evader speed than the cell's: that speed.
-    #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub trained_evader_speed: Option<f64>,
-    /// Index into the study's M-1 runs (None for the base evaluation).
-    #[serde(skip)]
-    pub m1_run: Option<usize>,
-    #[serde(skip)]
-    pub stats: BTreeMap<Method, MethodStats>,
-}
-
-impl CellEvaluation {
-    /// How `method` of this evaluation is named in the results.
-    pub fn label(&self, method: Method) -> String {
-        match (method, &self.policy) {
-            (Method::Policy, Some(name)) => MethodLabel::Policy(name.clone()).to_string(),
-            _ => method_label(method, self.learner.as_deref()),
-        }
-    }
-}
-
-/// One paired test of a cell; `a` and `b` are method labels ([`method_label`]).
+/// One paired test of a cell; `a` and `b` are method labels ([`method_label`](super::method_label)).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairedTest {
     pub a: String,

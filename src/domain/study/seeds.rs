@@ -7,10 +7,10 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::CellEvaluation;
+use super::cell_evaluation::CellEvaluation;
 use crate::engine::dynamics::Outcome;
 use crate::engine::policy::Method;
-use crate::engine::seed_tests::SeedComparison;
+use crate::engine::seed_comparison::SeedComparison;
 use crate::engine::stats::MethodStats;
 use crate::engine::study::PAIRED_OUTCOMES;
 

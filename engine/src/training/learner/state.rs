@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::params::WEIGHT_LIMIT;
 use crate::q::Scaler;
+use crate::training::options::Replay;
 
 /// What a learner other than the paper's carries from episode to episode, so that a run
 /// resumed at an episode boundary continues bit-identically.
@@ -96,6 +97,14 @@ pub struct ReplayBuffer {
 
 /// Bytes one transition takes in a replay buffer: a buffer of capacity c holds c of them.
 pub const TRANSITION_BYTES: usize = std::mem::size_of::<Transition>();
+
+// Here, beside the transition it counts, so that the options need not name the learner.
+impl Replay {
+    /// The memory its full buffer takes.
+    pub fn bytes(&self) -> u64 {
+        (self.capacity as u64).saturating_mul(TRANSITION_BYTES as u64)
+    }
+}
 
 /// One stage as replayed: the features of the pair played, the reward, and the next stage's
 /// features of every pair (None when the stage was absorbing: capture or arrival).
