@@ -72,6 +72,44 @@ fn game() -> impl Strategy<Value = GameSpec> {
         )
 }
 
+/// The field a refusal of `spec` must name, worked out from the documented bounds (README,
+/// `engine::params`): each field in its own range, then `dt` within `max_time`, then the stage
+/// cap on `max_time / dt`. None for a spec that builds.
+fn field_at_fault(spec: &GameSpec) -> Option<&'static str> {
+    use pegq::engine::params::{
+        default_max_time, Bounds, LENGTH_BOUNDS, MAX_PURSUERS, MAX_STAGES, SPEED_BOUNDS, TIME_BOUNDS,
+    };
+    let out = |v: f64, b: Bounds| !(b.min..=b.max).contains(&v);
+    if spec.pursuers == 0 || spec.pursuers > MAX_PURSUERS {
+        return Some("pursuers");
+    }
+    match &spec.pursuer_speeds {
+        Some(s) if s.len() != spec.pursuers || s.iter().any(|&v| out(v, SPEED_BOUNDS)) => {
+            return Some("pursuer_speeds")
+        }
+        None if out(spec.pursuer_speed, SPEED_BOUNDS) => return Some("pursuer_speed"),
+        _ => {}
+    }
+    let each = [
+        ("evader_speed", spec.evader_speed, SPEED_BOUNDS),
+        ("grid", spec.grid, LENGTH_BOUNDS),
+        ("dt", spec.dt, TIME_BOUNDS),
+        ("capture_radius", spec.capture_radius, LENGTH_BOUNDS),
+        ("target_radius", spec.target_radius, LENGTH_BOUNDS),
+    ];
+    if let Some((field, _, _)) = each.iter().find(|(_, v, b)| out(*v, *b)) {
+        return Some(field);
+    }
+    let max_time = spec.max_time.unwrap_or_else(|| default_max_time(spec.grid, spec.evader_speed));
+    if out(max_time, TIME_BOUNDS) {
+        return Some("max_time");
+    }
+    if spec.dt > max_time {
+        return Some("dt");
+    }
+    ((max_time / spec.dt).ceil() > MAX_STAGES as f64).then_some("max_time")
+}
+
 fn assert_finite(json: &serde_json::Value, what: &str) {
     match json {
         serde_json::Value::Number(n) => assert!(n.as_f64().is_some_and(f64::is_finite), "{what}: {json}"),
@@ -93,12 +131,14 @@ proptest! {
         let built = match spec.build() {
             Ok(built) => built,
             Err(e) => {
-                // Refused, naming the field at fault.
-                prop_assert!(pegq::domain::game::GAME_FIELDS.contains(&e.field.as_ref()), "{spec:?}: {e}");
+                // Refused, naming the field at fault: the first one the documented bounds and
+                // relations find wrong, in the order the fields are listed.
+                prop_assert_eq!(Some(e.field.as_ref()), field_at_fault(&spec), "{:?}: {}", spec, e);
                 prop_assert!(!e.message.is_empty());
                 return Ok(());
             }
         };
+        prop_assert_eq!(field_at_fault(&spec), None, "{:?} builds", spec);
         prop_assume!(built.max_stages() <= 20_000);
         let evaluation = EvaluationSpec {
             game: spec.clone(),

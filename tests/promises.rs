@@ -75,8 +75,8 @@ async fn the_database_size_cap_is_refused_on_postgres() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "{stderr}");
-    assert!(stderr.contains("--max-database-mib") || stderr.contains("max_database"), "{stderr}");
+    assert_eq!(out.status.code(), Some(2), "a flag that cannot go with the database is bad input: {stderr}");
+    assert!(stderr.contains("--max-database-mib"), "{stderr}");
 }
 
 #[tokio::test(flavor = "multi_thread")]

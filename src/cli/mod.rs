@@ -60,6 +60,25 @@ impl Failure {
     pub fn runtime(e: impl std::fmt::Display) -> Self {
         Failure::Runtime(e.to_string())
     }
+
+    /// A database that cannot be opened: bad input (exit 2) when the URL or a flag cannot go
+    /// with it (a scheme that is neither backend's, a size cap on PostgreSQL), else a failure.
+    pub fn opening(url: &str, e: pegq::store::StoreError) -> Self {
+        let message = format!("cannot open the database {}: {e}", pegq::store::redacted(url));
+        match e {
+            pegq::store::StoreError::Unsupported(_) => Failure::Usage(message),
+            _ => Failure::Runtime(message),
+        }
+    }
+}
+
+impl From<pegq::server::ServerError> for Failure {
+    fn from(e: pegq::server::ServerError) -> Self {
+        match e {
+            pegq::server::ServerError::Store { url, source } => Failure::opening(&url, source),
+            other => Failure::runtime(other),
+        }
+    }
 }
 
 /// Logs on stderr (info unless RUST_LOG says otherwise), coloured only on a terminal.

@@ -125,7 +125,7 @@ pub fn run(args: ServeArgs) -> Result<(), Failure> {
             max_policy_bytes: args.max_policy_bytes,
             ..ServerConfig::new(addr, database_url)
         };
-        let server = Server::start(&config).await.map_err(Failure::runtime)?;
+        let server = Server::start(&config).await?;
         println!("pegq listening on http://{}", server.addr);
         let _ = std::io::stdout().flush();
         server.run(pegq::server::shutdown_signal()).await.map_err(Failure::runtime)

@@ -28,9 +28,8 @@ pub fn run(args: WorkerArgs) -> Result<(), Failure> {
     // Submissions go through the API, which checks them; a worker only runs jobs.
     let config = args.runner.config(true, args.threads, args.max_concurrent_jobs, SubmissionLimits::NONE);
     super::async_runtime()?.block_on(async {
-        let store = pegq::store::Store::open(&database_url, None).await.map_err(|e| {
-            Failure::Runtime(format!("cannot open the database {}: {e}", pegq::store::redacted(&database_url)))
-        })?;
+        let store =
+            pegq::store::Store::open(&database_url, None).await.map_err(|e| Failure::opening(&database_url, e))?;
         pegq::jobs::run_worker(store, config, pegq::server::shutdown_signal()).await.map_err(Failure::runtime)
     })
 }

@@ -42,7 +42,7 @@ fn solve_game_rejects_bad_matrices() {
         ("[[1e999]]", "--matrix"),
     ] {
         let out = pegq(&["solve-game", "--matrix", matrix]);
-        assert!(!out.status.success(), "{matrix} should fail");
+        assert_eq!(out.status.code(), Some(2), "{matrix} should fail");
         assert!(stderr(&out).contains(needle), "{matrix}: {}", stderr(&out));
     }
 }
@@ -155,7 +155,7 @@ fn eval_rejects_bad_values_naming_the_flag() {
         (vec!["--pursuers", "2", "--pursuer-speeds", "1,1,1"], "--pursuer-speeds"),
     ] {
         let out = pegq(&[&["eval", "--episodes", "1"][..], &args].concat());
-        assert!(!out.status.success(), "{args:?} should fail");
+        assert_eq!(out.status.code(), Some(2), "{args:?} should fail");
         assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
     }
 }

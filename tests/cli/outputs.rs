@@ -98,7 +98,7 @@ fn bench_times_an_onnx_policy_beside_m2_and_refuses_bad_models() {
 
     let refused = |args: &[&str], wanted: &[&str]| {
         let out = pegq(&[&["bench"][..], args, &quick].concat());
-        assert!(!out.status.success(), "{args:?} succeeded");
+        assert_eq!(out.status.code(), Some(2), "{args:?} succeeded");
         let message = stderr(&out);
         assert!(wanted.iter().all(|w| message.contains(w)), "{args:?}: {message}");
     };
@@ -152,10 +152,10 @@ fn eval_plays_an_onnx_policy_beside_the_methods() {
     assert_eq!(text.lines().filter(|l| l.contains(",invalid,")).count(), 50, "{text}");
 
     let refused = pegq(&["eval", "--methods", "policy", "--episodes", "5"]);
-    assert!(!refused.status.success());
+    assert_eq!(refused.status.code(), Some(2), "bad input exits 2");
     assert!(stderr(&refused).contains("--policy"), "{}", stderr(&refused));
     let wrong_n = pegq(&["eval", "--policy", path, "--pursuers", "3", "--policy-pursuers", "4", "--episodes", "5"]);
-    assert!(!wrong_n.status.success());
+    assert_eq!(wrong_n.status.code(), Some(2), "bad input exits 2");
     // The network's first layer takes 17 numbers, 3 pursuers' observation, not 4's 20.
     let message = stderr(&wrong_n);
     assert!(message.contains("on 20 inputs (N = 4)") && message.contains("17"), "{message}");

@@ -107,14 +107,14 @@ fn train_then_evaluate_m1_from_the_weights_file() {
 #[test]
 fn m1_without_weights_and_bad_training_values_are_errors() {
     let out = pegq(&["eval", "--methods", "m1", "--episodes", "1"]);
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2), "bad input exits 2");
     assert!(stderr(&out).contains("--weights"), "{}", stderr(&out));
     let out = pegq(&["eval", "--methods", "m1", "--weights", "/nonexistent/w.json"]);
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2), "bad input exits 2");
     assert!(stderr(&out).contains("/nonexistent/w.json"), "{}", stderr(&out));
     for (flag, value) in [("--gamma", "1.5"), ("--alpha", "-0.1"), ("--beta-final", "0.95"), ("--episodes", "0")] {
         let out = pegq(&["train", flag, value]);
-        assert!(!out.status.success(), "{flag} {value}");
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
         assert!(stderr(&out).contains(flag), "{flag}: {}", stderr(&out));
     }
 }
@@ -144,7 +144,7 @@ fn fig3_scenario_writes_trajectories() {
     }
     // A scenario fixes the number of pursuers.
     let out = pegq(&["eval", "--scenario", "fig3", "--pursuers", "3"]);
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2), "bad input exits 2");
     assert!(stderr(&out).contains("--pursuers"), "{}", stderr(&out));
     // Initial conditions from a file.
     let ic = dir.join("ic.json");
@@ -241,7 +241,7 @@ fn a_network_trains_reproducibly_and_m1_plays_it_from_the_file() {
         [("--hidden", "0"), ("--replay", "10,20"), ("--reward-clip", "-1"), ("--activation", "sigmoid")]
     {
         let out = pegq(&["train", "--q", "mlp", flag, value]);
-        assert!(!out.status.success(), "{flag} {value}");
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
         assert!(stderr(&out).contains(flag), "{flag}: {}", stderr(&out));
     }
     let _ = std::fs::remove_dir_all(dir);
