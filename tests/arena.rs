@@ -87,7 +87,7 @@ async fn walls_hold_on_every_path_and_open_games_are_unchanged() {
     let (_, st) = get(&c, s.url(&format!("/v1/studies/{id}"))).await;
     let settings: Vec<&Value> = st["cells"].as_array().unwrap().iter().map(|c| &c["setting"]["arena"]).collect();
     assert_eq!(settings, [&json!("open"), &json!("walled")]);
-    let csv = c.get(s.url(&format!("/v1/studies/{id}/episodes.csv"))).send().await.unwrap().text().await.unwrap();
+    let csv = exchange(c.get(s.url(&format!("/v1/studies/{id}/episodes.csv")))).await.text();
     assert!(csv.starts_with("cell,arena,index,"), "{}", &csv[..80]);
     assert_eq!(csv.lines().filter(|l| l.starts_with("1,walled,")).count(), 100);
 

@@ -141,72 +141,115 @@ async fn a_large_job_has_few_units_that_cover_it_once() {
     assert_eq!(pg.scalar(gaps).await, 0);
 }
 
-/// A TCP relay to the local PostgreSQL, which the test can cut to make the database vanish.
+/// A TCP relay to the local PostgreSQL, which the test can cut (every connection closed, new
+/// ones refused) or freeze (every connection held open and silent, new ones accepted and never
+/// answered: a database that hangs).
 struct Relay {
     port: u16,
-    stop: tokio::sync::watch::Sender<bool>,
+    state: tokio::sync::watch::Sender<RelayState>,
+}
+
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum RelayState {
+    Open,
+    Frozen,
+    Cut,
 }
 
 impl Relay {
     async fn start(target: &str) -> Relay {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let port = listener.local_addr().unwrap().port();
-        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let (state, watched) = tokio::sync::watch::channel(RelayState::Open);
         let target = target.to_string();
         tokio::spawn(async move {
+            let mut held = Vec::new();
             loop {
-                let mut cut = stopped.clone();
+                let mut cut = watched.clone();
                 let accepted = tokio::select! {
                     accepted = listener.accept() => accepted,
-                    _ = cut.wait_for(|&s| s) => return,
+                    _ = cut.wait_for(|&s| s == RelayState::Cut) => return,
                 };
-                let Ok((mut inbound, _)) = accepted else { return };
-                let target = target.clone();
-                let mut cut = stopped.clone();
-                tokio::spawn(async move {
-                    let Ok(mut outbound) = tokio::net::TcpStream::connect(&target).await else { return };
-                    tokio::select! {
-                        _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound) => {}
-                        _ = cut.wait_for(|&s| s) => {}
-                    }
-                });
+                let Ok((inbound, _)) = accepted else { return };
+                if *watched.borrow() == RelayState::Frozen {
+                    held.push(inbound);
+                    continue;
+                }
+                tokio::spawn(Self::forward(inbound, target.clone(), watched.clone()));
             }
         });
-        Relay { port, stop }
+        Relay { port, state }
     }
 
-    fn cut(&self) {
-        let _ = self.stop.send(true);
+    async fn forward(
+        mut inbound: tokio::net::TcpStream,
+        target: String,
+        mut state: tokio::sync::watch::Receiver<RelayState>,
+    ) {
+        let Ok(mut outbound) = tokio::net::TcpStream::connect(&target).await else { return };
+        tokio::select! {
+            _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound) => return,
+            _ = state.wait_for(|&s| s != RelayState::Open) => {}
+        }
+        // Frozen: both ends stay open and nothing passes, until the relay is cut.
+        let _ = state.wait_for(|&s| s == RelayState::Cut).await;
+    }
+
+    fn set(&self, state: RelayState) {
+        let _ = self.state.send(state);
     }
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_database_that_does_not_answer_gets_a_prompt_503() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
+/// A server on a relay to a fresh database; None without PostgreSQL.
+async fn relayed_server(dir: &std::path::Path) -> Option<(PgTestDb, Relay, ServerProcess)> {
+    let pg = PgTestDb::fresh().await?;
     let url = url::Url::parse(&pg.url).unwrap();
     let target = format!("{}:{}", url.host_str().unwrap(), url.port().unwrap_or(5432));
     let relay = Relay::start(&target).await;
     let mut relayed = url.clone();
     relayed.set_port(Some(relay.port)).unwrap();
     relayed.set_host(Some("127.0.0.1")).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let log = dir.path().join("api.log");
-    let relayed_db = PgRelayed(relayed.to_string());
-    let api = relayed_db.start(&log);
-    let c = client();
-    assert_eq!(get(&c, api.url("/healthz")).await.0, 200);
-    relay.cut();
+    let api = PgRelayed(relayed.to_string()).start(&dir.join("api.log"));
+    Some((pg, relay, api))
+}
+
+/// Every kind of request answers 503 `unavailable` promptly, however the database fails.
+async fn answers_503_promptly(c: &reqwest::Client, api: &ServerProcess, how: &str) {
     for (method, path) in [("get", "/healthz"), ("get", "/v1/jobs"), ("get", "/v1/evaluations"), ("post", "/v1/jobs")] {
         let started = Instant::now();
         let (status, body) = match method {
-            "get" => get(&c, api.url(path)).await,
-            _ => post(&c, api.url(path), &json!({"kind": "train"})).await,
+            "get" => get(c, api.url(path)).await,
+            _ => post(c, api.url(path), &json!({"kind": "train"})).await,
         };
         let took = started.elapsed();
-        assert_eq!(status, 503, "{method} {path}: {body}");
+        assert_eq!(status, 503, "{how}: {method} {path}: {body}");
         assert_eq!(body["error"]["code"], "unavailable", "{body}");
-        assert!(took < Duration::from_secs(5), "{method} {path} took {took:?} to answer 503");
+        assert!(took < Duration::from_secs(5), "{how}: {method} {path} took {took:?} to answer 503");
     }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_database_that_does_not_answer_gets_a_prompt_503() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some((_pg, relay, api)) = relayed_server(dir.path()).await else { return };
+    let c = client();
+    assert_eq!(get(&c, api.url("/healthz")).await.0, 200);
+    relay.set(RelayState::Cut);
+    answers_503_promptly(&c, &api, "refused").await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_database_that_hangs_gets_a_prompt_503() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some((_pg, relay, api)) = relayed_server(dir.path()).await else { return };
+    let c = client();
+    // Connections in the pool, then silence on them and on every new one.
+    for _ in 0..3 {
+        assert_eq!(get(&c, api.url("/v1/jobs")).await.0, 200);
+    }
+    relay.set(RelayState::Frozen);
+    answers_503_promptly(&c, &api, "hung").await;
+    relay.set(RelayState::Cut);
 }
 
 /// An `--api-only` server on a database URL of the test's own making.

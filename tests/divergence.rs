@@ -54,7 +54,7 @@ async fn diverged_runs_fail_and_store_nothing_non_finite(db: TestDb) {
         format!("/ui/weights/{good_id}"),
         format!("/ui/compare?weights={good_id}"),
     ] {
-        let status = c.get(s.url(&path)).send().await.unwrap().status();
+        let status = exchange(c.get(s.url(&path))).await.status();
         assert_eq!(status, 200, "{path}");
     }
     // The diverged jobs logged their finite episodes only.

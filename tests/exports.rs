@@ -25,9 +25,9 @@ fn parse_csv(text: &str) -> (Vec<String>, Vec<BTreeMap<String, String>>) {
 }
 
 async fn get_text(c: &reqwest::Client, url: String) -> (u16, String, reqwest::header::HeaderMap) {
-    let r = c.get(&url).send().await.expect("GET");
+    let r = exchange(c.get(&url)).await;
     let (status, headers) = (r.status().as_u16(), r.headers().clone());
-    let text = r.text().await.expect("a body");
+    let text = r.text();
     let body = if headers["content-type"].to_str().unwrap().starts_with("application/json") {
         Some(serde_json::from_str::<Value>(&text).expect("JSON"))
     } else {
@@ -131,18 +131,14 @@ async fn exports(db: &TestDb) {
     assert_eq!(text.lines().count() as u64, reached + 1);
 
     // gzip when asked for: the same bytes once inflated.
-    let r = c
-        .get(s.url(&format!("/v1/evaluations/{id}/episodes.csv")))
-        .header("accept-encoding", "gzip")
-        .send()
-        .await
-        .unwrap();
+    let r =
+        exchange(c.get(s.url(&format!("/v1/evaluations/{id}/episodes.csv"))).header("accept-encoding", "gzip")).await;
     assert_eq!(r.status(), 200);
     assert_eq!(r.headers()["content-encoding"], "gzip");
-    let compressed = r.bytes().await.unwrap();
+    let compressed = r.bytes();
     assert!(compressed.len() * 2 < text_len(&rows, &header), "gzip compresses: {} bytes", compressed.len());
     let mut inflated = String::new();
-    flate2::read::GzDecoder::new(&compressed[..]).read_to_string(&mut inflated).unwrap();
+    flate2::read::GzDecoder::new(compressed).read_to_string(&mut inflated).unwrap();
     let (_, plain, _) = get_text(&c, s.url(&format!("/v1/evaluations/{id}/episodes.csv"))).await;
     assert_eq!(inflated, plain);
 
@@ -176,16 +172,12 @@ async fn exports(db: &TestDb) {
     let (status, _) = get(&c, s.url("/v1/weights/999/log.csv")).await;
     assert_eq!(status, 404);
     // The log gzipped, when asked for: the same bytes once inflated.
-    let r = c
-        .get(s.url(&format!("/v1/weights/{weights_id}/log.csv")))
-        .header("accept-encoding", "gzip")
-        .send()
-        .await
-        .unwrap();
+    let r =
+        exchange(c.get(s.url(&format!("/v1/weights/{weights_id}/log.csv"))).header("accept-encoding", "gzip")).await;
     assert_eq!((r.status().as_u16(), &r.headers()["content-encoding"]), (200, &"gzip".parse().unwrap()));
-    let compressed = r.bytes().await.unwrap();
+    let compressed = r.bytes();
     let mut inflated = String::new();
-    flate2::read::GzDecoder::new(&compressed[..]).read_to_string(&mut inflated).unwrap();
+    flate2::read::GzDecoder::new(compressed).read_to_string(&mut inflated).unwrap();
     assert_eq!(inflated, text);
     assert!(compressed.len() < text.len(), "gzip compresses the log: {} of {} bytes", compressed.len(), text.len());
 }
@@ -241,7 +233,7 @@ async fn episodes_csv_streams_in_flat_memory() {
 
     let (rss_before, _) = memory_kib(s.pid());
     let started = std::time::Instant::now();
-    let mut r = c.get(s.url(&format!("/v1/evaluations/{id}/episodes.csv"))).send().await.unwrap();
+    let mut r = stream(c.get(s.url(&format!("/v1/evaluations/{id}/episodes.csv")))).await;
     assert_eq!(r.status(), 200);
     let (mut bytes, mut lines) = (0u64, 0u64);
     let mut peak = 0;

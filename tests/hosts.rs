@@ -17,14 +17,11 @@ async fn with_host(c: &reqwest::Client, method: &str, url: String, host: &str) -
         "post" => c.post(&url).json(&json!({"kind": "train", "params": {"episodes": 5}})),
         _ => c.get(&url),
     };
-    let r = request
-        .header("host", host)
-        .header("origin", format!("http://{host}"))
-        .header("sec-fetch-site", "same-origin")
-        .send()
-        .await
-        .unwrap();
-    checked(method, &url, r).await
+    let r = exchange(
+        request.header("host", host).header("origin", format!("http://{host}")).header("sec-fetch-site", "same-origin"),
+    )
+    .await;
+    r.status_and_json()
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -54,6 +51,22 @@ async fn only_the_hosts_this_server_answers_to_are_served() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+async fn the_allowed_hosts_come_from_the_environment_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(
+        &dir.path().join("pegq.db"),
+        &[],
+        &[("PEGQ_ALLOWED_HOSTS", "pegq.lab.example,lab2.example")],
+    );
+    let c = client();
+    let port = s.url("/").split(':').nth(2).unwrap().trim_end_matches('/').to_string();
+    for host in ["pegq.lab.example", "lab2.example", "localhost"] {
+        assert_eq!(with_host(&c, "get", s.url("/v1/jobs"), &format!("{host}:{port}")).await.0, 200, "{host}");
+    }
+    assert_eq!(with_host(&c, "get", s.url("/v1/jobs"), &format!("other.example:{port}")).await.0, 421);
+}
+
+#[tokio::test(flavor = "multi_thread")]
 async fn an_origin_must_match_the_scheme_too() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[]);
@@ -61,21 +74,17 @@ async fn an_origin_must_match_the_scheme_too() {
     let url = s.url("/v1/jobs");
     let authority = url.split('/').nth(2).unwrap().to_string();
     let body = json!({"kind": "train", "params": {"episodes": 5}});
-    let r = c.post(&url).header("origin", format!("https://{authority}")).json(&body).send().await.unwrap();
-    let (status, refused) = checked("post", &url, r).await;
+    let r = exchange(c.post(&url).header("origin", format!("https://{authority}")).json(&body)).await;
+    let (status, refused) = r.status_and_json();
     assert_eq!(status, 403, "an https origin on an http server: {refused}");
-    let r = c.post(&url).header("origin", format!("http://{authority}")).json(&body).send().await.unwrap();
-    assert_eq!(checked("post", &url, r).await.0, 202);
+    let r = exchange(c.post(&url).header("origin", format!("http://{authority}")).json(&body)).await;
+    assert_eq!(r.status_and_json().0, 202);
     // Behind a TLS proxy that says so, the https origin is this server's.
-    let r = c
-        .post(&url)
-        .header("origin", format!("https://{authority}"))
-        .header("x-forwarded-proto", "https")
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(checked("post", &url, r).await.0, 202);
+    let r = exchange(
+        c.post(&url).header("origin", format!("https://{authority}")).header("x-forwarded-proto", "https").json(&body),
+    )
+    .await;
+    assert_eq!(r.status_and_json().0, 202);
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -84,17 +93,18 @@ async fn the_sign_in_cookie_holds_no_token_and_pages_are_never_framed() {
     let token = "write-s3cret";
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[("PEGQ_API_TOKEN", token)]);
     let c = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
-    let r = c
-        .post(s.url("/ui/login"))
-        .header("content-type", "application/x-www-form-urlencoded")
-        .body(format!("token={token}&next=/"))
-        .send()
-        .await
-        .unwrap();
+    let r = exchange(
+        c.post(s.url("/ui/login"))
+            .header("content-type", "application/x-www-form-urlencoded")
+            .body(format!("token={token}&next=/")),
+    )
+    .await;
     assert_eq!(r.status().as_u16(), 303);
     assert_eq!(r.headers()["x-frame-options"], "DENY");
     let set_cookie = r.headers()["set-cookie"].to_str().unwrap().to_string();
     assert!(set_cookie.starts_with("pegq_session=") && set_cookie.contains("HttpOnly"), "{set_cookie}");
+    let attributes: Vec<&str> = set_cookie.split(';').map(str::trim).collect();
+    assert!(attributes.contains(&"SameSite=Strict") && attributes.contains(&"Path=/"), "{set_cookie}");
     assert!(
         !set_cookie.contains(token) && !set_cookie.contains(&hex(token)),
         "the cookie holds the token: {set_cookie}"
@@ -102,18 +112,25 @@ async fn the_sign_in_cookie_holds_no_token_and_pages_are_never_framed() {
     let cookie = set_cookie.split(';').next().unwrap().to_string();
     // The session reads, never writes; a cookie holding the token (as before) is no session.
     let url = s.url("/v1/jobs");
-    let r = c.get(&url).header("cookie", &cookie).send().await.unwrap();
-    assert_eq!(checked("get", &url, r).await.0, 200);
-    let r = c.post(&url).header("cookie", &cookie).json(&json!({"kind": "train", "params": {}})).send().await.unwrap();
-    assert_eq!(checked("post", &url, r).await.0, 401);
+    let r = exchange(c.get(&url).header("cookie", &cookie)).await;
+    assert_eq!(r.status_and_json().0, 200);
+    let r = exchange(c.post(&url).header("cookie", &cookie).json(&json!({"kind": "train", "params": {}}))).await;
+    assert_eq!(r.status_and_json().0, 401);
     for old in [format!("pegq_token={}", hex(token)), format!("pegq_session={}", hex(token))] {
-        let r = c.get(&url).header("cookie", old.as_str()).send().await.unwrap();
-        assert_eq!(checked("get", &url, r).await.0, 401, "{old}");
+        let r = exchange(c.get(&url).header("cookie", old.as_str())).await;
+        assert_eq!(r.status_and_json().0, 401, "{old}");
     }
     // Every page says it may not be framed, beside its CSP.
-    let r = c.get(s.url("/ui/login")).send().await.unwrap();
+    let r = exchange(c.get(s.url("/ui/login"))).await;
     assert_eq!(r.headers()["x-frame-options"], "DENY");
     assert!(r.headers()["content-security-policy"].to_str().unwrap().contains("frame-ancestors 'none'"));
-    let r = c.get(s.url("/")).header("cookie", &cookie).send().await.unwrap();
+    let r = exchange(c.get(s.url("/")).header("cookie", &cookie)).await;
     assert_eq!((r.status().as_u16(), &r.headers()["x-frame-options"]), (200, &"DENY".parse().unwrap()));
+    // A restart signs browsers out: the session is a value of the process, not of the database.
+    s.terminate();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[("PEGQ_API_TOKEN", token)]);
+    let r = exchange(c.get(s.url("/v1/jobs")).header("cookie", &cookie)).await;
+    assert_eq!(r.status().as_u16(), 401, "the old session still reads after a restart");
+    let r = exchange(c.get(s.url("/")).header("cookie", &cookie)).await;
+    assert_eq!(r.status().as_u16(), 303, "a page sends the signed-out browser to sign in");
 }

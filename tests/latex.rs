@@ -34,9 +34,9 @@ async fn a_studys_latex_tables_compile_and_hold_its_numbers() {
     let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
     let id = job["result"]["study_id"].as_i64().unwrap();
     let (_, study) = get(&c, s.url(&format!("/v1/studies/{id}"))).await;
-    let r = c.get(s.url(&format!("/v1/studies/{id}/table.tex"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/studies/{id}/table.tex")))).await;
     assert_eq!(r.headers()["content-type"], "text/x-tex; charset=utf-8");
-    let tex = r.text().await.unwrap();
+    let tex = r.text();
 
     // The numbers are the JSON's: M-2's captured rate of cell 1 with its Wilson interval, and
     // M-1's mean over its two seeds with the t-interval.
@@ -93,14 +93,14 @@ async fn figures_print_at_their_size(
     let mut expected = Vec::new();
     for (name, route) in [("plot", "plot.svg?x=pursuers&outcome=captured"), ("training", "training.svg")] {
         let url = s.url(&format!("/v1/studies/{id}/{route}"));
-        let svg = c.get(&url).send().await.unwrap().text().await.unwrap();
+        let svg = exchange(c.get(&url)).await.text();
         let doc = roxmltree::Document::parse(&svg).unwrap();
         let px = |a: &str| doc.root_element().attribute(a).unwrap().parse::<f64>().unwrap();
         for format in ["pdf", "png"] {
             let join = if url.contains('?') { '&' } else { '?' };
-            let bytes = c.get(format!("{url}{join}format={format}")).send().await.unwrap().bytes().await.unwrap();
+            let print = exchange(c.get(format!("{url}{join}format={format}"))).await;
             let file = format!("{name}.{format}");
-            std::fs::write(dir.join(&file), &bytes).unwrap();
+            std::fs::write(dir.join(&file), print.bytes()).unwrap();
             body.push_str(&format!("\\sbox0{{\\includegraphics{{{file}}}}}\\typeout{{placed {file}: \\the\\wd0 \\space\\the\\ht0}}\\usebox0\n"));
             // TeX points: 72.27 to the inch.
             expected.push((file, px("width") / 96.0 * 72.27, px("height") / 96.0 * 72.27));

@@ -65,10 +65,10 @@ async fn a_network_is_trained_served_and_played_as_the_command_line_does() {
     let log = log["log"].as_array().unwrap();
     assert_eq!(log.len(), 150);
     assert!(log.iter().all(|e| e["loss"].as_f64().is_some_and(|l| l >= 0.0) && e.get("weights").is_none()));
-    let response = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
-    let svg = response.text().await.unwrap();
+    let response = exchange(c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg")))).await;
+    let svg = response.text();
     assert!(svg.contains("loss (50-ep. mean)") && svg.contains("alpha &lt; 1e-6") && svg.contains("from episode 88"));
-    let page = c.get(s.url(&format!("/ui/weights/{weights_id}"))).send().await.unwrap().text().await.unwrap();
+    let page = exchange(c.get(s.url(&format!("/ui/weights/{weights_id}")))).await.text();
     assert!(page.contains("mlp [8, 8] tanh") && page.contains("episode 88"), "{page}");
 
     // M-1 plays the stored network as `pegq eval --weights FILE` plays the file.
@@ -184,6 +184,12 @@ async fn killed_and_resumed(db: &TestDb, params: &Value) -> Option<i64> {
     let log = log["log"].as_array().unwrap();
     assert_eq!(log.len() as u64, weights["episodes"].as_u64().unwrap());
     assert!(log.iter().enumerate().all(|(i, e)| e["episode"] == i));
+    // The restarted process ran from the checkpoint at the kill, or from the seed without one
+    // (the same weights either way, so only this tells them apart).
+    let runs = training_runs(&db.log_path());
+    let last = *runs.last().expect("the restarted server logged its run");
+    let total = weights["episodes"].as_u64().unwrap();
+    assert_eq!(last, (at_kill.map_or(0, |n| n as u64), total), "{runs:?}");
     at_kill
 }
 
@@ -243,7 +249,9 @@ async fn check_learners_study(c: &reqwest::Client, s: &ServerProcess, job: &Valu
         let radius = &cell["setting"]["train.capture_radius"];
         let evaluations = cell["evaluations"].as_array().unwrap();
         assert_eq!(evaluations.len(), 5, "{cell}");
-        for e in evaluations.iter().filter(|e| e["weights_id"].is_i64()) {
+        let trained: Vec<&Value> = evaluations.iter().filter(|e| e["weights_id"].is_i64()).collect();
+        assert_eq!(trained.len(), 4, "two seeds of each learner: {cell}");
+        for e in trained {
             let (_, w) = get(c, s.url(&format!("/v1/weights/{}", e["weights_id"]))).await;
             assert_eq!(&w["params"]["capture_radius"], radius, "trained with the cell's radius");
             assert_eq!(w["q"]["kind"].as_str(), (e["learner"] == "mlp").then_some("mlp"), "{w}");
@@ -286,12 +294,12 @@ async fn a_study_compares_two_learners_over_a_training_sweep_from_curl_and_the_c
         assert_eq!(without_ids(&l["methods"]), without_ids(&served["methods"]));
         assert_eq!(without_ids(&l["paired"]), without_ids(&served["paired"]));
     }
-    let csv = c.get(s.url(&format!("/v1/studies/{}/cells.csv", study["id"]))).send().await.unwrap();
-    let csv = csv.text().await.unwrap();
+    let csv = exchange(c.get(s.url(&format!("/v1/studies/{}/cells.csv", study["id"])))).await;
+    let csv = csv.text();
     assert!(csv.lines().next().unwrap().starts_with("cell,train.capture_radius,method"), "{csv}");
     // A row per seed and cell, and one of the seeds pooled per cell.
     assert_eq!(csv.lines().filter(|l| l.contains(",m1:mlp,")).count(), 6 + 3);
-    let page = c.get(s.url(&format!("/ui/studies/{}", study["id"]))).send().await.unwrap().text().await.unwrap();
+    let page = exchange(c.get(s.url(&format!("/ui/studies/{}", study["id"])))).await.text();
     assert!(page.contains("M-1:mlp"), "the page names the learners");
 }
 

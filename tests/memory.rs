@@ -107,7 +107,7 @@ async fn downloads_are_bounded_and_each_one_completes() {
     assert_eq!(job["status"], "succeeded", "{job}");
     let csv = s.url(&format!("/v1/evaluations/{}/episodes.csv", job["result"]["evaluation_id"]));
     // The first download streams (more than the sockets buffer: it waits on this reader)...
-    let first = c.get(&csv).send().await.unwrap();
+    let first = stream(c.get(&csv)).await;
     assert_eq!(first.status().as_u16(), 200);
     // ...so the second is refused before its first byte.
     let (status, body) = get(&c, csv.clone()).await;
@@ -116,7 +116,7 @@ async fn downloads_are_bounded_and_each_one_completes() {
     // The first completes, every game in it; then the place is free again.
     let text = first.text().await.unwrap();
     assert_eq!(text.lines().count(), 1 + 100_000);
-    let again = c.get(&csv).send().await.unwrap();
+    let again = exchange(c.get(&csv)).await;
     assert_eq!(again.status().as_u16(), 200);
-    assert_eq!(again.text().await.unwrap(), text);
+    assert_eq!(again.text(), text);
 }

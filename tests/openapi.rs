@@ -42,10 +42,6 @@ fn the_spec_lists_every_route_and_nothing_else() {
     assert_eq!(documented, routed());
 }
 
-fn url_of(s: &ServerProcess, path: &str) -> String {
-    s.url(&path.replace("{id}", "1").replace("{index}", "0"))
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn every_documented_operation_is_served() {
     let dir = tempfile::tempdir().unwrap();
@@ -54,9 +50,13 @@ async fn every_documented_operation_is_served() {
     for (method, path) in documented() {
         let url = s.url(&path.replace("{id}", "1").replace("{index}", "0"));
         let request = if method == "get" { c.get(url) } else { c.post(url).json(&serde_json::json!({})) };
-        let response = request.send().await.unwrap();
-        // The answer (404 for the missing ids, 422 for the empty bodies) is itself documented.
-        let (status, body) = checked(&method, &url_of(&s, &path), response).await;
+        // The answer (404 for the missing ids, 422 for the empty bodies) is itself documented;
+        // a stream's body never ends, so only its route, status and media type are checked.
+        let (status, body) = if path.ends_with("/events") {
+            (stream(request).await.status().as_u16(), serde_json::Value::Null)
+        } else {
+            exchange(request).await.status_and_json()
+        };
         assert_ne!(status, 405, "{method} {path}");
         assert!(!body.to_string().contains("no such route"), "{method} {path}: {body}");
     }
@@ -114,6 +114,34 @@ fn the_specs_enumerations_are_the_method_table_and_the_named_enums() {
         assert!(alternatives.contains(&method.as_str()), "MethodLabel's pattern leaves out {method}");
     }
     assert!(alternatives.iter().any(|a| a.starts_with(&format!("{}:", Method::M1))), "{pattern}");
+    // Every pattern that lists methods (the episode cursors' INDEX:METHOD, the labels) lists
+    // exactly the method table's names beside its learner and policy forms.
+    let mut patterns = Vec::new();
+    collect_patterns(&spec, &mut patterns);
+    let with_methods: Vec<&String> = patterns.iter().filter(|p| p.contains("|seek|")).collect();
+    assert!(with_methods.len() >= 3, "the cursors and the labels: {with_methods:?}");
+    let table: Vec<&str> = METHODS.iter().map(|m| m.name).collect();
+    for pattern in with_methods {
+        let group = pattern.split_once('(').and_then(|(_, rest)| rest.split_once(')')).map(|(g, _)| g).unwrap();
+        let bare: Vec<&str> = group.split('|').filter(|a| a.chars().all(|c| c.is_ascii_alphanumeric())).collect();
+        assert_eq!(bare, table, "{pattern} lists other methods than the table");
+    }
+}
+
+/// Every `pattern` string anywhere in the spec.
+fn collect_patterns(value: &serde_yaml::Value, out: &mut Vec<String>) {
+    match value {
+        serde_yaml::Value::Mapping(map) => {
+            for (key, v) in map {
+                match (key.as_str(), v.as_str()) {
+                    (Some("pattern"), Some(pattern)) => out.push(pattern.to_string()),
+                    _ => collect_patterns(v, out),
+                }
+            }
+        }
+        serde_yaml::Value::Sequence(items) => items.iter().for_each(|v| collect_patterns(v, out)),
+        _ => {}
+    }
 }
 
 /// The spec names every embedded asset the server has, and each (and /favicon.ico) answers
@@ -137,9 +165,9 @@ async fn every_asset_is_named_by_the_spec_and_served() {
         pegq::server::pages::ASSETS.iter().map(|&(name, kind, _)| (format!("/ui/assets/{name}"), kind)).collect();
     paths.push(("/favicon.ico".into(), "image/svg+xml"));
     for (path, kind) in paths {
-        let response = c.get(s.url(&path)).send().await.unwrap();
+        let response = exchange(c.get(s.url(&path))).await;
         let content_type = response.headers()[reqwest::header::CONTENT_TYPE].to_str().unwrap().to_string();
-        let text = response.text().await.unwrap();
+        let text = response.text();
         contract::check_media("get", &s.url(&path), 200, &content_type);
         contract::check("get", &s.url(&path), 200, None);
         assert_eq!(content_type, kind, "{path}");

@@ -50,11 +50,11 @@ async fn stored_listed_and_downloaded(db: TestDb) {
     let (status, one) = get(&c, s.url(&format!("/v1/policies/{id}"))).await;
     assert_eq!((status, &one), (200, &policy));
 
-    let r = c.get(s.url(&format!("/v1/policies/{id}/model.onnx"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/policies/{id}/model.onnx")))).await;
     assert_eq!(r.status().as_u16(), 200);
     assert_eq!(r.headers()["content-type"], "application/octet-stream");
     assert_eq!(r.headers()["content-disposition"], "attachment; filename=\"ppo-mlp.onnx\"");
-    assert_eq!(r.bytes().await.unwrap().as_ref(), model.as_slice(), "the bytes as uploaded");
+    assert_eq!(r.bytes(), model.as_slice(), "the bytes as uploaded");
 
     // Its outputs as the server's runtime computes them, on observations given.
     let observations: Vec<Vec<f32>> = (0..3).map(|k| (0..23).map(|i| (i * k) as f32 / 7.0 - 1.0).collect()).collect();
@@ -147,9 +147,9 @@ async fn bad_models_are_refused(db: TestDb) {
     assert_eq!(status, 413, "{answer}");
     // Writes from another site stay refused; a body that is not JSON too.
     let r = c.post(s.url("/v1/policies")).header("origin", "http://evil.example").json(&upload("x", &good, json!({})));
-    assert_eq!(r.send().await.unwrap().status().as_u16(), 403);
+    assert_eq!(exchange(r).await.status().as_u16(), 403);
     let r = c.post(s.url("/v1/policies")).header("content-type", "application/octet-stream").body(good.clone());
-    assert_eq!(r.send().await.unwrap().status().as_u16(), 415);
+    assert_eq!(exchange(r).await.status().as_u16(), 415);
     assert_eq!(db_policies(&db).await, 0, "no refused model was stored");
 
     let (status, stored) = post(&c, s.url("/v1/policies"), &upload("good", &good, json!({}))).await;
@@ -246,13 +246,12 @@ async fn plays_beside_the_methods(db: TestDb) {
         (of_mlp["job_id"].clone(), of_mlp["methods"]["policy"].clone()),
         (job["id"].clone(), cli["methods"]["policy"].clone())
     );
-    let svg =
-        c.get(s.url(&format!("/v1/evaluations/{}/rates.svg", e["id"]))).send().await.unwrap().text().await.unwrap();
+    let svg = exchange(c.get(s.url(&format!("/v1/evaluations/{}/rates.svg", e["id"])))).await.text();
     assert!(svg.contains("Policy:mlp") && svg.contains("Policy:nan"), "the rates chart shows the policies");
 
     // One CSV row per game, the policies' columns beside the methods'.
     let csv_url = |query: &str| s.url(&format!("/v1/evaluations/{}/episodes.csv{query}", e["id"]));
-    let csv = c.get(csv_url("")).send().await.unwrap().text().await.unwrap();
+    let csv = exchange(c.get(csv_url(""))).await.text();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
@@ -262,7 +261,7 @@ async fn plays_beside_the_methods(db: TestDb) {
     assert!(rows.iter().all(|r| r[nan_outcome] == "invalid"));
     let csv_captures = rows.iter().filter(|r| r[mlp_outcome] == "captured").count() as i64;
     assert_eq!(csv_captures, mlp_captured, "the CSV's games are the statistics' games");
-    let some = c.get(csv_url("?method=policy:mlp,m2")).send().await.unwrap().text().await.unwrap();
+    let some = exchange(c.get(csv_url("?method=policy:mlp,m2"))).await.text();
     assert!(
         some.lines()
             .next()
@@ -270,7 +269,7 @@ async fn plays_beside_the_methods(db: TestDb) {
             .ends_with("policy:mlp_outcome,policy:mlp_stages,policy:mlp_final_time,m2_outcome,m2_stages,m2_final_time"),
         "{some}"
     );
-    let r = c.get(csv_url("?method=policy:absent")).send().await.unwrap();
+    let r = exchange(c.get(csv_url("?method=policy:absent"))).await;
     assert_eq!(r.status().as_u16(), 422);
     // A policy's own evaluation lists and replays its games.
     let (status, games) = get(&c, s.url(&format!("/v1/evaluations/{}/episodes?limit=5", of_mlp["id"]))).await;

@@ -26,9 +26,9 @@ async fn study_of(c: &reqwest::Client, s: &ServerProcess, job: &Value) -> Value 
 }
 
 async fn text(c: &reqwest::Client, url: String) -> String {
-    let r = c.get(url).send().await.unwrap();
+    let r = exchange(c.get(url)).await;
     assert_eq!(r.status().as_u16(), 200);
-    r.text().await.unwrap()
+    r.text()
 }
 
 async fn plays_in_a_study(db: TestDb) {

@@ -230,7 +230,7 @@ async fn sigterm_ends_event_streams_and_a_huge_game_within_the_grace_period() {
     // Streams that would never end by themselves.
     let mut streams = Vec::new();
     for path in ["/v1/events".to_string(), format!("/v1/jobs/{id}/events")] {
-        let response = c.get(s.url(&path)).send().await.unwrap();
+        let response = stream(c.get(s.url(&path))).await;
         assert_eq!(response.status(), 200);
         streams.push(response);
     }
@@ -244,8 +244,12 @@ async fn sigterm_ends_event_streams_and_a_huge_game_within_the_grace_period() {
         let body = body.expect("an event stream did not end").expect("an event stream was cut, not ended");
         assert!(body.contains("event: "), "{body}");
     }
-    // The job went back to the queue and resumes on the next start.
+    // The job went back to the queue (as stored, with no server running) ...
+    let queued = db.scalar(&format!("SELECT COUNT(*) FROM jobs WHERE id = {id} AND status = 'queued'")).await;
+    assert_eq!(queued, 1, "the stopped job is queued again");
+    // ... and the next start runs it.
     let s = db.start(&["--workers", "2"], &[]);
-    let (_, job) = get(&c, s.url(&format!("/v1/jobs/{id}"))).await;
-    assert!(["queued", "running"].contains(&job["status"].as_str().unwrap()), "{job}");
+    let job = wait_for(&c, &s, id, |j| j["status"] != "queued").await;
+    assert_eq!(job["status"], "running", "{job}");
+    post(&c, s.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
 }

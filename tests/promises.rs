@@ -18,8 +18,8 @@ async fn event_streams_past_the_cap_get_503() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-streams", "2"], &[]);
     let c = client();
-    let first = c.get(s.url("/v1/events")).send().await.unwrap();
-    let second = c.get(s.url("/v1/events")).send().await.unwrap();
+    let first = stream(c.get(s.url("/v1/events"))).await;
+    let second = stream(c.get(s.url("/v1/events"))).await;
     assert_eq!((first.status().as_u16(), second.status().as_u16()), (200, 200));
     let (status, body) = get(&c, s.url("/v1/events")).await;
     assert_eq!(status, 503, "{body}");
@@ -29,7 +29,7 @@ async fn event_streams_past_the_cap_get_503() {
     drop(first);
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     loop {
-        let r = c.get(s.url("/v1/events")).send().await.unwrap();
+        let r = stream(c.get(s.url("/v1/events"))).await;
         if r.status() == 200 {
             break;
         }
@@ -132,6 +132,62 @@ async fn sigterm_inside_a_networks_training_resumes_exactly(db: TestDb) {
     assert_eq!(weights["q"], cli["q"], "the resumed network differs from an uninterrupted run");
     let (_, log) = get(&c, s.url(&format!("/v1/weights/{}/log?limit=10000", weights["id"]))).await;
     assert_eq!(log["log"].as_array().unwrap().len(), 3000, "every episode logged once");
+    // The first process ran up to its stop and the second on from there: each episode was
+    // computed once (a restart from the seed gives the same network).
+    let runs = training_runs(&db.log_path());
+    let stopped_at = requeued["progress"]["done"].as_u64().unwrap();
+    assert_eq!(runs, [(0, stopped_at), (stopped_at, 3000)], "{runs:?}");
 }
 
 crate::on_both_backends!(sigterm_inside_a_networks_training_resumes_exactly: sigterm_inside_a_networks_training_resumes_exactly_on_sqlite, sigterm_inside_a_networks_training_resumes_exactly_on_postgres);
+
+/// Each thread of process `pid`: (name, nice value), read from /proc.
+fn thread_priorities(pid: u32) -> Vec<(String, i64)> {
+    let mut threads = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).unwrap().flatten() {
+        let name = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default().trim().to_string();
+        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
+        // Fields after the parenthesised name: state is field 3, nice field 19.
+        let Some((_, rest)) = stat.rsplit_once(')') else { continue };
+        let nice = rest.split_whitespace().nth(16).and_then(|n| n.parse().ok()).unwrap_or(i64::MIN);
+        threads.push((name, nice));
+    }
+    threads
+}
+
+#[test]
+fn worker_nice_lowers_the_simulation_threads_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2", "--worker-nice", "7"], &[]);
+    let threads = thread_priorities(s.pid());
+    // Relative to the process's own priority, which it inherits from whoever started it.
+    let (others, workers): (Vec<_>, Vec<_>) = threads.iter().partition(|(n, _)| !n.starts_with("pegq-worker-"));
+    let base = others.first().map(|(_, nice)| *nice).expect("the server has threads of its own");
+    assert!(others.iter().all(|(_, nice)| *nice == base), "the API's threads keep the process's priority: {threads:?}");
+    let workers: Vec<i64> = workers.iter().map(|(_, nice)| *nice - base).collect();
+    assert_eq!(workers, [7, 7], "the two simulation threads 7 below the rest: {threads:?}");
+}
+
+/// The DEBUG and INFO lines a server started with `env` logs from its start to a clean stop.
+async fn level_lines(dir: &std::path::Path, env: &[(&str, &str)], name: &str) -> [usize; 2] {
+    let db = dir.join(format!("{name}.db"));
+    let s = ServerProcess::start(&db, &["--workers", "1"], env);
+    // Up and answering (its signal handler in place) before it is asked to stop.
+    assert_eq!(get(&client(), s.url("/healthz")).await.0, 200);
+    assert!(s.terminate().success());
+    let log = std::fs::read_to_string(db.with_extension("log")).unwrap();
+    ["DEBUG", "INFO"].map(|level| log.lines().filter(|l| l.contains(&format!(" {level} "))).count())
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn rust_log_sets_the_servers_log_level() {
+    let dir = tempfile::tempdir().unwrap();
+    if std::env::var_os("RUST_LOG").is_none() {
+        let [debug, info] = level_lines(dir.path(), &[], "default").await;
+        assert!(debug == 0 && info > 0, "info by default: {debug} debug, {info} info lines");
+    }
+    let [debug, info] = level_lines(dir.path(), &[("RUST_LOG", "warn")], "warn").await;
+    assert_eq!((debug, info), (0, 0), "RUST_LOG=warn leaves warnings and errors only");
+    let [debug, _] = level_lines(dir.path(), &[("RUST_LOG", "pegq=debug")], "debug").await;
+    assert!(debug > 0, "RUST_LOG=pegq=debug shows pegq's debug lines");
+}

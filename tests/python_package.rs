@@ -55,22 +55,32 @@ fn the_python_package_installs_and_passes_its_suite() {
     if let Err(e) = installed {
         panic!("pip install ./python failed: {e}");
     }
-    let suite = run_command(
-        Command::new(bin.join("python"))
-            .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfEs", "-n", "auto"])
-            .arg(root.join("python/tests"))
-            .current_dir(root)
-            .env("PATH", &path)
-            .env("PEGQ_BIN", env!("CARGO_BIN_EXE_pegq")),
-    );
-    match suite {
-        Ok(report) => {
-            println!("{report}");
-            let summary = report.lines().rev().find(|l| l.contains(" passed")).expect("pytest reports a summary");
-            assert!(!summary.contains("skipped") && !summary.contains("failed"), "{summary}");
-            let passed: u32 = summary.trim_start_matches('=').trim().split(' ').next().unwrap().parse().unwrap();
-            assert!(passed >= 51, "the Python suite ran {passed} tests: {summary}");
-        }
-        Err(e) => panic!("the Python package's tests failed:\n{e}"),
+    let pytest = |args: &[&str]| {
+        run_command(
+            Command::new(bin.join("python"))
+                .args(["-m", "pytest", "-p", "no:cacheprovider"])
+                .args(args)
+                .arg(root.join("python/tests"))
+                .current_dir(root)
+                .env("PATH", &path)
+                .env("PEGQ_BIN", env!("CARGO_BIN_EXE_pegq")),
+        )
+    };
+    // What the suite holds, counted apart from the run: every test it collects must pass.
+    let collected = pytest(&["--collect-only", "-q"]).unwrap_or_else(|e| panic!("pytest cannot collect: {e}"));
+    let collected = collected.lines().filter(|l| l.contains("::")).count();
+    assert!(collected > 50, "pytest collected {collected} tests");
+    let junit = Path::new(env!("CARGO_TARGET_TMPDIR")).join("python-package-junit.xml");
+    let _ = std::fs::remove_file(&junit);
+    let report = pytest(&["-q", "-rfEs", "-n", "auto", &format!("--junitxml={}", junit.display())])
+        .unwrap_or_else(|e| panic!("the Python package's tests failed (pytest's exit status is not 0):\n{e}"));
+    println!("{report}");
+    let xml = std::fs::read_to_string(&junit).expect("pytest writes its JUnit report");
+    let doc = roxmltree::Document::parse(&xml).expect("the JUnit report is XML");
+    let suite = doc.descendants().find(|n| n.has_tag_name("testsuite")).expect("a testsuite element");
+    let count = |attribute: &str| suite.attribute(attribute).and_then(|v| v.parse::<usize>().ok());
+    assert_eq!(count("tests"), Some(collected), "every collected test ran: {report}");
+    for outcome in ["failures", "errors", "skipped"] {
+        assert_eq!(count(outcome), Some(0), "{outcome}: {report}");
     }
 }

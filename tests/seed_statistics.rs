@@ -64,7 +64,7 @@ async fn a_study_of_two_learners_over_five_seeds_reports_intervals_and_tests_ove
     assert_eq!(cli["cells"][0]["methods"]["m1:quick"]["spread"], cell["methods"]["m1:quick"]["spread"]);
 
     // cells.csv: a pooled row per learner with its seeds' interval beside the per-seed rows.
-    let csv = c.get(s.url(&format!("/v1/studies/{id}/cells.csv"))).send().await.unwrap().text().await.unwrap();
+    let csv = exchange(c.get(s.url(&format!("/v1/studies/{id}/cells.csv")))).await.text();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
@@ -78,7 +78,7 @@ async fn a_study_of_two_learners_over_five_seeds_reports_intervals_and_tests_ove
     assert_eq!(linear[col("captured_seeds_ci_low")].parse::<f64>().unwrap(), expected);
     assert_eq!(rows.iter().filter(|r| r[col("method")] == "m1:linear" && r[col("seeds")].is_empty()).count(), 5);
 
-    let page = c.get(s.url(&format!("/ui/studies/{id}"))).send().await.unwrap().text().await.unwrap();
+    let page = exchange(c.get(s.url(&format!("/ui/studies/{id}")))).await.text();
     assert!(page.contains("Tests over training seeds") && page.contains("over seeds"), "the page shows them");
     let table = page.split("class=\"seed-tests\"").nth(1).and_then(|t| t.split("</table>").next()).unwrap();
     assert_eq!(table.matches("<tr").count(), 1 + 6, "a header and a row per test over seeds");
@@ -86,7 +86,7 @@ async fn a_study_of_two_learners_over_five_seeds_reports_intervals_and_tests_ove
     // Training over seeds: a band and a mean per learner on each panel, in the learners'
     // colours (the study's first learner by name the first of the palette), on the page too.
     let url = s.url(&format!("/v1/studies/{id}/training.svg"));
-    let svg = c.get(&url).send().await.unwrap().text().await.unwrap();
+    let svg = exchange(c.get(&url)).await.text();
     let doc = roxmltree::Document::parse(&svg).expect("the picture is XML");
     for (learner, colour) in [("m1:linear", "#762A83"), ("m1:quick", "#E66101")] {
         let bands =

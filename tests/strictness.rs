@@ -79,9 +79,9 @@ async fn what_the_spec_refuses_the_server_refuses_and_the_other_way_round() {
         assert_eq!(status, 422, "{matrix}: {body}");
     }
     // The compare page naming nothing is a page that says how to name runs.
-    let r = c.get(s.url("/ui/compare")).send().await.unwrap();
+    let r = exchange(c.get(s.url("/ui/compare"))).await;
     assert_eq!(r.status().as_u16(), 200);
-    assert!(r.text().await.unwrap().contains("No runs named"));
+    assert!(r.text().contains("No runs named"));
 
     // A study page's `significant` takes what the spec lists, nothing else; its pictures and
     // tests are of the game's own outcomes, so `invalid` is refused there.
@@ -97,7 +97,7 @@ async fn what_the_spec_refuses_the_server_refuses_and_the_other_way_round() {
         ("?outcome=invalid", 422),
         ("?test_outcome=invalid", 422),
     ] {
-        let r = c.get(s.url(&format!("{page}{query}"))).send().await.unwrap();
+        let r = exchange(c.get(s.url(&format!("{page}{query}")))).await;
         assert_eq!(r.status().as_u16(), status, "{query}");
     }
 }

@@ -100,8 +100,8 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         assert_eq!(tests[i]["p_holm"].as_f64().unwrap(), running, "{}", tests[i]);
     }
     // ... and in the paired tests' CSV, a row per test.
-    let paired_csv = c.get(s.url(&format!("/v1/studies/{study_id}/paired.csv"))).send().await.unwrap();
-    let paired_csv = paired_csv.text().await.unwrap();
+    let paired_csv = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/paired.csv")))).await;
+    let paired_csv = paired_csv.text();
     let lines: Vec<Vec<&str>> = paired_csv.lines().map(|l| l.split(',').collect()).collect();
     assert_eq!(lines[0][..7], ["cell", "pursuers", "pursuit", "a", "b", "outcome", "a_only"]);
     assert_eq!(lines.len(), 1 + tests.len());
@@ -154,9 +154,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
 
     // The CSV: one row per cell and method (per training seed for M-1, and M-1's seeds
     // pooled), numbers as in JSON.
-    let response = c.get(s.url(&format!("/v1/studies/{study_id}/cells.csv"))).send().await.unwrap();
+    let response = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/cells.csv")))).await;
     assert_eq!(response.headers()["content-type"], "text/csv; charset=utf-8");
-    let csv = response.text().await.unwrap();
+    let csv = response.text();
     let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
     let header = &rows[0];
     assert_eq!(&header[..4], &["cell", "pursuers", "pursuit", "method"]);
@@ -181,9 +181,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     }
 
     // The pictures: a rate against a varied parameter, and a training curve.
-    let r = c.get(s.url(&format!("/v1/studies/{study_id}/plot.svg?x=pursuers&outcome=reached"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/plot.svg?x=pursuers&outcome=reached")))).await;
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
-    let svg = r.text().await.unwrap();
+    let svg = r.text();
     roxmltree::Document::parse(&svg).expect("the plot is XML");
     // A facet per pursuit law, a line per method in each (m1, m2 and seek), named once in the
     // legend beside them.
@@ -200,9 +200,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
         texts.contains(&"2".to_string()) && texts.contains(&"3".to_string()) && !texts.contains(&"2.5".to_string())
     );
     // The heatmap: per method (in name order), per pursuit law, per N, the rate written in its cell.
-    let r = c.get(s.url(&format!("/v1/studies/{study_id}/heatmap.svg?outcome=reached"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/heatmap.svg?outcome=reached")))).await;
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
-    let svg = r.text().await.unwrap();
+    let svg = r.text();
     let doc = roxmltree::Document::parse(&svg).expect("the heatmap is XML");
     let written: Vec<String> = doc
         .descendants()
@@ -232,9 +232,9 @@ async fn a_study_runs_from_curl_with_cells_paired_tests_and_csv() {
     assert_eq!((status, err["error"]["field"].as_str()), (422, Some("y")));
     let (status, err) = get(&c, s.url(&format!("/v1/studies/{study_id}/plot.svg?x=grid"))).await;
     assert_eq!((status, err["error"]["field"].as_str()), (422, Some("x")));
-    let r = c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/weights/{weights_id}/curve.svg")))).await;
     assert_eq!(r.status().as_u16(), 200);
-    roxmltree::Document::parse(&r.text().await.unwrap()).expect("the curve is XML");
+    roxmltree::Document::parse(&r.text()).expect("the curve is XML");
     for picture in ["plot.svg?x=pursuit&outcome=captured", "heatmap.svg?outcome=reached"] {
         assert_prints(&c, &s.url(&format!("/v1/studies/{study_id}/{picture}"))).await;
     }
@@ -310,18 +310,31 @@ async fn sigkill_mid_study_resumes_to_the_same_results() {
         assert_eq!(without_ids(&local["methods"]), without_ids(&served["methods"]), "cell {}", served["index"]);
         assert_eq!(without_ids(&local["paired"]), without_ids(&served["paired"]), "cell {}", served["index"]);
     }
-    // Every (episode, method) of every evaluation is stored exactly once, and the trainings
-    // were stored once each.
+    // Every (episode, method) of every evaluation is stored exactly once (the key makes each
+    // row unique; 6000 rows from index 0 to 5999 leave none out), and the trainings were stored
+    // once each.
+    use sqlx::Connection;
+    let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", db.display())).await.unwrap();
+    let mut evaluations = 0;
     for cell in study["cells"].as_array().unwrap() {
         for e in cell["evaluations"].as_array().unwrap() {
             let id = e["evaluation_id"].as_i64().unwrap();
-            let method = e["methods"][0].as_str().unwrap();
-            let (_, last) =
-                get(&c, s.url(&format!("/v1/evaluations/{id}/episodes?method={method}&cursor=5998:{method}"))).await;
-            assert_eq!(last["episodes"].as_array().unwrap().len(), 1, "{e}");
-            assert_eq!(last["episodes"][0]["index"], 5999);
+            for method in e["methods"].as_array().unwrap() {
+                let method = method.as_str().unwrap();
+                let (rows, first, last): (i64, i64, i64) = sqlx::query_as(
+                    "SELECT COUNT(*), MIN(idx), MAX(idx) FROM episodes WHERE evaluation_id = ? AND method = ?",
+                )
+                .bind(id)
+                .bind(method)
+                .fetch_one(&mut conn)
+                .await
+                .unwrap();
+                assert_eq!((rows, first, last), (6000, 0, 5999), "evaluation {id}, {method}");
+            }
+            evaluations += 1;
         }
     }
+    assert_eq!(evaluations, 4 * 3, "every cell's evaluations were read");
     let (_, weights) = get(&c, s.url("/v1/weights")).await;
     assert_eq!(weights["weights"].as_array().unwrap().len(), 2);
 }
@@ -360,10 +373,10 @@ async fn a_cancelled_study_stops() {
 /// statistics; a cell of two pursuers leaves the third's positions empty; and the games are
 /// the cell's own (its base evaluation's episodes.csv, column for column).
 async fn check_study_episodes_csv(c: &reqwest::Client, s: &ServerProcess, study_id: i64, cells: &[Value]) {
-    let r = c.get(s.url(&format!("/v1/studies/{study_id}/episodes.csv"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/episodes.csv")))).await;
     assert_eq!(r.status().as_u16(), 200);
     contract::check("get", &s.url(&format!("/v1/studies/{study_id}/episodes.csv")), 200, None);
-    let csv = r.text().await.unwrap();
+    let csv = r.text();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(header[..4], ["cell", "pursuers", "pursuit", "index"]);
@@ -410,10 +423,15 @@ async fn check_study_episodes_csv(c: &reqwest::Client, s: &ServerProcess, study_
     }
     // The last cell's rows are its base evaluation's episodes.csv, shifted by the lead columns.
     let base_id = cells[3]["evaluations"][0]["evaluation_id"].as_i64().unwrap();
-    let own =
-        c.get(s.url(&format!("/v1/evaluations/{base_id}/episodes.csv"))).send().await.unwrap().text().await.unwrap();
+    let own = exchange(c.get(s.url(&format!("/v1/evaluations/{base_id}/episodes.csv")))).await.text();
     let own: Vec<Vec<&str>> = own.lines().skip(1).map(|l| l.split(',').collect()).collect();
     let last: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "3").collect();
+    assert!(
+        !own.is_empty() && last.len() == own.len(),
+        "{} rows of the last cell, {} of its evaluation",
+        last.len(),
+        own.len()
+    );
     for (mine, theirs) in last.iter().zip(&own) {
         assert_eq!(mine[3..3 + theirs.len() - 6], theirs[..theirs.len() - 6], "positions as the evaluation's");
         assert_eq!(mine[col("m2_outcome")..col("m2_outcome") + 3], theirs[theirs.len() - 6..theirs.len() - 3]);

@@ -21,8 +21,11 @@ use serde_json::{json, Value};
 /// Leases short enough that a takeover after SIGKILL comes quickly.
 const LEASE: &str = "1";
 
+/// Each test worker's simulation threads.
+const WORKER_THREADS: &str = "1";
+
 fn worker_args() -> [&'static str; 4] {
-    ["--threads", "1", "--lease-seconds", LEASE]
+    ["--threads", WORKER_THREADS, "--lease-seconds", LEASE]
 }
 
 /// An `--api-only` server on the database, logging into `dir`.
@@ -32,9 +35,13 @@ fn api_only(pg: &PgTestDb, dir: &std::path::Path) -> ServerProcess {
 
 /// `n` workers named w0, w1, ... on the database, logging into `dir`.
 fn workers(pg: &PgTestDb, dir: &std::path::Path, n: usize) -> Vec<WorkerProcess> {
-    (0..n)
-        .map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.join(format!("w{k}.log")), &worker_args()))
-        .collect()
+    workers_leasing(pg, dir, n, LEASE)
+}
+
+/// `n` workers whose leases last `lease` seconds.
+fn workers_leasing(pg: &PgTestDb, dir: &std::path::Path, n: usize, lease: &str) -> Vec<WorkerProcess> {
+    let args = ["--threads", WORKER_THREADS, "--lease-seconds", lease];
+    (0..n).map(|k| WorkerProcess::start(&pg.url, &format!("w{k}"), &dir.join(format!("w{k}.log")), &args)).collect()
 }
 
 async fn submit(c: &reqwest::Client, s: &ServerProcess, kind: &str, params: &Value) -> i64 {
@@ -89,8 +96,20 @@ async fn an_api_process_and_three_workers_match_the_cli() {
     assert_eq!(done, 3);
     let stored: u64 = list["workers"].as_array().unwrap().iter().map(|w| w["episodes_stored"].as_u64().unwrap()).sum();
     assert_eq!(stored as i64, pg.count("episodes").await);
-    let metrics = c.get(api.url("/metrics")).send().await.unwrap().text().await.unwrap();
-    assert!(metrics.contains("pegq_worker_jobs_done_total{worker=\"w0\""), "{metrics}");
+    // /metrics has every worker series of every worker, as the list says; with every job done
+    // none holds a job or a unit.
+    let metrics = exchange(c.get(api.url("/metrics"))).await.text();
+    for w in list["workers"].as_array().unwrap() {
+        let labels = format!("{{worker=\"{}\",id=\"{}\"}}", w["name"].as_str().unwrap(), w["id"]);
+        let series = |name: &str| {
+            metric(&metrics, &format!("{name}{labels}")).unwrap_or_else(|| panic!("{name}{labels} in {metrics}"))
+        };
+        assert_eq!(series("pegq_worker_threads"), w["threads"].as_f64().unwrap());
+        assert_eq!(series("pegq_worker_threads"), WORKER_THREADS.parse::<f64>().unwrap(), "each worker's --threads");
+        assert_eq!((series("pegq_worker_jobs_held"), series("pegq_worker_units_held")), (0.0, 0.0));
+        assert_eq!(series("pegq_worker_jobs_done_total"), w["jobs_done"].as_f64().unwrap());
+        assert_eq!(series("pegq_worker_episodes_stored_total"), w["episodes_stored"].as_f64().unwrap());
+    }
 
     // SIGTERM: each worker stops cleanly and leaves the list.
     for w in workers {
@@ -113,7 +132,9 @@ async fn idle_workers_share_one_evaluation_by_its_units() {
     let c = client();
     let evaluation = json!({"methods": ["m2", "seek"], "pursuers": 3, "grid": 4, "episodes": 60000, "seed": 21});
     let id = submit(&c, &api, "evaluate", &evaluation).await;
-    let workers = workers(&pg, dir.path(), 3);
+    // Leases long enough that no takeover is real on a loaded machine (the suite runs this beside
+    // other tests on two cores): a warning below is then the holder's mistake, never the load's.
+    let workers = workers_leasing(&pg, dir.path(), 3, "10");
     let job = wait_finished(&c, &api, id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
     // 60,000 episodes are 2 units of 16,384, then a tail of halving units (13,312, 6,144,

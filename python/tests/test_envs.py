@@ -8,8 +8,16 @@ from gymnasium.utils.env_checker import check_env
 import pegq
 
 
-@pytest.mark.parametrize("action", ["paper", "heading"])
+# Gymnasium's checker reports an observation outside its space, a wrong dtype or a NaN reward
+# as a warning: here every warning is an error. The one named exception: the heading action's
+# Box is in radians, not the [-1, 1] the checker recommends (a change of the action's meaning,
+# left to the outside-learners issue).
+HEADING_BOX = "ignore:.*symmetric and normalized"
+
+
+@pytest.mark.parametrize("action", ["paper", pytest.param("heading", marks=pytest.mark.filterwarnings(HEADING_BOX))])
 @pytest.mark.parametrize("reward", ["outcome", "paper"])
+@pytest.mark.filterwarnings("error")
 def test_gymnasium_accepts_the_env(action, reward):
     check_env(pegq.EvaderEnv(action=action, reward=reward, pursuers=3, grid=4.0), skip_render_check=True)
     made = gymnasium.make("pegq/Evader-v0", action=action, reward=reward, pursuers=2)

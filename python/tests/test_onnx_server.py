@@ -175,3 +175,16 @@ def test_the_servers_games_are_the_environments_through_onnxruntime(server, uplo
     own = call(f"{server}/v1/evaluations/{job['result']['evaluation_id']}")
     assert {f"policy:{name}" for name in MODELS} <= set(own["methods"])
     assert len(own["paired"]) == 2 * 6
+    # pegq.mcnemar on the served games gives each of the server's paired tests, to the bit.
+    def games_of(evaluation_id, method):
+        episodes = call(f"{server}/v1/evaluations/{evaluation_id}/episodes?method={method}&limit=1000")["episodes"]
+        return {"games": {"outcome": [g["outcome"] for g in sorted(episodes, key=lambda g: g["index"])]}}
+
+    played = {"m2": games_of(own["id"], "m2")}
+    for name, (policy_id, _, _) in uploaded.items():
+        of_policy = next(e for e in listing if e["policy_id"] == policy_id and e["job_id"] == job["id"])
+        played[f"policy:{name}"] = games_of(of_policy["id"], "policy")
+    for test in own["paired"]:
+        mine = pegq.mcnemar(played[test["a"]], played[test["b"]], test["outcome"])
+        assert (mine["a_only"], mine["b_only"]) == (test["a_only"], test["b_only"]), test
+        assert mine["p_value"] == test["p_value"], test

@@ -12,7 +12,9 @@ SIDES = [
 ]
 
 
+# PettingZoo's checkers report some failures as warnings: here every warning is an error.
 @pytest.mark.parametrize("sides", SIDES)
+@pytest.mark.filterwarnings("error")
 def test_pettingzoo_accepts_the_env(sides):
     parallel_api_test(pegq.PursuitEvasionEnv(pursuers=3, grid=3.0, **sides), num_cycles=400)
     parallel_seed_test(lambda: pegq.PursuitEvasionEnv(pursuers=3, grid=3.0, **sides))

@@ -135,7 +135,8 @@ impl JobWork for TrainParams {
             return Ok(ctx.end_of_stopped_run());
         };
         let (trainer, seconds_before) = resume(ctx, self).await?;
-        ctx.handles.progress.fetch_max(trainer.state().episodes_done, Ordering::Relaxed);
+        let first_episode = trainer.state().episodes_done;
+        ctx.handles.progress.fetch_max(first_episode, Ordering::Relaxed);
         let mut stream = EngineStream::start(ctx, 4, move |inner, handles, sender: &mpsc::Sender<Slice>| {
             train_slices(trainer, seconds_before, inner, handles, sender)
         });
@@ -149,6 +150,11 @@ impl JobWork for TrainParams {
             ctx.inner.count_episodes(logs.len() as u64);
         }
         let (trainer, seconds, diverged) = stream.finish(write_error).await?;
+        // What this process computed, so that an operator (and the resume tests) can tell a run
+        // resumed from its checkpoint from one started again from its seed.
+        let (from, to) = (first_episode, trainer.state().episodes_done);
+        let start = if from > 0 { "resumed from its checkpoint" } else { "from its seed" };
+        tracing::info!(job = %ctx.job.id, from, to, "training ran episodes {from}..{to} in this process ({start})");
         if let Some(diverged) = diverged {
             return Err(JobError::Diverged(diverged));
         }

@@ -8,6 +8,7 @@
 mod code_map;
 mod imports;
 mod lengths;
+mod requests;
 mod tree;
 
 use std::collections::BTreeSet;
@@ -162,6 +163,32 @@ fn function_lengths_are_not_blinded_by_braces_in_literals() {
     let names: Vec<(String, usize)> =
         lengths::functions(&nested).unwrap().into_iter().map(|f| (f.name, f.lines)).collect();
     assert_eq!(names, [("m".to_string(), 90), ("inner".to_string(), 90), ("d".to_string(), 90)]);
+}
+
+#[test]
+fn every_test_request_goes_through_the_contract_check() {
+    let files = read_sources();
+    let unchecked = requests::unchecked_requests(&files);
+    assert!(
+        unchecked.is_empty(),
+        "requests sent around the contract check (send them with common::exchange, or list them in {} with why):\n{}",
+        requests::RAW_LIST,
+        unchecked.join("\n")
+    );
+    // Every listed function exists and sends a request of its own: the list holds no stale row.
+    for (file, function) in requests::raw_transport(&files) {
+        let text = files.get(&PathBuf::from(&file)).unwrap_or_else(|| panic!("{file} is listed but not read"));
+        let sends = requests::senders(text);
+        assert!(sends.iter().any(|(f, _)| *f == function), "{file}: {function} is listed but sends nothing raw");
+    }
+}
+
+#[test]
+fn the_request_check_sees_a_raw_send_and_not_a_channels() {
+    let found = requests::senders(
+        "fn t() {\n    let r = c.get(u).send();\n    tx.send(1);\n    assert!(c.get(v).send() == x);\n}",
+    );
+    assert_eq!(found, [("t".to_string(), 2), ("t".to_string(), 4)]);
 }
 
 #[test]

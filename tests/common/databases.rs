@@ -50,6 +50,14 @@ impl TestDb {
         }
     }
 
+    /// Where the servers [`TestDb::start`] starts write their logs.
+    pub fn log_path(&self) -> std::path::PathBuf {
+        match self {
+            TestDb::Sqlite(dir) => dir.path().join("pegq.log"),
+            TestDb::Postgres(_, dir) => dir.path().join("server.log"),
+        }
+    }
+
     /// Start a server on this database.
     pub fn start(&self, args: &[&str], env: &[(&str, &str)]) -> ServerProcess {
         match self {

@@ -5,10 +5,13 @@
 
 pub mod contract;
 mod databases;
+mod exchange;
 
 // Each test crate uses some of the harness, none all of it.
 #[allow(unused_imports)]
 pub use databases::{PgTestDb, TestDb};
+#[allow(unused_imports)]
+pub use exchange::{exchange, stream, Answer, RAW_TRANSPORT};
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -261,13 +264,13 @@ pub fn client() -> reqwest::Client {
 }
 
 pub async fn get(c: &reqwest::Client, url: String) -> (u16, Value) {
-    let r = c.get(&url).send().await.expect("GET");
-    checked("get", &url, r).await
+    let answer = exchange(c.get(&url)).await;
+    (answer.status().as_u16(), answer.json_or_null())
 }
 
 pub async fn post(c: &reqwest::Client, url: String, body: &Value) -> (u16, Value) {
-    let r = c.post(&url).json(body).send().await.expect("POST");
-    checked("post", &url, r).await
+    let answer = exchange(c.post(&url).json(body)).await;
+    (answer.status().as_u16(), answer.json_or_null())
 }
 
 /// The body of a response, checked against api/openapi.yaml: its route, its status and (for
@@ -396,20 +399,18 @@ pub async fn uploaded(c: &reqwest::Client, s: &ServerProcess, name: &str, model:
 /// 422 naming `format`.
 pub async fn assert_prints(c: &reqwest::Client, url: &str) {
     let with = |format: &str| format!("{url}{}format={format}", if url.contains('?') { '&' } else { '?' });
-    let svg = c.get(with("svg")).send().await.unwrap().text().await.unwrap();
+    let svg = exchange(c.get(with("svg"))).await.text();
     let doc = roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{url}: {e}"));
     let size = |name: &str| doc.root_element().attribute(name).and_then(|v| v.parse::<f64>().ok()).unwrap();
     let (width, height) = (size("width"), size("height"));
     for (format, content_type) in [("pdf", "application/pdf"), ("png", "image/png")] {
-        let r = c.get(with(format)).send().await.unwrap();
-        let status = r.status().as_u16();
-        contract::check("get", &with(format), status, None);
-        assert_eq!(status, 200, "{url} as {format}");
+        let r = exchange(c.get(with(format))).await;
+        assert_eq!(r.status(), 200, "{url} as {format}");
         assert_eq!(r.headers()["content-type"], content_type, "{url} as {format}");
-        let bytes = r.bytes().await.unwrap();
+        let bytes = r.bytes();
         if format == "pdf" {
             assert!(bytes.starts_with(b"%PDF-"), "{url}: a PDF");
-            let text = String::from_utf8_lossy(&bytes);
+            let text = String::from_utf8_lossy(bytes);
             let media = format!("/MediaBox [0 0 {} {}]", width * 0.75, height * 0.75);
             assert!(text.contains(&media) && text.contains("DejaVu"), "{url}: {media}, the font embedded");
         } else {
@@ -423,4 +424,17 @@ pub async fn assert_prints(c: &reqwest::Client, url: &str) {
     }
     let (status, err) = get(c, with("gif")).await;
     assert_eq!((status, err["error"]["field"].as_str()), (422, Some("format")), "{url}: {err}");
+}
+
+/// Each training run a server's log records: (first episode, episode after the last) computed
+/// by that process.
+pub fn training_runs(log: &std::path::Path) -> Vec<(u64, u64)> {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    text.lines()
+        .filter_map(|line| {
+            let range = line.split("training ran episodes ").nth(1)?.split(' ').next()?;
+            let (from, to) = range.split_once("..")?;
+            Some((from.parse().ok()?, to.parse().ok()?))
+        })
+        .collect()
 }

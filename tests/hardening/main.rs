@@ -29,28 +29,27 @@ async fn tokens_protect_every_route_but_healthz() {
     let c = client();
     let solve = json!({"matrix": [[1, 2], [3, 0]]});
     for path in ["/v1/jobs", "/v1/weights", "/v1/evaluations", "/v1/studies", "/v1/jobs/1", "/metrics"] {
-        let r = c.get(s.url(path)).send().await.unwrap();
+        let r = exchange(c.get(s.url(path))).await;
         assert_eq!(r.status().as_u16(), 401, "GET {path} without a token");
-        let body: Value = r.json().await.unwrap();
+        let body: Value = r.json();
         assert_eq!(body["error"]["code"], "unauthorized");
-        let r = c.get(s.url(path)).bearer_auth("wrong").send().await.unwrap();
+        let r = exchange(c.get(s.url(path)).bearer_auth("wrong")).await;
         assert_eq!(r.status().as_u16(), 401, "GET {path} with a wrong token");
     }
-    assert_eq!(c.get(s.url("/healthz")).send().await.unwrap().status().as_u16(), 200);
+    assert_eq!(exchange(c.get(s.url("/healthz"))).await.status().as_u16(), 200);
     // The read token reads, and only reads.
-    let r = c.get(s.url("/v1/jobs")).bearer_auth("l00k").send().await.unwrap();
+    let r = exchange(c.get(s.url("/v1/jobs")).bearer_auth("l00k")).await;
     assert_eq!(r.status().as_u16(), 200);
-    let r = c.post(s.url("/v1/games/solve")).bearer_auth("l00k").json(&solve).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/games/solve")).bearer_auth("l00k").json(&solve)).await;
     assert_eq!(r.status().as_u16(), 403);
-    let r = c.post(s.url("/v1/jobs")).bearer_auth("l00k").json(&json!({"kind": "train"})).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/jobs")).bearer_auth("l00k").json(&json!({"kind": "train"}))).await;
     assert_eq!(r.status().as_u16(), 403);
     // The API token does everything; the scheme is case-insensitive.
-    let r =
-        c.post(s.url("/v1/games/solve")).header("authorization", "bearer s3cret").json(&solve).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/games/solve")).header("authorization", "bearer s3cret").json(&solve)).await;
     assert_eq!(r.status().as_u16(), 200);
-    let r = c.get(s.url("/metrics")).header("authorization", "BEARER s3cret").send().await.unwrap();
+    let r = exchange(c.get(s.url("/metrics")).header("authorization", "BEARER s3cret")).await;
     assert_eq!(r.status().as_u16(), 200);
-    let r = c.post(s.url("/v1/games/solve")).json(&solve).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/games/solve")).json(&solve)).await;
     assert_eq!(r.status().as_u16(), 401);
 }
 
@@ -145,10 +144,10 @@ async fn a_full_queue_answers_429_with_retry_after() {
     for _ in 0..2 {
         assert_eq!(post(&c, s.url("/v1/jobs"), &long).await.0, 202);
     }
-    let r = c.post(s.url("/v1/jobs")).json(&long).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/jobs")).json(&long)).await;
     assert_eq!(r.status().as_u16(), 429);
     assert_eq!(r.headers()["retry-after"], "10");
-    let body: Value = r.json().await.unwrap();
+    let body: Value = r.json();
     assert_eq!(body["error"]["code"], "queue_full");
     // Cancelling a queued job makes room again.
     let (_, jobs) = get(&c, s.url("/v1/jobs?status=queued")).await;
@@ -166,13 +165,13 @@ async fn errors_quote_only_a_short_prefix_of_the_input() {
     let huge = "k".repeat(500_000);
     let mut params = serde_json::Map::new();
     params.insert(huge.clone(), json!(1));
-    let r = c.post(s.url("/v1/jobs")).json(&json!({"kind": "train", "params": params})).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/jobs")).json(&json!({"kind": "train", "params": params}))).await;
     assert_eq!(r.status().as_u16(), 422);
-    let text = r.text().await.unwrap();
+    let text = r.text();
     assert!(text.len() < 2_000, "a {} byte error for a 500 KB key", text.len());
-    let r = c.get(s.url(&format!("/v1/jobs?status={}", "x".repeat(8_000)))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/jobs?status={}", "x".repeat(8_000))))).await;
     assert_eq!(r.status().as_u16(), 422);
-    assert!(r.text().await.unwrap().len() < 2_000);
+    assert!(r.text().len() < 2_000);
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -183,9 +182,9 @@ async fn smaller_defects_of_the_api() {
     let c = client();
     // Duplicate keys are malformed, not "last one wins".
     let body = r#"{"kind":"train","params":{"seed":1},"kind":"evaluate"}"#;
-    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(body).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(body)).await;
     assert_eq!(r.status().as_u16(), 400);
-    let err: Value = r.json().await.unwrap();
+    let err: Value = r.json();
     assert!(err["error"]["message"].as_str().unwrap().contains("duplicate key 'kind'"), "{err}");
     // weights_id without m1 is a mistake, not silently dropped.
     let (status, err) =

@@ -36,10 +36,9 @@ async fn writes_need_json_and_a_caller_of_this_origin() {
         (c.post(&cancel).header("content-type", "text/plain").body("{}"), 415),
     ];
     for (request, expected) in refused {
-        let request = request.build().unwrap();
-        let described = format!("{:?} {:?}", request.headers(), request.body().and_then(|b| b.as_bytes()));
-        let url = request.url().to_string();
-        let (status, error) = checked("post", &url, c.execute(request).await.unwrap()).await;
+        let built = request.try_clone().expect("the request clones").build().unwrap();
+        let described = format!("{:?} {:?}", built.headers(), built.body().and_then(|b| b.as_bytes()));
+        let (status, error) = exchange(request).await.status_and_json();
         assert_eq!(status, expected, "{described}: {error}");
         let code = if expected == 403 { "forbidden" } else { "unsupported_media_type" };
         assert_eq!(error["error"]["code"], code, "{error}");
@@ -50,17 +49,16 @@ async fn writes_need_json_and_a_caller_of_this_origin() {
     assert_eq!(job["status"], "running", "a refused cancel cancelled: {job}");
 
     // This server's own origin, a JSON type with parameters, and an empty cancel are fine.
-    let r = c
-        .post(&jobs)
-        .header("content-type", "application/json; charset=utf-8")
-        .header("origin", format!("http://{host}"))
-        .header("sec-fetch-site", "same-origin")
-        .body(json!({"kind": "train", "params": {"episodes": 5}}).to_string())
-        .send()
-        .await
-        .unwrap();
+    let r = exchange(
+        c.post(&jobs)
+            .header("content-type", "application/json; charset=utf-8")
+            .header("origin", format!("http://{host}"))
+            .header("sec-fetch-site", "same-origin")
+            .body(json!({"kind": "train", "params": {"episodes": 5}}).to_string()),
+    )
+    .await;
     assert_eq!(r.status().as_u16(), 202);
-    let r = c.post(&cancel).header("origin", format!("http://{host}")).send().await.unwrap();
+    let r = exchange(c.post(&cancel).header("origin", format!("http://{host}"))).await;
     assert_eq!(r.status().as_u16(), 202);
 }
 
@@ -78,13 +76,12 @@ async fn sign_in_redirects_only_to_paths_of_this_server() {
         ("https://evil.example/", "/"),
         ("/ui/studies/1?x=fixed", "/ui/studies/1?x=fixed"),
     ] {
-        let r = c
-            .post(s.url("/ui/login"))
-            .header("content-type", "application/x-www-form-urlencoded")
-            .body(format!("token=s3cret&next={next}"))
-            .send()
-            .await
-            .unwrap();
+        let r = exchange(
+            c.post(s.url("/ui/login"))
+                .header("content-type", "application/x-www-form-urlencoded")
+                .body(format!("token=s3cret&next={next}")),
+        )
+        .await;
         assert_eq!(r.status().as_u16(), 303, "next={next}");
         assert_eq!(r.headers()["location"], expected, "next={next}");
         assert_eq!(r.headers().get_all("set-cookie").iter().count(), 1, "next={next}");
@@ -106,9 +103,9 @@ async fn names_cursors_and_query_parameters(s: &ServerProcess) {
     let job = wait_finished(&c, s, job["id"].as_i64().unwrap()).await;
     let study_id = job["result"]["study_id"].as_i64().unwrap();
     for picture in ["plot.svg", "heatmap.svg"] {
-        let r = c.get(s.url(&format!("/v1/studies/{study_id}/{picture}"))).send().await.unwrap();
+        let r = exchange(c.get(s.url(&format!("/v1/studies/{study_id}/{picture}")))).await;
         assert_eq!(r.status().as_u16(), 200, "{picture}");
-        let svg = r.text().await.unwrap();
+        let svg = r.text();
         roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{picture} is not XML: {e}"));
     }
     // An M-1-only study is a study.
@@ -193,4 +190,78 @@ async fn stored_weights_of_another_evader_speed_are_named_in_the_cell() {
         let expected = if speed == 1.0 { Value::Null } else { json!(1.0) };
         assert_eq!(m1["trained_evader_speed"], expected, "cell at speed {speed}: {m1}");
     }
+}
+
+/// Each route of the spec with its path parameters filled (`{id}` 1, `{index}` 0, `{name}` a
+/// name no asset has): (method, path, template).
+fn every_route() -> Vec<(String, String, String)> {
+    let paths = contract::spec()["paths"].as_object().expect("the spec has paths");
+    let mut routes = Vec::new();
+    for (template, operations) in paths {
+        let path = template.replace("{id}", "1").replace("{index}", "0").replace("{name}", "none.css");
+        for method in operations.as_object().unwrap().keys() {
+            if ["get", "post", "put", "delete", "patch"].contains(&method.as_str()) {
+                routes.push((method.clone(), path.clone(), template.clone()));
+            }
+        }
+    }
+    routes
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn every_route_of_the_spec_answers_each_token_as_its_kind_allows() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("PEGQ_API_TOKEN", "s3cret"), ("PEGQ_READ_TOKEN", "l00k")];
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &env);
+    // Redirects are answers here: a page sends a caller without a token to sign in.
+    let c = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
+    let routes = every_route();
+    assert!(routes.len() > 40, "{} routes read from the spec", routes.len());
+    let (mut pages, mut writes, mut streams) = (0, 0, 0);
+    for (method, path, template) in routes {
+        let public =
+            path == "/healthz" || path == "/ui/login" || path == "/favicon.ico" || path.starts_with("/ui/assets/");
+        let page = path == "/" || path.starts_with("/ui/");
+        let write = method != "get";
+        let is_stream = path.ends_with("/events");
+        let send = |token: Option<&str>| {
+            let mut request = c.request(method.to_uppercase().parse().unwrap(), s.url(&path));
+            if write {
+                request = request.json(&json!({}));
+            }
+            if let Some(token) = token {
+                request = request.bearer_auth(token);
+            }
+            stream(request)
+        };
+        let statuses = [None, Some("wrong"), Some("l00k"), Some("s3cret")];
+        let mut answered = Vec::new();
+        for token in statuses {
+            // A stream's body is never read: its status and headers are the answer.
+            let response = send(token).await;
+            answered.push(response.status().as_u16());
+            if page && !public && !write && (token.is_none() || token == Some("wrong")) {
+                let to = response.headers().get("location").map(|l| l.to_str().unwrap().to_string());
+                assert!(to.as_deref().is_some_and(|l| l.starts_with("/ui/login?next=")), "{method} {path}: {to:?}");
+            }
+        }
+        let [none, wrong, read, api] = answered[..] else { unreachable!() };
+        let refused = |status: u16| [401, 403, 303].contains(&status);
+        if public {
+            assert!(!refused(none) && !refused(api), "{method} {template} is public: {answered:?}");
+        } else if page && !write {
+            assert_eq!((none, wrong), (303, 303), "{method} {template} sends a stranger to sign in");
+            assert!(!refused(read) && !refused(api), "{method} {template}: {answered:?}");
+            pages += 1;
+        } else if write {
+            assert_eq!((none, wrong, read), (401, 401, 403), "{method} {template}: the read token cannot write");
+            assert!(!refused(api), "{method} {template}: {answered:?}");
+            writes += 1;
+        } else {
+            assert_eq!((none, wrong), (401, 401), "{method} {template}");
+            assert!(!refused(read) && !refused(api), "{method} {template}: {answered:?}");
+            streams += usize::from(is_stream);
+        }
+    }
+    assert!(pages >= 7 && writes >= 4 && streams == 2, "pages {pages}, writes {writes}, streams {streams}");
 }

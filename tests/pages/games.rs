@@ -52,14 +52,14 @@ async fn a_policys_games_are_listed_and_replayed_from_its_evaluation_page() {
     assert!(browser.count("svg polyline").await > 0, "the replay draws the game");
     browser.screenshot("policy-games").await;
 
-    let r = c.get(s.url(&format!("/ui/evaluations/{id}?method=policy:absent"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/ui/evaluations/{id}?method=policy:absent")))).await;
     assert_eq!(r.status().as_u16(), 422, "a policy the job did not play");
 }
 
 /// The captured outcome of method `method` in each game of an evaluation, from its CSV.
 async fn captured_games(c: &reqwest::Client, s: &ServerProcess, evaluation: i64, method: &str) -> Vec<bool> {
     let url = s.url(&format!("/v1/evaluations/{evaluation}/episodes.csv?method={method}"));
-    let csv = c.get(url).send().await.unwrap().text().await.unwrap();
+    let csv = exchange(c.get(url)).await.text();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let column = header.iter().position(|h| *h == format!("{method}_outcome")).unwrap();

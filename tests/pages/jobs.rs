@@ -173,12 +173,12 @@ async fn the_job_list_names_searches_sorts_compares_cancels_and_reruns() {
     assert_eq!(browser.count("table.compare-rate-table tbody tr").await, 4);
     let differing = browser.eval("Array.from(document.querySelectorAll('table.evaluation-params tr.differs td:first-child')).map(t => t.textContent)").await;
     assert_eq!(differing, json!(["pursuers"]));
-    let r = c.get(s.url("/ui/compare?weights=1,2,3,4,5,6,7,8,9")).send().await.unwrap();
+    let r = exchange(c.get(s.url("/ui/compare?weights=1,2,3,4,5,6,7,8,9"))).await;
     assert_eq!(r.status().as_u16(), 422, "at most eight runs");
     // A run named twice is refused, not shown twice.
-    let r = c.get(s.url(&format!("/ui/compare?evaluations={x1},{x2},{x1}"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/ui/compare?evaluations={x1},{x2},{x1}")))).await;
     assert_eq!(r.status().as_u16(), 422, "a run named twice");
-    let page = r.text().await.unwrap();
+    let page = r.text();
     assert!(page.contains(&format!("{x1} is listed more than once")), "{page}");
 
     // A running job has a cancel button; pressing it cancels it (no token on this server).

@@ -19,7 +19,7 @@ use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{client, get, post, uploaded, wait_finished, ServerProcess};
+use common::{client, exchange, get, post, uploaded, wait_finished, ServerProcess};
 use fantoccini::wd::WebDriverCompatibleCommand;
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
@@ -137,8 +137,21 @@ impl Browser {
     async fn visit(&self, url: &str) {
         self.client.goto(url).await.unwrap_or_else(|e| panic!("{url}: {e}"));
         self.client.wait().for_element(Locator::Css("main")).await.expect("the page has its main element");
-        // live.js opens its event stream after load: give an error from it time to show.
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        // live.js opens its event stream after load, on a page with live progress: an error
+        // from it shows once the stream has opened (or failed), which the page marks.
+        let live = self.eval("document.querySelector('[data-job], [data-live-jobs]') !== null").await;
+        if live == Value::Bool(true) {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            loop {
+                let state = self.eval("document.documentElement.dataset.live || ''").await;
+                if state == "open" {
+                    break;
+                }
+                assert!(state != "closed", "{url}: the event stream closed");
+                assert!(Instant::now() < deadline, "{url}: the event stream did not open ({state})");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
         let errors = self.console_errors().await;
         assert!(errors.is_empty(), "{url}: console errors {errors:#?}");
     }

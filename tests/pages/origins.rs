@@ -33,37 +33,33 @@ async fn protected_pages_ask_for_the_token_and_cookies_never_write() {
     assert!(!cookie.value().contains("write-secret") && !cookie.value().contains("read-secret"));
     let header = format!("pegq_session={}", cookie.value());
     let c = client();
-    let r = c.get(s.url("/v1/jobs")).header("cookie", &header).send().await.unwrap();
+    let r = exchange(c.get(s.url("/v1/jobs")).header("cookie", &header)).await;
     assert_eq!(r.status().as_u16(), 200);
-    let r = c
-        .post(s.url("/v1/jobs"))
-        .header("cookie", &header)
-        .json(&json!({"kind": "train", "params": {"episodes": 10}}))
-        .send()
-        .await
-        .unwrap();
+    let r = exchange(
+        c.post(s.url("/v1/jobs")).header("cookie", &header).json(&json!({"kind": "train", "params": {"episodes": 10}})),
+    )
+    .await;
     assert_eq!(r.status().as_u16(), 401);
     // The API itself still answers JSON 401 without a token, and no redirect.
-    let r = c.get(s.url("/v1/jobs")).send().await.unwrap();
+    let r = exchange(c.get(s.url("/v1/jobs"))).await;
     assert_eq!(r.status().as_u16(), 401);
 
     // The page's cancel button writes only with the API token, which it asks for (the read
     // cookie it has is refused), then uses.
-    let r = c
-        .post(s.url("/v1/jobs"))
-        .bearer_auth("write-secret")
-        .json(&json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 10, "episodes": 1_000_000}}))
-        .send()
-        .await
-        .unwrap();
-    let id = r.json::<Value>().await.unwrap()["id"].as_i64().unwrap();
+    let r = exchange(
+        c.post(s.url("/v1/jobs"))
+            .bearer_auth("write-secret")
+            .json(&json!({"kind": "evaluate", "params": {"methods": ["m2"], "pursuers": 10, "episodes": 1_000_000}})),
+    )
+    .await;
+    let id = r.json()["id"].as_i64().unwrap();
     browser.visit(&s.url("/")).await;
     browser.eval(&format!("document.querySelector('button[data-cancel=\"{id}\"]').click()")).await;
     let field = browser.client.wait().for_element(Locator::Css("form.token input[name=api_token]")).await.unwrap();
     let _ = browser.console_errors().await; // the refused (403) write is logged by the browser
     let job_status = || async {
-        let r = c.get(s.url(&format!("/v1/jobs/{id}"))).bearer_auth("read-secret").send().await.unwrap();
-        r.json::<Value>().await.unwrap()["status"].as_str().unwrap().to_string()
+        let r = exchange(c.get(s.url(&format!("/v1/jobs/{id}"))).bearer_auth("read-secret")).await;
+        r.json()["status"].as_str().unwrap().to_string()
     };
     assert_ne!(job_status().await, "cancelled", "nothing is cancelled before the token is given");
     field.send_keys("write-secret").await.unwrap();
@@ -114,7 +110,7 @@ async fn a_page_of_another_origin_cannot_submit_or_cancel() {
     // The three hostile writes arrived, and were refused: wait for them in the server's count.
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     loop {
-        let text = c.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
+        let text = exchange(c.get(s.url("/metrics"))).await.text();
         let refused = common::metric(&text, "pegq_http_requests_total{method=\"POST\",status=\"403\"}").unwrap_or(0.0);
         if refused >= 3.0 {
             break;

@@ -178,7 +178,7 @@ async fn every_page_renders_its_jobs_without_console_errors() {
     assert!(errors.iter().any(|e| e.contains("404")), "{errors:?}");
 
     // Unknown things are pages too, with the API's status.
-    let r = c.get(s.url("/ui/evaluations/999")).send().await.unwrap();
+    let r = exchange(c.get(s.url("/ui/evaluations/999"))).await;
     assert_eq!(r.status().as_u16(), 404);
     assert!(r.headers()["content-type"].to_str().unwrap().starts_with("text/html"));
     assert!(r.headers()["content-security-policy"].to_str().unwrap().contains("default-src 'none'"));

@@ -94,6 +94,15 @@ async fn sigkill_mid_training_resumes_to_the_same_weights() {
     let running = wait_for(&c, &s, id, |j| j["progress"]["done"].as_u64().unwrap() >= 600).await;
     assert_eq!(running["status"], "running", "the job finished before the kill; make it longer: {running}");
     s.kill();
+    let checkpoint: i64 = {
+        use sqlx::Connection;
+        let mut conn = sqlx::SqliteConnection::connect(&format!("sqlite://{}", db.display())).await.unwrap();
+        sqlx::query_scalar("SELECT json_extract(checkpoint, '$.episodes_done') FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_one(&mut conn)
+            .await
+            .unwrap()
+    };
 
     let s = ServerProcess::start(&db, &["--lease-seconds", "1"], &[]);
     let job = wait_finished(&c, &s, id).await;
@@ -104,6 +113,13 @@ async fn sigkill_mid_training_resumes_to_the_same_weights() {
     assert_eq!(weights["episodes"], cli["episodes"]);
     let (_, log) = get(&c, s.url(&format!("/v1/weights/{}/log?limit=10000", weights["id"]))).await;
     assert_eq!(log["log"].as_array().unwrap().len() as u64, weights["episodes"].as_u64().unwrap());
+    // The second process went on from the checkpoint stored before the kill (the killed one
+    // logged no end): it ran only the episodes after it, not the whole run again (which gives
+    // the same weights).
+    let runs = training_runs(&db.with_extension("log"));
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    assert!(checkpoint > 0, "a checkpoint was stored before the kill");
+    assert_eq!(runs[0], (checkpoint as u64, weights["episodes"].as_u64().unwrap()), "{runs:?}");
 }
 
 #[tokio::test(flavor = "multi_thread")]

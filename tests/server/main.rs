@@ -175,7 +175,7 @@ async fn walkthrough(s: &ServerProcess) {
     assert_ne!(older["jobs"][0]["id"], jobs["jobs"][0]["id"]);
 
     // Metrics.
-    let text = c.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    let text = exchange(c.get(s.url("/metrics"))).await.text();
     assert_eq!(metric(&text, "pegq_jobs{status=\"succeeded\"}"), Some(2.0), "{text}");
     // The training's episodes and the evaluation's 1500 games of three methods.
     assert_eq!(metric(&text, "pegq_episodes_simulated_total"), Some((episodes + 3 * 1500) as f64), "{text}");
@@ -189,10 +189,9 @@ async fn bad_input_is_rejected_with_the_field_named() {
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--max-episodes", "5000"], &[]);
     let c = client();
     // Said to be JSON (a body of another type is 415 now), but not JSON.
-    let raw =
-        c.post(s.url("/v1/jobs")).header("content-type", "application/json").body("{not json").send().await.unwrap();
+    let raw = exchange(c.post(s.url("/v1/jobs")).header("content-type", "application/json").body("{not json")).await;
     assert_eq!(raw.status().as_u16(), 400);
-    let body: Value = raw.json().await.unwrap();
+    let body: Value = raw.json();
     assert_eq!(body["error"]["code"], "malformed_request");
 
     let cases = [
@@ -244,7 +243,7 @@ async fn bad_input_is_rejected_with_the_field_named() {
     }
 
     let huge = format!("{{\"kind\":\"train\",\"params\":{{\"pad\":\"{}\"}}}}", "x".repeat(1 << 20));
-    let r = c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(huge).send().await.unwrap();
+    let r = exchange(c.post(s.url("/v1/jobs")).header("content-type", "application/json").body(huge)).await;
     assert_eq!(r.status().as_u16(), 413);
 
     for (body, status) in [

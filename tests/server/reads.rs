@@ -33,12 +33,12 @@ async fn live_progress_streams_as_server_sent_events() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2"], &[]);
     let c = client();
-    let mut all = c.get(s.url("/v1/events")).send().await.unwrap();
+    let mut all = stream(c.get(s.url("/v1/events"))).await;
     assert_eq!(all.headers()["content-type"], "text/event-stream");
     let params = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 30000, "seed": 4});
     let (_, job) = post(&c, s.url("/v1/jobs"), &json!({"kind": "evaluate", "params": params})).await;
     let id = job["id"].as_i64().unwrap();
-    let mut one = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
+    let mut one = stream(c.get(s.url(&format!("/v1/jobs/{id}/events")))).await;
     assert_eq!(one.status().as_u16(), 200);
     let events = read_events(&mut one, |_| false).await;
     // Progress while it ran, never backwards, then its end; then the stream closed.
@@ -56,7 +56,7 @@ async fn live_progress_streams_as_server_sent_events() {
             .await;
     assert!(seen.iter().any(|(n, d)| n == "status" && d["id"] == id && d["status"] == "succeeded"), "{seen:?}");
     // A finished job's stream ends at once with its status; unknown jobs are 404.
-    let mut again = c.get(s.url(&format!("/v1/jobs/{id}/events"))).send().await.unwrap();
+    let mut again = stream(c.get(s.url(&format!("/v1/jobs/{id}/events")))).await;
     let events = read_events(&mut again, |_| false).await;
     assert_eq!(events.len(), 1);
     assert_eq!(get(&c, s.url("/v1/jobs/999/events")).await.0, 404);
@@ -86,9 +86,9 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
     let job = wait_finished(&c, &s, job["id"].as_i64().unwrap()).await;
     let id = job["result"]["evaluation_id"].as_i64().unwrap();
     let (_, e) = get(&c, s.url(&format!("/v1/evaluations/{id}"))).await;
-    let r = c.get(s.url(&format!("/v1/evaluations/{id}/rates.svg"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/evaluations/{id}/rates.svg")))).await;
     assert_eq!(r.headers()["content-type"], "image/svg+xml");
-    let bars = outcome_bars(&r.text().await.unwrap());
+    let bars = outcome_bars(&r.text());
     // Three bars a method (then three legend swatches), each its share of the full height.
     let full: f64 = bars[..3].iter().map(|b| b.1).sum();
     for (k, method) in ["m2", "m3", "seek"].iter().enumerate() {
@@ -99,9 +99,9 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
         }
     }
     // The game: a panel per method, each with one path per pursuer and one for the evader.
-    let r = c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg"))).send().await.unwrap();
+    let r = exchange(c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg")))).await;
     assert_eq!(r.status().as_u16(), 200);
-    let svg = r.text().await.unwrap();
+    let svg = r.text();
     let doc = roxmltree::Document::parse(&svg).expect("the picture is XML");
     let stroked = |color: &str, width: &str| {
         let path =
@@ -115,8 +115,8 @@ async fn pictures_of_an_evaluation_match_its_numbers() {
     for label in ["M-2", "M-3", "Seek"] {
         assert!(svg.contains(label), "{label}");
     }
-    let one = c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg?method=m3"))).send().await.unwrap();
-    let one = roxmltree::Document::parse(&one.text().await.unwrap())
+    let one = exchange(c.get(s.url(&format!("/v1/evaluations/{id}/episodes/2/trajectory.svg?method=m3")))).await;
+    let one = roxmltree::Document::parse(&one.text())
         .unwrap()
         .descendants()
         .filter(|n| n.has_tag_name("polyline") && n.attribute("stroke") == Some("#4DAF4A"))
@@ -185,6 +185,6 @@ async fn named_jobs(db: &TestDb) {
         assert_eq!((status, body["error"]["field"].as_str()), (422, Some("name")), "{bad}: {body}");
     }
     // The rerun page starts from the parameters as submitted.
-    let page = c.get(s.url(&format!("/ui/jobs/{}/rerun", job["id"]))).send().await.unwrap().text().await.unwrap();
+    let page = exchange(c.get(s.url(&format!("/ui/jobs/{}/rerun", job["id"])))).await.text();
     assert!(page.contains("&#34;episodes&#34;: 20") && !page.contains("&#34;gamma&#34;"), "{page}");
 }

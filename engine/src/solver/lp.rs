@@ -78,7 +78,12 @@ pub fn solve_lp(m: &PayoffMatrix) -> Result<Solution, SolveError> {
     let solution = &solver.solution;
     match solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        status => return Err(SolveError::Lp(format!("clarabel stopped with status {status:?}"))),
+        status => {
+            let iterations = solver.info.iterations;
+            return Err(SolveError::Lp(format!(
+                "clarabel stopped with status {status:?} after {iterations} iterations"
+            )));
+        }
     }
     let row_strategy = normalised(&solution.x[..rows]);
     let col_strategy = normalised(&solution.z[1..1 + cols]);
@@ -93,5 +98,38 @@ fn normalised(weights: &[f64]) -> Vec<f64> {
         clipped.into_iter().map(|w| w / total).collect()
     } else {
         vec![1.0 / weights.len() as f64; weights.len()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::AtomicBool;
+
+    use super::*;
+
+    /// A game that needs many interior-point iterations: 60 x 61 pseudo-random payoffs.
+    fn large_game() -> PayoffMatrix {
+        let data = (0..60 * 61).map(|k| ((k * 7919 % 1009) as f64 / 1009.0).sin()).collect();
+        PayoffMatrix::new(60, 61, data).unwrap()
+    }
+
+    #[test]
+    fn a_stop_is_heard_between_the_solvers_iterations() {
+        let game = large_game();
+        // Unwatched, the LP runs to its solution in many iterations ...
+        let solved = solve_lp(&game).expect("the game solves");
+        assert!(solved.exploitability(&game) < 1e-6);
+        // ... and with the stop set, the solver itself ends at its first check, before any of
+        // them: the stage's LP is cut from inside, not after it.
+        let stop = AtomicBool::new(true);
+        let stopped = crate::interrupt::watched(&stop, || solve_lp(&game));
+        let message = match stopped {
+            Err(SolveError::Lp(message)) => message,
+            other => panic!("the solve was not interrupted: {other:?}"),
+        };
+        assert!(message.contains("CallbackTerminated after 0 iterations"), "{message}");
+        let running = AtomicBool::new(false);
+        let kept = crate::interrupt::watched(&running, || solve_lp(&game)).expect("a clear flag stops nothing");
+        assert_eq!(kept.value.to_bits(), solved.value.to_bits());
     }
 }

@@ -25,6 +25,13 @@
   }
 
   const source = new EventSource("/v1/events");
+  // The stream's state, for whoever watches the page (the browser tests wait on it).
+  source.addEventListener("open", () => {
+    document.documentElement.dataset.live = "open";
+  });
+  source.addEventListener("error", () => {
+    document.documentElement.dataset.live = source.readyState === EventSource.CLOSED ? "closed" : "retrying";
+  });
   source.addEventListener("progress", (event) => {
     const p = JSON.parse(event.data);
     show(String(p.id), p.done, p.total);
