@@ -159,7 +159,16 @@ fn thread_priorities(pid: u32) -> Vec<(String, i64)> {
 fn worker_nice_lowers_the_simulation_threads_alone() {
     let dir = tempfile::tempdir().unwrap();
     let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--workers", "2", "--worker-nice", "7"], &[]);
-    let threads = thread_priorities(s.pid());
+    // The pool starts beside the listener: wait for its threads to show.
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    let threads = loop {
+        let threads = thread_priorities(s.pid());
+        if threads.iter().filter(|(n, _)| n.starts_with("pegq-worker-")).count() == 2 {
+            break threads;
+        }
+        assert!(std::time::Instant::now() < deadline, "no simulation threads: {threads:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
     // Relative to the process's own priority, which it inherits from whoever started it.
     let (others, workers): (Vec<_>, Vec<_>) = threads.iter().partition(|(n, _)| !n.starts_with("pegq-worker-"));
     let base = others.first().map(|(_, nice)| *nice).expect("the server has threads of its own");

@@ -50,6 +50,30 @@ fn study_runs_from_a_spec_file_and_writes_csv() {
             assert!(texts.iter().any(|t| t.trim() == m), "{file}: {m} in {texts:?}");
         }
     }
+    // --format draws the same pictures as PDF or 300 dpi PNG, a file for each SVG.
+    let drawn: Vec<String> =
+        std::fs::read_dir(&pictures).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert!(drawn.len() >= 3 && drawn.iter().all(|f| f.ends_with(".svg")), "{drawn:?}");
+    for (format, magic) in [("pdf", &b"%PDF-"[..]), ("png", &b"\x89PNG\r\n"[..])] {
+        let printed = dir.path().join(format!("pictures-{format}"));
+        let args = ["study", "--spec", spec.to_str().unwrap(), "--svg", printed.to_str().unwrap(), "--format", format];
+        let out = pegq(&args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        for svg in &drawn {
+            let file = printed.join(svg.replace(".svg", &format!(".{format}")));
+            let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            assert!(bytes.starts_with(magic), "{} is not a {format}", file.display());
+        }
+    }
+    // The same cells on one thread as on two: statistics and paired tests bit for bit.
+    let on = |threads: &str| {
+        let out = pegq(&["study", "--spec", spec.to_str().unwrap(), "--json", "--threads", threads]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let cells = serde_json::from_str::<serde_json::Value>(&stdout(&out)).unwrap()["cells"].clone();
+        cells.as_array().unwrap().iter().map(|c| (c["methods"].clone(), c["paired"].clone())).collect::<Vec<_>>()
+    };
+    let (one, two) = (on("1"), on("2"));
+    assert!(one.len() == 4 && one == two, "a study's cells depend on its threads");
     // Bad specs exit 2 naming the field.
     std::fs::write(&spec, r#"{"vary": {"pursuers": 3}}"#).unwrap();
     let out = pegq(&["study", "--spec", spec.to_str().unwrap()]);
