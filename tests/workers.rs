@@ -491,3 +491,52 @@ async fn a_worker_paused_past_its_lease_says_it_lost_the_job_and_requeues_nothin
     assert_eq!(wait_finished(&c, &api, id).await["status"], "cancelled");
     assert!(paused.terminate().success() && other.terminate().success());
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_workers_replay_memory_bound_fails_a_training_that_could_never_fit() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = api_only(&pg, dir.path());
+    let c = client();
+    // The API admits it (its own bound is the default); the worker that takes it has 1 MiB.
+    let replay = json!({"q": "mlp", "hidden": [8], "episodes": 3, "max_episodes": 3,
+                        "replay": {"capacity": 100000, "batch": 8}});
+    let id = submit(&c, &api, "train", &replay).await;
+    let args = ["--threads", WORKER_THREADS, "--lease-seconds", LEASE, "--max-replay-mib", "1"];
+    let _worker = WorkerProcess::start(&pg.url, "small", &dir.path().join("small.log"), &args);
+    let job = wait_finished(&c, &api, id).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    let error = job["error"].as_str().unwrap_or_default();
+    assert!(error.contains("--max-replay-mib"), "the failure names the worker's flag: {error}");
+    // One that fits trains on the same worker.
+    let fits = json!({"q": "mlp", "hidden": [8], "episodes": 3, "max_episodes": 3,
+                      "replay": {"capacity": 1000, "batch": 8}});
+    let job = wait_finished(&c, &api, submit(&c, &api, "train", &fits).await).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_workers_sigterm_hands_its_job_back_at_once() {
+    let Some(pg) = PgTestDb::fresh().await else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let api = api_only(&pg, dir.path());
+    let c = client();
+    let long = json!({"methods": ["m2"], "pursuers": 3, "grid": 4, "episodes": 2_000_000, "seed": 5});
+    let id = submit(&c, &api, "evaluate", &long).await;
+    // A long lease: a job handed back only when its lease ran out would wait 60 s here.
+    let args = ["--threads", WORKER_THREADS, "--lease-seconds", "60"];
+    let first = WorkerProcess::start(&pg.url, "first", &dir.path().join("first.log"), &args);
+    wait_for(&c, &api, id, |j| j["status"] == "running" && j["progress"]["done"].as_u64().unwrap() > 0).await;
+    assert!(first.terminate().success());
+    // Queued again the moment the worker has gone, its lease released ...
+    let handed_back = "SELECT COUNT(*) FROM jobs WHERE id = {id} AND status = 'queued' AND lease_token IS NULL";
+    assert_eq!(pg.scalar(&handed_back.replace("{id}", &id.to_string())).await, 1, "the job is queued at once");
+    // ... so another worker takes it now, not after the lease.
+    let second = WorkerProcess::start(&pg.url, "second", &dir.path().join("second.log"), &args);
+    let started = std::time::Instant::now();
+    wait_for(&c, &api, id, |j| j["status"] == "running").await;
+    assert!(started.elapsed() < std::time::Duration::from_secs(30), "taken after {:?}", started.elapsed());
+    post(&c, api.url(&format!("/v1/jobs/{id}/cancel")), &json!({})).await;
+    wait_finished(&c, &api, id).await;
+    drop(second);
+}

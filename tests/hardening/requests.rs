@@ -265,3 +265,27 @@ async fn every_route_of_the_spec_answers_each_token_as_its_kind_allows() {
     }
     assert!(pages >= 7 && writes >= 4 && streams == 2, "pages {pages}, writes {writes}, streams {streams}");
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cross_site_write_is_refused_even_with_the_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &[], &[("PEGQ_API_TOKEN", "s3cret")]);
+    let c = client();
+    let train = json!({"kind": "train", "params": {"episodes": 5}});
+    // A page of another site that holds the token (or tricks a tool into sending it) still
+    // cannot write: the origin is refused before the token is looked at.
+    for (header, value) in [("origin", "http://evil.example"), ("sec-fetch-site", "cross-site")] {
+        let r = exchange(c.post(s.url("/v1/jobs")).bearer_auth("s3cret").header(header, value).json(&train)).await;
+        assert_eq!(r.status(), 403, "{header}: {value}");
+        assert_eq!(r.json()["error"]["code"], "forbidden");
+    }
+    let listed = exchange(c.get(s.url("/v1/jobs")).bearer_auth("s3cret")).await.json();
+    assert_eq!(listed["jobs"], json!([]), "nothing was queued");
+    // The same write from this origin goes through.
+    let here = s.url("");
+    let r = exchange(
+        c.post(s.url("/v1/jobs")).bearer_auth("s3cret").header("origin", here.trim_end_matches('/')).json(&train),
+    )
+    .await;
+    assert_eq!(r.status(), 202);
+}
