@@ -132,6 +132,9 @@ async fn a_cancel_is_heard_inside_a_networks_episode(db: TestDb) {
     tokio::time::sleep(Duration::from_secs(2)).await;
     let status = s.terminate_within(Duration::from_secs(30)).expect("SIGTERM is heard inside an episode");
     assert!(status.success(), "{status:?}");
+    // Inside it, not after it: no episode finished, and the run waits in the queue from episode 0.
+    let stopped = format!("SELECT COUNT(*) FROM jobs WHERE id = {id} AND status = 'queued' AND progress_done = 0");
+    assert_eq!(db.scalar(&stopped).await, 1, "the stop came inside the first episode, and the job is queued");
 }
 
 crate::on_both_backends!(a_cancel_is_heard_inside_a_networks_episode: a_cancel_is_heard_inside_a_networks_episode_on_sqlite, a_cancel_is_heard_inside_a_networks_episode_on_postgres);
