@@ -282,3 +282,56 @@ async fn refusals_quote_huge_numbers_briefly() {
         assert!(message.contains(quoted) && message.len() < 120, "{field}: {message}");
     }
 }
+
+/// An evaluation job of one game from `start` (evader, one pursuer, target), with `extra`.
+fn one_game(evader: [f64; 2], extra: Value) -> Value {
+    let mut params = json!({"methods": ["m2"], "pursuers": 1, "episodes": 1,
+        "initial_conditions": {"evader": evader, "pursuers": [[0.0, 0.0]], "target": [5.0, 5.0]}});
+    params.as_object_mut().unwrap().extend(extra.as_object().unwrap().clone());
+    json!({"kind": "evaluate", "params": params})
+}
+
+/// The limits README states, at their edges: the last value in is taken, the first out is
+/// refused naming its field.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_limits_are_where_the_readme_puts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = ServerProcess::start(&dir.path().join("pegq.db"), &["--api-only"], &[]);
+    let c = client();
+    let submit = |body: Value| {
+        let (c, url) = (c.clone(), s.url("/v1/jobs"));
+        async move { post(&c, url, &body).await }
+    };
+    // Initial coordinates within +-1e9.
+    assert_eq!(submit(one_game([1e9, -1e9], json!({}))).await.0, 202);
+    let (status, error) = submit(one_game([1.000001e9, 0.0], json!({}))).await;
+    assert_eq!((status, error["error"]["field"].as_str()), (422, Some("initial_conditions")), "{error}");
+    // At most 1e7 stages: max_time / dt of 1e7 is taken, a hair more refused.
+    assert_eq!(submit(one_game([1.0, 1.0], json!({"dt": 1e-6, "max_time": 10.0}))).await.0, 202);
+    let (status, error) = submit(one_game([1.0, 1.0], json!({"dt": 1e-6, "max_time": 10.00001}))).await;
+    assert_eq!((status, error["error"]["field"].as_str()), (422, Some("max_time")), "{error}");
+    assert!(error["error"]["message"].as_str().unwrap().contains("10000000"), "{error}");
+    // /v1/games/solve takes 10,000 entries, not one more.
+    let matrix = |rows: usize, cols: usize| json!({"matrix": vec![vec![1.0; cols]; rows]});
+    let (status, solved) = post(&c, s.url("/v1/games/solve"), &matrix(100, 100)).await;
+    assert_eq!(status, 200, "{solved}");
+    let (status, error) = post(&c, s.url("/v1/games/solve"), &matrix(100, 101)).await;
+    assert_eq!((status, error["error"]["field"].as_str()), (422, Some("matrix")), "{error}");
+    // M-1's weights within +-1e6, read by the command line.
+    for (w, ok) in [(1e6, true), (1.000001e6, false)] {
+        let file = dir.path().join(format!("w{ok}.json"));
+        std::fs::write(&file, json!([w, -1e6, 0.5, 0.0]).to_string()).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_pegq"))
+            .args(["eval", "--methods", "m1", "--episodes", "1", "--pursuers", "1", "--quiet", "--weights"])
+            .arg(&file)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if ok {
+            assert!(out.status.success(), "{stderr}");
+        } else {
+            assert_eq!(out.status.code(), Some(2), "{stderr}");
+            assert!(stderr.contains("weight") && stderr.contains("1e6"), "{stderr}");
+        }
+    }
+}

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use crate::engine::episode::InitialConditions;
 use crate::engine::policy::onnx::{Decode, OnnxModel};
-use crate::engine::q::{QModel, WeightsDocument};
+use crate::engine::q::{QModel, QWeights, WeightsDocument};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
@@ -29,8 +29,23 @@ pub fn read_weights(path: &Path) -> Result<QModel, FileError> {
     let invalid = |message: String| FileError::Invalid { path: path.to_owned(), message };
     match serde_json::from_str::<WeightsDocument>(&text) {
         Ok(document) => document.into_model().map_err(|e| invalid(e.to_string())),
-        Err(e) => Err(invalid(format!("{} ({e})", WeightsDocument::EXPECTED))),
+        Err(e) => {
+            // Four numbers the shapes refused for their range: say which rule they break, not
+            // that the document has none of the shapes.
+            let four = serde_json::from_str::<[f64; 4]>(&text)
+                .or_else(|_| serde_json::from_str::<FourWeights>(&text).map(|d| d.w));
+            match four.map(QWeights::checked) {
+                Ok(Err(range)) => Err(invalid(range.to_string())),
+                _ => Err(invalid(format!("{} ({e})", WeightsDocument::EXPECTED))),
+            }
+        }
     }
+}
+
+/// A training result's weights, read without their range check (to name the rule they break).
+#[derive(serde::Deserialize)]
+struct FourWeights {
+    w: [f64; 4],
 }
 
 /// Largest ONNX policy file the command line reads (the server's default limit too).
@@ -61,7 +76,6 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), File
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::q::QWeights;
 
     fn temp_file(name: &str, contents: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("pegq-files-{}-{name}", std::process::id()));
