@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::Read;
 
 use common::*;
-use serde_json::{json, Value};
+use serde_json::json;
 
 /// A CSV body as rows of fields keyed by the header (none of ours is quoted).
 fn parse_csv(text: &str) -> (Vec<String>, Vec<BTreeMap<String, String>>) {
@@ -26,15 +26,7 @@ fn parse_csv(text: &str) -> (Vec<String>, Vec<BTreeMap<String, String>>) {
 
 async fn get_text(c: &reqwest::Client, url: String) -> (u16, String, reqwest::header::HeaderMap) {
     let r = exchange(c.get(&url)).await;
-    let (status, headers) = (r.status().as_u16(), r.headers().clone());
-    let text = r.text();
-    let body = if headers["content-type"].to_str().unwrap().starts_with("application/json") {
-        Some(serde_json::from_str::<Value>(&text).expect("JSON"))
-    } else {
-        None
-    };
-    contract::check("get", &url, status, body.as_ref());
-    (status, text, headers)
+    (r.status().as_u16(), r.text(), r.headers().clone())
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -68,36 +68,41 @@ impl Answer {
     }
 }
 
-/// Send `request` and check its answer's route, status and media type against the spec,
-/// leaving the body to be read as it comes.
-pub async fn stream(request: reqwest::RequestBuilder) -> reqwest::Response {
+/// Send `request`: its method, its URL and the response.
+async fn send(request: reqwest::RequestBuilder) -> (String, String, reqwest::Response) {
     let (client, request) = request.build_split();
     let request = request.expect("the test's request builds");
     let method = request.method().as_str().to_lowercase();
     let url = request.url().to_string();
     let response = client.execute(request).await.unwrap_or_else(|e| panic!("{method} {url}: {e}"));
-    let content_type = response.headers().get("content-type").map(|v| v.to_str().unwrap_or("").to_string());
+    (method, url, response)
+}
+
+/// The response's content type, or "" without one.
+fn content_type(response: &reqwest::Response) -> String {
+    response.headers().get("content-type").map(|v| v.to_str().unwrap_or("").to_string()).unwrap_or_default()
+}
+
+/// Send `request` and check its answer's route, status and media type against the spec,
+/// leaving the body to be read as it comes.
+pub async fn stream(request: reqwest::RequestBuilder) -> reqwest::Response {
+    let (method, url, response) = send(request).await;
     let status = response.status().as_u16();
-    contract::check_media(&method, &url, status, content_type.as_deref().unwrap_or(""));
+    contract::check_media(&method, &url, status, &content_type(&response));
     contract::check(&method, &url, status, None);
     response
 }
 
 /// Send `request`, read its answer and check it against the spec.
 pub async fn exchange(request: reqwest::RequestBuilder) -> Answer {
-    let (client, request) = request.build_split();
-    let request = request.expect("the test's request builds");
-    let method = request.method().as_str().to_lowercase();
-    let url = request.url().to_string();
-    let response = client.execute(request).await.unwrap_or_else(|e| panic!("{method} {url}: {e}"));
+    let (method, url, response) = send(request).await;
     let status = response.status();
     let headers = response.headers().clone();
-    let header = |name: &str| headers.get(name).map(|v| v.to_str().unwrap_or("").to_string()).unwrap_or_default();
-    let content_type = header("content-type");
+    let content_type = content_type(&response);
     assert!(!content_type.starts_with("text/event-stream"), "{method} {url}: a stream is read raw (RAW_TRANSPORT)");
     contract::check_media(&method, &url, status.as_u16(), &content_type);
     let body = response.bytes().await.unwrap_or_else(|e| panic!("{method} {url}: no body: {e}")).to_vec();
-    let decoded = if header("content-encoding") == "gzip" {
+    let decoded = if headers.get("content-encoding").is_some_and(|e| e == "gzip") {
         let mut plain = Vec::new();
         flate2::read::GzDecoder::new(&body[..]).read_to_end(&mut plain).expect("a gzip body decodes");
         plain

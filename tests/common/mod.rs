@@ -273,25 +273,6 @@ pub async fn post(c: &reqwest::Client, url: String, body: &Value) -> (u16, Value
     (answer.status().as_u16(), answer.json_or_null())
 }
 
-/// The body of a response, checked against api/openapi.yaml: its route, its status and (for
-/// JSON) its body must be what the spec documents.
-pub async fn checked(method: &str, url: &str, r: reqwest::Response) -> (u16, Value) {
-    let status = r.status().as_u16();
-    let content_type =
-        r.headers().get("content-type").map(|v| v.to_str().unwrap_or("").to_string()).unwrap_or_default();
-    contract::check_media(method, url, status, &content_type);
-    if content_type.starts_with("text/event-stream") {
-        // An event stream may never end: its route and status are checked, not its body.
-        contract::check(method, url, status, None);
-        return (status, Value::Null);
-    }
-    let json = content_type.starts_with("application/json");
-    let text = r.text().await.unwrap_or_else(|e| panic!("{method} {url}: no body: {e}"));
-    let body = if json { serde_json::from_str(&text).expect("a JSON body") } else { Value::Null };
-    contract::check(method, url, status, json.then_some(&body));
-    (status, body)
-}
-
 /// Poll a job until `done(job)` holds.
 pub async fn wait_for(c: &reqwest::Client, s: &ServerProcess, id: i64, done: impl Fn(&Value) -> bool) -> Value {
     let deadline = Instant::now() + Duration::from_secs(300);

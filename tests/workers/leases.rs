@@ -106,10 +106,7 @@ async fn a_cancel_reaches_the_worker_in_another_process() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_worker_paused_past_its_lease_says_it_lost_the_job_and_requeues_nothing() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
+    let Some((pg, dir, api, c)) = api_on_a_fresh_database().await else { return };
     let log = dir.path().join("paused.log");
     let paused = WorkerProcess::start(&pg.url, "paused", &log, &worker_args());
     // An episode of this game takes minutes: the paused worker is inside one when it resumes,
@@ -154,10 +151,7 @@ async fn a_worker_paused_past_its_lease_says_it_lost_the_job_and_requeues_nothin
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_workers_replay_memory_bound_fails_a_training_that_could_never_fit() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
+    let Some((pg, dir, api, c)) = api_on_a_fresh_database().await else { return };
     // The API admits it (its own bound is the default); the worker that takes it has 1 MiB.
     let replay = json!({"q": "mlp", "hidden": [8], "episodes": 3, "max_episodes": 3,
                         "replay": {"capacity": 100000, "batch": 8}});
@@ -177,10 +171,7 @@ async fn a_workers_replay_memory_bound_fails_a_training_that_could_never_fit() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_workers_sigterm_hands_its_job_back_at_once() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
+    let Some((pg, dir, api, c)) = api_on_a_fresh_database().await else { return };
     let long = json!({"methods": ["m2"], "pursuers": 3, "grid": 4, "episodes": 2_000_000, "seed": 5});
     let id = submit(&c, &api, "evaluate", &long).await;
     // A long lease: a job handed back only when its lease ran out would wait 60 s here.

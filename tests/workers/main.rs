@@ -35,6 +35,15 @@ fn api_only(pg: &PgTestDb, dir: &std::path::Path) -> ServerProcess {
     ServerProcess::start_postgres(pg, &dir.join("api.log"), &["--api-only"], &[])
 }
 
+/// A fresh database with an `--api-only` server on it (logging into a temporary directory) and
+/// a client; None without PostgreSQL.
+async fn api_on_a_fresh_database() -> Option<(PgTestDb, tempfile::TempDir, ServerProcess, reqwest::Client)> {
+    let pg = PgTestDb::fresh().await?;
+    let dir = tempfile::tempdir().unwrap();
+    let api = api_only(&pg, dir.path());
+    Some((pg, dir, api, client()))
+}
+
 /// `n` workers named w0, w1, ... on the database, logging into `dir`.
 fn workers(pg: &PgTestDb, dir: &std::path::Path, n: usize) -> Vec<WorkerProcess> {
     workers_leasing(pg, dir, n, LEASE)
@@ -272,10 +281,7 @@ async fn helpers_killed_in_a_study_training_and_shard_lose_nothing() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_helper_killed_in_its_unit_loses_nothing() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
+    let Some((pg, dir, api, c)) = api_on_a_fresh_database().await else { return };
     let evaluation = json!({"methods": ["m2", "m3"], "pursuers": 3, "grid": 4, "episodes": 30000, "seed": 8});
     let id = submit(&c, &api, "evaluate", &evaluation).await;
     let _holder = WorkerProcess::start(&pg.url, "holder", &dir.path().join("holder.log"), &worker_args());
@@ -294,10 +300,7 @@ async fn a_helper_killed_in_its_unit_loses_nothing() {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_killed_workers_jobs_are_taken_over_and_nothing_is_lost_or_doubled() {
-    let Some(pg) = PgTestDb::fresh().await else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let api = api_only(&pg, dir.path());
-    let c = client();
+    let Some((pg, dir, api, c)) = api_on_a_fresh_database().await else { return };
     let log = |name: &str| dir.path().join(format!("{name}.log"));
 
     // An evaluation and a training, both held by the first worker when it is killed.
